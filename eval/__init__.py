@@ -1,0 +1,1 @@
+"""Evaluation: exact feasibility checker, metrics, baselines, evaluation and ablation runs."""

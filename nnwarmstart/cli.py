@@ -1,0 +1,48 @@
+"""The ``nnws`` command line: one entry point, one subcommand per module in ``COMMANDS``.
+
+Each command module defines ``register(subparsers)``, which adds its parser and sets
+``func(args) -> int``; heavy imports happen inside ``func`` so ``nnws --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from .errors import NNWarmstartError
+
+COMMANDS = [
+    "nnwarmstart.commands.info",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="nnws",
+        description="Plan local car maneuvers with a neural B-spline warm start refined by CasADi/IPOPT.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``nnws``; errors the library raises on purpose print one line and exit with status 2."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 1
+    try:
+        return int(args.func(args) or 0)
+    except NNWarmstartError as exc:
+        print(f"nnws {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

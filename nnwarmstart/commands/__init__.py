@@ -1,0 +1,1 @@
+"""Subcommands of the ``nnws`` command line (see :mod:`nnwarmstart.cli`)."""

@@ -1,0 +1,97 @@
+"""The vehicle: dimensions, curvature limit, footprint rectangle and its cover by discs."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._array import array_module, like
+from .errors import InputError, check_finite_scalar
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A car-like vehicle; lengths in metres, curvature in 1/m. Defaults: the paper's car (DESIGN 3).
+
+    The reference point is the centre of the rear axle. ``front_overhang`` is measured from the
+    front axle to the front bumper, ``rear_overhang`` from the rear axle to the rear bumper.
+    """
+
+    wheelbase: float = 2.5
+    front_overhang: float = 0.875
+    rear_overhang: float = 0.67
+    width: float = 1.72
+    kappa_max: float = 0.227
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase", "front_overhang", "rear_overhang", "width", "kappa_max"):
+            v = check_finite_scalar(getattr(self, name), f"Vehicle.{name}")
+            if v < 0 or (v == 0 and name != "rear_overhang"):
+                raise InputError(f"Vehicle.{name} must be positive, got {v}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def front(self) -> float:
+        """Distance from the rear axle to the front bumper [m]."""
+        return self.wheelbase + self.front_overhang
+
+    @property
+    def rear(self) -> float:
+        """Distance from the rear axle to the rear bumper [m]."""
+        return self.rear_overhang
+
+    @property
+    def length(self) -> float:
+        """Bumper-to-bumper length [m]."""
+        return self.front + self.rear
+
+    @property
+    def min_turning_radius(self) -> float:
+        """Radius of the tightest turn of the reference point, ``1 / kappa_max`` [m]."""
+        return 1.0 / self.kappa_max
+
+    def body_corners(self) -> np.ndarray:
+        """Corners in the body frame, (4, 2): front-left, front-right, rear-right, rear-left."""
+        w = self.width / 2.0
+        return np.array([[self.front, w], [self.front, -w], [-self.rear, -w], [-self.rear, w]])
+
+    def corners(self, poses: Any) -> Any:
+        """Footprint corners ``(..., 4, 2)`` for poses ``(..., >=3)`` (numpy or torch; differentiable)."""
+        return place_body_points(self.body_corners(), poses)
+
+    def characteristic_points(self, poses: Any) -> Any:
+        """Rear-axle centre and the 4 corners, ``(..., 5, 2)``: the points the paper's collision loss pulls."""
+        body = np.vstack([[0.0, 0.0], self.body_corners()])
+        return place_body_points(body, poses)
+
+    def disc_cover(self, n: int = 4) -> tuple[np.ndarray, float]:
+        """``n`` equal discs along the body that together contain the footprint rectangle.
+
+        Returns body-frame centres ``(n, 2)`` and the common radius [m]. More discs hug the
+        rectangle more tightly (the radius exceeds half the width by less).
+        """
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"disc count must be a positive integer, got {n!r}")
+        half_seg = self.length / (2 * n)
+        xs = -self.rear + half_seg * (2 * np.arange(n) + 1)
+        centres = np.stack([xs, np.zeros(n)], -1)
+        return centres, math.hypot(half_seg, self.width / 2.0)
+
+    def disc_centres(self, poses: Any, n: int = 4) -> Any:
+        """World centres ``(..., n, 2)`` of the disc cover for poses ``(..., >=3)``."""
+        centres, _ = self.disc_cover(n)
+        return place_body_points(centres, poses)
+
+
+def place_body_points(body: np.ndarray, poses: Any) -> Any:
+    """Body-frame points ``(K, 2)`` placed at poses ``(..., >=3)`` -> ``(..., K, 2)`` (numpy or torch)."""
+    xp = array_module(poses)
+    b = like(body, poses)
+    c = xp.cos(poses[..., 2])[..., None]
+    s = xp.sin(poses[..., 2])[..., None]
+    x = poses[..., 0][..., None] + c * b[:, 0] - s * b[:, 1]
+    y = poses[..., 1][..., None] + s * b[:, 0] + c * b[:, 1]
+    return xp.stack([x, y], -1)

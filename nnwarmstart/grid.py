@@ -1,0 +1,360 @@
+"""Occupancy grids (ROS convention), their signed distance field, file formats and local windows.
+
+Convention (DESIGN 2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
+covers ``x in [ox + j*res, ox + (j+1)*res)`` and ``y in [oy + i*res, oy + (i+1)*res)``.
+Images have row 0 at the top, so readers and writers flip them, as ROS ``map_server`` does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from ._array import array_module, is_torch
+from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
+from .geometry import Pose, to_world
+
+#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
+LOCAL_SIZE = 128
+LOCAL_RESOLUTION = 0.2
+LOCAL_REAR = 1.4
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """A boolean occupancy grid: ``occupied`` (H, W), cell size ``resolution`` [m], ``origin`` (x, y) [m]
+    of the lower-left corner of cell (0, 0). The array is copied and made read-only."""
+
+    occupied: np.ndarray
+    resolution: float
+    origin: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        occ = self.occupied
+        if is_torch(occ):
+            occ = occ.detach().cpu().numpy()
+        if not isinstance(occ, np.ndarray):
+            raise InputError(f"occupied must be a numpy array, got {type(occ).__name__}")
+        if occ.ndim != 2 or occ.shape[0] < 2 or occ.shape[1] < 2:
+            raise ShapeError(f"occupied must be a 2-D array of at least 2 x 2 cells, got shape {occ.shape}")
+        if occ.dtype != np.bool_:
+            if not np.issubdtype(occ.dtype, np.number):
+                raise InputError(f"occupied must be boolean or numeric, got dtype {occ.dtype}")
+            if not np.all(np.isfinite(occ)):
+                raise InputError("occupied contains NaN or infinity")
+            occ = occ > 0.5
+        occ = np.array(occ, dtype=bool, copy=True)
+        occ.setflags(write=False)
+        res = check_finite_scalar(self.resolution, "resolution")
+        if res <= 0:
+            raise InputError(f"resolution must be positive, got {res}")
+        origin = as_float_array(self.origin, "origin", shape=(2,))
+        object.__setattr__(self, "occupied", occ)
+        object.__setattr__(self, "resolution", res)
+        object.__setattr__(self, "origin", (float(origin[0]), float(origin[1])))
+
+    # ----------------------------------------------------------------- constructors
+    @classmethod
+    def empty(cls, shape: tuple[int, int] = (LOCAL_SIZE, LOCAL_SIZE), resolution: float = LOCAL_RESOLUTION,
+              origin: tuple[float, float] = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)) -> "OccupancyGrid":
+        """An obstacle-free grid; defaults to the paper's local window."""
+        return cls(np.zeros(shape, dtype=bool), resolution, origin)
+
+    def with_box(self, xmin: float, xmax: float, ymin: float, ymax: float) -> "OccupancyGrid":
+        """A copy with every cell that overlaps the open box ``(xmin, xmax) x (ymin, ymax)`` [m] occupied."""
+        ox, oy = self.origin
+        r = self.resolution
+        j0 = max(int(math.floor((xmin - ox) / r)), 0)
+        j1 = min(int(math.ceil((xmax - ox) / r)), self.width)
+        i0 = max(int(math.floor((ymin - oy) / r)), 0)
+        i1 = min(int(math.ceil((ymax - oy) / r)), self.height)
+        occ = self.occupied.copy()
+        if j1 > j0 and i1 > i0:
+            occ[i0:i1, j0:j1] = True
+        return OccupancyGrid(occ, r, self.origin)
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) = (rows along y, columns along x)."""
+        return self.occupied.shape  # type: ignore[return-value]
+
+    @property
+    def height(self) -> int:
+        return self.occupied.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.occupied.shape[1]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(xmin, xmax, ymin, ymax)`` of the covered area [m]."""
+        ox, oy = self.origin
+        return ox, ox + self.width * self.resolution, oy, oy + self.height * self.resolution
+
+    def world_to_cell(self, points: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column indices ``(i, j)`` of world points ``(..., 2)`` (may lie outside the grid)."""
+        p = as_float_array(points, "points")
+        if p.shape[-1:] != (2,):
+            raise ShapeError(f"points must have shape (..., 2), got {p.shape}")
+        j = np.floor((p[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        i = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return i, j
+
+    def cell_centres(self, i: Any, j: Any) -> np.ndarray:
+        """World coordinates ``(..., 2)`` of the centres of cells ``(i, j)``."""
+        i = np.asarray(i, dtype=np.float64)
+        j = np.asarray(j, dtype=np.float64)
+        return np.stack([self.origin[0] + (j + 0.5) * self.resolution,
+                         self.origin[1] + (i + 0.5) * self.resolution], -1)
+
+    def contains(self, points: Any) -> np.ndarray:
+        """Boolean ``(...)``: which world points ``(..., 2)`` lie inside the grid."""
+        i, j = self.world_to_cell(points)
+        return (i >= 0) & (i < self.height) & (j >= 0) & (j < self.width)
+
+    def occupied_at(self, points: Any, outside: bool = True) -> np.ndarray:
+        """Boolean ``(...)``: occupancy of the cells holding world points; ``outside`` for points off the grid."""
+        i, j = self.world_to_cell(points)
+        inside = (i >= 0) & (i < self.height) & (j >= 0) & (j < self.width)
+        out = np.full(i.shape, bool(outside))
+        out[inside] = self.occupied[i[inside], j[inside]]
+        return out
+
+    # ----------------------------------------------------------------- distance field
+    @cached_property
+    def sdf(self) -> np.ndarray:
+        """Signed distance [m] from each cell centre to the nearest obstacle boundary, (H, W) float64.
+
+        Positive in free space, negative inside obstacles. Space outside the grid counts as an
+        obstacle, so the field also keeps footprints on the map. Computed once and cached.
+        """
+        occ = np.pad(self.occupied, 1, constant_values=True)
+        half = 0.5 * self.resolution
+        d_free = distance_transform_edt(~occ) * self.resolution - half
+        if occ.all():
+            d_occ = np.full(occ.shape, float(max(occ.shape)) * self.resolution)
+        else:
+            d_occ = distance_transform_edt(occ) * self.resolution - half
+        field = np.where(occ, -d_occ, d_free)[1:-1, 1:-1]
+        field = np.ascontiguousarray(field)
+        field.setflags(write=False)
+        return field
+
+    def sdf_at(self, points: Any) -> Any:
+        """Bilinearly interpolated signed distance [m] at world points ``(..., 2)`` (numpy or torch).
+
+        Beyond the outermost cell centres the value decreases linearly with the distance outside,
+        so it stays negative off the map. With a torch input the result is differentiable.
+        """
+        if is_torch(points):
+            import torch
+
+            values = torch.tensor(np.array(self.sdf), dtype=points.dtype, device=points.device)
+        else:
+            points = as_float_array(points, "points")
+            values = self.sdf
+        if points.shape[-1] != 2:
+            raise ShapeError(f"points must have shape (..., 2), got {tuple(points.shape)}")
+        return bilinear(values, points, self.resolution, self.origin)
+
+    # ----------------------------------------------------------------- local window
+    def local(self, start: Pose, size: int = LOCAL_SIZE, resolution: float = LOCAL_RESOLUTION,
+              rear: float = LOCAL_REAR, supersample: int = 3, outside_occupied: bool = True) -> "OccupancyGrid":
+        """Resample this map into ``start``'s frame as the network expects (DESIGN 2).
+
+        The result is ``size x size`` cells of ``resolution`` metres with the car at the origin
+        heading +x, ``rear`` metres from the rear edge and centred across. A local cell is
+        occupied if any of ``supersample**2`` points inside it falls on an occupied source cell
+        (or off the source map when ``outside_occupied``): conservative under rotation.
+        """
+        if not isinstance(start, Pose):
+            raise InputError(f"start must be a Pose, got {type(start).__name__}")
+        if int(size) < 2 or int(supersample) < 1:
+            raise InputError(f"size must be >= 2 and supersample >= 1, got {size}, {supersample}")
+        resolution = check_finite_scalar(resolution, "resolution")
+        if resolution <= 0:
+            raise InputError(f"resolution must be positive, got {resolution}")
+        size, s = int(size), int(supersample)
+        origin = (-float(rear), -size * resolution / 2.0)
+        sub = (np.arange(size * s) + 0.5) / s * resolution
+        lx = origin[0] + sub
+        ly = origin[1] + sub
+        pts = np.stack(np.meshgrid(lx, ly, indexing="xy"), -1)
+        world = to_world(pts, start)
+        occ = self.occupied_at(world, outside=outside_occupied)
+        occ = occ.reshape(size, s, size, s).any(axis=(1, 3))
+        return OccupancyGrid(occ, resolution, origin)
+
+    # ----------------------------------------------------------------- files
+    @classmethod
+    def load(cls, path: str | Path, resolution: float | None = None,
+             origin: tuple[float, float] | None = None) -> "OccupancyGrid":
+        """Read a map by suffix: ROS ``.yaml`` (+ image), ``.png``/``.pgm`` image, or ``.npy`` array.
+
+        ``resolution`` and ``origin`` are needed for images and arrays (default 0.2 m and the
+        paper's local-window origin) and must not be given for YAML, which carries its own.
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix in (".yaml", ".yml"):
+            if resolution is not None or origin is not None:
+                raise InputError("a ROS YAML map carries its own resolution and origin; do not pass them")
+            return cls.from_ros_yaml(path)
+        res = LOCAL_RESOLUTION if resolution is None else resolution
+        org = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2) if origin is None else origin
+        if suffix in (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
+            return cls.from_image(path, res, org)
+        if suffix == ".npy":
+            return cls.from_npy(path, res, org)
+        raise MapFileError(f"{path}: unknown map format {suffix!r} (use .yaml, .png, .pgm or .npy)")
+
+    @classmethod
+    def from_image(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
+                   negate: bool = False, occupied_thresh: float = 0.65, free_thresh: float = 0.196,
+                   unknown_occupied: bool = True) -> "OccupancyGrid":
+        """Read an image as ROS ``map_server`` does (dark = occupied unless ``negate``); unknown
+        pixels (between the thresholds) count as occupied unless ``unknown_occupied=False``."""
+        from PIL import Image, UnidentifiedImageError
+
+        path = Path(path)
+        try:
+            with Image.open(path) as img:
+                pix = np.asarray(img.convert("L"), dtype=np.float64)
+        except FileNotFoundError as exc:
+            raise MapFileError(f"{path}: no such map image") from exc
+        except (UnidentifiedImageError, OSError, ValueError) as exc:
+            raise MapFileError(f"{path}: not a readable image ({exc})") from exc
+        occ_prob = pix / 255.0 if negate else (255.0 - pix) / 255.0
+        occupied = occ_prob > occupied_thresh
+        if unknown_occupied:
+            occupied |= occ_prob >= free_thresh
+        try:
+            return cls(np.flipud(occupied), resolution, origin)
+        except ShapeError as exc:
+            raise MapFileError(f"{path}: {exc}") from exc
+
+    def to_image(self, path: str | Path) -> Path:
+        """Write a PNG or PGM (by suffix): occupied 0 (black), free 254, row 0 at the top."""
+        from PIL import Image
+
+        path = Path(path)
+        pix = np.where(np.flipud(self.occupied), 0, 254).astype(np.uint8)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(pix, mode="L").save(path)
+        return path
+
+    @classmethod
+    def from_ros_yaml(cls, path: str | Path) -> "OccupancyGrid":
+        """Read a ROS ``map_server`` YAML file and the image it names."""
+        import yaml
+
+        path = Path(path)
+        try:
+            meta = yaml.safe_load(path.read_text())
+        except FileNotFoundError as exc:
+            raise MapFileError(f"{path}: no such map file") from exc
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise MapFileError(f"{path}: not a readable YAML map ({exc})") from exc
+        if not isinstance(meta, dict) or "image" not in meta or "resolution" not in meta:
+            raise MapFileError(f"{path}: a ROS map YAML needs at least 'image' and 'resolution'")
+        origin = meta.get("origin", [0.0, 0.0, 0.0])
+        try:
+            ox, oy = float(origin[0]), float(origin[1])
+            yaw = float(origin[2]) if len(origin) > 2 else 0.0
+            res = float(meta["resolution"])
+        except (TypeError, ValueError, IndexError) as exc:
+            raise MapFileError(f"{path}: malformed 'origin' or 'resolution' ({exc})") from exc
+        if abs(yaw) > 1e-9:
+            raise MapFileError(f"{path}: rotated map origins (yaw = {yaw}) are not supported")
+        image = Path(str(meta["image"]))
+        if not image.is_absolute():
+            image = path.parent / image
+        try:
+            return cls.from_image(image, res, (ox, oy), negate=bool(meta.get("negate", 0)),
+                                  occupied_thresh=float(meta.get("occupied_thresh", 0.65)),
+                                  free_thresh=float(meta.get("free_thresh", 0.196)))
+        except InputError as exc:
+            raise MapFileError(f"{path}: {exc}") from exc
+
+    def to_ros_yaml(self, path: str | Path) -> Path:
+        """Write ``path`` (YAML) and a PGM image beside it, readable by ROS ``map_server``."""
+        import yaml
+
+        path = Path(path)
+        image = path.with_suffix(".pgm")
+        self.to_image(image)
+        meta = {"image": image.name, "resolution": self.resolution,
+                "origin": [self.origin[0], self.origin[1], 0.0], "negate": 0,
+                "occupied_thresh": 0.65, "free_thresh": 0.196}
+        path.write_text(yaml.safe_dump(meta, sort_keys=False))
+        return path
+
+    @classmethod
+    def from_npy(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0)) -> "OccupancyGrid":
+        """Read a 2-D boolean or numeric ``.npy`` array in ROS row order (row 0 = lowest y)."""
+        path = Path(path)
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except FileNotFoundError as exc:
+            raise MapFileError(f"{path}: no such map file") from exc
+        except (OSError, ValueError) as exc:
+            raise MapFileError(f"{path}: not a readable .npy array ({exc})") from exc
+        try:
+            return cls(arr, resolution, origin)
+        except ShapeError as exc:
+            raise MapFileError(f"{path}: {exc}") from exc
+
+    def to_npy(self, path: str | Path) -> Path:
+        """Write the boolean array (resolution and origin are not stored in ``.npy``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(path, np.asarray(self.occupied))
+        return path
+
+
+def bilinear(values: Any, points: Any, resolution: float, origin: tuple[float, float]) -> Any:
+    """Bilinear interpolation of cell-centred ``values`` (H, W) or (B, H, W) at ``points`` (..., 2)
+    or (B, ..., 2), numpy or torch. Outside the centres it continues the border value minus the
+    distance outside. Shared by the grid lookup, the training losses and anything else that samples
+    a field on a grid."""
+    xp = array_module(values, points)
+    h, w = values.shape[-2], values.shape[-1]
+    u = (points[..., 0] - origin[0]) / resolution - 0.5
+    v = (points[..., 1] - origin[1]) / resolution - 0.5
+    uc = xp.clip(u, 0.0, w - 1.0)
+    vc = xp.clip(v, 0.0, h - 1.0)
+    j0 = xp.clip(xp.floor(uc), 0, w - 2)
+    i0 = xp.clip(xp.floor(vc), 0, h - 2)
+    fu = uc - j0
+    fv = vc - i0
+    if xp is np:
+        j0, i0 = j0.astype(np.int64), i0.astype(np.int64)
+    else:
+        j0, i0 = j0.long(), i0.long()
+    idx = i0 * w + j0
+    if values.ndim == 2:
+        flat = values.reshape(-1)
+
+        def take(k: Any) -> Any:
+            return flat[k]
+    else:
+        b = values.shape[0]
+        flat = values.reshape(b, -1)
+        shape = idx.shape
+
+        def take(k: Any) -> Any:
+            k2 = k.reshape(b, -1)
+            got = np.take_along_axis(flat, k2, 1) if xp is np else xp.take_along_dim(flat, k2, 1)
+            return got.reshape(shape)
+    v00, v01, v10, v11 = take(idx), take(idx + 1), take(idx + w), take(idx + w + 1)
+    interp = (v00 * (1 - fu) + v01 * fu) * (1 - fv) + (v10 * (1 - fu) + v11 * fu) * fv
+    outside = xp.sqrt((u - uc) ** 2 + (v - vc) ** 2 + 1e-12) - 1e-6
+    return interp - outside * resolution

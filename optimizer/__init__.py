@@ -1,0 +1,1 @@
+"""CasADi/IPOPT refinement of B-spline paths; imports only the nnwarmstart core."""
