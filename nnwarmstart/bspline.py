@@ -33,6 +33,12 @@ def n_outputs(depth: int) -> int:
     return 2 * (2 ** int(depth) - 1)
 
 
+def tree_degree(depth: int, degree: int = DEFAULT_DEGREE) -> int:
+    """Spline degree used for a tree of ``depth``: ``degree``, lowered to ``N - 1`` when the tree has
+    too few control points for it (depth 1 gives 6 points, so degree 5)."""
+    return min(int(degree), n_control_points(depth) - 1)
+
+
 def clamped_knots(n_ctrl: int, degree: int = DEFAULT_DEGREE) -> np.ndarray:
     """Clamped uniform knot vector on [0, 1]: ``degree+1`` zeros, evenly spaced interior knots, ``degree+1`` ones."""
     if degree < 1 or n_ctrl < degree + 1:
@@ -315,13 +321,14 @@ def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree
 
     ``goal`` (..., 3) in the start's frame, ``kappa0`` (...), ``phi`` (..., 2(2**D - 1)) in (-1, 1),
     consumed breadth-first. Returns control points (..., 2**D + 4, 2) in metric start-frame
-    coordinates. ``tangent_scale`` sets ``a = d = scale * chord`` (default ``1 / (N - 1)``).
+    coordinates, for a spline of degree ``tree_degree(depth, degree)``. ``tangent_scale`` sets ``a = d = scale * chord`` (default ``1 / (N - 1)``).
     """
     xp = array_module(goal, kappa0, phi)
     depth = int(depth)
     if depth < 1:
         raise InputError(f"tree depth must be >= 1, got {depth}")
     n_ctrl = n_control_points(depth)
+    degree = tree_degree(depth, degree)
     if phi.shape[-1] != n_outputs(depth):
         raise ShapeError(f"depth {depth} needs {n_outputs(depth)} outputs in phi, got {phi.shape[-1]}")
     knots = clamped_knots(n_ctrl, degree)
@@ -365,4 +372,4 @@ def tree_path(start: Pose, goal: Pose, phi: Any, depth: int = 3, degree: int = D
     if np.any(np.abs(phi) > 1.0):
         raise InputError("phi must lie in [-1, 1] (tanh outputs)")
     cp = tree_control_points(np.array([g.x, g.y, g.theta]), np.float64(start.kappa), phi, depth, degree, tangent_scale)
-    return BSplinePath(cp, degree).transformed(start)
+    return BSplinePath(cp, tree_degree(depth, degree)).transformed(start)
