@@ -1,0 +1,252 @@
+"""The exact feasibility judge of DESIGN 7, independent of the losses and of the optimizer.
+
+A plan is feasible when, sampled densely along its length (footprints at most ``max_spacing``
+apart, curvature at the 1024 curvature samples and between them), the footprint rectangle overlaps
+no occupied cell and stays inside the map, ``|kappa| <= kappa_max + kappa_tol``, it starts at the
+start pose and ends at the goal pose, and it never reverses.
+
+A plan is either a :class:`~nnwarmstart.bspline.BSplinePath` or a dense pose array ``(M, 3|4)`` of
+``x, y, theta[, kappa]`` rows (as the scenario generator's reference paths and the OMPL baselines
+give). Between two poses of an array the path is taken as the straight interpolation of position
+and heading; its curvature there is the heading change over the arc length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from nnwarmstart.bspline import DEFAULT_SAMPLES, BSplinePath, curvature
+from nnwarmstart.errors import InputError, ShapeError, as_float_array
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose, wrap_angle
+from nnwarmstart.grid import OccupancyGrid
+
+from .collision import world_for
+
+_ZERO_CHORD = 1e-12  # [m] segments shorter than this are duplicate poses
+_REFINE_ROUNDS = 2  # zoom rounds when refining a local curvature maximum of a spline
+_REFINE_POINTS = 65  # parameter values per round
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The verdict on one plan.
+
+    ``ok``: all checks passed; ``reasons``: one line per failed check, saying what and where
+    (arc length ``s`` from the start, metres). ``first_failure_s`` [m]: the smallest ``s`` of any
+    failure (``None`` when feasible or when only an end pose fails). ``length`` [m]: arc length;
+    ``max_abs_kappa`` [1/m]: largest curvature found (refined between samples for splines);
+    ``n_footprints``: footprints checked; ``start_error``/``end_error``: (position [m], heading [rad])
+    distance of the first/last pose from the start/goal.
+    """
+
+    ok: bool
+    reasons: tuple[str, ...]
+    first_failure_s: float | None
+    length: float
+    max_abs_kappa: float
+    n_footprints: int
+    start_error: tuple[float, float]
+    end_error: tuple[float, float]
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+class Trace(NamedTuple):
+    """A plan sampled for judging: footprint poses (K, 3) at arc lengths ``foot_s`` (K,); curvature values
+    ``kappa`` at arc lengths ``kappa_s``; arc lengths ``reversal_s`` where the direction of travel flips;
+    ``sideways``: (s, angle) pairs where the heading disagrees with the direction of travel;
+    first and last pose (x, y, theta); total ``length`` [m]."""
+
+    foot: np.ndarray
+    foot_s: np.ndarray
+    kappa: np.ndarray
+    kappa_s: np.ndarray
+    reversal_s: np.ndarray
+    sideways: tuple[np.ndarray, np.ndarray]
+    first: np.ndarray
+    last: np.ndarray
+    length: float
+
+
+def _thin(s: np.ndarray, max_spacing: float) -> np.ndarray:
+    """Indices of a subset of samples at increasing arc lengths ``s`` (neighbours at most ``max_spacing``
+    apart) whose neighbours are still at most ``max_spacing`` apart: greedily the farthest reachable."""
+    keep = [0]
+    last = s.size - 1
+    while keep[-1] < last:
+        nxt = int(np.searchsorted(s, s[keep[-1]] + max_spacing, side="right")) - 1
+        keep.append(max(nxt, keep[-1] + 1))
+    return np.asarray(keep)
+
+
+def _refine_spline_kappa(path: BSplinePath, t: np.ndarray, kappa: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters and curvatures of the local |kappa| maxima above ``threshold``, refined between samples."""
+    a = np.abs(kappa)
+    inner = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > threshold)) + 1
+    if inner.size == 0:
+        return np.empty(0), np.empty(0)
+    lo, hi = t[inner - 1], t[inner + 1]
+    frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
+    best_t, best_k = t[inner], kappa[inner]
+    for _ in range(_REFINE_ROUNDS):
+        tt = lo[:, None] + (hi - lo)[:, None] * frac
+        flat = tt.ravel()
+        k = curvature(path.evaluate(flat, 1), path.evaluate(flat, 2)).reshape(tt.shape)
+        arg = np.argmax(np.abs(k), axis=1)
+        rows = np.arange(tt.shape[0])
+        better = np.abs(k[rows, arg]) > np.abs(best_k)
+        best_t = np.where(better, tt[rows, arg], best_t)
+        best_k = np.where(better, k[rows, arg], best_k)
+        width = (hi - lo) / (_REFINE_POINTS - 1)
+        lo = np.maximum(tt[rows, arg] - width, lo)
+        hi = np.minimum(tt[rows, arg] + width, hi)
+    return best_t, best_k
+
+
+def _segment_kappa(dtheta: np.ndarray, chord: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean curvature |dtheta| / arc of each segment and its arc length, taking each segment as a circular arc."""
+    half = 0.5 * np.abs(dtheta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arc = np.where(half > 1e-9, chord * half / np.sin(np.minimum(half, math.pi / 2)), chord)
+        k = np.where(arc > _ZERO_CHORD, np.abs(dtheta) / arc, np.where(np.abs(dtheta) > 1e-9, np.inf, 0.0))
+    return k, arc
+
+
+def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Trace:
+    """Sample a B-spline for judging: at least the 1024 curvature samples, denser where needed."""
+    basis = path.basis(DEFAULT_SAMPLES)
+    smp = path.sample(DEFAULT_SAMPLES)
+    d1 = basis.b1 @ path.control_points
+    if smp.s.size > 1 and np.max(np.diff(smp.s)) > max_spacing:
+        smp = path.sample_dense(max_spacing)
+        d1 = path.evaluate(smp.t, 1)
+    disp = np.diff(smp.xy, axis=0)
+    rev = (np.einsum("ij,ij->i", disp, d1[:-1]) <= 0) | (np.einsum("ij,ij->i", disp, d1[1:]) <= 0) \
+        | (np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0)
+    seg_k, arc = _segment_kappa(wrap_angle(np.diff(smp.heading)), np.hypot(*disp.T))
+    ref_t, ref_k = _refine_spline_kappa(path, smp.t, smp.kappa, 0.25 * kappa_max)
+    ref_s = np.interp(ref_t, smp.t, smp.s)
+    seg_s = 0.5 * (smp.s[:-1] + smp.s[1:])
+    keep = _thin(smp.s, max_spacing)
+    poses = smp.poses
+    empty = np.empty(0)
+    return Trace(poses[keep, :3], smp.s[keep], np.concatenate([smp.kappa, ref_k, seg_k]),
+                 np.concatenate([smp.s, ref_s, seg_s]), smp.s[:-1][rev], (empty, empty),
+                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)))
+
+
+def trace_poses(poses: np.ndarray, max_spacing: float, motion_tol: float) -> Trace:
+    """Sample a pose array for judging: linear interpolation of position and heading between poses."""
+    xy, th = poses[:, :2], poses[:, 2]
+    disp = np.diff(xy, axis=0)
+    chord = np.hypot(*disp.T)
+    dth = wrap_angle(np.diff(th))
+    s_nodes = np.concatenate([[0.0], np.cumsum(chord)])
+    seg_k, arc = _segment_kappa(dth, chord)
+    moving = chord > _ZERO_CHORD
+    c0, s0 = np.cos(th[:-1]), np.sin(th[:-1])
+    c1, s1 = np.cos(th[1:]), np.sin(th[1:])
+    rev = moving & ((disp[:, 0] * c0 + disp[:, 1] * s0 <= 0) | (disp[:, 0] * c1 + disp[:, 1] * s1 <= 0))
+    travel = np.arctan2(disp[:, 1], disp[:, 0])
+    dev = np.abs(wrap_angle(travel - (th[:-1] + 0.5 * dth)))
+    side = moving & ~rev & (dev > motion_tol)
+    n_sub = np.maximum(np.ceil(chord / max_spacing).astype(np.int64), 1)
+    seg = np.repeat(np.arange(chord.size), n_sub)
+    start = np.concatenate([[0], np.cumsum(n_sub)[:-1]])
+    f = (np.arange(seg.size) - np.repeat(start, n_sub)) / np.repeat(n_sub, n_sub)
+    foot = np.column_stack([xy[seg] + f[:, None] * disp[seg], th[seg] + f * dth[seg]])
+    foot = np.vstack([foot, poses[-1:, :3]])
+    foot_s = np.concatenate([s_nodes[seg] + f * chord[seg], s_nodes[-1:]])
+    kappa, kappa_s = seg_k, 0.5 * (s_nodes[:-1] + s_nodes[1:])
+    if poses.shape[1] >= 4:
+        kappa, kappa_s = np.concatenate([kappa, poses[:, 3]]), np.concatenate([kappa_s, s_nodes])
+    return Trace(foot, foot_s, kappa, kappa_s, s_nodes[:-1][rev], (s_nodes[:-1][side], dev[side]),
+                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)))
+
+
+def _pose_error(a: np.ndarray, b: Pose) -> tuple[float, float]:
+    return math.hypot(a[0] - b.x, a[1] - b.y), abs(float(wrap_angle(float(a[2]) - b.theta)))
+
+
+def _check_inputs(grid: Any, vehicle: Any, start: Any, goal: Any, tolerances: dict[str, float]) -> None:
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    if not isinstance(vehicle, Vehicle):
+        raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+    for name, p in (("start", start), ("goal", goal)):
+        if not isinstance(p, Pose):
+            raise InputError(f"{name} must be a Pose, got {type(p).__name__}")
+    for name, v in tolerances.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0) or (name == "max_spacing" and v <= 0):
+            raise InputError(f"{name} must be a finite {'positive' if name == 'max_spacing' else 'non-negative'} number, got {v!r}")
+
+
+def trace(path: Any, max_spacing: float = 0.1, kappa_max: float = 0.227, motion_tol: float = 0.05) -> Trace:
+    """Sample a plan (a BSplinePath or a pose array (M, 3|4)) for judging."""
+    if isinstance(path, BSplinePath):
+        return trace_spline(path, max_spacing, kappa_max)
+    poses = as_float_array(path, "path", shape=None)
+    if poses.ndim != 2 or poses.shape[1] not in (3, 4) or poses.shape[0] < 2:
+        raise ShapeError(f"a pose-array path must have shape (M >= 2, 3 or 4), got {poses.shape}")
+    return trace_poses(poses, max_spacing, motion_tol)
+
+
+def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose, goal: Pose, *,
+                   max_spacing: float = 0.1, kappa_tol: float = 1e-3, pos_tol: float = 1e-3,
+                   heading_tol: float = 1e-3, motion_tol: float = 0.05) -> Feasibility:
+    """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as DESIGN 7 says.
+
+    Footprints [at most ``max_spacing`` m apart] against the occupied cells (python-fcl boxes) and the map
+    bounds; ``|kappa| <= vehicle.kappa_max + kappa_tol`` [1/m] at every curvature sample and between samples;
+    first pose within ``pos_tol`` [m] / ``heading_tol`` [rad] of ``start``, last pose of ``goal``; no
+    reversal. For pose arrays, the heading must also agree with the direction of travel within
+    ``motion_tol`` [rad] (a car does not slide sideways).
+    """
+    _check_inputs(grid, vehicle, start, goal, {"max_spacing": max_spacing, "kappa_tol": kappa_tol,
+                                               "pos_tol": pos_tol, "heading_tol": heading_tol,
+                                               "motion_tol": motion_tol})
+    tr = trace(path, max_spacing, vehicle.kappa_max, motion_tol)
+    reasons: list[str] = []
+    fail_s: list[float] = []
+    world = world_for(grid)
+
+    def fail(mask: np.ndarray, s: np.ndarray, what: str) -> None:
+        if np.any(mask):
+            k = int(np.argmax(mask))
+            reasons.append(f"{what} at s = {s[k]:.2f} m ({int(np.sum(mask))} of {mask.size} footprints)")
+            fail_s.append(float(s[k]))
+
+    fail(~world.inside_map(tr.foot, vehicle), tr.foot_s, "off the map")
+    fail(world.collides(tr.foot, vehicle), tr.foot_s, "collision")
+    abs_k = np.abs(tr.kappa)
+    max_k = float(np.max(abs_k)) if abs_k.size else 0.0
+    bad = abs_k > vehicle.kappa_max + kappa_tol
+    if np.any(bad):
+        worst = int(np.argmax(abs_k))
+        first = float(np.min(tr.kappa_s[bad]))
+        reasons.append(f"kappa {max_k:.3f} > {vehicle.kappa_max:.3f} at s = {tr.kappa_s[worst]:.2f} m"
+                       f" (first violation at s = {first:.2f} m)")
+        fail_s.append(first)
+    if tr.reversal_s.size:
+        reasons.append(f"reverses direction at s = {tr.reversal_s[0]:.2f} m ({tr.reversal_s.size} places)")
+        fail_s.append(float(tr.reversal_s[0]))
+    side_s, side_dev = tr.sideways
+    if side_s.size:
+        reasons.append(f"heading differs from the direction of travel by {side_dev[0]:.3f} rad"
+                       f" > {motion_tol:.3f} at s = {side_s[0]:.2f} m ({side_s.size} places)")
+        fail_s.append(float(side_s[0]))
+    start_err = _pose_error(tr.first, start)
+    if start_err[0] > pos_tol or start_err[1] > heading_tol:
+        reasons.append(f"start pose misses the start by {start_err[0]:.3f} m / {start_err[1]:.3f} rad")
+        fail_s.append(0.0)
+    end_err = _pose_error(tr.last, goal)
+    if end_err[0] > pos_tol or end_err[1] > heading_tol:
+        reasons.append(f"end pose misses the goal by {end_err[0]:.3f} m / {end_err[1]:.3f} rad")
+    return Feasibility(not reasons, tuple(reasons), min(fail_s) if fail_s else None, tr.length, max_k,
+                       int(tr.foot.shape[0]), start_err, end_err)
