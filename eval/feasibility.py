@@ -85,7 +85,7 @@ def _thin(s: np.ndarray, max_spacing: float) -> np.ndarray:
     return np.asarray(keep)
 
 
-def _refine_spline_kappa(path: BSplinePath, t: np.ndarray, kappa: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+def refine_kappa_maxima(path: BSplinePath, t: np.ndarray, kappa: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
     """Parameters and curvatures of the local |kappa| maxima above ``threshold``, refined between samples."""
     a = np.abs(kappa)
     inner = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > threshold)) + 1
@@ -130,7 +130,7 @@ def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Tra
     rev = (np.einsum("ij,ij->i", disp, d1[:-1]) <= 0) | (np.einsum("ij,ij->i", disp, d1[1:]) <= 0) \
         | (np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0)
     seg_k, arc = _segment_kappa(wrap_angle(np.diff(smp.heading)), np.hypot(*disp.T))
-    ref_t, ref_k = _refine_spline_kappa(path, smp.t, smp.kappa, 0.25 * kappa_max)
+    ref_t, ref_k = refine_kappa_maxima(path, smp.t, smp.kappa, 0.25 * kappa_max)
     ref_s = np.interp(ref_t, smp.t, smp.s)
     seg_s = 0.5 * (smp.s[:-1] + smp.s[1:])
     keep = _thin(smp.s, max_spacing)
