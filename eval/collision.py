@@ -154,6 +154,29 @@ class CollisionWorld:
             out[k] = self.pose_collides(vehicle, p[k, 0], p[k, 1], p[k, 2])
         return out
 
+    def pose_free(self, vehicle: Vehicle, x: float, y: float, theta: float) -> bool:
+        """Whether the footprint at one pose lies inside the map and touches no occupied cell.
+
+        Scalar fast path for sampling planners: plain floats, the summed-area pre-filter, fcl only near obstacles.
+        """
+        c, s = math.cos(theta), math.sin(theta)
+        f, r, w = vehicle.front, vehicle.rear, 0.5 * vehicle.width
+        xs = (x + c * f - s * w, x + c * f + s * w, x - c * r + s * w, x - c * r - s * w)
+        ys = (y + s * f + c * w, y + s * f - c * w, y - s * r - c * w, y - s * r + c * w)
+        x0, x1, y0, y1 = min(xs), max(xs), min(ys), max(ys)
+        xmin, xmax, ymin, ymax = self.extent
+        if x0 < xmin or x1 > xmax or y0 < ymin or y1 > ymax:
+            return False
+        res, (ox, oy) = self.resolution, self.origin
+        j0 = min(max(int(math.floor((x0 - _AABB_PAD - ox) / res)), 0), self.width)
+        j1 = min(max(int(math.floor((x1 + _AABB_PAD - ox) / res)) + 1, 0), self.width)
+        i0 = min(max(int(math.floor((y0 - _AABB_PAD - oy) / res)), 0), self.height)
+        i1 = min(max(int(math.floor((y1 + _AABB_PAD - oy) / res)) + 1, 0), self.height)
+        sat = self._sat
+        if sat[i1, j1] - sat[i0, j1] - sat[i1, j0] + sat[i0, j0] == 0:
+            return True
+        return not self.pose_collides(vehicle, x, y, theta)
+
     def pose_clearance(self, vehicle: Vehicle, x: float, y: float, theta: float) -> float:
         """Exact distance [m] from the footprint rectangle to the nearest occupied cell (0 when touching or
         overlapping; ``inf`` on an obstacle-free grid). Map bounds are not included."""
