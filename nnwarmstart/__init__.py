@@ -21,9 +21,21 @@ from .grid import LOCAL_RESOLUTION, LOCAL_REAR, LOCAL_SIZE, OccupancyGrid
 
 __version__ = "0.1.0"
 
+_FACADE = {"Planner": "planner", "PlanResult": "planner", "PlannerOptions": "planner"}
+
+
+def __getattr__(name: str):
+    """Import the planning facade lazily: it pulls in ``optimizer`` and ``eval``, which import this core."""
+    if name in _FACADE:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_FACADE[name]}", __name__), name)
+    raise AttributeError(f"module 'nnwarmstart' has no attribute {name!r}")
+
 __all__ = [
     "BSplinePath", "PathSamples", "basis_matrices", "clamped_knots", "tree_control_points", "tree_path",
     "CheckpointError", "GoalError", "InputError", "MapFileError", "NNWarmstartError", "NonFiniteError",
     "PoseError", "ShapeError", "Vehicle", "Pose", "to_local", "to_world", "wrap_angle",
     "LOCAL_RESOLUTION", "LOCAL_REAR", "LOCAL_SIZE", "OccupancyGrid", "__version__",
+    "Planner", "PlanResult", "PlannerOptions",
 ]

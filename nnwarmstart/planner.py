@@ -1,0 +1,264 @@
+"""The public planning facade: network warm start + CasADi refinement + optional exact check.
+
+This thin layer is the only place (besides the ``nnws`` command line) that joins the core,
+``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame, plans
+in the start's 25.6 m local window and returns the result in the caller's frame.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+
+from .bspline import BSplinePath, local_goal
+from .errors import GoalError, InputError, PoseError, ShapeError
+from .footprint import Vehicle
+from .geometry import Pose
+from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+
+if TYPE_CHECKING:
+    from optimizer import Refiner
+
+    from .network import PlannerNet
+
+#: Statuses of a :class:`PlanResult`.
+STATUSES = ("refined", "refine_failed", "network")
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Checks and behaviour of :class:`Planner`.
+
+    ``min_goal_distance`` [m]: closer goals are refused (the paper drops tasks under 5 m; the
+    construction needs room to turn); ``check_endpoints``: refuse starts and goals whose footprint
+    touches an obstacle or leaves the map (exact geometry); ``samples``: poses returned in
+    ``PlanResult.poses``; ``workers``: processes :meth:`Planner.plan_batch` refines with.
+    """
+
+    min_goal_distance: float = 2.0
+    check_endpoints: bool = True
+    samples: int = 256
+    workers: int = 2
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """One plan, in the caller's frame.
+
+    ``path``: the refined path when ``status == "refined"``, else the network's path;
+    ``poses``: ``path`` sampled, (M, 4) rows x [m], y [m], theta [rad], kappa [1/m];
+    ``network_path``: the network's seed; ``status``: ``refined``, ``refine_failed`` (the optimizer
+    did not solve; ``path`` is the network's) or ``network`` (``refine=False``);
+    ``refine_status``: the optimizer's own status (``None`` without refinement); ``iterations``:
+    IPOPT iterations; ``feasible``/``reasons``: the exact checker's verdict on ``path`` when
+    ``check=True`` (``None`` otherwise); timings in milliseconds of wall time: ``network_ms``
+    (window resampling, inference and spline construction), ``refine_ms``, ``total_ms``.
+    """
+
+    path: BSplinePath
+    poses: np.ndarray
+    network_path: BSplinePath
+    status: str
+    refine_status: str | None
+    iterations: int
+    feasible: bool | None
+    reasons: tuple[str, ...]
+    network_ms: float
+    refine_ms: float
+    total_ms: float
+    refined_path: BSplinePath | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        """True when the path was refined successfully (and, if checked, judged feasible)."""
+        return self.status == "refined" and self.feasible is not False
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    grid: OccupancyGrid
+    start: Pose
+    goal: Pose
+    local: OccupancyGrid
+    goal_local: Pose
+    prep_ms: float
+
+
+def _as_pose(value: Any, name: str) -> Pose:
+    if isinstance(value, Pose):
+        return value
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise InputError(f"{name} must be a Pose or (x, y, theta[, kappa]), got {type(value).__name__}")
+    try:
+        return Pose.from_array(value)
+    except InputError as exc:
+        raise type(exc)(f"{name}: {exc}") from exc
+
+
+class Planner:
+    """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times."""
+
+    def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | None" = None,
+                 refiner: "Refiner | None" = None, options: PlannerOptions | None = None) -> None:
+        from optimizer import Refiner
+
+        from .network import PlannerNet
+
+        self.vehicle = Vehicle() if vehicle is None else vehicle
+        if not isinstance(self.vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(self.vehicle).__name__}")
+        self.network = PlannerNet.default() if network is None else network
+        if not isinstance(self.network, PlannerNet):
+            raise InputError(f"network must be a PlannerNet, got {type(self.network).__name__}")
+        self.network.eval()
+        self.refiner = Refiner(self.vehicle) if refiner is None else refiner
+        if not isinstance(self.refiner, Refiner):
+            raise InputError(f"refiner must be an optimizer.Refiner, got {type(self.refiner).__name__}")
+        self.options = PlannerOptions() if options is None else options
+
+    @classmethod
+    def default(cls, options: PlannerOptions | None = None) -> "Planner":
+        """The paper's car, the bundled network weights and the default refiner."""
+        return cls(options=options)
+
+    # ------------------------------------------------------------------ checks
+    def _prepare(self, grid: Any, start: Any, goal: Any) -> _Prepared:
+        t0 = time.perf_counter()
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        start = _as_pose(start, "start")
+        goal = _as_pose(goal, "goal")
+        for name, pose in (("start", start), ("goal", goal)):
+            if not grid.contains([pose.xy])[0]:
+                xmin, xmax, ymin, ymax = grid.extent
+                raise PoseError(f"{name} ({pose.x:.2f}, {pose.y:.2f}) is off the map "
+                                f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]")
+        g = local_goal(start, goal)
+        dist = math.hypot(g.x, g.y)
+        if dist < self.options.min_goal_distance:
+            raise GoalError(f"goal is {dist:.2f} m from the start; at least {self.options.min_goal_distance} m is needed")
+        half = LOCAL_SIZE * LOCAL_RESOLUTION / 2.0
+        window = (-LOCAL_REAR, LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR, -half, half)
+        corners = self.vehicle.corners(np.array([g.x, g.y, g.theta]))
+        if not (np.all(corners[:, 0] >= window[0]) and np.all(corners[:, 0] <= window[1])
+                and np.all(np.abs(corners[:, 1]) <= half)):
+            raise GoalError(f"goal footprint leaves the local window (x in [{window[0]}, {window[1]}] m, "
+                            f"|y| <= {half} m in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
+        if self.options.check_endpoints:
+            from eval.collision import world_for
+
+            world = world_for(grid)
+            for name, pose in (("start", start), ("goal", goal)):
+                p = np.array([[pose.x, pose.y, pose.theta]])
+                if not world.inside_map(p, self.vehicle)[0]:
+                    raise PoseError(f"{name} footprint leaves the map")
+                if world.collides(p, self.vehicle)[0]:
+                    raise PoseError(f"{name} footprint is in collision with an obstacle")
+        local = grid.local(start)
+        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3)
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
+             time_limit_ms: float | None = None, check: bool = False) -> PlanResult:
+        """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
+
+        ``refine=False`` returns the network's path alone; ``time_limit_ms`` bounds the refinement
+        (default: the refiner's configured limit); ``check=True`` judges the returned path with the
+        exact checker on ``grid``. Bad input raises a typed error; a failed refinement does not.
+        """
+        t0 = time.perf_counter()
+        prep = self._prepare(grid, start, goal)
+        t1 = time.perf_counter()
+        seed_local = self.network.plan_local(prep.local, prep.goal_local, prep.start.kappa)
+        network_ms = prep.prep_ms + (time.perf_counter() - t1) * 1e3
+        refined = self._refine(prep, seed_local, time_limit_ms) if refine else None
+        return self._finish(prep, seed_local, refined, network_ms, check, t0)
+
+    def plan_batch(self, problems: Sequence[tuple[OccupancyGrid, Pose, Pose]], refine: bool = True,
+                   time_limit_ms: float | None = None, check: bool = False,
+                   workers: int | None = None) -> list[PlanResult]:
+        """Plan many ``(grid, start, goal)`` problems: one network forward, then refinement on ``workers`` processes.
+
+        Results equal those of :meth:`plan` called one by one (up to float rounding of the batched network).
+        """
+        import torch
+
+        problems = list(problems)
+        for k, prob in enumerate(problems):
+            if not isinstance(prob, (tuple, list)) or len(prob) != 3:
+                raise InputError(f"problem {k} must be a (grid, start, goal) tuple")
+        if not problems:
+            return []
+        preps = [self._prepare(*prob) for prob in problems]
+        t1 = time.perf_counter()
+        batch = {
+            "occupied": torch.from_numpy(np.stack([p.local.occupied for p in preps]).astype(np.uint8)),
+            "goal": torch.tensor([[p.goal_local.x, p.goal_local.y, p.goal_local.theta] for p in preps], dtype=torch.float32),
+            "kappa0": torch.tensor([p.start.kappa for p in preps], dtype=torch.float32),
+        }
+        if self.network.config.use_sdf:
+            batch["sdf"] = torch.from_numpy(np.stack([p.local.sdf for p in preps]).astype(np.float32))
+        seeds = self.network.paths(batch)
+        per_net = ((time.perf_counter() - t1) * 1e3) / len(preps)
+        refined: list[Any] = [None] * len(preps)
+        if refine:
+            n = max(1, min(int(workers or self.options.workers), len(preps), os.cpu_count() or 1))
+            jobs = list(zip(preps, seeds))
+            if n == 1:
+                refined = [self._refine(p, s, time_limit_ms) for p, s in jobs]
+            else:
+                refined = _refine_parallel(self, jobs, time_limit_ms, n)
+        return [self._finish(p, s, r, p.prep_ms + per_net, check, None) for p, s, r in zip(preps, seeds, refined)]
+
+    def _refine(self, prep: _Prepared, seed_local: BSplinePath, time_limit_ms: float | None) -> Any:
+        origin = Pose(0.0, 0.0, 0.0, prep.start.kappa)
+        return self.refiner.refine(prep.local, origin, prep.goal_local, seed_local,
+                                   **({} if time_limit_ms is None else {"time_limit_ms": time_limit_ms}))
+
+    def _finish(self, prep: _Prepared, seed_local: BSplinePath, refined: Any, network_ms: float,
+                check: bool, t0: float | None) -> PlanResult:
+        seed_world = seed_local.transformed(prep.start)
+        refined_world = None
+        if refined is None:
+            status, path, refine_status, iters, refine_ms = "network", seed_world, None, 0, 0.0
+        else:
+            refined_world = refined.path.transformed(prep.start)
+            refine_status, iters, refine_ms = refined.status, int(refined.iterations), float(refined.total_ms)
+            status, path = ("refined", refined_world) if refined.solved else ("refine_failed", seed_world)
+        poses = path.sample(self.options.samples).poses
+        feasible, reasons = None, ()
+        total_ms = network_ms + refine_ms if t0 is None else (time.perf_counter() - t0) * 1e3
+        if check:
+            from eval.feasibility import check_feasible
+
+            verdict = check_feasible(path, prep.grid, self.vehicle, prep.start, prep.goal)
+            feasible, reasons = verdict.ok, verdict.reasons
+        return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
+                          network_ms, refine_ms, total_ms, refined_world)
+
+
+_WORKER_PLANNER: Planner | None = None
+
+
+def _refine_job(job: tuple[_Prepared, BSplinePath, float | None]) -> Any:
+    prep, seed, limit = job
+    assert _WORKER_PLANNER is not None
+    return _WORKER_PLANNER._refine(prep, seed, limit)
+
+
+def _refine_parallel(planner: Planner, jobs: list[tuple[_Prepared, BSplinePath]], limit: float | None, n: int) -> list[Any]:
+    """Refine on ``n`` forked processes that inherit the compiled refiner (no rebuild per worker)."""
+    global _WORKER_PLANNER
+    _WORKER_PLANNER = planner
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(n) as pool:
+            return pool.map(_refine_job, [(p, s, limit) for p, s in jobs], chunksize=max(1, len(jobs) // (4 * n)))
+    finally:
+        _WORKER_PLANNER = None
