@@ -1,0 +1,76 @@
+"""The :class:`Scenario` record shared by the generator, the datasets, training and the evaluator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError, ShapeError, as_float_array
+from ..geometry import Pose
+from ..grid import OccupancyGrid
+
+#: The generated maneuver categories, in the order that defines their indices.
+CATEGORIES: tuple[str, ...] = ("curved_road", "intersection", "narrow_passage", "parking", "lane_change", "open_area")
+#: Every category name a stored scenario may carry (generated ones, the paper's data, user files).
+CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom")
+#: Number of poses of a stored reference path (evenly spaced in arc length).
+REFERENCE_POSES = 64
+
+
+def category_index(name: str) -> int:
+    """Index of a category name in :data:`CATEGORY_NAMES`."""
+    try:
+        return CATEGORY_NAMES.index(name)
+    except ValueError:
+        raise InputError(f"unknown category {name!r}; known: {', '.join(CATEGORY_NAMES)}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """One planning problem in the start frame.
+
+    ``grid``: the local window (128 x 128 cells of 0.2 m, car at the origin heading +x);
+    ``start``: the origin with heading 0 and the start curvature ``kappa`` [1/m];
+    ``goal``: the goal pose [m, rad] (its ``kappa`` is the reference's end curvature, unconstrained);
+    ``reference``: (R, 4) poses x, y, theta, kappa along a feasible forward path from start to goal
+    (evenly spaced in arc length), or ``None`` for a user problem without one;
+    ``category``: one of :data:`CATEGORY_NAMES`.
+    """
+
+    grid: OccupancyGrid
+    start: Pose
+    goal: Pose
+    reference: np.ndarray | None
+    category: str
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(self.grid).__name__}")
+        if not isinstance(self.start, Pose) or not isinstance(self.goal, Pose):
+            raise InputError("start and goal must be Pose objects")
+        if self.reference is not None:
+            ref = as_float_array(self.reference, "reference", shape=(None, 4))
+            if ref.shape[0] < 2:
+                raise ShapeError(f"reference must hold at least 2 poses, got {ref.shape[0]}")
+            ref = np.array(ref, copy=True)
+            ref.setflags(write=False)
+            object.__setattr__(self, "reference", ref)
+        category_index(self.category)
+
+    @property
+    def category_index(self) -> int:
+        return category_index(self.category)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        same_ref = (self.reference is None and other.reference is None) or (
+            self.reference is not None and other.reference is not None
+            and np.array_equal(self.reference, other.reference))
+        return (np.array_equal(self.grid.occupied, other.grid.occupied)
+                and self.grid.resolution == other.grid.resolution and self.grid.origin == other.grid.origin
+                and self.start == other.start and self.goal == other.goal and same_ref
+                and self.category == other.category)
+
+    __hash__ = None  # type: ignore[assignment]
