@@ -15,6 +15,8 @@ from .errors import NNWarmstartError
 
 COMMANDS = [
     "nnwarmstart.commands.info",
+    "nnwarmstart.commands.generate",
+    "nnwarmstart.commands.show_scenarios",
 ]
 
 
