@@ -33,19 +33,24 @@ _FINE_STEP = 0.01  # [m] interpolation step used to read the curvature off the D
 @dataclass(frozen=True)
 class PlannerSpec:
     """An OMPL planner as a baseline: ``planner`` class name in ``ompl.geometric``, default time limit [s],
-    and whether to stop at the first exact solution (otherwise optimise path length until the limit)."""
+    whether to stop at the first exact solution (otherwise optimise path length until the limit), and
+    whether to set the planner's range (longest extension) to the whole state space's extent."""
 
     planner: str
     time_limit_s: float
     stop_on_first: bool
+    full_range: bool = False
 
 
 #: The baselines of the evaluation. BIT* has the 100 ms budget of the paper's comparison (Bench-MR);
 #: BIT* and RRT-Connect stop at their first solution, RRT* improves its path for the whole budget.
+#: RRT-Connect grows its goal tree by interpolating forward from goal-tree states but connects them
+#: backwards, which on the asymmetric Dubins space only works in single steps: with OMPL's default range
+#: (a fifth of the extent) it never connected its trees on our maps, so it gets the full extent.
 BASELINES: dict[str, PlannerSpec] = {
     "bitstar-dubins": PlannerSpec("BITstar", 0.1, True),
     "rrtstar-dubins": PlannerSpec("RRTstar", 0.1, False),
-    "rrtconnect-dubins": PlannerSpec("RRTConnect", 0.1, True),
+    "rrtconnect-dubins": PlannerSpec("RRTConnect", 0.1, True, full_range=True),
 }
 
 
@@ -158,6 +163,8 @@ def plan_ompl(name: str, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: 
         planner = planner_cls(si)
         if spec.stop_on_first and hasattr(planner, "setStopOnSolnImprovement"):
             planner.setStopOnSolnImprovement(True)  # BIT*: return at the first solution
+        if spec.full_range:
+            planner.setRange(space.getMaximumExtent())
         setup.setPlanner(planner)
         setup.setup()
         ptc = ob.timedPlannerTerminationCondition(limit)

@@ -41,7 +41,9 @@ class Feasibility:
     failure (``None`` when feasible or when only an end pose fails). ``length`` [m]: arc length;
     ``max_abs_kappa`` [1/m]: largest curvature found (refined between samples for splines);
     ``n_footprints``: footprints checked; ``start_error``/``end_error``: (position [m], heading [rad])
-    distance of the first/last pose from the start/goal.
+    distance of the first/last pose from the start/goal; ``min_clearance`` [m]: smallest exact distance
+    from a footprint to an occupied cell (0 when touching, ``inf`` without obstacles), computed only when
+    asked for (``check_feasible(..., clearance=True)``), else None.
     """
 
     ok: bool
@@ -52,6 +54,7 @@ class Feasibility:
     n_footprints: int
     start_error: tuple[float, float]
     end_error: tuple[float, float]
+    min_clearance: float | None = None
 
     def __bool__(self) -> bool:
         return self.ok
@@ -199,14 +202,15 @@ def trace(path: Any, max_spacing: float = 0.1, kappa_max: float = 0.227, motion_
 
 def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose, goal: Pose, *,
                    max_spacing: float = 0.1, kappa_tol: float = 1e-3, pos_tol: float = 1e-3,
-                   heading_tol: float = 1e-3, motion_tol: float = 0.05) -> Feasibility:
+                   heading_tol: float = 1e-3, motion_tol: float = 0.05, clearance: bool = False) -> Feasibility:
     """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as DESIGN 7 says.
 
     Footprints [at most ``max_spacing`` m apart] against the occupied cells (python-fcl boxes) and the map
     bounds; ``|kappa| <= vehicle.kappa_max + kappa_tol`` [1/m] at every curvature sample and between samples;
     first pose within ``pos_tol`` [m] / ``heading_tol`` [rad] of ``start``, last pose of ``goal``; no
     reversal. For pose arrays, the heading must also agree with the direction of travel within
-    ``motion_tol`` [rad] (a car does not slide sideways).
+    ``motion_tol`` [rad] (a car does not slide sideways). ``clearance=True`` also reports the footprints'
+    minimum clearance (exact fcl distances, a few ms more).
     """
     _check_inputs(grid, vehicle, start, goal, {"max_spacing": max_spacing, "kappa_tol": kappa_tol,
                                                "pos_tol": pos_tol, "heading_tol": heading_tol,
@@ -248,5 +252,6 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     end_err = _pose_error(tr.last, goal)
     if end_err[0] > pos_tol or end_err[1] > heading_tol:
         reasons.append(f"end pose misses the goal by {end_err[0]:.3f} m / {end_err[1]:.3f} rad")
+    min_clear = world.min_clearance(tr.foot, vehicle)[0] if clearance else None
     return Feasibility(not reasons, tuple(reasons), min(fail_s) if fail_s else None, tr.length, max_k,
-                       int(tr.foot.shape[0]), start_err, end_err)
+                       int(tr.foot.shape[0]), start_err, end_err, min_clear)

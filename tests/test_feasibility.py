@@ -60,9 +60,10 @@ def test_wall_across_the_path_is_a_collision() -> None:
 def test_path_close_to_a_wall_is_feasible(gap: float) -> None:
     y = WALL_Y - V.width / 2 - gap
     for path in (straight(y), straight_spline(y)):
-        f = check_feasible(path, WALL, V, Pose(0, y, 0), Pose(15, y, 0))
+        f = check_feasible(path, WALL, V, Pose(0, y, 0), Pose(15, y, 0), clearance=True)
         assert f.ok, f.reasons
         assert f.reasons == () and f.first_failure_s is None
+        assert f.min_clearance == pytest.approx(gap, abs=1e-9)
 
 
 def test_one_millimetre_into_a_wall_is_a_collision() -> None:

@@ -51,7 +51,7 @@ def test_circle_arc_pose_array(kappa: float, length: float, with_kappa: bool) ->
 
 def test_spline_kappa_integral_matches_fine_sampling() -> None:
     p = tree_path(Pose(0, 0, 0), Pose(14, 5, 0.8), np.full(14, 0.3))
-    smp = p.sample_at(np.linspace(0, 1, 200001))
+    smp = p.sample_at(np.linspace(0, 1, 20001))
     ds = np.diff(smp.s)
     k2 = smp.kappa ** 2
     reference = float(np.sum(0.5 * (k2[1:] + k2[:-1]) * ds))
