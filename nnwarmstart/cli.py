@@ -15,8 +15,11 @@ from .errors import NNWarmstartError
 
 COMMANDS = [
     "nnwarmstart.commands.info",
+    "nnwarmstart.commands.plan",
+    "nnwarmstart.commands.evaluate",
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
+    "nnwarmstart.commands.train",
 ]
 
 

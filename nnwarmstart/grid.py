@@ -128,6 +128,33 @@ class OccupancyGrid:
         out[inside] = self.occupied[i[inside], j[inside]]
         return out
 
+    def rectangle_collides(self, corners: Any) -> bool:
+        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, overlaps the interior
+        of an occupied cell or leaves the grid. Exact (separating axes), for a few footprints such as
+        a planner's start and goal; the evaluator's checker is separate."""
+        c = as_float_array(corners, "corners", shape=(4, 2))
+        xmin, xmax, ymin, ymax = self.extent
+        if c[:, 0].min() < xmin or c[:, 0].max() > xmax or c[:, 1].min() < ymin or c[:, 1].max() > ymax:
+            return True
+        r, (ox, oy) = self.resolution, self.origin
+        j0, j1 = int(np.floor((c[:, 0].min() - ox) / r)), int(np.ceil((c[:, 0].max() - ox) / r))
+        i0, i1 = int(np.floor((c[:, 1].min() - oy) / r)), int(np.ceil((c[:, 1].max() - oy) / r))
+        ii, jj = np.nonzero(self.occupied[max(i0, 0):i1, max(j0, 0):j1])
+        if ii.size == 0:
+            return False
+        centres = self.cell_centres(ii + max(i0, 0), jj + max(j0, 0))
+        half = 0.5 * r
+        for edge in (c[1] - c[0], c[3] - c[0]):
+            axis = edge / np.hypot(*edge)
+            proj = c @ axis
+            mid = centres @ axis
+            reach = half * (abs(axis[0]) + abs(axis[1]))
+            overlap = (mid + reach > proj.min() + 1e-12) & (mid - reach < proj.max() - 1e-12)
+            centres = centres[overlap]
+            if centres.size == 0:
+                return False
+        return True
+
     # ----------------------------------------------------------------- distance field
     @cached_property
     def sdf(self) -> np.ndarray:
@@ -357,4 +384,25 @@ def bilinear(values: Any, points: Any, resolution: float, origin: tuple[float, f
     v00, v01, v10, v11 = take(idx), take(idx + 1), take(idx + w), take(idx + w + 1)
     interp = (v00 * (1 - fu) + v01 * fu) * (1 - fv) + (v10 * (1 - fu) + v11 * fu) * fv
     outside = xp.sqrt((u - uc) ** 2 + (v - vc) ** 2 + 1e-12) - 1e-6
+    return interp - outside * resolution
+
+
+def bilinear_batch(values: Any, points: Any, resolution: float, origin: tuple[float, float]) -> Any:
+    """The field of :func:`bilinear` for torch batches, computed by one fused ``grid_sample`` kernel:
+    ``values`` (B, H, W), ``points`` (B, ..., 2) -> (B, ...). Same values (to float rounding) and
+    differentiable in ``points``; several times faster in training, where it is called on ~1e5 points."""
+    import torch
+    import torch.nn.functional as F
+
+    if not (is_torch(values) and is_torch(points)) or values.ndim != 3 or points.shape[0] != values.shape[0]:
+        raise ShapeError("bilinear_batch needs torch values (B, H, W) and points (B, ..., 2) with the same B")
+    h, w = values.shape[-2], values.shape[-1]
+    u = (points[..., 0] - origin[0]) / resolution - 0.5
+    v = (points[..., 1] - origin[1]) / resolution - 0.5
+    grid = torch.stack([(2.0 * u + 1.0) / w - 1.0, (2.0 * v + 1.0) / h - 1.0], -1).reshape(points.shape[0], -1, 1, 2)
+    interp = F.grid_sample(values[:, None].to(points.dtype), grid, mode="bilinear", padding_mode="border",
+                           align_corners=False).reshape(points.shape[:-1])
+    uc = torch.clamp(u, 0.0, w - 1.0)
+    vc = torch.clamp(v, 0.0, h - 1.0)
+    outside = torch.sqrt((u - uc) ** 2 + (v - vc) ** 2 + 1e-12) - 1e-6
     return interp - outside * resolution

@@ -151,16 +151,12 @@ class Planner:
             raise GoalError(f"goal footprint leaves the local window (x in [{window[0]}, {window[1]}] m, "
                             f"|y| <= {half} m in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
         if self.options.check_endpoints:
-            from eval.collision import world_for
-
-            world = world_for(grid)
             for name, pose in (("start", start), ("goal", goal)):
-                p = np.array([[pose.x, pose.y, pose.theta]])
-                if not world.inside_map(p, self.vehicle)[0]:
-                    raise PoseError(f"{name} footprint leaves the map")
-                if world.collides(p, self.vehicle)[0]:
-                    raise PoseError(f"{name} footprint is in collision with an obstacle")
-        local = grid.local(start)
+                corners = self.vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
+                if grid.rectangle_collides(corners):
+                    where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
+                    raise PoseError(f"{name} footprint {where}")
+        local = grid if _is_local_window(grid, start) else grid.local(start)
         return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3)
 
     # ------------------------------------------------------------------ planning
@@ -241,6 +237,13 @@ class Planner:
             feasible, reasons = verdict.ok, verdict.reasons
         return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
                           network_ms, refine_ms, total_ms, refined_world)
+
+
+def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:
+    """True when ``grid`` already is ``start``'s local window (start at the origin, heading +x)."""
+    return (start.x == 0.0 and start.y == 0.0 and start.theta == 0.0 and grid.shape == (LOCAL_SIZE, LOCAL_SIZE)
+            and math.isclose(grid.resolution, LOCAL_RESOLUTION)
+            and np.allclose(grid.origin, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)))
 
 
 _WORKER_PLANNER: Planner | None = None

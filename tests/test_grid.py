@@ -189,3 +189,22 @@ def test_local_outside_source_is_occupied():
     assert loc.occupied[0, 0] and not loc.occupied_at([[0.0, 0.0]])[0]
     free = world.local(Pose(5.0, 5.0, 0.0), outside_occupied=False)
     assert not free.occupied.any()
+
+
+def test_rectangle_collides_is_exact_against_cells():
+    g = OccupancyGrid.empty().with_box(5.0, 5.2, 0.0, 0.2)  # one cell [5, 5.2] x [0, 0.2]
+    def rect(cx, cy, hw, hh, th=0.0):
+        c, s = math.cos(th), math.sin(th)
+        local = np.array([[hw, hh], [hw, -hh], [-hw, -hh], [-hw, hh]])
+        return local @ np.array([[c, s], [-s, c]]) + [cx, cy]
+    assert g.rectangle_collides(rect(5.1, 0.1, 0.05, 0.05))
+    assert not g.rectangle_collides(rect(5.1, 0.35, 0.5, 0.1))  # 5 cm above the cell
+    assert g.rectangle_collides(rect(5.1, 0.25, 0.5, 0.1))  # 5 cm into it
+    # a 45-degree square whose corner just misses the cell's corner although their bounding boxes overlap
+    reach = 0.3 * math.sqrt(2)
+    off = (reach + 0.02) / math.sqrt(2)
+    assert not g.rectangle_collides(rect(5.2 + off, 0.2 + off, 0.3, 0.3, math.pi / 4))
+    off = (reach - 0.02) / math.sqrt(2)
+    assert g.rectangle_collides(rect(5.2 + off, 0.2 + off, 0.3, 0.3, math.pi / 4))
+    assert g.rectangle_collides(rect(5.25, 0.25, 0.1, 0.1, math.pi / 4))
+    assert g.rectangle_collides(rect(-1.3, 0.0, 0.5, 0.5))  # leaves the map

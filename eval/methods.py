@@ -1,0 +1,116 @@
+"""The planning methods the evaluation compares, behind one call: ``method(scenario) -> Outcome``.
+
+Every method is timed the same way: wall time of the whole call, including input checks, spline
+construction and sampling or conversion. Its output is judged afterwards by the same exact checker.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from nnwarmstart.bspline import BSplinePath, tree_path
+from nnwarmstart.errors import InputError
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.scenarios import Scenario
+
+from .baselines import BASELINES, plan_ompl
+
+#: Methods built on the network and/or the optimizer, then the OMPL baselines.
+LEARNED = ("network", "refined", "refined-naive", "reference")
+ALL_METHODS = LEARNED + tuple(BASELINES)
+DEFAULT_METHODS = ("network", "refined", "refined-naive", "reference", "bitstar-dubins")
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """What a method returned for one scenario: ``path`` (a BSplinePath, poses (M, 4) or None),
+    its own ``status``, ``time_ms`` (wall time of the whole call), solver ``iterations`` (0 if none),
+    and for the learned methods the network's seed path (``seed``) for pictures."""
+
+    path: BSplinePath | np.ndarray | None
+    status: str
+    time_ms: float
+    iterations: int = 0
+    seed: BSplinePath | None = None
+
+
+Method = Callable[[Scenario, int], Outcome]
+
+
+def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: Vehicle | None = None,
+                  refiner_config: Any = None) -> dict[str, Method]:
+    """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared."""
+    unknown = [n for n in names if n not in ALL_METHODS]
+    if unknown:
+        raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
+    vehicle = Vehicle() if vehicle is None else vehicle
+    methods: dict[str, Method] = {}
+    planner = refiner = None
+    if any(n in ("network", "refined") for n in names):
+        from nnwarmstart.network import PlannerNet
+        from nnwarmstart.planner import Planner
+        from optimizer import Refiner
+
+        if weights is None:
+            network = PlannerNet.default()
+        else:
+            from nnwarmstart.checkpoint import load_model
+
+            network = load_model(weights)
+        refiner = Refiner(vehicle, refiner_config)
+        planner = Planner(vehicle, network, refiner)
+    if "refined-naive" in names and refiner is None:
+        from optimizer import Refiner
+
+        refiner = Refiner(vehicle, refiner_config)
+
+    for name in names:
+        if name == "network":
+            methods[name] = _planner_method(planner, refine=False)
+        elif name == "refined":
+            methods[name] = _planner_method(planner, refine=True)
+        elif name == "refined-naive":
+            methods[name] = _naive_method(refiner)
+        elif name == "reference":
+            methods[name] = _reference
+        else:
+            methods[name] = _ompl_method(name, vehicle)
+    return methods
+
+
+def _planner_method(planner: Any, refine: bool) -> Method:
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        r = planner.plan(scenario.grid, scenario.start, scenario.goal, refine=refine)
+        r.path.sample()  # the caller receives sampled poses too; count their cost
+        ms = (time.perf_counter() - t0) * 1e3
+        status = r.status if r.refine_status is None else r.refine_status
+        return Outcome(r.path, status, ms, r.iterations, r.network_path)
+    return run
+
+
+def _naive_method(refiner: Any) -> Method:
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        seed = tree_path(scenario.start, scenario.goal, np.zeros(2 * (refiner.config.n_control - 5)),
+                         depth=int(np.log2(refiner.config.n_control - 4)))
+        res = refiner.refine(scenario.grid, scenario.start, scenario.goal, seed)
+        path = res.path if res.solved else seed
+        path.sample()
+        return Outcome(path, res.status, (time.perf_counter() - t0) * 1e3, int(res.iterations), seed)
+    return run
+
+
+def _reference(scenario: Scenario, index: int) -> Outcome:
+    return Outcome(scenario.reference, "reference", 0.0)
+
+
+def _ompl_method(name: str, vehicle: Vehicle) -> Method:
+    def run(scenario: Scenario, index: int) -> Outcome:
+        r = plan_ompl(name, scenario.grid, scenario.start, scenario.goal, vehicle, seed=index)
+        return Outcome(r.poses, r.status, r.time_ms)
+    return run

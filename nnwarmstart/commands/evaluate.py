@@ -1,0 +1,108 @@
+"""``nnws eval``: every method on the same scenarios, judged by the exact checker, in one run."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ..errors import InputError
+
+QUICK_N = 12
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from eval.methods import ALL_METHODS, DEFAULT_METHODS
+
+    p = sub.add_parser(
+        "eval", help="compare network, refined and classical planners on the same scenarios",
+        description="Run each method on the same scenarios, judge every plan with the exact feasibility "
+                    "checker (DESIGN 7), print a table like the paper's Table I with a per-category "
+                    "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
+    p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
+    p.add_argument("--split", choices=["train", "val", "test"], default="test",
+                   help="fixed scenario split to evaluate (regenerated from its recorded seed; default test)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="read the split from this dataset folder (written by `nnws generate`) instead of regenerating it")
+    p.add_argument("--scenarios", type=Path, default=None,
+                   help="evaluate scenario JSON file(s) you wrote instead: one file or a folder of *.json")
+    p.add_argument("--n", type=int, default=None, help="evaluate the first N scenarios (default: all of the split)")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                   help=f"comma-separated methods out of {', '.join(ALL_METHODS)} (default: %(default)s)")
+    p.add_argument("--weights", type=Path, default=None,
+                   help="network checkpoint written by `nnws train` (default: the bundled weights)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes (default 1: timings then use the 2 cores for one plan at a time)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a smoke run of under a minute: the first {QUICK_N} test scenarios, default methods")
+    p.add_argument("--examples", type=int, default=6, help="scenarios drawn in examples.png (default 6)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def load_scenarios(args: argparse.Namespace) -> list:
+    """The scenarios selected by ``--scenarios``, ``--data`` or ``--split`` (first ``--n``)."""
+    from ..scenarios import SPLITS, generate, load, load_split
+
+    n = QUICK_N if args.quick and args.n is None else args.n
+    if n is not None and n < 1:
+        raise InputError(f"--n must be positive, got {n}")
+    if args.scenarios is not None:
+        path = Path(args.scenarios)
+        files = sorted(path.glob("*.json")) if path.is_dir() else [path]
+        if not files:
+            raise InputError(f"no scenario files (*.json) in {path}")
+        out = [load(f) for f in files]
+        return out[:n] if n is not None else out
+    if args.data is not None:
+        return load_split(args.data, limit=n)
+    seed, size = SPLITS[args.split]
+    return generate(min(n or size, size), seed)
+
+
+def run(args: argparse.Namespace) -> int:
+    from eval.methods import ALL_METHODS, build_methods
+    from eval.report import accuracy_vs_time, example_sheet, time_histograms
+    from eval.run import category_table, evaluate, judge, markdown_table, summarize_rows, write_results
+
+    from ..footprint import Vehicle
+
+    names = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not names:
+        raise InputError("--methods names no method")
+    weights = None if args.weights is None else str(args.weights)
+    unknown = [n for n in names if n not in ALL_METHODS]
+    if unknown:
+        raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
+    scenarios = load_scenarios(args)
+    t0 = time.perf_counter()
+    rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
+    summary = summarize_rows(rows, names)
+    meta = {"split": None if args.scenarios or args.data else args.split, "n": len(scenarios), "methods": list(names),
+            "workers": args.workers, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
+    out = write_results(args.out, rows, summary, meta)
+    accuracy_vs_time(summary, out / "accuracy_vs_time.png")
+    time_histograms(rows, names, out / "time_histograms.png")
+    if args.examples > 0:
+        picks: dict[str, int] = {}
+        for k, sc in enumerate(scenarios):
+            picks.setdefault(sc.category, k)
+        chosen = list(picks.values())[: args.examples]
+        drawn = [n for n in names if n in ("network", "refined", "bitstar-dubins", "refined-naive")][:3]
+        methods = build_methods(tuple(drawn), weights) if drawn else {}
+        vehicle = Vehicle()
+        plans = []
+        for k in chosen:
+            entry = {}
+            for name, method in methods.items():
+                o = method(scenarios[k], k)
+                poses = None if o.path is None else (o.path if not hasattr(o.path, "sample") else o.path.sample(256).poses)
+                entry[name] = (poses, judge(scenarios[k], k, name, o, vehicle)["feasible"])
+            plans.append(entry)
+        example_sheet([scenarios[k] for k in chosen], plans, out / "examples.png")
+    print(markdown_table(summary))
+    print()
+    print(category_table(summary))
+    print(f"\nwrote {out}/summary.json, per_scenario.csv, table.md, accuracy_vs_time.png, time_histograms.png"
+          + (", examples.png" if args.examples > 0 else ""))
+    return 0
