@@ -200,8 +200,8 @@ def test_rectangle_collides_is_exact_against_cells():
     assert g.rectangle_collides(rect(5.1, 0.1, 0.05, 0.05))
     assert not g.rectangle_collides(rect(5.1, 0.35, 0.5, 0.1))  # 5 cm above the cell
     assert g.rectangle_collides(rect(5.1, 0.25, 0.5, 0.1))  # 5 cm into it
-    # a 45-degree square whose corner just misses the cell's corner although their bounding boxes overlap
-    reach = 0.3 * math.sqrt(2)
+    # a 45-degree square (an edge faces the cell's corner) just missing it although the bounding boxes overlap
+    reach = 0.3
     off = (reach + 0.02) / math.sqrt(2)
     assert not g.rectangle_collides(rect(5.2 + off, 0.2 + off, 0.3, 0.3, math.pi / 4))
     off = (reach - 0.02) / math.sqrt(2)
