@@ -205,6 +205,7 @@ def intersection_furnish(world: World, params: Params) -> None:
             u += length + rng.uniform(0.6, 4.0)
     for _ in range(rng.integers(0, 4)):
         world.place("disc", rng.uniform(XC[0], XC[-1]), rng.uniform(-12.0, 12.0), length=rng.uniform(0.3, 0.8))
+    _scatter(world, int(rng.integers(1, 3)), near=1.0)
 
 
 def world_noise(rng: np.random.Generator) -> np.ndarray:

@@ -16,7 +16,8 @@ from ..footprint import Vehicle
 from ..geometry import Pose
 from ..grid import OccupancyGrid
 from .categories import CATEGORY_BUILDERS
-from .paths import DS, DensePath, integrate
+from .checks import dense_reference
+from .paths import DensePath, integrate
 from .scenario import CATEGORIES, REFERENCE_POSES, Scenario
 from .world import OX, OY, RES, SWEEP_SPACING, N, World
 
@@ -35,9 +36,9 @@ _ATTEMPTS = 40
 def draw_clearance(rng: np.random.Generator) -> float:
     """The clearance [m] kept between the swept footprint and every obstacle (often tight)."""
     u = rng.random()
-    if u < 0.35:
-        return float(rng.uniform(0.1, 0.2))
-    if u < 0.7:
+    if u < 0.45:
+        return float(rng.uniform(0.05, 0.2))
+    if u < 0.75:
         return float(rng.uniform(0.2, 0.4))
     return float(rng.uniform(0.4, 0.7))
 
@@ -77,16 +78,15 @@ def generate_one(seed: int, index: int, categories: Sequence[str] | None = None,
             break
     else:
         raise RuntimeError(f"no path fitted the window for {category} (seed {seed}, index {index})")
-    step = int(round(SWEEP_SPACING / DS))
-    idx = np.arange(0, len(path.s), step)
-    if idx[-1] != len(path.s) - 1:
-        idx = np.append(idx, len(path.s) - 1)
-    world = World(path.poses[idx], path.s[idx], draw_clearance(rng), vehicle, rng)
+    reference = _quantise(path.resample(REFERENCE_POSES))
+    reference[0] = (0.0, 0.0, 0.0, kappa0)
+    # the world keeps clear of the stored reference as the judge reads it (linear interpolation)
+    sweep = dense_reference(reference, SWEEP_SPACING)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(sweep[:, 0]), np.diff(sweep[:, 1])))])
+    world = World(sweep, s, draw_clearance(rng), vehicle, rng)
     furnish(world, params)
     world.artefacts(float(rng.uniform(0.2, 1.0)))
     grid = OccupancyGrid(world.result(), RES, (OX, OY))
-    reference = _quantise(path.resample(REFERENCE_POSES))
-    reference[0] = (0.0, 0.0, 0.0, kappa0)
     return Scenario(grid, Pose(0.0, 0.0, 0.0, kappa0), Pose.from_array(reference[-1]), reference, category)
 
 

@@ -29,10 +29,13 @@ X, Y = np.meshgrid(XC, YC)
 
 #: Spacing [m] of the poses at which the swept footprint is rasterised.
 SWEEP_SPACING = 0.1
-#: Extra distance [m] added to the clearance: half the diagonal of a cell (the test uses cell
-#: centres), the motion between sampled poses (corners move up to ~1.8x the rear axle), the error
-#: of interpolating the stored reference of 64 poses, and rounding.
-SWEEP_MARGIN = RES / math.sqrt(2.0) + 0.9 * SWEEP_SPACING + 0.05 + 0.005
+
+
+def sweep_margin(vehicle: Vehicle) -> float:
+    """Extra distance [m] added to the clearance for the motion between sampled poses: a footprint
+    between two samples pokes out of theirs by at most the corners' sideways speed per metre
+    (``kappa_max * front``, 0.77) times half the spacing (0.036 m measured); plus rounding."""
+    return vehicle.kappa_max * vehicle.front * SWEEP_SPACING / 2 + 0.005
 
 _SENSOR = (1.2, 0.0)
 _RANGE = np.hypot(X - _SENSOR[0], Y - _SENSOR[1])
@@ -68,10 +71,14 @@ def cell_index(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return i, j, ok
 
 
-def swept_forbidden(poses: np.ndarray, threshold: float, vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
-    """Cells whose centre lies within ``threshold`` [m] of the footprint at any of ``poses`` (P, >=3).
+def swept_forbidden(poses: np.ndarray, threshold: float, vehicle: Vehicle,
+                    chunk: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """Cells whose square may come within ``threshold`` [m] of the footprint at any of ``poses`` (P, >=3).
 
-    Returns the mask (N, N) and, per cell, the index of one pose that marked it (-1 elsewhere).
+    The test per cell and pose is conservative and nearly exact: with ``d`` the distance from the
+    cell centre to the rectangle and ``n`` the unit direction from the rectangle's nearest point,
+    the square (half side ``h``) is at least ``d - h (|n_x| + |n_y|)`` away. Returns the mask (N, N)
+    and, per cell, the index of one pose that marked it (-1 elsewhere).
     """
     hl = vehicle.length / 2.0
     hw = vehicle.width / 2.0
@@ -80,39 +87,46 @@ def swept_forbidden(poses: np.ndarray, threshold: float, vehicle: Vehicle) -> tu
     ct, st = np.cos(th), np.sin(th)
     cx = poses[:, 0] + ct * off
     cy = poses[:, 1] + st * off
-    half = int(math.ceil((math.hypot(hl, hw) + threshold) / RES)) + 1
+    half = int(math.ceil((math.hypot(hl, hw) + threshold + RES) / RES))
     w = 2 * half + 1
     j0 = np.floor((cx - OX) / RES).astype(np.int64) - half
     i0 = np.floor((cy - OY) / RES).astype(np.int64) - half
     ar = np.arange(w)
-    jj = j0[:, None] + ar
-    ii = i0[:, None] + ar
     f32 = np.float32
-    dx = (OX + (jj + 0.5) * RES - cx[:, None]).astype(f32)[:, None, :]
-    dy = (OY + (ii + 0.5) * RES - cy[:, None]).astype(f32)[:, :, None]
-    c = ct.astype(f32)[:, None, None]
-    s = st.astype(f32)[:, None, None]
-    u = np.abs(c * dx + s * dy) - f32(hl)
-    v = np.abs(c * dy - s * dx) - f32(hw)
-    np.maximum(u, 0, out=u)
-    np.maximum(v, 0, out=v)
-    u *= u
-    v *= v
-    u += v
-    p, a, b = np.nonzero(u <= f32(threshold * threshold))
-    rows = ii[p, a]
-    cols = jj[p, b]
-    ok = (rows >= 0) & (rows < N) & (cols >= 0) & (cols < N)
+    h = f32(RES / 2)
+    thr = f32(threshold)
     mask = np.zeros((N, N), dtype=bool)
-    mask[rows[ok], cols[ok]] = True
     pidx = np.full((N, N), -1, dtype=np.int32)
-    pidx[rows[ok], cols[ok]] = p[ok]
+    for a0 in range(0, len(poses), chunk):
+        sl = slice(a0, a0 + chunk)
+        jj = j0[sl, None] + ar
+        ii = i0[sl, None] + ar
+        dx = (OX + (jj + 0.5) * RES - cx[sl, None]).astype(f32)[:, None, :]
+        dy = (OY + (ii + 0.5) * RES - cy[sl, None]).astype(f32)[:, :, None]
+        c = ct[sl].astype(f32)[:, None, None]
+        s = st[sl].astype(f32)[:, None, None]
+        qx = c * dx + s * dy
+        qy = c * dy - s * dx
+        a = np.maximum(np.abs(qx) - f32(hl), 0)
+        b = np.maximum(np.abs(qy) - f32(hw), 0)
+        np.copysign(a, qx, out=a)
+        np.copysign(b, qy, out=b)
+        d = np.sqrt(a * a + b * b)
+        spread = np.abs(c * a - s * b) + np.abs(s * a + c * b)
+        hit = d * d - h * spread <= thr * d
+        p, r, q = np.nonzero(hit)
+        rows = ii[p, r]
+        cols = jj[p, q]
+        ok = (rows >= 0) & (rows < N) & (cols >= 0) & (cols < N)
+        mask[rows[ok], cols[ok]] = True
+        pidx[rows[ok], cols[ok]] = p[ok] + a0
     return mask, pidx
 
 
 class World:
-    """A local map under construction around reference ``poses`` (P, 4) sampled every
-    :data:`SWEEP_SPACING` metres, keeping ``clearance`` [m] from their swept footprint.
+    """A local map under construction around reference ``poses`` (P, 4) at most
+    :data:`SWEEP_SPACING` metres apart (arc lengths ``s``), keeping ``clearance`` [m] from their
+    swept footprint.
 
     Attributes: ``forbidden`` (N, N) cells that must stay free; ``dist`` distance [m] from each
     cell centre to the nearest forbidden cell centre; ``side`` +1 left / -1 right of the path
@@ -124,7 +138,7 @@ class World:
         self.rng = rng
         self.poses = poses
         self.clearance = clearance
-        self.forbidden, pidx = swept_forbidden(poses, clearance + SWEEP_MARGIN, vehicle)
+        self.forbidden, pidx = swept_forbidden(poses, clearance + sweep_margin(vehicle), vehicle)
         d, (ni, nj) = distance_transform_edt(~self.forbidden, return_indices=True)
         self.dist = d * RES
         near = pidx[ni, nj]
