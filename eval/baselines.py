@@ -25,7 +25,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
 
-from .collision import world_for
+from .collision import CollisionWorld
 
 _FINE_STEP = 0.01  # [m] interpolation step used to read the curvature off the Dubins curves
 
@@ -127,7 +127,8 @@ def plan_ompl(name: str, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: 
         raise InputError(f"time_limit_s must be positive, got {limit}")
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**32 - 1:
         raise InputError(f"seed must be an integer in [0, 2**32 - 1), got {seed!r}")
-    world = world_for(grid)
+    # The planner builds its own collision world (timed as part of the call), not the judge's cached one.
+    world = CollisionWorld(grid)
     for label, p in (("start", start), ("goal", goal)):
         if not world.pose_free(vehicle, p.x, p.y, p.theta):
             return BaselineResult(None, f"invalid {label}", (time.perf_counter() - t0) * 1e3, name)
