@@ -247,3 +247,23 @@ def test_fcl_collision_agrees_with_a_separating_axis_reference(x: float, y: floa
         return
     grid = OccupancyGrid(occ, RES, ORIGIN)
     assert world_for(grid).collides(pose[None], V)[0] == truth_in
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.03, 0.5))
+def test_footprints_are_at_most_max_spacing_apart(seed: int, spacing: float) -> None:
+    from eval.feasibility import trace
+
+    rng = np.random.default_rng(seed)
+    goal = Pose(float(rng.uniform(6, 20)), float(rng.uniform(-6, 6)), float(rng.uniform(-1, 1)))
+    spline = tree_path(Pose(0, 0, 0), goal, rng.uniform(-0.5, 0.5, 14))
+    steps = rng.uniform(0.01, 1.5, 20)
+    heading = np.cumsum(rng.uniform(-0.1, 0.1, 21))
+    xy = np.vstack([[0.0, 0.0], np.cumsum(steps[:, None] * np.column_stack([np.cos(heading[:-1]), np.sin(heading[:-1])]), 0)])
+    poses = np.column_stack([xy, heading])
+    for path in (spline, poses):
+        tr = trace(path, spacing)
+        gaps = np.hypot(*np.diff(tr.foot[:, :2], axis=0).T)
+        assert np.all(gaps <= spacing + 1e-12)
+        assert np.all(np.diff(tr.foot_s) > 0)
+        assert tr.foot[0, :2] == pytest.approx(np.asarray(path.start_pose().xy if path is spline else poses[0, :2]))
