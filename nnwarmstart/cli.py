@@ -17,6 +17,7 @@ COMMANDS = [
     "nnwarmstart.commands.info",
     "nnwarmstart.commands.plan",
     "nnwarmstart.commands.evaluate",
+    "nnwarmstart.commands.reachable",
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",
