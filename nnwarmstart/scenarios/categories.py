@@ -63,8 +63,8 @@ def furnish_roadside(world: World, lat: np.ndarray, sa: np.ndarray, edge: float,
     """One side of a road: kerb at lateral ``edge`` (signed), optional parking lane of width
     ``parking`` inside it with parked cars, then a sidewalk and buildings, fences or trees."""
     rng = world.rng
-    out = side * (lat - edge)  # > 0 beyond the kerb
     lo, hi = sa_range
+    out = np.where((sa >= lo) & (sa <= hi), side * (lat - edge), -1.0)  # > 0 beyond the kerb
     if rng.random() < 0.85:
         kerb = (out > 0) & (out <= 0.2 * rng.integers(1, 3))
         if rng.random() < 0.5:
@@ -99,7 +99,9 @@ def furnish_roadside(world: World, lat: np.ndarray, sa: np.ndarray, edge: float,
 
 def _road(world: World, kr: float, right: float, left: float, park_r: float, park_l: float) -> None:
     lat, sa = road_coords(kr)
-    span = (-6.0, 45.0)
+    length = float(world.s_near.max())
+    end = 45.0 if abs(kr) < 0.04 else min(length + world.rng.uniform(3.0, 12.0), (math.pi - 0.2) / abs(kr))
+    span = (-6.0, end)
     furnish_roadside(world, lat, sa, right, -1, kr, park_r, span)
     furnish_roadside(world, lat, sa, left, +1, kr, park_l, span)
 
@@ -153,11 +155,11 @@ def intersection_furnish(world: World, params: Params) -> None:
     w = rng.uniform(2.8, 3.7)
     park_main = 2.2 if rng.random() < 0.4 else 0.0
     right = w / 2 + rng.uniform(0.1, 0.6) + park_main
-    left = w / 2 + rng.integers(1, 3) * w + rng.uniform(0.1, 0.6)
+    left = w / 2 + (1 if rng.random() < 0.75 else 2) * w + rng.uniform(0.1, 0.6)
     ws = rng.uniform(2.8, 3.6)
     park_side = 2.2 if rng.random() < 0.4 else 0.0
     s_right = ws / 2 + rng.uniform(0.1, 0.6) + park_side
-    s_left = ws / 2 + rng.integers(1, 3) * ws + rng.uniform(0.1, 0.6)
+    s_left = ws / 2 + (1 if rng.random() < 0.75 else 2) * ws + rng.uniform(0.1, 0.6)
     v = -(X - gx) * math.sin(gth) + (Y - gy) * math.cos(gth)
     d_top = Y - left
     d_bot = -right - Y
@@ -173,7 +175,7 @@ def intersection_furnish(world: World, params: Params) -> None:
         blocks = np.maximum(blocks, d_far)
     kerb = (blocks > 0) & (blocks <= 0.2 * rng.integers(1, 3))
     world.occ |= kerb
-    walk = rng.uniform(1.5, 4.5)
+    walk = rng.uniform(1.0, 3.5)
     irregular = 1.5 * (np.asarray(world_noise(rng)) - 0.5)
     world.occ |= blocks > walk + irregular
     # parked cars along the main road (away from the junction) and along the side street
@@ -362,9 +364,14 @@ def lane_change_furnish(world: World, params: Params) -> None:
     far_edge = shift + sigma * (lane / 2 + rng.uniform(0.1, 0.5) + (lane if rng.random() < 0.3 else 0.0))
     right, left = (near_edge, far_edge) if sigma > 0 else (far_edge, near_edge)
     _road(world, 0.0, right, left, park if sigma > 0 else 0.0, 0.0 if sigma > 0 else park)
-    blocker_x = float(world.poses[-1, 0]) + rng.uniform(2.0, 6.0)
-    world.car(blocker_x, rng.normal(0, 0.25), rng.normal(0, 0.05), push=(-1.0, 0.0), tight=True,
-              big=rng.random() < 0.35)
+    # the blocking car stands in the old lane just beyond where the swept footprint leaves it
+    lane_y = rng.normal(0, 0.2)
+    in_lane = world.forbidden & (np.abs(Y - lane_y) < 0.9)
+    x_free = float(X[in_lane].max()) if in_lane.any() else float(world.poses[-1, 0])
+    big = rng.random() < 0.35
+    half = 3.2 if big else 2.3
+    blocker_x = x_free + half + rng.uniform(0.0, 1.5)
+    world.car(blocker_x, lane_y, rng.normal(0, 0.04), push=(-1.0, 0.0), tight=rng.random() < 0.7, big=big)
     if rng.random() < 0.5:
         world.car(blocker_x + rng.uniform(6.0, 9.0), rng.normal(0, 0.3), 0.0, big=rng.random() < 0.3)
     _scatter(world, int(rng.integers(0, 3)), near=0.0)

@@ -265,10 +265,11 @@ class World:
         edge = occ & ~binary_erosion(occ)
         occ &= ~(edge & ~self.solid & (rough > 1 - 0.2 * strength))
         if rng.random() < 0.6 * strength + 0.2:
-            occupied = occ.nonzero()
+            occupied = binary_erosion(occ).nonzero()
             if occupied[0].size:
                 first = np.full(_ANGLE_BINS, np.inf)
                 np.minimum.at(first, _ABIN[occupied], _RANGE[occupied])
+                first = np.minimum(first, np.minimum(np.roll(first, 1), np.roll(first, -1)))
                 depth = rng.uniform(0.6, 8.0)
                 behind = _RANGE - first[_ABIN]
                 occ |= (behind > 0.4) & (behind < depth) & (self.dist > 1.5)
