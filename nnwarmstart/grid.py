@@ -160,16 +160,17 @@ class OccupancyGrid:
     def sdf(self) -> np.ndarray:
         """Signed distance [m] from each cell centre to the nearest obstacle boundary, (H, W) float64.
 
-        Positive in free space, negative inside obstacles. Space outside the grid counts as an
-        obstacle, so the field also keeps footprints on the map. Computed once and cached.
+        Positive in free space, negative inside obstacles: the distance from the cell centre to the
+        square of the nearest cell of the other kind (nearest by centre distance, so exact for
+        straight and diagonal neighbours). Space outside the grid counts as an obstacle, so the field
+        also keeps footprints on the map. Computed once and cached.
         """
         occ = np.pad(self.occupied, 1, constant_values=True)
-        half = 0.5 * self.resolution
-        d_free = distance_transform_edt(~occ) * self.resolution - half
+        d_free = _distance_to_squares(occ) * self.resolution
         if occ.all():
             d_occ = np.full(occ.shape, float(max(occ.shape)) * self.resolution)
         else:
-            d_occ = distance_transform_edt(occ) * self.resolution - half
+            d_occ = _distance_to_squares(~occ) * self.resolution
         field = np.where(occ, -d_occ, d_free)[1:-1, 1:-1]
         field = np.ascontiguousarray(field)
         field.setflags(write=False)
@@ -345,6 +346,16 @@ class OccupancyGrid:
         path.parent.mkdir(parents=True, exist_ok=True)
         np.save(path, np.asarray(self.occupied))
         return path
+
+
+def _distance_to_squares(target: np.ndarray) -> np.ndarray:
+    """In cells: for each cell not in ``target``, the distance from its centre to the square of the
+    ``target`` cell with the nearest centre (0 for cells in ``target``)."""
+    _, (ii, jj) = distance_transform_edt(~target, return_indices=True)
+    rows, cols = np.indices(target.shape)
+    di = np.maximum(np.abs(ii - rows) - 0.5, 0.0)
+    dj = np.maximum(np.abs(jj - cols) - 0.5, 0.0)
+    return np.where(target, 0.0, np.hypot(di, dj))
 
 
 def bilinear(values: Any, points: Any, resolution: float, origin: tuple[float, float]) -> Any:
