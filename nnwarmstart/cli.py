@@ -18,6 +18,7 @@ COMMANDS = [
     "nnwarmstart.commands.plan",
     "nnwarmstart.commands.evaluate",
     "nnwarmstart.commands.reachable",
+    "nnwarmstart.commands.ablate",
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",

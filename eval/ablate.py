@@ -1,0 +1,143 @@
+"""Ablations: what the warm start, the tree depth, the optimizer's sample count and knot insertion buy.
+
+Each study returns rows (one per setting) with the same columns: success and accuracy (exact
+checker), time and iterations; :func:`write_ablation` writes every table and a plot per study.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from nnwarmstart.bspline import n_outputs, tree_path
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.scenarios import Scenario
+
+from .feasibility import check_feasible
+from .metrics import time_stats
+
+
+def _seed_paths(network: Any, scenarios: Sequence[Scenario]) -> tuple[list[Any], float]:
+    """Network seeds for all scenarios (one batch) and the median per-scenario inference time [ms]."""
+    times, paths = [], []
+    for sc in scenarios:
+        t0 = time.perf_counter()
+        paths.append(network.plan_local(sc.grid, sc.goal, sc.start.kappa))
+        times.append((time.perf_counter() - t0) * 1e3)
+    return paths, float(np.median(times))
+
+
+def _refine_rows(refiner: Any, scenarios: Sequence[Scenario], seeds: Sequence[Any], vehicle: Vehicle,
+                 progress: Callable[[Any], Any]) -> dict[str, Any]:
+    solved, feasible, ms, iters = [], [], [], []
+    for sc, seed in progress(list(zip(scenarios, seeds))):
+        r = refiner.refine(sc.grid, sc.start, sc.goal, seed)
+        solved.append(r.solved)
+        path = r.path if r.solved else seed
+        feasible.append(check_feasible(path, sc.grid, vehicle, sc.start, sc.goal).ok)
+        ms.append(r.total_ms)
+        iters.append(r.iterations)
+    t = time_stats(ms)
+    return {"n": len(scenarios), "solved": float(np.mean(solved)), "accuracy": float(np.mean(feasible)),
+            "time_ms_median": t["median"], "time_ms_p95": t["p95"], "iterations_median": float(np.median(iters)),
+            "iterations_mean": float(np.mean(iters))}
+
+
+def warm_start(network: Any, refiner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle,
+               progress: Callable[[Any], Any] = iter) -> list[dict[str, Any]]:
+    """(1) the refiner from network seeds against the naive ``phi = 0`` tree seed."""
+    seeds, _ = _seed_paths(network, scenarios)
+    depth = network.depth
+    naive = [tree_path(sc.start, sc.goal, np.zeros(n_outputs(depth)), depth) for sc in scenarios]
+    return [{"setting": "network seed", **_refine_rows(refiner, scenarios, seeds, vehicle, progress)},
+            {"setting": "naive seed (phi = 0)", **_refine_rows(refiner, scenarios, naive, vehicle, progress)}]
+
+
+def refiner_variants(network: Any, refiner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle, field: str,
+                     values: Sequence[int], progress: Callable[[Any], Any] = iter) -> list[dict[str, Any]]:
+    """(3)/(4) the refiner from network seeds with one config field (``n_samples``, ``extra_knots``) varied."""
+    from optimizer import Refiner
+
+    seeds, _ = _seed_paths(network, scenarios)
+    rows = []
+    for v in values:
+        cfg = dataclasses.replace(refiner.config, **{field: v})
+        variant = Refiner(vehicle, cfg)
+        rows.append({"setting": f"{field} = {v}", "build_s": variant.build_s,
+                     **_refine_rows(variant, scenarios, seeds, vehicle, progress)})
+    return rows
+
+
+def depth_study(models: dict[int, Any], refiner_for: Callable[[int], Any], scenarios: Sequence[Scenario],
+                vehicle: Vehicle, progress: Callable[[Any], Any] = iter) -> list[dict[str, Any]]:
+    """(2) one small model per tree depth: network-only accuracy and inference time, and refined accuracy."""
+    rows = []
+    for depth, model in sorted(models.items()):
+        seeds, infer_ms = _seed_paths(model, scenarios)
+        net_ok = [check_feasible(p, sc.grid, vehicle, sc.start, sc.goal).ok for sc, p in zip(scenarios, seeds)]
+        ref = _refine_rows(refiner_for(depth), scenarios, seeds, vehicle, progress)
+        rows.append({"setting": f"D = {depth}", "n": len(scenarios), "network_accuracy": float(np.mean(net_ok)),
+                     "inference_ms_median": infer_ms, "parameters": int(model.n_parameters),
+                     **{f"refined_{k}": v for k, v in ref.items() if k != "n"}})
+    return rows
+
+
+def table(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of ``rows`` (floats to 3 significant decimals, shares as %)."""
+    cols = list(rows[0])
+
+    def cell(k: str, v: Any) -> str:
+        if isinstance(v, float):
+            if k in ("solved", "accuracy") or k.endswith("_accuracy") or k.endswith("_solved"):
+                return f"{100 * v:.1f} %"
+            return f"{v:.2f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(cell(k, r.get(k)) for k in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def plot_study(rows: Sequence[dict[str, Any]], title: str, path: str | Path) -> Path:
+    """Accuracy (bars) and median time (line) per setting."""
+    from nnwarmstart.plotting import save_figure, use_agg
+
+    plt = use_agg()
+    labels = [r["setting"] for r in rows]
+    acc_key = "accuracy" if "accuracy" in rows[0] else "network_accuracy"
+    t_key = "time_ms_median" if "time_ms_median" in rows[0] else "inference_ms_median"
+    fig, ax = plt.subplots(figsize=(1.6 * len(rows) + 2, 3.2))
+    x = np.arange(len(rows))
+    ax.bar(x, [100 * r[acc_key] for r in rows], color="tab:blue", alpha=0.7, label=acc_key)
+    if "refined_accuracy" in rows[0]:
+        ax.plot(x, [100 * r["refined_accuracy"] for r in rows], "s", color="tab:red", label="refined_accuracy")
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("accuracy [%]")
+    ax.set_ylim(0, 105)
+    ax2 = ax.twinx()
+    ax2.plot(x, [r[t_key] for r in rows], "o-", color="black", label=t_key)
+    ax2.set_ylabel(f"{t_key} [ms]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="lower left", fontsize=7)
+    ax2.legend(loc="lower right", fontsize=7)
+    return save_figure(fig, path)
+
+
+def write_ablation(out: str | Path, studies: dict[str, list[dict[str, Any]]], meta: dict[str, Any]) -> Path:
+    """``ablation.md`` (a table per study), ``ablation.json`` and ``<study>.png``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for name, rows in studies.items():
+        if not rows:
+            continue
+        parts.append(f"## {name}\n\n{table(rows)}\n")
+        plot_study(rows, name, out / f"{name.split(' ')[0].strip('()').replace('/', '_')}.png")
+    (out / "ablation.md").write_text("\n".join(parts))
+    (out / "ablation.json").write_text(json.dumps({"studies": studies, "meta": meta}, indent=1, default=float))
+    return out

@@ -1,0 +1,126 @@
+"""``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+from ..errors import InputError
+
+STUDIES = ("warm", "depth", "samples", "knots")
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError as exc:
+        raise InputError(f"expected comma-separated integers, got {text!r}") from exc
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "ablate", help="ablation studies: warm start, tree depth, optimizer samples, knot insertion",
+        description="Run the ablations on the first --n test scenarios and write ablation.md (a table per study), "
+                    "ablation.json and a plot per study to --out: (1) warm: the refiner from network seeds against "
+                    "the naive phi = 0 seed (iterations, time, success); (2) depth: one small model per tree depth, "
+                    "trained by `nnws train`'s own loop (or taken from --depth-runs if already there); (3) samples: "
+                    "the optimizer's number of curvature and collision samples; (4) knots: knot insertion on or off.")
+    p.add_argument("--out", required=True, type=Path, help="folder for the results")
+    p.add_argument("--studies", default=",".join(STUDIES), help=f"comma-separated subset of {', '.join(STUDIES)}")
+    p.add_argument("--n", type=int, default=200, help="test scenarios per study (default 200)")
+    p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4 (default: bundled weights)")
+    p.add_argument("--samples-values", type=_ints, default=[12, 20, 40, 80],
+                   help="optimizer sample counts to compare (default 12,20,40,80)")
+    p.add_argument("--knots-values", type=_ints, default=[0, 2, 4], help="extra knots to compare (default 0,2,4)")
+    p.add_argument("--depths", type=_ints, default=[2, 3, 4, 5], help="tree depths for study 2 (default 2,3,4,5)")
+    p.add_argument("--depth-runs", type=Path, default=Path("runs/ablate_depth"),
+                   help="folder with depth<D>/best.pt per depth; missing ones are trained there (default %(default)s)")
+    p.add_argument("--depth-config", type=Path, default=Path("configs/ablate_depth.yaml"),
+                   help="training config for the per-depth models (its network.depth is replaced; default %(default)s)")
+    p.add_argument("--depth-minutes", type=float, default=None,
+                   help="training budget per depth in minutes (default: the config's max_minutes)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def depth_models(args: argparse.Namespace) -> dict[int, object]:
+    """A trained model per depth: loaded from ``--depth-runs`` or trained there now."""
+    from ..checkpoint import load_model
+    from ..training import TrainConfig, train
+    from .train import exact_judge
+
+    models = {}
+    for depth in args.depths:
+        if depth < 1:
+            raise InputError(f"tree depth must be >= 1, got {depth}")
+        run_dir = Path(args.depth_runs) / f"depth{depth}"
+        best = run_dir / "best.pt"
+        if not best.is_file():
+            cfg = TrainConfig.load(args.depth_config)
+            cfg = dataclasses.replace(cfg, network=dataclasses.replace(cfg.network, depth=depth))
+            if args.depth_minutes is not None:
+                cfg = cfg.with_overrides(max_minutes=args.depth_minutes)
+            print(f"training the depth-{depth} model into {run_dir}")
+            train(cfg, run_dir, resume=(run_dir / "last.pt").is_file(), judge=exact_judge(),
+                  progress=not args.quiet, judge_name="exact")
+        models[depth] = load_model(best)
+    return models
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from eval.ablate import depth_study, refiner_variants, warm_start, write_ablation
+    from optimizer import Refiner, RefinerConfig
+
+    from ..footprint import Vehicle
+    from ..network import PlannerNet
+    from ..scenarios import SPLITS, generate
+
+    studies = [s.strip() for s in args.studies.split(",") if s.strip()]
+    unknown = [s for s in studies if s not in STUDIES]
+    if unknown or not studies:
+        raise InputError(f"--studies must name some of {', '.join(STUDIES)}, got {args.studies!r}")
+    if args.n < 1:
+        raise InputError("--n must be positive")
+    seed, size = SPLITS["test"]
+    scenarios = generate(min(args.n, size), seed)
+    vehicle = Vehicle()
+
+    def progress(items):  # noqa: ANN001, ANN202
+        return tqdm(items, leave=False, disable=args.quiet)
+
+    network = None
+    if any(s in studies for s in ("warm", "samples", "knots")):
+        if args.weights is None:
+            network = PlannerNet.default()
+        else:
+            from ..checkpoint import load_model
+
+            network = load_model(args.weights)
+    refiner = Refiner(vehicle, RefinerConfig(n_control=2 ** network.depth + 4)) if network is not None else None
+    results: dict[str, list] = {}
+    t0 = time.perf_counter()
+    if "warm" in studies:
+        results["(1) warm start vs naive start"] = warm_start(network, refiner, scenarios, vehicle, progress)
+    if "depth" in studies:
+        models = depth_models(args)
+
+        def refiner_for(depth: int) -> Refiner:
+            return Refiner(vehicle, RefinerConfig(n_control=2 ** depth + 4))
+
+        results["(2) tree depth"] = depth_study(models, refiner_for, scenarios, vehicle, progress)
+    if "samples" in studies:
+        results["(3) optimizer samples"] = refiner_variants(network, refiner, scenarios, vehicle, "n_samples",
+                                                            args.samples_values, progress)
+    if "knots" in studies:
+        results["(4) knot insertion"] = refiner_variants(network, refiner, scenarios, vehicle, "extra_knots",
+                                                         args.knots_values, progress)
+    out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
+                                             "weights": str(args.weights or "bundled"),
+                                             "wall_s": time.perf_counter() - t0})
+    print((out / "ablation.md").read_text())
+    print(f"wrote {out}/ablation.md, ablation.json and one PNG per study")
+    return 0
