@@ -30,6 +30,8 @@ WINDOW_MARGIN = 0.2
 CURVATURE_FRACTION = 0.95
 #: Range of the curvature rate [1/m^2] of the path's clothoid ramps.
 RATE_RANGE = (0.08, 0.25)
+#: Largest angle [rad] between a stored reference pose's heading and the chord to its neighbour.
+MAX_CHORD_ANGLE = 0.04
 _ATTEMPTS = 40
 
 
@@ -44,10 +46,15 @@ def draw_clearance(rng: np.random.Generator) -> float:
 
 
 def path_fits(path: DensePath, vehicle: Vehicle) -> bool:
-    """Goal 5-25 m away and ahead (x > 1 m), every footprint inside the window with margin."""
+    """Goal 5-25 m away and ahead (x > 1 m), every footprint inside the window with margin, and
+    stored poses close enough for straight segments between them to follow the headings."""
     gx, gy = path.poses[-1, :2]
     dist = math.hypot(gx, gy)
     if not (GOAL_DISTANCE[0] < dist <= GOAL_DISTANCE[1]) or gx <= GOAL_MIN_X:
+        return False
+    # the judge reads the stored poses as straight segments whose direction must stay within
+    # 0.05 rad of the headings: bound kappa * spacing / 2 (the spacing is length / (R - 1))
+    if float(np.abs(path.poses[:, 3]).max()) * path.length / (2 * (REFERENCE_POSES - 1)) > MAX_CHORD_ANGLE:
         return False
     corners = vehicle.corners(path.every(0.1))
     m = WINDOW_MARGIN
