@@ -1,0 +1,106 @@
+"""Configuration of the CasADi/IPOPT refinement: problem size, constraints, objective weights, solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from nnwarmstart.errors import InputError, check_finite_scalar
+
+HESSIANS = ("exact", "limited-memory")
+MU_STRATEGIES = ("monotone", "adaptive")
+SCALINGS = ("none", "gradient-based")
+
+
+@dataclass(frozen=True)
+class RefinerConfig:
+    """Everything that fixes the compiled NLP; one :class:`~optimizer.Refiner` per configuration.
+
+    Problem size
+        ``n_control``: control points of the seeds it accepts (``2**D + 4``; 12 for the paper's D = 3);
+        ``degree``: B-spline degree (7); ``extra_knots``: knots inserted into every seed before solving
+        (``BSplinePath.insert_knots``), each giving the solver one more free control point;
+        ``grid_shape``: (rows, columns) of the largest grid it takes (smaller grids are padded with
+        obstacle); ``pad_cells``: cells of outside-the-map distance around the grid in the field.
+    Constraints
+        ``n_samples``: interior parameter samples at which the footprint discs, the curvature and the
+        speed are constrained (the curvature also at the goal); ``n_discs``: discs of
+        ``Vehicle.disc_cover`` (fewer discs are cheaper but wider than the car); ``margin`` [m]: clearance
+        each disc keeps beyond its radius, covering the field's error at cell corners and the footprint
+        between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free at the samples, so the
+        curvature between them stays within the limit; ``softmin_beta`` [1/m]: when > 0 the discs of a
+        sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
+        ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
+        gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc; ``min_speed``: lower bound of ``|dr/dt|`` as a
+        fraction of the seed's length, which keeps the parametrisation regular (no cusps, no reversal).
+    Objective (dimensionless; each term is normalised so weights compare)
+        ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt / L0^2`` (L0: the seed's length), a quadratic, convex proxy
+        for the change of curvature that also keeps the parametrisation even; ``w_smooth``: sum over neighbouring samples of ``((kappa_i+1 - kappa_i) / kappa_max)**2`` (change
+        of curvature along the path); ``w_curvature``: mean of ``(kappa_i / kappa_max)**2``;
+        ``w_length``: path length divided by the seed's; ``w_seed``: mean squared distance [m^2] of the
+        free variables (control points and tangent lengths) from the seed's, per square metre.
+    Solver (IPOPT)
+        ``max_iter``; ``time_limit`` [s] (IPOPT ``max_wall_time``; also the CPU-time cap); ``tol`` and
+        ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
+        ``compl_inf_tol`` (complementarity: a looser value stops IPOPT while the inequalities still have slack);
+        ``hessian``: ``"exact"`` or ``"limited-memory"``; ``mu_strategy``; ``mu_init``;
+        ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
+        ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction, so ``"none"``).
+    """
+
+    n_control: int = 12
+    degree: int = 7
+    extra_knots: int = 0
+    grid_shape: tuple[int, int] = (128, 128)
+    pad_cells: int = 16
+    n_samples: int = 40
+    n_discs: int = 4
+    margin: float = 0.1
+    softmin_beta: float = 30.0
+    kappa_margin: float = 0.02
+    min_speed: float = 0.1
+    w_jerk: float = 1.0
+    w_smooth: float = 0.0
+    w_curvature: float = 0.0
+    w_length: float = 0.1
+    w_seed: float = 0.01
+    max_iter: int = 100
+    time_limit: float = 0.1
+    tol: float = 1e-4
+    constr_viol_tol: float = 1e-4
+    compl_inf_tol: float = 1e-4
+    hessian: str = "exact"
+    mu_strategy: str = "monotone"
+    mu_init: float = 1e-2
+    bound_push: float = 1e-6
+    scaling: str = "none"
+
+    def __post_init__(self) -> None:
+        ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_discs": 1, "max_iter": 1}
+        for name, low in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise InputError(f"RefinerConfig.{name} must be an integer >= {low}, got {v!r}")
+        if self.n_control < self.degree + 1:
+            raise InputError(f"RefinerConfig.n_control ({self.n_control}) must exceed the degree ({self.degree})")
+        shape = self.grid_shape
+        if (not isinstance(shape, tuple) or len(shape) != 2
+                or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 2 for s in shape)):
+            raise InputError(f"RefinerConfig.grid_shape must be a tuple of two integers >= 2, got {shape!r}")
+        for f in fields(self):
+            if f.type == "float":
+                v = check_finite_scalar(getattr(self, f.name), f"RefinerConfig.{f.name}")
+                object.__setattr__(self, f.name, v)
+        for name in ("margin", "softmin_beta", "w_jerk", "w_smooth", "w_curvature", "w_length", "w_seed"):
+            if getattr(self, name) < 0:
+                raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "mu_init", "bound_push", "min_speed"):
+            if getattr(self, name) <= 0:
+                raise InputError(f"RefinerConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.kappa_margin < 1:
+            raise InputError(f"RefinerConfig.kappa_margin must lie in [0, 1), got {self.kappa_margin}")
+        if self.hessian not in HESSIANS:
+            raise InputError(f"RefinerConfig.hessian must be one of {HESSIANS}, got {self.hessian!r}")
+        if self.scaling not in SCALINGS:
+            raise InputError(f"RefinerConfig.scaling must be one of {SCALINGS}, got {self.scaling!r}")
+        if self.mu_strategy not in MU_STRATEGIES:
+            raise InputError(f"RefinerConfig.mu_strategy must be one of {MU_STRATEGIES}, got {self.mu_strategy!r}")

@@ -1,0 +1,136 @@
+"""A C2-smooth signed distance field for the NLP: cubic B-spline coefficients of the grid's SDF.
+
+The map enters the compiled problem as parameter data, never as structure: per call, the grid's
+signed distance field (``OccupancyGrid.sdf``, + free, - occupied, outside = obstacle) is placed in
+a fixed-size array padded with the distance outside the map, turned into interpolating cubic
+B-spline coefficients (the values themselves, see :func:`spline_field`), and passed to the solver as a parameter
+vector. Inside the NLP each query point gathers its 4 x 4 coefficients by parametric indexing
+(``MX[index]`` with index computed by ``floor``: zero derivative) and evaluates the tensor cubic
+B-spline, so the field and its gradient are continuous (a bilinear interpolant's gradient jumps at
+every cell edge, which stalls IPOPT), and each evaluation costs 16 multiply-adds whatever the map.
+
+Beyond the padded array a query is clamped to it and the field decreases by the distance to the
+clamped point: the SDF is 1-Lipschitz, so this extension never overstates the clearance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy.ndimage import map_coordinates, spline_filter
+
+from nnwarmstart.errors import ShapeError, as_float_array
+from nnwarmstart.grid import OccupancyGrid
+
+
+@dataclass(frozen=True, eq=False)
+class SplineField:
+    """Cubic B-spline coefficients ``coeffs`` (Hp, Wp) of a padded SDF; node ``(i, j)`` sits at
+    ``origin + (j + 0.5, i + 0.5) * resolution`` [m] (a cell centre)."""
+
+    coeffs: np.ndarray
+    origin: tuple[float, float]
+    resolution: float
+
+    def __call__(self, points: Any) -> np.ndarray:
+        """Field value [m] at world points ``(..., 2)``, with the same clamped extension as the NLP."""
+        p = as_float_array(points, "points")
+        if p.shape[-1:] != (2,):
+            raise ShapeError(f"points must have shape (..., 2), got {p.shape}")
+        hp, wp = self.coeffs.shape
+        u = (p[..., 0] - self.origin[0]) / self.resolution - 0.5
+        v = (p[..., 1] - self.origin[1]) / self.resolution - 0.5
+        uc = np.clip(u, 1.0, wp - 3.0)
+        vc = np.clip(v, 1.0, hp - 3.0)
+        inner = map_coordinates(self.coeffs, [vc.ravel(), uc.ravel()], order=3, prefilter=False, mode="mirror")
+        outside = self.resolution * np.hypot(u - uc, v - vc)
+        return inner.reshape(u.shape) - outside
+
+
+def padded_sdf(grid: OccupancyGrid, shape: tuple[int, int], pad: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """The grid's SDF [m] placed at the lower-left of a ``(shape[0] + 2 pad, shape[1] + 2 pad)`` array.
+
+    Cells off the grid get minus their centre's distance to the grid rectangle, which continues the
+    SDF's convention that outside the map is obstacle. Grids larger than ``shape`` raise ShapeError.
+    Returns the array and the world origin of its cell (0, 0).
+    """
+    h, w = grid.shape
+    if h > shape[0] or w > shape[1]:
+        raise ShapeError(f"grid of {h} x {w} cells is larger than the {shape[0]} x {shape[1]} cells the "
+                         "problem was compiled for (RefinerConfig.grid_shape)")
+    res = grid.resolution
+    hp, wp = shape[0] + 2 * pad, shape[1] + 2 * pad
+    ox, oy = grid.origin[0] - pad * res, grid.origin[1] - pad * res
+    xs = ox + (np.arange(wp) + 0.5) * res
+    ys = oy + (np.arange(hp) + 0.5) * res
+    x0, x1, y0, y1 = grid.extent
+    dx = np.maximum(np.maximum(x0 - xs, xs - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - ys, ys - y1), 0.0)
+    values = -np.hypot(dy[:, None], dx[None, :])
+    values[pad:pad + h, pad:pad + w] = grid.sdf
+    return values, (ox, oy)
+
+
+def spline_field(grid: OccupancyGrid, shape: tuple[int, int], pad: int, interpolate: bool = False) -> SplineField:
+    """Cubic B-spline of :func:`padded_sdf`.
+
+    By default the SDF values themselves are the coefficients (the Schoenberg quasi-interpolant): it
+    reproduces linear fields exactly (the SDF beside a straight wall), never rings, and elsewhere is
+    off by ``h^2 f'' / 6`` (at 0.2 m cells about 7 mm / r beside a convex corner r metres away, inside
+    the margin), and needs no prefilter (1.4 ms per 160 x 160 map). ``interpolate=True`` prefilters
+    (``spline_filter``) so the spline is exact at every cell centre instead.
+    """
+    values, origin = padded_sdf(grid, shape, pad)
+    coeffs = spline_filter(values, order=3, mode="mirror") if interpolate else values
+    coeffs.setflags(write=False)
+    return SplineField(coeffs, origin, grid.resolution)
+
+
+def _cubic_weights(t: Any) -> list[Any]:
+    """Uniform cubic B-spline weights of the four nodes around fractional position ``t`` in [0, 1]."""
+    t2 = t * t
+    t3 = t2 * t
+    return [(1 - t) ** 3 / 6, (3 * t3 - 6 * t2 + 4) / 6, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6, t3 / 6]
+
+
+def patch_values(cells: ca.SX, fl: ca.SX, coeffs16: ca.SX, shape: tuple[int, int], resolution: Any,
+                 eps: float = 1e-3) -> ca.SX:
+    """Field values (K, 1) [m] at points ``cells`` (2, K) in node coordinates (x, y) [cells], i.e.
+    ``(world - origin) / resolution - 0.5``, from the floors ``fl`` (2, K) and the 16 coefficients
+    around each point (16, K) that :func:`gather` picked. Smooth in ``cells`` (C2 inside the array)."""
+    hp, wp = shape
+    lo = [1.0, 1.0]
+    hi = [wp - 3.0, hp - 3.0]
+    out = []
+    for k in range(cells.shape[1]):
+        uc = [ca.fmin(ca.fmax(cells[r, k], lo[r]), hi[r]) for r in range(2)]
+        wx = _cubic_weights(uc[0] - fl[0, k])
+        wy = _cubic_weights(uc[1] - fl[1, k])
+        val = 0
+        for a in range(4):
+            row = 0
+            for b in range(4):
+                row += wx[b] * coeffs16[4 * a + b, k]
+            val += wy[a] * row
+        off2 = (cells[0, k] - uc[0]) ** 2 + (cells[1, k] - uc[1]) ** 2
+        out.append(val - resolution * (ca.sqrt(off2 + eps * eps) - eps))
+    return ca.vertcat(*out)
+
+
+def gather(cells: ca.MX, coeffs: ca.MX, shape: tuple[int, int]) -> tuple[ca.MX, ca.MX]:
+    """Floors (2, K) and the 4 x 4 stencils of coefficients (16, K) around points ``cells`` (2, K)
+    [node coordinates], picked from the flattened (row-major) ``coeffs`` of ``shape`` (Hp, Wp) by
+    parametric indexing, so the map is plain parameter data. Both are constants for differentiation
+    (the floor's derivative is zero): derivatives flow through :func:`patch_values` alone."""
+    hp, wp = shape
+    k = cells.shape[1]
+    lo = ca.repmat(ca.DM([1.0, 1.0]), 1, k)
+    hi = ca.repmat(ca.DM([wp - 3.0, hp - 3.0]), 1, k)
+    fl = ca.floor(ca.fmin(ca.fmax(cells, lo), hi))
+    base = (fl[1, :] - 1) * wp + (fl[0, :] - 1)
+    offsets = ca.DM([a * wp + b for a in range(4) for b in range(4)])
+    idx = ca.repmat(base, 16, 1) + ca.repmat(offsets, 1, k)
+    return ca.no_grad(fl), ca.no_grad(coeffs[idx])

@@ -1,0 +1,456 @@
+"""The CasADi/IPOPT refinement of a B-spline seed (the network's path) into a feasible path.
+
+One :class:`Refiner` compiles one NLP per :class:`RefinerConfig` and reuses it for every map and call:
+the map, the start, the goal and the seed are all parameter data.
+
+Decision variables (in the grid's frame)
+    the tangent lengths ``a`` (``P1 = start + a h``) and ``d`` (``P_{N-2} = goal - d h_goal``), the
+    distance ``b`` of ``P2`` along the start heading, and every inner control point ``P3 .. P_{N-3}``.
+    ``P2``'s lateral offset follows from ``a`` and ``kappa0`` (``start_offset_for_curvature``), so the
+    start position, heading and curvature and the goal position and heading hold exactly for any
+    ``a, d > 0``.
+    Lifted variables: position, first and second derivative at every sample (6 per sample), tied to
+    the control points by linear equalities. Every nonlinear constraint then depends on 6 variables,
+    so Jacobian and Hessian are sparse and cheap (without lifting, each disc constraint depends on
+    all control points and the exact Hessian costs several ms per evaluation).
+Constraints at ``n_samples`` interior parameters (uniform in t)
+    the discs of ``Vehicle.disc_cover(n_discs)`` keep smooth SDF >= radius + margin (one smooth-min
+    constraint per sample, see ``RefinerConfig.softmin_beta``; outside the map counts as obstacle, so
+    this also keeps the car on the map); ``|kappa| <= (1 - kappa_margin) kappa_max`` (also at the
+    goal), as ``kappa / kappa_max`` with both bounds; ``|dr/dt|^2 >= (min_speed L0)^2`` with L0 the
+    seed's length, which rules out cusps and reversing.
+Objective
+    ``int |r'''|^2`` (smoothness, convex) + optional change of curvature, curvature, length and
+    distance from the seed (see :class:`RefinerConfig`).
+Solving
+    IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the map's 25k spline
+    coefficients are copied into a caller-owned buffer that the solver reads directly
+    (``Function.buffer``), because converting them to a CasADi matrix costs about 2 ms per call.
+    A Refiner is therefore not thread-safe: use one per thread or process.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, local_goal, start_offset_for_curvature
+from nnwarmstart.errors import InputError, ShapeError, check_finite_scalar
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose
+from nnwarmstart.grid import OccupancyGrid
+
+from .config import RefinerConfig
+from .field import SplineField, gather, patch_values, spline_field
+
+STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
+
+_IPOPT_STATUS = {
+    "Solve_Succeeded": "solved",
+    "Solved_To_Acceptable_Level": "solved",
+    "Maximum_Iterations_Exceeded": "max_iter",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+    "Maximum_WallTime_Exceeded": "time_limit",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Restoration_Failed": "infeasible",
+}
+
+_N_SMALL = 11  # start (4), goal (3), seed length, field origin (2), resolution
+
+
+@dataclass(frozen=True, eq=False)
+class RefineResult:
+    """The outcome of one :meth:`Refiner.refine` call; never raised, always returned.
+
+    ``path``: the refined path in the caller's frame (on failure IPOPT's last iterate, or the seed
+    after an error); ``status``: one of ``solved``, ``max_iter``, ``time_limit``, ``infeasible``,
+    ``error`` (``solved`` means every NLP constraint holds within ``constr_viol_tol``);
+    ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
+    wall time of the whole call including input checks and the map's field [ms];
+    ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: the largest violation of the disc
+    and curvature constraints at the NLP's samples, recomputed from ``path`` (``max_violation`` is the
+    larger of the two); ``objective``: final objective value;
+    ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
+    """
+
+    path: BSplinePath
+    status: str
+    iterations: int
+    solve_ms: float
+    total_ms: float
+    clearance_violation: float
+    curvature_violation: float
+    objective: float
+    ipopt_status: str
+    seed: BSplinePath
+
+    @property
+    def solved(self) -> bool:
+        """IPOPT converged and the path meets every NLP constraint."""
+        return self.status == "solved"
+
+    @property
+    def max_violation(self) -> float:
+        """The larger of the clearance [m] and curvature [1/m] violations."""
+        return max(self.clearance_violation, self.curvature_violation)
+
+
+def _as_pose(value: Any, name: str) -> Pose:
+    if isinstance(value, Pose):
+        return value
+    try:
+        return Pose.from_array(value)
+    except InputError as exc:
+        raise type(exc)(f"{name}: {exc}") from exc
+
+
+def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
+    """``Q = int_0^1 B^(k)(t)^T B^(k)(t) dt`` (N, N), exact by Gauss-Legendre quadrature on every knot span,
+    so ``int |r^(k)|^2 dt = x^T Q x + y^T Q y`` for control points ``(x, y)``."""
+    gx, gw = np.polynomial.legendre.leggauss(degree + 1)
+    breaks = np.unique(knots)
+    lo, hi = breaks[:-1, None], breaks[1:, None]
+    t = (0.5 * (hi - lo) * gx + 0.5 * (hi + lo)).ravel()
+    w = (0.5 * (hi - lo) * gw).ravel()
+    b = basis_at(knots, degree, t, deriv)
+    return b.T @ (w[:, None] * b)
+
+
+class _Solver:
+    """An IPOPT solver with caller-owned numpy buffers for every input and for x, f, g."""
+
+    def __init__(self, solver: ca.Function, lbg: np.ndarray, ubg: np.ndarray, n_w: int) -> None:
+        self.solver = solver
+        self.buffer, self.evaluate = solver.buffer()
+        self.inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
+        self.inputs["lbg"][:] = lbg
+        self.inputs["ubg"][:] = ubg
+        for i, name in enumerate(solver.name_in()):
+            self.buffer.set_arg(i, memoryview(self.inputs[name]))
+        self.outputs = {"x": np.zeros(n_w), "f": np.zeros(1), "g": np.zeros(lbg.size)}
+        for i, name in enumerate(solver.name_out()):
+            if name in self.outputs:
+                self.buffer.set_res(i, memoryview(self.outputs[name]))
+
+
+class Refiner:
+    """Compiles the refinement NLP for ``vehicle`` and ``config`` once; :meth:`refine` solves it per call."""
+
+    def __init__(self, vehicle: Vehicle | None = None, config: RefinerConfig | None = None) -> None:
+        vehicle = Vehicle() if vehicle is None else vehicle
+        config = RefinerConfig() if config is None else config
+        if not isinstance(vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+        if not isinstance(config, RefinerConfig):
+            raise InputError(f"config must be a RefinerConfig, got {type(config).__name__}")
+        self.vehicle = vehicle
+        self.config = config
+        probe = BSplinePath(np.column_stack([np.linspace(0.0, 1.0, config.n_control), np.zeros(config.n_control)]),
+                            config.degree).insert_knots(config.extra_knots)
+        self.knots = np.array(probe.knots)
+        self.n_ctrl = probe.n_control
+        self.field_shape = (config.grid_shape[0] + 2 * config.pad_cells, config.grid_shape[1] + 2 * config.pad_cells)
+        self._fields: "weakref.WeakKeyDictionary[OccupancyGrid, SplineField]" = weakref.WeakKeyDictionary()
+        t0 = time.perf_counter()
+        self._build()
+        self.build_s = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ construction
+    @property
+    def n_variables(self) -> int:
+        return 3 + 2 * (self.n_ctrl - 5)
+
+    def _control_points(self, x: Any, ps: Any) -> Any:
+        """Symbolic (N, 2) control points from variables ``x`` and small parameters ``ps``."""
+        cfg = self.config
+        a, b, d = x[0], x[1], x[2]
+        sx, sy, sth, sk = ps[0], ps[1], ps[2], ps[3]
+        gx, gy, gth = ps[4], ps[5], ps[6]
+        ch, sh = ca.cos(sth), ca.sin(sth)
+        c = start_offset_for_curvature(sk, a, self.knots, cfg.degree)
+        rows = [ca.horzcat(sx, sy), ca.horzcat(sx + a * ch, sy + a * sh),
+                ca.horzcat(sx + b * ch - c * sh, sy + b * sh + c * ch)]
+        for k in range(self.n_ctrl - 5):
+            rows.append(ca.horzcat(x[3 + 2 * k], x[4 + 2 * k]))
+        rows += [ca.horzcat(gx - d * ca.cos(gth), gy - d * ca.sin(gth)), ca.horzcat(gx, gy)]
+        return ca.vertcat(*rows)
+
+    def _build(self) -> None:
+        cfg, veh = self.config, self.vehicle
+        nx, m = self.n_variables, cfg.n_samples
+        x = ca.SX.sym("x", nx)
+        ps = ca.SX.sym("ps", _N_SMALL + nx)
+        ctrl = self._control_points(x, ps)
+        self._ctrl_fn = ca.Function("ctrl", [x, ps], [ctrl])
+        kmax = veh.kappa_max
+        l0, ox, oy, res = ps[7], ps[8], ps[9], ps[10]
+        seed_x = ps[_N_SMALL:]
+
+        # Lifting: z[:, k] = (x, y, x'/L0, y'/L0, x''/L0, y''/L0) at sample k are variables tied to the
+        # control points by linear equalities, so every nonlinear constraint depends on 6 variables
+        # and the Hessian of the Lagrangian is block-banded and cheap to evaluate (instead of dense
+        # through the whole spline).
+        t = np.concatenate([np.linspace(0.0, 1.0, m + 2)[1:-1], [1.0]])
+        self.sample_t = t
+        bases = [ca.DM(basis_at(self.knots, cfg.degree, t, k)) for k in range(3)]
+        self._bases_np = [basis_at(self.knots, cfg.degree, t, k) for k in range(3)]
+        z = ca.SX.sym("z", 6, m + 1)
+        tied = ca.vertcat(ca.mtimes(bases[0], ctrl).T, ca.mtimes(bases[1], ctrl).T / l0,
+                          ca.mtimes(bases[2], ctrl).T / l0)
+        eq = ca.vec(z - tied)
+        self._n_eq = eq.shape[0]
+        xy, d1, d2 = z[0:2, :], z[2:4, :], z[4:6, :]
+        speed2 = d1[0, :] ** 2 + d1[1, :] ** 2
+        cross = d1[0, :] * d2[1, :] - d1[1, :] * d2[0, :]
+        kappa = (cross / speed2 ** 1.5 / l0).T
+
+        centres, radius = veh.disc_cover(cfg.n_discs)
+        self.disc_radius = float(radius)
+        self._disc_x = np.array(centres[:, 0])
+        speed = ca.sqrt(speed2[:, :m])
+        hx, hy = d1[0, :m] / speed, d1[1, :m] / speed
+        # field node coordinates of every disc, sample-major: slot k = sample k // n_discs, disc k % n_discs
+        px = ca.vertcat(*[xy[0, :m] + cx * hx for cx in centres[:, 0]])
+        py = ca.vertcat(*[xy[1, :m] + cx * hy for cx in centres[:, 0]])
+        cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
+
+        kap_all = ca.vertcat(ps[3], kappa)
+        dk = (kap_all[1:] - kap_all[:-1]) / kmax
+        j_smooth = (m + 1) * ca.sumsqr(dk)
+        j_curv = ca.sumsqr(kappa / kmax) / (m + 1)
+        pts = ca.horzcat(ps[0:2], xy)
+        seg = pts[:, 1:] - pts[:, :-1]
+        length = ca.sum2(ca.sqrt(seg[0, :] ** 2 + seg[1, :] ** 2 + 1e-8))
+        j_seed = ca.sumsqr(x - seed_x) / nx
+        jerk_q = ca.DM(_derivative_gram(self.knots, cfg.degree, 3))
+        j_jerk = (ca.dot(ctrl[:, 0], ca.mtimes(jerk_q, ctrl[:, 0])) + ca.dot(ctrl[:, 1], ca.mtimes(jerk_q, ctrl[:, 1]))) / l0 ** 2
+        obj = cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv + cfg.w_length * length / l0 + cfg.w_seed * j_seed
+
+        k = m * cfg.n_discs
+        fl = ca.SX.sym("fl", 2, k)
+        c16 = ca.SX.sym("c16", 16, k)
+        clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin),
+                               cfg.n_discs, m)
+        if cfg.softmin_beta > 0:
+            # one constraint per sample: a smooth minimum over its discs, never above the true minimum
+            mean = ca.sum1(clearance) / cfg.n_discs
+            clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * (clearance - ca.repmat(mean, cfg.n_discs, 1))))) / cfg.softmin_beta
+        clearance = ca.vec(clearance)
+        k = clearance.shape[0]
+        g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2[:m].T)
+        w = ca.vertcat(x, ca.vec(z))
+        self.n_w = w.shape[0]
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", g_all.shape[0])
+        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g_all), w)[0])
+        sx_in = [w, ps, fl, c16]
+        f_cells = ca.Function("cells", [w, ps], [cells])
+        f_nlp = ca.Function("nlp_sx", sx_in, [obj, g_all])
+        f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
+        f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
+        f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
+
+        W = ca.MX.sym("w", self.n_w)
+        PS = ca.MX.sym("ps", _N_SMALL + nx)
+        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
+        P = ca.vertcat(PS, C)
+        LF = ca.MX.sym("lam_f")
+        LG = ca.MX.sym("lam_g", g_all.shape[0])
+        fl_mx, c16_mx = gather(f_cells(W, PS), C, self.field_shape)
+        mx_in = [W, PS, fl_mx, c16_mx]
+        obj_mx, g = f_nlp(*mx_in)
+        custom = {
+            "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("jac_g", [W, P], f_jac(*mx_in), ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }
+        lim = 1.0 - cfg.kappa_margin
+        self._lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(k), np.full(m + 1, -lim), np.full(m, cfg.min_speed ** 2)])
+        self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(m + 1, lim), np.full(m, np.inf)])
+        self._custom = custom
+        self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
+        self._solvers: dict[float, _Solver] = {}
+        self._solver_for(cfg.time_limit)
+        gx_, gw_ = np.polynomial.legendre.leggauss(16)
+        breaks = np.unique(self.knots)
+        lo, hi = breaks[:-1, None], breaks[1:, None]
+        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
+        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
+
+    def _solver_for(self, time_limit: float) -> "_Solver":
+        """The IPOPT solver bounded by ``time_limit`` [s] (IPOPT fixes options at creation, so one
+        per distinct limit; they share every derivative function)."""
+        solver = self._solvers.get(time_limit)
+        if solver is None:
+            cfg = self.config
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": cfg.max_iter,
+                "ipopt.max_wall_time": time_limit,
+                "ipopt.max_cpu_time": time_limit,
+                "ipopt.tol": cfg.tol,
+                "ipopt.constr_viol_tol": cfg.constr_viol_tol,
+                "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
+                "ipopt.compl_inf_tol": cfg.compl_inf_tol,
+                "ipopt.hessian_approximation": cfg.hessian,
+                "ipopt.mu_strategy": cfg.mu_strategy,
+                "ipopt.mu_init": cfg.mu_init,
+                "ipopt.bound_push": cfg.bound_push,
+                "ipopt.bound_frac": cfg.bound_push,
+                "ipopt.nlp_scaling_method": cfg.scaling,
+                "grad_f": self._custom["grad_f"],
+                "jac_g": self._custom["jac_g"],
+            }
+            if cfg.hessian == "exact":
+                opts["hess_lag"] = self._custom["hess_lag"]
+            if len(self._solvers) >= 8:
+                self._solvers.pop(next(iter(self._solvers)))
+            solver = _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
+            self._solvers[time_limit] = solver
+        return solver
+
+    def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
+        """The lifted sample variables (6 (M+1),) that belong to spline variables ``x``."""
+        ctrl = np.array(self._ctrl_fn(x, ps))
+        l0 = ps[7]
+        z = np.vstack([(self._bases_np[0] @ ctrl).T, (self._bases_np[1] @ ctrl).T / l0, (self._bases_np[2] @ ctrl).T / l0])
+        return z.ravel(order="F")
+
+    # ------------------------------------------------------------------ per call
+    def field(self, grid: OccupancyGrid) -> SplineField:
+        """The smooth SDF of ``grid`` the NLP sees (cached per grid object)."""
+        f = self._fields.get(grid)
+        if f is None:
+            f = spline_field(grid, self.config.grid_shape, self.config.pad_cells)
+            self._fields[grid] = f
+        return f
+
+    def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        h, w = grid.shape
+        if h > self.config.grid_shape[0] or w > self.config.grid_shape[1]:
+            raise ShapeError(f"grid of {h} x {w} cells is larger than the {self.config.grid_shape[0]} x "
+                             f"{self.config.grid_shape[1]} cells this Refiner was compiled for (RefinerConfig.grid_shape)")
+        start = _as_pose(start, "start")
+        goal = _as_pose(goal, "goal")
+        local_goal(start, goal)
+        if not isinstance(seed, BSplinePath):
+            raise InputError(f"seed must be a BSplinePath, got {type(seed).__name__}")
+        cfg = self.config
+        if seed.degree != cfg.degree or seed.n_control != cfg.n_control:
+            raise ShapeError(f"seed has {seed.n_control} control points of degree {seed.degree}; this Refiner "
+                             f"was compiled for {cfg.n_control} of degree {cfg.degree}")
+        if not np.allclose(seed.knots, clamped_knots(cfg.n_control, cfg.degree), atol=1e-12):
+            raise InputError("seed must have the clamped uniform knot vector")
+        cp = seed.control_points
+        scale = 1e-6 * max(1.0, start.distance_to(goal))
+        if np.hypot(*(cp[0] - start.xy)) > scale or np.hypot(*(cp[-1] - goal.xy)) > scale:
+            raise InputError("seed must start at the start position and end at the goal position")
+        return grid, start, goal, seed
+
+    def _initial(self, cp: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
+        """Spline variables ``(a, b, d, P3 .. P_{N-3})`` of control points ``cp`` on the compiled knots."""
+        hs = np.array([math.cos(start.theta), math.sin(start.theta)])
+        hg = np.array([math.cos(goal.theta), math.sin(goal.theta)])
+        a = float((cp[1] - cp[0]) @ hs)
+        b = float((cp[2] - cp[0]) @ hs)
+        d = float((cp[-1] - cp[-2]) @ hg)
+        return np.concatenate([[a, b, d], cp[3:-2].ravel()])
+
+    def seed_length(self, control_points: np.ndarray) -> float:
+        """Arc length [m] of a spline on the compiled knots (16-point Gauss-Legendre per span)."""
+        d1 = self._gl_b1 @ control_points
+        return float(self._gl_w @ np.hypot(d1[:, 0], d1[:, 1]))
+
+    def refine(self, grid: OccupancyGrid, start: Pose, goal: Pose, seed: BSplinePath,
+               time_limit_ms: float | None = None) -> RefineResult:
+        """Refine ``seed`` (from ``start`` to ``goal``) on ``grid``; all four in the same frame.
+
+        ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call. Bad input (a grid
+        larger than the compiled one, non-finite poses, a goal behind the start, a seed of the wrong
+        size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
+        failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
+        """
+        t_start = time.perf_counter()
+        grid, start, goal, seed = self._check(grid, start, goal, seed)
+        cfg = self.config
+        if time_limit_ms is None:
+            limit = cfg.time_limit
+        else:
+            limit = check_finite_scalar(time_limit_ms, "time_limit_ms") / 1e3
+            if limit <= 0:
+                raise InputError(f"time_limit_ms must be positive, got {time_limit_ms}")
+        solver = self._solver_for(limit)
+        field = self.field(grid)
+        cp_seed = seed.insert_knots(cfg.extra_knots).control_points
+        x0 = self._initial(cp_seed, start, goal)
+        l0 = max(self.seed_length(cp_seed), 1e-3)
+        nx = self.n_variables
+        hp, wp = self.field_shape
+        ox, oy = field.origin
+        x_hi, y_hi = ox + wp * field.resolution, oy + hp * field.resolution
+        lbx = np.concatenate([[0.01 * l0, 0.0, 0.01 * l0], np.tile([ox, oy], nx // 2 - 1)])
+        ubx = np.concatenate([[0.5 * l0, l0, 0.5 * l0], np.tile([x_hi, y_hi], nx // 2 - 1)])
+        x0 = np.clip(x0, lbx, ubx)
+        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution], x0])
+        n_z = self.n_w - nx
+        z_lo = np.tile([ox, oy, -np.inf, -np.inf, -np.inf, -np.inf], n_z // 6)
+        z_hi = np.tile([x_hi, y_hi, np.inf, np.inf, np.inf, np.inf], n_z // 6)
+        buf = solver.inputs
+        buf["x0"][:nx] = x0
+        buf["x0"][nx:] = np.clip(self._lifted(x0, ps), z_lo, z_hi)
+        buf["lbx"][:nx], buf["lbx"][nx:] = lbx, z_lo
+        buf["ubx"][:nx], buf["ubx"][nx:] = ubx, z_hi
+        buf["p"][:ps.size] = ps
+        buf["p"][ps.size:] = field.coeffs.ravel()
+        buf["lam_x0"][:] = 0.0
+        buf["lam_g0"][:] = 0.0
+        t_solve = time.perf_counter()
+        try:
+            solver.evaluate()
+            stats = solver.buffer.stats()
+            w = solver.outputs["x"].copy()
+            objective = float(solver.outputs["f"][0])
+            ipopt_status = str(stats.get("return_status", "unknown"))
+            iterations = int(stats.get("iter_count", 0))
+            status = _IPOPT_STATUS.get(ipopt_status, "error")
+        except RuntimeError as exc:
+            w, objective, ipopt_status, iterations, status = buf["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
+        solve_ms = (time.perf_counter() - t_solve) * 1e3
+        path = seed
+        clearance_violation = curvature_violation = math.inf
+        if np.all(np.isfinite(w)):
+            ctrl = np.array(self._ctrl_fn(w[:nx], ps))
+            clearance_violation, curvature_violation = self._violations(ctrl, field)
+            path = BSplinePath(ctrl, cfg.degree, self.knots)
+        else:
+            status = "error"
+        if status == "solved" and max(clearance_violation, curvature_violation) > 10 * cfg.constr_viol_tol:
+            status = "infeasible"
+        total_ms = (time.perf_counter() - t_start) * 1e3
+        return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
+                            objective, ipopt_status, seed)
+
+    def _violations(self, ctrl: np.ndarray, field: SplineField) -> tuple[float, float]:
+        """Largest violation of the disc clearance [m] and of the curvature limit [1/m] at the NLP's
+        samples, recomputed from the control points (not from IPOPT's lifted variables)."""
+        cfg = self.config
+        xy, d1, d2 = (b @ ctrl for b in self._bases_np)
+        speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
+        kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
+        head = d1[:-1] / speed[:-1, None]
+        centres = xy[:-1, None, :] + self._disc_x[None, :, None] * head[:, None, :]
+        clearance = field(centres) - (self.disc_radius + cfg.margin)
+        limit = (1.0 - cfg.kappa_margin) * self.vehicle.kappa_max
+        return float(max(0.0, -clearance.min())), float(max(0.0, np.abs(kappa).max() - limit))
