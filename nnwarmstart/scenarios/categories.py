@@ -13,8 +13,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .paths import CurvatureProfile
-from .world import XC, World, X, Y
+from .paths import CurvatureProfile, integrate
+from .world import XC, World, X, Y, smooth_noise
 
 Params = dict[str, Any]
 
@@ -211,8 +211,7 @@ def intersection_furnish(world: World, params: Params) -> None:
 
 
 def world_noise(rng: np.random.Generator) -> np.ndarray:
-    from .world import smooth_noise
-
+    """A coarse smooth random field (N, N) in about [0, 1] for irregular fronts and patches."""
     return smooth_noise(rng, 6)
 
 
@@ -345,8 +344,6 @@ def lane_change_path(rng: np.random.Generator, kappa0: float, rate: float, limit
     phi = math.radians(rng.uniform(10.0, 30.0))
     k = rng.uniform(0.08, limit)
     probe = CurvatureProfile(0.0, rate, limit).turn(phi, k).turn(-phi, k)
-    from .paths import integrate
-
     shift = abs(integrate(probe, 0.05).poses[-1, 1])
     middle = max((target - shift) / math.sin(phi), 0.0)
     p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.0, 5.0))

@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, NNWarmstartError
 from ..footprint import Vehicle
 from ..geometry import Pose
 from ..grid import OccupancyGrid
@@ -84,7 +84,7 @@ def generate_one(seed: int, index: int, categories: Sequence[str] | None = None,
         if path_fits(path, vehicle):
             break
     else:
-        raise RuntimeError(f"no path fitted the window for {category} (seed {seed}, index {index})")
+        raise NNWarmstartError(f"no path fitted the window for {category} (seed {seed}, index {index})")
     reference = _quantise(path.resample(REFERENCE_POSES))
     reference[0] = (0.0, 0.0, 0.0, kappa0)
     # the world keeps clear of the stored reference as the judge reads it (linear interpolation)
