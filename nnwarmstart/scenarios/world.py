@@ -63,14 +63,6 @@ def smooth_noise(rng: np.random.Generator, k: int = 10) -> np.ndarray:
     return u @ rng.random((k, k)) @ u.T
 
 
-def cell_index(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row, column and in-window flag of points (..., 2)."""
-    j = np.floor((points[..., 0] - OX) / RES).astype(np.int64)
-    i = np.floor((points[..., 1] - OY) / RES).astype(np.int64)
-    ok = (i >= 0) & (i < N) & (j >= 0) & (j < N)
-    return i, j, ok
-
-
 def swept_forbidden(poses: np.ndarray, threshold: float, vehicle: Vehicle,
                     chunk: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """Cells whose square may come within ``threshold`` [m] of the footprint at any of ``poses`` (P, >=3).
@@ -240,16 +232,6 @@ class World:
             length, width = rng.uniform(3.9, 4.9), rng.uniform(1.7, 1.95)
         return self.place("rect", cx, cy, heading + rng.normal(0, 0.03), length, width, push, tight,
                           hollow=rng.random() < 0.15)
-
-    def mark_points(self, points: np.ndarray, thickness: int = 0) -> np.ndarray:
-        """Occupy the cells holding points (K, 2) (dilated ``thickness`` times); returns the line mask."""
-        i, j, ok = cell_index(points)
-        m = np.zeros((N, N), dtype=bool)
-        m[i[ok], j[ok]] = True
-        if thickness > 0:
-            m = binary_dilation(m, iterations=thickness)
-        self.occ |= m
-        return m
 
     # ------------------------------------------------------------ artefacts and result
     def artefacts(self, strength: float) -> None:
