@@ -22,19 +22,22 @@ class RefinerConfig:
         ``grid_shape``: (rows, columns) of the largest grid it takes (smaller grids are padded with
         obstacle); ``pad_cells``: cells of outside-the-map distance around the grid in the field.
     Constraints
-        ``n_samples``: interior parameter samples at which the footprint discs, the curvature and the
-        speed are constrained (the curvature also at the goal); ``n_discs``: discs of
+        ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
+        speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint (also
+        at the goal; cheaper than disc samples, so denser); ``n_discs``: discs of
         ``Vehicle.disc_cover`` (fewer discs are cheaper but wider than the car); ``margin`` [m]: clearance
         each disc keeps beyond its radius, covering the field's error at cell corners and the footprint
         between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free at the samples, so the
         curvature between them stays within the limit; ``softmin_beta`` [1/m]: when > 0 the discs of a
         sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
         ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
-        gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc; ``min_speed``: lower bound of ``|dr/dt|`` as a
+        gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc;
+        ``verify_samples``: parameters at which the result is re-checked (discs against the field
+        without the margin, curvature against ``kappa_max``) before it is called ``solved``; ``min_speed``: lower bound of ``|dr/dt|`` as a
         fraction of the seed's length, which keeps the parametrisation regular (no cusps, no reversal).
     Objective (dimensionless; each term is normalised so weights compare)
-        ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt / L0^2`` (L0: the seed's length), a quadratic, convex proxy
-        for the change of curvature that also keeps the parametrisation even; ``w_smooth``: sum over neighbouring samples of ``((kappa_i+1 - kappa_i) / kappa_max)**2`` (change
+        ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt`` relative to the seed's (1 at the seed), a quadratic, convex
+        proxy for the change of curvature that also evens the parametrisation; ``w_smooth``: sum over neighbouring samples of ``((kappa_i+1 - kappa_i) / kappa_max)**2`` (change
         of curvature along the path); ``w_curvature``: mean of ``(kappa_i / kappa_max)**2``;
         ``w_length``: path length divided by the seed's; ``w_seed``: mean squared distance [m^2] of the
         free variables (control points and tangent lengths) from the seed's, per square metre.
@@ -42,9 +45,17 @@ class RefinerConfig:
         ``max_iter``; ``time_limit`` [s] (IPOPT ``max_wall_time``; also the CPU-time cap); ``tol`` and
         ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
         ``compl_inf_tol`` (complementarity: a looser value stops IPOPT while the inequalities still have slack);
+        ``acceptable_iter``, ``acceptable_tol``, ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``:
+        IPOPT's "acceptable" stop after that many consecutive iterates within these (looser) optimality
+        tolerances; the constraints must still hold within ``constr_viol_tol``;
         ``hessian``: ``"exact"`` or ``"limited-memory"``; ``mu_strategy``; ``mu_init``;
         ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
-        ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction, so ``"none"``).
+        ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction, so ``"none"``);
+        ``least_squares_multipliers``: let IPOPT estimate the initial constraint multipliers by least
+        squares (one extra linear solve per call); False starts them at zero;
+        ``compile``: evaluate the NLP's functions as gcc-compiled C (``optimizer.compiled``; built once
+        per configuration and cached on disk) instead of CasADi's virtual machine;
+        ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs (e.g. ``(("mumps_pivot_order", 0),)``).
     """
 
     n_control: int = 12
@@ -52,30 +63,40 @@ class RefinerConfig:
     extra_knots: int = 0
     grid_shape: tuple[int, int] = (128, 128)
     pad_cells: int = 16
-    n_samples: int = 40
+    n_samples: int = 24
+    n_kappa_samples: int = 48
     n_discs: int = 4
+    verify_samples: int = 256
     margin: float = 0.1
     softmin_beta: float = 30.0
-    kappa_margin: float = 0.02
+    kappa_margin: float = 0.03
     min_speed: float = 0.1
-    w_jerk: float = 1.0
+    w_jerk: float = 0.1
     w_smooth: float = 0.0
     w_curvature: float = 0.0
     w_length: float = 0.1
-    w_seed: float = 0.01
+    w_seed: float = 1.0
     max_iter: int = 100
     time_limit: float = 0.1
     tol: float = 1e-4
     constr_viol_tol: float = 1e-4
     compl_inf_tol: float = 1e-4
+    acceptable_iter: int = 1
+    acceptable_tol: float = 1e10
+    acceptable_dual_inf_tol: float = 1e10
+    acceptable_compl_inf_tol: float = 1e-2
     hessian: str = "exact"
     mu_strategy: str = "monotone"
     mu_init: float = 1e-2
     bound_push: float = 1e-6
     scaling: str = "none"
+    least_squares_multipliers: bool = False
+    compile: bool = False
+    ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
-        ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_discs": 1, "max_iter": 1}
+        ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2, "n_discs": 1, "max_iter": 1, "verify_samples": 2,
+                "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -93,11 +114,19 @@ class RefinerConfig:
         for name in ("margin", "softmin_beta", "w_jerk", "w_smooth", "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "mu_init", "bound_push", "min_speed"):
+        for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",
+                     "acceptable_compl_inf_tol", "mu_init", "bound_push", "min_speed"):
             if getattr(self, name) <= 0:
                 raise InputError(f"RefinerConfig.{name} must be > 0, got {getattr(self, name)}")
         if not 0 <= self.kappa_margin < 1:
             raise InputError(f"RefinerConfig.kappa_margin must lie in [0, 1), got {self.kappa_margin}")
+        opts = self.ipopt_options
+        if not isinstance(opts, tuple) or not all(isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str) for o in opts):
+            raise InputError(f"RefinerConfig.ipopt_options must be a tuple of (name, value) pairs, got {opts!r}")
+        if not isinstance(self.compile, bool):
+            raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
+        if not isinstance(self.least_squares_multipliers, bool):
+            raise InputError(f"RefinerConfig.least_squares_multipliers must be a bool, got {self.least_squares_multipliers!r}")
         if self.hessian not in HESSIANS:
             raise InputError(f"RefinerConfig.hessian must be one of {HESSIANS}, got {self.hessian!r}")
         if self.scaling not in SCALINGS:

@@ -46,6 +46,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
 
+from .compiled import compile_functions
 from .config import RefinerConfig
 from .field import SplineField, gather, patch_values, spline_field
 
@@ -61,7 +62,7 @@ _IPOPT_STATUS = {
     "Restoration_Failed": "infeasible",
 }
 
-_N_SMALL = 11  # start (4), goal (3), seed length, field origin (2), resolution
+_N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,9 +74,11 @@ class RefineResult:
     ``error`` (``solved`` means every NLP constraint holds within ``constr_viol_tol``);
     ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
     wall time of the whole call including input checks and the map's field [ms];
-    ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: the largest violation of the disc
-    and curvature constraints at the NLP's samples, recomputed from ``path`` (``max_violation`` is the
-    larger of the two); ``objective``: final objective value;
+    ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: how far the path's disc cover
+    enters the smooth field's obstacles (margin not counted) and how far ``|kappa|`` exceeds
+    ``kappa_max``, at ``RefinerConfig.verify_samples`` parameters, recomputed from ``path``
+    (``max_violation`` is the larger of the two; ``solved`` needs both zero);
+    ``objective``: final objective value;
     ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
     """
 
@@ -189,47 +192,58 @@ class Refiner:
         ctrl = self._control_points(x, ps)
         self._ctrl_fn = ca.Function("ctrl", [x, ps], [ctrl])
         kmax = veh.kappa_max
-        l0, ox, oy, res = ps[7], ps[8], ps[9], ps[10]
+        l0, ox, oy, res, jerk0 = ps[7], ps[8], ps[9], ps[10], ps[11]
         seed_x = ps[_N_SMALL:]
 
-        # Lifting: z[:, k] = (x, y, x'/L0, y'/L0, x''/L0, y''/L0) at sample k are variables tied to the
-        # control points by linear equalities, so every nonlinear constraint depends on 6 variables
-        # and the Hessian of the Lagrangian is block-banded and cheap to evaluate (instead of dense
-        # through the whole spline).
-        t = np.concatenate([np.linspace(0.0, 1.0, m + 2)[1:-1], [1.0]])
-        self.sample_t = t
-        bases = [ca.DM(basis_at(self.knots, cfg.degree, t, k)) for k in range(3)]
-        self._bases_np = [basis_at(self.knots, cfg.degree, t, k) for k in range(3)]
-        z = ca.SX.sym("z", 6, m + 1)
-        tied = ca.vertcat(ca.mtimes(bases[0], ctrl).T, ca.mtimes(bases[1], ctrl).T / l0,
-                          ca.mtimes(bases[2], ctrl).T / l0)
-        eq = ca.vec(z - tied)
+        # Lifting: zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
+        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
+        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
+        # Lagrangian is sparse and cheap (instead of dense through the whole spline).
+        mk = cfg.n_kappa_samples
+        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
+        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
+        # curvature change fastest
+        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
+        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
+        self.sample_t, self.kappa_t = t, tk
+        self._lift_np = [basis_at(self.knots, cfg.degree, t, 0), basis_at(self.knots, cfg.degree, t, 1),
+                         basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
+        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
+        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
+        bd0, bd1, bk1, bk2 = (ca.DM(b_) for b_ in self._lift_np)
+        zd = ca.SX.sym("zd", 4, m)
+        zk = ca.SX.sym("zk", 4, mk + 1)
+        tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
+        tied_k = ca.vertcat(ca.mtimes(bk1, ctrl).T / l0, ca.mtimes(bk2, ctrl).T / l0)
+        eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
         self._n_eq = eq.shape[0]
-        xy, d1, d2 = z[0:2, :], z[2:4, :], z[4:6, :]
-        speed2 = d1[0, :] ** 2 + d1[1, :] ** 2
-        cross = d1[0, :] * d2[1, :] - d1[1, :] * d2[0, :]
-        kappa = (cross / speed2 ** 1.5 / l0).T
+        xy, d1 = zd[0:2, :], zd[2:4, :]
+        k1, k2 = zk[0:2, :], zk[2:4, :]
+        speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
+        kspeed2 = k1[0, :] ** 2 + k1[1, :] ** 2
+        kappa = ((k1[0, :] * k2[1, :] - k1[1, :] * k2[0, :]) / kspeed2 ** 1.5 / l0).T
 
         centres, radius = veh.disc_cover(cfg.n_discs)
         self.disc_radius = float(radius)
         self._disc_x = np.array(centres[:, 0])
-        speed = ca.sqrt(speed2[:, :m])
-        hx, hy = d1[0, :m] / speed, d1[1, :m] / speed
+        speed = ca.sqrt(speed2.T)
+        hx, hy = d1[0, :] / speed, d1[1, :] / speed
         # field node coordinates of every disc, sample-major: slot k = sample k // n_discs, disc k % n_discs
-        px = ca.vertcat(*[xy[0, :m] + cx * hx for cx in centres[:, 0]])
-        py = ca.vertcat(*[xy[1, :m] + cx * hy for cx in centres[:, 0]])
+        px = ca.vertcat(*[xy[0, :] + cx * hx for cx in centres[:, 0]])
+        py = ca.vertcat(*[xy[1, :] + cx * hy for cx in centres[:, 0]])
         cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
 
         kap_all = ca.vertcat(ps[3], kappa)
         dk = (kap_all[1:] - kap_all[:-1]) / kmax
-        j_smooth = (m + 1) * ca.sumsqr(dk)
-        j_curv = ca.sumsqr(kappa / kmax) / (m + 1)
+        j_smooth = (mk + 1) * ca.sumsqr(dk)
+        j_curv = ca.sumsqr(kappa / kmax) / (mk + 1)
         pts = ca.horzcat(ps[0:2], xy)
         seg = pts[:, 1:] - pts[:, :-1]
         length = ca.sum2(ca.sqrt(seg[0, :] ** 2 + seg[1, :] ** 2 + 1e-8))
         j_seed = ca.sumsqr(x - seed_x) / nx
-        jerk_q = ca.DM(_derivative_gram(self.knots, cfg.degree, 3))
-        j_jerk = (ca.dot(ctrl[:, 0], ca.mtimes(jerk_q, ctrl[:, 0])) + ca.dot(ctrl[:, 1], ca.mtimes(jerk_q, ctrl[:, 1]))) / l0 ** 2
+        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
+        jerk_q = ca.DM(self._jerk_q)
+        j_jerk = (ca.dot(ctrl[:, 0], ca.mtimes(jerk_q, ctrl[:, 0])) + ca.dot(ctrl[:, 1], ca.mtimes(jerk_q, ctrl[:, 1]))) / jerk0
         obj = cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv + cfg.w_length * length / l0 + cfg.w_seed * j_seed
 
         k = m * cfg.n_discs
@@ -243,8 +257,8 @@ class Refiner:
             clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * (clearance - ca.repmat(mean, cfg.n_discs, 1))))) / cfg.softmin_beta
         clearance = ca.vec(clearance)
         k = clearance.shape[0]
-        g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2[:m].T)
-        w = ca.vertcat(x, ca.vec(z))
+        g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2)
+        w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
         self.n_w = w.shape[0]
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", g_all.shape[0])
@@ -255,6 +269,10 @@ class Refiner:
         f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
         f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
         f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
+        if cfg.compile:
+            # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
+            # differentiates it for its own bookkeeping
+            f_grad, f_jac, f_hess = compile_functions([f_grad, f_jac, f_hess], "refiner")
 
         W = ca.MX.sym("w", self.n_w)
         PS = ca.MX.sym("ps", _N_SMALL + nx)
@@ -272,8 +290,8 @@ class Refiner:
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         }
         lim = 1.0 - cfg.kappa_margin
-        self._lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(k), np.full(m + 1, -lim), np.full(m, cfg.min_speed ** 2)])
-        self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(m + 1, lim), np.full(m, np.inf)])
+        self._lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(k), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
+        self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
         self._solvers: dict[float, _Solver] = {}
@@ -302,12 +320,18 @@ class Refiner:
                 "ipopt.constr_viol_tol": cfg.constr_viol_tol,
                 "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
                 "ipopt.compl_inf_tol": cfg.compl_inf_tol,
+                "ipopt.acceptable_iter": cfg.acceptable_iter,
+                "ipopt.acceptable_tol": cfg.acceptable_tol,
+                "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
+                "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
                 "ipopt.hessian_approximation": cfg.hessian,
                 "ipopt.mu_strategy": cfg.mu_strategy,
                 "ipopt.mu_init": cfg.mu_init,
                 "ipopt.bound_push": cfg.bound_push,
                 "ipopt.bound_frac": cfg.bound_push,
                 "ipopt.nlp_scaling_method": cfg.scaling,
+                **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
+                "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
                 "grad_f": self._custom["grad_f"],
                 "jac_g": self._custom["jac_g"],
             }
@@ -320,11 +344,13 @@ class Refiner:
         return solver
 
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
-        """The lifted sample variables (6 (M+1),) that belong to spline variables ``x``."""
+        """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
         ctrl = np.array(self._ctrl_fn(x, ps))
         l0 = ps[7]
-        z = np.vstack([(self._bases_np[0] @ ctrl).T, (self._bases_np[1] @ ctrl).T / l0, (self._bases_np[2] @ ctrl).T / l0])
-        return z.ravel(order="F")
+        b0, b1, k1, k2 = self._lift_np
+        zd = np.vstack([(b0 @ ctrl).T, (b1 @ ctrl).T / l0])
+        zk = np.vstack([(k1 @ ctrl).T / l0, (k2 @ ctrl).T / l0])
+        return np.concatenate([zd.ravel(order="F"), zk.ravel(order="F")])
 
     # ------------------------------------------------------------------ per call
     def field(self, grid: OccupancyGrid) -> SplineField:
@@ -403,10 +429,11 @@ class Refiner:
         lbx = np.concatenate([[0.01 * l0, 0.0, 0.01 * l0], np.tile([ox, oy], nx // 2 - 1)])
         ubx = np.concatenate([[0.5 * l0, l0, 0.5 * l0], np.tile([x_hi, y_hi], nx // 2 - 1)])
         x0 = np.clip(x0, lbx, ubx)
-        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution], x0])
-        n_z = self.n_w - nx
-        z_lo = np.tile([ox, oy, -np.inf, -np.inf, -np.inf, -np.inf], n_z // 6)
-        z_hi = np.tile([x_hi, y_hi, np.inf, np.inf, np.inf, np.inf], n_z // 6)
+        jerk0 = max(float(np.sum(cp_seed * (self._jerk_q @ cp_seed))), 1e-9 * l0 ** 2)
+        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution, jerk0], x0])
+        nk = self.n_w - nx - 4 * cfg.n_samples
+        z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
+        z_hi = np.concatenate([np.tile([x_hi, y_hi, np.inf, np.inf], cfg.n_samples), np.full(nk, np.inf)])
         buf = solver.inputs
         buf["x0"][:nx] = x0
         buf["x0"][nx:] = np.clip(self._lifted(x0, ps), z_lo, z_hi)
@@ -436,21 +463,20 @@ class Refiner:
             path = BSplinePath(ctrl, cfg.degree, self.knots)
         else:
             status = "error"
-        if status == "solved" and max(clearance_violation, curvature_violation) > 10 * cfg.constr_viol_tol:
+        if status == "solved" and (clearance_violation > 0.0 or curvature_violation > 1e-4):
             status = "infeasible"
         total_ms = (time.perf_counter() - t_start) * 1e3
         return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
                             objective, ipopt_status, seed)
 
     def _violations(self, ctrl: np.ndarray, field: SplineField) -> tuple[float, float]:
-        """Largest violation of the disc clearance [m] and of the curvature limit [1/m] at the NLP's
-        samples, recomputed from the control points (not from IPOPT's lifted variables)."""
-        cfg = self.config
-        xy, d1, d2 = (b @ ctrl for b in self._bases_np)
+        """Largest violation of the footprint clearance [m] (discs against the smooth field, without
+        the margin) and of ``kappa_max`` [1/m], at ``verify_samples`` parameters: denser than the NLP's
+        samples, so a path that only meets the constraints at those samples is not called solved."""
+        xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
-        head = d1[:-1] / speed[:-1, None]
-        centres = xy[:-1, None, :] + self._disc_x[None, :, None] * head[:, None, :]
-        clearance = field(centres) - (self.disc_radius + cfg.margin)
-        limit = (1.0 - cfg.kappa_margin) * self.vehicle.kappa_max
-        return float(max(0.0, -clearance.min())), float(max(0.0, np.abs(kappa).max() - limit))
+        head = d1[1:-1] / speed[1:-1, None]
+        centres = xy[1:-1, None, :] + self._disc_x[None, :, None] * head[:, None, :]
+        clearance = field(centres) - self.disc_radius
+        return float(max(0.0, -clearance.min())), float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))

@@ -1,0 +1,190 @@
+"""The CasADi/IPOPT refiner: feasibility judged by the exact checker, failures as results, typed errors."""
+
+import dataclasses
+import math
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from eval.feasibility import check_feasible
+from nnwarmstart.bspline import BSplinePath, tree_path
+from nnwarmstart.errors import GoalError, InputError, NonFiniteError, ShapeError
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose
+from nnwarmstart.grid import OccupancyGrid
+from optimizer import STATUSES, Refiner, RefinerConfig
+from optimizer.compiled import compile_functions
+from optimizer.field import gather, patch_values, spline_field
+from optimizer.fit import fit_reference, perturb
+
+START = Pose(0.0, 0.0, 0.0, 0.0)
+GOAL = Pose(18.0, 0.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def refiner():
+    # a generous time limit: solves end on convergence or the iteration cap, so results are repeatable
+    return Refiner(Vehicle(), RefinerConfig(time_limit=5.0))
+
+
+def naive(start=START, goal=GOAL):
+    return tree_path(start, goal, np.zeros(14))
+
+
+def test_box_on_the_straight_line_is_avoided(refiner):
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    seed = naive()
+    assert not check_feasible(seed, grid, refiner.vehicle, START, GOAL).ok
+    res = refiner.refine(grid, START, GOAL, seed)
+    assert res.status == "solved", res.ipopt_status
+    verdict = check_feasible(res.path, grid, refiner.vehicle, START, GOAL)
+    assert verdict.ok, verdict.reasons
+    assert res.max_violation == 0.0
+    assert res.seed is seed
+
+
+def test_curvature_limit_is_restored_and_start_curvature_kept(refiner):
+    start = Pose(0.0, 0.0, 0.0, 0.1)
+    goal = Pose(16.0, 3.0, 0.3)
+    phi = 0.4 * np.array([1, -1, -1, 1, 1, -1, -1, 1, 1, -1, -1, 1, 1, -1.0])
+    seed = tree_path(start, goal, phi)
+    assert np.abs(seed.sample(1024).kappa).max() > 2 * refiner.vehicle.kappa_max
+    grid = OccupancyGrid.empty()
+    res = refiner.refine(grid, start, goal, seed)
+    assert res.status == "solved", res.ipopt_status
+    verdict = check_feasible(res.path, grid, refiner.vehicle, start, goal)
+    assert verdict.ok, verdict.reasons
+    assert res.path.start_pose().kappa == pytest.approx(0.1, abs=1e-9)
+    end = res.path.end_pose()
+    assert (end.x, end.y, end.theta) == pytest.approx((16.0, 3.0, 0.3), abs=1e-9)
+
+
+def test_walled_off_goal_is_a_result_not_an_exception(refiner):
+    grid = OccupancyGrid.empty().with_box(9.0, 10.0, -13.0, 13.0)
+    res = refiner.refine(grid, START, GOAL, naive())
+    assert res.status in STATUSES and res.status != "solved"
+    assert not res.solved
+    assert res.max_violation > 0.0
+    assert isinstance(res.path, BSplinePath)
+
+
+def test_same_input_same_output(refiner):
+    grid = OccupancyGrid.empty().with_box(6.0, 8.0, 0.5, 3.0).with_box(12.0, 13.0, -3.0, -0.5)
+    a = refiner.refine(grid, START, GOAL, naive())
+    b = refiner.refine(grid, START, GOAL, naive())
+    assert a.status == b.status and a.iterations == b.iterations
+    np.testing.assert_array_equal(a.path.control_points, b.path.control_points)
+
+
+def test_other_frames_and_smaller_grids(refiner):
+    # the start need not be at the grid's origin; a grid smaller than the compiled one is padded with obstacle
+    start = Pose(3.0, 2.0, 0.4, 0.0)
+    goal = Pose(3.0 + 14.0 * math.cos(0.4), 2.0 + 14.0 * math.sin(0.4), 0.4)
+    grid = OccupancyGrid.empty(shape=(100, 110), origin=(-2.0, -6.0))
+    res = refiner.refine(grid, start, goal, naive(start, goal))
+    assert res.status == "solved", res.ipopt_status
+    assert check_feasible(res.path, grid, refiner.vehicle, start, goal).ok
+
+
+def test_bad_inputs_raise_typed_errors(refiner):
+    grid = OccupancyGrid.empty()
+    seed = naive()
+    with pytest.raises(ShapeError, match="compiled"):
+        refiner.refine(OccupancyGrid.empty(shape=(130, 128)), START, GOAL, seed)
+    with pytest.raises(NonFiniteError):
+        refiner.refine(grid, np.array([0.0, math.nan, 0.0]), GOAL, seed)
+    with pytest.raises(GoalError):
+        refiner.refine(grid, START, Pose(-5.0, 0.0, 0.0), seed)
+    with pytest.raises(ShapeError, match="control points"):
+        refiner.refine(grid, START, GOAL, tree_path(START, GOAL, np.zeros(30), depth=4))
+    with pytest.raises(InputError, match="start position"):
+        refiner.refine(grid, START, Pose(17.0, 0.0, 0.0), seed)
+    with pytest.raises(InputError):
+        refiner.refine(grid, START, GOAL, seed.control_points)
+    with pytest.raises(InputError):
+        refiner.refine(grid.occupied, START, GOAL, seed)
+    with pytest.raises(InputError, match="time_limit_ms"):
+        refiner.refine(grid, START, GOAL, seed, time_limit_ms=-1.0)
+
+
+def test_per_call_time_limit(refiner):
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    res = refiner.refine(grid, START, GOAL, naive(), time_limit_ms=0.5)
+    assert res.status == "time_limit"
+    assert res.solve_ms < 50.0
+
+
+@pytest.mark.parametrize("change", [{"n_samples": 0}, {"hessian": "bfgs"}, {"margin": -0.1}, {"kappa_margin": 1.0},
+                                    {"grid_shape": (128,)}, {"time_limit": math.inf}, {"compile": 1},
+                                    {"ipopt_options": (("tol",),)}])
+def test_config_validation(change):
+    with pytest.raises(InputError):
+        dataclasses.replace(RefinerConfig(), **change)
+
+
+def test_refiner_argument_types():
+    with pytest.raises(InputError):
+        Refiner(config=Vehicle())
+    with pytest.raises(InputError):
+        Refiner(vehicle=RefinerConfig())
+
+
+def test_spline_field_matches_sdf_beside_a_wall():
+    # the quasi-interpolant reproduces linear fields: beside a straight wall it equals the SDF
+    grid = OccupancyGrid.empty().with_box(10.0, 30.0, -20.0, 20.0)
+    field = spline_field(grid, (128, 128), 16)
+    pts = np.column_stack([np.linspace(5.0, 9.6, 40), np.linspace(-3.0, 3.0, 40)])
+    np.testing.assert_allclose(field(pts), grid.sdf_at(pts), atol=1e-9)
+    # off the map the field is negative (outside counts as obstacle)
+    assert np.all(field(np.array([[-3.0, 0.0], [5.0, 14.0], [5.0, -30.0]])) < 0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.tuples(st.floats(-8.0, 30.0), st.floats(-18.0, 18.0)), min_size=1, max_size=6))
+def test_casadi_field_equals_numpy_field(points):
+    grid = OccupancyGrid.empty().with_box(5.0, 7.0, -2.0, 3.0)
+    field = spline_field(grid, (128, 128), 16)
+    pts = np.array(points)
+    k = len(pts)
+    cells = ca.MX.sym("c", 2, k)
+    coeffs = ca.MX.sym("v", field.coeffs.size)
+    fl, c16 = gather(cells, coeffs, field.coeffs.shape)
+    u, f, c = ca.SX.sym("u", 2, k), ca.SX.sym("f", 2, k), ca.SX.sym("c", 16, k)
+    patch = ca.Function("p", [u, f, c], [patch_values(u, f, c, field.coeffs.shape, field.resolution, eps=0.0)])
+    fn = ca.Function("g", [cells, coeffs], [patch(cells, fl, c16)])
+    node = ((pts - np.array(field.origin)) / field.resolution - 0.5).T
+    got = np.array(fn(node, field.coeffs.ravel())).ravel()
+    np.testing.assert_allclose(got, field(pts), atol=1e-9)
+
+
+def test_fit_reference_follows_a_smooth_reference():
+    radius = 30.0
+    ang = np.linspace(0.0, 0.5, 200)
+    ref = np.column_stack([radius * np.sin(ang), radius * (1 - np.cos(ang))])
+    start = Pose(0.0, 0.0, 0.0, 1.0 / radius)
+    goal = Pose(ref[-1, 0], ref[-1, 1], 0.5)
+    path = fit_reference(start, goal, ref)
+    assert path.start_pose().kappa == pytest.approx(1.0 / radius, abs=1e-9)
+    xy = path.sample(400).xy
+    dist = np.min(np.hypot(xy[:, None, 0] - ref[None, :, 0], xy[:, None, 1] - ref[None, :, 1]), axis=1)
+    assert dist.max() < 0.1
+    noisy = perturb(path, 0.3, np.random.default_rng(3))
+    np.testing.assert_array_equal(noisy.control_points[[0, 1, 2, -2, -1]], path.control_points[[0, 1, 2, -2, -1]])
+    assert not np.allclose(noisy.control_points, path.control_points)
+    np.testing.assert_array_equal(perturb(path, 0.3, np.random.default_rng(3)).control_points, noisy.control_points)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_compiled_functions_agree(tmp_path):
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("tiny_refiner_test", [x], [ca.sin(x) * ca.sumsqr(x)])
+    (g,) = compile_functions([f], "tiny", directory=tmp_path)
+    v = np.array([0.3, -1.2, 2.0])
+    np.testing.assert_allclose(np.array(g(v)).ravel(), np.array(f(v)).ravel(), rtol=1e-12)
+    assert len(list(tmp_path.glob("tiny_*.so"))) == 1
+    compile_functions([f], "tiny", directory=tmp_path)
+    assert len(list(tmp_path.glob("tiny_*.so"))) == 1
