@@ -1,0 +1,120 @@
+"""Planner checkpoints: plain tensors and JSON metadata, loaded with ``torch.load(weights_only=True)``.
+
+A checkpoint is a dict ``{"format", "format_version", "network" (JSON of NetConfig), "meta" (JSON:
+training config, epoch, metrics, software versions), "state_dict", and optionally "optimizer" and
+"rng"}``. Nothing in it needs pickle's arbitrary code execution; anything else (a corrupt file, another
+format, weights that do not fit the stated architecture) raises :class:`CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+
+from .errors import CheckpointError, InputError
+
+FORMAT = "nnwarmstart-planner"
+FORMAT_VERSION = 1
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of Python, torch, numpy and nnwarmstart (stored in every checkpoint)."""
+    import numpy
+
+    from . import __version__
+
+    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": numpy.__version__,
+            "nnwarmstart": __version__}
+
+
+def save_checkpoint(path: str | Path, model: Any, meta: Mapping[str, Any] | None = None,
+                    optimizer: torch.optim.Optimizer | None = None, rng: Mapping[str, torch.Tensor] | None = None) -> Path:
+    """Write ``model`` (a :class:`PlannerNet`) with JSON-able ``meta`` atomically (temp file + rename)."""
+    from dataclasses import asdict
+
+    path = Path(path)
+    info = dict(meta or {})
+    info.setdefault("versions", software_versions())
+    try:
+        meta_json = json.dumps(info, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"checkpoint metadata must be JSON-serialisable: {exc}") from exc
+    payload: dict[str, Any] = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "network": json.dumps(asdict(model.config)),
+        "meta": meta_json,
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+    }
+    if optimizer is not None:
+        payload["optimizer"] = optimizer.state_dict()
+    if rng is not None:
+        payload["rng"] = dict(rng)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read and validate a checkpoint; ``network`` and ``meta`` come back as dicts."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # torch raises many types for a damaged or unsafe file
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a plain-tensor file: {type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else ''}") from exc
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not an nnwarmstart planner checkpoint")
+    if data.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path} has checkpoint format version {data.get('format_version')}, "
+                              f"this nnwarmstart reads version {FORMAT_VERSION}")
+    try:
+        data["network"] = json.loads(data["network"])
+        data["meta"] = json.loads(data["meta"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {path} has unreadable network or metadata: {exc}") from exc
+    if not isinstance(data.get("state_dict"), dict):
+        raise CheckpointError(f"checkpoint {path} holds no state_dict")
+    return data
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu", expect: Mapping[str, Any] | None = None) -> Any:
+    """A :class:`PlannerNet` from a checkpoint, in eval mode. ``expect`` (a network config) must match
+    the stored architecture, else :class:`CheckpointError`."""
+    data = load_checkpoint(path)
+    return model_from_checkpoint(data, path, device, expect)
+
+
+def model_from_checkpoint(data: Mapping[str, Any], path: str | Path, device: str | torch.device = "cpu",
+                          expect: Mapping[str, Any] | None = None) -> Any:
+    """Build the network a loaded checkpoint describes and fill in its weights."""
+    from dataclasses import asdict
+
+    from .network import NetConfig, PlannerNet
+
+    try:
+        cfg = NetConfig.from_dict(data["network"])
+    except (InputError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {path} describes an unknown network: {exc}") from exc
+    if expect is not None:
+        want = asdict(NetConfig.from_dict(expect))
+        diff = {k: (v, want[k]) for k, v in asdict(cfg).items() if want[k] != v}
+        if diff:
+            raise CheckpointError(f"checkpoint {path} does not match the configured network "
+                                  + ", ".join(f"{k}: stored {a!r}, configured {b!r}" for k, (a, b) in diff.items()))
+    model = PlannerNet.from_config(cfg)
+    try:
+        model.load_state_dict(data["state_dict"], strict=True)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"weights in {path} do not fit the stored network {asdict(cfg)}: "
+                              f"{str(exc).splitlines()[0]}") from exc
+    return model.to(device).eval()

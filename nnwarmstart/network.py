@@ -1,0 +1,206 @@
+"""The planner network: (local map, start curvature, goal) -> tree outputs ``phi`` -> B-spline control points.
+
+A small CNN replaces the paper's 10.5 M-parameter network (DESIGN 5): a strided "patchify" convolution
+turns the 128 x 128 map into 32 x 32 cells of 0.8 m at once, three stride-2 convolutions bring it to
+4 x 4, and one dense layer summarises it; a pose MLP encodes the goal and the start curvature; the
+fused features give ``2 * (2**D - 1)`` tanh outputs that :func:`nnwarmstart.bspline.tree_control_points`
+turns into control points (DESIGN 4). Everything downstream of the encoder is the shared, differentiable
+core geometry, so training backpropagates the path loss straight into the weights.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+from .bspline import BSplinePath, n_outputs, tree_control_points
+from .errors import CheckpointError, InputError, ShapeError
+from .footprint import Vehicle
+from .geometry import Pose
+from .grid import LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .losses import LOCAL_ORIGIN
+
+#: Where ``PlannerNet.default()`` looks for the bundled weights.
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "data" / "planner_default.pt"
+
+#: Scales of the pose inputs: goal x and y by the window's length and half width [m]; kappa0 by kappa_max.
+GOAL_SCALE = (LOCAL_SIZE * LOCAL_RESOLUTION, LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)
+#: The SDF channel is ``tanh(sdf / SDF_SCALE)``: detail near obstacles, saturated far away [m].
+SDF_SCALE = 2.0
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Architecture of :class:`PlannerNet`.
+
+    ``depth``: tree depth D (``2**D + 4`` control points). ``width``: channels of the first convolution
+    (the next ones have width, 2 width, 4 width). ``hidden``: size of the map summary and of the fused
+    layer. ``use_sdf``: feed the signed distance field as a second map channel. ``patch``: stride of the
+    first ("patchify") convolution, 4 -> 32 x 32 cells of 0.8 m.
+    """
+
+    depth: int = 3
+    width: int = 32
+    hidden: int = 256
+    use_sdf: bool = True
+    patch: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("depth", "width", "hidden", "patch"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise InputError(f"NetConfig.{name} must be a positive integer, got {value!r}")
+        if LOCAL_SIZE % (self.patch * 8):
+            raise InputError(f"NetConfig.patch must divide {LOCAL_SIZE // 8}, got {self.patch}")
+        if not isinstance(self.use_sdf, bool):
+            raise InputError(f"NetConfig.use_sdf must be a bool, got {self.use_sdf!r}")
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "NetConfig":
+        """From a mapping (a config file section); unknown keys raise :class:`InputError`."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise InputError(f"unknown network setting(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**dict(values))
+
+
+def _as_map(x: Any, name: str, batch: int | None) -> torch.Tensor:
+    if not isinstance(x, torch.Tensor):
+        raise InputError(f"{name} must be a torch tensor, got {type(x).__name__}")
+    if x.ndim != 3 or tuple(x.shape[1:]) != (LOCAL_SIZE, LOCAL_SIZE) or (batch is not None and x.shape[0] != batch):
+        raise ShapeError(f"{name} must have shape (B, {LOCAL_SIZE}, {LOCAL_SIZE}), got {tuple(x.shape)}")
+    return x
+
+
+class PlannerNet(nn.Module):
+    """Map + start curvature + goal -> tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1).
+
+    Inputs follow the dataset contract: ``occupied`` (B, 128, 128) uint8/bool, ``sdf`` (B, 128, 128)
+    float [m] (only when ``use_sdf``), ``goal`` (B, 3) x, y [m], theta [rad] in the start frame,
+    ``kappa0`` (B,) [1/m]. The map window is the paper's (DESIGN 2).
+    """
+
+    def __init__(self, depth: int = 3, width: int = 32, hidden: int = 256, use_sdf: bool = True, patch: int = 4,
+                 vehicle: Vehicle | None = None) -> None:
+        super().__init__()
+        self.config = NetConfig(depth, width, hidden, use_sdf, patch)
+        self.vehicle = vehicle or Vehicle()
+        w, c = width, 2 if use_sdf else 1
+        cells = LOCAL_SIZE // (patch * 8)
+        self.map_encoder = nn.Sequential(
+            nn.Conv2d(c, w, patch, patch), nn.ReLU(),
+            nn.Conv2d(w, w, 3, 2, 1), nn.ReLU(),
+            nn.Conv2d(w, 2 * w, 3, 2, 1), nn.ReLU(),
+            nn.Conv2d(2 * w, 4 * w, 3, 2, 1), nn.ReLU(),
+            nn.Flatten(), nn.Linear(4 * w * cells * cells, hidden), nn.ReLU(),
+        )
+        self.pose_encoder = nn.Sequential(nn.Linear(5, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU())
+        self.head = nn.Sequential(
+            nn.Linear(hidden + 64, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden // 2), nn.ReLU(),
+            nn.Linear(hidden // 2, n_outputs(depth)),
+        )
+        with torch.no_grad():  # start near phi = 0: the smooth naive tree path (DESIGN 4)
+            self.head[-1].weight.mul_(0.1)
+            self.head[-1].bias.zero_()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_config(cls, config: NetConfig | Mapping[str, Any], vehicle: Vehicle | None = None) -> "PlannerNet":
+        """A fresh (randomly initialised) network of the given architecture."""
+        cfg = config if isinstance(config, NetConfig) else NetConfig.from_dict(config)
+        return cls(**asdict(cfg), vehicle=vehicle)
+
+    @classmethod
+    def default(cls, device: str | torch.device = "cpu") -> "PlannerNet":
+        """The bundled trained network (``nnwarmstart/data/planner_default.pt``), in eval mode."""
+        from .checkpoint import load_model
+
+        if not DEFAULT_WEIGHTS.is_file():
+            raise CheckpointError(
+                f"bundled weights {DEFAULT_WEIGHTS} are missing; produce them with "
+                "`nnws train --config configs/default.yaml --out runs/default` and copy "
+                f"runs/default/best.pt to {DEFAULT_WEIGHTS}")
+        return load_model(DEFAULT_WEIGHTS, device=device)
+
+    @property
+    def depth(self) -> int:
+        return self.config.depth
+
+    @property
+    def n_parameters(self) -> int:
+        """Number of trainable parameters."""
+        return sum(p.numel() for p in self.parameters() if p.requires_grad)
+
+    # ------------------------------------------------------------------ inference
+    def encode_inputs(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Network inputs from a batch dict: map channels (B, C, 128, 128) and pose features (B, 5)."""
+        for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.config.use_sdf else ()):
+            if key not in batch:
+                raise InputError(f"batch lacks '{key}' (needs occupied, goal, kappa0{', sdf' if self.config.use_sdf else ''})")
+        goal, kappa0 = batch["goal"], batch["kappa0"]
+        if not isinstance(goal, torch.Tensor) or goal.ndim != 2 or goal.shape[1] != 3:
+            raise ShapeError(f"goal must be a tensor of shape (B, 3), got {getattr(goal, 'shape', type(goal).__name__)}")
+        b = goal.shape[0]
+        if not isinstance(kappa0, torch.Tensor) or tuple(kappa0.shape) != (b,):
+            raise ShapeError(f"kappa0 must be a tensor of shape ({b},), got {getattr(kappa0, 'shape', type(kappa0).__name__)}")
+        ref = next(self.parameters())
+        occ = _as_map(batch["occupied"], "occupied", b).to(ref.device, ref.dtype)
+        channels = [occ]
+        if self.config.use_sdf:
+            sdf = _as_map(batch["sdf"], "sdf", b).to(ref.device, ref.dtype)
+            channels.append(torch.tanh(sdf / SDF_SCALE))
+        maps = torch.stack(channels, 1)
+        goal = goal.to(ref.device, ref.dtype)
+        pose = torch.stack([goal[:, 0] / GOAL_SCALE[0], goal[:, 1] / GOAL_SCALE[1], torch.sin(goal[:, 2]),
+                            torch.cos(goal[:, 2]), kappa0.to(ref.device, ref.dtype) / self.vehicle.kappa_max], 1)
+        return maps, pose
+
+    def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
+        """Tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1)."""
+        maps, pose = self.encode_inputs(batch)
+        features = torch.cat([self.map_encoder(maps), self.pose_encoder(pose)], 1)
+        return torch.tanh(self.head(features))
+
+    def control_points(self, batch: Mapping[str, Any], phi: torch.Tensor | None = None) -> torch.Tensor:
+        """Control points (B, 2**D + 4, 2) in the start frame; differentiable in the weights (or ``phi``)."""
+        phi = self(batch) if phi is None else phi
+        goal = batch["goal"].to(phi.device, phi.dtype)
+        return tree_control_points(goal, batch["kappa0"].to(phi.device, phi.dtype), phi, self.depth)
+
+    def paths(self, batch: Mapping[str, Any]) -> list[BSplinePath]:
+        """One :class:`BSplinePath` per scenario of the batch, in the start frame (no gradient)."""
+        with torch.inference_mode():
+            ctrl = self.control_points(batch).double().cpu().numpy()
+        return [BSplinePath(c) for c in ctrl]
+
+    def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
+        """Single inference: the path for one local window ``grid`` (the paper's 128 x 128 at 0.2 m, start
+        frame) from the origin with start curvature ``kappa0`` to ``goal`` (start frame)."""
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        if grid.shape != (LOCAL_SIZE, LOCAL_SIZE) or not math.isclose(grid.resolution, LOCAL_RESOLUTION) \
+                or not np.allclose(grid.origin, LOCAL_ORIGIN):
+            raise ShapeError(f"the network needs the local window ({LOCAL_SIZE} x {LOCAL_SIZE} cells of "
+                             f"{LOCAL_RESOLUTION} m, origin {LOCAL_ORIGIN}); use OccupancyGrid.local(start)")
+        if not isinstance(goal, Pose):
+            raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
+        batch = {
+            "occupied": torch.from_numpy(grid.occupied.astype(np.uint8))[None],
+            "goal": torch.tensor([[goal.x, goal.y, goal.theta]], dtype=torch.float32),
+            "kappa0": torch.tensor([float(kappa0)], dtype=torch.float32),
+        }
+        if self.config.use_sdf:
+            batch["sdf"] = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32))[None]
+        with torch.inference_mode():
+            phi = self(batch)[0].double().cpu().numpy()
+        ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
+        return BSplinePath(ctrl)
+

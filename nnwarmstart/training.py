@@ -1,0 +1,447 @@
+"""Training of :class:`PlannerNet` with the paper's loss: config, in-memory data, loop, logs, checkpoints.
+
+The loop is deliberately plain: Adam (paper: lr 5e-4, batch 128), one seeded permutation per epoch, a
+checkpoint ``last.pt`` every ``checkpoint_every`` steps and at every epoch end (so a killed run loses
+little and ``resume`` continues exactly where it stopped), ``best.pt`` by validation accuracy, a CSV
+row and a redrawn learning-curve PNG per epoch. Validation accuracy is judged by a function passed in
+(the command layer passes the exact checker of ``eval``; the core must not import it); without one, the
+fast SDF judgement :func:`nnwarmstart.losses.feasible_by_sdf` is used.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+import torch
+
+from .checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
+from .errors import CheckpointError, InputError, MapFileError, ShapeError
+from .footprint import Vehicle
+from .grid import LOCAL_SIZE
+from .losses import LossConfig, feasible_by_sdf, path_samples, planner_loss
+from .network import NetConfig, PlannerNet
+
+#: A validation judge: control points (B, N, 2) float64 CPU and the CPU batch -> feasible (B,) bool.
+Judge = Callable[[torch.Tensor, Mapping[str, torch.Tensor]], torch.Tensor]
+
+#: Quantisation step of the SDF kept in memory for training [m] (int8: -3.2 m to 3.175 m; the loss and
+#: the network input only look at distances below about 2 m).
+SDF_STEP = 0.025
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where the scenario shards are and how many to use (``None`` = all)."""
+
+    train: str = "data/train"
+    val: str = "data/val"
+    train_limit: int | None = None
+    val_limit: int | None = 1000
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Optimisation settings: ``seed``, ``epochs``, ``batch_size``, Adam ``lr``, gradient-norm clip,
+    mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` (None = unlimited) and torch
+    CPU ``threads`` (None = torch's default)."""
+
+    seed: int = 0
+    epochs: int = 20
+    batch_size: int = 128
+    lr: float = 5e-4
+    grad_clip: float = 10.0
+    checkpoint_every: int = 200
+    max_minutes: float | None = None
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
+            raise InputError("epochs, batch_size and checkpoint_every must be >= 1")
+        if not (self.lr > 0 and self.grad_clip > 0):
+            raise InputError("lr and grad_clip must be positive")
+        if self.max_minutes is not None and not self.max_minutes > 0:
+            raise InputError(f"max_minutes must be positive, got {self.max_minutes}")
+
+
+def _section(cls: type, values: Any, name: str) -> Any:
+    if values is None:
+        return cls()
+    if not isinstance(values, Mapping):
+        raise InputError(f"config section '{name}' must be a mapping, got {type(values).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise InputError(f"unknown setting(s) {sorted(unknown)} in section '{name}'; known: {sorted(known)}")
+    try:
+        return cls(**dict(values))
+    except TypeError as exc:
+        raise InputError(f"bad section '{name}': {exc}") from exc
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A whole training run, as read from a YAML file with sections ``data``, ``network``, ``loss``, ``training``."""
+
+    data: DataConfig = field(default_factory=DataConfig)
+    network: NetConfig = field(default_factory=NetConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    training: OptimConfig = field(default_factory=OptimConfig)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "TrainConfig":
+        unknown = set(values) - {"data", "network", "loss", "training"}
+        if unknown:
+            raise InputError(f"unknown config section(s) {sorted(unknown)}; known: data, network, loss, training")
+        return cls(_section(DataConfig, values.get("data"), "data"), _section(NetConfig, values.get("network"), "network"),
+                   _section(LossConfig, values.get("loss"), "loss"), _section(OptimConfig, values.get("training"), "training"))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainConfig":
+        """Read a YAML config; a missing or malformed file raises :class:`MapFileError`/:class:`InputError`."""
+        import yaml
+
+        path = Path(path)
+        try:
+            values = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise MapFileError(f"cannot read training config {path}: {exc}") from exc
+        except yaml.YAMLError as exc:
+            raise InputError(f"training config {path} is not valid YAML: {exc}") from exc
+        if not isinstance(values, Mapping):
+            raise InputError(f"training config {path} must hold a mapping of sections")
+        return cls.from_dict(values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"data": asdict(self.data), "network": asdict(self.network), "loss": asdict(self.loss),
+                "training": asdict(self.training)}
+
+    def with_overrides(self, **training: Any) -> "TrainConfig":
+        """A copy with some ``training`` (or ``train_limit``/``val_limit`` data) settings replaced."""
+        data = {k: training.pop(k) for k in ("train_limit", "val_limit") if k in training}
+        return TrainConfig(DataConfig(**{**asdict(self.data), **data}), self.network, self.loss,
+                           OptimConfig(**{**asdict(self.training), **training}))
+
+
+# ---------------------------------------------------------------------------------------------- data
+class PackedScenarios:
+    """Scenarios held in memory for fast batching: occupancy bit-packed, SDF as int8 (``SDF_STEP`` m),
+    goal (n, 3), kappa0 (n,), reference poses (n, R, 4), category (n,). About 18 kB per scenario."""
+
+    def __init__(self, occupied: np.ndarray, sdf: Any, goal: Any, kappa0: Any, reference: Any,
+                 category: Any | None = None) -> None:
+        occ = np.asarray(occupied)
+        n = occ.shape[0]
+        if occ.shape != (n, LOCAL_SIZE, LOCAL_SIZE):
+            raise ShapeError(f"occupied must be (n, {LOCAL_SIZE}, {LOCAL_SIZE}), got {occ.shape}")
+        sdf_t = torch.as_tensor(np.asarray(sdf, dtype=np.float32))
+        if tuple(sdf_t.shape) != occ.shape:
+            raise ShapeError(f"sdf must have the shape of occupied {occ.shape}, got {tuple(sdf_t.shape)}")
+        self.occupied = np.packbits(occ.reshape(n, -1) > 0, axis=1)
+        self.sdf = torch.clamp(torch.round(sdf_t / SDF_STEP), -128, 127).to(torch.int8)
+        self.goal = torch.as_tensor(np.asarray(goal, dtype=np.float32)).reshape(n, 3)
+        self.kappa0 = torch.as_tensor(np.asarray(kappa0, dtype=np.float32)).reshape(n)
+        self.reference = torch.as_tensor(np.asarray(reference, dtype=np.float32))
+        if self.reference.ndim != 3 or self.reference.shape[0] != n or self.reference.shape[2] < 3:
+            raise ShapeError(f"reference must be (n, R, >=3), got {tuple(self.reference.shape)}")
+        self.category = torch.as_tensor(np.zeros(n, np.int64) if category is None else np.asarray(category, np.int64)).reshape(n)
+
+    def __len__(self) -> int:
+        return int(self.goal.shape[0])
+
+    @classmethod
+    def from_dataset(cls, dataset: Any, limit: int | None = None, progress: bool = True,
+                     desc: str = "loading scenarios") -> "PackedScenarios":
+        """Read the first ``limit`` items of a dataset of dicts (the :class:`ScenarioDataset` contract)."""
+        from tqdm import tqdm
+
+        n = len(dataset) if limit is None else min(int(limit), len(dataset))
+        if n < 1:
+            raise InputError("the dataset holds no scenarios")
+        occ = np.empty((n, LOCAL_SIZE, LOCAL_SIZE), np.uint8)
+        sdf = np.empty((n, LOCAL_SIZE, LOCAL_SIZE), np.float32)
+        goal = np.empty((n, 3), np.float32)
+        kappa0 = np.empty(n, np.float32)
+        cat = np.zeros(n, np.int64)
+        refs = []
+        for i in tqdm(range(n), desc=desc, disable=not progress, leave=False):
+            item = dataset[i]
+            occ[i] = np.asarray(item["occupied"])
+            sdf[i] = np.asarray(item["sdf"])
+            goal[i] = np.asarray(item["goal"])
+            kappa0[i] = float(item["kappa0"])
+            refs.append(np.asarray(item["reference"], np.float32))
+            if "category" in item:
+                cat[i] = int(item["category"])
+        return cls(occ, sdf, goal, kappa0, np.stack(refs), cat)
+
+    def batch(self, index: Any, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+        """Scenarios ``index`` as a batch dict (occupied uint8, sdf float32 [m], goal, kappa0, reference, category)."""
+        idx = torch.as_tensor(index, dtype=torch.long).reshape(-1)
+        occ = np.unpackbits(self.occupied[idx.numpy()], axis=1, count=LOCAL_SIZE * LOCAL_SIZE)
+        out = {
+            "occupied": torch.from_numpy(occ.reshape(-1, LOCAL_SIZE, LOCAL_SIZE)),
+            "sdf": self.sdf[idx].to(torch.float32) * SDF_STEP,
+            "goal": self.goal[idx], "kappa0": self.kappa0[idx], "reference": self.reference[idx],
+            "category": self.category[idx],
+        }
+        return {k: v.to(device) for k, v in out.items()}
+
+
+def load_split(directory: str | Path, limit: int | None = None, progress: bool = True) -> PackedScenarios:
+    """A split from scenario shards (:class:`nnwarmstart.dataset.ScenarioDataset`) packed in memory."""
+    from .dataset import ScenarioDataset
+
+    return PackedScenarios.from_dataset(ScenarioDataset(directory), limit, progress, desc=f"loading {directory}")
+
+
+# ---------------------------------------------------------------------------------------------- judging
+def sdf_judge(ctrl: torch.Tensor, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """The default validation judge: :func:`feasible_by_sdf` on the batch's SDF."""
+    return feasible_by_sdf(ctrl, batch["sdf"].to(ctrl.dtype))
+
+
+@dataclass
+class Evaluation:
+    """Validation figures: mean loss and its terms, accuracy by the judge and by the SDF proxy, mean of
+    the maximum |kappa| [1/m]."""
+
+    loss: float
+    accuracy: float
+    accuracy_sdf: float
+    mean_max_kappa: float
+    curv: float
+    coll: float
+    sdf: float
+
+
+def evaluate_model(model: PlannerNet, data: PackedScenarios, loss_cfg: LossConfig, judge: Judge | None = None,
+                   device: str | torch.device = "cpu", batch_size: int = 256, vehicle: Vehicle | None = None) -> Evaluation:
+    """Loss terms and accuracy of ``model`` on ``data`` (no gradient)."""
+    was_training = model.training
+    model.eval()
+    sums = dict(loss=0.0, ok=0.0, ok_sdf=0.0, kmax=0.0, curv=0.0, coll=0.0, sdf=0.0)
+    n = len(data)
+    with torch.no_grad():
+        for lo in range(0, n, batch_size):
+            batch = data.batch(torch.arange(lo, min(lo + batch_size, n)), device)
+            phi = model(batch)
+            ctrl = model.control_points(batch, phi)
+            terms = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, loss_cfg)
+            sums["loss"] += float(terms.total.sum())
+            sums["curv"] += float(terms.curv.sum())
+            sums["coll"] += float(terms.coll.sum())
+            sums["sdf"] += float(terms.sdf.sum())
+            c64 = model.control_points(batch, phi.double()).cpu()
+            cpu = {k: v.cpu() for k, v in batch.items()}
+            by_sdf = sdf_judge(c64, cpu)
+            sums["ok_sdf"] += float(by_sdf.sum())
+            sums["ok"] += float((judge(c64, cpu) if judge is not None else by_sdf).sum())
+            sums["kmax"] += float(path_samples(c64, loss_cfg.samples)[1].abs().amax(-1).sum())
+    model.train(was_training)
+    return Evaluation(sums["loss"] / n, sums["ok"] / n, sums["ok_sdf"] / n, sums["kmax"] / n,
+                      sums["curv"] / n, sums["coll"] / n, sums["sdf"] / n)
+
+
+# ---------------------------------------------------------------------------------------------- logs
+HISTORY_FIELDS = ["epoch", "step", "train_loss", "val_loss", "val_accuracy", "val_accuracy_sdf", "val_mean_max_kappa",
+                  "val_curv", "val_coll", "val_sdf", "epoch_seconds", "elapsed_seconds"]
+
+
+def write_history(rows: Iterable[Mapping[str, Any]], out_dir: Path) -> None:
+    """Rewrite ``history.csv`` and ``learning_curve.png`` from all rows so far."""
+    rows = list(rows)
+    with open(out_dir / "history.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, HISTORY_FIELDS)
+        writer.writeheader()
+        writer.writerows({k: r.get(k) for k in HISTORY_FIELDS} for r in rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [r["epoch"] for r in rows]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.plot(ep, [r["train_loss"] for r in rows], "o-", label="train")
+    ax1.plot(ep, [r["val_loss"] for r in rows], "s-", label="validation")
+    ax1.set_yscale("log")
+    ax1.set_xlabel("epoch")
+    ax1.set_ylabel("mean loss")
+    ax1.legend()
+    ax2.plot(ep, [100 * r["val_accuracy"] for r in rows], "o-", label="judge (DESIGN 7)")
+    ax2.plot(ep, [100 * r["val_accuracy_sdf"] for r in rows], "--", label="SDF proxy")
+    ax2.set_xlabel("epoch")
+    ax2.set_ylabel("validation accuracy [%]")
+    ax2.set_ylim(0, 100)
+    ax2.grid(alpha=0.3)
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "learning_curve.png", dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------- loop
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`: per-epoch ``history`` rows, the best validation accuracy and where the
+    checkpoints are; ``finished`` is False when the time budget stopped the run early."""
+
+    history: list[dict[str, Any]]
+    best_accuracy: float
+    best_path: Path
+    last_path: Path
+    finished: bool
+
+
+def _resumable(stored: Mapping[str, Any], current: Mapping[str, Any]) -> list[str]:
+    """Settings that must not change between a run and its resumption (epochs and budget may)."""
+    diffs = []
+    for section in ("data", "network", "loss", "training"):
+        a, b = stored.get(section, {}), current[section]
+        for key, value in b.items():
+            if section == "training" and key in ("epochs", "max_minutes", "checkpoint_every", "threads"):
+                continue
+            if a.get(key) != value:
+                diffs.append(f"{section}.{key}: stored {a.get(key)!r}, now {value!r}")
+    return diffs
+
+
+def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume: bool = False,
+          judge: Judge | None = None, train_data: PackedScenarios | None = None,
+          val_data: PackedScenarios | None = None, progress: bool = True, judge_name: str = "sdf") -> TrainResult:
+    """Train a :class:`PlannerNet` as ``config`` says, writing checkpoints and logs to ``out_dir``.
+
+    ``train_data``/``val_data`` default to the shards named in ``config.data``. ``resume`` continues from
+    ``out_dir/last.pt`` (its settings must match, else :class:`CheckpointError`)."""
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    opt_cfg = config.training
+    if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
+        raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise InputError("--device cuda was asked for, but torch sees no CUDA device")
+    if opt_cfg.threads:
+        torch.set_num_threads(int(opt_cfg.threads))
+    torch.manual_seed(opt_cfg.seed)
+    np.random.seed(opt_cfg.seed)
+    cfg_dict = config.to_dict()
+    last_path, best_path = out / "last.pt", out / "best.pt"
+
+    model = PlannerNet.from_config(config.network).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=opt_cfg.lr)
+    state = {"epoch": 0, "step_in_epoch": 0, "global_step": 0, "best_accuracy": -1.0, "history": [],
+             "running_loss": 0.0, "running_count": 0, "elapsed": 0.0}
+    if resume and last_path.exists():
+        data = load_checkpoint(last_path)
+        diffs = _resumable(data["meta"].get("config", {}), cfg_dict)
+        if diffs:
+            raise CheckpointError(f"cannot resume {last_path}: the config changed ({'; '.join(diffs)})")
+        model = model_from_checkpoint(data, last_path, device, expect=asdict(config.network)).train()
+        optimizer = torch.optim.Adam(model.parameters(), lr=opt_cfg.lr)
+        try:
+            optimizer.load_state_dict(data["optimizer"])
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(f"{last_path} holds no usable optimizer state: {exc}") from exc
+        state.update(data["meta"]["state"])
+    elif resume:
+        raise CheckpointError(f"--resume: no checkpoint {last_path} to resume from")
+    model.train()
+
+    if train_data is None:
+        train_data = load_split(config.data.train, config.data.train_limit, progress)
+    elif config.data.train_limit is not None and len(train_data) > config.data.train_limit:
+        train_data = _subset(train_data, config.data.train_limit)
+    if val_data is None:
+        val_data = load_split(config.data.val, config.data.val_limit, progress)
+    elif config.data.val_limit is not None and len(val_data) > config.data.val_limit:
+        val_data = _subset(val_data, config.data.val_limit)
+    vehicle = model.vehicle
+    n = len(train_data)
+    budget = math.inf if opt_cfg.max_minutes is None else 60.0 * opt_cfg.max_minutes
+    t_start = time.perf_counter()
+    elapsed0 = float(state["elapsed"])
+
+    def meta() -> dict[str, Any]:
+        state["elapsed"] = elapsed0 + time.perf_counter() - t_start
+        return {"config": cfg_dict, "state": state, "device": str(device), "judge": judge_name,
+                "n_parameters": model.n_parameters, "train_size": n, "val_size": len(val_data)}
+
+    def save_last() -> None:
+        save_checkpoint(last_path, model, meta(), optimizer)
+
+    def end_epoch(epoch_value: float, epoch_seconds: float) -> None:
+        ev = evaluate_model(model, val_data, config.loss, judge, device, vehicle=vehicle)
+        model.train()
+        row = {"epoch": round(epoch_value, 3), "step": state["global_step"],
+               "train_loss": state["running_loss"] / max(state["running_count"], 1),
+               "val_loss": ev.loss, "val_accuracy": ev.accuracy, "val_accuracy_sdf": ev.accuracy_sdf,
+               "val_mean_max_kappa": ev.mean_max_kappa, "val_curv": ev.curv, "val_coll": ev.coll, "val_sdf": ev.sdf,
+               "epoch_seconds": round(epoch_seconds, 2), "elapsed_seconds": round(elapsed0 + time.perf_counter() - t_start, 2)}
+        state["history"].append(row)
+        write_history(state["history"], out)
+        if ev.accuracy > state["best_accuracy"]:
+            state["best_accuracy"] = ev.accuracy
+            save_checkpoint(best_path, model, {**meta(), "metrics": row})
+        if progress:
+            tqdm.write(f"epoch {row['epoch']}: train loss {row['train_loss']:.4g}, val loss {ev.loss:.4g}, "
+                       f"val accuracy {100 * ev.accuracy:.1f}% ({judge_name}), SDF proxy {100 * ev.accuracy_sdf:.1f}%, "
+                       f"mean max kappa {ev.mean_max_kappa:.3f}, {epoch_seconds:.0f} s")
+
+    finished = True
+    for epoch in range(int(state["epoch"]), opt_cfg.epochs):
+        gen = torch.Generator().manual_seed(opt_cfg.seed * 100_003 + epoch)
+        batches = torch.randperm(n, generator=gen).split(opt_cfg.batch_size)
+        t_epoch = time.perf_counter()
+        bar = tqdm(range(int(state["step_in_epoch"]), len(batches)), desc=f"epoch {epoch + 1}/{opt_cfg.epochs}",
+                   disable=not progress, leave=False, initial=int(state["step_in_epoch"]), total=len(batches))
+        stopped = False
+        for k in bar:
+            batch = train_data.batch(batches[k], device)
+            ctrl = model.control_points(batch)
+            terms = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss)
+            loss = terms.total.mean()
+            optimizer.zero_grad(set_to_none=True)
+            if torch.isfinite(loss):
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
+                optimizer.step()
+                state["running_loss"] += float(loss)
+                state["running_count"] += 1
+            state["global_step"] += 1
+            state["step_in_epoch"] = k + 1
+            bar.set_postfix(loss=f"{state['running_loss'] / max(state['running_count'], 1):.3g}")
+            if (k + 1) % opt_cfg.checkpoint_every == 0:
+                save_last()
+            if time.perf_counter() - t_start > budget:
+                stopped = True
+                break
+        bar.close()
+        if stopped and state["step_in_epoch"] < len(batches):
+            end_epoch(epoch + state["step_in_epoch"] / len(batches), time.perf_counter() - t_epoch)
+            state["history"][-1]["partial"] = True
+            save_last()
+            finished = False
+            break
+        state.update(epoch=epoch + 1, step_in_epoch=0)
+        end_epoch(epoch + 1, time.perf_counter() - t_epoch)
+        state.update(running_loss=0.0, running_count=0)
+        save_last()
+        if stopped:
+            finished = epoch + 1 >= opt_cfg.epochs
+            break
+    return TrainResult(state["history"], float(state["best_accuracy"]), best_path, last_path, finished)
+
+
+def _subset(data: PackedScenarios, limit: int) -> PackedScenarios:
+    sub = object.__new__(PackedScenarios)
+    sub.occupied = data.occupied[:limit]
+    for name in ("sdf", "goal", "kappa0", "reference", "category"):
+        setattr(sub, name, getattr(data, name)[:limit])
+    return sub
