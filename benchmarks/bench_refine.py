@@ -1,0 +1,142 @@
+"""CasADi/IPOPT refinement: build time, per-call time, iterations, statuses and exact feasibility.
+
+``python benchmarks/bench_refine.py [--n 200] [--compile] [--json out.json]``
+
+Scenarios are the first ``n`` of the fixed test split (``SPLITS["test"]``). Seeds, each refined once:
+``naive`` (``tree_path(..., phi=0)``), ``fit`` (least-squares fit of the tree spline to the scenario's
+feasible reference: a stand-in for a good network output) and ``fit+<sigma>`` (the fit with Gaussian
+noise of sigma metres on its inner control points: a worse network). Per seed kind it reports the
+median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's field,
+with the grid's SDF computed beforehand as the planner does for the network input, and the IPOPT
+call alone), iterations, status counts, and how many ``solved`` paths pass the exact checker
+(``eval.feasibility.check_feasible``, DESIGN 7). The machine's load average is printed: timings on a
+shared machine are noisy, CPU time less so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from eval.feasibility import check_feasible
+from nnwarmstart.bspline import n_outputs, tree_path
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.scenarios import SPLITS, generate
+from optimizer import Refiner, RefinerConfig
+from optimizer.fit import fit_reference, perturb
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=float)
+    return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "mean": float(np.mean(a))}
+
+
+def seeds_for(kind: str, scenarios: list, rng: np.random.Generator, n_control: int) -> list:
+    """Seed paths of one kind (``naive``, ``fit`` or ``fit+<sigma>``) for every scenario."""
+    depth = int(np.log2(n_control - 4))
+    out = []
+    for sc in scenarios:
+        if kind == "naive":
+            out.append(tree_path(sc.start, sc.goal, np.zeros(n_outputs(depth)), depth))
+            continue
+        seed = fit_reference(sc.start, sc.goal, sc.reference, n_control)
+        if kind.startswith("fit+"):
+            seed = perturb(seed, float(kind[4:]), rng)
+        elif kind != "fit":
+            raise ValueError(f"unknown seed kind {kind!r}")
+        out.append(seed)
+    return out
+
+
+def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress: bool = True) -> dict:
+    """Refine every scenario from every seed kind; returns the figures as a JSON-ready dict."""
+    vehicle = Vehicle()
+    split_seed, _ = SPLITS["test"]
+    scenarios = generate(n, split_seed)
+    for sc in scenarios:
+        sc.grid.sdf  # computed once per map, as the planner does for the network's input
+    t0 = time.perf_counter()
+    refiner = Refiner(vehicle, config)
+    build_s = time.perf_counter() - t0
+    rng = np.random.default_rng(seed)
+    result: dict = {"n": n, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s, "kinds": {}}
+    for kind in kinds:
+        seeds = seeds_for(kind, scenarios, rng, config.n_control)
+        rows = []
+        for sc, s in tqdm(list(zip(scenarios, seeds)), desc=kind, disable=not progress, leave=False):
+            c0 = time.process_time()
+            res = refiner.refine(sc.grid, sc.start, sc.goal, s)
+            cpu_ms = (time.process_time() - c0) * 1e3
+            seed_ok = check_feasible(s, sc.grid, vehicle, sc.start, sc.goal).ok
+            exact_ok = check_feasible(res.path, sc.grid, vehicle, sc.start, sc.goal).ok if res.solved else None
+            rows.append({"category": sc.category, "status": res.status, "iterations": res.iterations,
+                         "total_ms": res.total_ms, "solve_ms": res.solve_ms, "cpu_ms": cpu_ms,
+                         "seed_feasible": seed_ok, "solved_feasible": exact_ok})
+        solved = [r for r in rows if r["status"] == "solved"]
+        passed = sum(1 for r in solved if r["solved_feasible"])
+        by_cat: dict[str, list[int]] = {}
+        for r in rows:
+            c = by_cat.setdefault(r["category"], [0, 0])
+            c[0] += r["status"] == "solved" and bool(r["solved_feasible"])
+            c[1] += 1
+        result["kinds"][kind] = {
+            "total_ms": _stats([r["total_ms"] for r in rows]),
+            "solve_ms": _stats([r["solve_ms"] for r in rows]),
+            "cpu_ms": _stats([r["cpu_ms"] for r in rows]),
+            "iterations": _stats([r["iterations"] for r in rows]),
+            "status": dict(Counter(r["status"] for r in rows)),
+            "seed_feasible": sum(r["seed_feasible"] for r in rows),
+            "solved": len(solved),
+            "solved_pass_exact": passed,
+            "solved_pass_rate": passed / len(solved) if solved else float("nan"),
+            "feasible_after_refine": passed,
+            "by_category_feasible": {k: f"{v[0]}/{v[1]}" for k, v in sorted(by_cat.items())},
+            "rows": rows,
+        }
+    result["load_average"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return result
+
+
+def report(result: dict) -> str:
+    lines = [f"Refiner build {result['build_s']:.2f} s; {result['n']} test scenarios; load average "
+             f"{result['load_average']:.2f} (2 cores)"]
+    for kind, k in result["kinds"].items():
+        t, s, c, it = k["total_ms"], k["solve_ms"], k["cpu_ms"], k["iterations"]
+        lines.append(
+            f"  {kind:>9}: refine wall median {t['median']:.1f} ms, p95 {t['p95']:.1f} ms (IPOPT call {s['median']:.1f} / "
+            f"{s['p95']:.1f}); CPU median {c['median']:.1f} ms, p95 {c['p95']:.1f}; iterations median {it['median']:.0f}, "
+            f"p95 {it['p95']:.0f}; status {k['status']}; seeds feasible {k['seed_feasible']}/{result['n']}; "
+            f"solved passing the exact checker {k['solved_pass_exact']}/{k['solved']} "
+            f"({100 * k['solved_pass_rate']:.1f} %); by category {k['by_category_feasible']}")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
+    ap.add_argument("--kinds", default="naive,fit,fit+0.2", help="seed kinds, comma separated (default naive,fit,fit+0.2)")
+    ap.add_argument("--compile", action="store_true", help="RefinerConfig(compile=True): gcc-compiled derivatives")
+    ap.add_argument("--time-limit", type=float, default=None, help="IPOPT time limit per call [s] (default: config's)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise")
+    ap.add_argument("--json", type=Path, default=None, help="write all figures (and per-call rows) to this JSON file")
+    args = ap.parse_args()
+    cfg = RefinerConfig(compile=args.compile)
+    if args.time_limit is not None:
+        cfg = RefinerConfig(compile=args.compile, time_limit=args.time_limit)
+    result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed)
+    print(report(result))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1, default=str))
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
