@@ -76,7 +76,10 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
             cpu_ms = (time.process_time() - c0) * 1e3
             seed_ok = check_feasible(s, sc.grid, vehicle, sc.start, sc.goal).ok
             exact_ok = check_feasible(res.path, sc.grid, vehicle, sc.start, sc.goal).ok if res.solved else None
+            max_k = float(np.abs(res.path.sample(512).kappa).max())
+            seed_k = float(np.abs(s.sample(512).kappa).max())
             rows.append({"category": sc.category, "status": res.status, "iterations": res.iterations,
+                         "max_kappa": max_k, "seed_max_kappa": seed_k,
                          "total_ms": res.total_ms, "solve_ms": res.solve_ms, "cpu_ms": cpu_ms,
                          "seed_feasible": seed_ok, "solved_feasible": exact_ok})
         solved = [r for r in rows if r["status"] == "solved"]
@@ -98,6 +101,8 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
             "solved_pass_rate": passed / len(solved) if solved else float("nan"),
             "feasible_after_refine": passed,
             "by_category_feasible": {k: f"{v[0]}/{v[1]}" for k, v in sorted(by_cat.items())},
+            "solved_mean_max_kappa": float(np.mean([r["max_kappa"] for r in solved])) if solved else float("nan"),
+            "seed_mean_max_kappa": float(np.mean([r["seed_max_kappa"] for r in rows])),
             "rows": rows,
         }
     result["load_average"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -114,7 +119,8 @@ def report(result: dict) -> str:
             f"{s['p95']:.1f}); CPU median {c['median']:.1f} ms, p95 {c['p95']:.1f}; iterations median {it['median']:.0f}, "
             f"p95 {it['p95']:.0f}; status {k['status']}; seeds feasible {k['seed_feasible']}/{result['n']}; "
             f"solved passing the exact checker {k['solved_pass_exact']}/{k['solved']} "
-            f"({100 * k['solved_pass_rate']:.1f} %); by category {k['by_category_feasible']}")
+            f"({100 * k['solved_pass_rate']:.1f} %); mean max |kappa| solved {k['solved_mean_max_kappa']:.3f} "
+            f"(seeds {k['seed_mean_max_kappa']:.3f}); feasible after refinement by category {k['by_category_feasible']}")
     return "\n".join(lines)
 
 
@@ -124,12 +130,17 @@ def main() -> None:
     ap.add_argument("--kinds", default="naive,fit,fit+0.2", help="seed kinds, comma separated (default naive,fit,fit+0.2)")
     ap.add_argument("--compile", action="store_true", help="RefinerConfig(compile=True): gcc-compiled derivatives")
     ap.add_argument("--time-limit", type=float, default=None, help="IPOPT time limit per call [s] (default: config's)")
+    ap.add_argument("--optimise", action="store_true",
+                    help="IPOPT's own acceptable-stop tolerances instead of stopping at the first feasible iterate")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise")
     ap.add_argument("--json", type=Path, default=None, help="write all figures (and per-call rows) to this JSON file")
     args = ap.parse_args()
-    cfg = RefinerConfig(compile=args.compile)
+    changes: dict = {"compile": args.compile}
     if args.time_limit is not None:
-        cfg = RefinerConfig(compile=args.compile, time_limit=args.time_limit)
+        changes["time_limit"] = args.time_limit
+    if args.optimise:
+        changes.update(acceptable_iter=15, acceptable_tol=1e-6, acceptable_compl_inf_tol=1e-2)
+    cfg = RefinerConfig(**changes)
     result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed)
     print(report(result))
     if args.json is not None:

@@ -24,7 +24,8 @@ class RefinerConfig:
     Constraints
         ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
         speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint (also
-        at the goal; cheaper than disc samples, so denser); ``n_discs``: discs of
+        at the goal; cheaper than disc samples, so denser); ``lift_curvature``: give the curvature
+        samples lifted variables too (sparser derivatives, but a KKT system twice as large: measured slower); ``n_discs``: discs of
         ``Vehicle.disc_cover`` (fewer discs are cheaper but wider than the car); ``margin`` [m]: clearance
         each disc keeps beyond its radius, covering the field's error at cell corners and the footprint
         between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free at the samples, so the
@@ -47,7 +48,11 @@ class RefinerConfig:
         ``compl_inf_tol`` (complementarity: a looser value stops IPOPT while the inequalities still have slack);
         ``acceptable_iter``, ``acceptable_tol``, ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``:
         IPOPT's "acceptable" stop after that many consecutive iterates within these (looser) optimality
-        tolerances; the constraints must still hold within ``constr_viol_tol``;
+        tolerances; the constraints must still hold within ``constr_viol_tol``. The defaults (1 and
+        1e10) stop at the first iterate that meets every constraint: feasibility first, as a warm
+        start needs (the objective then only shapes the way there); ``acceptable_iter=15,
+        acceptable_tol=1e-6, acceptable_compl_inf_tol=1e-2`` (IPOPT's own) optimise further (measured:
+        about twice the iterations);
         ``hessian``: ``"exact"`` or ``"limited-memory"``; ``mu_strategy``; ``mu_init``;
         ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
         ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction, so ``"none"``);
@@ -65,6 +70,7 @@ class RefinerConfig:
     pad_cells: int = 16
     n_samples: int = 24
     n_kappa_samples: int = 48
+    lift_curvature: bool = False
     n_discs: int = 4
     verify_samples: int = 256
     margin: float = 0.1
@@ -84,7 +90,7 @@ class RefinerConfig:
     acceptable_iter: int = 1
     acceptable_tol: float = 1e10
     acceptable_dual_inf_tol: float = 1e10
-    acceptable_compl_inf_tol: float = 1e-2
+    acceptable_compl_inf_tol: float = 1e10
     hessian: str = "exact"
     mu_strategy: str = "monotone"
     mu_init: float = 1e-2
@@ -123,6 +129,8 @@ class RefinerConfig:
         opts = self.ipopt_options
         if not isinstance(opts, tuple) or not all(isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str) for o in opts):
             raise InputError(f"RefinerConfig.ipopt_options must be a tuple of (name, value) pairs, got {opts!r}")
+        if not isinstance(self.lift_curvature, bool):
+            raise InputError(f"RefinerConfig.lift_curvature must be a bool, got {self.lift_curvature!r}")
         if not isinstance(self.compile, bool):
             raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
         if not isinstance(self.least_squares_multipliers, bool):

@@ -212,13 +212,18 @@ class Refiner:
         self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
         bd0, bd1, bk1, bk2 = (ca.DM(b_) for b_ in self._lift_np)
         zd = ca.SX.sym("zd", 4, m)
-        zk = ca.SX.sym("zk", 4, mk + 1)
         tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
         tied_k = ca.vertcat(ca.mtimes(bk1, ctrl).T / l0, ca.mtimes(bk2, ctrl).T / l0)
-        eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+        if cfg.lift_curvature:
+            zk = ca.SX.sym("zk", 4, mk + 1)
+            eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+        else:
+            zk = ca.SX.sym("zk", 4, 0)
+            eq = ca.vec(zd - tied_d)
         self._n_eq = eq.shape[0]
         xy, d1 = zd[0:2, :], zd[2:4, :]
-        k1, k2 = zk[0:2, :], zk[2:4, :]
+        kz = zk if cfg.lift_curvature else tied_k
+        k1, k2 = kz[0:2, :], kz[2:4, :]
         speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
         kspeed2 = k1[0, :] ** 2 + k1[1, :] ** 2
         kappa = ((k1[0, :] * k2[1, :] - k1[1, :] * k2[0, :]) / kspeed2 ** 1.5 / l0).T
@@ -349,6 +354,8 @@ class Refiner:
         l0 = ps[7]
         b0, b1, k1, k2 = self._lift_np
         zd = np.vstack([(b0 @ ctrl).T, (b1 @ ctrl).T / l0])
+        if not self.config.lift_curvature:
+            return zd.ravel(order="F")
         zk = np.vstack([(k1 @ ctrl).T / l0, (k2 @ ctrl).T / l0])
         return np.concatenate([zd.ravel(order="F"), zk.ravel(order="F")])
 
