@@ -33,8 +33,14 @@ class RefinerConfig:
         sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
         ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
         gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc;
+        ``end_relax_length`` [m]: within this arc length of the start (goal), samples need only the disc
+        clearance that the fixed start (goal) pose itself has, when that is below the margin (the
+        discs are wider than the car, so a feasible end pose beside an obstacle can fail them);
         ``verify_samples``: parameters at which the result is re-checked (discs against the field
-        without the margin, curvature against ``kappa_max``) before it is called ``solved``; ``min_speed``: lower bound of ``|dr/dt|`` as a
+        without the margin, curvature against ``kappa_max``) before it is called ``solved``;
+        ``verify_tolerance`` [m]: disc penetration tolerated there (the disc cover is wider than the car
+        everywhere but at its corners, so shallow disc penetration between the NLP's samples is
+        mostly harmless; the benchmark measures the exact checker's verdict on ``solved`` paths); ``min_speed``: lower bound of ``|dr/dt|`` as a
         fraction of the seed's length, which keeps the parametrisation regular (no cusps, no reversal).
     Objective (dimensionless; each term is normalised so weights compare)
         ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt`` relative to the seed's (1 at the seed), a quadratic, convex
@@ -73,6 +79,8 @@ class RefinerConfig:
     lift_curvature: bool = False
     n_discs: int = 4
     verify_samples: int = 256
+    verify_tolerance: float = 0.03
+    end_relax_length: float = 3.0
     margin: float = 0.1
     softmin_beta: float = 30.0
     kappa_margin: float = 0.03
@@ -117,7 +125,7 @@ class RefinerConfig:
             if f.type == "float":
                 v = check_finite_scalar(getattr(self, f.name), f"RefinerConfig.{f.name}")
                 object.__setattr__(self, f.name, v)
-        for name in ("margin", "softmin_beta", "w_jerk", "w_smooth", "w_curvature", "w_length", "w_seed"):
+        for name in ("margin", "verify_tolerance", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth", "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",

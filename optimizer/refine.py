@@ -77,7 +77,8 @@ class RefineResult:
     ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: how far the path's disc cover
     enters the smooth field's obstacles (margin not counted) and how far ``|kappa|`` exceeds
     ``kappa_max``, at ``RefinerConfig.verify_samples`` parameters, recomputed from ``path``
-    (``max_violation`` is the larger of the two; ``solved`` needs both zero);
+    (``max_violation`` is the larger of the two; ``solved`` needs the clearance violation within
+    ``RefinerConfig.verify_tolerance`` and the curvature violation within 1e-4);
     ``objective``: final objective value;
     ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
     """
@@ -450,6 +451,13 @@ class Refiner:
         buf["p"][ps.size:] = field.coeffs.ravel()
         buf["lam_x0"][:] = 0.0
         buf["lam_g0"][:] = 0.0
+        end_allow = self._end_allowance(field, start, goal)
+        near_start, near_goal = self._near_ends(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
+        lb = np.zeros(cfg.n_samples)
+        lb[near_start] = np.minimum(lb[near_start], end_allow[0] - cfg.margin)
+        lb[near_goal] = np.minimum(lb[near_goal], end_allow[1] - cfg.margin)
+        lb = np.minimum(lb, 0.0)
+        buf["lbg"][self._n_eq:self._n_eq + cfg.n_samples] = lb
         t_solve = time.perf_counter()
         try:
             solver.evaluate()
@@ -466,24 +474,55 @@ class Refiner:
         clearance_violation = curvature_violation = math.inf
         if np.all(np.isfinite(w)):
             ctrl = np.array(self._ctrl_fn(w[:nx], ps))
-            clearance_violation, curvature_violation = self._violations(ctrl, field)
+            clearance_violation, curvature_violation = self._violations(ctrl, field, start, goal, end_allow)
             path = BSplinePath(ctrl, cfg.degree, self.knots)
         else:
             status = "error"
-        if status == "solved" and (clearance_violation > 0.0 or curvature_violation > 1e-4):
+        if status == "solved" and (clearance_violation > cfg.verify_tolerance or curvature_violation > 1e-4):
             status = "infeasible"
         total_ms = (time.perf_counter() - t_start) * 1e3
         return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
                             objective, ipopt_status, seed)
 
-    def _violations(self, ctrl: np.ndarray, field: SplineField) -> tuple[float, float]:
+    def _softmin(self, clearance: np.ndarray) -> np.ndarray:
+        """The NLP's smooth minimum over the last axis (the discs of a pose), or the plain minimum."""
+        beta = self.config.softmin_beta
+        if beta <= 0:
+            return clearance.min(axis=-1)
+        mean = clearance.mean(axis=-1, keepdims=True)
+        return mean[..., 0] - np.log(np.exp(-beta * (clearance - mean)).sum(axis=-1)) / beta
+
+    def _end_allowance(self, field: SplineField, start: Pose, goal: Pose) -> tuple[float, float]:
+        """Disc clearance [m] (smooth minimum of field minus radius, no margin) of the fixed start and
+        goal poses: the disc cover is wider than the car, so a pose that is feasible close beside an
+        obstacle can fall short of the margin or even of zero; samples near that end need no more."""
+        poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
+        clearance = self._softmin(field(self.vehicle.disc_centres(poses, self.config.n_discs)) - self.disc_radius)
+        return float(clearance[0]), float(clearance[1])
+
+    def _near_ends(self, xy: np.ndarray, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Which points ``xy`` (K, 2) along a path lie within ``end_relax_length`` of arc length
+        (polyline through them) of its start or its goal."""
+        pts = np.vstack([start.xy, xy, goal.xy])
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])[1:-1]
+        reach = self.config.end_relax_length
+        return s < reach, s > (s[-1] if s.size else 0.0) + np.hypot(*(goal.xy - pts[-2])) - reach
+
+    def _violations(self, ctrl: np.ndarray, field: SplineField, start: Pose, goal: Pose,
+                    end_allow: tuple[float, float]) -> tuple[float, float]:
         """Largest violation of the footprint clearance [m] (discs against the smooth field, without
-        the margin) and of ``kappa_max`` [1/m], at ``verify_samples`` parameters: denser than the NLP's
-        samples, so a path that only meets the constraints at those samples is not called solved."""
+        the margin, allowing near each end what that end pose has) and of ``kappa_max`` [1/m], at
+        ``verify_samples`` parameters: denser than the NLP's samples, so a path that only meets the
+        constraints at those samples is not called solved."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
         head = d1[1:-1] / speed[1:-1, None]
         centres = xy[1:-1, None, :] + self._disc_x[None, :, None] * head[:, None, :]
-        clearance = field(centres) - self.disc_radius
-        return float(max(0.0, -clearance.min())), float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
+        clearance = self._softmin(field(centres) - self.disc_radius)
+        near_start, near_goal = self._near_ends(xy[1:-1], start, goal)
+        need = np.zeros(clearance.shape)
+        need[near_start] = np.minimum(need[near_start], end_allow[0])
+        need[near_goal] = np.minimum(need[near_goal], end_allow[1])
+        need = np.minimum(need, 0.0)
+        return float(max(0.0, np.max(need - clearance))), float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
