@@ -1,0 +1,154 @@
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from synthetic_scenarios import make_packed
+
+from nnwarmstart.checkpoint import load_checkpoint, load_model, save_checkpoint
+from nnwarmstart.errors import CheckpointError, InputError
+from nnwarmstart.losses import LossConfig, planner_loss
+from nnwarmstart.network import NetConfig, PlannerNet
+from nnwarmstart.training import SDF_STEP, DataConfig, OptimConfig, TrainConfig, train
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_NET = NetConfig(width=8, hidden=32)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return make_packed(16, seed=11), make_packed(8, seed=12)
+
+
+def tiny_config(**training):
+    opts = dict(seed=3, epochs=2, batch_size=8, checkpoint_every=1)
+    opts.update(training)
+    return TrainConfig(DataConfig(val_limit=None), TINY_NET, LossConfig(), OptimConfig(**opts))
+
+
+def test_a_few_hundred_steps_lower_the_loss(tiny):
+    data, _ = tiny
+    torch.manual_seed(0)
+    net = PlannerNet.from_config(TINY_NET)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    batch = data.batch(torch.arange(len(data)))
+
+    def loss():
+        return planner_loss(net.control_points(batch), batch["sdf"], batch["reference"]).total.mean()
+
+    first = loss().item()
+    for _ in range(200):
+        opt.zero_grad()
+        value = loss()
+        value.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+        opt.step()
+    last = loss().item()
+    assert first > 0 and last < 0.5 * first
+
+
+def test_train_writes_logs_and_checkpoints_and_is_repeatable(tiny, tmp_path):
+    data, val = tiny
+    a = train(tiny_config(), tmp_path / "a", train_data=data, val_data=val, progress=False)
+    b = train(tiny_config(), tmp_path / "b", train_data=data, val_data=val, progress=False)
+    assert a.finished and len(a.history) == 2
+    for name in ("history.csv", "learning_curve.png", "best.pt", "last.pt"):
+        assert (tmp_path / "a" / name).is_file()
+    rows = list(csv.DictReader(open(tmp_path / "a" / "history.csv")))
+    assert [float(r["epoch"]) for r in rows] == [1.0, 2.0]
+    assert all(0.0 <= float(r["val_accuracy"]) <= 1.0 for r in rows)
+    assert [r["train_loss"] for r in a.history] == [r["train_loss"] for r in b.history]
+    best = load_checkpoint(a.best_path)
+    assert best["meta"]["config"]["training"]["lr"] == 5e-4
+    assert "torch" in best["meta"]["versions"] and best["meta"]["metrics"]["val_accuracy"] == a.best_accuracy
+    wa, wb = load_model(a.last_path).state_dict(), load_model(b.last_path).state_dict()
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+def test_resume_after_a_stop_mid_epoch_gives_the_same_weights(tiny, tmp_path):
+    data, val = tiny
+    whole = train(tiny_config(), tmp_path / "whole", train_data=data, val_data=val, progress=False)
+    part = train(tiny_config(max_minutes=1e-6), tmp_path / "part", train_data=data, val_data=val, progress=False)
+    assert not part.finished
+    stored = load_checkpoint(part.last_path)["meta"]["state"]
+    assert stored["epoch"] == 0 and stored["step_in_epoch"] == 1
+    done = train(tiny_config(), tmp_path / "part", resume=True, train_data=data, val_data=val, progress=False)
+    assert done.finished
+    wa, wb = load_model(whole.last_path).state_dict(), load_model(done.last_path).state_dict()
+    for k in wa:
+        assert torch.allclose(wa[k], wb[k], atol=1e-6), k
+
+
+def test_resume_with_changed_settings_is_refused(tiny, tmp_path):
+    data, val = tiny
+    train(tiny_config(epochs=1), tmp_path / "r", train_data=data, val_data=val, progress=False)
+    with pytest.raises(CheckpointError, match="lr"):
+        train(tiny_config(epochs=2, lr=1e-3), tmp_path / "r", resume=True, train_data=data, val_data=val, progress=False)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        train(tiny_config(), tmp_path / "empty", resume=True, train_data=data, val_data=val, progress=False)
+
+
+def test_custom_judge_decides_validation_accuracy(tiny, tmp_path):
+    data, val = tiny
+    res = train(tiny_config(epochs=1), tmp_path / "j", train_data=data, val_data=val, progress=False,
+                judge=lambda ctrl, batch: torch.ones(ctrl.shape[0], dtype=torch.bool), judge_name="always")
+    assert res.history[0]["val_accuracy"] == 1.0
+
+
+def test_checkpoint_round_trip_keeps_outputs(tiny, tmp_path):
+    data, _ = tiny
+    net = PlannerNet.from_config(TINY_NET).eval()
+    path = save_checkpoint(tmp_path / "m.pt", net, {"note": "x"})
+    again = load_model(path)
+    batch = data.batch(torch.arange(4))
+    assert torch.equal(net(batch), again(batch))
+    assert load_checkpoint(path)["meta"]["note"] == "x"
+
+
+def test_corrupt_or_foreign_checkpoints_raise_checkpoint_error(tmp_path):
+    net = PlannerNet.from_config(TINY_NET)
+    good = save_checkpoint(tmp_path / "good.pt", net)
+    raw = good.read_bytes()
+    (tmp_path / "cut.pt").write_bytes(raw[: len(raw) // 2])
+    (tmp_path / "noise.pt").write_bytes(np.random.default_rng(0).bytes(4096))
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "foreign.pt")
+    torch.save({"format": "nnwarmstart-planner", "obj": Path("x")}, tmp_path / "unsafe.pt")
+    for name in ("cut.pt", "noise.pt", "foreign.pt", "unsafe.pt", "missing.pt"):
+        with pytest.raises(CheckpointError):
+            load_model(tmp_path / name)
+
+
+def test_mismatched_architecture_raises_checkpoint_error(tmp_path):
+    path = save_checkpoint(tmp_path / "m.pt", PlannerNet.from_config(TINY_NET))
+    with pytest.raises(CheckpointError, match="width"):
+        load_model(path, expect={"width": 16, "hidden": 32})
+    data = torch.load(path, weights_only=True)
+    data["network"] = '{"depth": 3, "width": 16, "hidden": 32, "use_sdf": true, "patch": 4}'
+    torch.save(data, tmp_path / "lie.pt")
+    with pytest.raises(CheckpointError, match="do not fit"):
+        load_model(tmp_path / "lie.pt")
+
+
+def test_committed_default_config_loads_and_bad_configs_are_refused(tmp_path):
+    cfg = TrainConfig.load(ROOT / "configs" / "default.yaml")
+    assert cfg.training.lr == 5e-4 and cfg.training.batch_size == 128 and cfg.loss.gamma == 0.1
+    (tmp_path / "bad.yaml").write_text("training:\n  learning_rate: 0.1\n")
+    with pytest.raises(InputError, match="learning_rate"):
+        TrainConfig.load(tmp_path / "bad.yaml")
+    (tmp_path / "worse.yaml").write_text("nets: {}\n")
+    with pytest.raises(InputError):
+        TrainConfig.load(tmp_path / "worse.yaml")
+
+
+def test_packed_scenarios_keep_occupancy_exactly_and_sdf_to_half_a_step(tiny):
+    from synthetic_scenarios import make_scenarios
+
+    grids, goals, k0s, refs = make_scenarios(3, seed=21)
+    from nnwarmstart.training import PackedScenarios
+
+    packed = PackedScenarios(np.stack([g.occupied for g in grids]), np.stack([g.sdf for g in grids]), goals, k0s, refs)
+    batch = packed.batch([2, 0])
+    assert np.array_equal(batch["occupied"][0].numpy().astype(bool), grids[2].occupied)
+    clipped = np.clip(grids[0].sdf, -128 * SDF_STEP, 127 * SDF_STEP)
+    assert np.abs(batch["sdf"][1].numpy() - clipped).max() <= SDF_STEP / 2 + 1e-6
