@@ -43,6 +43,10 @@ class CheckpointError(NNWarmstartError, OSError):
     """A network checkpoint is corrupt, untrusted in form, or does not match the model."""
 
 
+class CompileError(NNWarmstartError, RuntimeError):
+    """The C compiler is missing or failed on generated code (the optimizer's compiled functions)."""
+
+
 def as_float_array(
     value: Any, name: str, shape: Sequence[int | None] | None = None, *, finite: bool = True
 ) -> np.ndarray:

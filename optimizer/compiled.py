@@ -17,13 +17,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from nnwarmstart.errors import NNWarmstartError
+from nnwarmstart.errors import CompileError
 
 DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
-
-
-class CompileError(NNWarmstartError, RuntimeError):
-    """The C compiler is missing or failed on CasADi's generated code."""
 
 
 def cache_directory() -> Path:

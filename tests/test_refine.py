@@ -188,3 +188,12 @@ def test_compiled_functions_agree(tmp_path):
     assert len(list(tmp_path.glob("tiny_*.so"))) == 1
     compile_functions([f], "tiny", directory=tmp_path)
     assert len(list(tmp_path.glob("tiny_*.so"))) == 1
+
+
+def test_missing_compiler_is_a_typed_error(tmp_path):
+    from nnwarmstart.errors import CompileError
+
+    x = ca.SX.sym("x")
+    with pytest.raises(CompileError):
+        compile_functions([ca.Function("f_missing_cc", [x], [x * x])], "missing", compiler="no-such-cc-here",
+                          directory=tmp_path)
