@@ -130,6 +130,8 @@ def main() -> None:
     ap.add_argument("--kinds", default="naive,fit,fit+0.2", help="seed kinds, comma separated (default naive,fit,fit+0.2)")
     ap.add_argument("--compile", action="store_true", help="RefinerConfig(compile=True): gcc-compiled derivatives")
     ap.add_argument("--time-limit", type=float, default=None, help="IPOPT time limit per call [s] (default: config's)")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a RefinerConfig field (repeatable), e.g. --set n_discs=6 --set margin=0.08")
     ap.add_argument("--optimise", action="store_true",
                     help="IPOPT's own acceptable-stop tolerances instead of stopping at the first feasible iterate")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise")
@@ -140,6 +142,12 @@ def main() -> None:
         changes["time_limit"] = args.time_limit
     if args.optimise:
         changes.update(acceptable_iter=15, acceptable_tol=1e-6, acceptable_compl_inf_tol=1e-2)
+    for item in args.set:
+        name, _, value = item.partition("=")
+        if name not in RefinerConfig.__dataclass_fields__:
+            ap.error(f"--set: RefinerConfig has no field {name!r}")
+        default = getattr(RefinerConfig(), name)
+        changes[name] = type(default)(value) if not isinstance(default, bool) else value.lower() in ("1", "true", "yes")
     cfg = RefinerConfig(**changes)
     result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed)
     print(report(result))

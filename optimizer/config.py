@@ -77,7 +77,7 @@ class RefinerConfig:
     n_samples: int = 24
     n_kappa_samples: int = 48
     lift_curvature: bool = False
-    n_discs: int = 4
+    n_discs: int = 8
     verify_samples: int = 256
     verify_tolerance: float = 0.03
     end_relax_length: float = 3.0
