@@ -23,50 +23,54 @@ class RefinerConfig:
         obstacle); ``pad_cells``: cells of outside-the-map distance around the grid in the field.
     Constraints
         ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
-        speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint (also
-        at the goal; cheaper than disc samples, so denser); ``lift_curvature``: give the curvature
-        samples lifted variables too (sparser derivatives, but a KKT system twice as large: measured slower); ``n_discs``: discs of
-        ``Vehicle.disc_cover`` (fewer discs are cheaper but wider than the car); ``margin`` [m]: clearance
-        each disc keeps beyond its radius, covering the field's error at cell corners and the footprint
-        between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free at the samples, so the
-        curvature between them stays within the limit; ``softmin_beta`` [1/m]: when > 0 the discs of a
-        sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
+        speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint
+        (denser near the ends, plus the goal; cheaper than disc samples, so more of them);
+        ``lift_curvature``: give the curvature samples lifted variables too (sparser derivatives but a
+        KKT system twice as large: measured slower); ``n_discs``: discs of ``Vehicle.disc_cover``
+        (fewer are cheaper but wider than the car: 4 discs bulge 0.14 m beyond its sides, 8 discs
+        0.04 m); ``margin`` [m]: clearance each disc keeps beyond its radius, covering the field's
+        error and the footprint between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free
+        at the samples, for the curvature between them; ``softmin_beta`` [1/m]: when > 0 the discs of
+        a sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
         ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
         gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc;
-        ``end_relax_length`` [m]: within this arc length of the start (goal), samples need only the disc
-        clearance that the fixed start (goal) pose itself has, when that is below the margin (the
+        ``end_relax_length`` [m]: within this arc length of the start (goal), samples need only the
+        disc clearance that the fixed start (goal) pose itself has, when that is below the margin (the
         discs are wider than the car, so a feasible end pose beside an obstacle can fail them);
+        ``min_speed``: lower bound of ``|dr/dt|`` as a fraction of the seed's length, which keeps the
+        parametrisation regular (no cusps, no reversal).
+    Verification
         ``verify_samples``: parameters at which the result is re-checked (discs against the field
         without the margin, curvature against ``kappa_max``) before it is called ``solved``;
-        ``verify_tolerance`` [m]: disc penetration tolerated there (the disc cover is wider than the car
-        everywhere but at its corners, so shallow disc penetration between the NLP's samples is
-        mostly harmless; the benchmark measures the exact checker's verdict on ``solved`` paths); ``min_speed``: lower bound of ``|dr/dt|`` as a
-        fraction of the seed's length, which keeps the parametrisation regular (no cusps, no reversal).
+        ``verify_tolerance`` [m]: disc penetration tolerated there (the disc cover is wider than the
+        car everywhere but at its corners, so shallow disc penetration between the NLP's samples is
+        mostly harmless; the benchmark measures the exact checker's verdict on ``solved`` paths).
     Objective (dimensionless; each term is normalised so weights compare)
-        ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt`` relative to the seed's (1 at the seed), a quadratic, convex
-        proxy for the change of curvature that also evens the parametrisation; ``w_smooth``: sum over neighbouring samples of ``((kappa_i+1 - kappa_i) / kappa_max)**2`` (change
-        of curvature along the path); ``w_curvature``: mean of ``(kappa_i / kappa_max)**2``;
-        ``w_length``: path length divided by the seed's; ``w_seed``: mean squared distance [m^2] of the
-        free variables (control points and tangent lengths) from the seed's, per square metre.
+        ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt`` relative to the seed's (1 at the seed), a quadratic,
+        convex proxy for the change of curvature that also evens the parametrisation; ``w_smooth``:
+        ``(n_kappa_samples + 1) * sum ((kappa_i+1 - kappa_i) / kappa_max)**2`` over neighbouring
+        curvature samples (change of curvature; nonconvex, measured to slow IPOPT down, so 0);
+        ``w_curvature``: mean of ``(kappa_i / kappa_max)**2``; ``w_length``: path length divided by
+        the seed's; ``w_seed``: mean squared distance [m^2] of the free variables (control points and
+        tangent lengths) from the seed's, per square metre.
     Solver (IPOPT)
-        ``max_iter``; ``time_limit`` [s] (IPOPT ``max_wall_time``; also the CPU-time cap); ``tol`` and
+        ``max_iter``; ``time_limit`` [s] (IPOPT ``max_wall_time`` and ``max_cpu_time``); ``tol`` and
         ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
-        ``compl_inf_tol`` (complementarity: a looser value stops IPOPT while the inequalities still have slack);
-        ``acceptable_iter``, ``acceptable_tol``, ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``:
-        IPOPT's "acceptable" stop after that many consecutive iterates within these (looser) optimality
-        tolerances; the constraints must still hold within ``constr_viol_tol``. The defaults (1 and
-        1e10) stop at the first iterate that meets every constraint: feasibility first, as a warm
-        start needs (the objective then only shapes the way there); ``acceptable_iter=15,
-        acceptable_tol=1e-6, acceptable_compl_inf_tol=1e-2`` (IPOPT's own) optimise further (measured:
-        about twice the iterations);
+        ``compl_inf_tol`` (complementarity); ``acceptable_iter``, ``acceptable_tol``,
+        ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``: IPOPT's "acceptable" stop after
+        that many consecutive iterates within these looser optimality tolerances (the constraints
+        must still hold within ``constr_viol_tol``). The defaults (1 and 1e10) stop at the first
+        iterate that meets every constraint: feasibility first, as a warm start needs (the objective
+        then only shapes the way there); ``acceptable_iter=15, acceptable_tol=1e-6,
+        acceptable_compl_inf_tol=1e-2`` optimise further (measured: about twice the time);
         ``hessian``: ``"exact"`` or ``"limited-memory"``; ``mu_strategy``; ``mu_init``;
         ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
-        ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction, so ``"none"``);
+        ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction: ``"none"``);
         ``least_squares_multipliers``: let IPOPT estimate the initial constraint multipliers by least
-        squares (one extra linear solve per call); False starts them at zero;
-        ``compile``: evaluate the NLP's functions as gcc-compiled C (``optimizer.compiled``; built once
-        per configuration and cached on disk) instead of CasADi's virtual machine;
-        ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs (e.g. ``(("mumps_pivot_order", 0),)``).
+        squares (one extra linear solve per call); False starts them at zero; ``compile``: evaluate
+        the derivative functions as gcc-compiled C (``optimizer.compiled``; built once per
+        configuration, about 30 s, and cached on disk) instead of CasADi's virtual machine;
+        ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs, applied last.
     """
 
     n_control: int = 12
@@ -109,8 +113,8 @@ class RefinerConfig:
     ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
-        ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2, "n_discs": 1, "max_iter": 1, "verify_samples": 2,
-                "acceptable_iter": 0}
+        ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2,
+                "n_discs": 1, "max_iter": 1, "verify_samples": 2, "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -125,7 +129,8 @@ class RefinerConfig:
             if f.type == "float":
                 v = check_finite_scalar(getattr(self, f.name), f"RefinerConfig.{f.name}")
                 object.__setattr__(self, f.name, v)
-        for name in ("margin", "verify_tolerance", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth", "w_curvature", "w_length", "w_seed"):
+        for name in ("margin", "verify_tolerance", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth",
+                     "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",

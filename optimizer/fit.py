@@ -26,9 +26,10 @@ def fit_reference(start: Pose, goal: Pose, reference: Any, n_control: int = 12, 
     frame as both. Each reference point is matched at the spline parameter where the spline has
     covered the same fraction of its length as the reference there (found by ``corrections`` rounds
     of fitting and re-parametrising; matching at the reference's own arc-length fraction instead
-    puts a kink next to the short fixed end tangents). Returns the path in the caller's frame. ``smooth`` weighs the squared second differences of the control polygon
-    against the mean squared fit error [m^2]: the degree-7 basis overlaps so much that an unweighted
-    fit puts the control points on a zig-zag with curvature spikes.
+    puts a kink next to the short fixed end tangents). Returns the path in the caller's frame.
+    ``smooth`` weighs the squared second differences of the control polygon against the mean
+    squared fit error [m^2]: the degree-7 basis overlaps so much that an unweighted fit puts the
+    control points on a zig-zag with curvature spikes.
     """
     g = local_goal(start, goal)
     ref = as_float_array(reference, "reference", shape=(None, None))

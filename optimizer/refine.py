@@ -9,16 +9,21 @@ Decision variables (in the grid's frame)
     ``P2``'s lateral offset follows from ``a`` and ``kappa0`` (``start_offset_for_curvature``), so the
     start position, heading and curvature and the goal position and heading hold exactly for any
     ``a, d > 0``.
-    Lifted variables: position, first and second derivative at every sample (6 per sample), tied to
-    the control points by linear equalities. Every nonlinear constraint then depends on 6 variables,
-    so Jacobian and Hessian are sparse and cheap (without lifting, each disc constraint depends on
-    all control points and the exact Hessian costs several ms per evaluation).
-Constraints at ``n_samples`` interior parameters (uniform in t)
-    the discs of ``Vehicle.disc_cover(n_discs)`` keep smooth SDF >= radius + margin (one smooth-min
-    constraint per sample, see ``RefinerConfig.softmin_beta``; outside the map counts as obstacle, so
-    this also keeps the car on the map); ``|kappa| <= (1 - kappa_margin) kappa_max`` (also at the
-    goal), as ``kappa / kappa_max`` with both bounds; ``|dr/dt|^2 >= (min_speed L0)^2`` with L0 the
-    seed's length, which rules out cusps and reversing.
+    Lifted variables: position and first derivative (4 per sample) at every disc sample, tied to the
+    control points by linear equalities, so each disc constraint depends on 4 variables and the
+    Hessian stays sparse and cheap (without lifting, every disc constraint depends on all control
+    points and the exact Hessian costs several ms per evaluation).
+Constraints
+    at ``n_samples`` interior parameters (uniform in t), the discs of ``Vehicle.disc_cover(n_discs)``
+    keep smooth SDF >= radius + margin (one smooth-min constraint per sample, see
+    ``RefinerConfig.softmin_beta``; outside the map counts as obstacle, so this also keeps the car on
+    the map; near an end only as much as that fixed end pose has, see ``end_relax_length``) and
+    ``|dr/dt|^2 >= (min_speed L0)^2`` with L0 the seed's length (no cusps, no reversing); at
+    ``n_kappa_samples`` interior parameters (denser at the ends) and at the goal, ``|kappa| <= (1 -
+    kappa_margin) kappa_max``, as ``kappa / kappa_max`` with both bounds.
+Verification
+    a solution is ``solved`` only if the discs also clear the field (without the margin) and
+    ``|kappa| <= kappa_max`` at ``verify_samples`` parameters.
 Objective
     ``int |r'''|^2`` (smoothness, convex) + optional change of curvature, curvature, length and
     distance from the seed (see :class:`RefinerConfig`).
@@ -71,7 +76,8 @@ class RefineResult:
 
     ``path``: the refined path in the caller's frame (on failure IPOPT's last iterate, or the seed
     after an error); ``status``: one of ``solved``, ``max_iter``, ``time_limit``, ``infeasible``,
-    ``error`` (``solved`` means every NLP constraint holds within ``constr_viol_tol``);
+    ``error`` (``solved``: IPOPT met every NLP constraint within ``constr_viol_tol`` and the path passed
+    the dense verification below; ``infeasible`` also covers a converged path that failed it);
     ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
     wall time of the whole call including input checks and the map's field [ms];
     ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: how far the path's disc cover
@@ -249,8 +255,9 @@ class Refiner:
         j_seed = ca.sumsqr(x - seed_x) / nx
         self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
         jerk_q = ca.DM(self._jerk_q)
-        j_jerk = (ca.dot(ctrl[:, 0], ca.mtimes(jerk_q, ctrl[:, 0])) + ca.dot(ctrl[:, 1], ca.mtimes(jerk_q, ctrl[:, 1]))) / jerk0
-        obj = cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv + cfg.w_length * length / l0 + cfg.w_seed * j_seed
+        j_jerk = sum(ca.dot(ctrl[:, i], ca.mtimes(jerk_q, ctrl[:, i])) for i in range(2)) / jerk0
+        obj = (cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv
+               + cfg.w_length * length / l0 + cfg.w_seed * j_seed)
 
         k = m * cfg.n_discs
         fl = ca.SX.sym("fl", 2, k)
@@ -260,7 +267,8 @@ class Refiner:
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
             mean = ca.sum1(clearance) / cfg.n_discs
-            clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * (clearance - ca.repmat(mean, cfg.n_discs, 1))))) / cfg.softmin_beta
+            spread = clearance - ca.repmat(mean, cfg.n_discs, 1)
+            clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * spread))) / cfg.softmin_beta
         clearance = ca.vec(clearance)
         k = clearance.shape[0]
         g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2)
@@ -336,10 +344,10 @@ class Refiner:
                 "ipopt.bound_push": cfg.bound_push,
                 "ipopt.bound_frac": cfg.bound_push,
                 "ipopt.nlp_scaling_method": cfg.scaling,
-                **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
                 "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
                 "grad_f": self._custom["grad_f"],
                 "jac_g": self._custom["jac_g"],
+                **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
             }
             if cfg.hessian == "exact":
                 opts["hess_lag"] = self._custom["hess_lag"]
