@@ -6,9 +6,8 @@ Scenarios are the first ``n`` of the fixed test split (``SPLITS["test"]``). Seed
 ``naive`` (``tree_path(..., phi=0)``), ``fit`` (least-squares fit of the tree spline to the scenario's
 feasible reference: a stand-in for a good network output) and ``fit+<sigma>`` (the fit with Gaussian
 noise of sigma metres on its inner control points: a worse network). Per seed kind it reports the
-median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's field,
-with the grid's SDF computed beforehand as the planner does for the network input, and the IPOPT
-call alone), iterations, status counts, and how many ``solved`` paths pass the exact checker
+median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's spline
+field; the grid's SDF is computed beforehand, once per map, and timed apart), the IPOPT call alone, iterations, status counts, and how many ``solved`` paths pass the exact checker
 (``eval.feasibility.check_feasible``, DESIGN 7). The machine's load average is printed: timings on a
 shared machine are noisy, CPU time less so.
 """
@@ -60,13 +59,17 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
     vehicle = Vehicle()
     split_seed, _ = SPLITS["test"]
     scenarios = generate(n, split_seed)
-    for sc in scenarios:
-        sc.grid.sdf  # computed once per map, as the planner does for the network's input
+    sdf_ms = []
+    for sc in scenarios:  # computed once per map (the network's input needs it too), timed apart
+        t0 = time.perf_counter()
+        sc.grid.sdf
+        sdf_ms.append((time.perf_counter() - t0) * 1e3)
     t0 = time.perf_counter()
     refiner = Refiner(vehicle, config)
     build_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
-    result: dict = {"n": n, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s, "kinds": {}}
+    result: dict = {"n": n, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s,
+                    "sdf_ms": _stats(sdf_ms), "kinds": {}}
     for kind in kinds:
         seeds = seeds_for(kind, scenarios, rng, config.n_control)
         rows = []
@@ -111,7 +114,8 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
 
 def report(result: dict) -> str:
     lines = [f"Refiner build {result['build_s']:.2f} s; {result['n']} test scenarios; load average "
-             f"{result['load_average']:.2f} (2 cores)"]
+             f"{result['load_average']:.2f} (2 cores); grid SDF (once per map, not in the refine times) "
+             f"median {result['sdf_ms']['median']:.2f} ms"]
     for kind, k in result["kinds"].items():
         t, s, c, it = k["total_ms"], k["solve_ms"], k["cpu_ms"], k["iterations"]
         lines.append(

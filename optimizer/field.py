@@ -124,13 +124,18 @@ def gather(cells: ca.MX, coeffs: ca.MX, shape: tuple[int, int]) -> tuple[ca.MX, 
     """Floors (2, K) and the 4 x 4 stencils of coefficients (16, K) around points ``cells`` (2, K)
     [node coordinates], picked from the flattened (row-major) ``coeffs`` of ``shape`` (Hp, Wp) by
     parametric indexing, so the map is plain parameter data. Both are constants for differentiation
-    (the floor's derivative is zero): derivatives flow through :func:`patch_values` alone."""
+    (the floor's derivative is zero; the function is declared non-differentiable, which also spares
+    copying the coefficients): derivatives flow through :func:`patch_values` alone."""
     hp, wp = shape
     k = cells.shape[1]
+    u = ca.MX.sym("u", 2, k)
+    c = ca.MX.sym("c", hp * wp)
     lo = ca.repmat(ca.DM([1.0, 1.0]), 1, k)
     hi = ca.repmat(ca.DM([wp - 3.0, hp - 3.0]), 1, k)
-    fl = ca.floor(ca.fmin(ca.fmax(cells, lo), hi))
+    fl = ca.floor(ca.fmin(ca.fmax(u, lo), hi))
     base = (fl[1, :] - 1) * wp + (fl[0, :] - 1)
     offsets = ca.DM([a * wp + b for a in range(4) for b in range(4)])
     idx = ca.repmat(base, 16, 1) + ca.repmat(offsets, 1, k)
-    return ca.no_grad(fl), ca.no_grad(coeffs[idx])
+    fn = ca.Function("sdf_gather", [u, c], [fl, c[idx]], {"is_diff_in": [False, False], "is_diff_out": [False, False]})
+    fl_out, c16 = fn(cells, coeffs)
+    return fl_out, c16
