@@ -1,0 +1,131 @@
+"""Inference time of the planner network (issue 4): one scenario end to end, and a batch of 256.
+
+Single scenario = ``PlannerNet.plan_local`` (input tensors, network, tree control points, the
+``BSplinePath``) plus sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and
+2 torch threads. Batch = ``forward`` + control points for 256 scenarios: scenarios per second.
+
+    .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--repeats 500] [--json OUT]
+
+Without ``--weights`` it uses the bundled network if present, else a randomly initialised one of the
+default architecture (the time does not depend on the weights). Scenarios come from ``data/test`` when
+it exists, else empty local windows with random goals. The machine load (``os.getloadavg``) is printed
+beside the figures because the 2-core machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from nnwarmstart.errors import CheckpointError
+from nnwarmstart.geometry import Pose
+from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.losses import LOCAL_ORIGIN
+from nnwarmstart.network import PlannerNet
+
+
+def _model(weights: str | None) -> tuple[PlannerNet, str]:
+    from nnwarmstart.checkpoint import load_model
+
+    if weights:
+        return load_model(weights), weights
+    try:
+        return PlannerNet.default(), "bundled"
+    except CheckpointError:
+        return PlannerNet().eval(), "random init (default architecture)"
+
+
+def _scenarios(n: int, seed: int) -> list[tuple[OccupancyGrid, Pose, float]]:
+    test = Path("data/test")
+    out = []
+    if (test / "manifest.json").is_file():
+        from nnwarmstart.dataset import ScenarioDataset
+
+        ds = ScenarioDataset(test)
+        for i in range(min(n, len(ds))):
+            item = ds[i]
+            out.append((OccupancyGrid(item["occupied"].numpy().astype(bool), 0.2, LOCAL_ORIGIN),
+                        Pose(*item["goal"].double().tolist()), float(item["kappa0"])))
+        return out
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        out.append((OccupancyGrid.empty(), Pose(rng.uniform(5, 20), rng.uniform(-5, 5), rng.uniform(-0.5, 0.5)),
+                    float(rng.uniform(-0.1, 0.1))))
+    return out
+
+
+def single(model: PlannerNet, scenarios: list, repeats: int) -> dict[str, float]:
+    """Median and p95 [ms] of plan_local + sample(1024) over ``repeats`` calls cycling through scenarios."""
+    for grid, _, _ in scenarios:
+        if model.config.use_sdf:
+            _ = grid.sdf  # the SDF is cached on the grid (the refiner needs it too); time the network alone
+    for k in range(20):
+        g, goal, k0 = scenarios[k % len(scenarios)]
+        model.plan_local(g, goal, k0).sample(1024)
+    times = []
+    for k in range(repeats):
+        g, goal, k0 = scenarios[k % len(scenarios)]
+        t0 = time.perf_counter()
+        model.plan_local(g, goal, k0).sample(1024)
+        times.append(time.perf_counter() - t0)
+    t = np.array(times) * 1e3
+    return {"median_ms": float(np.median(t)), "p95_ms": float(np.percentile(t, 95)), "mean_ms": float(t.mean())}
+
+
+def batched(model: PlannerNet, scenarios: list, size: int = 256, repeats: int = 5) -> dict[str, float]:
+    """Scenarios per second for ``forward`` + control points on batches of ``size`` (median of repeats)."""
+    pick = [scenarios[k % len(scenarios)] for k in range(size)]
+    batch = {
+        "occupied": torch.from_numpy(np.stack([g.occupied for g, _, _ in pick]).astype(np.uint8)),
+        "goal": torch.tensor([[p.x, p.y, p.theta] for _, p, _ in pick], dtype=torch.float32),
+        "kappa0": torch.tensor([k for _, _, k in pick], dtype=torch.float32),
+    }
+    if model.config.use_sdf:
+        batch["sdf"] = torch.from_numpy(np.stack([np.asarray(g.sdf, np.float32) for g, _, _ in pick]))
+    with torch.inference_mode():
+        model.control_points(batch)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            model.control_points(batch)
+            times.append(time.perf_counter() - t0)
+    sec = float(np.median(times))
+    return {"batch": size, "seconds": sec, "scenarios_per_s": size / sec}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--weights", default=None, help="checkpoint to time (default: bundled or random)")
+    ap.add_argument("--repeats", type=int, default=500, help="single-scenario calls per thread setting")
+    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    model, source = _model(args.weights)
+    model.eval()
+    scenarios = _scenarios(64, 0)
+    result = {"weights": source, "parameters": model.n_parameters, "network": model.config.__dict__,
+              "load_before": os.getloadavg()}
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        result[f"single_{threads}_thread"] = single(model, scenarios, args.repeats)
+        result[f"batch256_{threads}_thread"] = batched(model, scenarios)
+    result["load_after"] = os.getloadavg()
+    print(f"PlannerNet {model.config} ({model.n_parameters:,} parameters, weights: {source})")
+    print(f"load average before {result['load_before'][0]:.2f}, after {result['load_after'][0]:.2f} (2 cores)")
+    for threads in (1, 2):
+        s, b = result[f"single_{threads}_thread"], result[f"batch256_{threads}_thread"]
+        print(f"{threads} thread(s): single scenario median {s['median_ms']:.3f} ms, p95 {s['p95_ms']:.3f} ms; "
+              f"batch 256: {b['seconds'] * 1e3:.1f} ms ({b['scenarios_per_s']:.0f} scenarios/s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
