@@ -23,10 +23,10 @@ loss:
   sdf_margin: 0.05           # [m]
 training:
   seed: 0
-  epochs: 12
+  epochs: 30
   batch_size: 128            # paper
   lr: 5.0e-4                 # paper (Adam)
   grad_clip: 10.0
   checkpoint_every: 200      # steps between mid-epoch checkpoints
-  max_minutes: 90
+  max_minutes: 88
   threads: 2
