@@ -58,8 +58,10 @@ def draw_footprint(ax: Any, pose: Any, vehicle: Vehicle, colour: str, lw: float 
 
 
 def draw_path(ax: Any, poses: np.ndarray, vehicle: Vehicle, colour: str, label: str | None = None,
-              footprint_every: float | None = 2.0, driver_view: bool = False, lw: float = 1.2) -> None:
-    """A path given as poses (M, >=3): its line and, every ``footprint_every`` metres, the footprint."""
+              footprint_every: float | None = 2.0, driver_view: bool = False, lw: float = 1.2,
+              footprint_colour: str | None = None) -> None:
+    """A path given as poses (M, >=3): its line and, every ``footprint_every`` metres, the footprint
+    (in ``footprint_colour``, default the line's)."""
     poses = np.asarray(poses, dtype=float)
     xy = _view(poses[:, :2], driver_view)
     ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=lw, label=label)
@@ -67,7 +69,7 @@ def draw_path(ax: Any, poses: np.ndarray, vehicle: Vehicle, colour: str, label: 
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
         marks = np.unique(np.r_[np.searchsorted(s, np.arange(0.0, s[-1], footprint_every)), len(s) - 1])
         for k in marks:
-            draw_footprint(ax, poses[k], vehicle, colour, lw=0.5, alpha=0.7, driver_view=driver_view)
+            draw_footprint(ax, poses[k], vehicle, footprint_colour or colour, lw=0.5, alpha=0.7, driver_view=driver_view)
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
