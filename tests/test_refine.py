@@ -197,3 +197,15 @@ def test_missing_compiler_is_a_typed_error(tmp_path):
     with pytest.raises(CompileError):
         compile_functions([ca.Function("f_missing_cc", [x], [x * x])], "missing", compiler="no-such-cc-here",
                           directory=tmp_path)
+
+
+def test_goal_close_to_a_wall_ahead(refiner):
+    # the disc cover reaches 0.64 m beyond the bumpers; a goal 0.22 m before a wall is still feasible,
+    # so samples near the goal need only the clearance the goal pose itself has
+    grid = OccupancyGrid.empty().with_box(18.6, 20.0, -3.0, 3.0)
+    goal = Pose(15.0, 1.0, 0.0)
+    res = refiner.refine(grid, START, goal, naive(START, goal))
+    assert res.status == "solved", res.ipopt_status
+    assert check_feasible(res.path, grid, refiner.vehicle, START, goal).ok
+    strict = Refiner(Vehicle(), RefinerConfig(time_limit=5.0, end_relax_length=1e-9))
+    assert not strict.refine(grid, START, goal, naive(START, goal)).solved
