@@ -1,0 +1,63 @@
+"""Throughput of the public planning API (issue 7): ``Planner.plan`` one by one against ``plan_batch``.
+
+Both refine every problem; ``plan_batch`` runs one network forward for all problems, then refines on
+``--workers`` processes. Prints per-call times of ``plan`` (median, p95 of ``total_ms``) and problems
+per second of both, with the machine load (the 2-core machine may be shared).
+
+    .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from nnwarmstart import Planner
+from nnwarmstart.scenarios import SPLITS, generate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for plan_batch (default 2)")
+    ap.add_argument("--weights", default=None, help="network checkpoint (default: bundled)")
+    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    args = ap.parse_args()
+    network = None
+    if args.weights:
+        from nnwarmstart.checkpoint import load_model
+
+        network = load_model(args.weights)
+    planner = Planner(network=network)
+    scenarios = generate(args.n, SPLITS["test"][0])
+    problems = [(s.grid, s.start, s.goal) for s in scenarios]
+    planner.plan(*problems[0])  # warm up torch and the solver
+    t0 = time.perf_counter()
+    singles = [planner.plan(*p) for p in problems]
+    single_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    batch = planner.plan_batch(problems, workers=args.workers)
+    batch_s = time.perf_counter() - t0
+    total = np.array([r.total_ms for r in singles])
+    out = {
+        "n": args.n, "workers": args.workers, "load": os.getloadavg()[0],
+        "plan_total_ms_median": float(np.median(total)), "plan_total_ms_p95": float(np.percentile(total, 95)),
+        "plan_network_ms_median": float(np.median([r.network_ms for r in singles])),
+        "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),
+        "plan_per_s": args.n / single_s, "plan_batch_per_s": args.n / batch_s,
+        "refined_share": float(np.mean([r.status == "refined" for r in singles])),
+        "batch_status_equal": float(np.mean([a.status == b.status for a, b in zip(singles, batch)])),
+    }
+    for k, v in out.items():
+        print(f"{k:>24}: {v:.3f}" if isinstance(v, float) else f"{k:>24}: {v}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
