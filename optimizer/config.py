@@ -28,7 +28,7 @@ class RefinerConfig:
         ``lift_curvature``: give the curvature samples lifted variables too (sparser derivatives but a
         KKT system twice as large: measured slower); ``n_discs``: discs of ``Vehicle.disc_cover``
         (fewer are cheaper but wider than the car: 4 discs bulge 0.14 m beyond its sides, 8 discs
-        0.04 m); ``margin`` [m]: clearance each disc keeps beyond its radius, covering the field's
+        0.04 m, but every cover reaches about half the width beyond the bumpers); ``margin`` [m]: clearance each disc keeps beyond its radius, covering the field's
         error and the footprint between samples; ``kappa_margin``: fraction of ``kappa_max`` kept free
         at the samples, for the curvature between them; ``softmin_beta`` [1/m]: when > 0 the discs of
         a sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
@@ -54,7 +54,8 @@ class RefinerConfig:
         the seed's; ``w_seed``: mean squared distance [m^2] of the free variables (control points and
         tangent lengths) from the seed's, per square metre.
     Solver (IPOPT)
-        ``max_iter``; ``time_limit`` [s] (IPOPT ``max_wall_time`` and ``max_cpu_time``); ``tol`` and
+        ``max_iter``; ``time_limit`` [s] of CPU time (IPOPT ``max_cpu_time``: on a loaded machine the wall
+        time can be longer, but a CPU-time limit keeps results from depending on the load); ``tol`` and
         ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
         ``compl_inf_tol`` (complementarity); ``acceptable_iter``, ``acceptable_tol``,
         ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``: IPOPT's "acceptable" stop after

@@ -47,7 +47,7 @@ import numpy as np
 
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, local_goal, start_offset_for_curvature
 from nnwarmstart.errors import InputError, ShapeError, check_finite_scalar
-from nnwarmstart.footprint import Vehicle
+from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
 
@@ -237,12 +237,13 @@ class Refiner:
 
         centres, radius = veh.disc_cover(cfg.n_discs)
         self.disc_radius = float(radius)
-        self._disc_x = np.array(centres[:, 0])
+        self._disc_body = np.array(centres)
+        n_d = centres.shape[0]
         speed = ca.sqrt(speed2.T)
         hx, hy = d1[0, :] / speed, d1[1, :] / speed
-        # field node coordinates of every disc, sample-major: slot k = sample k // n_discs, disc k % n_discs
-        px = ca.vertcat(*[xy[0, :] + cx * hx for cx in centres[:, 0]])
-        py = ca.vertcat(*[xy[1, :] + cx * hy for cx in centres[:, 0]])
+        # field node coordinates of every disc, sample-major: slot k = sample k // n_d, disc k % n_d
+        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in centres])
+        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in centres])
         cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
 
         kap_all = ca.vertcat(ps[3], kappa)
@@ -259,15 +260,14 @@ class Refiner:
         obj = (cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv
                + cfg.w_length * length / l0 + cfg.w_seed * j_seed)
 
-        k = m * cfg.n_discs
+        k = m * n_d
         fl = ca.SX.sym("fl", 2, k)
         c16 = ca.SX.sym("c16", 16, k)
-        clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin),
-                               cfg.n_discs, m)
+        clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin), n_d, m)
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
-            mean = ca.sum1(clearance) / cfg.n_discs
-            spread = clearance - ca.repmat(mean, cfg.n_discs, 1)
+            mean = ca.sum1(clearance) / n_d
+            spread = clearance - ca.repmat(mean, n_d, 1)
             clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * spread))) / cfg.softmin_beta
         clearance = ca.vec(clearance)
         k = clearance.shape[0]
@@ -328,7 +328,6 @@ class Refiner:
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
                 "ipopt.max_iter": cfg.max_iter,
-                "ipopt.max_wall_time": time_limit,
                 "ipopt.max_cpu_time": time_limit,
                 "ipopt.tol": cfg.tol,
                 "ipopt.constr_viol_tol": cfg.constr_viol_tol,
@@ -505,7 +504,7 @@ class Refiner:
         goal poses: the disc cover is wider than the car, so a pose that is feasible close beside an
         obstacle can fall short of the margin or even of zero; samples near that end need no more."""
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
-        clearance = self._softmin(field(self.vehicle.disc_centres(poses, self.config.n_discs)) - self.disc_radius)
+        clearance = self._softmin(field(place_body_points(self._disc_body, poses)) - self.disc_radius)
         return float(clearance[0]), float(clearance[1])
 
     def _near_ends(self, xy: np.ndarray, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
@@ -526,7 +525,8 @@ class Refiner:
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
         head = d1[1:-1] / speed[1:-1, None]
-        centres = xy[1:-1, None, :] + self._disc_x[None, :, None] * head[:, None, :]
+        poses = np.column_stack([xy[1:-1], np.arctan2(head[:, 1], head[:, 0])])
+        centres = place_body_points(self._disc_body, poses)
         clearance = self._softmin(field(centres) - self.disc_radius)
         near_start, near_goal = self._near_ends(xy[1:-1], start, goal)
         need = np.zeros(clearance.shape)

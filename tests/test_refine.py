@@ -209,3 +209,4 @@ def test_goal_close_to_a_wall_ahead(refiner):
     assert check_feasible(res.path, grid, refiner.vehicle, START, goal).ok
     strict = Refiner(Vehicle(), RefinerConfig(time_limit=5.0, end_relax_length=1e-9))
     assert not strict.refine(grid, START, goal, naive(START, goal)).solved
+
