@@ -34,9 +34,9 @@ class RefinerConfig:
         a sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
         ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
         gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc;
-        ``end_relax_length`` [m]: within this arc length of the start (goal), samples need only the
-        disc clearance that the fixed start (goal) pose itself has, when that is below the margin (the
-        discs are wider than the car, so a feasible end pose beside an obstacle can fail them);
+        ``end_relax_length`` [m]: a disc of the fixed start (goal) pose that falls short of the margin
+        (the cover reaches beyond the car, so a feasible end pose close to an obstacle can) needs only
+        its clearance there at that end, and the full margin again this arc length away (linearly);
         ``min_speed``: lower bound of ``|dr/dt|`` as a fraction of the seed's length, which keeps the
         parametrisation regular (no cusps, no reversal).
     Verification
@@ -85,7 +85,7 @@ class RefinerConfig:
     n_discs: int = 8
     verify_samples: int = 256
     verify_tolerance: float = 0.03
-    end_relax_length: float = 3.0
+    end_relax_length: float = 2.0
     margin: float = 0.1
     softmin_beta: float = 30.0
     kappa_margin: float = 0.03

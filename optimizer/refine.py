@@ -67,7 +67,8 @@ _IPOPT_STATUS = {
     "Restoration_Failed": "infeasible",
 }
 
-_N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk
+_N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
+#                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,12 +196,15 @@ class Refiner:
         cfg, veh = self.config, self.vehicle
         nx, m = self.n_variables, cfg.n_samples
         x = ca.SX.sym("x", nx)
-        ps = ca.SX.sym("ps", _N_SMALL + nx)
+        n_d = cfg.n_discs
+        self.n_params = _N_SMALL + nx + n_d * m
+        ps = ca.SX.sym("ps", self.n_params)
         ctrl = self._control_points(x, ps)
         self._ctrl_fn = ca.Function("ctrl", [x, ps], [ctrl])
         kmax = veh.kappa_max
         l0, ox, oy, res, jerk0 = ps[7], ps[8], ps[9], ps[10], ps[11]
-        seed_x = ps[_N_SMALL:]
+        seed_x = ps[_N_SMALL:_N_SMALL + nx]
+        allow = ca.reshape(ps[_N_SMALL + nx:], n_d, m)
 
         # Lifting: zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
         # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
@@ -238,7 +242,6 @@ class Refiner:
         centres, radius = veh.disc_cover(cfg.n_discs)
         self.disc_radius = float(radius)
         self._disc_body = np.array(centres)
-        n_d = centres.shape[0]
         speed = ca.sqrt(speed2.T)
         hx, hy = d1[0, :] / speed, d1[1, :] / speed
         # field node coordinates of every disc, sample-major: slot k = sample k // n_d, disc k % n_d
@@ -264,6 +267,7 @@ class Refiner:
         fl = ca.SX.sym("fl", 2, k)
         c16 = ca.SX.sym("c16", 16, k)
         clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin), n_d, m)
+        clearance = clearance + allow
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
             mean = ca.sum1(clearance) / n_d
@@ -289,7 +293,7 @@ class Refiner:
             f_grad, f_jac, f_hess = compile_functions([f_grad, f_jac, f_hess], "refiner")
 
         W = ca.MX.sym("w", self.n_w)
-        PS = ca.MX.sym("ps", _N_SMALL + nx)
+        PS = ca.MX.sym("ps", self.n_params)
         C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
         P = ca.vertcat(PS, C)
         LF = ca.MX.sym("lam_f")
@@ -445,7 +449,8 @@ class Refiner:
         ubx = np.concatenate([[0.5 * l0, l0, 0.5 * l0], np.tile([x_hi, y_hi], nx // 2 - 1)])
         x0 = np.clip(x0, lbx, ubx)
         jerk0 = max(float(np.sum(cp_seed * (self._jerk_q @ cp_seed))), 1e-9 * l0 ** 2)
-        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution, jerk0], x0])
+        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution, jerk0], x0,
+                             np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
         z_hi = np.concatenate([np.tile([x_hi, y_hi, np.inf, np.inf], cfg.n_samples), np.full(nk, np.inf)])
@@ -458,13 +463,12 @@ class Refiner:
         buf["p"][ps.size:] = field.coeffs.ravel()
         buf["lam_x0"][:] = 0.0
         buf["lam_g0"][:] = 0.0
-        end_allow = self._end_allowance(field, start, goal)
-        near_start, near_goal = self._near_ends(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
-        lb = np.zeros(cfg.n_samples)
-        lb[near_start] = np.minimum(lb[near_start], end_allow[0] - cfg.margin)
-        lb[near_goal] = np.minimum(lb[near_goal], end_allow[1] - cfg.margin)
-        lb = np.minimum(lb, 0.0)
-        buf["lbg"][self._n_eq:self._n_eq + cfg.n_samples] = lb
+        end_clear = self._end_clearance(field, start, goal)
+        weight = self._end_weights(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
+        deficit = np.maximum(0.0, cfg.margin - end_clear)
+        allow = np.maximum(weight[0][:, None] * deficit[0], weight[1][:, None] * deficit[1])
+        ps[_N_SMALL + nx:] = allow.ravel()
+        buf["p"][_N_SMALL + nx:ps.size] = ps[_N_SMALL + nx:]
         t_solve = time.perf_counter()
         try:
             solver.evaluate()
@@ -481,7 +485,7 @@ class Refiner:
         clearance_violation = curvature_violation = math.inf
         if np.all(np.isfinite(w)):
             ctrl = np.array(self._ctrl_fn(w[:nx], ps))
-            clearance_violation, curvature_violation = self._violations(ctrl, field, start, goal, end_allow)
+            clearance_violation, curvature_violation = self._violations(ctrl, field, start, goal, end_clear)
             path = BSplinePath(ctrl, cfg.degree, self.knots)
         else:
             status = "error"
@@ -491,46 +495,36 @@ class Refiner:
         return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
                             objective, ipopt_status, seed)
 
-    def _softmin(self, clearance: np.ndarray) -> np.ndarray:
-        """The NLP's smooth minimum over the last axis (the discs of a pose), or the plain minimum."""
-        beta = self.config.softmin_beta
-        if beta <= 0:
-            return clearance.min(axis=-1)
-        mean = clearance.mean(axis=-1, keepdims=True)
-        return mean[..., 0] - np.log(np.exp(-beta * (clearance - mean)).sum(axis=-1)) / beta
-
-    def _end_allowance(self, field: SplineField, start: Pose, goal: Pose) -> tuple[float, float]:
-        """Disc clearance [m] (smooth minimum of field minus radius, no margin) of the fixed start and
-        goal poses: the disc cover is wider than the car, so a pose that is feasible close beside an
-        obstacle can fall short of the margin or even of zero; samples near that end need no more."""
+    def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> np.ndarray:
+        """Clearance [m] (field minus radius, no margin) of every disc (2, n_discs) of the fixed start
+        and goal poses. The disc cover reaches beyond the car, so a feasible end pose close to an
+        obstacle can have discs short of the margin or even of zero; near that end, each of those
+        discs needs no more clearance than it has there, fading out with the distance from that end
+        (the others keep the full margin)."""
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
-        clearance = self._softmin(field(place_body_points(self._disc_body, poses)) - self.disc_radius)
-        return float(clearance[0]), float(clearance[1])
+        return field(place_body_points(self._disc_body, poses)) - self.disc_radius
 
-    def _near_ends(self, xy: np.ndarray, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
-        """Which points ``xy`` (K, 2) along a path lie within ``end_relax_length`` of arc length
-        (polyline through them) of its start or its goal."""
+    def _end_weights(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
+        """For points ``xy`` (K, 2) along a path, (2, K) weights falling linearly from 1 at the start
+        (goal) to 0 at ``end_relax_length`` of arc length (polyline through the points) from it."""
         pts = np.vstack([start.xy, xy, goal.xy])
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])[1:-1]
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         reach = self.config.end_relax_length
-        return s < reach, s > (s[-1] if s.size else 0.0) + np.hypot(*(goal.xy - pts[-2])) - reach
+        return np.clip(1.0 - np.stack([s[1:-1], s[-1] - s[1:-1]]) / reach, 0.0, 1.0)
 
     def _violations(self, ctrl: np.ndarray, field: SplineField, start: Pose, goal: Pose,
-                    end_allow: tuple[float, float]) -> tuple[float, float]:
-        """Largest violation of the footprint clearance [m] (discs against the smooth field, without
-        the margin, allowing near each end what that end pose has) and of ``kappa_max`` [1/m], at
-        ``verify_samples`` parameters: denser than the NLP's samples, so a path that only meets the
-        constraints at those samples is not called solved."""
+                    end_clear: np.ndarray) -> tuple[float, float]:
+        """Largest violation of the footprint clearance [m] (every disc against the smooth field,
+        without the margin; near each end a disc needs only what it has at that end pose) and of
+        ``kappa_max`` [1/m], at ``verify_samples`` parameters: denser than the NLP's samples, so a path
+        that only meets the constraints at those samples is not called solved."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
         head = d1[1:-1] / speed[1:-1, None]
         poses = np.column_stack([xy[1:-1], np.arctan2(head[:, 1], head[:, 0])])
-        centres = place_body_points(self._disc_body, poses)
-        clearance = self._softmin(field(centres) - self.disc_radius)
-        near_start, near_goal = self._near_ends(xy[1:-1], start, goal)
-        need = np.zeros(clearance.shape)
-        need[near_start] = np.minimum(need[near_start], end_allow[0])
-        need[near_goal] = np.minimum(need[near_goal], end_allow[1])
-        need = np.minimum(need, 0.0)
+        clearance = field(place_body_points(self._disc_body, poses)) - self.disc_radius
+        weight = self._end_weights(xy[1:-1], start, goal)
+        short = np.minimum(0.0, end_clear)
+        need = np.minimum(weight[0][:, None] * short[0], weight[1][:, None] * short[1])
         return float(max(0.0, np.max(need - clearance))), float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
