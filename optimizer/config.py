@@ -84,7 +84,7 @@ class RefinerConfig:
     lift_curvature: bool = False
     n_discs: int = 8
     verify_samples: int = 256
-    verify_tolerance: float = 0.03
+    verify_tolerance: float = 0.01
     end_relax_length: float = 2.0
     margin: float = 0.1
     softmin_beta: float = 30.0
