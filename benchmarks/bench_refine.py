@@ -2,7 +2,7 @@
 
 ``python benchmarks/bench_refine.py [--n 200] [--compile] [--json out.json]``
 
-Scenarios are the first ``n`` of the fixed test split (``SPLITS["test"]``). Seeds, each refined once:
+Scenarios are the first ``n`` of a fixed split (``SPLITS``; default ``test``). Seeds, each refined once:
 ``naive`` (``tree_path(..., phi=0)``), ``fit`` (least-squares fit of the tree spline to the scenario's
 feasible reference: a stand-in for a good network output) and ``fit+<sigma>`` (the fit with Gaussian
 noise of sigma metres on its inner control points: a worse network). Per seed kind it reports the
@@ -54,10 +54,11 @@ def seeds_for(kind: str, scenarios: list, rng: np.random.Generator, n_control: i
     return out
 
 
-def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress: bool = True) -> dict:
+def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress: bool = True,
+        split: str = "test") -> dict:
     """Refine every scenario from every seed kind; returns the figures as a JSON-ready dict."""
     vehicle = Vehicle()
-    split_seed, _ = SPLITS["test"]
+    split_seed, _ = SPLITS[split]
     scenarios = generate(n, split_seed)
     sdf_ms = []
     for sc in scenarios:  # computed once per map (the network's input needs it too), timed apart
@@ -68,7 +69,7 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
     refiner = Refiner(vehicle, config)
     build_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
-    result: dict = {"n": n, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s,
+    result: dict = {"n": n, "split": split, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s,
                     "sdf_ms": _stats(sdf_ms), "kinds": {}}
     for kind in kinds:
         seeds = seeds_for(kind, scenarios, rng, config.n_control)
@@ -113,7 +114,7 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
 
 
 def report(result: dict) -> str:
-    lines = [f"Refiner build {result['build_s']:.2f} s; {result['n']} test scenarios; load average "
+    lines = [f"Refiner build {result['build_s']:.2f} s; {result['n']} {result['split']} scenarios; load average "
              f"{result['load_average']:.2f} (2 cores); grid SDF (once per map, not in the refine times) "
              f"median {result['sdf_ms']['median']:.2f} ms"]
     for kind, k in result["kinds"].items():
@@ -130,7 +131,8 @@ def report(result: dict) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
+    ap.add_argument("--n", type=int, default=200, help="scenarios (default 200)")
+    ap.add_argument("--split", default="test", choices=sorted(SPLITS), help="scenario split (default test)")
     ap.add_argument("--kinds", default="naive,fit,fit+0.2", help="seed kinds, comma separated (default naive,fit,fit+0.2)")
     ap.add_argument("--compile", action="store_true", help="RefinerConfig(compile=True): gcc-compiled derivatives")
     ap.add_argument("--time-limit", type=float, default=None, help="IPOPT time limit per call [s] (default: config's)")
@@ -153,7 +155,7 @@ def main() -> None:
         default = getattr(RefinerConfig(), name)
         changes[name] = type(default)(value) if not isinstance(default, bool) else value.lower() in ("1", "true", "yes")
     cfg = RefinerConfig(**changes)
-    result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed)
+    result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed, split=args.split)
     print(report(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
