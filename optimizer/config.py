@@ -54,8 +54,9 @@ class RefinerConfig:
         the seed's; ``w_seed``: mean squared distance [m^2] of the free variables (control points and
         tangent lengths) from the seed's, per square metre.
     Solver (IPOPT)
-        ``max_iter``; ``time_limit`` [s] of CPU time (IPOPT ``max_cpu_time``: on a loaded machine the wall
-        time can be longer, but a CPU-time limit keeps results from depending on the load); ``tol`` and
+        ``max_iter``; ``time_limit`` [s] per call; ``time_limit_clock``: ``"cpu"`` (IPOPT
+        ``max_cpu_time``: results do not depend on the machine's load, but it counts the CPU time of
+        every thread of the process, e.g. busy torch threads) or ``"wall"`` (``max_wall_time``); ``tol`` and
         ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
         ``compl_inf_tol`` (complementarity); ``acceptable_iter``, ``acceptable_tol``,
         ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``: IPOPT's "acceptable" stop after
@@ -97,6 +98,7 @@ class RefinerConfig:
     w_seed: float = 1.0
     max_iter: int = 100
     time_limit: float = 0.1
+    time_limit_clock: str = "cpu"
     tol: float = 1e-4
     constr_viol_tol: float = 1e-4
     compl_inf_tol: float = 1e-4
@@ -149,6 +151,8 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
         if not isinstance(self.least_squares_multipliers, bool):
             raise InputError(f"RefinerConfig.least_squares_multipliers must be a bool, got {self.least_squares_multipliers!r}")
+        if self.time_limit_clock not in ("cpu", "wall"):
+            raise InputError(f"RefinerConfig.time_limit_clock must be 'cpu' or 'wall', got {self.time_limit_clock!r}")
         if self.hessian not in HESSIANS:
             raise InputError(f"RefinerConfig.hessian must be one of {HESSIANS}, got {self.hessian!r}")
         if self.scaling not in SCALINGS:

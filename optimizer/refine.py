@@ -332,7 +332,7 @@ class Refiner:
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
                 "ipopt.max_iter": cfg.max_iter,
-                "ipopt.max_cpu_time": time_limit,
+                f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
                 "ipopt.tol": cfg.tol,
                 "ipopt.constr_viol_tol": cfg.constr_viol_tol,
                 "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
