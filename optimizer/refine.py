@@ -25,8 +25,10 @@ Verification
     a solution is ``solved`` only if the discs also clear the field (without the margin) and
     ``|kappa| <= kappa_max`` at ``verify_samples`` parameters.
 Objective
-    ``int |r'''|^2`` (smoothness, convex) + optional change of curvature, curvature, length and
-    distance from the seed (see :class:`RefinerConfig`).
+    distance from the seed + ``int |r'''|^2`` relative to the seed's (smoothness, convex) + length,
+    optionally change of curvature and curvature (see :class:`RefinerConfig`). By default IPOPT stops
+    at the first iterate that meets every constraint (feasibility first), which on near-feasible
+    seeds takes 1-6 iterations.
 Solving
     IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the map's 25k spline
     coefficients are copied into a caller-owned buffer that the solver reads directly
@@ -422,7 +424,8 @@ class Refiner:
                time_limit_ms: float | None = None) -> RefineResult:
         """Refine ``seed`` (from ``start`` to ``goal``) on ``grid``; all four in the same frame.
 
-        ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call. Bad input (a grid
+        ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call (each distinct value
+        creates one more IPOPT instance once, about 2 ms; eight are kept). Bad input (a grid
         larger than the compiled one, non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
