@@ -5,7 +5,8 @@
 Scenarios are the first ``n`` of a fixed split (``SPLITS``; default ``test``). Seeds, each refined once:
 ``naive`` (``tree_path(..., phi=0)``), ``fit`` (least-squares fit of the tree spline to the scenario's
 feasible reference: a stand-in for a good network output) and ``fit+<sigma>`` (the fit with Gaussian
-noise of sigma metres on its inner control points: a worse network). Per seed kind it reports the
+noise of sigma metres on its inner control points: a worse network), and ``network`` (the trained
+network's output: ``--weights`` or the bundled weights). Per seed kind it reports the
 median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's spline
 field; the grid's SDF is computed beforehand, once per map, and timed apart), the IPOPT call alone, iterations, status counts, and how many ``solved`` paths pass the exact checker
 (``eval.feasibility.check_feasible``, DESIGN 7). The machine's load average is printed: timings on a
@@ -37,9 +38,19 @@ def _stats(values: list[float]) -> dict[str, float]:
     return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "mean": float(np.mean(a))}
 
 
-def seeds_for(kind: str, scenarios: list, rng: np.random.Generator, n_control: int) -> list:
-    """Seed paths of one kind (``naive``, ``fit`` or ``fit+<sigma>``) for every scenario."""
+def seeds_for(kind: str, scenarios: list, rng: np.random.Generator, n_control: int, weights: Path | None = None) -> list:
+    """Seed paths of one kind (``naive``, ``fit``, ``fit+<sigma>`` or ``network``) for every scenario."""
     depth = int(np.log2(n_control - 4))
+    if kind == "network":
+        from nnwarmstart.network import PlannerNet
+
+        if weights is None:
+            net = PlannerNet.default()
+        else:
+            from nnwarmstart.checkpoint import load_model
+
+            net = load_model(weights)
+        return [net.plan_local(sc.grid, sc.goal, sc.start.kappa) for sc in scenarios]
     out = []
     for sc in scenarios:
         if kind == "naive":
@@ -55,7 +66,7 @@ def seeds_for(kind: str, scenarios: list, rng: np.random.Generator, n_control: i
 
 
 def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress: bool = True,
-        split: str = "test") -> dict:
+        split: str = "test", weights: Path | None = None) -> dict:
     """Refine every scenario from every seed kind; returns the figures as a JSON-ready dict."""
     vehicle = Vehicle()
     split_seed, _ = SPLITS[split]
@@ -72,7 +83,7 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
     result: dict = {"n": n, "split": split, "config": {k: v for k, v in vars(config).items()}, "build_s": build_s,
                     "sdf_ms": _stats(sdf_ms), "kinds": {}}
     for kind in kinds:
-        seeds = seeds_for(kind, scenarios, rng, config.n_control)
+        seeds = seeds_for(kind, scenarios, rng, config.n_control, weights)
         rows = []
         for sc, s in tqdm(list(zip(scenarios, seeds)), desc=kind, disable=not progress, leave=False):
             c0 = time.process_time()
@@ -141,6 +152,8 @@ def main() -> None:
     ap.add_argument("--optimise", action="store_true",
                     help="IPOPT's own acceptable-stop tolerances instead of stopping at the first feasible iterate")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise")
+    ap.add_argument("--weights", type=Path, default=None,
+                    help="network checkpoint for the 'network' seed kind (default: the bundled weights)")
     ap.add_argument("--json", type=Path, default=None, help="write all figures (and per-call rows) to this JSON file")
     args = ap.parse_args()
     changes: dict = {"compile": args.compile}
@@ -155,7 +168,8 @@ def main() -> None:
         default = getattr(RefinerConfig(), name)
         changes[name] = type(default)(value) if not isinstance(default, bool) else value.lower() in ("1", "true", "yes")
     cfg = RefinerConfig(**changes)
-    result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed, split=args.split)
+    result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed, split=args.split,
+                 weights=args.weights)
     print(report(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
