@@ -71,7 +71,7 @@ class RefinerConfig:
         ``least_squares_multipliers``: let IPOPT estimate the initial constraint multipliers by least
         squares (one extra linear solve per call); False starts them at zero; ``compile``: evaluate
         the derivative functions as gcc-compiled C (``optimizer.compiled``; built once per
-        configuration, about 30 s, and cached on disk) instead of CasADi's virtual machine;
+        configuration, 30-80 s here, and cached on disk) instead of CasADi's virtual machine;
         ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs, applied last.
     """
 
