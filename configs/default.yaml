@@ -8,6 +8,8 @@ data:
   val: data/val
   train_limit: null          # null = every training scenario
   val_limit: 1000            # validation scenarios judged each epoch (exact checker)
+  workers: 2                 # processes computing the maps' SDFs while loading
+  cache_dir: data/cache      # packed arrays (~18 kB per scenario) kept for the next run / --resume
 network:
   depth: 3                   # tree depth D: 2**D + 4 = 12 control points
   width: 32                  # channels of the first convolution
@@ -29,4 +31,4 @@ training:
   grad_clip: 10.0
   checkpoint_every: 200      # steps between mid-epoch checkpoints
   max_minutes: 88
-  threads: 2
+  threads: 1

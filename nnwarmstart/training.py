@@ -37,12 +37,16 @@ SDF_STEP = 0.025
 
 @dataclass(frozen=True)
 class DataConfig:
-    """Where the scenario shards are and how many to use (``None`` = all)."""
+    """Where the scenario shards are and how many to use (``None`` = all); ``workers`` processes pack them
+    (the SDF of every map is computed once); ``cache_dir`` keeps the packed arrays for the next run
+    (``None`` = no cache)."""
 
     train: str = "data/train"
     val: str = "data/val"
     train_limit: int | None = None
     val_limit: int | None = 1000
+    workers: int = 2
+    cache_dir: str | None = "data/cache"
 
 
 @dataclass(frozen=True)
@@ -155,12 +159,48 @@ class PackedScenarios:
         return int(self.goal.shape[0])
 
     @classmethod
+    def _from_parts(cls, occupied_packed: np.ndarray, sdf_q: Any, goal: Any, kappa0: Any, reference: Any,
+                    category: Any) -> "PackedScenarios":
+        out = object.__new__(cls)
+        out.occupied = np.ascontiguousarray(occupied_packed, dtype=np.uint8)
+        out.sdf = torch.as_tensor(np.asarray(sdf_q, dtype=np.int8))
+        out.goal = torch.as_tensor(np.asarray(goal, dtype=np.float32))
+        out.kappa0 = torch.as_tensor(np.asarray(kappa0, dtype=np.float32))
+        out.reference = torch.as_tensor(np.asarray(reference, dtype=np.float32))
+        out.category = torch.as_tensor(np.asarray(category, dtype=np.int64))
+        n = out.goal.shape[0]
+        if out.occupied.shape != (n, LOCAL_SIZE * LOCAL_SIZE // 8) or tuple(out.sdf.shape) != (n, LOCAL_SIZE, LOCAL_SIZE):
+            raise ShapeError("packed scenario arrays have inconsistent shapes")
+        return out
+
+    def save(self, path: str | Path) -> Path:
+        """Write the packed arrays (uncompressed ``.npz``, ~18 kB per scenario) for fast reloading."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, occupied=self.occupied, sdf=self.sdf.numpy(), goal=self.goal.numpy(), kappa0=self.kappa0.numpy(),
+                 reference=self.reference.numpy(), category=self.category.numpy())
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PackedScenarios":
+        """Read arrays written by :meth:`save`; a damaged file raises :class:`MapFileError`."""
+        try:
+            with np.load(path) as z:
+                return cls._from_parts(z["occupied"], z["sdf"], z["goal"], z["kappa0"], z["reference"], z["category"])
+        except (OSError, KeyError, ValueError, ShapeError) as exc:
+            raise MapFileError(f"packed scenario cache {path} is unreadable: {exc}") from exc
+
+    @classmethod
     def from_dataset(cls, dataset: Any, limit: int | None = None, progress: bool = True,
-                     desc: str = "loading scenarios") -> "PackedScenarios":
-        """Read the first ``limit`` items of a dataset of dicts (the :class:`ScenarioDataset` contract)."""
+                     desc: str = "loading scenarios", index: Iterable[int] | None = None) -> "PackedScenarios":
+        """Read the first ``limit`` items (or the items ``index``) of a dataset of dicts (the
+        :class:`ScenarioDataset` contract)."""
         from tqdm import tqdm
 
-        n = len(dataset) if limit is None else min(int(limit), len(dataset))
+        rows = list(range(len(dataset) if limit is None else min(int(limit), len(dataset)))) if index is None else list(index)
+        n = len(rows)
         if n < 1:
             raise InputError("the dataset holds no scenarios")
         occ = np.empty((n, LOCAL_SIZE, LOCAL_SIZE), np.uint8)
@@ -169,8 +209,8 @@ class PackedScenarios:
         kappa0 = np.empty(n, np.float32)
         cat = np.zeros(n, np.int64)
         refs = []
-        for i in tqdm(range(n), desc=desc, disable=not progress, leave=False):
-            item = dataset[i]
+        for i, row in enumerate(tqdm(rows, desc=desc, disable=not progress, leave=False)):
+            item = dataset[row]
             occ[i] = np.asarray(item["occupied"])
             sdf[i] = np.asarray(item["sdf"])
             goal[i] = np.asarray(item["goal"])
@@ -193,11 +233,64 @@ class PackedScenarios:
         return {k: v.to(device) for k, v in out.items()}
 
 
-def load_split(directory: str | Path, limit: int | None = None, progress: bool = True) -> PackedScenarios:
-    """A split from scenario shards (:class:`nnwarmstart.dataset.ScenarioDataset`) packed in memory."""
+def _pack_range(args: tuple[str, int, int]) -> tuple[np.ndarray, ...]:
+    """Worker: items ``lo .. hi-1`` of a shard directory as packed arrays (occupancy bits, int8 SDF, ...)."""
     from .dataset import ScenarioDataset
 
-    return PackedScenarios.from_dataset(ScenarioDataset(directory), limit, progress, desc=f"loading {directory}")
+    directory, lo, hi = args
+    part = PackedScenarios.from_dataset(ScenarioDataset(directory), progress=False, index=range(lo, hi))
+    return (part.occupied, part.sdf.numpy(), part.goal.numpy(), part.kappa0.numpy(), part.reference.numpy(),
+            part.category.numpy())
+
+
+def load_split(directory: str | Path, limit: int | None = None, progress: bool = True, workers: int = 2,
+               cache_dir: str | Path | None = None) -> PackedScenarios:
+    """A split from scenario shards (:class:`nnwarmstart.dataset.ScenarioDataset`) packed in memory.
+
+    Computing every map's SDF dominates (about 5 ms per map here), so ``workers`` processes share the
+    work, and with ``cache_dir`` the packed arrays are kept in ``cache_dir`` (keyed by the shards'
+    manifest and ``limit``) and reloaded in seconds the next time (``--resume``, a second run)."""
+    import hashlib
+    import json
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from .dataset import ScenarioDataset
+
+    ds = ScenarioDataset(directory)
+    n = len(ds) if limit is None else min(int(limit), len(ds))
+    if n < 1:
+        raise InputError(f"{directory} holds no scenarios")
+    cache = None
+    if cache_dir is not None:
+        key = hashlib.sha256((json.dumps(ds.manifest, sort_keys=True, default=str) + f"|{n}|{SDF_STEP}").encode()).hexdigest()[:16]
+        cache = Path(cache_dir) / f"{Path(directory).name}-{n}-{key}.npz"
+        if cache.is_file():
+            try:
+                return PackedScenarios.load(cache)
+            except MapFileError:
+                cache.unlink()
+    step = int(getattr(ds, "shard_size", 1000)) or 1000
+    ranges = [(str(directory), lo, min(lo + step, n)) for lo in range(0, n, step)]
+    bar = tqdm(total=n, desc=f"loading {directory}", disable=not progress, leave=False)
+    parts = []
+    if workers > 1 and len(ranges) > 1:
+        # spawn, not fork: a forked child of a process whose torch/OpenMP threads already ran can deadlock
+        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context("spawn")) as pool:
+            for r, part in zip(ranges, pool.map(_pack_range, ranges)):
+                parts.append(part)
+                bar.update(r[2] - r[1])
+    else:
+        for r in ranges:
+            parts.append(_pack_range(r))
+            bar.update(r[2] - r[1])
+    bar.close()
+    data = PackedScenarios._from_parts(*(np.concatenate(arrays) for arrays in zip(*parts)))
+    if cache is not None:
+        data.save(cache)
+    return data
 
 
 # ---------------------------------------------------------------------------------------------- judging
@@ -354,14 +447,20 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
         raise CheckpointError(f"--resume: no checkpoint {last_path} to resume from")
     model.train()
 
+    t_load = time.perf_counter()
     if train_data is None:
-        train_data = load_split(config.data.train, config.data.train_limit, progress)
+        train_data = load_split(config.data.train, config.data.train_limit, progress, config.data.workers,
+                                config.data.cache_dir)
     elif config.data.train_limit is not None and len(train_data) > config.data.train_limit:
         train_data = _subset(train_data, config.data.train_limit)
     if val_data is None:
-        val_data = load_split(config.data.val, config.data.val_limit, progress)
+        val_data = load_split(config.data.val, config.data.val_limit, progress, config.data.workers,
+                              config.data.cache_dir)
     elif config.data.val_limit is not None and len(val_data) > config.data.val_limit:
         val_data = _subset(val_data, config.data.val_limit)
+    load_seconds = time.perf_counter() - t_load
+    if progress:
+        tqdm.write(f"data: {len(train_data)} training and {len(val_data)} validation scenarios ready in {load_seconds:.0f} s")
     vehicle = model.vehicle
     n = len(train_data)
     budget = math.inf if opt_cfg.max_minutes is None else 60.0 * opt_cfg.max_minutes
@@ -371,7 +470,8 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
     def meta() -> dict[str, Any]:
         state["elapsed"] = elapsed0 + time.perf_counter() - t_start
         return {"config": cfg_dict, "state": state, "device": str(device), "judge": judge_name,
-                "n_parameters": model.n_parameters, "train_size": n, "val_size": len(val_data)}
+                "n_parameters": model.n_parameters, "train_size": n, "val_size": len(val_data),
+                "data_seconds": round(load_seconds, 1)}
 
     def save_last() -> None:
         save_checkpoint(last_path, model, meta(), optimizer)
@@ -412,7 +512,7 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
                 optimizer.step()
-                state["running_loss"] += float(loss)
+                state["running_loss"] += loss.item()
                 state["running_count"] += 1
             state["global_step"] += 1
             state["step_in_epoch"] = k + 1

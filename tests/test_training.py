@@ -152,3 +152,49 @@ def test_packed_scenarios_keep_occupancy_exactly_and_sdf_to_half_a_step(tiny):
     assert np.array_equal(batch["occupied"][0].numpy().astype(bool), grids[2].occupied)
     clipped = np.clip(grids[0].sdf, -128 * SDF_STEP, 127 * SDF_STEP)
     assert np.abs(batch["sdf"][1].numpy() - clipped).max() <= SDF_STEP / 2 + 1e-6
+
+
+@pytest.fixture(scope="module")
+def shard_dirs(tmp_path_factory):
+    from nnwarmstart.scenarios import generate, write_scenarios
+
+    root = tmp_path_factory.mktemp("shards")
+    write_scenarios(root / "train", generate(24, seed=901), shard_size=10)
+    write_scenarios(root / "val", generate(8, seed=902), shard_size=10)
+    return root
+
+
+def test_load_split_packs_shards_in_parallel_and_caches_them(shard_dirs, tmp_path):
+    from nnwarmstart.dataset import ScenarioDataset
+    from nnwarmstart.training import load_split
+
+    serial = load_split(shard_dirs / "train", 20, progress=False, workers=1)
+    parallel = load_split(shard_dirs / "train", 20, progress=False, workers=2, cache_dir=tmp_path)
+    assert len(serial) == len(parallel) == 20
+    assert np.array_equal(serial.occupied, parallel.occupied) and torch.equal(serial.sdf, parallel.sdf)
+    cached = list(tmp_path.glob("train-20-*.npz"))
+    assert len(cached) == 1
+    again = load_split(shard_dirs / "train", 20, progress=False, cache_dir=tmp_path)
+    assert torch.equal(again.reference, serial.reference) and torch.equal(again.goal, serial.goal)
+    item = ScenarioDataset(shard_dirs / "train")[13]
+    assert np.abs(serial.batch([13])["sdf"][0].numpy() - np.clip(item["sdf"].numpy(), -3.2, 3.175)).max() <= SDF_STEP / 2 + 1e-6
+    cached[0].write_bytes(b"broken")
+    assert len(load_split(shard_dirs / "train", 20, progress=False, cache_dir=tmp_path)) == 20
+
+
+def test_nnws_train_runs_with_the_exact_judge(shard_dirs, tmp_path):
+    import yaml
+
+    from nnwarmstart.cli import main
+
+    cfg = {"data": {"train": str(shard_dirs / "train"), "val": str(shard_dirs / "val"), "workers": 1, "cache_dir": None},
+           "network": {"width": 8, "hidden": 32}, "training": {"epochs": 1, "batch_size": 8, "seed": 1}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    assert main(["train", "--config", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "run" / "history.csv")))
+    assert len(rows) == 1 and 0.0 <= float(rows[0]["val_accuracy"]) <= 1.0
+    assert load_checkpoint(tmp_path / "run" / "best.pt")["meta"]["judge"] == "exact"
+    assert main(["train", "--config", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "run"), "--quiet",
+                 "--resume", "--epochs", "2"]) == 0
+    assert len(list(csv.DictReader(open(tmp_path / "run" / "history.csv")))) == 2
+    assert main(["train", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "x")]) == 2
