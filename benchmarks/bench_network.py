@@ -21,14 +21,19 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
+# Passive OpenMP waiting (set before torch loads): on this shared 2-core machine spinning threads make
+# 2-thread timings 5-70x worse whenever another process runs (measured: 8.9 ms vs 1.4 ms median).
+# Run with OMP_WAIT_POLICY=ACTIVE to see the spinning behaviour.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from nnwarmstart.errors import CheckpointError
-from nnwarmstart.geometry import Pose
-from nnwarmstart.grid import OccupancyGrid
-from nnwarmstart.losses import LOCAL_ORIGIN
-from nnwarmstart.network import PlannerNet
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from nnwarmstart.errors import CheckpointError  # noqa: E402
+from nnwarmstart.geometry import Pose  # noqa: E402
+from nnwarmstart.grid import OccupancyGrid  # noqa: E402
+from nnwarmstart.losses import LOCAL_ORIGIN  # noqa: E402
+from nnwarmstart.network import PlannerNet  # noqa: E402
 
 
 def _model(weights: str | None) -> tuple[PlannerNet, str]:
@@ -109,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     model, source = _model(args.weights)
     model.eval()
     scenarios = _scenarios(64, 0)
-    result = {"weights": source, "parameters": model.n_parameters, "network": model.config.__dict__,
+    result = {"omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "weights": source, "parameters": model.n_parameters, "network": model.config.__dict__,
               "load_before": os.getloadavg()}
     for threads in (1, 2):
         torch.set_num_threads(threads)
@@ -117,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         result[f"batch256_{threads}_thread"] = batched(model, scenarios)
     result["load_after"] = os.getloadavg()
     print(f"PlannerNet {model.config} ({model.n_parameters:,} parameters, weights: {source})")
-    print(f"load average before {result['load_before'][0]:.2f}, after {result['load_after'][0]:.2f} (2 cores)")
+    print(f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}; load average before {result['load_before'][0]:.2f}, after {result['load_after'][0]:.2f} (2 cores)")
     for threads in (1, 2):
         s, b = result[f"single_{threads}_thread"], result[f"batch256_{threads}_thread"]
         print(f"{threads} thread(s): single scenario median {s['median_ms']:.3f} ms, p95 {s['p95_ms']:.3f} ms; "

@@ -16,6 +16,16 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY_NET = NetConfig(width=8, hidden=32)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread: on the shared 2-core machine two spinning threads make these steps ~30x slower
+    whenever another process runs (3 s against 100 s measured for the 200-step test)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def tiny():
     return make_packed(16, seed=11), make_packed(8, seed=12)
