@@ -114,3 +114,12 @@ def test_default_without_bundled_weights_says_how_to_make_them(tmp_path, monkeyp
 
 def test_parameter_count_of_default_architecture_is_small():
     assert 2e5 < PlannerNet().n_parameters < 2e6
+
+
+@pytest.mark.skipif(not network.DEFAULT_WEIGHTS.is_file(), reason="bundled weights not produced yet (nnws train)")
+def test_bundled_weights_load_and_plan(data):
+    net = PlannerNet.default()
+    assert not net.training and network.DEFAULT_WEIGHTS.stat().st_size < 10 * 2 ** 20
+    batch = data.batch(torch.arange(2))
+    paths = net.paths(batch)
+    assert all(np.allclose(p.control_points[-1], g[:2], atol=1e-5) for p, g in zip(paths, batch["goal"].numpy()))
