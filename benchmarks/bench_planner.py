@@ -14,10 +14,12 @@ import json
 import os
 import time
 
-import numpy as np
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as `nnws` does, before torch loads
 
-from nnwarmstart import Planner
-from nnwarmstart.scenarios import SPLITS, generate
+import numpy as np  # noqa: E402
+
+from nnwarmstart import Planner  # noqa: E402
+from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
 
 
 def main() -> None:

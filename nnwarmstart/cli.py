@@ -8,8 +8,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
+
+# torch's OpenMP threads spin while waiting by default, which slows every call many times over when the
+# other core is busy (measured on the 2-core machine: 2.07 s instead of 0.25 s per training step);
+# waiting passively costs nothing when it is idle.
+# It must be set before torch is first imported.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from .errors import NNWarmstartError
 

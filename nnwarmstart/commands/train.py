@@ -7,7 +7,6 @@ runs the exact feasibility checker of DESIGN 7 on every validation plan.
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Any, Mapping
 
 
@@ -66,10 +65,6 @@ def exact_judge() -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    # Passive OpenMP waiting: on a shared 2-core machine busy-waiting threads slow training ~10x
-    # whenever another process competes for a core (measured: 2.07 s instead of 0.25 s per step).
-    # It only takes effect if torch is not imported yet, as is the case when run from `nnws`.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from ..training import TrainConfig, train
 
     config = TrainConfig.load(args.config)
