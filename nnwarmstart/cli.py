@@ -21,7 +21,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from .errors import NNWarmstartError
 
 COMMANDS = [
-    "nnwarmstart.commands.info",
     "nnwarmstart.commands.plan",
     "nnwarmstart.commands.evaluate",
     "nnwarmstart.commands.reachable",
@@ -29,6 +28,7 @@ COMMANDS = [
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",
+    "nnwarmstart.commands.info",
 ]
 
 
