@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         for k, sc in enumerate(scenarios):
             picks.setdefault(sc.category, k)
         chosen = list(picks.values())[: args.examples]
-        drawn = [n for n in names if n in ("network", "refined", "bitstar-dubins", "refined-naive")][:3]
+        drawn = [n for n in ("network", "refined", "bitstar-dubins", "refined-naive") if n in names][:3]
         methods = build_methods(tuple(drawn), weights) if drawn else {}
         vehicle = Vehicle()
         plans = []
