@@ -47,7 +47,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, local_goal, start_offset_for_curvature
+from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
 from nnwarmstart.errors import InputError, ShapeError, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose
@@ -523,7 +523,7 @@ class Refiner:
         that only meets the constraints at those samples is not called solved."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
-        kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
+        kappa = curvature(d1, d2)
         head = d1[1:-1] / speed[1:-1, None]
         poses = np.column_stack([xy[1:-1], np.arctan2(head[:, 1], head[:, 0])])
         clearance = field(place_body_points(self._disc_body, poses)) - self.disc_radius
