@@ -199,8 +199,15 @@ class PlannerNet(nn.Module):
         }
         if self.config.use_sdf:
             batch["sdf"] = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32))[None]
-        with torch.inference_mode():
-            phi = self(batch)[0].double().cpu().numpy()
+        threads = torch.get_num_threads()
+        try:
+            # one scenario is too small to split: on the 2-core machine one thread takes 1.5 ms where two
+            # take 2.9 ms (benchmarks/bench_network.py); batches (paths, forward) keep every thread
+            torch.set_num_threads(1)
+            with torch.inference_mode():
+                phi = self(batch)[0].double().cpu().numpy()
+        finally:
+            torch.set_num_threads(threads)
         ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
         return BSplinePath(ctrl)
 
