@@ -8,6 +8,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import to_world
+from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE
 from nnwarmstart.plotting import draw_footprint, draw_grid, draw_path, save_figure, use_agg
 from nnwarmstart.scenarios import Scenario
 
@@ -56,7 +58,9 @@ def time_histograms(rows: Sequence[dict[str, Any]], names: Sequence[str], path: 
 
 def example_sheet(scenarios: Sequence[Scenario], plans: Sequence[dict[str, Any]], path: str | Path,
                   vehicle: Vehicle | None = None, columns: int = 3) -> Path:
-    """Scenarios with each method's path (and footprints every 3 m) drawn as a driver sees them.
+    """Scenarios with each method's path (and footprints every 3 m): a start-frame window as a driver
+    sees it, any other map (a world frame, a user's file) in its own frame, zoomed to the start's
+    local window.
 
     ``plans[k]`` maps method name -> (poses (M, >=3) or None, feasible: bool) for ``scenarios[k]``.
     """
@@ -69,13 +73,20 @@ def example_sheet(scenarios: Sequence[Scenario], plans: Sequence[dict[str, Any]]
             ax.axis("off")
             continue
         sc = scenarios[k]
-        draw_grid(ax, sc.grid, driver_view=True)
+        driver = sc.start.x == 0.0 and sc.start.y == 0.0 and sc.start.theta == 0.0
+        draw_grid(ax, sc.grid, driver_view=driver)
         for name, (poses, ok) in plans[k].items():
             if poses is None:
                 continue
             draw_path(ax, poses, vehicle, colour(name), f"{name} {'ok' if ok else 'x'}", footprint_every=3.0,
-                      driver_view=True, lw=1.0)
-        draw_footprint(ax, sc.goal, vehicle, "tab:orange", lw=1.2, driver_view=True)
+                      driver_view=driver, lw=1.0)
+        draw_footprint(ax, sc.goal, vehicle, "tab:orange", lw=1.2, driver_view=driver)
+        if not driver:
+            half, far = LOCAL_SIZE * LOCAL_RESOLUTION / 2, LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR
+            window = to_world(np.array([[-LOCAL_REAR, -half], [-LOCAL_REAR, half], [far, -half], [far, half]]),
+                              sc.start)
+            ax.set_xlim(window[:, 0].min(), window[:, 0].max())
+            ax.set_ylim(window[:, 1].min(), window[:, 1].max())
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title(sc.category, fontsize=8)

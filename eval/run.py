@@ -3,6 +3,14 @@
 ``evaluate`` returns one row per (scenario, method); ``summarize_rows`` turns rows into the
 ``summary.json`` structure; ``write_results`` writes the summary, the per-scenario CSV, the markdown
 table and the plots into a folder.
+
+Scenarios come as :class:`~nnwarmstart.scenarios.Scenario` objects or as sources (a generated
+scenario's seed and index, a user's file) that each worker loads when it gets to them, so a
+world-frame split streams through. Every scenario is planned and judged in its own frame, on its own
+grid. A problem that cannot be planned (an unreadable file, a start or goal footprint in collision or
+off the map, a goal outside the window, a method refusing its input with a typed error) gives rows
+with status ``invalid`` and the reason; the run goes on, and the summary counts them apart from the
+accuracy.
 """
 
 from __future__ import annotations
@@ -14,16 +22,19 @@ import multiprocessing
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from nnwarmstart.errors import InputError
+from nnwarmstart.errors import InputError, NNWarmstartError
 from nnwarmstart.footprint import Vehicle
-from nnwarmstart.scenarios import Scenario
+from nnwarmstart.scenarios import Scenario, ScenarioSource
+from nnwarmstart.scenarios.checks import problem_issues
 
 from .feasibility import check_feasible
 from .methods import build_methods
 from .metrics import path_metrics, summarize
 
 ROW_FIELDS = ("scenario", "category", "method", "status", "feasible", "reason", "time_ms", "iterations",
-              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity")
+              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "source")
+#: Status of the rows of a problem that could not be planned.
+INVALID = "invalid"
 
 _WORKER: dict[str, Any] = {}
 
@@ -49,25 +60,49 @@ def _init_worker(names: tuple[str, ...], weights: str | None, threads: int) -> N
     _WORKER["vehicle"] = Vehicle()
 
 
-def _run_one(job: tuple[int, Scenario]) -> list[dict[str, Any]]:
-    index, scenario = job
+def invalid_row(index: int, category: str, method: str, reason: str, source: str = "") -> dict[str, Any]:
+    """The row of a problem ``method`` could not be given: status ``invalid``, not feasible, ``reason``."""
+    return {"scenario": index, "category": category, "method": method, "status": INVALID, "feasible": False,
+            "reason": reason, "time_ms": math.nan, "iterations": 0, "source": source}
+
+
+def _run_one(job: tuple[int, Scenario | ScenarioSource]) -> list[dict[str, Any]]:
+    index, item = job
+    methods, vehicle = _WORKER["methods"], _WORKER["vehicle"]
+    label = str(index) if isinstance(item, Scenario) else item.label
+    try:
+        scenario = item if isinstance(item, Scenario) else item.load()
+    except NNWarmstartError as exc:
+        return [invalid_row(index, item.category_hint(), name, str(exc), label) for name in methods]
+    issues = problem_issues(scenario.grid, scenario.start, scenario.goal, vehicle)
+    if issues:
+        return [invalid_row(index, scenario.category, name, "; ".join(issues), label) for name in methods]
     rows = []
-    for name, method in _WORKER["methods"].items():
-        rows.append(judge(scenario, index, name, method(scenario, index), _WORKER["vehicle"]))
+    for name, method in methods.items():
+        try:
+            outcome = method(scenario, index)
+        except NNWarmstartError as exc:
+            rows.append(invalid_row(index, scenario.category, name, f"{type(exc).__name__}: {exc}", label))
+            continue
+        rows.append({**judge(scenario, index, name, outcome, vehicle), "source": label})
     return rows
 
 
-def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str | None = None, workers: int = 1,
-             progress: bool = True) -> list[dict[str, Any]]:
-    """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan."""
+def evaluate(scenarios: Iterable[Scenario | ScenarioSource], names: Sequence[str], weights: str | None = None,
+             workers: int = 1, progress: bool = True) -> list[dict[str, Any]]:
+    """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan.
+
+    ``scenarios`` may be sources (:data:`~nnwarmstart.scenarios.ScenarioSource`), loaded one at a time
+    by the process that plans them; it is consumed lazily."""
     from tqdm import tqdm
 
     if workers < 1:
         raise InputError(f"workers must be >= 1, got {workers}")
     names = tuple(names)
-    jobs = list(enumerate(scenarios))
+    total = len(scenarios) if hasattr(scenarios, "__len__") else None
+    jobs = enumerate(scenarios)
     rows: list[dict[str, Any]] = []
-    bar = tqdm(total=len(jobs), desc="eval", unit="scenario", disable=not progress)
+    bar = tqdm(total=total, desc="eval", unit="scenario", disable=not progress)
     if workers == 1:
         _init_worker(names, weights, 2)
         for job in jobs:
@@ -76,7 +111,7 @@ def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str |
     else:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers, initializer=_init_worker, initargs=(names, weights, 1)) as pool:
-            for got in pool.imap(_run_one, jobs, chunksize=4):
+            for got in pool.imap(_run_one, jobs, chunksize=1 if total is None or total < 64 else 4):
                 rows.extend(got)
                 bar.update()
     bar.close()
@@ -84,11 +119,22 @@ def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str |
 
 
 def summarize_rows(rows: Iterable[dict[str, Any]], names: Sequence[str]) -> dict[str, Any]:
-    """``{"methods": {NAME: {"n", "accuracy", "time_ms": {...}, "mean_max_kappa", "by_category", ...}}}``."""
+    """``{"methods": {NAME: {"n", "accuracy", "time_ms": {...}, "mean_max_kappa", "by_category", "invalid",
+    ...}}, "invalid": [{"scenario", "source", "category", "reason"}, ...]}``.
+
+    ``invalid`` rows are left out of ``n``, the accuracy and the per-category blocks; each method's
+    ``invalid`` counts them, and the top-level list names every problem invalid for some method."""
     rows = list(rows)
     out: dict[str, Any] = {"methods": {}}
+    seen: dict[int, dict[str, Any]] = {}
+    for r in rows:
+        if r["status"] == INVALID and r["scenario"] not in seen:
+            seen[r["scenario"]] = {"scenario": r["scenario"], "source": r.get("source", ""),
+                                   "category": r["category"], "reason": r["reason"]}
+    out["invalid"] = [seen[k] for k in sorted(seen)]
     for name in names:
-        mine = [r for r in rows if r["method"] == name]
+        everything = [r for r in rows if r["method"] == name]
+        mine = [r for r in everything if r["status"] != INVALID]
         block = summarize([r["feasible"] for r in mine], [r["time_ms"] for r in mine],
                           [r.get("max_abs_kappa") for r in mine], [r["category"] for r in mine],
                           length=[r.get("length") for r in mine],
@@ -96,6 +142,7 @@ def summarize_rows(rows: Iterable[dict[str, Any]], names: Sequence[str]) -> dict
                           iterations=[r.get("iterations") for r in mine])
         conts = sorted({r["continuity"] for r in mine if r.get("continuity")})
         block["continuity"] = "/".join(conts) if conts else ""
+        block["invalid"] = len(everything) - len(mine)
         out["methods"][name] = block
     return out
 
@@ -106,13 +153,27 @@ def _fmt(v: Any, spec: str) -> str:
 
 def markdown_table(summary: dict[str, Any]) -> str:
     """The paper's Table I layout: one row per method."""
-    lines = ["| method | n | accuracy | time [ms] mean +- std | median | p95 | mean max kappa [1/m] | continuity | mean length [m] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | n | invalid | accuracy | time [ms] mean +- std | median | p95 | mean max kappa [1/m] | continuity | mean length [m] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in summary["methods"].items():
         t = m["time_ms"]
-        lines.append(f"| {name} | {m['n']} | {_fmt(100 * m['accuracy'], '.1f')} % | {_fmt(t['mean'], '.1f')} +- "
-                     f"{_fmt(t['std'], '.1f')} | {_fmt(t['median'], '.1f')} | {_fmt(t['p95'], '.1f')} | "
-                     f"{_fmt(m['mean_max_kappa'], '.3f')} | {m.get('continuity', '')} | {_fmt(m.get('mean_length'), '.2f')} |")
+        lines.append(f"| {name} | {m['n']} | {m.get('invalid', 0)} | {_fmt(100 * m['accuracy'], '.1f')} % | "
+                     f"{_fmt(t['mean'], '.1f')} +- {_fmt(t['std'], '.1f')} | {_fmt(t['median'], '.1f')} | "
+                     f"{_fmt(t['p95'], '.1f')} | {_fmt(m['mean_max_kappa'], '.3f')} | {m.get('continuity', '')} | "
+                     f"{_fmt(m.get('mean_length'), '.2f')} |")
+    return "\n".join(lines)
+
+
+def invalid_table(summary: dict[str, Any]) -> str:
+    """One line per invalid problem (scenario, source, category, reason); a note when there is none."""
+    bad = summary.get("invalid", [])
+    if not bad:
+        return "No invalid problems."
+    lines = [f"{len(bad)} invalid problem(s), left out of n and accuracy:", "",
+             "| scenario | source | category | reason |", "|---|---|---|---|"]
+    for b in bad:
+        reason = str(b["reason"]).replace("|", "/").replace("\n", " ")
+        lines.append(f"| {b['scenario']} | {b['source']} | {b['category']} | {reason} |")
     return "\n".join(lines)
 
 
@@ -141,5 +202,5 @@ def write_results(out: str | Path, rows: list[dict[str, Any]], summary: dict[str
         for r in rows:
             w.writerow(r)
     (out / "table.md").write_text(markdown_table(summary) + "\n\nAccuracy (median time) per category:\n\n"
-                                  + category_table(summary) + "\n")
+                                  + category_table(summary) + "\n\n" + invalid_table(summary) + "\n")
     return out

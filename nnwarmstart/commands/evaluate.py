@@ -25,7 +25,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, default=None,
                    help="read the split from this dataset folder (written by `nnws generate`) instead of regenerating it")
     p.add_argument("--scenarios", type=Path, default=None,
-                   help="evaluate scenario JSON file(s) you wrote instead: one file or a folder of *.json")
+                   help="evaluate scenario JSON file(s) you wrote instead: one file or a folder of *.json; each is "
+                        "planned and judged on its own map, in its own frame and resolution; a file that cannot be "
+                        "planned becomes rows with status 'invalid' and the reason, and the run goes on")
+    p.add_argument("--frame", choices=["window", "world"], default="window",
+                   help="window (default): the split as the network's 25.6 m start-frame window at 0.2 m; world: the "
+                        "same scenarios drawn into a 64 m world map at --resolution, cells aligned with the map, "
+                        "the start at a random pose (generated split only)")
+    p.add_argument("--resolution", type=float, default=None,
+                   help="cell size [m] of the world maps with --frame world (e.g. 0.05, 0.1, 0.2; default 0.1)")
     p.add_argument("--n", type=int, default=None, help="evaluate the first N scenarios (default: all of the split)")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
                    help=f"comma-separated methods out of {', '.join(ALL_METHODS)} (default: %(default)s)")
@@ -41,29 +49,41 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def load_scenarios(args: argparse.Namespace) -> list:
-    """The scenarios selected by ``--scenarios``, ``--data`` or ``--split`` (first ``--n``)."""
-    from ..scenarios import SPLITS, generate, load, load_split
+    """What ``--scenarios``, ``--data`` or ``--split`` (first ``--n``) select: scenario files and generated
+    scenarios as sources (each is loaded by the process that plans it), a dataset folder as scenarios."""
+    from ..scenarios import SPLITS, GeneratedScenario, ScenarioFile, load_split
+    from ..scenarios.generator import check_frame
 
     n = QUICK_N if args.quick and args.n is None else args.n
     if n is not None and n < 1:
         raise InputError(f"--n must be positive, got {n}")
+    frame = getattr(args, "frame", "window")
+    resolution = getattr(args, "resolution", None)
+    if frame == "window" and resolution is not None:
+        raise InputError("--resolution applies to --frame world (the window frame has 0.2 m cells)")
+    if frame == "world" and (args.scenarios is not None or args.data is not None):
+        raise InputError("--frame world draws a generated split; --scenarios files are always evaluated in their "
+                         "own frame, and --data shards hold window-frame maps")
+    check_frame(frame, resolution)
     if args.scenarios is not None:
         path = Path(args.scenarios)
+        if not path.exists():
+            raise InputError(f"no such scenario file or folder: {path}")
         files = sorted(path.glob("*.json")) if path.is_dir() else [path]
         if not files:
             raise InputError(f"no scenario files (*.json) in {path}")
-        out = [load(f) for f in files]
+        out = [ScenarioFile(str(f)) for f in files]
         return out[:n] if n is not None else out
     if args.data is not None:
         return load_split(args.data, limit=n)
     seed, size = SPLITS[args.split]
-    return generate(min(n or size, size), seed)
+    return [GeneratedScenario(seed, k, frame, resolution) for k in range(min(n or size, size))]
 
 
 def run(args: argparse.Namespace) -> int:
     from eval.methods import ALL_METHODS, build_methods
     from eval.report import accuracy_vs_time, example_sheet, time_histograms
-    from eval.run import category_table, evaluate, judge, markdown_table, summarize_rows, write_results
+    from eval.run import INVALID, category_table, evaluate, invalid_table, judge, markdown_table, summarize_rows, write_results
 
     from ..footprint import Vehicle
 
@@ -79,15 +99,20 @@ def run(args: argparse.Namespace) -> int:
     rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
     summary = summarize_rows(rows, names)
     meta = {"split": None if args.scenarios or args.data else args.split, "n": len(scenarios), "methods": list(names),
+            "frame": "own" if args.scenarios else args.frame,
+            "resolution": args.resolution if args.frame == "world" else None,
+            "invalid": len(summary["invalid"]),
             "workers": args.workers, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
     out = write_results(args.out, rows, summary, meta)
     accuracy_vs_time(summary, out / "accuracy_vs_time.png")
     time_histograms(rows, names, out / "time_histograms.png")
     if args.examples > 0:
         picks: dict[str, int] = {}
-        for k, sc in enumerate(scenarios):
-            picks.setdefault(sc.category, k)
+        for r in rows:
+            if r["status"] != INVALID:
+                picks.setdefault(r["category"], r["scenario"])
         chosen = list(picks.values())[: args.examples]
+        loaded = {k: scenarios[k] if hasattr(scenarios[k], "grid") else scenarios[k].load() for k in chosen}
         drawn = [n for n in ("network", "refined", "bitstar-dubins", "refined-naive") if n in names][:3]
         methods = build_methods(tuple(drawn), weights) if drawn else {}
         vehicle = Vehicle()
@@ -95,14 +120,16 @@ def run(args: argparse.Namespace) -> int:
         for k in chosen:
             entry = {}
             for name, method in methods.items():
-                o = method(scenarios[k], k)
+                o = method(loaded[k], k)
                 poses = None if o.path is None else (o.path if not hasattr(o.path, "sample") else o.path.sample(256).poses)
-                entry[name] = (poses, judge(scenarios[k], k, name, o, vehicle)["feasible"])
+                entry[name] = (poses, judge(loaded[k], k, name, o, vehicle)["feasible"])
             plans.append(entry)
-        example_sheet([scenarios[k] for k in chosen], plans, out / "examples.png")
+        example_sheet([loaded[k] for k in chosen], plans, out / "examples.png")
     print(markdown_table(summary))
     print()
     print(category_table(summary))
+    print()
+    print(invalid_table(summary))
     print(f"\nwrote {out}/summary.json, per_scenario.csv, table.md, accuracy_vs_time.png, time_histograms.png"
           + (", examples.png" if args.examples > 0 else ""))
     return 0

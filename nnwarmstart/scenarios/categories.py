@@ -14,15 +14,15 @@ from typing import Any, Callable
 import numpy as np
 
 from .paths import CurvatureProfile, integrate
-from .world import XC, World, X, Y, smooth_noise
+from .world import XC, World
 
 Params = dict[str, Any]
 
 
 # ---------------------------------------------------------------- shared road pieces
-def road_coords(kr: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lateral offset (left +) and arc length of every cell w.r.t. the road arc of curvature ``kr``
-    through the origin heading +x (a straight road along x when ``kr`` is ~0)."""
+def road_coords(kr: float, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral offset (left +) and arc length of the points ``(X, Y)`` w.r.t. the road arc of curvature
+    ``kr`` through the origin heading +x (a straight road along x when ``kr`` is ~0)."""
     if abs(kr) < 1e-4:
         return Y, X
     a = kr * X
@@ -74,7 +74,7 @@ def furnish_roadside(world: World, lat: np.ndarray, sa: np.ndarray, edge: float,
     style = rng.random()
     if style < 0.55:
         fronts = _in_intervals(sa, _intervals(rng, lo, hi, 10.0, 4.0))
-        world.occ |= (out > walk + 0.8 * world_noise(rng)) & fronts
+        world.occ |= (out > walk + 0.8 * world_noise(world)) & fronts
     elif style < 0.8:
         fence = (out > walk) & (out <= walk + 0.2 * rng.integers(1, 3))
         world.occ |= fence & _in_intervals(sa, _intervals(rng, lo, hi, 15.0, 2.0))
@@ -98,8 +98,8 @@ def furnish_roadside(world: World, lat: np.ndarray, sa: np.ndarray, edge: float,
 
 
 def _road(world: World, kr: float, right: float, left: float, park_r: float, park_l: float) -> None:
-    lat, sa = road_coords(kr)
-    length = float(world.s_near.max())
+    lat, sa = road_coords(kr, world.X, world.Y)
+    length = float(world.window.s_near.max())
     end = 45.0 if abs(kr) < 0.04 else min(length + world.rng.uniform(3.0, 12.0), (math.pi - 0.2) / abs(kr))
     span = (-6.0, end)
     furnish_roadside(world, lat, sa, right, -1, kr, park_r, span)
@@ -160,6 +160,7 @@ def intersection_furnish(world: World, params: Params) -> None:
     park_side = 2.2 if rng.random() < 0.4 else 0.0
     s_right = ws / 2 + rng.uniform(0.1, 0.6) + park_side
     s_left = ws / 2 + (1 if rng.random() < 0.75 else 2) * ws + rng.uniform(0.1, 0.6)
+    X, Y = world.X, world.Y
     v = -(X - gx) * math.sin(gth) + (Y - gy) * math.cos(gth)
     d_top = Y - left
     d_bot = -right - Y
@@ -176,7 +177,7 @@ def intersection_furnish(world: World, params: Params) -> None:
     kerb = (blocks > 0) & (blocks <= 0.2 * rng.integers(1, 3))
     world.occ |= kerb
     walk = rng.uniform(1.0, 3.5)
-    irregular = 1.5 * (np.asarray(world_noise(rng)) - 0.5)
+    irregular = 1.5 * (np.asarray(world_noise(world)) - 0.5)
     world.occ |= blocks > walk + irregular
     # parked cars along the main road (away from the junction) and along the side street
     def side_band(x: float, y: float) -> float:
@@ -210,9 +211,9 @@ def intersection_furnish(world: World, params: Params) -> None:
     _scatter(world, int(rng.integers(1, 3)), near=1.0)
 
 
-def world_noise(rng: np.random.Generator) -> np.ndarray:
-    """A coarse smooth random field (N, N) in about [0, 1] for irregular fronts and patches."""
-    return smooth_noise(rng, 6)
+def world_noise(world: World) -> np.ndarray:
+    """A coarse smooth random field on the world's cells, in about [0, 1], for irregular fronts and patches."""
+    return world.noise(6)
 
 
 # ---------------------------------------------------------------- narrow passage
@@ -231,14 +232,14 @@ def narrow_path(rng: np.random.Generator, kappa0: float, rate: float, limit: flo
 
 def narrow_furnish(world: World, params: Params) -> None:
     rng = world.rng
-    length = float(world.s_near.max())
+    length = float(world.window.s_near.max())
     variant = params["variant"]
     if variant == "corridor":
         a = rng.uniform(-2.0, length * 0.3)
         b = rng.uniform(length * 0.6, max(length - 1.0, length * 0.6 + 0.1))
         along = (world.s_near > a) & (world.s_near < b)
         for side in (-1, 1):
-            o = rng.uniform(0.0, 0.5) + 0.4 * world_noise(rng)
+            o = rng.uniform(0.0, 0.5) + 0.4 * world_noise(world)
             if rng.random() < 0.3:
                 o = o + rng.uniform(1.0, 3.0)
             beyond = (world.side == side) & along & (world.dist > o)
@@ -252,7 +253,7 @@ def narrow_furnish(world: World, params: Params) -> None:
         px, py, th = world.poses[k, :3]
         c, s = math.cos(th), math.sin(th)
         if variant == "gate":
-            along = (X - px) * c + (Y - py) * s
+            along = (world.X - px) * c + (world.Y - py) * s
             thick = 0.2 * rng.integers(1, 4)
             world.occ |= (np.abs(along - 1.3) < thick / 2 + 0.05)
         else:
@@ -296,7 +297,7 @@ def parking_furnish(world: World, params: Params) -> None:
     front = yg + veh_front * sp + hw * abs(c)
     entrance = rear - rng.uniform(0.0, 0.4)
     end = max(entrance + rng.uniform(4.6, 5.5) * sp, front + rng.uniform(0.2, 0.7))
-    yp = sigma * Y
+    yp = sigma * world.Y
     behind = yp - end
     if rng.random() < 0.7:
         world.occ |= (behind > 0) & (behind < 0.2 * rng.integers(1, 3))
@@ -363,8 +364,9 @@ def lane_change_furnish(world: World, params: Params) -> None:
     _road(world, 0.0, right, left, park if sigma > 0 else 0.0, 0.0 if sigma > 0 else park)
     # the blocking car stands in the old lane just beyond where the swept footprint leaves it
     lane_y = rng.normal(0, 0.2)
-    in_lane = world.forbidden & (np.abs(Y - lane_y) < 0.9)
-    x_free = float(X[in_lane].max()) if in_lane.any() else float(world.poses[-1, 0])
+    win = world.window  # decided on the window, so that every canvas draws the same blocker
+    in_lane = win.forbidden & (np.abs(win.Y - lane_y) < 0.9)
+    x_free = float(win.X[in_lane].max()) if in_lane.any() else float(world.poses[-1, 0])
     big = rng.random() < 0.35
     half = 3.2 if big else 2.3
     blocker_x = x_free + half + rng.uniform(0.0, 1.5)
@@ -420,7 +422,7 @@ def open_area_furnish(world: World, params: Params) -> None:
     _scatter(world, int(rng.integers(6, 22)), near=0.45)
     if rng.random() < 0.6:
         o = rng.uniform(3.0, 8.0)
-        world.occ |= (world.dist > o) & (world_noise(rng) > rng.uniform(0.4, 0.7))
+        world.occ |= (world.dist > o) & (world_noise(world) > rng.uniform(0.4, 0.7))
 
 
 #: name -> (path builder, world builder), in the fixed order that defines category indices.

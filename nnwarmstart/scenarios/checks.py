@@ -12,6 +12,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..footprint import Vehicle
+from ..geometry import Pose
+from ..grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 from .scenario import Scenario
 
 
@@ -79,7 +81,7 @@ def reference_clearance(scenario: Scenario, vehicle: Vehicle | None = None, spac
 def reference_problems(scenario: Scenario, vehicle: Vehicle | None = None, kappa_fraction: float = 0.95) -> list[str]:
     """Quick sanity checks of a generated reference; returns one line per problem (empty = fine).
 
-    Start at the origin with the start curvature, goal equal to the last pose, curvature within
+    Start at the start pose with the start curvature, goal equal to the last pose, curvature within
     ``kappa_fraction * kappa_max``, forward motion (heading along the direction of travel), every
     footprint corner inside the map and on free cells, and a positive exact clearance.
     """
@@ -88,7 +90,7 @@ def reference_problems(scenario: Scenario, vehicle: Vehicle | None = None, kappa
     problems = []
     if ref is None:
         return ["no reference"]
-    if not np.allclose(ref[0], [0.0, 0.0, 0.0, scenario.start.kappa], atol=1e-6):
+    if not np.allclose(ref[0], scenario.start.as_array(), atol=1e-6):
         problems.append(f"reference starts at {ref[0]}, not at the start")
     if not np.allclose(ref[-1], scenario.goal.as_array(), atol=1e-6):
         problems.append("reference does not end at the goal")
@@ -108,3 +110,30 @@ def reference_problems(scenario: Scenario, vehicle: Vehicle | None = None, kappa
     if reference_clearance(scenario, vehicle) <= 0.0:
         problems.append("footprint touches an occupied cell")
     return problems
+
+
+def problem_issues(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None) -> list[str]:
+    """Why a problem cannot be planned, one line per reason (empty = it can): start or goal off the map,
+    a start or goal footprint that leaves the map or overlaps an occupied cell (exact, on ``grid``
+    itself), a goal behind or on the start, or a goal footprint outside the start's local window
+    (the network's input, DESIGN 2). The evaluator marks such problems ``invalid``."""
+    vehicle = vehicle or Vehicle()
+    issues = []
+    for name, pose in (("start", start), ("goal", goal)):
+        if not grid.contains([pose.xy])[0]:
+            issues.append(f"{name} ({pose.x:.2f}, {pose.y:.2f}) is off the map")
+            continue
+        corners = vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
+        if grid.rectangle_collides(corners):
+            where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
+            issues.append(f"{name} footprint {where}")
+    rel = goal.relative_to(start)
+    if rel.x <= 0.0 or math.hypot(rel.x, rel.y) < 1e-6:
+        issues.append(f"goal lies behind or on the start (x = {rel.x:.2f} m in the start's frame)")
+    half = LOCAL_SIZE * LOCAL_RESOLUTION / 2.0
+    corners = vehicle.corners(np.array([rel.x, rel.y, rel.theta]))
+    if not (corners[:, 0].min() >= -LOCAL_REAR and corners[:, 0].max() <= LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR
+            and np.abs(corners[:, 1]).max() <= half):
+        issues.append(f"goal footprint leaves the start's local window (goal at ({rel.x:.2f}, {rel.y:.2f}) m "
+                      f"in the start's frame)")
+    return issues

@@ -9,7 +9,9 @@ lists or ``{"x": .., "y": .., "theta": .., "kappa": ..}`` objects, in the map's 
 
 ``map`` may be a PNG/PGM image (dark = occupied; ``resolution`` and ``origin`` apply, defaulting
 to the paper's local window), a ROS ``map_server`` YAML (carries its own resolution and origin) or
-a ``.npy`` array (row 0 = lowest y). The map is resampled into the start's local window.
+a ``.npy`` array (row 0 = lowest y). :func:`load` resamples the map into the start's local window
+(the network's view); ``load(path, window=False)`` keeps the user's map, frame and resolution as
+they are, which is how ``nnws eval --scenarios`` plans and judges a file. ``category`` is any name.
 """
 
 from __future__ import annotations
@@ -47,8 +49,10 @@ def _is_origin(p: Pose) -> bool:
     return p.x == 0.0 and p.y == 0.0 and p.theta == 0.0
 
 
-def load(path: str | Path) -> Scenario:
-    """Read a scenario JSON file; the result is in the start's frame on the local window."""
+def load(path: str | Path, window: bool = True) -> Scenario:
+    """Read a scenario JSON file. With ``window`` (default) the result is in the start's frame on the
+    local window; with ``window=False`` it is the file's own map, start, goal and reference, unchanged.
+    Either way a goal behind the start or on it raises :class:`GoalError`."""
     path = Path(path)
     try:
         meta = json.loads(path.read_text())
@@ -98,21 +102,22 @@ def load(path: str | Path) -> Scenario:
             raise MapFileError(f"{path}: 'reference' must be a list of at least 2 finite [x, y, theta(, kappa)] poses")
         if ref.shape[1] == 3:
             ref = np.concatenate([ref, np.zeros((len(ref), 1))], 1)
-    if not _is_origin(start):
+    rel = goal.relative_to(start)
+    if rel.x <= 0.0:
+        raise GoalError(f"{path}: the goal lies behind the start (x = {rel.x:.3f} m in the start's frame)")
+    if math.hypot(rel.x, rel.y) < 1e-6:
+        raise GoalError(f"{path}: the goal coincides with the start")
+    if window and not _is_origin(start):
         grid = grid.local(start)
-        goal = goal.relative_to(start)
+        goal = rel
         if ref is not None:
             ref = to_local(ref, start)
         start = Pose(0.0, 0.0, 0.0, start.kappa)
-    elif grid.shape != (128, 128) or grid.origin != (-1.4, -12.8) or grid.resolution != 0.2:
+    elif window and (grid.shape != (128, 128) or grid.origin != (-1.4, -12.8) or grid.resolution != 0.2):
         grid = grid.local(start)
-    if goal.x <= 0.0:
-        raise GoalError(f"{path}: the goal lies behind the start (x = {goal.x:.3f} m in the start's frame)")
-    if math.hypot(goal.x, goal.y) < 1e-6:
-        raise GoalError(f"{path}: the goal coincides with the start")
     category = meta.get("category", "custom")
-    if not isinstance(category, str):
-        raise MapFileError(f"{path}: 'category' must be a string")
+    if not isinstance(category, str) or not category.strip():
+        raise MapFileError(f"{path}: 'category' must be a non-empty string")
     return Scenario(grid, start, goal, ref, category)
 
 

@@ -12,7 +12,8 @@ from ..grid import OccupancyGrid
 
 #: The generated maneuver categories, in the order that defines their indices.
 CATEGORIES: tuple[str, ...] = ("curved_road", "intersection", "narrow_passage", "parking", "lane_change", "open_area")
-#: Every category name a stored scenario may carry (generated ones, the paper's data, user files).
+#: The category names with an index, which dataset shards store (generated ones, the paper's data, and
+#: ``custom``, the default of user files). A user's own scenario may carry any other name.
 CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom")
 #: Number of poses of a stored reference path (evenly spaced in arc length).
 REFERENCE_POSES = 64
@@ -28,14 +29,17 @@ def category_index(name: str) -> int:
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """One planning problem in the start frame.
+    """One planning problem; grid, poses and reference share one frame.
 
-    ``grid``: the local window (128 x 128 cells of 0.2 m, car at the origin heading +x);
-    ``start``: the origin with heading 0 and the start curvature ``kappa`` [1/m];
+    ``grid``: in the window frame the local window (128 x 128 cells of 0.2 m, car at the origin
+    heading +x); in a world frame any map (a generated world map, a user's file);
+    ``start``: the start pose with the start curvature ``kappa`` [1/m] (the origin with heading 0 in
+    the window frame);
     ``goal``: the goal pose [m, rad] (its ``kappa`` is the reference's end curvature, unconstrained);
     ``reference``: (R, 4) poses x, y, theta, kappa along a feasible forward path from start to goal
     (evenly spaced in arc length), or ``None`` for a user problem without one;
-    ``category``: one of :data:`CATEGORY_NAMES`.
+    ``category``: a non-empty name, one of :data:`CATEGORY_NAMES` for generated data, free-form in
+    user files (only :attr:`category_index`, which dataset shards need, requires a known name).
     """
 
     grid: OccupancyGrid
@@ -56,7 +60,8 @@ class Scenario:
             ref = np.array(ref, copy=True)
             ref.setflags(write=False)
             object.__setattr__(self, "reference", ref)
-        category_index(self.category)
+        if not isinstance(self.category, str) or not self.category.strip():
+            raise InputError(f"category must be a non-empty string, got {self.category!r}")
 
     @property
     def category_index(self) -> int:
