@@ -190,6 +190,8 @@ def test_scenario_validates_its_fields(batch: list[Scenario]) -> None:
     with pytest.raises(InputError):
         Scenario(s.grid, s.start, s.goal, s.reference[:, :3], s.category)
     with pytest.raises(InputError):
-        Scenario(s.grid, s.start, s.goal, s.reference, "teleport")
+        Scenario(s.grid, s.start, s.goal, s.reference, "")
+    with pytest.raises(InputError):
+        Scenario(s.grid, s.start, s.goal, s.reference, "teleport").category_index
     other = Scenario(OccupancyGrid.empty(), s.start, s.goal, None, "custom")
     assert other != s and other == Scenario(OccupancyGrid.empty(), s.start, s.goal, None, "custom")

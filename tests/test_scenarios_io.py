@@ -135,7 +135,8 @@ def test_json_with_ros_yaml_map(tmp_path) -> None:
     ('{"map": "m.png", "start": [0, 0, "north"], "goal": [6, 0, 0]}', InputError),
     ('{"map": "m.png", "start": [0, 0, 0], "goal": [-6, 0, 0]}', GoalError),
     ('{"map": "m.png", "start": [0, 0, 0], "goal": [6, 0, 0], "reference": [[0, 0]]}', MapFileError),
-    ('{"map": "m.png", "start": [0, 0, 0], "goal": [6, 0, 0], "category": "flying"}', InputError),
+    ('{"map": "m.png", "start": [0, 0, 0], "goal": [6, 0, 0], "category": 7}', MapFileError),
+    ('{"map": "m.png", "start": [0, 0, 0], "goal": [6, 0, 0], "category": " "}', MapFileError),
 ])
 def test_json_bad_files(tmp_path, content, error) -> None:
     OccupancyGrid.empty().to_image(tmp_path / "m.png")
@@ -156,3 +157,28 @@ def test_cli_generate_and_show(tmp_path, capsys) -> None:
     img = Image.open(tmp_path / "scenarios.png")
     assert img.size[0] > 50 and img.size[1] > 200
     assert "scenarios.png" in capsys.readouterr().out
+
+
+def test_json_category_is_free_form(tmp_path) -> None:
+    OccupancyGrid.empty().to_image(tmp_path / "m.png")
+    (tmp_path / "s.json").write_text(json.dumps({"map": "m.png", "start": [0, 0, 0], "goal": [6, 0, 0],
+                                                 "category": "Loading dock B"}))
+    s = load(tmp_path / "s.json")
+    assert s.category == "Loading dock B"
+    with pytest.raises(InputError):
+        s.category_index  # only the named categories have an index (dataset shards)
+
+
+def test_json_in_its_own_frame(tmp_path) -> None:
+    world = OccupancyGrid(np.zeros((200, 200), bool), 0.05, (-3.0, 2.0)).with_box(4.0, 4.5, 6.0, 7.0)
+    world.to_npy(tmp_path / "w.npy")
+    spec = {"map": "w.npy", "resolution": 0.05, "origin": [-3.0, 2.0], "start": [0.0, 5.0, 0.3, 0.01],
+            "goal": [5.5, 9.0, 0.8]}
+    (tmp_path / "s.json").write_text(json.dumps(spec))
+    s = load(tmp_path / "s.json", window=False)
+    assert np.array_equal(s.grid.occupied, world.occupied) and s.grid.resolution == 0.05
+    assert s.grid.origin == (-3.0, 2.0) and s.start == Pose(0.0, 5.0, 0.3, 0.01) and s.goal == Pose(5.5, 9.0, 0.8)
+    spec["goal"] = [-4.0, 5.0, 0.0]
+    (tmp_path / "b.json").write_text(json.dumps(spec))
+    with pytest.raises(GoalError):
+        load(tmp_path / "b.json", window=False)
