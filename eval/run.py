@@ -8,9 +8,9 @@ Scenarios come as :class:`~nnwarmstart.scenarios.Scenario` objects or as sources
 scenario's seed and index, a user's file) that each worker loads when it gets to them, so a
 world-frame split streams through. Every scenario is planned and judged in its own frame, on its own
 grid. A problem that cannot be planned (an unreadable file, a start or goal footprint in collision or
-off the map, a goal outside the window, a method refusing its input with a typed error) gives rows
-with status ``invalid`` and the reason; the run goes on, and the summary counts them apart from the
-accuracy.
+off the map, a goal behind the start or outside the window) gives rows with status ``invalid`` and the
+reason; the run goes on, and the summary counts them apart from the accuracy. A method that raises a
+typed error on a valid problem gets a row with status ``refused``, counted as not feasible.
 """
 
 from __future__ import annotations
@@ -33,8 +33,10 @@ from .metrics import path_metrics, summarize
 
 ROW_FIELDS = ("scenario", "category", "method", "status", "feasible", "reason", "time_ms", "iterations",
               "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "source")
-#: Status of the rows of a problem that could not be planned.
+#: Status of the rows of a problem that cannot be planned (left out of the accuracy), and of a method
+#: that raised a typed error on a valid problem (counted as not feasible).
 INVALID = "invalid"
+REFUSED = "refused"
 
 _WORKER: dict[str, Any] = {}
 
@@ -81,8 +83,9 @@ def _run_one(job: tuple[int, Scenario | ScenarioSource]) -> list[dict[str, Any]]
     for name, method in methods.items():
         try:
             outcome = method(scenario, index)
-        except NNWarmstartError as exc:
-            rows.append(invalid_row(index, scenario.category, name, f"{type(exc).__name__}: {exc}", label))
+        except NNWarmstartError as exc:  # the problem is valid: a method refusing it has failed on it
+            rows.append({**invalid_row(index, scenario.category, name, f"{type(exc).__name__}: {exc}", label),
+                         "status": REFUSED})
             continue
         rows.append({**judge(scenario, index, name, outcome, vehicle), "source": label})
     return rows

@@ -123,3 +123,19 @@ def test_evaluate_streams_sources() -> None:
     rows = evaluate(sources(), ["reference"], progress=False)
     assert [r["source"] for r in rows] == ["5:0", "5:1"] and all(r["feasible"] for r in rows)
     assert np.isfinite([r["time_ms"] for r in rows]).all()
+
+
+def test_a_method_refusing_a_valid_problem_counts_as_a_failure(monkeypatch) -> None:
+    from eval import run
+    from nnwarmstart.errors import GoalError
+
+    def refuse(scenario, index):
+        raise GoalError("too close for this method")
+
+    monkeypatch.setitem(run._WORKER, "methods", {"picky": refuse})
+    monkeypatch.setitem(run._WORKER, "vehicle", __import__("nnwarmstart").Vehicle())
+    rows = run._run_one((0, generate(1, 5)[0]))
+    assert rows[0]["status"] == "refused" and rows[0]["feasible"] is False and "too close" in rows[0]["reason"]
+    summary = run.summarize_rows(rows, ["picky"])
+    assert summary["methods"]["picky"]["n"] == 1 and summary["methods"]["picky"]["accuracy"] == 0.0
+    assert summary["invalid"] == []
