@@ -76,7 +76,8 @@ def check_frame(frame: str, resolution: float | None) -> float | None:
     if frame not in FRAMES:
         raise InputError(f"frame must be one of {', '.join(FRAMES)}, got {frame!r}")
     if frame == "window":
-        if resolution is not None and not math.isclose(float(resolution), RES):
+        if resolution is not None and not (isinstance(resolution, (int, float, np.floating))
+                                           and math.isclose(float(resolution), RES)):
             raise InputError(f"the window frame has {RES} m cells; a resolution applies to frame='world'")
         return None
     res = WORLD_RESOLUTION if resolution is None else resolution
