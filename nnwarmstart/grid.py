@@ -3,11 +3,16 @@
 Convention (DESIGN 2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
 covers ``x in [ox + j*res, ox + (j+1)*res)`` and ``y in [oy + i*res, oy + (i+1)*res)``.
 Images have row 0 at the top, so readers and writers flip them, as ROS ``map_server`` does.
+
+Unknown cells (ROS ``-1``, a negative value in any numeric array, an image pixel between the
+thresholds) follow one policy everywhere: occupied unless a loader is told ``unknown_occupied=False``.
+A planner that treats unknown space as free may plan through a wall it has not seen yet.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -26,10 +31,30 @@ LOCAL_RESOLUTION = 0.2
 LOCAL_REAR = 1.4
 
 
+class MapAssumptionWarning(UserWarning):
+    """A map file was read with a resolution or origin the file does not carry and the caller did not give."""
+
+
+def _occupancy(values: np.ndarray, unknown_occupied: bool, threshold: float) -> np.ndarray:
+    """Boolean occupancy of numeric ``values``: above ``threshold`` occupied, negative = unknown."""
+    if not np.issubdtype(values.dtype, np.number):
+        raise InputError(f"occupied must be boolean or numeric, got dtype {values.dtype}")
+    if not np.all(np.isfinite(values)):
+        raise InputError("occupied contains NaN or infinity")
+    occ = values > threshold
+    if unknown_occupied:
+        occ |= values < 0
+    return occ
+
+
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """A boolean occupancy grid: ``occupied`` (H, W), cell size ``resolution`` [m], ``origin`` (x, y) [m]
-    of the lower-left corner of cell (0, 0). The array is copied and made read-only."""
+    of the lower-left corner of cell (0, 0). The array is copied and made read-only.
+
+    A numeric ``occupied`` is read as occupancy values: above 0.5 occupied, negative (ROS ``-1``)
+    unknown and therefore occupied. :meth:`from_array` sets the threshold and the unknown policy,
+    :meth:`from_ros` reads a ``nav_msgs/OccupancyGrid`` message."""
 
     occupied: np.ndarray
     resolution: float
@@ -44,11 +69,7 @@ class OccupancyGrid:
         if occ.ndim != 2 or occ.shape[0] < 2 or occ.shape[1] < 2:
             raise ShapeError(f"occupied must be a 2-D array of at least 2 x 2 cells, got shape {occ.shape}")
         if occ.dtype != np.bool_:
-            if not np.issubdtype(occ.dtype, np.number):
-                raise InputError(f"occupied must be boolean or numeric, got dtype {occ.dtype}")
-            if not np.all(np.isfinite(occ)):
-                raise InputError("occupied contains NaN or infinity")
-            occ = occ > 0.5
+            occ = _occupancy(occ, True, 0.5)
         occ = np.array(occ, dtype=bool, copy=True)
         occ.setflags(write=False)
         res = check_finite_scalar(self.resolution, "resolution")
@@ -78,6 +99,87 @@ class OccupancyGrid:
         if j1 > j0 and i1 > i0:
             occ[i0:i1, j0:j1] = True
         return OccupancyGrid(occ, r, self.origin)
+
+    @classmethod
+    def from_array(cls, values: Any, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
+                   unknown_occupied: bool = True, occupied_threshold: float = 0.5) -> "OccupancyGrid":
+        """Occupancy from numeric ``values`` (H, W), ROS row order: a cell is occupied when its value is
+        above ``occupied_threshold``; negative values (ROS ``-1``) are unknown and occupied unless
+        ``unknown_occupied=False``. Boolean arrays are taken as they are."""
+        arr = values.detach().cpu().numpy() if is_torch(values) else np.asarray(values)
+        if arr.dtype != np.bool_:
+            if not isinstance(unknown_occupied, (bool, np.bool_)):
+                raise InputError(f"unknown_occupied must be a bool, got {unknown_occupied!r}")
+            arr = _occupancy(arr, bool(unknown_occupied), check_finite_scalar(occupied_threshold, "occupied_threshold"))
+        return cls(arr, resolution, origin)
+
+    @classmethod
+    def from_rotated(cls, occupied: Any, resolution: float, frame: Pose,
+                     target_resolution: float | None = None) -> "OccupancyGrid":
+        """Resample a grid whose axes are rotated (a ROS map origin with a yaw) into an axis-aligned one.
+
+        ``occupied`` (H, W) boolean in the grid's own rows and columns, ``resolution`` [m] its cell size,
+        ``frame`` the pose (x, y [m], yaw [rad]) of the lower-left corner of cell (0, 0) and of the grid
+        axes. The result has cells of ``target_resolution`` (default ``resolution``) aligned with the
+        frame ``frame`` is given in, covering the rotated map's bounding box. Conservative, exactly: a
+        target cell is occupied when its interior overlaps the interior of an occupied source cell or
+        reaches off the source map, so a footprint that is free on the result is free on the source
+        (obstacles grow by up to about one cell). With a zero yaw the cells are copied unchanged.
+        """
+        if not isinstance(frame, Pose):
+            raise InputError(f"frame must be a Pose, got {type(frame).__name__}")
+        src = cls(occupied, resolution, (0.0, 0.0))
+        r = src.resolution
+        rt = r if target_resolution is None else check_finite_scalar(target_resolution, "target_resolution")
+        if rt <= 0:
+            raise InputError(f"target_resolution must be positive, got {rt}")
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        if abs(s) < 1e-12 and c > 0 and rt == r:
+            return cls(src.occupied, r, (frame.x, frame.y))
+        h, w = src.shape
+        corners = to_world(np.array([[0.0, 0.0], [w * r, 0.0], [w * r, h * r], [0.0, h * r]]), frame)
+        ox, oy = corners.min(axis=0)
+        wt = max(int(math.ceil((corners[:, 0].max() - ox) / rt - 1e-9)), 2)
+        ht = max(int(math.ceil((corners[:, 1].max() - oy) / rt - 1e-9)), 2)
+        tol = 1e-9 * min(r, rt)
+        # target cells that reach off the source map: some corner outside the source rectangle
+        gx, gy = np.meshgrid(ox + np.arange(wt + 1) * rt, oy + np.arange(ht + 1) * rt, indexing="xy")
+        u = c * (gx - frame.x) + s * (gy - frame.y)
+        v = -s * (gx - frame.x) + c * (gy - frame.y)
+        inside = (u > -tol) & (u < w * r + tol) & (v > -tol) & (v < h * r + tol)
+        out = ~(inside[:-1, :-1] & inside[:-1, 1:] & inside[1:, :-1] & inside[1:, 1:])
+        # occupied source cells against the target cells near their bounding boxes (separating axes),
+        # in chunks so that large costmaps stay within memory
+        ii, jj = np.nonzero(src.occupied)
+        span = int(math.ceil(r * (abs(c) + abs(s)) / rt)) + 2
+        off = np.arange(span)
+        reach = 0.5 * r + 0.5 * rt * (abs(c) + abs(s)) - tol
+        for k in range(0, ii.size, 1 << 15):
+            ci, cj = ii[k:k + (1 << 15)], jj[k:k + (1 << 15)]
+            sq = np.stack([np.stack([cj + dj, ci + di], -1) for dj, di in ((0, 0), (1, 0), (1, 1), (0, 1))], 1) * r
+            world = to_world(sq.reshape(-1, 2).astype(np.float64), frame).reshape(-1, 4, 2)
+            lo, hi = world.min(axis=1)[:, None, None], world.max(axis=1)[:, None, None]
+            tj = np.floor((lo[..., 0] - ox) / rt).astype(np.int64) + off[None, None, :]
+            ti = np.floor((lo[..., 1] - oy) / rt).astype(np.int64) + off[None, :, None]
+            tj, ti = np.broadcast_arrays(tj, ti)
+            x0, y0 = ox + tj * rt, oy + ti * rt
+            hit = ((x0 < hi[..., 0] - tol) & (x0 + rt > lo[..., 0] + tol)
+                   & (y0 < hi[..., 1] - tol) & (y0 + rt > lo[..., 1] + tol))
+            cu = c * (x0 + rt / 2 - frame.x) + s * (y0 + rt / 2 - frame.y)
+            cv = -s * (x0 + rt / 2 - frame.x) + c * (y0 + rt / 2 - frame.y)
+            hit &= (np.abs(cu - (cj[:, None, None] + 0.5) * r) < reach) & (np.abs(cv - (ci[:, None, None] + 0.5) * r) < reach)
+            hit &= (tj >= 0) & (tj < wt) & (ti >= 0) & (ti < ht)
+            out[ti[hit], tj[hit]] = True
+        return cls(out, rt, (float(ox), float(oy)))
+
+    @classmethod
+    def from_ros(cls, msg: Any, unknown_occupied: bool = True, occupied_threshold: float = 50.0,
+                 rotated: str = "resample") -> "OccupancyGrid":
+        """From an object shaped like ``nav_msgs/msg/OccupancyGrid`` (no rclpy needed); see
+        :func:`nnwarmstart.ros.grid_from_ros` for the unknown policy, the threshold and rotated origins."""
+        from .ros import grid_from_ros
+
+        return grid_from_ros(msg, unknown_occupied, occupied_threshold, rotated)
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -224,25 +326,34 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- files
     @classmethod
     def load(cls, path: str | Path, resolution: float | None = None,
-             origin: tuple[float, float] | None = None) -> "OccupancyGrid":
+             origin: tuple[float, float] | None = None, unknown_occupied: bool = True) -> "OccupancyGrid":
         """Read a map by suffix: ROS ``.yaml`` (+ image), ``.png``/``.pgm`` image, or ``.npy`` array.
 
-        ``resolution`` and ``origin`` are needed for images and arrays (default 0.2 m and the
-        paper's local-window origin) and must not be given for YAML, which carries its own.
+        ``resolution`` and ``origin`` are needed for images and arrays, which do not carry them; when
+        left out, the paper's local window is assumed (0.2 m, origin (-1.4, -12.8) m: the car at the
+        origin) and a :class:`MapAssumptionWarning` says so. YAML carries its own and refuses them.
+        Unknown cells are occupied unless ``unknown_occupied=False``.
         """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix in (".yaml", ".yml"):
             if resolution is not None or origin is not None:
                 raise InputError("a ROS YAML map carries its own resolution and origin; do not pass them")
-            return cls.from_ros_yaml(path)
+            return cls.from_ros_yaml(path, unknown_occupied=unknown_occupied)
         res = LOCAL_RESOLUTION if resolution is None else resolution
         org = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2) if origin is None else origin
         if suffix in (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
-            return cls.from_image(path, res, org)
-        if suffix == ".npy":
-            return cls.from_npy(path, res, org)
-        raise MapFileError(f"{path}: unknown map format {suffix!r} (use .yaml, .png, .pgm or .npy)")
+            grid = cls.from_image(path, res, org, unknown_occupied=unknown_occupied)
+        elif suffix == ".npy":
+            grid = cls.from_npy(path, res, org, unknown_occupied=unknown_occupied)
+        else:
+            raise MapFileError(f"{path}: unknown map format {suffix!r} (use .yaml, .png, .pgm or .npy)")
+        assumed = [f"resolution {res} m"] * (resolution is None) + [f"origin {tuple(org)} m"] * (origin is None)
+        if assumed:
+            warnings.warn(f"{path}: the file carries no geometry; assumed {' and '.join(assumed)} (the paper's "
+                          "local window with the car at the origin); pass resolution and origin to silence this",
+                          MapAssumptionWarning, stacklevel=2)
+        return grid
 
     @classmethod
     def from_image(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
@@ -280,8 +391,9 @@ class OccupancyGrid:
         return path
 
     @classmethod
-    def from_ros_yaml(cls, path: str | Path) -> "OccupancyGrid":
-        """Read a ROS ``map_server`` YAML file and the image it names."""
+    def from_ros_yaml(cls, path: str | Path, unknown_occupied: bool = True) -> "OccupancyGrid":
+        """Read a ROS ``map_server`` YAML file and the image it names. A non-zero yaw in ``origin`` is
+        resampled conservatively into cells aligned with the map frame (:meth:`from_rotated`)."""
         import yaml
 
         path = Path(path)
@@ -300,15 +412,14 @@ class OccupancyGrid:
             res = float(meta["resolution"])
         except (TypeError, ValueError, IndexError) as exc:
             raise MapFileError(f"{path}: malformed 'origin' or 'resolution' ({exc})") from exc
-        if abs(yaw) > 1e-9:
-            raise MapFileError(f"{path}: rotated map origins (yaw = {yaw}) are not supported")
         image = Path(str(meta["image"]))
         if not image.is_absolute():
             image = path.parent / image
         try:
-            return cls.from_image(image, res, (ox, oy), negate=bool(meta.get("negate", 0)),
+            grid = cls.from_image(image, res, (ox, oy), negate=bool(meta.get("negate", 0)),
                                   occupied_thresh=float(meta.get("occupied_thresh", 0.65)),
-                                  free_thresh=float(meta.get("free_thresh", 0.196)))
+                                  free_thresh=float(meta.get("free_thresh", 0.196)), unknown_occupied=unknown_occupied)
+            return grid if yaw == 0.0 else cls.from_rotated(grid.occupied, res, Pose(ox, oy, yaw))
         except InputError as exc:
             raise MapFileError(f"{path}: {exc}") from exc
 
@@ -326,8 +437,10 @@ class OccupancyGrid:
         return path
 
     @classmethod
-    def from_npy(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0)) -> "OccupancyGrid":
-        """Read a 2-D boolean or numeric ``.npy`` array in ROS row order (row 0 = lowest y)."""
+    def from_npy(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
+                 unknown_occupied: bool = True) -> "OccupancyGrid":
+        """Read a 2-D boolean or numeric ``.npy`` array in ROS row order (row 0 = lowest y); numeric
+        values as :meth:`from_array` reads them (above 0.5 occupied, negative unknown)."""
         path = Path(path)
         try:
             arr = np.load(path, allow_pickle=False)
@@ -336,7 +449,7 @@ class OccupancyGrid:
         except (OSError, ValueError) as exc:
             raise MapFileError(f"{path}: not a readable .npy array ({exc})") from exc
         try:
-            return cls(arr, resolution, origin)
+            return cls.from_array(arr, resolution, origin, unknown_occupied=unknown_occupied)
         except ShapeError as exc:
             raise MapFileError(f"{path}: {exc}") from exc
 

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from optimizer import Refiner
 
     from .network import PlannerNet
+    from .onnx_backend import OnnxNetwork
 
 #: Statuses of a :class:`PlanResult`.
 STATUSES = ("refined", "refine_failed", "network")
@@ -79,6 +80,12 @@ class PlanResult:
         """True when the path was refined successfully (and, if checked, judged feasible)."""
         return self.status == "refined" and self.feasible is not False
 
+    def to_ros_path(self, frame_id: str, stamp: Any = 0.0, frame: Pose | None = None) -> Any:
+        """``poses`` as a ``nav_msgs/msg/Path``-shaped structure (:func:`nnwarmstart.ros.to_ros_path`)."""
+        from .ros import to_ros_path
+
+        return to_ros_path(self, frame_id, stamp, frame)
+
 
 @dataclass(frozen=True)
 class _Prepared:
@@ -104,18 +111,18 @@ def _as_pose(value: Any, name: str) -> Pose:
 class Planner:
     """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times."""
 
-    def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | None" = None,
-                 refiner: "Refiner | None" = None, options: PlannerOptions | None = None) -> None:
+    def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
+                 refiner: "Refiner | None" = None, options: PlannerOptions | None = None,
+                 backend: str = "torch", model: "str | os.PathLike[str] | None" = None) -> None:
+        """``backend="torch"`` runs a :class:`PlannerNet` (``network``, else the checkpoint ``model``, else
+        the bundled weights); ``backend="onnxruntime"`` runs the graph ``nnws export`` wrote to ``model``
+        (or an :class:`~nnwarmstart.onnx_backend.OnnxNetwork` given as ``network``) and imports no torch."""
         from optimizer import Refiner
-
-        from .network import PlannerNet
 
         self.vehicle = Vehicle() if vehicle is None else vehicle
         if not isinstance(self.vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(self.vehicle).__name__}")
-        self.network = PlannerNet.default() if network is None else network
-        if not isinstance(self.network, PlannerNet):
-            raise InputError(f"network must be a PlannerNet, got {type(self.network).__name__}")
+        self.network = _network_backend(backend, network, model, self.vehicle)
         self.network.eval()
         self.refiner = Refiner(self.vehicle) if refiner is None else refiner
         if not isinstance(self.refiner, Refiner):
@@ -237,6 +244,36 @@ class Planner:
             feasible, reasons = verdict.ok, verdict.reasons
         return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
                           network_ms, refine_ms, total_ms, refined_world)
+
+
+def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:
+    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``."""
+    if backend == "onnxruntime":
+        from .onnx_backend import OnnxNetwork
+
+        if (network is None) == (model is None):
+            raise InputError('backend="onnxruntime" needs exactly one of model (an .onnx file) or network (an OnnxNetwork)')
+        net = OnnxNetwork(model) if network is None else network
+        if not isinstance(net, OnnxNetwork):
+            raise InputError(f"network must be an OnnxNetwork for the onnxruntime backend, got {type(net).__name__}")
+        if not math.isclose(net.info.kappa_max, vehicle.kappa_max):
+            raise InputError(f"{net.path} was exported for kappa_max {net.info.kappa_max} 1/m, the vehicle has "
+                             f"{vehicle.kappa_max} 1/m")
+        return net
+    if backend != "torch":
+        raise InputError(f'backend must be "torch" or "onnxruntime", got {backend!r}')
+    from .network import PlannerNet
+
+    if network is not None and model is not None:
+        raise InputError("give network or model (a checkpoint), not both")
+    if model is not None:
+        from .checkpoint import load_model
+
+        return load_model(model)
+    net = PlannerNet.default() if network is None else network
+    if not isinstance(net, PlannerNet):
+        raise InputError(f"network must be a PlannerNet, got {type(net).__name__}")
+    return net
 
 
 def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:

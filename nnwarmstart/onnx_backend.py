@@ -1,0 +1,263 @@
+"""ONNX export of the planner network and an onnxruntime backend that plans without torch.
+
+Deployments run the network under ONNX Runtime (or TensorRT built from ONNX) and often ship without
+torch. :func:`export_onnx` writes one graph that holds the network *and* the tree construction of
+:func:`nnwarmstart.bspline.tree_control_points` (DESIGN 4), so the model maps
+
+    occupied (B, 128, 128) float32 0/1, sdf (B, 128, 128) float32 [m] (only when the network uses it),
+    goal (B, 3) float32 x [m], y [m], theta [rad] in the start frame, kappa0 (B,) float32 [1/m]
+    -> control_points (B, 2**D + 4, 2) float32 [m] in the start frame, phi (B, 2(2**D - 1)) tanh outputs
+
+with a dynamic batch size. The signed distance field is an input (computed by
+:attr:`OccupancyGrid.sdf` with scipy, as for the torch network): an exact Euclidean distance transform
+has no ONNX operator. The model's metadata records the opset, the exporter, the network config, the
+vehicle's ``kappa_max`` the pose inputs are scaled by, the local window and the weights' digest.
+
+:class:`OnnxNetwork` offers the interface :class:`nnwarmstart.Planner` calls on a
+:class:`~nnwarmstart.network.PlannerNet` (``plan_local``, ``paths``, ``config``, ``depth``) on top of an
+``onnxruntime.InferenceSession``. This module imports torch only inside :func:`export_onnx`: the
+planning path (window, spline, refiner) stays torch-free.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .bspline import BSplinePath, tree_degree
+from .errors import CheckpointError, InputError, ShapeError
+from .geometry import Pose
+from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+
+#: Opset written by :func:`export_onnx` unless asked otherwise (onnxruntime >= 1.16 runs it).
+DEFAULT_OPSET = 17
+#: Names of the graph's inputs and outputs.
+INPUTS = ("occupied", "sdf", "goal", "kappa0")
+OUTPUTS = ("control_points", "phi")
+#: ``metadata_props`` key prefix of everything nnwarmstart writes into a model.
+META_PREFIX = "nnwarmstart."
+
+
+@dataclass(frozen=True)
+class OnnxModelInfo:
+    """What an exported model declares about itself (its ``metadata_props``).
+
+    ``depth``: tree depth D; ``degree``: spline degree of the control points; ``use_sdf``: the model
+    takes the ``sdf`` input; ``kappa_max`` [1/m]: the vehicle limit the network scales ``kappa0`` by;
+    ``opset``: ONNX opset of the default domain; ``exporter``: which torch exporter wrote it;
+    ``window``: (cells, resolution [m], rear [m]) of the local map the network was trained on.
+    """
+
+    depth: int
+    degree: int
+    use_sdf: bool
+    kappa_max: float
+    opset: int
+    exporter: str
+    window: tuple[int, float, float]
+    weights_sha256: str = ""
+
+
+def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dynamo: bool = False,
+                weights_source: str = "") -> Path:
+    """Write ``network`` (a :class:`~nnwarmstart.network.PlannerNet`) with its tree construction to ``path``.
+
+    ``dynamo=False`` uses torch's TorchScript-tracing exporter (robust for this fixed graph, the
+    default); ``dynamo=True`` the ``torch.export`` based one (needs onnxscript). The batch axis is
+    dynamic either way. ``weights_source`` (e.g. the checkpoint path) goes into the metadata. Returns
+    ``path``. Raises :class:`InputError` for anything but a PlannerNet and :class:`CheckpointError`
+    when the exporter fails or the written model does not pass ``onnx.checker``.
+    """
+    import onnx
+    import torch
+
+    from .network import PlannerNet
+
+    if not isinstance(network, PlannerNet):
+        raise InputError(f"network must be a PlannerNet, got {type(network).__name__}")
+    if not isinstance(opset, int) or isinstance(opset, bool) or not 13 <= opset <= 23:
+        raise InputError(f"opset must be an integer in [13, 23], got {opset!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    use_sdf = network.config.use_sdf
+    names = [n for n in INPUTS if use_sdf or n != "sdf"]
+
+    class _Graph(torch.nn.Module):
+        def __init__(self, net: PlannerNet) -> None:
+            super().__init__()
+            self.net = net
+
+        def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            batch = dict(zip(names, inputs))
+            phi = self.net(batch)
+            return self.net.control_points(batch, phi), phi
+
+    net = network.cpu().eval()
+    graph = _Graph(net).eval()
+    b = 2
+    rng = np.random.default_rng(0)
+    example = {"occupied": torch.zeros(b, LOCAL_SIZE, LOCAL_SIZE), "sdf": torch.ones(b, LOCAL_SIZE, LOCAL_SIZE),
+               "goal": torch.tensor(rng.uniform([5, -5, -1], [20, 5, 1], (b, 3)), dtype=torch.float32),
+               "kappa0": torch.zeros(b)}
+    args = tuple(example[n] for n in names)
+    batch_dim: dict[str, Any]
+    try:
+        if dynamo:
+            dim = torch.export.Dim("batch", min=1, max=65536)
+            batch_dim = {"inputs": tuple({0: dim} for _ in names)}
+            program = torch.onnx.export(graph, args, None, input_names=names, output_names=list(OUTPUTS),
+                                        opset_version=opset, dynamo=True, dynamic_shapes=batch_dim,
+                                        external_data=False, verbose=False)
+            program.save(str(path))
+        else:
+            axes = {n: {0: "batch"} for n in [*names, *OUTPUTS]}
+            with warnings.catch_warnings():  # the shape checks of encode_inputs are constants of the trace
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                torch.onnx.export(graph, args, str(path), input_names=names, output_names=list(OUTPUTS),
+                                  opset_version=opset, dynamic_axes=axes, dynamo=False, do_constant_folding=True)
+    except Exception as exc:  # the exporters raise many types (torch.onnx.OnnxExporterError, RuntimeError, ...)
+        raise CheckpointError(f"ONNX export failed ({'dynamo' if dynamo else 'torchscript'} exporter): "
+                              f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from exc
+    model = onnx.load(str(path))
+    digest = hashlib.sha256()
+    for key, value in net.state_dict().items():
+        digest.update(key.encode())
+        digest.update(value.detach().cpu().numpy().tobytes())
+    written = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), opset)
+    from . import __version__
+
+    meta = {"depth": net.depth, "degree": tree_degree(net.depth), "use_sdf": use_sdf,
+            "kappa_max": float(net.vehicle.kappa_max), "opset": int(written),
+            "exporter": "torch.onnx dynamo" if dynamo else "torch.onnx torchscript",
+            "window": [LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_REAR], "weights_sha256": digest.hexdigest(),
+            "weights_source": str(weights_source), "version": __version__, "torch": torch.__version__}
+    del model.metadata_props[:]
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = META_PREFIX + key, json.dumps(value)
+    model.producer_name = "nnwarmstart"
+    model.doc_string = "nnwarmstart planner network + B-spline tree construction (see nnwarmstart.onnx_backend)"
+    try:
+        onnx.checker.check_model(model)
+    except onnx.checker.ValidationError as exc:
+        raise CheckpointError(f"exported model does not pass onnx.checker: {exc}") from exc
+    onnx.save(model, str(path))
+    return path
+
+
+def _read_info(meta: Mapping[str, str], path: Path) -> OnnxModelInfo:
+    try:
+        values = {k[len(META_PREFIX):]: json.loads(v) for k, v in meta.items() if k.startswith(META_PREFIX)}
+        info = OnnxModelInfo(int(values["depth"]), int(values["degree"]), bool(values["use_sdf"]),
+                             float(values["kappa_max"]), int(values["opset"]), str(values["exporter"]),
+                             tuple(values["window"]), str(values.get("weights_sha256", "")))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path} is not a model written by `nnws export` (metadata: {exc})") from exc
+    if info.window != (LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_REAR):
+        raise CheckpointError(f"{path} was exported for window {info.window}, this nnwarmstart uses "
+                              f"{(LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_REAR)}")
+    return info
+
+
+class OnnxNetwork:
+    """The exported planner under onnxruntime: the calls :class:`nnwarmstart.Planner` makes on a
+    PlannerNet, without torch.
+
+    ``threads``: onnxruntime intra-op threads (``None``: its default, all cores). One scenario is too
+    small to split: ``benchmarks/bench_network.py`` times both settings.
+    """
+
+    def __init__(self, path: str | Path, threads: int | None = None) -> None:
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise CheckpointError(f"ONNX model {self.path} does not exist")
+        opts = ort.SessionOptions()
+        if threads is not None:
+            if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+                raise InputError(f"threads must be a positive integer, got {threads!r}")
+            opts.intra_op_num_threads = threads
+            opts.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
+            raise CheckpointError(f"{self.path} is not a loadable ONNX model: {type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0] if str(exc) else ''}") from exc
+        self.info = _read_info(self.session.get_modelmeta().custom_metadata_map, self.path)
+        self.input_names = tuple(i.name for i in self.session.get_inputs())
+        want = tuple(n for n in INPUTS if self.info.use_sdf or n != "sdf")
+        if self.input_names != want:
+            raise CheckpointError(f"{self.path} has inputs {self.input_names}, expected {want}")
+
+    # the attributes Planner reads on a PlannerNet
+    @property
+    def config(self) -> OnnxModelInfo:
+        """The model's declared configuration (``use_sdf``, ``depth``, ...)."""
+        return self.info
+
+    @property
+    def depth(self) -> int:
+        return self.info.depth
+
+    def eval(self) -> "OnnxNetwork":
+        """No-op (an exported graph is always in inference mode); mirrors ``torch.nn.Module.eval``."""
+        return self
+
+    def control_points(self, occupied: Any, goal: Any, kappa0: Any, sdf: Any = None) -> np.ndarray:
+        """Control points (B, 2**D + 4, 2) float64 [m] for numpy inputs ``occupied`` (B, 128, 128),
+        ``goal`` (B, 3), ``kappa0`` (B,) and ``sdf`` (B, 128, 128) when the model uses it."""
+        occ = np.asarray(occupied, dtype=np.float32)
+        goal = np.asarray(goal, dtype=np.float32)
+        kappa0 = np.asarray(kappa0, dtype=np.float32)
+        if occ.ndim != 3 or occ.shape[1:] != (LOCAL_SIZE, LOCAL_SIZE):
+            raise ShapeError(f"occupied must have shape (B, {LOCAL_SIZE}, {LOCAL_SIZE}), got {occ.shape}")
+        b = occ.shape[0]
+        if goal.shape != (b, 3) or kappa0.shape != (b,):
+            raise ShapeError(f"goal must be ({b}, 3) and kappa0 ({b},), got {goal.shape} and {kappa0.shape}")
+        feeds = {"occupied": occ, "goal": goal, "kappa0": kappa0}
+        if self.info.use_sdf:
+            if sdf is None:
+                raise InputError("this model needs the sdf input")
+            sdf = np.asarray(sdf, dtype=np.float32)
+            if sdf.shape != occ.shape:
+                raise ShapeError(f"sdf must have shape {occ.shape}, got {sdf.shape}")
+            feeds["sdf"] = sdf
+        for name, value in feeds.items():
+            if not np.all(np.isfinite(value)):
+                raise InputError(f"{name} contains NaN or infinity")
+        ctrl = self.session.run(["control_points"], feeds)[0]
+        return ctrl.astype(np.float64)
+
+    def paths(self, batch: Mapping[str, Any]) -> list[BSplinePath]:
+        """One :class:`BSplinePath` per scenario of a batch dict (``occupied``, ``goal``, ``kappa0``,
+        ``sdf``: numpy arrays or CPU torch tensors), in the start frame."""
+        for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.info.use_sdf else ()):
+            if key not in batch:
+                raise InputError(f"batch lacks '{key}'")
+        ctrl = self.control_points(*(np.asarray(batch[k]) for k in ("occupied", "goal", "kappa0")),
+                                   sdf=np.asarray(batch["sdf"]) if self.info.use_sdf else None)
+        return [BSplinePath(c, self.info.degree) for c in ctrl]
+
+    def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
+        """Single inference for one local window, as :meth:`PlannerNet.plan_local`."""
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        origin = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)
+        if grid.shape != (LOCAL_SIZE, LOCAL_SIZE) or not math.isclose(grid.resolution, LOCAL_RESOLUTION) \
+                or not np.allclose(grid.origin, origin):
+            raise ShapeError(f"the network needs the local window ({LOCAL_SIZE} x {LOCAL_SIZE} cells of "
+                             f"{LOCAL_RESOLUTION} m, origin {origin}); use OccupancyGrid.local(start)")
+        if not isinstance(goal, Pose):
+            raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
+        ctrl = self.control_points(grid.occupied[None], [[goal.x, goal.y, goal.theta]], [float(kappa0)],
+                                   sdf=grid.sdf[None] if self.info.use_sdf else None)
+        return BSplinePath(ctrl[0], self.info.degree)
+
