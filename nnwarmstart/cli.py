@@ -28,6 +28,7 @@ COMMANDS = [
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",
+    "nnwarmstart.commands.export",
     "nnwarmstart.commands.info",
 ]
 

@@ -120,6 +120,7 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
             axes = {n: {0: "batch"} for n in [*names, *OUTPUTS]}
             with warnings.catch_warnings():  # the shape checks of encode_inputs are constants of the trace
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.9+ flags the TorchScript exporter
                 torch.onnx.export(graph, args, str(path), input_names=names, output_names=list(OUTPUTS),
                                   opset_version=opset, dynamic_axes=axes, dynamo=False, do_constant_folding=True)
     except Exception as exc:  # the exporters raise many types (torch.onnx.OnnxExporterError, RuntimeError, ...)
