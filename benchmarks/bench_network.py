@@ -1,10 +1,12 @@
-"""Inference time of the planner network (issue 4): one scenario end to end, and a batch of 256.
+"""Inference time of the planner network (issues 4, 15): torch and onnxruntime, one scenario end to end
+and a batch of 256.
 
-Single scenario = ``PlannerNet.plan_local`` (input tensors, network, tree control points, the
-``BSplinePath``) plus sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and
-2 torch threads. Batch = ``forward`` + control points for 256 scenarios: scenarios per second.
+Single scenario = ``plan_local`` (input arrays, network, tree control points, the ``BSplinePath``) plus
+sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and 2 threads (torch
+threads; onnxruntime intra-op threads). Batch = network + control points for 256 scenarios: scenarios
+per second. The onnxruntime model is the same network exported by :func:`export_onnx` (tree included).
 
-    .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--repeats 500] [--json OUT]
+    .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500] [--json OUT]
 
 Without ``--weights`` it uses the bundled network if present, else a randomly initialised one of the
 default architecture (the time does not depend on the weights). Scenarios come from ``data/test`` when
@@ -18,6 +20,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +37,7 @@ from nnwarmstart.geometry import Pose  # noqa: E402
 from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.losses import LOCAL_ORIGIN  # noqa: E402
 from nnwarmstart.network import PlannerNet  # noqa: E402
+from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
 
 
 def _model(weights: str | None) -> tuple[PlannerNet, str]:
@@ -66,7 +70,7 @@ def _scenarios(n: int, seed: int) -> list[tuple[OccupancyGrid, Pose, float]]:
     return out
 
 
-def single(model: PlannerNet, scenarios: list, repeats: int) -> dict[str, float]:
+def single(model: PlannerNet | OnnxNetwork, scenarios: list, repeats: int) -> dict[str, float]:
     """Median and p95 [ms] of plan_local + sample(1024) over ``repeats`` calls cycling through scenarios."""
     for grid, _, _ in scenarios:
         if model.config.use_sdf:
@@ -105,28 +109,55 @@ def batched(model: PlannerNet, scenarios: list, size: int = 256, repeats: int = 
     return {"batch": size, "seconds": sec, "scenarios_per_s": size / sec}
 
 
+def batched_onnx(model: OnnxNetwork, scenarios: list, size: int = 256, repeats: int = 5) -> dict[str, float]:
+    """As :func:`batched`, for the onnxruntime model (control points come out of the graph)."""
+    pick = [scenarios[k % len(scenarios)] for k in range(size)]
+    occ = np.stack([g.occupied for g, _, _ in pick]).astype(np.float32)
+    goal = np.array([[p.x, p.y, p.theta] for _, p, _ in pick], dtype=np.float32)
+    kappa0 = np.array([k for _, _, k in pick], dtype=np.float32)
+    sdf = np.stack([np.asarray(g.sdf, np.float32) for g, _, _ in pick]) if model.config.use_sdf else None
+    model.control_points(occ, goal, kappa0, sdf)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.control_points(occ, goal, kappa0, sdf)
+        times.append(time.perf_counter() - t0)
+    sec = float(np.median(times))
+    return {"batch": size, "seconds": sec, "scenarios_per_s": size / sec}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--weights", default=None, help="checkpoint to time (default: bundled or random)")
     ap.add_argument("--repeats", type=int, default=500, help="single-scenario calls per thread setting")
+    ap.add_argument("--onnx", default=None, help="exported model to time (default: export --weights to a temporary file)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     model, source = _model(args.weights)
     model.eval()
     scenarios = _scenarios(64, 0)
+    tmp = tempfile.TemporaryDirectory()
+    onnx_path = args.onnx or export_onnx(model, Path(tmp.name) / "model.onnx")
     result = {"omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "weights": source, "parameters": model.n_parameters, "network": model.config.__dict__,
               "load_before": os.getloadavg()}
     for threads in (1, 2):
         torch.set_num_threads(threads)
         result[f"single_{threads}_thread"] = single(model, scenarios, args.repeats)
         result[f"batch256_{threads}_thread"] = batched(model, scenarios)
+        onnx_model = OnnxNetwork(onnx_path, threads=threads)
+        result[f"onnxruntime_single_{threads}_thread"] = single(onnx_model, scenarios, args.repeats)
+        result[f"onnxruntime_batch256_{threads}_thread"] = batched_onnx(onnx_model, scenarios)
     result["load_after"] = os.getloadavg()
+    tmp.cleanup()
     print(f"PlannerNet {model.config} ({model.n_parameters:,} parameters, weights: {source})")
     print(f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}; load average before {result['load_before'][0]:.2f}, after {result['load_after'][0]:.2f} (2 cores)")
-    for threads in (1, 2):
-        s, b = result[f"single_{threads}_thread"], result[f"batch256_{threads}_thread"]
-        print(f"{threads} thread(s): single scenario median {s['median_ms']:.3f} ms, p95 {s['p95_ms']:.3f} ms; "
-              f"batch 256: {b['seconds'] * 1e3:.1f} ms ({b['scenarios_per_s']:.0f} scenarios/s)")
+    print("| backend | threads | single: median ms | single: p95 ms | batch 256: ms | batch 256: scenarios/s |")
+    print("|---|---|---|---|---|---|")
+    for backend, prefix in (("torch", ""), ("onnxruntime", "onnxruntime_")):
+        for threads in (1, 2):
+            s, b = result[f"{prefix}single_{threads}_thread"], result[f"{prefix}batch256_{threads}_thread"]
+            print(f"| {backend} | {threads} | {s['median_ms']:.3f} | {s['p95_ms']:.3f} | {b['seconds'] * 1e3:.1f} | "
+                  f"{b['scenarios_per_s']:.0f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0

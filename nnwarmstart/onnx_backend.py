@@ -171,11 +171,14 @@ class OnnxNetwork:
     """The exported planner under onnxruntime: the calls :class:`nnwarmstart.Planner` makes on a
     PlannerNet, without torch.
 
-    ``threads``: onnxruntime intra-op threads (``None``: its default, all cores). One scenario is too
-    small to split: ``benchmarks/bench_network.py`` times both settings.
+    ``threads``: onnxruntime intra-op threads (default 1: one scenario is too small to split, and on the
+    shared 2-core machine one thread also gave the best batch throughput; ``None`` = onnxruntime's default,
+    all cores). ``spin``: let idle pool threads spin (onnxruntime's default) instead of sleeping; off by
+    default, like ``OMP_WAIT_POLICY=PASSIVE`` for torch, because spinning threads slow everything
+    else on a loaded machine. ``benchmarks/bench_network.py`` times the settings.
     """
 
-    def __init__(self, path: str | Path, threads: int | None = None) -> None:
+    def __init__(self, path: str | Path, threads: int | None = 1, spin: bool = False) -> None:
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -187,6 +190,7 @@ class OnnxNetwork:
                 raise InputError(f"threads must be a positive integer, got {threads!r}")
             opts.intra_op_num_threads = threads
             opts.inter_op_num_threads = 1
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         try:
             self.session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types for unreadable models

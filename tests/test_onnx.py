@@ -168,3 +168,14 @@ def test_bad_models_and_backends_raise_typed_errors(model, tmp_path):
         net.control_points(np.zeros((2, 128, 128)), np.zeros((3, 3)), np.zeros(2))
     with pytest.raises(InputError):
         net.control_points(np.zeros((1, 128, 128)), np.full((1, 3), np.nan), np.zeros(1))
+
+
+def test_readme_deployment_example_runs(capsys):
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Deployment: ONNX Runtime and ROS 2"):]
+    block = re.findall(r"```python\n(.*?)```", section, flags=re.S)[0]
+    exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
+    out = capsys.readouterr().out
+    assert "refined True 256" in out
