@@ -157,6 +157,11 @@ def test_bad_models_and_backends_raise_typed_errors(model, tmp_path):
         Planner(Vehicle(kappa_max=0.3), backend="onnxruntime", model=model)
     with pytest.raises(InputError):
         Planner(backend="onnxruntime", network=PlannerNet())
+    from nnwarmstart.network import DEFAULT_WEIGHTS
+
+    assert isinstance(Planner(model=DEFAULT_WEIGHTS).network, PlannerNet)  # torch backend, a checkpoint file
+    with pytest.raises(InputError):
+        Planner(network=PlannerNet(), model=DEFAULT_WEIGHTS)
     with pytest.raises(InputError):
         export_onnx(object(), tmp_path / "x.onnx")
     with pytest.raises(InputError):

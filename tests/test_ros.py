@@ -91,15 +91,18 @@ def _source_polygons(occ, res, frame):
     return cells, poly(0, 0, occ.shape[1], occ.shape[0])
 
 
-@pytest.mark.parametrize("yaw", [0.5236, -2.2, math.pi / 2])
-def test_rotated_origin_is_resampled_conservatively_and_exactly(yaw):
+@pytest.mark.parametrize("yaw, target", [(0.5236, None), (-2.2, None), (math.pi / 2, None), (0.9, 0.4), (0.2, 0.1)])
+def test_rotated_origin_is_resampled_conservatively_and_exactly(yaw, target):
     rng = np.random.default_rng(int(abs(yaw) * 100))
     cells = np.where(rng.random((9, 13)) < 0.15, 100, 0)
     cells[rng.random(cells.shape) < 0.05] = -1
     msg = ros_grid(cells, 0.25, x=3.0, y=-1.0, yaw=yaw)
     frame = grid_frame(msg)
-    g = OccupancyGrid.from_ros(msg)
-    assert g.resolution == 0.25
+    if target is None:
+        g = OccupancyGrid.from_ros(msg)
+    else:
+        g = OccupancyGrid.from_rotated(cells != 0, 0.25, frame, target_resolution=target)
+    assert g.resolution == (target or 0.25)
     occupied_src, src_map = _source_polygons(cells != 0, 0.25, frame)
     for i in range(g.height):
         for j in range(g.width):
