@@ -21,6 +21,7 @@ planning path (window, spline, refiner) stays torch-free.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
@@ -99,7 +100,7 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
             phi = self.net(batch)
             return self.net.control_points(batch, phi), phi
 
-    net = network.cpu().eval()
+    net = copy.deepcopy(network).cpu().eval()  # leave the caller's module (device, training mode) alone
     graph = _Graph(net).eval()
     b = 2
     rng = np.random.default_rng(0)

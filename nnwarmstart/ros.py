@@ -184,6 +184,9 @@ def grid_from_ros(msg: Any, unknown_occupied: bool = True, occupied_threshold: f
             raise MapFileError(f"map.data must hold integers, got dtype {values.dtype}")
     if values.ndim != 1 or values.size != width * height or width < 2 or height < 2:
         raise MapFileError(f"map.data holds {values.size} values; info says {width} x {height} (at least 2 x 2)")
+    if not np.issubdtype(values.dtype, np.integer):
+        if not np.all(np.isfinite(values)) or np.any(values != np.round(values)):
+            raise MapFileError("map.data must hold integers (-1 unknown, 0..100)")
     values = values.astype(np.int16)
     if values.min() < -1 or values.max() > 100:
         raise MapFileError(f"map.data values must be -1 (unknown) or 0..100, found {values.min()}..{values.max()}")

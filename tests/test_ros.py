@@ -74,6 +74,9 @@ def test_malformed_grid_messages():
         grid_from_ros(NS(info=msg.info, data=[0] * 8 + [101]))
     with pytest.raises(MapFileError):
         grid_from_ros(NS(info=msg.info, data=["a"] * 9))
+    with pytest.raises(MapFileError):
+        grid_from_ros(NS(info=msg.info, data=[0.5] * 9))
+    assert grid_from_ros(NS(info=msg.info, data=[100.0] * 9)).occupied.all()
     with pytest.raises(InputError):
         grid_from_ros(NS(data=[0] * 9))
     with pytest.raises(InputError):
