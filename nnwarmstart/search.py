@@ -1,0 +1,667 @@
+"""Classical fallback search: an exact-footprint, forward-only hybrid-A* lattice search (DESIGN 12).
+
+What it does
+    :func:`search_path` finds a forward path for the car's rectangle from ``start`` to ``goal`` on the
+    user's grid, in the grid's own frame and resolution, within a CPU-time budget. It returns a
+    :class:`SearchResult` with status ``found``, ``no_path`` (the search space is exhausted, or the
+    obstacle-aware 2-D reachability says the goal cannot be reached) or ``time_limit``. A found path
+    is a chain of circular arcs and straights, sampled at most ``output_spacing`` (0.1 m) apart,
+    ending exactly at the goal pose; its curvature jumps where pieces meet, so it is G1 (``g1=True``).
+    :func:`optimizer.search_seed.search_seed` turns it into a B-spline seed for the refiner.
+
+Search
+    Hybrid A* over (x, y, theta): states keep continuous poses; duplicates are detected on cells of
+    ``cell_size`` metres and ``heading_bins`` headings. Motion primitives are forward arcs of
+    ``n_curvatures`` curvatures evenly spaced in [-kappa_max, kappa_max] (0 included), of arc length
+    ``step`` (default 2.5 x ``cell_size``, so each leaves its cell). Cost: length, plus a small
+    penalty on |kappa| and on curvature changes (smoother seeds). Heuristic: the larger of the
+    obstacle-free Dubins distance (forward car, radius 1 / kappa_max) and an obstacle-aware 2-D
+    Dijkstra distance from the goal on cells of ``heuristic_cell`` metres, weighted by
+    ``heuristic_weight``. A cell is blocked for the 2-D search only if no rear-axle position in it
+    can be valid (an occupied cell lies within ``min(rear_overhang, width/2)`` of every point of it),
+    so 2-D unreachability is a sound proof of ``no_path``. The goal is reached by an analytic Dubins
+    shot (every Dubins word, shortest first, checked for collisions like a primitive) tried from
+    every expanded state within ``shot_distance`` of the goal and from every ``shot_every``-th other.
+
+Collision test (exact rectangle, not a disc cover)
+    The car's rectangle, inflated by ``margin`` on every side, is tested exactly against the cells
+    (touching the inflated rectangle counts as collision, so touching the real one does too; leaving
+    the map counts as collision). On a crop of the grid around start and goal (``crop_margin``
+    metres beyond both footprints, by default 1 / kappa_max + the car's length, clipped to the map;
+    nothing scans the whole map) a summed-area table of occupancy answers, for a batch of
+    rectangles at once: (1) quick accept, no occupied cell in the rectangle's axis-aligned bounding
+    box (exact); (2) exact test otherwise, row by row: the rectangle's x-extent in each row of cells
+    is an interval, and the row's occupied-cell count over it is two table look-ups. It agrees with
+    ``OccupancyGrid.rectangle_collides`` (separating axes, tested) but is vectorised: about 3 us per
+    rectangle against 57 us per call for ``rectangle_collides`` (measured here, under load), which
+    the search calls some 10^5 times. A signed distance field is not used: on a 0.05 m crop of 600 x
+    600 cells ``OccupancyGrid.sdf`` alone costs 58 ms, more than half the budget, while the table
+    costs about 2 ms.
+
+Between checks
+    Motions are checked at arc-length spacing ``ds = 2 margin / f``, where ``f = max over the body's
+    corners and |kappa| <= kappa_max of sqrt((1 - kappa y)^2 + (kappa x)^2)`` (1.42 for the paper's
+    car) bounds how far any point of the body moves per metre of rear-axle travel. Every point of
+    the body between two checks is within ``f ds / 2 = margin`` of where it was or will be at one of
+    them, so the swept area of the real rectangle lies in the union of the inflated rectangles that
+    were checked: the continuous motion is collision-free, not just the samples (default margin
+    0.05 m, ds = 0.07 m).
+
+Budget
+    ``budget_ms`` of CPU time of the calling thread (``time.thread_time``, so other threads' and
+    processes' load does not count), checked at every expansion and between Dubins words, crop and
+    heuristic set-up included.
+
+Why this search and not OMPL BIT* (measured by ``benchmarks/bench_search.py``, 2-core machine
+shared with other jobs, so times are under load; see the figures in its output and the report)
+    BIT* on OMPL's Dubins space with the same exact rectangle check as its validity callback
+    (a Python callback per state) solves fewer problems of the test split within 100 ms than this
+    search, is slower at the median, can never report ``no_path`` (only a time-out), and its paths
+    use only +-kappa_max arcs and straights; the lattice's intermediate curvatures give smoother
+    seeds. Both are deterministic for a fixed input (BIT* with a fixed seed).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError, PoseError, check_finite_scalar
+from .footprint import Vehicle, place_body_points
+from .geometry import Pose, wrap_angle
+from .grid import OccupancyGrid
+
+STATUSES = ("found", "no_path", "time_limit")
+
+_TWO_PI = 2.0 * math.pi
+#: Dubins words: curvature signs (+1 left, 0 straight, -1 right) of their three pieces.
+DUBINS_WORDS: tuple[tuple[int, int, int], ...] = ((1, 0, 1), (-1, 0, -1), (1, 0, -1), (-1, 0, 1), (-1, 1, -1), (1, -1, 1))
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Settings of :func:`search_path`; lengths in metres.
+
+    ``margin``: inflation of the footprint rectangle on every side, which also bounds the motion
+    between checks (see the module docstring); ``cell_size`` / ``heading_bins``: duplicate-detection
+    cells; ``n_curvatures``: primitive curvatures evenly spaced in [-kappa_max, kappa_max] (odd, so 0
+    is one of them); ``step``: primitive arc length (default 2.5 ``cell_size``); ``heuristic_weight``:
+    weight of the heuristic (> 1 trades optimality for speed); ``heuristic_cell``: cell of the 2-D
+    Dijkstra heuristic; ``crop_margin``: how far beyond the start and goal footprints the search may
+    go (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at
+    |kappa| = kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature
+    change of kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try
+    the analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries; ``output_spacing``: largest distance between returned poses.
+    """
+
+    margin: float = 0.05
+    cell_size: float = 0.4
+    heading_bins: int = 72
+    n_curvatures: int = 5
+    step: float | None = None
+    heuristic_weight: float = 1.5
+    heuristic_cell: float = 0.4
+    crop_margin: float | None = None
+    curvature_cost: float = 0.1
+    steer_change_cost: float = 0.3
+    shot_distance: float = 8.0
+    shot_every: int = 8
+    shot_words: int = 2
+    output_spacing: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
+                     "steer_change_cost", "shot_distance", "output_spacing"):
+            v = check_finite_scalar(getattr(self, name), f"SearchConfig.{name}")
+            if v < 0 or (v == 0 and name in ("margin", "cell_size", "heuristic_cell", "output_spacing")):
+                raise InputError(f"SearchConfig.{name} must be positive, got {v}")
+            object.__setattr__(self, name, v)
+        if self.heuristic_weight < 1.0:
+            raise InputError(f"SearchConfig.heuristic_weight must be >= 1, got {self.heuristic_weight}")
+        for name in ("step", "crop_margin"):
+            v = getattr(self, name)
+            if v is not None:
+                v = check_finite_scalar(v, f"SearchConfig.{name}")
+                if v <= 0:
+                    raise InputError(f"SearchConfig.{name} must be positive, got {v}")
+                object.__setattr__(self, name, v)
+        for name, low in (("heading_bins", 8), ("n_curvatures", 3), ("shot_every", 1), ("shot_words", 1)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
+                raise InputError(f"SearchConfig.{name} must be an integer >= {low}, got {v!r}")
+        if self.n_curvatures % 2 == 0:
+            raise InputError(f"SearchConfig.n_curvatures must be odd (0 among them), got {self.n_curvatures}")
+
+    @property
+    def step_length(self) -> float:
+        """Primitive arc length [m]."""
+        return 2.5 * self.cell_size if self.step is None else float(self.step)
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """Outcome of :func:`search_path`, never raised.
+
+    ``poses`` (M, 4): x, y, theta, kappa [m, rad, 1/m] in the grid's frame, at most
+    ``output_spacing`` apart along the path, first row the start pose, last row exactly the goal;
+    ``kappa`` is the curvature of the piece that follows each pose (empty (0, 4) unless found);
+    ``status``: ``found``, ``no_path`` or ``time_limit``; ``expansions``: states expanded;
+    ``time_ms``: CPU time of the call [ms]; ``g1``: True when the curvature jumps somewhere along the
+    path (between pieces, or at the start against ``start.kappa``), i.e. it is G1 but not G2;
+    ``length`` [m]: arc length (0 unless found).
+    """
+
+    poses: np.ndarray
+    status: str
+    expansions: int
+    time_ms: float
+    g1: bool
+    length: float
+
+    @property
+    def found(self) -> bool:
+        return self.status == "found"
+
+
+# ---------------------------------------------------------------------- exact rectangle test
+class CellTable:
+    """A crop of an occupancy grid with its summed-area table, for exact batched rectangle tests.
+
+    ``collides(corners)`` takes rectangles ``(K, 4, 2)`` [m] (corners in order around each) and says
+    which overlap the interior of an occupied cell or leave the crop (the crop's border counts as
+    the map's edge).
+    """
+
+    def __init__(self, occupied: np.ndarray, resolution: float, origin: tuple[float, float]) -> None:
+        occ = np.asarray(occupied, dtype=bool)
+        self.height, self.width = occ.shape
+        self.resolution = float(resolution)
+        self.origin = (float(origin[0]), float(origin[1]))
+        table = np.zeros((self.height + 1, self.width + 1), dtype=np.int32)
+        np.cumsum(np.cumsum(occ, axis=0, dtype=np.int32), axis=1, out=table[1:, 1:])
+        self.table = table
+
+    @classmethod
+    def crop(cls, grid: OccupancyGrid, xmin: float, xmax: float, ymin: float, ymax: float) -> "CellTable":
+        """The cells of ``grid`` that overlap the box [m], clipped to the grid."""
+        r, (ox, oy) = grid.resolution, grid.origin
+        j0 = max(int(math.floor((xmin - ox) / r)), 0)
+        j1 = min(int(math.ceil((xmax - ox) / r)), grid.width)
+        i0 = max(int(math.floor((ymin - oy) / r)), 0)
+        i1 = min(int(math.ceil((ymax - oy) / r)), grid.height)
+        if j1 - j0 < 1 or i1 - i0 < 1:
+            raise PoseError("the search region does not overlap the grid")
+        return cls(grid.occupied[i0:i1, j0:j1], r, (ox + j0 * r, oy + i0 * r))
+
+    def count(self, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray, j1: np.ndarray) -> np.ndarray:
+        """Occupied cells in rows [i0, i1) and columns [j0, j1) (clipped index arrays)."""
+        t = self.table
+        return t[i1, j1] - t[i0, j1] - t[i1, j0] + t[i0, j0]
+
+    def collides(self, corners: np.ndarray) -> np.ndarray:
+        """(K,) bool for rectangles (K, 4, 2): any occupied-cell interior overlapped, or outside the crop."""
+        u = (corners[..., 0] - self.origin[0]) / self.resolution
+        v = (corners[..., 1] - self.origin[1]) / self.resolution
+        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
+        hit = (umin < 0.0) | (vmin < 0.0) | (umax > self.width) | (vmax > self.height)
+        todo = np.nonzero(~hit)[0]
+        if todo.size:
+            todo = todo[self._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
+        if todo.size:
+            hit[todo] = self.rows_collide(u[todo], v[todo])
+        return hit
+
+    def probes_hit(self, points: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether any of the points (K, P, 2) [m] lies on an occupied cell (off-crop points count as free)."""
+        j = np.floor((points[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        i = np.floor((points[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (i >= 0) & (i < self.height) & (j >= 0) & (j < self.width)
+        i, j = np.where(inside, i, 0), np.where(inside, j, 0)
+        return np.any(inside & (self.count(i, i + 1, j, j + 1) > 0), axis=1)
+
+    def boxes_busy(self, corners: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether an occupied cell overlaps the bounding box of any of the rectangles (K, Q, 4, 2)."""
+        u = (corners[..., 0] - self.origin[0]) / self.resolution
+        v = (corners[..., 1] - self.origin[1]) / self.resolution
+        return self._box_busy(u.min(-1), u.max(-1), v.min(-1), v.max(-1)).any(-1)
+
+    def _box_busy(self, umin: np.ndarray, umax: np.ndarray, vmin: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+        """Whether any occupied cell overlaps each open axis-aligned box (cell units)."""
+        i0 = np.clip(np.floor(vmin), 0, self.height).astype(np.int64)
+        i1 = np.clip(np.ceil(vmax), 0, self.height).astype(np.int64)
+        j0 = np.clip(np.floor(umin), 0, self.width).astype(np.int64)
+        j1 = np.clip(np.ceil(umax), 0, self.width).astype(np.int64)
+        i1, j1 = np.maximum(i1, i0), np.maximum(j1, j0)
+        return self.count(i0, i1, j0, j1) > 0
+
+    def rows_collide(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Exact test of rectangles inside the crop, corners (K, 4) in cell units ``u, v``, row by row: the
+        rectangle's x-extent in each row slab of cells, then the row's occupied count over it."""
+        i0 = np.floor(v.min(1)).astype(np.int64)
+        i1 = np.maximum(np.ceil(v.max(1)).astype(np.int64), i0 + 1)
+        n_rows = int(np.max(i1 - i0))
+        rows = i0[:, None] + np.arange(n_rows)  # (K, R)
+        row_ok = rows < i1[:, None]
+        lines = i0[:, None] + np.arange(n_rows + 1, dtype=np.float64)  # (K, R+1) slab boundaries
+        lines = np.clip(lines, v.min(1)[:, None], v.max(1)[:, None])
+        au, av = u, v
+        bu, bv = np.roll(u, -1, axis=1), np.roll(v, -1, axis=1)
+        dv = bv - av
+        flat = np.abs(dv) < 1e-12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (lines[:, :, None] - av[:, None, :]) / np.where(flat, 1.0, dv)[:, None, :]
+        ok = (t >= -1e-9) & (t <= 1.0 + 1e-9) & ~flat[:, None, :]
+        x = au[:, None, :] + t * (bu - au)[:, None, :]
+        lo_line = np.where(ok, x, np.inf).min(2)
+        hi_line = np.where(ok, x, -np.inf).max(2)
+        lo = np.minimum(lo_line[:, :-1], lo_line[:, 1:])
+        hi = np.maximum(hi_line[:, :-1], hi_line[:, 1:])
+        col = np.arange(n_rows)
+        for k in range(4):  # a corner inside a slab extends that slab's interval
+            rk = np.clip(np.floor(v[:, k]).astype(np.int64) - i0, 0, n_rows - 1)
+            at = col[None, :] == rk[:, None]
+            lo = np.where(at, np.minimum(lo, u[:, k:k + 1]), lo)
+            hi = np.where(at, np.maximum(hi, u[:, k:k + 1]), hi)
+        jl = np.clip(np.floor(lo), 0, self.width).astype(np.int64)
+        jr = np.clip(np.ceil(hi), 0, self.width).astype(np.int64)
+        r = np.where(row_ok, rows, 0)
+        cnt = self.count(r, r + 1, jl, np.maximum(jr, jl))
+        return np.any(row_ok & (jr > jl) & (cnt > 0), axis=1)
+
+
+def inflated_body(vehicle: Vehicle, margin: float) -> np.ndarray:
+    """Body-frame corners (4, 2) of the footprint grown by ``margin`` [m] on every side."""
+    w = vehicle.width / 2.0 + margin
+    return np.array([[vehicle.front + margin, w], [vehicle.front + margin, -w],
+                     [-vehicle.rear - margin, -w], [-vehicle.rear - margin, w]])
+
+
+def _shortcut_points(body: np.ndarray, n_long: int = 9, n_wide: int = 4,
+                     n_pieces: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame probe points strictly inside the rectangle ``body`` (4, 2), and the corners of
+    ``n_pieces`` rectangles that split it along its length (flattened, (4 n_pieces, 2))."""
+    x0, x1 = body[2, 0], body[0, 0]
+    y0, y1 = body[1, 1], body[0, 1]
+    xs = x0 + (x1 - x0) * (np.arange(n_long) + 0.5) / n_long
+    ys = y0 + (y1 - y0) * (np.arange(n_wide) + 0.5) / n_wide
+    probes = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+    cuts = np.linspace(x0, x1, n_pieces + 1)
+    pieces = np.concatenate([[[b, y1], [b, y0], [a, y0], [a, y1]] for a, b in zip(cuts[:-1], cuts[1:])])
+    return probes, pieces
+
+
+def motion_factor(vehicle: Vehicle) -> float:
+    """Largest speed of a body point per unit speed of the rear axle over |kappa| <= kappa_max: the
+    factor ``f`` of the between-checks bound (module docstring)."""
+    k = vehicle.kappa_max
+    return max(math.hypot(1.0 - s * k * y, s * k * x) for x, y in vehicle.body_corners() for s in (-1.0, 1.0))
+
+
+def check_spacing(vehicle: Vehicle, margin: float) -> float:
+    """Arc-length spacing [m] of collision checks that keeps the swept footprint within ``margin``."""
+    return 2.0 * margin / motion_factor(vehicle)
+
+
+# ---------------------------------------------------------------------- arcs and Dubins curves
+def arc_poses(x: np.ndarray, y: np.ndarray, theta: np.ndarray, kappa: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Poses (..., 3) after arc length ``s`` along circles of curvature ``kappa`` from (x, y, theta);
+    all inputs broadcast."""
+    th1 = theta + kappa * s
+    small = np.abs(kappa * s) < 1e-9
+    ks = np.where(small, 1.0, kappa)
+    dx = np.where(small, s * np.cos(theta + 0.5 * kappa * s), (np.sin(th1) - np.sin(theta)) / ks)
+    dy = np.where(small, s * np.sin(theta + 0.5 * kappa * s), (np.cos(theta) - np.cos(th1)) / ks)
+    return np.stack(np.broadcast_arrays(x + dx, y + dy, th1), -1)
+
+
+def _mod2pi(a: np.ndarray) -> np.ndarray:
+    return np.mod(a, _TWO_PI)
+
+
+def dubins_words(q0: np.ndarray, q1: np.ndarray, rho: float) -> np.ndarray:
+    """Lengths (n, 6, 3) [m] of the three pieces of every Dubins word of :data:`DUBINS_WORDS` from
+    poses ``q0`` (n, 3) to ``q1`` (3,) with turning radius ``rho``; NaN where a word does not exist."""
+    dx, dy = q1[0] - q0[:, 0], q1[1] - q0[:, 1]
+    d = np.hypot(dx, dy) / rho
+    phi = np.arctan2(dy, dx)
+    a, b = _mod2pi(q0[:, 2] - phi), _mod2pi(q1[2] - phi)
+    sa, sb, ca, cb, cab = np.sin(a), np.sin(b), np.cos(a), np.cos(b), np.cos(a - b)
+    out = np.full((q0.shape[0], 6, 3), np.nan)
+    with np.errstate(invalid="ignore"):
+        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)  # LSL
+        t1 = np.arctan2(cb - ca, d + sa - sb)
+        out[:, 0] = np.stack([_mod2pi(-a + t1), np.sqrt(p2), _mod2pi(b - t1)], -1)
+        out[p2 < 0, 0] = np.nan
+        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)  # RSR
+        t1 = np.arctan2(ca - cb, d - sa + sb)
+        out[:, 1] = np.stack([_mod2pi(a - t1), np.sqrt(p2), _mod2pi(-b + t1)], -1)
+        out[p2 < 0, 1] = np.nan
+        p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)  # LSR
+        p = np.sqrt(p2)
+        t2 = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
+        out[:, 2] = np.stack([_mod2pi(-a + t2), p, _mod2pi(-b + t2)], -1)
+        out[p2 < 0, 2] = np.nan
+        p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)  # RSL
+        p = np.sqrt(p2)
+        t2 = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
+        out[:, 3] = np.stack([_mod2pi(a - t2), p, _mod2pi(b - t2)], -1)
+        out[p2 < 0, 3] = np.nan
+        c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0  # RLR
+        p = _mod2pi(_TWO_PI - np.arccos(c))
+        t = _mod2pi(a - np.arctan2(ca - cb, d - sa + sb) + p / 2.0)
+        out[:, 4] = np.stack([t, p, _mod2pi(a - b - t + p)], -1)
+        out[np.abs(c) > 1, 4] = np.nan
+        c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0  # LRL
+        p = _mod2pi(_TWO_PI - np.arccos(c))
+        t = _mod2pi(-a - np.arctan2(ca - cb, d + sa - sb) + p / 2.0)
+        out[:, 5] = np.stack([t, p, _mod2pi(b - a - t + p)], -1)
+        out[np.abs(c) > 1, 5] = np.nan
+    return out * rho
+
+
+def dubins_distance(q0: np.ndarray, q1: np.ndarray, rho: float) -> np.ndarray:
+    """Length (n,) [m] of the shortest forward Dubins path from each pose of ``q0`` (n, 3) to ``q1``."""
+    return np.nanmin(dubins_words(q0, q1, rho).sum(2), axis=1)
+
+
+def _pieces_poses(pieces: list[tuple[float, float, float, float, float]], spacing: float) -> np.ndarray:
+    """Sample pieces (x, y, theta, kappa, length) at most ``spacing`` apart: rows x, y, theta, kappa;
+    each piece's end is the next piece's start; the last row is the end of the last piece."""
+    rows = []
+    for x, y, th, k, length in pieces:
+        n = max(int(math.ceil(length / spacing - 1e-9)), 1)
+        s = length * np.arange(n) / n
+        p = arc_poses(np.float64(x), np.float64(y), np.float64(th), np.float64(k), s)
+        rows.append(np.column_stack([p, np.full(n, k)]))
+    x, y, th, k, length = pieces[-1]
+    end = arc_poses(np.float64(x), np.float64(y), np.float64(th), np.float64(k), np.float64(length))
+    rows.append(np.array([[end[0], end[1], end[2], k]]))
+    return np.vstack(rows)
+
+
+def _dubins_pieces(q0: np.ndarray, word: tuple[int, int, int], lengths: np.ndarray,
+                   kappa_max: float) -> list[tuple[float, float, float, float, float]]:
+    pieces = []
+    x, y, th = (float(v) for v in q0)
+    for sign, length in zip(word, lengths):
+        if length <= 1e-9:
+            continue
+        k = sign * kappa_max
+        pieces.append((x, y, th, k, float(length)))
+        x, y, th = (float(v) for v in arc_poses(np.float64(x), np.float64(y), np.float64(th), np.float64(k),
+                                                 np.float64(length)))
+    return pieces
+
+
+# ---------------------------------------------------------------------- 2-D heuristic
+class _Heuristic2D:
+    """Obstacle-aware distance [m] to the goal on coarse cells (Dijkstra, 8-connected); ``inf`` where
+    the rear axle provably cannot go on to the goal."""
+
+    def __init__(self, table: CellTable, goal: Pose, cell: float, clearance: float) -> None:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        r = table.resolution
+        f = max(int(round(cell / r)), 1)
+        self.cell = f * r
+        self.origin = table.origin
+        hc, wc = -(-table.height // f), -(-table.width // f)
+        self.shape = (hc, wc)
+        # blocked: an occupied cell overlaps the square of half side h - cell/2 around the coarse centre,
+        # h = clearance / sqrt(2): then it lies within `clearance` of every point of the coarse cell.
+        half = clearance / math.sqrt(2.0) - 0.5 * self.cell
+        ci, cj = np.meshgrid(np.arange(hc), np.arange(wc), indexing="ij")
+        if half > 0:
+            mid_u, mid_v = (cj + 0.5) * f, (ci + 0.5) * f
+            hu = half / r
+            j0 = np.clip(np.floor(mid_u - hu), 0, table.width).astype(np.int64)
+            j1 = np.clip(np.ceil(mid_u + hu), 0, table.width).astype(np.int64)
+            i0 = np.clip(np.floor(mid_v - hu), 0, table.height).astype(np.int64)
+            i1 = np.clip(np.ceil(mid_v + hu), 0, table.height).astype(np.int64)
+            blocked = (j1 > j0) & (i1 > i0) & (table.count(i0, np.maximum(i1, i0), j0, np.maximum(j1, j0)) > 0)
+        else:
+            blocked = np.zeros((hc, wc), dtype=bool)
+        free = ~blocked
+        idx = np.arange(hc * wc).reshape(hc, wc)
+        src, dst, wgt = [], [], []
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a = idx[0:hc - di, max(-dj, 0):wc - max(dj, 0)]
+            b = idx[di:hc, max(dj, 0):wc + min(dj, 0)]
+            ok = free.ravel()[a.ravel()] & free.ravel()[b.ravel()]
+            src.append(a.ravel()[ok])
+            dst.append(b.ravel()[ok])
+            wgt.append(np.full(int(ok.sum()), math.hypot(di, dj) * self.cell))
+        src_a, dst_a, w_a = np.concatenate(src), np.concatenate(dst), np.concatenate(wgt)
+        n = hc * wc
+        graph = coo_matrix((w_a, (src_a, dst_a)), shape=(n, n)).tocsr()
+        gi, gj = self._cell(np.array([goal.x]), np.array([goal.y]))
+        self.dist = dijkstra(graph, directed=False, indices=int(gi[0] * wc + gj[0])).reshape(hc, wc)
+        self.slack = math.sqrt(2.0) * self.cell
+
+    def _cell(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        j = np.clip(np.floor((x - self.origin[0]) / self.cell).astype(np.int64), 0, self.shape[1] - 1)
+        i = np.clip(np.floor((y - self.origin[1]) / self.cell).astype(np.int64), 0, self.shape[0] - 1)
+        return i, j
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        i, j = self._cell(x, y)
+        return np.maximum(self.dist[i, j] - self.slack, 0.0)
+
+
+# ---------------------------------------------------------------------- the search
+def _as_pose(p: object, name: str) -> Pose:
+    if not isinstance(p, Pose):
+        raise InputError(f"{name} must be a Pose, got {type(p).__name__}")
+    return p
+
+
+def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                budget_ms: float = 100.0, config: SearchConfig | None = None) -> SearchResult:
+    """Search a forward path for ``vehicle``'s exact footprint from ``start`` to ``goal`` on ``grid``.
+
+    Poses and result are in the grid's frame. ``budget_ms``: CPU time of the calling thread [ms]
+    for the whole call. Bad input (not a grid, pose or vehicle, a non-positive budget, a start or
+    goal whose inflated footprint collides or leaves the map) raises a typed
+    :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
+    """
+    t0 = time.thread_time()
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
+    vehicle = Vehicle() if vehicle is None else vehicle
+    if not isinstance(vehicle, Vehicle):
+        raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+    cfg = SearchConfig() if config is None else config
+    if not isinstance(cfg, SearchConfig):
+        raise InputError(f"config must be a SearchConfig, got {type(cfg).__name__}")
+    budget = check_finite_scalar(budget_ms, "budget_ms")
+    if budget <= 0:
+        raise InputError(f"budget_ms must be positive, got {budget}")
+    deadline = t0 + budget / 1e3
+    return _Search(grid, start, goal, vehicle, cfg, t0, deadline).run()
+
+
+class _Search:
+    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: SearchConfig,
+                 t0: float, deadline: float) -> None:
+        self.start, self.goal, self.vehicle, self.cfg = start, goal, vehicle, cfg
+        self.t0, self.deadline = t0, deadline
+        self.kmax = vehicle.kappa_max
+        self.rho = 1.0 / self.kmax
+        self.body = inflated_body(vehicle, cfg.margin)
+        self.ds = check_spacing(vehicle, cfg.margin)
+        self.probe_body, self.piece_body = _shortcut_points(self.body)
+        margin = (1.0 / self.kmax + vehicle.length) if cfg.crop_margin is None else cfg.crop_margin
+        ends = np.vstack([vehicle.corners(np.array([p.x, p.y, p.theta])) for p in (start, goal)])
+        lo, hi = ends.min(0) - margin, ends.max(0) + margin
+        self.table = CellTable.crop(grid, lo[0], hi[0], lo[1], hi[1])
+        for name, p in (("start", start), ("goal", goal)):
+            if self.collides(np.array([[p.x, p.y, p.theta]]))[0]:
+                raise PoseError(f"the {name} footprint (inflated by {cfg.margin} m) collides or leaves the map")
+        step = cfg.step_length
+        self.curvatures = self.kmax * np.linspace(-1.0, 1.0, cfg.n_curvatures)
+        n_s = max(int(math.ceil(step / self.ds)), 1)
+        s = step * np.arange(1, n_s + 1) / n_s
+        # primitive samples in the parent's frame (P, n_s, 3); the last sample is the child
+        self.rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), self.curvatures[:, None], s[None, :])
+        self.step = step
+        self.goal_q = np.array([goal.x, goal.y, goal.theta])
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        """(K,) bool: the inflated footprint at poses (K, 3) collides or leaves the crop (exact).
+
+        Cheapest first: off the crop; no occupied cell in the bounding box (free); a probe point
+        strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes of
+        four pieces along the car (free); then the exact row test."""
+        tab = self.table
+        corners = place_body_points(self.body, poses)
+        u = (corners[..., 0] - tab.origin[0]) / tab.resolution
+        v = (corners[..., 1] - tab.origin[1]) / tab.resolution
+        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
+        hit = (umin < 0.0) | (vmin < 0.0) | (umax > tab.width) | (vmax > tab.height)
+        todo = np.nonzero(~hit)[0]
+        if todo.size:
+            todo = todo[tab._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
+        if todo.size:
+            occ = tab.probes_hit(place_body_points(self.probe_body, poses[todo]))
+            hit[todo[occ]] = True
+            todo = todo[~occ]
+        if todo.size:
+            pieces = place_body_points(self.piece_body, poses[todo]).reshape(todo.size, -1, 4, 2)
+            todo = todo[tab.boxes_busy(pieces)]
+        if todo.size:
+            hit[todo] = tab.rows_collide(u[todo], v[todo])
+        return hit
+
+    def out_of_time(self) -> bool:
+        return time.thread_time() >= self.deadline
+
+    def result(self, status: str, expansions: int, poses: np.ndarray | None = None) -> SearchResult:
+        ms = (time.thread_time() - self.t0) * 1e3
+        if poses is None:
+            return SearchResult(np.empty((0, 4)), status, expansions, ms, False, 0.0)
+        poses.setflags(write=False)
+        jumps = np.abs(np.diff(np.concatenate([[self.start.kappa], poses[:-1, 3]]))) > 1e-9
+        length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
+        return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length)
+
+    def shot(self, q: np.ndarray) -> tuple[tuple[int, int, int], np.ndarray] | None:
+        """The shortest collision-free Dubins word from ``q`` to the goal, or None."""
+        lengths = dubins_words(q[None, :], self.goal_q, self.rho)[0]
+        total = lengths.sum(1)
+        for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
+            if not np.isfinite(total[w]) or self.out_of_time():
+                return None
+            pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], self.kmax)
+            if not pieces:
+                return DUBINS_WORDS[w], lengths[w]
+            if self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
+                return DUBINS_WORDS[w], lengths[w]
+        return None
+
+    def free_along(self, samples: np.ndarray, stride: int = 8) -> bool:
+        """Whether every pose of ``samples`` (K, 3) is free; every ``stride``-th first (cheap rejection)."""
+        coarse = np.zeros(samples.shape[0], dtype=bool)
+        coarse[stride - 1::stride] = True
+        coarse[-1] = True
+        return not (np.any(self.collides(samples[coarse])) or np.any(self.collides(samples[~coarse])))
+
+    def run(self) -> SearchResult:
+        cfg = self.cfg
+        clearance = min(self.vehicle.rear, self.vehicle.width / 2.0)
+        h2d = _Heuristic2D(self.table, self.goal, cfg.heuristic_cell, clearance)
+        sq = np.array([self.start.x, self.start.y, self.start.theta])
+        h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]),
+                      float(h2d(sq[:1], sq[1:2])[0]))
+        if not math.isfinite(h_start):
+            return self.result("no_path", 0)
+        # node arrays: pose, curvature of the arriving primitive, parent
+        xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
+        self.nodes = (xs, ys, ths, ks, parents)
+        gs = [0.0]
+        best: dict[tuple[int, int, int], float] = {}
+        closed: set[tuple[int, int, int]] = set()
+        heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h_start, 0)]
+        cell, bins = cfg.cell_size, cfg.heading_bins
+        expansions = 0
+
+        def key(x: float, y: float, th: float) -> tuple[int, int, int]:
+            return (int(math.floor(x / cell)), int(math.floor(y / cell)),
+                    int(math.floor((th % _TWO_PI) / _TWO_PI * bins)) % bins)
+
+        best[key(*sq)] = 0.0
+        n_p = self.curvatures.size
+        while heap:
+            if self.out_of_time():
+                return self.result("time_limit", expansions)
+            _, n = heapq.heappop(heap)
+            kn = key(xs[n], ys[n], ths[n])
+            if kn in closed:
+                continue
+            closed.add(kn)
+            expansions += 1
+            q = np.array([xs[n], ys[n], ths[n]])
+            d_goal = float(dubins_distance(q[None], self.goal_q, self.rho)[0])
+            if d_goal <= cfg.shot_distance or expansions % cfg.shot_every == 1:
+                hit = self.shot(q)
+                if hit is not None:
+                    return self.result("found", expansions, self.path(n, q, *hit))
+                if self.out_of_time():
+                    return self.result("time_limit", expansions)
+            c, s = math.cos(q[2]), math.sin(q[2])
+            rel = self.rel
+            wx = q[0] + c * rel[..., 0] - s * rel[..., 1]
+            wy = q[1] + s * rel[..., 0] + c * rel[..., 1]
+            wth = q[2] + rel[..., 2]
+            world = np.stack([wx, wy, wth], -1)
+            bad = self.collides(world.reshape(-1, 3)).reshape(n_p, -1).any(1)
+            ok = np.nonzero(~bad)[0]
+            if ok.size == 0:
+                continue
+            child = world[ok, -1]
+            child[:, 2] = wrap_angle(child[:, 2])
+            h = np.maximum(dubins_distance(child, self.goal_q, self.rho), h2d(child[:, 0], child[:, 1]))
+            k_parent = ks[n]
+            for m, p in enumerate(ok):
+                if not math.isfinite(h[m]):
+                    continue
+                k = float(self.curvatures[p])
+                g = gs[n] + self.step * (1.0 + cfg.curvature_cost * abs(k) / self.kmax) \
+                    + cfg.steer_change_cost * abs(k - k_parent) / self.kmax
+                kc = key(*child[m])
+                if kc in closed or best.get(kc, math.inf) <= g:
+                    continue
+                best[kc] = g
+                xs.append(float(child[m, 0]))
+                ys.append(float(child[m, 1]))
+                ths.append(float(child[m, 2]))
+                ks.append(k)
+                parents.append(n)
+                gs.append(g)
+                heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
+        return self.result("no_path", expansions)
+
+    def path(self, n: int, q: np.ndarray, word: tuple[int, int, int], lengths: np.ndarray) -> np.ndarray:
+        """Poses (M, 4) from the start through node ``n``'s primitives and the Dubins shot to the goal."""
+        xs, ys, ths, ks, parents = self.nodes
+        chain = []
+        while parents[n] >= 0:
+            chain.append(n)
+            n = parents[n]
+        pieces: list[tuple[float, float, float, float, float]] = []
+        for m in reversed(chain):
+            p = parents[m]
+            pieces.append((xs[p], ys[p], ths[p], ks[m], self.step))
+        pieces += _dubins_pieces(q, word, lengths, self.kmax)
+        if not pieces:
+            pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
+        poses = _pieces_poses(pieces, self.cfg.output_spacing)
+        poses[0, :3] = (self.start.x, self.start.y, self.start.theta)
+        poses[-1, :3] = self.goal_q
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        return poses
