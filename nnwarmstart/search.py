@@ -69,6 +69,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from .errors import InputError, PoseError, check_finite_scalar
 from .footprint import Vehicle, place_body_points
@@ -95,12 +97,14 @@ class SearchConfig:
     go (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at
     |kappa| = kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature
     change of kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try
-    the analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries; ``output_spacing``: largest distance between returned poses.
+    the analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries
+    for each turning radius of ``shot_radii`` (multiples of 1 / kappa_max: wider turns thread passages
+    the tightest Dubins curves cut across); ``output_spacing``: largest distance between returned poses.
     """
 
     margin: float = 0.05
     cell_size: float = 0.4
-    heading_bins: int = 72
+    heading_bins: int = 36
     n_curvatures: int = 5
     step: float | None = None
     heuristic_weight: float = 1.5
@@ -111,6 +115,7 @@ class SearchConfig:
     shot_distance: float = 8.0
     shot_every: int = 8
     shot_words: int = 2
+    shot_radii: tuple[float, ...] = (1.0, 2.0)
     output_spacing: float = 0.1
 
     def __post_init__(self) -> None:
@@ -133,6 +138,10 @@ class SearchConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
                 raise InputError(f"SearchConfig.{name} must be an integer >= {low}, got {v!r}")
+        radii = tuple(check_finite_scalar(r, "SearchConfig.shot_radii") for r in self.shot_radii)
+        if not radii or min(radii) < 1.0:
+            raise InputError(f"SearchConfig.shot_radii must be multipliers >= 1 of 1 / kappa_max, got {self.shot_radii!r}")
+        object.__setattr__(self, "shot_radii", radii)
         if self.n_curvatures % 2 == 0:
             raise InputError(f"SearchConfig.n_curvatures must be odd (0 among them), got {self.n_curvatures}")
 
@@ -318,54 +327,65 @@ def arc_poses(x: np.ndarray, y: np.ndarray, theta: np.ndarray, kappa: np.ndarray
     return np.stack(np.broadcast_arrays(x + dx, y + dy, th1), -1)
 
 
-def _mod2pi(a: np.ndarray) -> np.ndarray:
-    return np.mod(a, _TWO_PI)
+def _dubins_word_lengths(x0: float, y0: float, th0: float, x1: float, y1: float, th1: float,
+                         rho: float) -> list[tuple[float, float, float] | None]:
+    """Piece lengths [m] of the six Dubins words of :data:`DUBINS_WORDS` (None where a word does not
+    exist), in plain floats: the search calls this for a handful of poses at a time, where numpy's
+    per-call overhead would dominate."""
+    dx, dy = x1 - x0, y1 - y0
+    d = math.hypot(dx, dy) / rho
+    phi = math.atan2(dy, dx)
+    a, b = (th0 - phi) % _TWO_PI, (th1 - phi) % _TWO_PI
+    sa, sb, ca, cb, cab = math.sin(a), math.sin(b), math.cos(a), math.cos(b), math.cos(a - b)
+    out: list[tuple[float, float, float] | None] = [None] * 6
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)  # LSL
+    if p2 >= 0:
+        t1 = math.atan2(cb - ca, d + sa - sb)
+        out[0] = ((t1 - a) % _TWO_PI, math.sqrt(p2), (b - t1) % _TWO_PI)
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)  # RSR
+    if p2 >= 0:
+        t1 = math.atan2(ca - cb, d - sa + sb)
+        out[1] = ((a - t1) % _TWO_PI, math.sqrt(p2), (t1 - b) % _TWO_PI)
+    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)  # LSR
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        out[2] = ((t2 - a) % _TWO_PI, p, (t2 - b) % _TWO_PI)
+    p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)  # RSL
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        out[3] = ((a - t2) % _TWO_PI, p, (b - t2) % _TWO_PI)
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0  # RLR
+    if abs(c) <= 1.0:
+        p = (_TWO_PI - math.acos(c)) % _TWO_PI
+        t = (a - math.atan2(ca - cb, d - sa + sb) + p / 2.0) % _TWO_PI
+        out[4] = (t, p, (a - b - t + p) % _TWO_PI)
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0  # LRL
+    if abs(c) <= 1.0:
+        p = (_TWO_PI - math.acos(c)) % _TWO_PI
+        t = (-a - math.atan2(ca - cb, d + sa - sb) + p / 2.0) % _TWO_PI
+        out[5] = (t, p, (b - a - t + p) % _TWO_PI)
+    return [None if w is None else (w[0] * rho, w[1] * rho, w[2] * rho) for w in out]
 
 
 def dubins_words(q0: np.ndarray, q1: np.ndarray, rho: float) -> np.ndarray:
     """Lengths (n, 6, 3) [m] of the three pieces of every Dubins word of :data:`DUBINS_WORDS` from
     poses ``q0`` (n, 3) to ``q1`` (3,) with turning radius ``rho``; NaN where a word does not exist."""
-    dx, dy = q1[0] - q0[:, 0], q1[1] - q0[:, 1]
-    d = np.hypot(dx, dy) / rho
-    phi = np.arctan2(dy, dx)
-    a, b = _mod2pi(q0[:, 2] - phi), _mod2pi(q1[2] - phi)
-    sa, sb, ca, cb, cab = np.sin(a), np.sin(b), np.cos(a), np.cos(b), np.cos(a - b)
+    x1, y1, th1 = (float(v) for v in q1)
     out = np.full((q0.shape[0], 6, 3), np.nan)
-    with np.errstate(invalid="ignore"):
-        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)  # LSL
-        t1 = np.arctan2(cb - ca, d + sa - sb)
-        out[:, 0] = np.stack([_mod2pi(-a + t1), np.sqrt(p2), _mod2pi(b - t1)], -1)
-        out[p2 < 0, 0] = np.nan
-        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)  # RSR
-        t1 = np.arctan2(ca - cb, d - sa + sb)
-        out[:, 1] = np.stack([_mod2pi(a - t1), np.sqrt(p2), _mod2pi(-b + t1)], -1)
-        out[p2 < 0, 1] = np.nan
-        p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)  # LSR
-        p = np.sqrt(p2)
-        t2 = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
-        out[:, 2] = np.stack([_mod2pi(-a + t2), p, _mod2pi(-b + t2)], -1)
-        out[p2 < 0, 2] = np.nan
-        p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)  # RSL
-        p = np.sqrt(p2)
-        t2 = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
-        out[:, 3] = np.stack([_mod2pi(a - t2), p, _mod2pi(b - t2)], -1)
-        out[p2 < 0, 3] = np.nan
-        c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0  # RLR
-        p = _mod2pi(_TWO_PI - np.arccos(c))
-        t = _mod2pi(a - np.arctan2(ca - cb, d - sa + sb) + p / 2.0)
-        out[:, 4] = np.stack([t, p, _mod2pi(a - b - t + p)], -1)
-        out[np.abs(c) > 1, 4] = np.nan
-        c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0  # LRL
-        p = _mod2pi(_TWO_PI - np.arccos(c))
-        t = _mod2pi(-a - np.arctan2(ca - cb, d + sa - sb) + p / 2.0)
-        out[:, 5] = np.stack([t, p, _mod2pi(b - a - t + p)], -1)
-        out[np.abs(c) > 1, 5] = np.nan
-    return out * rho
+    for i, (x0, y0, th0) in enumerate(np.asarray(q0, dtype=np.float64)[:, :3].tolist()):
+        for w, lengths in enumerate(_dubins_word_lengths(x0, y0, th0, x1, y1, th1, rho)):
+            if lengths is not None:
+                out[i, w] = lengths
+    return out
 
 
 def dubins_distance(q0: np.ndarray, q1: np.ndarray, rho: float) -> np.ndarray:
     """Length (n,) [m] of the shortest forward Dubins path from each pose of ``q0`` (n, 3) to ``q1``."""
-    return np.nanmin(dubins_words(q0, q1, rho).sum(2), axis=1)
+    x1, y1, th1 = (float(v) for v in q1)
+    return np.array([min(sum(w) for w in _dubins_word_lengths(x0, y0, th0, x1, y1, th1, rho) if w is not None)
+                     for x0, y0, th0 in np.asarray(q0, dtype=np.float64)[:, :3].tolist()])
 
 
 def _pieces_poses(pieces: list[tuple[float, float, float, float, float]], spacing: float) -> np.ndarray:
@@ -403,9 +423,6 @@ class _Heuristic2D:
     the rear axle provably cannot go on to the goal."""
 
     def __init__(self, table: CellTable, goal: Pose, cell: float, clearance: float) -> None:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
-
         r = table.resolution
         f = max(int(round(cell / r)), 1)
         self.cell = f * r
@@ -510,6 +527,8 @@ class _Search:
         # primitive samples in the parent's frame (P, n_s, 3); the last sample is the child
         self.rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), self.curvatures[:, None], s[None, :])
         self.step = step
+        self.coarse = np.unique(np.append(np.arange(3, n_s, 4), n_s - 1))
+        self.fine = np.setdiff1d(np.arange(n_s), self.coarse)
         self.goal_q = np.array([goal.x, goal.y, goal.theta])
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
@@ -550,18 +569,19 @@ class _Search:
         length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
         return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length)
 
-    def shot(self, q: np.ndarray) -> tuple[tuple[int, int, int], np.ndarray] | None:
-        """The shortest collision-free Dubins word from ``q`` to the goal, or None."""
-        lengths = dubins_words(q[None, :], self.goal_q, self.rho)[0]
-        total = lengths.sum(1)
-        for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
-            if not np.isfinite(total[w]) or self.out_of_time():
-                return None
-            pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], self.kmax)
-            if not pieces:
-                return DUBINS_WORDS[w], lengths[w]
-            if self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
-                return DUBINS_WORDS[w], lengths[w]
+    def shot(self, q: np.ndarray) -> list[tuple[float, float, float, float, float]] | None:
+        """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
+        of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words."""
+        for scale in self.cfg.shot_radii:
+            rho = scale * self.rho
+            lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
+            total = lengths.sum(1)
+            for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
+                if not np.isfinite(total[w]) or self.out_of_time():
+                    break
+                pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
+                if not pieces or self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
+                    return pieces
         return None
 
     def free_along(self, samples: np.ndarray, stride: int = 8) -> bool:
@@ -576,14 +596,14 @@ class _Search:
         clearance = min(self.vehicle.rear, self.vehicle.width / 2.0)
         h2d = _Heuristic2D(self.table, self.goal, cfg.heuristic_cell, clearance)
         sq = np.array([self.start.x, self.start.y, self.start.theta])
-        h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]),
-                      float(h2d(sq[:1], sq[1:2])[0]))
+        h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]), float(h2d(sq[:1], sq[1:2])[0]))
         if not math.isfinite(h_start):
             return self.result("no_path", 0)
         # node arrays: pose, curvature of the arriving primitive, parent
         xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
         self.nodes = (xs, ys, ths, ks, parents)
         gs = [0.0]
+        dubins = [float(dubins_distance(sq[None], self.goal_q, self.rho)[0])]
         best: dict[tuple[int, int, int], float] = {}
         closed: set[tuple[int, int, int]] = set()
         heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h_start, 0)]
@@ -606,11 +626,10 @@ class _Search:
             closed.add(kn)
             expansions += 1
             q = np.array([xs[n], ys[n], ths[n]])
-            d_goal = float(dubins_distance(q[None], self.goal_q, self.rho)[0])
-            if d_goal <= cfg.shot_distance or expansions % cfg.shot_every == 1:
+            if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
                 hit = self.shot(q)
                 if hit is not None:
-                    return self.result("found", expansions, self.path(n, q, *hit))
+                    return self.result("found", expansions, self.path(n, hit))
                 if self.out_of_time():
                     return self.result("time_limit", expansions)
             c, s = math.cos(q[2]), math.sin(q[2])
@@ -619,13 +638,18 @@ class _Search:
             wy = q[1] + s * rel[..., 0] + c * rel[..., 1]
             wth = q[2] + rel[..., 2]
             world = np.stack([wx, wy, wth], -1)
-            bad = self.collides(world.reshape(-1, 3)).reshape(n_p, -1).any(1)
-            ok = np.nonzero(~bad)[0]
+            # the primitives' every 4th sample and end first: most colliding primitives fail there cheaply
+            coarse = self.coarse
+            ok = np.nonzero(~self.collides(world[:, coarse].reshape(-1, 3)).reshape(n_p, -1).any(1))[0]
+            if ok.size and coarse.size < world.shape[1]:
+                rest = world[ok][:, self.fine]
+                ok = ok[~self.collides(rest.reshape(-1, 3)).reshape(ok.size, -1).any(1)]
             if ok.size == 0:
                 continue
             child = world[ok, -1]
             child[:, 2] = wrap_angle(child[:, 2])
-            h = np.maximum(dubins_distance(child, self.goal_q, self.rho), h2d(child[:, 0], child[:, 1]))
+            h_dub = dubins_distance(child, self.goal_q, self.rho)
+            h = np.maximum(h_dub, h2d(child[:, 0], child[:, 1]))
             k_parent = ks[n]
             for m, p in enumerate(ok):
                 if not math.isfinite(h[m]):
@@ -643,10 +667,11 @@ class _Search:
                 ks.append(k)
                 parents.append(n)
                 gs.append(g)
+                dubins.append(float(h_dub[m]))
                 heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
         return self.result("no_path", expansions)
 
-    def path(self, n: int, q: np.ndarray, word: tuple[int, int, int], lengths: np.ndarray) -> np.ndarray:
+    def path(self, n: int, shot: list[tuple[float, float, float, float, float]]) -> np.ndarray:
         """Poses (M, 4) from the start through node ``n``'s primitives and the Dubins shot to the goal."""
         xs, ys, ths, ks, parents = self.nodes
         chain = []
@@ -657,7 +682,7 @@ class _Search:
         for m in reversed(chain):
             p = parents[m]
             pieces.append((xs[p], ys[p], ths[p], ks[m], self.step))
-        pieces += _dubins_pieces(q, word, lengths, self.kmax)
+        pieces += shot
         if not pieces:
             pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
         poses = _pieces_poses(pieces, self.cfg.output_spacing)
