@@ -571,7 +571,8 @@ class _Search:
 
     def shot(self, q: np.ndarray) -> list[tuple[float, float, float, float, float]] | None:
         """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
-        of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words."""
+        of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
+        an end arc of more than half a turn (loops)."""
         for scale in self.cfg.shot_radii:
             rho = scale * self.rho
             lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
@@ -579,6 +580,8 @@ class _Search:
             for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
                 if not np.isfinite(total[w]) or self.out_of_time():
                     break
+                if np.max(lengths[w][[0, 2]]) > math.pi * rho:
+                    continue  # a loop: a poor seed, and a wider radius or a later state does better
                 pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
                 if not pieces or self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
                     return pieces
