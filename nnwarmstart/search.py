@@ -470,6 +470,53 @@ class _Heuristic2D:
         return np.maximum(self.dist[i, j] - self.slack, 0.0)
 
 
+class FootprintChecker:
+    """The exact collision test of the search: ``vehicle``'s rectangle grown by ``margin`` [m] against the
+    cells of ``table``; motions checked every ``ds`` metres are collision-free as a whole (module docstring)."""
+
+    def __init__(self, table: CellTable, vehicle: Vehicle, margin: float) -> None:
+        self.table, self.vehicle, self.margin = table, vehicle, float(margin)
+        self.body = inflated_body(vehicle, self.margin)
+        self.ds = check_spacing(vehicle, self.margin)
+        self.probe_body, self.piece_body = _shortcut_points(self.body)
+
+    @classmethod
+    def around(cls, grid: OccupancyGrid, vehicle: Vehicle, poses: tuple[Pose, ...], margin: float,
+               crop_margin: float | None = None) -> "FootprintChecker":
+        """A checker on the crop of ``grid`` reaching ``crop_margin`` [m] (default 1 / kappa_max + the car's
+        length) beyond the footprints at ``poses``."""
+        reach = (1.0 / vehicle.kappa_max + vehicle.length) if crop_margin is None else float(crop_margin)
+        ends = np.vstack([vehicle.corners(np.array([p.x, p.y, p.theta])) for p in poses])
+        lo, hi = ends.min(0) - reach, ends.max(0) + reach
+        return cls(CellTable.crop(grid, lo[0], hi[0], lo[1], hi[1]), vehicle, margin)
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        """(K,) bool: the inflated footprint at poses (K, 3) collides or leaves the crop (exact).
+
+        Cheapest first: off the crop; no occupied cell in the bounding box (free); a probe point
+        strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes of
+        four pieces along the car (free); then the exact row test."""
+        tab = self.table
+        corners = place_body_points(self.body, poses)
+        u = (corners[..., 0] - tab.origin[0]) / tab.resolution
+        v = (corners[..., 1] - tab.origin[1]) / tab.resolution
+        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
+        hit = (umin < 0.0) | (vmin < 0.0) | (umax > tab.width) | (vmax > tab.height)
+        todo = np.nonzero(~hit)[0]
+        if todo.size:
+            todo = todo[tab._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
+        if todo.size:
+            occ = tab.probes_hit(place_body_points(self.probe_body, poses[todo]))
+            hit[todo[occ]] = True
+            todo = todo[~occ]
+        if todo.size:
+            pieces = place_body_points(self.piece_body, poses[todo]).reshape(todo.size, -1, 4, 2)
+            todo = todo[tab.boxes_busy(pieces)]
+        if todo.size:
+            hit[todo] = tab.rows_collide(u[todo], v[todo])
+        return hit
+
+
 # ---------------------------------------------------------------------- the search
 def _as_pose(p: object, name: str) -> Pose:
     if not isinstance(p, Pose):
@@ -510,13 +557,8 @@ class _Search:
         self.t0, self.deadline = t0, deadline
         self.kmax = vehicle.kappa_max
         self.rho = 1.0 / self.kmax
-        self.body = inflated_body(vehicle, cfg.margin)
-        self.ds = check_spacing(vehicle, cfg.margin)
-        self.probe_body, self.piece_body = _shortcut_points(self.body)
-        margin = (1.0 / self.kmax + vehicle.length) if cfg.crop_margin is None else cfg.crop_margin
-        ends = np.vstack([vehicle.corners(np.array([p.x, p.y, p.theta])) for p in (start, goal)])
-        lo, hi = ends.min(0) - margin, ends.max(0) + margin
-        self.table = CellTable.crop(grid, lo[0], hi[0], lo[1], hi[1])
+        self.checker = FootprintChecker.around(grid, vehicle, (start, goal), cfg.margin, cfg.crop_margin)
+        self.table, self.ds = self.checker.table, self.checker.ds
         for name, p in (("start", start), ("goal", goal)):
             if self.collides(np.array([[p.x, p.y, p.theta]]))[0]:
                 raise PoseError(f"the {name} footprint (inflated by {cfg.margin} m) collides or leaves the map")
@@ -532,30 +574,7 @@ class _Search:
         self.goal_q = np.array([goal.x, goal.y, goal.theta])
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
-        """(K,) bool: the inflated footprint at poses (K, 3) collides or leaves the crop (exact).
-
-        Cheapest first: off the crop; no occupied cell in the bounding box (free); a probe point
-        strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes of
-        four pieces along the car (free); then the exact row test."""
-        tab = self.table
-        corners = place_body_points(self.body, poses)
-        u = (corners[..., 0] - tab.origin[0]) / tab.resolution
-        v = (corners[..., 1] - tab.origin[1]) / tab.resolution
-        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
-        hit = (umin < 0.0) | (vmin < 0.0) | (umax > tab.width) | (vmax > tab.height)
-        todo = np.nonzero(~hit)[0]
-        if todo.size:
-            todo = todo[tab._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
-        if todo.size:
-            occ = tab.probes_hit(place_body_points(self.probe_body, poses[todo]))
-            hit[todo[occ]] = True
-            todo = todo[~occ]
-        if todo.size:
-            pieces = place_body_points(self.piece_body, poses[todo]).reshape(todo.size, -1, 4, 2)
-            todo = todo[tab.boxes_busy(pieces)]
-        if todo.size:
-            hit[todo] = tab.rows_collide(u[todo], v[todo])
-        return hit
+        return self.checker.collides(poses)
 
     def out_of_time(self) -> bool:
         return time.thread_time() >= self.deadline

@@ -14,7 +14,7 @@ from nnwarmstart.errors import GoalError, InputError, PoseError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
-from nnwarmstart.search import (DUBINS_WORDS, CellTable, SearchConfig, SearchResult, arc_poses, check_spacing,
+from nnwarmstart.search import (DUBINS_WORDS, CellTable, FootprintChecker, SearchConfig, SearchResult, arc_poses, check_spacing,
                                 dubins_distance, dubins_words, inflated_body, motion_factor, search_path)
 from nnwarmstart.search import _dubins_pieces, _pieces_poses
 from optimizer.search_seed import search_seed
@@ -144,18 +144,16 @@ def test_cell_table_agrees_with_separating_axes():
     th = rng.uniform(-4.0, 4.0, n)
     th[:600] = rng.integers(-4, 4, 600) * (math.pi / 2)  # axis-aligned rectangles: horizontal edges
     poses = np.column_stack([rng.uniform(-2.0, 13.5, n), rng.uniform(-3.5, 9.5, n), th])
-    corners = place = VEHICLE.corners(poses)
-    got = table.collides(place)
+    corners = VEHICLE.corners(poses)
+    got = table.collides(corners)
     want = np.array([grid.rectangle_collides(c) for c in corners])
     assert 0.2 < got.mean() < 0.9
     assert np.array_equal(got, want)
-    # the shortcut pipeline of the search (probes, pieces) gives the same verdicts
-    from nnwarmstart.search import _Search
-    s = _Search.__new__(_Search)
-    from nnwarmstart.search import _shortcut_points
-    s.table, s.body = table, VEHICLE.body_corners()
-    s.probe_body, s.piece_body = _shortcut_points(s.body)
-    assert np.array_equal(s.collides(poses), want)
+    # the search's checker (probe points, pieces, then the row test) gives the same verdicts; its inflated
+    # rectangle collides wherever the car does, and more often
+    assert np.array_equal(FootprintChecker(table, VEHICLE, 1e-9).collides(poses), want)
+    grown = FootprintChecker(table, VEHICLE, 0.05).collides(poses)
+    assert np.all(grown[want]) and grown.sum() > want.sum()
 
 
 def test_motion_bound_between_checks():
