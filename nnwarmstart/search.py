@@ -190,9 +190,11 @@ class CellTable:
         self.height, self.width = occ.shape
         self.resolution = float(resolution)
         self.origin = (float(origin[0]), float(origin[1]))
+        row_sums = np.zeros((self.height, self.width + 1), dtype=np.int32)
+        np.cumsum(occ, axis=1, dtype=np.int32, out=row_sums[:, 1:])
         table = np.zeros((self.height + 1, self.width + 1), dtype=np.int32)
-        np.cumsum(np.cumsum(occ, axis=0, dtype=np.int32), axis=1, out=table[1:, 1:])
-        self.table = table
+        np.cumsum(row_sums, axis=0, out=table[1:])
+        self.table, self.row_sums = table, row_sums
 
     @classmethod
     def crop(cls, grid: OccupancyGrid, xmin: float, xmax: float, ymin: float, ymax: float) -> "CellTable":
@@ -249,36 +251,46 @@ class CellTable:
 
     def rows_collide(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Exact test of rectangles inside the crop, corners (K, 4) in cell units ``u, v``, row by row: the
-        rectangle's x-extent in each row slab of cells, then the row's occupied count over it."""
-        i0 = np.floor(v.min(1)).astype(np.int64)
-        i1 = np.maximum(np.ceil(v.max(1)).astype(np.int64), i0 + 1)
+        rectangle's x-extent in each row slab of cells, then the row's occupied count over it.
+
+        On a horizontal line the rectangle is the intersection of its two strips, each an interval
+        linear in the line's height; over a slab, the extent is the union of that at its two bounding
+        lines (clipped to the rectangle) and the left-most / right-most corner if it lies inside."""
+        vmin, vmax = v.min(1), v.max(1)
+        i0 = np.floor(vmin).astype(np.int64)
+        i1 = np.maximum(np.ceil(vmax).astype(np.int64), i0 + 1)
         n_rows = int(np.max(i1 - i0))
         rows = i0[:, None] + np.arange(n_rows)  # (K, R)
         row_ok = rows < i1[:, None]
-        lines = i0[:, None] + np.arange(n_rows + 1, dtype=np.float64)  # (K, R+1) slab boundaries
-        lines = np.clip(lines, v.min(1)[:, None], v.max(1)[:, None])
-        au, av = u, v
-        bu, bv = np.roll(u, -1, axis=1), np.roll(v, -1, axis=1)
-        dv = bv - av
-        flat = np.abs(dv) < 1e-12
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (lines[:, :, None] - av[:, None, :]) / np.where(flat, 1.0, dv)[:, None, :]
-        ok = (t >= -1e-9) & (t <= 1.0 + 1e-9) & ~flat[:, None, :]
-        x = au[:, None, :] + t * (bu - au)[:, None, :]
-        lo_line = np.where(ok, x, np.inf).min(2)
-        hi_line = np.where(ok, x, -np.inf).max(2)
+        lines = np.clip(i0[:, None] + np.arange(n_rows + 1, dtype=np.float64), vmin[:, None], vmax[:, None])
+        mu, mv = u.mean(1), v.mean(1)
+        dv = lines - mv[:, None]
+        lo_line = np.full(lines.shape, -np.inf)
+        hi_line = np.full(lines.shape, np.inf)
+        for a, b in ((0, 1), (1, 2)):  # the two strips: |(p - m) . e| <= |edge| / 2 along both edges
+            eu, ev = u[:, b] - u[:, a], v[:, b] - v[:, a]
+            n = np.hypot(eu, ev)
+            cu, cv, half = eu / n, ev / n, 0.5 * n
+            steep = np.abs(cu) > 1e-12
+            cs = np.where(steep, cu, 1.0)[:, None]
+            b1 = mu[:, None] + (-half[:, None] - dv * cv[:, None]) / cs
+            b2 = mu[:, None] + (half[:, None] - dv * cv[:, None]) / cs
+            lo_line = np.where(steep[:, None], np.maximum(lo_line, np.minimum(b1, b2)), lo_line)
+            hi_line = np.where(steep[:, None], np.minimum(hi_line, np.maximum(b1, b2)), hi_line)
         lo = np.minimum(lo_line[:, :-1], lo_line[:, 1:])
         hi = np.maximum(hi_line[:, :-1], hi_line[:, 1:])
         col = np.arange(n_rows)
-        for k in range(4):  # a corner inside a slab extends that slab's interval
-            rk = np.clip(np.floor(v[:, k]).astype(np.int64) - i0, 0, n_rows - 1)
-            at = col[None, :] == rk[:, None]
-            lo = np.where(at, np.minimum(lo, u[:, k:k + 1]), lo)
-            hi = np.where(at, np.maximum(hi, u[:, k:k + 1]), hi)
+        k = np.arange(u.shape[0])
+        for pick, better in ((np.argmin(u, 1), np.minimum), (np.argmax(u, 1), np.maximum)):
+            at = col[None, :] == np.clip(np.floor(v[k, pick]).astype(np.int64) - i0, 0, n_rows - 1)[:, None]
+            if better is np.minimum:
+                lo = np.where(at, np.minimum(lo, u[k, pick][:, None]), lo)
+            else:
+                hi = np.where(at, np.maximum(hi, u[k, pick][:, None]), hi)
         jl = np.clip(np.floor(lo), 0, self.width).astype(np.int64)
         jr = np.clip(np.ceil(hi), 0, self.width).astype(np.int64)
         r = np.where(row_ok, rows, 0)
-        cnt = self.count(r, r + 1, jl, np.maximum(jr, jl))
+        cnt = self.row_sums[r, np.maximum(jr, jl)] - self.row_sums[r, jl]
         return np.any(row_ok & (jr > jl) & (cnt > 0), axis=1)
 
 
