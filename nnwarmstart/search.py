@@ -97,7 +97,8 @@ class SearchConfig:
     go (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at
     |kappa| = kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature
     change of kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try
-    the analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries
+    the analytic Dubins shot; ``refinements``: how many times an exhausted lattice is searched again
+    with half the cell size and twice the headings while budget remains; ``shot_words``: how many Dubins words (shortest first) a shot tries
     for each turning radius of ``shot_radii`` (multiples of 1 / kappa_max: wider turns thread passages
     the tightest Dubins curves cut across); ``output_spacing``: largest distance between returned poses.
     """
@@ -117,6 +118,7 @@ class SearchConfig:
     shot_words: int = 2
     shot_radii: tuple[float, ...] = (1.0, 2.0)
     output_spacing: float = 0.1
+    refinements: int = 2
 
     def __post_init__(self) -> None:
         for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
@@ -134,7 +136,8 @@ class SearchConfig:
                 if v <= 0:
                     raise InputError(f"SearchConfig.{name} must be positive, got {v}")
                 object.__setattr__(self, name, v)
-        for name, low in (("heading_bins", 8), ("n_curvatures", 3), ("shot_every", 1), ("shot_words", 1)):
+        for name, low in (("heading_bins", 8), ("n_curvatures", 3), ("shot_every", 1), ("shot_words", 1),
+                          ("refinements", 0)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
                 raise InputError(f"SearchConfig.{name} must be an integer >= {low}, got {v!r}")
@@ -633,6 +636,20 @@ class _Search:
         h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]), float(h2d(sq[:1], sq[1:2])[0]))
         if not math.isfinite(h_start):
             return self.result("no_path", 0)
+        expansions = 0
+        for level in range(cfg.refinements + 1):
+            found, expansions = self.astar(h2d, h_start, cfg.cell_size / 2 ** level, cfg.heading_bins * 2 ** level,
+                                           expansions)
+            if found is not None:
+                return found
+        return self.result("no_path", expansions)
+
+    def astar(self, h2d: "_Heuristic2D", h_start: float, cell: float, bins: int,
+              expansions: int) -> tuple[SearchResult | None, int]:
+        """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings: a result (found or
+        time limit), or None when its lattice is exhausted; and the expansions counted so far."""
+        cfg = self.cfg
+        sq = np.array([self.start.x, self.start.y, self.start.theta])
         # node arrays: pose, curvature of the arriving primitive, parent
         xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
         self.nodes = (xs, ys, ths, ks, parents)
@@ -641,8 +658,6 @@ class _Search:
         best: dict[tuple[int, int, int], float] = {}
         closed: set[tuple[int, int, int]] = set()
         heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h_start, 0)]
-        cell, bins = cfg.cell_size, cfg.heading_bins
-        expansions = 0
 
         def key(x: float, y: float, th: float) -> tuple[int, int, int]:
             return (int(math.floor(x / cell)), int(math.floor(y / cell)),
@@ -652,7 +667,7 @@ class _Search:
         n_p = self.curvatures.size
         while heap:
             if self.out_of_time():
-                return self.result("time_limit", expansions)
+                return self.result("time_limit", expansions), expansions
             _, n = heapq.heappop(heap)
             kn = key(xs[n], ys[n], ths[n])
             if kn in closed:
@@ -663,9 +678,9 @@ class _Search:
             if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
                 hit = self.shot(q)
                 if hit is not None:
-                    return self.result("found", expansions, self.path(n, hit))
+                    return self.result("found", expansions, self.path(n, hit)), expansions
                 if self.out_of_time():
-                    return self.result("time_limit", expansions)
+                    return self.result("time_limit", expansions), expansions
             c, s = math.cos(q[2]), math.sin(q[2])
             rel = self.rel
             wx = q[0] + c * rel[..., 0] - s * rel[..., 1]
@@ -703,7 +718,7 @@ class _Search:
                 gs.append(g)
                 dubins.append(float(h_dub[m]))
                 heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
-        return self.result("no_path", expansions)
+        return None, expansions
 
     def path(self, n: int, shot: list[tuple[float, float, float, float, float]]) -> np.ndarray:
         """Poses (M, 4) from the start through node ``n``'s primitives and the Dubins shot to the goal."""
