@@ -5,8 +5,8 @@ Usage: ``python benchmarks/bench_search.py [--n 200] [--budget-ms 100] [--method
 
 Both methods get the same CPU-time budget per problem (``time.thread_time`` for the search;
 ``time.process_time`` as BIT*'s termination condition, the process being single-threaded), the same
-crop of the grid and the same collision test (``FootprintChecker``: the car's rectangle grown by 0.05 m,
-checked every 0.07 m, which keeps whole motions collision-free). BIT* runs on OMPL's Dubins space with
+crop of the grid and the same collision test (``FootprintChecker``: the car's rectangle grown by
+``SearchConfig.margin`` = 0.03 m, checked every 0.042 m, which keeps whole motions collision-free). BIT* runs on OMPL's Dubins space with
 turning radius 1 / kappa_max, stops at its first solution and is seeded (deterministic). Every path a
 method returns is judged by the evaluator's exact checker (``eval.check_feasible``).
 
@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from eval import check_feasible  # noqa: E402
-from eval.baselines import _interpolate  # noqa: E402
+from eval.baselines import _interpolate, plan_ompl  # noqa: E402
 from nnwarmstart.footprint import Vehicle  # noqa: E402
 from nnwarmstart.geometry import Pose, wrap_angle  # noqa: E402
 from nnwarmstart.grid import OccupancyGrid  # noqa: E402
@@ -45,7 +45,7 @@ from search_problems import narrow_opening, rotated_world, walled_off  # noqa: E
 
 
 def bitstar(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, budget_ms: float, seed: int = 0,
-            margin: float = 0.05) -> tuple[np.ndarray | None, str, float]:
+            margin: float = 0.03) -> tuple[np.ndarray | None, str, float]:
     """OMPL BIT* on a Dubins space with the search's exact rectangle test; (poses or None, status, CPU ms)."""
     from ompl import base as ob, geometric as og, util as ou
 
@@ -93,12 +93,15 @@ def bitstar(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, budg
 
 def run_method(name: str, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, budget_ms: float,
                config: SearchConfig) -> dict:
+    extra: dict = {}
     if name == "hybrid-astar":
         r = search_path(grid, start, goal, vehicle, budget_ms, config)
         poses, status, ms, extra = (r.poses if r.found else None), r.status, r.time_ms, {"expansions": r.expansions}
-    else:
-        poses, status, ms = bitstar(grid, start, goal, vehicle, budget_ms)
-        extra = {}
+    elif name == "bitstar":
+        poses, status, ms = bitstar(grid, start, goal, vehicle, budget_ms, margin=config.margin)
+    else:  # the evaluator's baseline: fcl validity on the whole map, uninflated, wall-clock limit
+        b = plan_ompl("bitstar-dubins", grid, start, goal, vehicle, time_limit_s=budget_ms / 1e3)
+        poses, status, ms = (b.poses if b.exact else None), ("found" if b.exact else b.status), b.time_ms
     out = {"status": status, "ms": ms, **extra}
     if poses is not None:
         f = check_feasible(poses, grid, vehicle, start, goal)
@@ -121,8 +124,9 @@ def main() -> None:
     ap.add_argument("--budget-ms", type=float, default=100.0, help="CPU-time budget per problem [ms]")
     ap.add_argument("--hand-budgets", type=float, nargs="+", default=[100.0, 1000.0],
                     help="budgets [ms] for the hand-made problems")
-    ap.add_argument("--methods", nargs="+", default=["hybrid-astar", "bitstar"], choices=["hybrid-astar", "bitstar"],
-                    help="methods to compare")
+    ap.add_argument("--methods", nargs="+", default=["hybrid-astar", "bitstar"], choices=["hybrid-astar", "bitstar", "bitstar-fcl"],
+                    help="methods to compare (bitstar-fcl: the evaluator's BIT* baseline, python-fcl validity on the "
+                         "whole map, no inflation, wall-clock limit, for reference)")
     ap.add_argument("--refine", action="store_true", help="also refine the search's seeds with the default Refiner")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
     args = ap.parse_args()

@@ -103,7 +103,7 @@ class SearchConfig:
     the tightest Dubins curves cut across); ``output_spacing``: largest distance between returned poses.
     """
 
-    margin: float = 0.05
+    margin: float = 0.03
     cell_size: float = 0.4
     heading_bins: int = 36
     n_curvatures: int = 5
