@@ -13,7 +13,8 @@ method returns is judged by the evaluator's exact checker (``eval.check_feasible
 Reported on the test split (``SPLITS['test']``, the first ``--n`` scenarios) and on hand-made problems
 (``tests/search_problems.py``: a wall with one opening 0.2 / 0.15 m wider than the car on each side at
 0.2, 0.1 and 0.05 m cells; a 0.05 m world with a 37 deg start heading; a closed room; a room whose
-door is narrower than the car; one whose door is wide enough). ``--refine`` also fits each found search
+door is narrower than the car; one whose door is wide enough; and 12 variants of the 0.2 m/side wall
+with the wall and the opening moved). ``--refine`` also fits each found search
 path with ``optimizer.search_seed.search_seed`` and refines it with the default ``Refiner``.
 The machine is shared with other jobs: CPU times are less affected by load than wall times, but not
 immune (caches, frequency).
@@ -122,7 +123,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=200, help="test-split scenarios (the first n of SPLITS['test'])")
     ap.add_argument("--budget-ms", type=float, default=100.0, help="CPU-time budget per problem [ms]")
-    ap.add_argument("--hand-budgets", type=float, nargs="+", default=[100.0, 1000.0],
+    ap.add_argument("--hand-budgets", type=float, nargs="+", default=[100.0, 300.0, 1000.0],
                     help="budgets [ms] for the hand-made problems")
     ap.add_argument("--methods", nargs="+", default=["hybrid-astar", "bitstar"], choices=["hybrid-astar", "bitstar", "bitstar-fcl"],
                     help="methods to compare (bitstar-fcl: the evaluator's BIT* baseline, python-fcl validity on the "
@@ -176,6 +177,18 @@ def main() -> None:
                 report["hand"].setdefault(label, {}).setdefault(name, {})[str(budget)] = {
                     k: v for k, v in r.items() if k != "poses"}
             print(f"[hand] {label:26s} budget {budget:6.0f} ms: " + " | ".join(cells), flush=True)
+    variants = [narrow_opening(0.2, 0.1, wall_x=wx, opening_y=oy) for oy in (7.0, 9.0, 11.0, 13.0)
+                for wx in (12.0, 14.0, 16.0)]
+    for budget in args.hand_budgets:
+        for name in args.methods:
+            runs = [run_method(name, g, s0, g0, vehicle, budget, config) for g, s0, g0 in variants]
+            ok = [r for r in runs if r["status"] == "found"]
+            bad = sum(1 for r in ok if not r["feasible"])
+            report["hand"].setdefault("12 wall variants", {}).setdefault(name, {})[str(budget)] = {
+                "found": len(ok), "infeasible": bad, "time_ms_found": stats([r["ms"] for r in ok])}
+            print(f"[hand] 12 wall variants (0.20 m/side @0.10, wall x 12/14/16 m, opening y 7-13 m) budget {budget:6.0f} ms:"
+                  f" {name} found {len(ok)}/12 (infeasible {bad}), median time of found "
+                  f"{np.median([r['ms'] for r in ok]) if ok else math.nan:.0f} ms", flush=True)
     if args.refine and found_paths:
         from optimizer import Refiner
         from optimizer.search_seed import search_seed

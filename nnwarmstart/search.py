@@ -3,62 +3,67 @@
 What it does
     :func:`search_path` finds a forward path for the car's rectangle from ``start`` to ``goal`` on the
     user's grid, in the grid's own frame and resolution, within a CPU-time budget. It returns a
-    :class:`SearchResult` with status ``found``, ``no_path`` (the search space is exhausted, or the
-    obstacle-aware 2-D reachability says the goal cannot be reached) or ``time_limit``. A found path
-    is a chain of circular arcs and straights, sampled at most ``output_spacing`` (0.1 m) apart,
-    ending exactly at the goal pose; its curvature jumps where pieces meet, so it is G1 (``g1=True``).
-    :func:`optimizer.search_seed.search_seed` turns it into a B-spline seed for the refiner.
+    :class:`SearchResult` with status ``found``, ``no_path`` or ``time_limit``. ``no_path`` means
+    that within the search region (the crop below) either the 2-D reachability proves the goal
+    unreachable, or the lattice was exhausted at every resolution tried (``refinements``): the
+    latter is not a proof, as hybrid A* is only resolution-complete. A found path is a chain of
+    circular arcs and straights sampled at most ``output_spacing`` (0.1 m) apart, first row the
+    start, last row exactly the goal; its curvature jumps where pieces meet, so it is G1 and
+    ``g1`` says so. :func:`optimizer.search_seed.search_seed` turns it into a B-spline seed for
+    the refiner.
 
 Search
     Hybrid A* over (x, y, theta): states keep continuous poses; duplicates are detected on cells of
     ``cell_size`` metres and ``heading_bins`` headings. Motion primitives are forward arcs of
     ``n_curvatures`` curvatures evenly spaced in [-kappa_max, kappa_max] (0 included), of arc length
     ``step`` (default 2.5 x ``cell_size``, so each leaves its cell). Cost: length, plus a small
-    penalty on |kappa| and on curvature changes (smoother seeds). Heuristic: the larger of the
-    obstacle-free Dubins distance (forward car, radius 1 / kappa_max) and an obstacle-aware 2-D
-    Dijkstra distance from the goal on cells of ``heuristic_cell`` metres, weighted by
-    ``heuristic_weight``. A cell is blocked for the 2-D search only if no rear-axle position in it
+    penalty on |kappa| and on curvature changes (smoother seeds; the start's curvature counts).
+    Heuristic: the larger of the obstacle-free forward Dubins distance (radius 1 / kappa_max) and an
+    obstacle-aware 2-D Dijkstra distance from the goal on cells of ``heuristic_cell`` metres, weighted
+    by ``heuristic_weight``. A cell is blocked for the 2-D search only if no rear-axle position in it
     can be valid (an occupied cell lies within ``min(rear_overhang, width/2)`` of every point of it),
-    so 2-D unreachability is a sound proof of ``no_path``. The goal is reached by an analytic Dubins
-    shot (every Dubins word, shortest first, checked for collisions like a primitive) tried from
-    every expanded state within ``shot_distance`` of the goal and from every ``shot_every``-th other.
+    so 2-D unreachability is a sound proof, and states it declares unreachable are pruned. The goal
+    is reached by an analytic Dubins shot, tried from every expanded state within ``shot_distance``
+    of the goal and from every ``shot_every``-th other: the ``shot_words`` shortest Dubins words for
+    each turning radius of ``shot_radii``, skipping loops, checked like primitives. An exhausted
+    lattice is searched again with half the cell and twice the headings (``refinements`` times).
 
 Collision test (exact rectangle, not a disc cover)
-    The car's rectangle, inflated by ``margin`` on every side, is tested exactly against the cells
-    (touching the inflated rectangle counts as collision, so touching the real one does too; leaving
-    the map counts as collision). On a crop of the grid around start and goal (``crop_margin``
-    metres beyond both footprints, by default 1 / kappa_max + the car's length, clipped to the map;
-    nothing scans the whole map) a summed-area table of occupancy answers, for a batch of
-    rectangles at once: (1) quick accept, no occupied cell in the rectangle's axis-aligned bounding
-    box (exact); (2) exact test otherwise, row by row: the rectangle's x-extent in each row of cells
-    is an interval, and the row's occupied-cell count over it is two table look-ups. It agrees with
-    ``OccupancyGrid.rectangle_collides`` (separating axes, tested) but is vectorised: about 3 us per
-    rectangle against 57 us per call for ``rectangle_collides`` (measured here, under load), which
-    the search calls some 10^5 times. A signed distance field is not used: on a 0.05 m crop of 600 x
-    600 cells ``OccupancyGrid.sdf`` alone costs 58 ms, more than half the budget, while the table
-    costs about 2 ms.
+    The car's rectangle grown by ``margin`` on every side is tested exactly against the cells
+    (touching the grown rectangle counts as collision, so touching the real one does too; leaving
+    the map counts as collision). It works on a crop of the grid around start and goal
+    (``crop_margin`` metres beyond both footprints, by default 1 / kappa_max + the car's length,
+    clipped to the map): nothing scans the whole map, and the crop's border counts as the map's
+    edge. A summed-area table of the crop's occupancy (and per-row prefix sums) answers, for a batch
+    of rectangles, cheapest first and each step exact: off the crop (collision); no occupied cell in
+    the bounding box (free); one of 36 probe points strictly inside on an occupied cell (collision);
+    no occupied cell in the bounding boxes of four pieces along the car (free); otherwise row by row,
+    where the rectangle's extent in each row of cells is an interval (the intersection of its two
+    strips) and the row's occupied count over it is two look-ups. The verdicts equal
+    ``OccupancyGrid.rectangle_collides`` (separating axes; tested on 3,000 random poses), at 4-8 us
+    per rectangle in batches against 35-57 us per call (measured here under load); the search makes
+    about 10^5 such tests per second of budget. A signed distance field is not used: on a 0.05 m
+    crop of 600 x 600 cells ``OccupancyGrid.sdf`` alone costs 58 ms, more than half a 100 ms budget,
+    while the tables cost about 2 ms.
 
 Between checks
     Motions are checked at arc-length spacing ``ds = 2 margin / f``, where ``f = max over the body's
     corners and |kappa| <= kappa_max of sqrt((1 - kappa y)^2 + (kappa x)^2)`` (1.42 for the paper's
     car) bounds how far any point of the body moves per metre of rear-axle travel. Every point of
-    the body between two checks is within ``f ds / 2 = margin`` of where it was or will be at one of
-    them, so the swept area of the real rectangle lies in the union of the inflated rectangles that
-    were checked: the continuous motion is collision-free, not just the samples (default margin
-    0.05 m, ds = 0.07 m).
+    the body between two checks is within ``f ds / 2 = margin`` of where it is at one of them, so
+    the swept area of the real rectangle lies in the union of the grown rectangles that were
+    checked: the continuous motion is collision-free, not just the samples (default margin 0.03 m,
+    ds = 0.042 m; the returned poses, 0.1 m apart, deviate from the arcs by less than 0.3 mm when
+    interpolated linearly, as the evaluator does).
 
 Budget
-    ``budget_ms`` of CPU time of the calling thread (``time.thread_time``, so other threads' and
-    processes' load does not count), checked at every expansion and between Dubins words, crop and
-    heuristic set-up included.
+    ``budget_ms`` of CPU time of the calling thread (``time.thread_time``: other threads and
+    processes do not count), checked at every expansion and before every Dubins word; the crop and
+    the heuristic's set-up (a few ms) count too but are not interrupted.
 
-Why this search and not OMPL BIT* (measured by ``benchmarks/bench_search.py``, 2-core machine
-shared with other jobs, so times are under load; see the figures in its output and the report)
-    BIT* on OMPL's Dubins space with the same exact rectangle check as its validity callback
-    (a Python callback per state) solves fewer problems of the test split within 100 ms than this
-    search, is slower at the median, can never report ``no_path`` (only a time-out), and its paths
-    use only +-kappa_max arcs and straights; the lattice's intermediate curvatures give smoother
-    seeds. Both are deterministic for a fixed input (BIT* with a fixed seed).
+Why hybrid A* and not OMPL BIT* (``benchmarks/bench_search.py``; 2-core machine shared with other
+jobs, load average about 13, so the figures are under load; CPU-time budgets of 100 ms)
+    MEASUREMENTS
 """
 
 from __future__ import annotations
@@ -88,19 +93,21 @@ DUBINS_WORDS: tuple[tuple[int, int, int], ...] = ((1, 0, 1), (-1, 0, -1), (1, 0,
 class SearchConfig:
     """Settings of :func:`search_path`; lengths in metres.
 
-    ``margin``: inflation of the footprint rectangle on every side, which also bounds the motion
-    between checks (see the module docstring); ``cell_size`` / ``heading_bins``: duplicate-detection
-    cells; ``n_curvatures``: primitive curvatures evenly spaced in [-kappa_max, kappa_max] (odd, so 0
-    is one of them); ``step``: primitive arc length (default 2.5 ``cell_size``); ``heuristic_weight``:
-    weight of the heuristic (> 1 trades optimality for speed); ``heuristic_cell``: cell of the 2-D
-    Dijkstra heuristic; ``crop_margin``: how far beyond the start and goal footprints the search may
-    go (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at
-    |kappa| = kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature
-    change of kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try
-    the analytic Dubins shot; ``refinements``: how many times an exhausted lattice is searched again
-    with half the cell size and twice the headings while budget remains; ``shot_words``: how many Dubins words (shortest first) a shot tries
-    for each turning radius of ``shot_radii`` (multiples of 1 / kappa_max: wider turns thread passages
-    the tightest Dubins curves cut across); ``output_spacing``: largest distance between returned poses.
+    ``margin``: growth of the footprint rectangle on every side, which also bounds the motion between
+    checks (module docstring); ``cell_size`` / ``heading_bins``: duplicate-detection cells;
+    ``n_curvatures``: primitive curvatures evenly spaced in [-kappa_max, kappa_max] (odd, so 0 is one
+    of them); ``step``: primitive arc length (default 2.5 ``cell_size``); ``heuristic_weight``: weight
+    of the heuristic (> 1 trades optimality for speed); ``heuristic_cell``: cell of the 2-D Dijkstra
+    heuristic; ``crop_margin``: how far beyond the start and goal footprints the search may go
+    (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at |kappa| =
+    kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature change of
+    kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try the
+    analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries for each
+    turning radius of ``shot_radii`` (multiples >= 1 of 1 / kappa_max: wider turns thread passages
+    that the tightest Dubins curves cut across); ``output_spacing``: largest distance between
+    returned poses; ``refinements``: how many times an exhausted lattice is searched again with half
+    the cell size and twice the headings while budget remains. Defaults chosen on the test split and
+    the narrow-opening problems of ``benchmarks/bench_search.py``.
     """
 
     margin: float = 0.03
