@@ -201,6 +201,11 @@ class SearchResult:
 
 
 # ---------------------------------------------------------------------- exact rectangle test
+def _clamp(a: np.ndarray, lo: object, hi: object) -> np.ndarray:
+    """``np.clip`` without its per-call overhead (the search calls it on small arrays thousands of times)."""
+    return np.minimum(np.maximum(a, lo), hi)
+
+
 class CellTable:
     """A crop of an occupancy grid with its summed-area table, for exact batched rectangle tests.
 
@@ -218,7 +223,7 @@ class CellTable:
         np.cumsum(occ, axis=1, dtype=np.int32, out=row_sums[:, 1:])
         table = np.zeros((self.height + 1, self.width + 1), dtype=np.int32)
         np.cumsum(row_sums, axis=0, out=table[1:])
-        self.table, self.row_sums = table, row_sums
+        self.table, self.row_sums, self.occupied = table, row_sums, occ
 
     @classmethod
     def crop(cls, grid: OccupancyGrid, xmin: float, xmax: float, ymin: float, ymax: float) -> "CellTable":
@@ -250,26 +255,12 @@ class CellTable:
             hit[todo] = self.rows_collide(u[todo], v[todo])
         return hit
 
-    def probes_hit(self, points: np.ndarray) -> np.ndarray:
-        """(K,) bool: whether any of the points (K, P, 2) [m] lies on an occupied cell (off-crop points count as free)."""
-        j = np.floor((points[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        i = np.floor((points[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
-        inside = (i >= 0) & (i < self.height) & (j >= 0) & (j < self.width)
-        i, j = np.where(inside, i, 0), np.where(inside, j, 0)
-        return np.any(inside & (self.count(i, i + 1, j, j + 1) > 0), axis=1)
-
-    def boxes_busy(self, corners: np.ndarray) -> np.ndarray:
-        """(K,) bool: whether an occupied cell overlaps the bounding box of any of the rectangles (K, Q, 4, 2)."""
-        u = (corners[..., 0] - self.origin[0]) / self.resolution
-        v = (corners[..., 1] - self.origin[1]) / self.resolution
-        return self._box_busy(u.min(-1), u.max(-1), v.min(-1), v.max(-1)).any(-1)
-
     def _box_busy(self, umin: np.ndarray, umax: np.ndarray, vmin: np.ndarray, vmax: np.ndarray) -> np.ndarray:
         """Whether any occupied cell overlaps each open axis-aligned box (cell units)."""
-        i0 = np.clip(np.floor(vmin), 0, self.height).astype(np.int64)
-        i1 = np.clip(np.ceil(vmax), 0, self.height).astype(np.int64)
-        j0 = np.clip(np.floor(umin), 0, self.width).astype(np.int64)
-        j1 = np.clip(np.ceil(umax), 0, self.width).astype(np.int64)
+        i0 = _clamp(np.floor(vmin), 0, self.height).astype(np.int64)
+        i1 = _clamp(np.ceil(vmax), 0, self.height).astype(np.int64)
+        j0 = _clamp(np.floor(umin), 0, self.width).astype(np.int64)
+        j1 = _clamp(np.ceil(umax), 0, self.width).astype(np.int64)
         i1, j1 = np.maximum(i1, i0), np.maximum(j1, j0)
         return self.count(i0, i1, j0, j1) > 0
 
@@ -286,7 +277,7 @@ class CellTable:
         n_rows = int(np.max(i1 - i0))
         rows = i0[:, None] + np.arange(n_rows)  # (K, R)
         row_ok = rows < i1[:, None]
-        lines = np.clip(i0[:, None] + np.arange(n_rows + 1, dtype=np.float64), vmin[:, None], vmax[:, None])
+        lines = _clamp(i0[:, None] + np.arange(n_rows + 1, dtype=np.float64), vmin[:, None], vmax[:, None])
         mu, mv = u.mean(1), v.mean(1)
         dv = lines - mv[:, None]
         lo_line = np.full(lines.shape, -np.inf)
@@ -306,13 +297,13 @@ class CellTable:
         col = np.arange(n_rows)
         k = np.arange(u.shape[0])
         for pick, better in ((np.argmin(u, 1), np.minimum), (np.argmax(u, 1), np.maximum)):
-            at = col[None, :] == np.clip(np.floor(v[k, pick]).astype(np.int64) - i0, 0, n_rows - 1)[:, None]
+            at = col[None, :] == _clamp(np.floor(v[k, pick]).astype(np.int64) - i0, 0, n_rows - 1)[:, None]
             if better is np.minimum:
                 lo = np.where(at, np.minimum(lo, u[k, pick][:, None]), lo)
             else:
                 hi = np.where(at, np.maximum(hi, u[k, pick][:, None]), hi)
-        jl = np.clip(np.floor(lo), 0, self.width).astype(np.int64)
-        jr = np.clip(np.ceil(hi), 0, self.width).astype(np.int64)
+        jl = _clamp(np.floor(lo), 0, self.width).astype(np.int64)
+        jr = _clamp(np.ceil(hi), 0, self.width).astype(np.int64)
         r = np.where(row_ok, rows, 0)
         cnt = self.row_sums[r, np.maximum(jr, jl)] - self.row_sums[r, jl]
         return np.any(row_ok & (jr > jl) & (cnt > 0), axis=1)
@@ -472,10 +463,10 @@ class _Heuristic2D:
         if half > 0:
             mid_u, mid_v = (cj + 0.5) * f, (ci + 0.5) * f
             hu = half / r
-            j0 = np.clip(np.floor(mid_u - hu), 0, table.width).astype(np.int64)
-            j1 = np.clip(np.ceil(mid_u + hu), 0, table.width).astype(np.int64)
-            i0 = np.clip(np.floor(mid_v - hu), 0, table.height).astype(np.int64)
-            i1 = np.clip(np.ceil(mid_v + hu), 0, table.height).astype(np.int64)
+            j0 = _clamp(np.floor(mid_u - hu), 0, table.width).astype(np.int64)
+            j1 = _clamp(np.ceil(mid_u + hu), 0, table.width).astype(np.int64)
+            i0 = _clamp(np.floor(mid_v - hu), 0, table.height).astype(np.int64)
+            i1 = _clamp(np.ceil(mid_v + hu), 0, table.height).astype(np.int64)
             blocked = (j1 > j0) & (i1 > i0) & (table.count(i0, np.maximum(i1, i0), j0, np.maximum(j1, j0)) > 0)
         else:
             blocked = np.zeros((hc, wc), dtype=bool)
@@ -497,8 +488,8 @@ class _Heuristic2D:
         self.slack = math.sqrt(2.0) * self.cell
 
     def _cell(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        j = np.clip(np.floor((x - self.origin[0]) / self.cell).astype(np.int64), 0, self.shape[1] - 1)
-        i = np.clip(np.floor((y - self.origin[1]) / self.cell).astype(np.int64), 0, self.shape[0] - 1)
+        j = _clamp(np.floor((x - self.origin[0]) / self.cell).astype(np.int64), 0, self.shape[1] - 1)
+        i = _clamp(np.floor((y - self.origin[1]) / self.cell).astype(np.int64), 0, self.shape[0] - 1)
         return i, j
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -515,6 +506,8 @@ class FootprintChecker:
         self.body = inflated_body(vehicle, self.margin)
         self.ds = check_spacing(vehicle, self.margin)
         self.probe_body, self.piece_body = _shortcut_points(self.body)
+        r = table.resolution
+        self.body_cells, self.probe_cells, self.piece_cells = self.body / r, self.probe_body / r, self.piece_body / r
 
     @classmethod
     def around(cls, grid: OccupancyGrid, vehicle: Vehicle, poses: tuple[Pose, ...], margin: float,
@@ -527,27 +520,37 @@ class FootprintChecker:
         return cls(CellTable.crop(grid, lo[0], hi[0], lo[1], hi[1]), vehicle, margin)
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
-        """(K,) bool: the inflated footprint at poses (K, 3) collides or leaves the crop (exact).
+        """(K,) bool: the grown footprint at poses (K, 3) collides or leaves the crop (exact).
 
-        Cheapest first: off the crop; no occupied cell in the bounding box (free); a probe point
-        strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes of
-        four pieces along the car (free); then the exact row test."""
+        Cheapest first: off the crop (collision); no occupied cell in the bounding box (free); a probe
+        point strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes
+        of four pieces along the car (free); then the exact row test. Works in cell units."""
         tab = self.table
-        corners = place_body_points(self.body, poses)
-        u = (corners[..., 0] - tab.origin[0]) / tab.resolution
-        v = (corners[..., 1] - tab.origin[1]) / tab.resolution
+        pu = (poses[:, 0] - tab.origin[0]) / tab.resolution
+        pv = (poses[:, 1] - tab.origin[1]) / tab.resolution
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+
+        def place(body: np.ndarray, idx: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray]:
+            cc, ss = c[idx, None], s[idx, None]
+            return pu[idx, None] + cc * body[:, 0] - ss * body[:, 1], pv[idx, None] + ss * body[:, 0] + cc * body[:, 1]
+
+        u, v = place(self.body_cells, slice(None))
         umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
         hit = (umin < 0.0) | (vmin < 0.0) | (umax > tab.width) | (vmax > tab.height)
         todo = np.nonzero(~hit)[0]
         if todo.size:
             todo = todo[tab._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
         if todo.size:
-            occ = tab.probes_hit(place_body_points(self.probe_body, poses[todo]))
+            qu, qv = place(self.probe_cells, todo)
+            qj = np.minimum(qu.astype(np.int64), tab.width - 1)
+            qi = np.minimum(qv.astype(np.int64), tab.height - 1)
+            occ = tab.occupied[qi, qj].any(1)
             hit[todo[occ]] = True
             todo = todo[~occ]
         if todo.size:
-            pieces = place_body_points(self.piece_body, poses[todo]).reshape(todo.size, -1, 4, 2)
-            todo = todo[tab.boxes_busy(pieces)]
+            qu, qv = place(self.piece_cells, todo)
+            qu, qv = qu.reshape(todo.size, -1, 4), qv.reshape(todo.size, -1, 4)
+            todo = todo[tab._box_busy(qu.min(2), qu.max(2), qv.min(2), qv.max(2)).any(1)]
         if todo.size:
             hit[todo] = tab.rows_collide(u[todo], v[todo])
         return hit
