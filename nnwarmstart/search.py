@@ -62,22 +62,23 @@ Budget
     the heuristic's set-up (a few ms) count too but are not interrupted.
 
 Why hybrid A* and not OMPL BIT* (``python benchmarks/bench_search.py --n 200 --methods hybrid-astar
-bitstar bitstar-fcl --refine``; 2-core machine shared with other jobs, load average about 13, so the
+bitstar bitstar-fcl --refine``; 2-core machine shared with other jobs, load average 10-13, so the
 figures are under load; CPU-time budgets)
     Same problems, same crop, same exact rectangle test (BIT* calls it from a Python validity
-    callback, OMPL's Dubins space with radius 1 / kappa_max, first solution, fixed seed). First 200
+    callback; OMPL's Dubins space with radius 1 / kappa_max, first solution, fixed seed). First 200
     scenarios of the test split, 100 ms: this search finds 100 % (all exact-feasible by
-    ``eval.check_feasible``), median 8.6 ms, p95 35 ms; BIT* 53 % (median of all 100 ms); the
-    evaluator's BIT* baseline (python-fcl, whole map, wall-clock limit) 66 % under this load. Wall
-    with one opening 0.2 m per side wider than the car, at 0.2 / 0.1 / 0.05 m cells: found in
-    about 100-120 ms (BIT*: not within 1 s at 0.2 m cells, about 1 s with fcl); 12 variants of
-    that wall: 3 / 9 / 10 of 12 within 100 / 300 / 1000 ms (BIT*: 0 / 1 / 2). A 0.05 m world with
-    a 37 deg start heading: 20 ms (BIT*: 340 ms). A closed room: ``no_path`` in 2-3 ms (BIT* can
-    only time out). BIT*'s paths use only +-kappa_max arcs; the lattice's intermediate curvatures
-    and the curvature penalty give gentler seeds. The search's paths fitted by
-    ``optimizer.search_seed.search_seed`` and refined by the default ``Refiner``: 199 of 200 solved,
-    198 exact-feasible. Weak spot: states in front of a narrow opening fill a heuristic valley (the
-    2-D heuristic ignores heading), which is what costs the 100 ms there.
+    ``eval.check_feasible``), median 7.9 ms, p95 28 ms; BIT* 60 % (median of all 76 ms); the
+    evaluator's BIT* baseline (python-fcl, whole map, no growth, wall-clock limit) 75 % under this
+    load. A wall with one opening 0.2 m per side wider than the car, at 0.2 / 0.1 / 0.05 m cells:
+    found in 80-90 ms (BIT*: 0.9 s, fcl BIT*: 0.45 s); 12 variants of that wall (wall and opening
+    moved): 4 / 9 / 10 of 12 within 100 / 300 / 1000 ms (BIT* 0 / 1 / 5, fcl BIT* 1 / 3 / 9). A
+    0.05 m world with a 37 deg start heading: 16 ms (BIT*: 240 ms). A closed room: ``no_path`` in
+    2-3 ms (BIT* can only time out). BIT*'s paths use only +-kappa_max arcs; the lattice's
+    intermediate curvatures and its curvature penalty give gentler seeds. Fitted by
+    ``optimizer.search_seed.search_seed`` and refined by the default ``Refiner``, 199 of the 200
+    search paths were solved, 198 exact-feasible. Weak spot: in front of a narrow opening the
+    states fill a heuristic valley (the 2-D heuristic ignores heading); that is what the 80 ms
+    there are spent on.
 """
 
 from __future__ import annotations
