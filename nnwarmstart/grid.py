@@ -18,7 +18,7 @@ from scipy.ndimage import distance_transform_edt
 
 from ._array import array_module, is_torch
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
-from .geometry import Pose, to_world
+from .geometry import Pose
 
 #: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
 LOCAL_SIZE = 128
@@ -195,30 +195,28 @@ class OccupancyGrid:
 
     # ----------------------------------------------------------------- local window
     def local(self, start: Pose, size: int = LOCAL_SIZE, resolution: float = LOCAL_RESOLUTION,
-              rear: float = LOCAL_REAR, supersample: int = 3, outside_occupied: bool = True) -> "OccupancyGrid":
-        """Resample this map into ``start``'s frame as the network expects (DESIGN 2).
+              rear: float = LOCAL_REAR, outside_occupied: bool = True) -> "OccupancyGrid":
+        """Resample this map into ``start``'s frame as the network expects (DESIGN 2, 11).
 
         The result is ``size x size`` cells of ``resolution`` metres with the car at the origin
-        heading +x, ``rear`` metres from the rear edge and centred across. A local cell is
-        occupied if any of ``supersample**2`` points inside it falls on an occupied source cell
-        (or off the source map when ``outside_occupied``): conservative under rotation.
+        heading +x, ``rear`` metres from the rear edge and centred across. Truly conservative at any
+        heading and source resolution: a local cell is occupied exactly when its square overlaps an
+        occupied source cell with positive area (or leaves the source map when ``outside_occupied``),
+        by an exact area test on a crop of the map (:func:`nnwarmstart.raster.window_occupancy`).
+        So it inflates obstacles by up to a window cell: an input for the network, never the judge.
         """
+        from .raster import window_occupancy
+
         if not isinstance(start, Pose):
             raise InputError(f"start must be a Pose, got {type(start).__name__}")
-        if int(size) < 2 or int(supersample) < 1:
-            raise InputError(f"size must be >= 2 and supersample >= 1, got {size}, {supersample}")
+        if int(size) < 2:
+            raise InputError(f"size must be >= 2, got {size}")
         resolution = check_finite_scalar(resolution, "resolution")
         if resolution <= 0:
             raise InputError(f"resolution must be positive, got {resolution}")
-        size, s = int(size), int(supersample)
+        size = int(size)
         origin = (-float(rear), -size * resolution / 2.0)
-        sub = (np.arange(size * s) + 0.5) / s * resolution
-        lx = origin[0] + sub
-        ly = origin[1] + sub
-        pts = np.stack(np.meshgrid(lx, ly, indexing="xy"), -1)
-        world = to_world(pts, start)
-        occ = self.occupied_at(world, outside=outside_occupied)
-        occ = occ.reshape(size, s, size, s).any(axis=(1, 3))
+        occ = window_occupancy(self, start, size, resolution, origin, outside_occupied)
         return OccupancyGrid(occ, resolution, origin)
 
     # ----------------------------------------------------------------- files

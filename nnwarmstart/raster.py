@@ -1,0 +1,166 @@
+"""Exact area-overlap tests between convex shapes and the cells of an occupancy grid.
+
+Two jobs, both exact (up to float rounding), both cropping the grid first so that no call scans a
+whole map:
+
+* :func:`polygons_overlap` decides for many convex polygons (footprint rectangles) whether their
+  interior overlaps the interior of an occupied cell or leaves the map. Scanline: for every grid row a
+  polygon spans, the x-range of the polygon within that row's strip gives a column range, and a row-wise
+  prefix count of occupied cells answers "any occupied cell there" in O(1).
+* :func:`window_occupancy` resamples a map into a rotated window conservatively: a window cell is
+  occupied exactly when its open square overlaps an occupied source cell (or, optionally, leaves the
+  map). A window cell overlaps the union U of occupied cells iff its centre lies in a closed occupied
+  cell, or it crosses the boundary of U and so overlaps a *boundary* cell (an occupied cell with a free
+  4-neighbour). So: a point test at the window centres, plus a separating-axis test of every boundary
+  cell of the crop against the few window cells its bounding box meets. Boundary cells are a small
+  fraction of the crop, which keeps this fast at 0.05 m.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ShapeError, as_float_array
+from .geometry import Pose
+
+
+def _crop(grid, u0: float, u1: float, v0: float, v1: float, margin: int = 1) -> tuple[int, int, int, int]:
+    """Row/column ranges ``(i0, i1, j0, j1)`` (half-open, clipped to the grid) of cells whose squares may
+    meet the box ``[u0, u1] x [v0, v1]`` given in cell units."""
+    h, w = grid.shape
+    j0 = min(max(int(math.floor(u0)) - margin, 0), w)
+    j1 = min(max(int(math.ceil(u1)) + margin, 0), w)
+    i0 = min(max(int(math.floor(v0)) - margin, 0), h)
+    i1 = min(max(int(math.ceil(v1)) + margin, 0), h)
+    return i0, i1, j0, j1
+
+
+def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
+    """Boolean (K,): whether each convex polygon ``polygons`` (K, V, 2) [m, vertices in order] overlaps
+    the interior of an occupied cell of ``grid`` with positive area, or (``outside``) leaves the map.
+
+    Touching a cell along an edge or at a corner is not an overlap. Exact scanline test on the crop of
+    the grid under the polygons' bounding box."""
+    p = as_float_array(polygons, "polygons")
+    if p.ndim != 3 or p.shape[-1] != 2 or p.shape[1] < 3:
+        raise ShapeError(f"polygons must have shape (K, V>=3, 2), got {p.shape}")
+    k = p.shape[0]
+    out = np.zeros(k, dtype=bool)
+    if k == 0:
+        return out
+    h, w = grid.shape
+    r = grid.resolution
+    u = (p[..., 0] - grid.origin[0]) / r
+    v = (p[..., 1] - grid.origin[1]) / r
+    if outside:
+        out |= np.any((u < 0) | (u > w) | (v < 0) | (v > h), axis=1)
+    i0, i1, j0, j1 = _crop(grid, u.min(), u.max(), v.min(), v.max(), margin=0)
+    if i1 <= i0 or j1 <= j0:
+        return out
+    crop = grid.occupied[i0:i1, j0:j1]
+    if not crop.any():
+        return out
+    prefix = np.zeros((i1 - i0, j1 - j0 + 1), dtype=np.int32)
+    np.cumsum(crop, axis=1, out=prefix[:, 1:])
+    u = u - j0
+    v = v - i0
+    vmin, vmax = v.min(1), v.max(1)
+    first = np.floor(vmin).astype(np.int64)
+    n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))
+    rows = first[:, None] + np.arange(max(n_rows, 1))[None, :]                      # (K, R)
+    lo = np.maximum(rows, vmin[:, None])
+    hi = np.minimum(rows + 1, vmax[:, None])
+    valid = (lo < hi) & (rows >= 0) & (rows < i1 - i0)
+    pu, pv = u, v
+    qu, qv = np.roll(u, -1, axis=1), np.roll(v, -1, axis=1)                        # edges p -> q, (K, V)
+    e_lo, e_hi = np.minimum(pv, qv)[:, None, :], np.maximum(pv, qv)[:, None, :]    # (K, 1, V)
+    a = np.maximum(lo[..., None], e_lo)
+    b = np.minimum(hi[..., None], e_hi)
+    meets = a <= b
+    dv = (qv - pv)[:, None, :]
+    flat = dv == 0
+    slope = np.where(flat, 0.0, (qu - pu)[:, None, :] / np.where(flat, 1.0, dv))
+    xa = pu[:, None, :] + (a - pv[:, None, :]) * slope
+    xb = pu[:, None, :] + (b - pv[:, None, :]) * slope
+    xa = np.where(flat, pu[:, None, :], xa)
+    xb = np.where(flat, qu[:, None, :], xb)
+    xmin = np.where(meets, np.minimum(xa, xb), np.inf).min(-1)
+    xmax = np.where(meets, np.maximum(xa, xb), -np.inf).max(-1)
+    valid &= xmin < xmax
+    c0 = np.clip(np.floor(xmin), 0, j1 - j0).astype(np.int64)
+    c1 = np.clip(np.ceil(xmax), 0, j1 - j0).astype(np.int64)
+    rr = np.clip(rows, 0, i1 - i0 - 1)
+    count = prefix[rr, np.where(valid, c1, 0)] - prefix[rr, np.where(valid, c0, 0)]
+    out |= np.any(valid & (count > 0), axis=1)
+    return out
+
+
+def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tuple[float, float],
+                     outside_occupied: bool = True) -> np.ndarray:
+    """(size, size) booleans: window cell ``(a, b)`` of a window in ``start``'s frame (cells of
+    ``resolution`` [m], lower-left corner ``origin`` in that frame) is True exactly when its open square
+    overlaps an occupied cell of ``grid`` (or leaves ``grid`` when ``outside_occupied``)."""
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    r = grid.resolution
+    gox, goy = grid.origin
+    wx0, wy0 = origin
+    span = size * resolution
+    # window corners in the grid's cell units -> crop
+    lx = np.array([wx0, wx0 + span, wx0 + span, wx0])
+    ly = np.array([wy0, wy0, wy0 + span, wy0 + span])
+    cu = (start.x + c * lx - s * ly - gox) / r
+    cv = (start.y + s * lx + c * ly - goy) / r
+    h, w = grid.shape
+    # centres: point test
+    mx = wx0 + (np.arange(size) + 0.5) * resolution
+    my = mx - wx0 + wy0
+    gu = np.floor(((start.x - gox + c * mx) / r)[None, :] - (s * my / r)[:, None]).astype(np.int64)
+    gv = np.floor(((start.y - goy + s * mx) / r)[None, :] + (c * my / r)[:, None]).astype(np.int64)
+    inside = (gu >= 0) & (gu < w) & (gv >= 0) & (gv < h)
+    occ = np.full((size, size), bool(outside_occupied))
+    occ[inside] = grid.occupied[gv[inside], gu[inside]]
+    # boundary cells of the crop against the window cells their bounding boxes meet
+    i0, i1, j0, j1 = _crop(grid, cu.min(), cu.max(), cv.min(), cv.max())
+    if i1 > i0 and j1 > j0:
+        crop = np.ascontiguousarray(grid.occupied[i0:i1, j0:j1])
+        edge = crop.copy()
+        if crop.shape[0] > 2 and crop.shape[1] > 2:
+            full = crop[:-2, 1:-1] & crop[2:, 1:-1]
+            full &= crop[1:-1, :-2]
+            full &= crop[1:-1, 2:]
+            np.greater(crop[1:-1, 1:-1], full, out=edge[1:-1, 1:-1])
+        flat = np.flatnonzero(edge)
+        if flat.size:
+            ii, jj = np.divmod(flat, crop.shape[1])
+            # source cell centres in the window's cell units; source axes are rotated by -theta there
+            dx = gox + (jj + j0 + 0.5) * r - start.x
+            dy = goy + (ii + i0 + 0.5) * r - start.y
+            fu = (c * dx + s * dy - wx0) / resolution
+            fv = (-s * dx + c * dy - wy0) / resolution
+            hs = 0.5 * r / resolution
+            ac, as_ = abs(c), abs(s)
+            ext = hs * (ac + as_)
+            n = int(math.ceil(2 * ext)) + 1
+            off = np.arange(n)
+            bu = np.floor(fu - ext).astype(np.int64)[:, None, None] + off[None, None, :]   # (P, 1, n) columns
+            bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
+            du = fu[:, None, None] - (bu + 0.5)
+            dv = fv[:, None, None] - (bv + 0.5)
+            reach = hs + 0.5 * (ac + as_)
+            # the window's axes (x, y), then the source cell's axes (cos, -sin) and (sin, cos) in window units
+            hit = ((np.abs(du) < 0.5 + ext) & (np.abs(dv) < 0.5 + ext)
+                   & (np.abs(du * c - dv * s) < reach) & (np.abs(du * s + dv * c) < reach)
+                   & (bu >= 0) & (bu < size) & (bv >= 0) & (bv < size))
+            p_idx, rest = np.divmod(np.flatnonzero(hit), n * n)
+            a_idx, b_idx = np.divmod(rest, n)
+            occ[bv[p_idx, a_idx, 0], bu[p_idx, 0, b_idx]] = True
+    if outside_occupied and (cu.min() < 0 or cu.max() > w or cv.min() < 0 or cv.max() > h):
+        lat = wx0 + np.arange(size + 1) * resolution, wy0 + np.arange(size + 1) * resolution
+        px, py = np.meshgrid(lat[0], lat[1], indexing="xy")
+        pu = (start.x + c * px - s * py - gox) / r
+        pv = (start.y + s * px + c * py - goy) / r
+        off_map = (pu < 0) | (pu > w) | (pv < 0) | (pv > h)
+        occ |= off_map[:-1, :-1] | off_map[1:, :-1] | off_map[:-1, 1:] | off_map[1:, 1:]
+    return occ
