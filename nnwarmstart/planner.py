@@ -1,8 +1,11 @@
 """The public planning facade: network warm start + CasADi refinement + optional exact check.
 
 This thin layer is the only place (besides the ``nnws`` command line) that joins the core,
-``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame, plans
-in the start's 25.6 m local window and returns the result in the caller's frame.
+``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame. Two frames
+of work (DESIGN 11): the network sees the start's 25.6 m window, resampled conservatively; the
+refinement, its exact verification and ``check=True`` work on the caller's own cells (a crop of the
+grid under the window, same frame, same resolution, nothing rotated), so a result that says
+``refined`` has been verified on the user's grid.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from .errors import GoalError, InputError, PoseError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
 from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .raster import crop_grid, window_bounds
 
 if TYPE_CHECKING:
     from optimizer import Refiner
@@ -76,7 +80,9 @@ class PlanResult:
 
     @property
     def ok(self) -> bool:
-        """True when the path was refined successfully (and, if checked, judged feasible)."""
+        """True when the path was refined and verified on the caller's grid (exact footprint rectangle
+        against its own cells, curvature; see ``optimizer.refine``), and, if checked, judged feasible.
+        Never True for an unverified path (``status="network"`` or ``"refine_failed"``)."""
         return self.status == "refined" and self.feasible is not False
 
 
@@ -88,6 +94,7 @@ class _Prepared:
     local: OccupancyGrid
     goal_local: Pose
     prep_ms: float
+    crop: OccupancyGrid
 
 
 def _as_pose(value: Any, name: str) -> Pose:
@@ -157,7 +164,8 @@ class Planner:
                     where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                     raise PoseError(f"{name} footprint {where}")
         local = grid if _is_local_window(grid, start) else grid.local(start)
-        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3)
+        crop = crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, (-LOCAL_REAR, -half)))
+        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3, crop)
 
     # ------------------------------------------------------------------ planning
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
@@ -213,8 +221,8 @@ class Planner:
         return [self._finish(p, s, r, p.prep_ms + per_net, check, None) for p, s, r in zip(preps, seeds, refined)]
 
     def _refine(self, prep: _Prepared, seed_local: BSplinePath, time_limit_ms: float | None) -> Any:
-        origin = Pose(0.0, 0.0, 0.0, prep.start.kappa)
-        return self.refiner.refine(prep.local, origin, prep.goal_local, seed_local,
+        """Refine the network's seed on the caller's own cells (``prep.crop``), in the caller's frame."""
+        return self.refiner.refine(prep.crop, prep.start, prep.goal, seed_local.transformed(prep.start),
                                    **({} if time_limit_ms is None else {"time_limit_ms": time_limit_ms}))
 
     def _finish(self, prep: _Prepared, seed_local: BSplinePath, refined: Any, network_ms: float,
@@ -224,7 +232,7 @@ class Planner:
         if refined is None:
             status, path, refine_status, iters, refine_ms = "network", seed_world, None, 0, 0.0
         else:
-            refined_world = refined.path.transformed(prep.start)
+            refined_world = refined.path
             refine_status, iters, refine_ms = refined.status, int(refined.iterations), float(refined.total_ms)
             status, path = ("refined", refined_world) if refined.solved else ("refine_failed", seed_world)
         poses = path.sample(self.options.samples).poses
@@ -233,7 +241,11 @@ class Planner:
         if check:
             from eval.feasibility import check_feasible
 
-            verdict = check_feasible(path, prep.grid, self.vehicle, prep.start, prep.goal)
+            xy = poses[:, :2]
+            reach = self.vehicle.length + 1.0  # every footprint lies within this of its pose
+            around = crop_grid(prep.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
+                                           xy[:, 1].min() - reach, xy[:, 1].max() + reach))
+            verdict = check_feasible(path, around, self.vehicle, prep.start, prep.goal)
             feasible, reasons = verdict.ok, verdict.reasons
         return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
                           network_ms, refine_ms, total_ms, refined_world)

@@ -25,6 +25,8 @@ import numpy as np
 from .errors import ShapeError, as_float_array
 from .geometry import Pose
 
+_ROUNDING = 1e-9  # [window cells] overlap depth below which two squares count as touching, not overlapping
+
 
 def _crop(grid, u0: float, u1: float, v0: float, v1: float, margin: int = 1) -> tuple[int, int, int, int]:
     """Row/column ranges ``(i0, i1, j0, j1)`` (half-open, clipped to the grid) of cells whose squares may
@@ -148,9 +150,12 @@ def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tu
             bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
             du = fu[:, None, None] - (bu + 0.5)
             dv = fv[:, None, None] - (bv + 0.5)
-            reach = hs + 0.5 * (ac + as_)
+            # overlaps must exceed _ROUNDING window cells, so squares that only share an edge (aligned maps)
+            # do not overlap by float rounding
+            reach = hs + 0.5 * (ac + as_) - _ROUNDING
+            side = 0.5 + ext - _ROUNDING
             # the window's axes (x, y), then the source cell's axes (cos, -sin) and (sin, cos) in window units
-            hit = ((np.abs(du) < 0.5 + ext) & (np.abs(dv) < 0.5 + ext)
+            hit = ((np.abs(du) < side) & (np.abs(dv) < side)
                    & (np.abs(du * c - dv * s) < reach) & (np.abs(du * s + dv * c) < reach)
                    & (bu >= 0) & (bu < size) & (bv >= 0) & (bv < size))
             p_idx, rest = np.divmod(np.flatnonzero(hit), n * n)
@@ -164,3 +169,31 @@ def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tu
         off_map = (pu < 0) | (pu > w) | (pv < 0) | (pv > h)
         occ |= off_map[:-1, :-1] | off_map[1:, :-1] | off_map[:-1, 1:] | off_map[1:, 1:]
     return occ
+
+
+def window_bounds(start: Pose, size: int, resolution: float, origin: tuple[float, float]) -> tuple[float, float, float, float]:
+    """``(xmin, xmax, ymin, ymax)`` [m], in the map's frame, of the bounding box of the window of ``size``
+    cells of ``resolution`` whose lower-left corner is ``origin`` in ``start``'s frame."""
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    span = size * resolution
+    lx = np.array([origin[0], origin[0] + span, origin[0] + span, origin[0]])
+    ly = np.array([origin[1], origin[1], origin[1] + span, origin[1] + span])
+    x = start.x + c * lx - s * ly
+    y = start.y + s * lx + c * ly
+    return float(x.min()), float(x.max()), float(y.min()), float(y.max())
+
+
+def crop_grid(grid, bounds: tuple[float, float, float, float]):
+    """The cells of ``grid`` that meet ``bounds`` ``(xmin, xmax, ymin, ymax)`` [m], as an OccupancyGrid in
+    the same frame with the same cells (no resampling); ``grid`` itself when the bounds cover it. A footprint
+    inside the crop overlaps an occupied cell of the crop exactly when it overlaps one of ``grid``, so
+    checks on the crop are checks on ``grid`` (leaving the crop counts as leaving the map: stricter)."""
+    r, eps = grid.resolution, 1e-9  # [cells] so that bounds on cell edges do not take a neighbour by rounding
+    i0, i1, j0, j1 = _crop(grid, (bounds[0] - grid.origin[0]) / r + eps, (bounds[1] - grid.origin[0]) / r - eps,
+                           (bounds[2] - grid.origin[1]) / r + eps, (bounds[3] - grid.origin[1]) / r - eps, margin=0)
+    h, w = grid.shape
+    if (i0, i1, j0, j1) == (0, h, 0, w):
+        return grid
+    i1, j1 = min(max(i1, i0 + 2), h), min(max(j1, j0 + 2), w)
+    i0, j0 = max(min(i0, i1 - 2), 0), max(min(j0, j1 - 2), 0)
+    return type(grid)(grid.occupied[i0:i1, j0:j1], r, (grid.origin[0] + j0 * r, grid.origin[1] + i0 * r))

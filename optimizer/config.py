@@ -19,8 +19,18 @@ class RefinerConfig:
         ``n_control``: control points of the seeds it accepts (``2**D + 4``; 12 for the paper's D = 3);
         ``degree``: B-spline degree (7); ``extra_knots``: knots inserted into every seed before solving
         (``BSplinePath.insert_knots``), each giving the solver one more free control point;
-        ``grid_shape``: (rows, columns) of the largest grid it takes (smaller grids are padded with
-        obstacle); ``pad_cells``: cells of outside-the-map distance around the grid in the field.
+        ``grid_shape``: (rows, columns) of nodes of the NLP's distance field (compiled; the map is
+        parameter data); ``pad_cells``: nodes of outside-the-field distance around it.
+    The field (see ``optimizer.field.pooled_grid``)
+        is built per call from the caller's own grid, in its frame and axes, over the region the seed can
+        reach: the seed's disc cover widened by ``field_slack`` [m]. Its nodes are whole blocks of the
+        grid's cells, the smallest block at least ``field_spacing`` [m] wide that fits the region into
+        ``grid_shape``. Why these numbers: IPOPT's cost per field lookup does not depend on the node
+        count, but the distance transform does (about 2 ms per 128 x 128 nodes here), and below 0.1 m
+        the pooled field's conservatism (at most (k - 1) cells of the map, 0.07 m on a 0.05 m map) is
+        already under the NLP's ``margin``; 256 x 256 nodes at 0.1 m cover a 25.6 m region, at 0.2 m
+        51.2 m (a 0.05 m map then pools 2 x 2 cells, a 0.2 m map keeps its cells), and the
+        result is verified on the native cells anyway.
     Constraints
         ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
         speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint
@@ -34,17 +44,18 @@ class RefinerConfig:
         a sample form one constraint, ``-log(sum exp(-beta s_i)) / beta >= 0`` over their clearances
         ``s_i``, which is at most ``min s_i`` (conservative by at most ``log(n_discs) / beta``) and
         gives IPOPT n_discs times fewer constraints; 0 keeps one constraint per disc;
-        ``end_relax_length`` [m]: a disc of the fixed start (goal) pose that falls short of the margin
-        (the cover reaches beyond the car, so a feasible end pose close to an obstacle can) needs only
-        its clearance there at that end, and the full margin again this arc length away (linearly);
+        ``end_relax_length`` [m], ``end_relax_slope``: a disc of the fixed start (goal) pose that falls
+        short of the margin by ``deficit`` (the cover reaches beyond the car, so a feasible end pose close
+        to an obstacle can) needs only its clearance there at that end, and the full margin again
+        ``min(end_relax_length, deficit / end_relax_slope)`` of arc length away (linearly), so the
+        allowance shrinks by at least ``end_relax_slope`` metres per metre;
         ``min_speed``: lower bound of ``|dr/dt|`` as a fraction of the seed's length, which keeps the
         parametrisation regular (no cusps, no reversal).
     Verification
-        ``verify_samples``: parameters at which the result is re-checked (discs against the field
-        without the margin, curvature against ``kappa_max``) before it is called ``solved``;
-        ``verify_tolerance`` [m]: disc penetration tolerated there (the disc cover is wider than the
-        car everywhere but at its corners, so shallow disc penetration between the NLP's samples is
-        mostly harmless; the benchmark measures the exact checker's verdict on ``solved`` paths).
+        ``verify_samples``: uniform parameters at which the curvature is re-checked against
+        ``kappa_max`` before a result is called ``solved``; ``verify_spacing`` [m]: the largest arc
+        length between the poses at which the exact footprint rectangle is checked against the grid's own
+        cells (tolerance 0: no overlap of positive area, no part off the map).
     Objective (dimensionless; each term is normalised so weights compare)
         ``w_jerk``: ``int_0^1 |r'''(t)|^2 dt`` relative to the seed's (1 at the seed), a quadratic,
         convex proxy for the change of curvature that also evens the parametrisation; ``w_smooth``:
@@ -78,15 +89,18 @@ class RefinerConfig:
     n_control: int = 12
     degree: int = 7
     extra_knots: int = 0
-    grid_shape: tuple[int, int] = (128, 128)
+    grid_shape: tuple[int, int] = (256, 256)
     pad_cells: int = 16
+    field_spacing: float = 0.1
+    field_slack: float = 3.0
     n_samples: int = 24
     n_kappa_samples: int = 48
     lift_curvature: bool = False
     n_discs: int = 8
-    verify_samples: int = 256
-    verify_tolerance: float = 0.01
+    verify_samples: int = 2048
+    verify_spacing: float = 0.05
     end_relax_length: float = 2.0
+    end_relax_slope: float = 0.5
     margin: float = 0.1
     softmin_beta: float = 30.0
     kappa_margin: float = 0.03
@@ -132,11 +146,11 @@ class RefinerConfig:
             if f.type == "float":
                 v = check_finite_scalar(getattr(self, f.name), f"RefinerConfig.{f.name}")
                 object.__setattr__(self, f.name, v)
-        for name in ("margin", "verify_tolerance", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth",
+        for name in ("margin", "field_slack", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth",
                      "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("time_limit", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",
+        for name in ("time_limit", "field_spacing", "verify_spacing", "end_relax_slope", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",
                      "acceptable_compl_inf_tol", "mu_init", "bound_push", "min_speed"):
             if getattr(self, name) <= 0:
                 raise InputError(f"RefinerConfig.{name} must be > 0, got {getattr(self, name)}")

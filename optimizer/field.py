@@ -15,6 +15,7 @@ clamped point: the SDF is 1-Lipschitz, so this extension never overstates the cl
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -139,3 +140,33 @@ def gather(cells: ca.MX, coeffs: ca.MX, shape: tuple[int, int]) -> tuple[ca.MX, 
     fn = ca.Function("sdf_gather", [u, c], [fl, c[idx]], {"is_diff_in": [False, False], "is_diff_out": [False, False]})
     fl_out, c16 = fn(cells, coeffs)
     return fl_out, c16
+
+
+def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], nodes: tuple[int, int],
+                min_spacing: float) -> OccupancyGrid:
+    """The part of ``grid`` under ``region`` ``(xmin, xmax, ymin, ymax)`` [m], in the grid's own frame and
+    axes, with its cells merged into blocks of ``k x k`` (a block is occupied when any of its cells is).
+
+    ``k`` is the smallest integer that makes the block at least ``min_spacing`` metres and fits the region
+    into ``nodes`` (rows, columns) blocks, so one compiled problem serves every map and resolution. The
+    blocks start at a cell edge of the grid, so every block is a union of whole grid cells: the pooled map
+    contains the grid's obstacles and its distance field never overstates a clearance (it understates it
+    by at most ``(k - 1) * resolution * sqrt(2)``). Blocks beyond the grid count as occupied (off the map).
+    """
+    r = grid.resolution
+    ox, oy = grid.origin
+    h, w = grid.shape
+    j0 = min(max(int(math.floor((region[0] - ox) / r)), 0), w - 1)
+    j1 = min(max(int(math.ceil((region[1] - ox) / r)), j0 + 1), w)
+    i0 = min(max(int(math.floor((region[2] - oy) / r)), 0), h - 1)
+    i1 = min(max(int(math.ceil((region[3] - oy) / r)), i0 + 1), h)
+    k = max(1, int(math.ceil(min_spacing / r - 1e-9)),
+            int(math.ceil((i1 - i0) / nodes[0])), int(math.ceil((j1 - j0) / nodes[1])))
+    rows, cols = -(-(i1 - i0) // k), -(-(j1 - j0) // k)
+    rows, cols = max(rows, 2), max(cols, 2)
+    i1, j1 = min(i0 + rows * k, h), min(j0 + cols * k, w)  # whole blocks of map cells where the map allows
+    occ = np.ones((rows * k, cols * k), dtype=bool)
+    occ[:i1 - i0, :j1 - j0] = grid.occupied[i0:i1, j0:j1]
+    if k > 1:
+        occ = occ.reshape(rows, k, cols, k).any(axis=(1, 3))
+    return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))

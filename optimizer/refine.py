@@ -21,9 +21,15 @@ Constraints
     ``|dr/dt|^2 >= (min_speed L0)^2`` with L0 the seed's length (no cusps, no reversing); at
     ``n_kappa_samples`` interior parameters (denser at the ends) and at the goal, ``|kappa| <= (1 -
     kappa_margin) kappa_max``, as ``kappa / kappa_max`` with both bounds.
-Verification
-    a solution is ``solved`` only if the discs also clear the field (without the margin) and
-    ``|kappa| <= kappa_max`` at ``verify_samples`` parameters.
+The map
+    the caller's own grid, in its own frame, axes and resolution: nothing is rotated or resampled.
+    The field the NLP reads is built per call from the part of the grid under ``region`` (by default
+    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`.
+Verification (exact, on the grid itself)
+    a solution is ``solved`` only if the exact footprint rectangle overlaps no occupied cell of the
+    grid and stays on it, at poses at most ``RefinerConfig.verify_spacing`` metres of arc length apart
+    (tolerance 0; :func:`nnwarmstart.raster.polygons_overlap`), and ``|kappa| <= kappa_max`` at
+    ``verify_samples`` parameters. The discs and the smooth field serve the optimizer only.
 Objective
     distance from the seed + ``int |r'''|^2`` relative to the seed's (smoothness, convex) + length,
     optionally change of curvature and curvature (see :class:`RefinerConfig`). By default IPOPT stops
@@ -40,7 +46,6 @@ from __future__ import annotations
 
 import math
 import time
-import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,14 +53,15 @@ import casadi as ca
 import numpy as np
 
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
-from nnwarmstart.errors import InputError, ShapeError, check_finite_scalar
+from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.raster import polygons_overlap
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, patch_values, spline_field
+from .field import SplineField, gather, patch_values, pooled_grid, spline_field
 
 STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
 
@@ -83,11 +89,12 @@ class RefineResult:
     the dense verification below; ``infeasible`` also covers a converged path that failed it);
     ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
     wall time of the whole call including input checks and the map's field [ms];
-    ``clearance_violation`` [m] and ``curvature_violation`` [1/m]: how far the path's disc cover
-    enters the smooth field's obstacles (margin not counted) and how far ``|kappa|`` exceeds
-    ``kappa_max``, at ``RefinerConfig.verify_samples`` parameters, recomputed from ``path``
-    (``max_violation`` is the larger of the two; ``solved`` needs the clearance violation within
-    ``RefinerConfig.verify_tolerance`` and the curvature violation within 1e-4);
+    ``clearance_violation`` [m]: arc length of ``path`` along which its exact footprint rectangle
+    overlaps an occupied cell of the grid or leaves it (at the verification poses, at most
+    ``RefinerConfig.verify_spacing`` apart); ``curvature_violation`` [1/m]: how far ``|kappa|`` exceeds
+    ``kappa_max`` at ``RefinerConfig.verify_samples`` parameters (``max_violation`` is the larger of
+    the two; ``solved`` needs a clearance violation of exactly 0 and a curvature violation within 1e-4);
+    ``first_collision_s`` [m]: arc length of the first colliding verification pose (None when clear);
     ``objective``: final objective value;
     ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
     """
@@ -102,6 +109,7 @@ class RefineResult:
     objective: float
     ipopt_status: str
     seed: BSplinePath
+    first_collision_s: float | None = None
 
     @property
     def solved(self) -> bool:
@@ -169,7 +177,6 @@ class Refiner:
         self.knots = np.array(probe.knots)
         self.n_ctrl = probe.n_control
         self.field_shape = (config.grid_shape[0] + 2 * config.pad_cells, config.grid_shape[1] + 2 * config.pad_cells)
-        self._fields: "weakref.WeakKeyDictionary[OccupancyGrid, SplineField]" = weakref.WeakKeyDictionary()
         t0 = time.perf_counter()
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -374,21 +381,26 @@ class Refiner:
         return np.concatenate([zd.ravel(order="F"), zk.ravel(order="F")])
 
     # ------------------------------------------------------------------ per call
-    def field(self, grid: OccupancyGrid) -> SplineField:
-        """The smooth SDF of ``grid`` the NLP sees (cached per grid object)."""
-        f = self._fields.get(grid)
-        if f is None:
-            f = spline_field(grid, self.config.grid_shape, self.config.pad_cells)
-            self._fields[grid] = f
-        return f
+    def field(self, grid: OccupancyGrid, region: tuple[float, float, float, float]) -> SplineField:
+        """The smooth SDF the NLP sees: of ``grid`` under ``region`` ``(xmin, xmax, ymin, ymax)`` [m], in the
+        grid's frame and axes, its nodes ``RefinerConfig.field_spacing`` or more apart (see
+        :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``."""
+        cfg = self.config
+        return spline_field(pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing), cfg.grid_shape, cfg.pad_cells)
+
+    def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
+        """The default field region: the bounding box of ``seed``'s disc cover widened by
+        ``RefinerConfig.field_slack`` [m] on every side, within the grid."""
+        poses = seed.sample(64).poses
+        centres = place_body_points(self._disc_body, poses).reshape(-1, 2)
+        reach = self.disc_radius + self.config.field_slack
+        xmin, xmax, ymin, ymax = grid.extent
+        return (max(xmin, float(centres[:, 0].min()) - reach), min(xmax, float(centres[:, 0].max()) + reach),
+                max(ymin, float(centres[:, 1].min()) - reach), min(ymax, float(centres[:, 1].max()) + reach))
 
     def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        h, w = grid.shape
-        if h > self.config.grid_shape[0] or w > self.config.grid_shape[1]:
-            raise ShapeError(f"grid of {h} x {w} cells is larger than the {self.config.grid_shape[0]} x "
-                             f"{self.config.grid_shape[1]} cells this Refiner was compiled for (RefinerConfig.grid_shape)")
         start = _as_pose(start, "start")
         goal = _as_pose(goal, "goal")
         local_goal(start, goal)
@@ -421,12 +433,16 @@ class Refiner:
         return float(self._gl_w @ np.hypot(d1[:, 0], d1[:, 1]))
 
     def refine(self, grid: OccupancyGrid, start: Pose, goal: Pose, seed: BSplinePath,
-               time_limit_ms: float | None = None) -> RefineResult:
+               time_limit_ms: float | None = None,
+               region: tuple[float, float, float, float] | None = None) -> RefineResult:
         """Refine ``seed`` (from ``start`` to ``goal``) on ``grid``; all four in the same frame.
 
+        ``grid`` is the caller's own map at any size and resolution; ``region`` ``(xmin, xmax, ymin,
+        ymax)`` [m] bounds the part of it the optimizer sees (default :meth:`region`); the result is
+        verified exactly on ``grid`` itself.
+
         ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call (each distinct value
-        creates one more IPOPT instance once, about 2 ms; eight are kept). Bad input (a grid
-        larger than the compiled one, non-finite poses, a goal behind the start, a seed of the wrong
+        creates one more IPOPT instance once, about 2 ms; eight are kept). Bad input (non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
         """
@@ -440,7 +456,13 @@ class Refiner:
             if limit <= 0:
                 raise InputError(f"time_limit_ms must be positive, got {time_limit_ms}")
         solver = self._solver_for(limit)
-        field = self.field(grid)
+        if region is None:
+            region = self.region(grid, seed)
+        else:
+            region = tuple(float(v) for v in as_float_array(region, "region", shape=(4,)))  # type: ignore[assignment]
+            if not (region[0] < region[1] and region[2] < region[3]):
+                raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
+        field = self.field(grid, region)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
@@ -467,9 +489,10 @@ class Refiner:
         buf["lam_x0"][:] = 0.0
         buf["lam_g0"][:] = 0.0
         end_clear = self._end_clearance(field, start, goal)
-        weight = self._end_weights(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
-        deficit = np.maximum(0.0, cfg.margin - end_clear)
-        allow = np.maximum(weight[0][:, None] * deficit[0], weight[1][:, None] * deficit[1])
+        reach = self._end_distances(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
+        deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
+        fade = np.maximum(np.minimum(cfg.end_relax_length, deficit / cfg.end_relax_slope), 1e-12)
+        allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
         ps[_N_SMALL + nx:] = allow.ravel()
         buf["p"][_N_SMALL + nx:ps.size] = ps[_N_SMALL + nx:]
         t_solve = time.perf_counter()
@@ -486,17 +509,18 @@ class Refiner:
         solve_ms = (time.perf_counter() - t_solve) * 1e3
         path = seed
         clearance_violation = curvature_violation = math.inf
+        first_collision = None
         if np.all(np.isfinite(w)):
             ctrl = np.array(self._ctrl_fn(w[:nx], ps))
-            clearance_violation, curvature_violation = self._violations(ctrl, field, start, goal, end_clear)
+            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid)
             path = BSplinePath(ctrl, cfg.degree, self.knots)
         else:
             status = "error"
-        if status == "solved" and (clearance_violation > cfg.verify_tolerance or curvature_violation > 1e-4):
+        if status == "solved" and (clearance_violation > 0.0 or curvature_violation > 1e-4):
             status = "infeasible"
         total_ms = (time.perf_counter() - t_start) * 1e3
         return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
-                            objective, ipopt_status, seed)
+                            objective, ipopt_status, seed, first_collision)
 
     def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> np.ndarray:
         """Clearance [m] (field minus radius, no margin) of every disc (2, n_discs) of the fixed start
@@ -507,27 +531,40 @@ class Refiner:
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
         return field(place_body_points(self._disc_body, poses)) - self.disc_radius
 
-    def _end_weights(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
-        """For points ``xy`` (K, 2) along a path, (2, K) weights falling linearly from 1 at the start
-        (goal) to 0 at ``end_relax_length`` of arc length (polyline through the points) from it."""
+    def _end_distances(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
+        """For points ``xy`` (K, 2) along a path, (2, K) arc lengths [m] (polyline through the points) from
+        the start and to the goal. A disc of an end pose short of the margin by ``deficit`` [m] may keep that
+        shortfall at the end, fading linearly to none over ``min(end_relax_length, deficit /
+        end_relax_slope)`` of arc length: its requirement grows at least ``end_relax_slope`` metres per metre
+        travelled, so a disc that overlaps an obstacle at the goal cannot carry that allowance deep into a
+        different obstacle the goal pose does not touch (the exact verification has the last word)."""
         pts = np.vstack([start.xy, xy, goal.xy])
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        reach = self.config.end_relax_length
-        return np.clip(1.0 - np.stack([s[1:-1], s[-1] - s[1:-1]]) / reach, 0.0, 1.0)
+        return np.stack([s[1:-1], s[-1] - s[1:-1]])
 
-    def _violations(self, ctrl: np.ndarray, field: SplineField, start: Pose, goal: Pose,
-                    end_clear: np.ndarray) -> tuple[float, float]:
-        """Largest violation of the footprint clearance [m] (every disc against the smooth field,
-        without the margin; near each end a disc needs only what it has at that end pose) and of
-        ``kappa_max`` [1/m], at ``verify_samples`` parameters: denser than the NLP's samples, so a path
-        that only meets the constraints at those samples is not called solved."""
+    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
+        """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
+        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
+        at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
+        cells (:func:`nnwarmstart.raster.polygons_overlap`, off-map counts as collision), curvature at
+        the dense parameters."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
-        speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         kappa = curvature(d1, d2)
-        head = d1[1:-1] / speed[1:-1, None]
-        poses = np.column_stack([xy[1:-1], np.arctan2(head[:, 1], head[:, 0])])
-        clearance = field(place_body_points(self._disc_body, poses)) - self.disc_radius
-        weight = self._end_weights(xy[1:-1], start, goal)
-        short = np.minimum(0.0, end_clear)
-        need = np.minimum(weight[0][:, None] * short[0], weight[1][:, None] * short[1])
-        return float(max(0.0, np.max(need - clearance))), float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
+        curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
+        chord = np.hypot(*np.diff(xy, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(chord)])
+        step = self.config.verify_spacing
+        if chord.max() > 0.5 * step:
+            smp = BSplinePath(ctrl, self.config.degree, self.knots).sample_dense(0.5 * step)
+            xy, s, theta = smp.xy, smp.s, smp.heading
+        else:
+            theta = np.arctan2(d1[:, 1], d1[:, 0])
+        keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], 0.5 * step)), [s.size - 1]]))
+        keep = keep[keep < s.size]
+        poses = np.column_stack([xy[keep], theta[keep]])
+        hit = polygons_overlap(grid, self.vehicle.corners(poses), outside=True)
+        if not hit.any():
+            return 0.0, None, curv
+        sk = s[keep]
+        width = np.diff(np.concatenate([[sk[0]], 0.5 * (sk[1:] + sk[:-1]), [sk[-1]]]))
+        return float(max(np.sum(width[hit]), 1e-9)), float(sk[np.argmax(hit)]), curv

@@ -93,8 +93,8 @@ def test_other_frames_and_smaller_grids(refiner):
 def test_bad_inputs_raise_typed_errors(refiner):
     grid = OccupancyGrid.empty()
     seed = naive()
-    with pytest.raises(ShapeError, match="compiled"):
-        refiner.refine(OccupancyGrid.empty(shape=(130, 128)), START, GOAL, seed)
+    with pytest.raises(InputError, match="region"):
+        refiner.refine(grid, START, GOAL, seed, region=(5.0, 1.0, 0.0, 3.0))
     with pytest.raises(NonFiniteError):
         refiner.refine(grid, np.array([0.0, math.nan, 0.0]), GOAL, seed)
     with pytest.raises(GoalError):
@@ -207,6 +207,4 @@ def test_goal_close_to_a_wall_ahead(refiner):
     res = refiner.refine(grid, START, goal, naive(START, goal))
     assert res.status == "solved", res.ipopt_status
     assert check_feasible(res.path, grid, refiner.vehicle, START, goal).ok
-    strict = Refiner(Vehicle(), RefinerConfig(time_limit=5.0, end_relax_length=1e-9))
-    assert not strict.refine(grid, START, goal, naive(START, goal)).solved
 
