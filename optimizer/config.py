@@ -47,8 +47,10 @@ class RefinerConfig:
         ``end_relax_length`` [m], ``end_relax_slope``: a disc of the fixed start (goal) pose that falls
         short of the margin by ``deficit`` (the cover reaches beyond the car, so a feasible end pose close
         to an obstacle can) needs only its clearance there at that end, and the full margin again
-        ``min(end_relax_length, deficit / end_relax_slope)`` of arc length away (linearly), so the
-        allowance shrinks by at least ``end_relax_slope`` metres per metre;
+        ``end_relax_length`` of arc length away (linearly), or sooner: within ``deficit / (end_relax_slope
+        * growth)``, where ``growth`` [m/m] is how fast that disc's clearance grows as the end pose backs
+        off along its heading (about 1 for a wall just ahead of the goal, 0 for one alongside), so a disc
+        reaching into a wall ahead cannot sink into a neighbouring obstacle that the end pose does not touch;
         ``min_speed``: lower bound of ``|dr/dt|`` as a fraction of the seed's length, which keeps the
         parametrisation regular (no cusps, no reversal).
     Verification
@@ -92,7 +94,7 @@ class RefinerConfig:
     grid_shape: tuple[int, int] = (256, 256)
     pad_cells: int = 16
     field_spacing: float = 0.1
-    field_slack: float = 3.0
+    field_slack: float = 2.0
     n_samples: int = 24
     n_kappa_samples: int = 48
     lift_curvature: bool = False
@@ -100,7 +102,7 @@ class RefinerConfig:
     verify_samples: int = 2048
     verify_spacing: float = 0.05
     end_relax_length: float = 2.0
-    end_relax_slope: float = 0.5
+    end_relax_slope: float = 0.8
     margin: float = 0.1
     softmin_beta: float = 30.0
     kappa_margin: float = 0.03
@@ -150,7 +152,8 @@ class RefinerConfig:
                      "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("time_limit", "field_spacing", "verify_spacing", "end_relax_slope", "tol", "constr_viol_tol", "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",
+        for name in ("time_limit", "field_spacing", "verify_spacing", "end_relax_slope", "tol", "constr_viol_tol",
+                     "compl_inf_tol", "acceptable_tol", "acceptable_dual_inf_tol",
                      "acceptable_compl_inf_tol", "mu_init", "bound_push", "min_speed"):
             if getattr(self, name) <= 0:
                 raise InputError(f"RefinerConfig.{name} must be > 0, got {getattr(self, name)}")

@@ -75,6 +75,7 @@ _IPOPT_STATUS = {
     "Restoration_Failed": "infeasible",
 }
 
+_BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
 
@@ -230,6 +231,8 @@ class Refiner:
                          basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
         t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
         self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
+        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
+        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
         bd0, bd1, bk1, bk2 = (ca.DM(b_) for b_ in self._lift_np)
         zd = ca.SX.sym("zd", 4, m)
         tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
@@ -488,10 +491,14 @@ class Refiner:
         buf["p"][ps.size:] = field.coeffs.ravel()
         buf["lam_x0"][:] = 0.0
         buf["lam_g0"][:] = 0.0
-        end_clear = self._end_clearance(field, start, goal)
+        end_clear, growth = self._end_clearance(field, start, goal)
         reach = self._end_distances(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
         deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
-        fade = np.maximum(np.minimum(cfg.end_relax_length, deficit / cfg.end_relax_slope), 1e-12)
+        # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
+        # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
+        rate = cfg.end_relax_slope * np.clip(growth, 0.0, 1.0)
+        fade = np.minimum(cfg.end_relax_length, deficit / np.maximum(rate, 1e-9))
+        fade = np.maximum(fade, 1e-12)
         allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
         ps[_N_SMALL + nx:] = allow.ravel()
         buf["p"][_N_SMALL + nx:ps.size] = ps[_N_SMALL + nx:]
@@ -522,22 +529,29 @@ class Refiner:
         return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
                             objective, ipopt_status, seed, first_collision)
 
-    def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> np.ndarray:
+    def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Clearance [m] (field minus radius, no margin) of every disc (2, n_discs) of the fixed start
         and goal poses. The disc cover reaches beyond the car, so a feasible end pose close to an
         obstacle can have discs short of the margin or even of zero; near that end, each of those
         discs needs no more clearance than it has there, fading out with the distance from that end
-        (the others keep the full margin)."""
+        (the others keep the full margin). Also returns how fast (2, n_discs) [m/m] each disc's clearance
+        grows as the end pose backs off along its heading by ``_BACK_OFF`` (start forward, goal backward)."""
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
-        return field(place_body_points(self._disc_body, poses)) - self.disc_radius
+        clear = field(place_body_points(self._disc_body, poses)) - self.disc_radius
+        step = _BACK_OFF * np.array([[1.0], [-1.0]])
+        moved = poses + np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2]), np.zeros(2)]) * step
+        grown = field(place_body_points(self._disc_body, moved)) - self.disc_radius
+        return clear, (grown - clear) / _BACK_OFF
 
     def _end_distances(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
         """For points ``xy`` (K, 2) along a path, (2, K) arc lengths [m] (polyline through the points) from
         the start and to the goal. A disc of an end pose short of the margin by ``deficit`` [m] may keep that
-        shortfall at the end, fading linearly to none over ``min(end_relax_length, deficit /
-        end_relax_slope)`` of arc length: its requirement grows at least ``end_relax_slope`` metres per metre
-        travelled, so a disc that overlaps an obstacle at the goal cannot carry that allowance deep into a
-        different obstacle the goal pose does not touch (the exact verification has the last word)."""
+        shortfall at the end, fading linearly to none over ``min(end_relax_length, deficit / (end_relax_slope
+        * growth))`` of arc length, ``growth`` being how fast its clearance grows as the end pose backs off
+        (about 1 for a wall ahead of the goal, which the cover's 0.64 m beyond the bumpers reaches, about 0
+        for a wall alongside): the allowance of a disc that reaches into a wall ahead shrinks nearly as fast
+        as the car backs away from it, so it cannot carry it deep into a different obstacle that the end
+        pose does not touch, such as a car parked alongside (the exact verification has the last word)."""
         pts = np.vstack([start.xy, xy, goal.xy])
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         return np.stack([s[1:-1], s[-1] - s[1:-1]])
@@ -552,14 +566,20 @@ class Refiner:
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
         chord = np.hypot(*np.diff(xy, axis=0).T)
-        s = np.concatenate([[0.0], np.cumsum(chord)])
         step = self.config.verify_spacing
         if chord.max() > 0.5 * step:
-            smp = BSplinePath(ctrl, self.config.degree, self.knots).sample_dense(0.5 * step)
-            xy, s, theta = smp.xy, smp.s, smp.heading
-        else:
-            theta = np.arctan2(d1[:, 1], d1[:, 0])
-        keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], 0.5 * step)), [s.size - 1]]))
+            xy, d1 = self._fine_np[0] @ ctrl, self._fine_np[1] @ ctrl
+            chord = np.hypot(*np.diff(xy, axis=0).T)
+            if chord.max() > 0.5 * step:
+                smp = BSplinePath(ctrl, self.config.degree, self.knots).sample_dense(0.5 * step)
+                xy, d1 = smp.xy, np.column_stack([np.cos(smp.heading), np.sin(smp.heading)])
+                chord = np.hypot(*np.diff(xy, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(chord)])
+        theta = np.arctan2(d1[:, 1], d1[:, 0])
+        # targets h apart: the first sample at or after each target is at most h + max(chord) <= step
+        # after the previous one
+        h = step - chord.max()
+        keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]]))
         keep = keep[keep < s.size]
         poses = np.column_stack([xy[keep], theta[keep]])
         hit = polygons_overlap(grid, self.vehicle.corners(poses), outside=True)
