@@ -25,6 +25,7 @@ import numpy as np
 from .errors import ShapeError, as_float_array
 from .geometry import Pose
 
+_BLOCK = 0.25  # [m] block size of the first pass of polygons_overlap on fine grids
 _ROUNDING = 1e-9  # [window cells] overlap depth below which two squares count as touching, not overlapping
 
 
@@ -44,7 +45,9 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     the interior of an occupied cell of ``grid`` with positive area, or (``outside``) leaves the map.
 
     Touching a cell along an edge or at a corner is not an overlap. Exact scanline test on the crop of
-    the grid under the polygons' bounding box."""
+    the grid under the polygons' bounding box; on fine grids, a first pass over blocks of cells (a block
+    is occupied when any of its cells is, so a polygon that misses every occupied block misses every
+    occupied cell) leaves only the polygons near obstacles to the cell-by-cell pass."""
     p = as_float_array(polygons, "polygons")
     if p.ndim != 3 or p.shape[-1] != 2 or p.shape[1] < 3:
         raise ShapeError(f"polygons must have shape (K, V>=3, 2), got {p.shape}")
@@ -64,17 +67,34 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     crop = grid.occupied[i0:i1, j0:j1]
     if not crop.any():
         return out
-    prefix = np.zeros((i1 - i0, j1 - j0 + 1), dtype=np.int32)
-    np.cumsum(crop, axis=1, out=prefix[:, 1:])
-    u = u - j0
-    v = v - i0
+    u, v = u - j0, v - i0
+    block = int(round(_BLOCK / r))
+    todo = np.arange(k)
+    if block > 1 and k > 8:
+        rows, cols = -(-crop.shape[0] // block), -(-crop.shape[1] // block)
+        coarse = np.zeros((rows * block, cols * block), dtype=bool)
+        coarse[:crop.shape[0], :crop.shape[1]] = crop
+        coarse = coarse.reshape(rows, block, cols, block).any(axis=(1, 3))
+        todo = np.flatnonzero(_scan(coarse, u / block, v / block))
+        if todo.size == 0:
+            return out
+    out[todo] |= _scan(crop, u[todo], v[todo])
+    return out
+
+
+def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Scanline core of :func:`polygons_overlap`: polygons with vertices ``(u, v)`` (K, V) in cell units of
+    ``occ`` (H, W); True where one overlaps an occupied cell of ``occ`` with positive area."""
+    h, w = occ.shape
+    prefix = np.zeros((h, w + 1), dtype=np.int32)
+    np.cumsum(occ, axis=1, out=prefix[:, 1:])
     vmin, vmax = v.min(1), v.max(1)
     first = np.floor(vmin).astype(np.int64)
     n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))
     rows = first[:, None] + np.arange(max(n_rows, 1))[None, :]                      # (K, R)
     lo = np.maximum(rows, vmin[:, None])
     hi = np.minimum(rows + 1, vmax[:, None])
-    valid = (lo < hi) & (rows >= 0) & (rows < i1 - i0)
+    valid = (lo < hi) & (rows >= 0) & (rows < h)
     pu, pv = u, v
     qu, qv = np.roll(u, -1, axis=1), np.roll(v, -1, axis=1)                        # edges p -> q, (K, V)
     e_lo, e_hi = np.minimum(pv, qv)[:, None, :], np.maximum(pv, qv)[:, None, :]    # (K, 1, V)
@@ -84,19 +104,16 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     dv = (qv - pv)[:, None, :]
     flat = dv == 0
     slope = np.where(flat, 0.0, (qu - pu)[:, None, :] / np.where(flat, 1.0, dv))
-    xa = pu[:, None, :] + (a - pv[:, None, :]) * slope
-    xb = pu[:, None, :] + (b - pv[:, None, :]) * slope
-    xa = np.where(flat, pu[:, None, :], xa)
-    xb = np.where(flat, qu[:, None, :], xb)
+    xa = np.where(flat, pu[:, None, :], pu[:, None, :] + (a - pv[:, None, :]) * slope)
+    xb = np.where(flat, qu[:, None, :], pu[:, None, :] + (b - pv[:, None, :]) * slope)
     xmin = np.where(meets, np.minimum(xa, xb), np.inf).min(-1)
     xmax = np.where(meets, np.maximum(xa, xb), -np.inf).max(-1)
     valid &= xmin < xmax
-    c0 = np.clip(np.floor(xmin), 0, j1 - j0).astype(np.int64)
-    c1 = np.clip(np.ceil(xmax), 0, j1 - j0).astype(np.int64)
-    rr = np.clip(rows, 0, i1 - i0 - 1)
-    count = prefix[rr, np.where(valid, c1, 0)] - prefix[rr, np.where(valid, c0, 0)]
-    out |= np.any(valid & (count > 0), axis=1)
-    return out
+    c0 = np.clip(np.floor(np.where(valid, xmin, 0.0)), 0, w).astype(np.int64)
+    c1 = np.clip(np.ceil(np.where(valid, xmax, 0.0)), 0, w).astype(np.int64)
+    rr = np.clip(rows, 0, h - 1)
+    count = prefix[rr, c1] - prefix[rr, c0]
+    return np.any(valid & (count > 0), axis=1)
 
 
 def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tuple[float, float],
