@@ -2,6 +2,9 @@
 
 Every method is timed the same way: wall time of the whole call, including input checks, spline
 construction and sampling or conversion. Its output is judged afterwards by the same exact checker.
+Every method plans on the scenario's own grid, in its frame and resolution (DESIGN 11): the network
+alone sees the start's resampled window; refinement and the OMPL baselines work on the user's cells
+under that window (:func:`user_cells`), a crop that keeps a large map from being scanned whole.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import numpy as np
 from nnwarmstart.bspline import BSplinePath, tree_path
 from nnwarmstart.errors import InputError
 from nnwarmstart.footprint import Vehicle
+from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from nnwarmstart.raster import crop_grid, window_bounds
 from nnwarmstart.scenarios import Scenario
 
 from .baselines import BASELINES, plan_ompl
@@ -93,12 +98,21 @@ def _planner_method(planner: Any, refine: bool) -> Method:
     return run
 
 
+def user_cells(scenario: Scenario) -> OccupancyGrid:
+    """The scenario's own cells under the start's window (its bounding box in the grid's axes; the whole
+    grid for a window-frame scenario)."""
+    half = LOCAL_SIZE * LOCAL_RESOLUTION / 2
+    return crop_grid(scenario.grid, window_bounds(scenario.start, LOCAL_SIZE, LOCAL_RESOLUTION, (-LOCAL_REAR, -half)))
+
+
 def _naive_method(refiner: Any) -> Method:
     def run(scenario: Scenario, index: int) -> Outcome:
         t0 = time.perf_counter()
         seed = tree_path(scenario.start, scenario.goal, np.zeros(2 * (refiner.config.n_control - 5)),
                          depth=int(np.log2(refiner.config.n_control - 4)))
-        res = refiner.refine(scenario.grid, scenario.start, scenario.goal, seed)
+        cells = user_cells(scenario)
+        # the straight seed is far from the answer: give the optimizer the whole window's area
+        res = refiner.refine(cells, scenario.start, scenario.goal, seed, region=cells.extent)
         path = res.path if res.solved else seed
         path.sample()
         return Outcome(path, res.status, (time.perf_counter() - t0) * 1e3, int(res.iterations), seed)
@@ -111,6 +125,6 @@ def _reference(scenario: Scenario, index: int) -> Outcome:
 
 def _ompl_method(name: str, vehicle: Vehicle) -> Method:
     def run(scenario: Scenario, index: int) -> Outcome:
-        r = plan_ompl(name, scenario.grid, scenario.start, scenario.goal, vehicle, seed=index)
+        r = plan_ompl(name, user_cells(scenario), scenario.start, scenario.goal, vehicle, seed=index)
         return Outcome(r.poses, r.status, r.time_ms)
     return run

@@ -1,8 +1,9 @@
 """Reachable sets (the paper's Fig. 5): for a grid of goal positions and headings in the local window,
 which goals the planner reaches with a feasible path, network-only and refined.
 
-The network runs once over all goals in large batches; judging (exact checker) and refinement run on
-worker processes that inherit the compiled refiner.
+The network runs once over all goals in large batches on the start's window; judging (exact checker)
+and refinement run on worker processes that inherit the compiled refiner, on the user's own grid when
+one is given (``user_grid`` and the start pose ``frame`` in it: DESIGN 11), else on the window.
 """
 
 from __future__ import annotations
@@ -77,6 +78,9 @@ def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
     k, seed, refine = job
     planner, grid, start = _STATE["planner"], _STATE["grid"], _STATE["start"]
     goal = _STATE["goals"][k]
+    frame = _STATE.get("frame")
+    if frame is not None:  # judge and refine in the user's frame, on the user's cells
+        seed, goal = seed.transformed(frame), goal.to_world(frame)
     net_ok = check_feasible(seed, grid, planner.vehicle, start, goal).ok
     ref_ok = False
     if refine:
@@ -87,8 +91,13 @@ def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
 
 def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride: int = 4, headings: int = 46,
                   methods: Sequence[str] = METHODS, workers: int = 2, batch: int = 1024,
-                  progress: bool = True) -> ReachableSet:
-    """Sweep goals over ``grid`` (a local window, start at the origin with curvature ``kappa0``)."""
+                  progress: bool = True, user_grid: OccupancyGrid | None = None,
+                  frame: Pose | None = None) -> ReachableSet:
+    """Sweep goals over ``grid`` (a local window, start at the origin with curvature ``kappa0``).
+
+    With ``user_grid`` (the map the window was resampled from) and ``frame`` (the start's pose on it), the
+    paths are refined and judged on the user's cells, in its frame; the results stay indexed by the
+    window's goals."""
     import torch
     from tqdm import tqdm
 
@@ -112,6 +121,14 @@ def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride
     net_s = time.perf_counter() - t0
     refine = "refined" in methods
     _STATE.update(planner=planner, grid=grid, start=start, goals=goals)
+    if (user_grid is None) != (frame is None):
+        raise InputError("user_grid and frame go together")
+    if user_grid is not None:
+        from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE
+        from nnwarmstart.raster import crop_grid, window_bounds
+
+        bounds = window_bounds(frame, LOCAL_SIZE, LOCAL_RESOLUTION, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2))
+        _STATE.update(grid=crop_grid(user_grid, bounds), start=Pose(frame.x, frame.y, frame.theta, kappa0), frame=frame)
     jobs = [(k, ctrl[k], refine) for k in range(len(goals))]
     got: list[tuple[int, bool, bool]] = []
     t1 = time.perf_counter()

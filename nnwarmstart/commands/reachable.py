@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     planner = Planner(network=network)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     rs = reachable_set(planner, local, start.kappa, args.stride, args.headings, methods, args.workers,
-                       progress=not args.quiet)
+                       progress=not args.quiet, user_grid=grid, frame=start)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot_reachable(rs, out / "reachable.png")
