@@ -36,7 +36,7 @@ Objective
     at the first iterate that meets every constraint (feasibility first), which on near-feasible
     seeds takes 1-6 iterations.
 Solving
-    IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the map's 25k spline
+    IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the field's 83k spline
     coefficients are copied into a caller-owned buffer that the solver reads directly
     (``Function.buffer``), because converting them to a CasADi matrix costs about 2 ms per call.
     A Refiner is therefore not thread-safe: use one per thread or process.

@@ -39,7 +39,8 @@ def test_box_on_the_straight_line_is_avoided(refiner):
     grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
     seed = naive()
     assert not check_feasible(seed, grid, refiner.vehicle, START, GOAL).ok
-    res = refiner.refine(grid, START, GOAL, seed)
+    # a straight seed through the box is far from the answer: let the optimizer see the whole grid
+    res = refiner.refine(grid, START, GOAL, seed, region=grid.extent)
     assert res.status == "solved", res.ipopt_status
     verdict = check_feasible(res.path, grid, refiner.vehicle, START, GOAL)
     assert verdict.ok, verdict.reasons
