@@ -62,22 +62,33 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=300, help="test scenarios (default 300)")
     ap.add_argument("--resolution", type=float, default=0.05, help="world cell size [m] (default 0.05)")
-    ap.add_argument("--map-size", type=float, default=64.0, help="side of the square world map [m] (default 64)")
+    ap.add_argument("--map-size", default="64", help="side of the square world map [m] (default 64); with "
+                    "--time-only a comma-separated list, e.g. 64,200: the same poses in each, timed in turn")
     ap.add_argument("--methods", default="network,refined,reference", help="eval methods (default network,refined,reference)")
     ap.add_argument("--window", action="store_true", help="also run the window-frame problems (the baseline)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random start poses (default 0)")
+    ap.add_argument("--time-only", action="store_true",
+                    help="only time the methods (no judging): for the map-size comparison")
     ap.add_argument("--json", default=None, help="also write the summary to this JSON file")
     args = ap.parse_args()
     names = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    sizes = [float(v) for v in str(args.map_size).split(",")]
+    if len(sizes) > 1 and not args.time_only:
+        ap.error("several --map-size values need --time-only")
     vehicle = Vehicle()
     methods = build_methods(names, vehicle=vehicle)
     scenarios = generate(args.n, SPLITS["test"][0])
     rng = np.random.default_rng(args.seed)
-    frames = {"world": []} if not args.window else {"window": [], "world": []}
+    labels = [f"world{m:.0f}" if len(sizes) > 1 else "world" for m in sizes]
+    frames = {label: [] for label in (["window"] if args.window else []) + labels}
     first = True
     for k, sc in enumerate(scenarios):
-        world = world_scenario(sc, args.resolution, args.map_size, rng)
-        for label, problem in (("window", sc), ("world", world)):
+        state = rng.bit_generator.state
+        problems = [("window", sc)]
+        for label, size in zip(labels, sizes):
+            rng.bit_generator.state = state  # the same pose relative to each map's centre
+            problems.append((label, world_scenario(sc, args.resolution, size, rng)))
+        for label, problem in problems:
             if label not in frames:
                 continue
             if first:  # warm up torch and the solver outside the timings
@@ -85,13 +96,25 @@ def main() -> None:
                     m(problem, k)
                 first = False
             for name, method in methods.items():
-                frames[label].append(judge(problem, k, name, method(problem, k), vehicle))
+                got = method(problem, k)
+                if args.time_only:
+                    frames[label].append({"method": name, "time_ms": got.time_ms, "status": got.status})
+                else:
+                    frames[label].append(judge(problem, k, name, got, vehicle))
     load = os.getloadavg()[0]
-    out = {"n": args.n, "resolution": args.resolution, "map_size": args.map_size, "load_1min": load}
+    out = {"n": args.n, "resolution": args.resolution, "map_size": sizes, "load_1min": load}
+    if args.time_only:
+        for label, rows in frames.items():
+            for name in names:
+                t = np.array([r["time_ms"] for r in rows if r["method"] == name])
+                out[f"{label}_{name}_ms"] = {"median": float(np.median(t)), "p95": float(np.percentile(t, 95))}
+                print(f"{label} ({args.map_size} m maps), {args.resolution} m cells, {name}: "
+                      f"median {np.median(t):.2f} ms, p95 {np.percentile(t, 95):.2f} ms (n = {t.size})")
+        frames = {}
     for label, rows in frames.items():
         summary = summarize_rows(rows, names)
         out[label] = summary
-        print(f"== {label} frame" + ("" if label == "window" else f", {args.resolution} m cells, {args.map_size:.0f} m map"))
+        print(f"== {label} frame" + ("" if label == "window" else f", {args.resolution} m cells, {sizes[0]:.0f} m map"))
         print(markdown_table(summary))
         bad = sum(1 for r in rows if r["method"] == "refined" and r["status"] == "solved" and not r["feasible"])
         print(f"refined results that say solved but fail the exact checker: {bad}")
