@@ -173,8 +173,10 @@ class Planner:
         """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
 
         ``refine=False`` returns the network's path alone; ``time_limit_ms`` bounds the refinement
-        (default: the refiner's configured limit); ``check=True`` judges the returned path with the
-        exact checker on ``grid``. Bad input raises a typed error; a failed refinement does not.
+        (default: the refiner's configured limit); ``check=True`` also judges the returned path with the
+        independent exact checker (``eval``) on ``grid``'s own cells around the path. The network sees the
+        start's conservative window; the refinement and its exact verification use ``grid`` itself (its
+        cells under the window, in its frame). Bad input raises a typed error; a failed refinement does not.
         """
         t0 = time.perf_counter()
         prep = self._prepare(grid, start, goal)
