@@ -23,7 +23,7 @@ from scipy.ndimage import distance_transform_edt
 
 from ._array import array_module, is_torch
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
-from .geometry import Pose
+from .geometry import Pose, to_world
 
 #: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
 LOCAL_SIZE = 128

@@ -183,7 +183,8 @@ def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tu
         px, py = np.meshgrid(lat[0], lat[1], indexing="xy")
         pu = (start.x + c * px - s * py - gox) / r
         pv = (start.y + s * px + c * py - goy) / r
-        off_map = (pu < 0) | (pu > w) | (pv < 0) | (pv > h)
+        tol = _ROUNDING * resolution / r  # corners on the map's edge up to float rounding stay on the map
+        off_map = (pu < -tol) | (pu > w + tol) | (pv < -tol) | (pv > h + tol)
         occ |= off_map[:-1, :-1] | off_map[1:, :-1] | off_map[:-1, 1:] | off_map[1:, 1:]
     return occ
 
