@@ -6,45 +6,35 @@ registered as ``fcl.Box`` objects in a ``DynamicAABBTreeCollisionManager``. The 
 per grid and cached (grids are immutable). A summed-area table of the occupancy skips, exactly, every
 footprint whose bounding box holds no occupied cell, so fcl is only asked about footprints near
 obstacles. This module is independent of the SDF used by the losses and the optimizer.
+
+Contact follows the project's one rule (:mod:`nnwarmstart.collision`, docs/design.md §7): touching, or
+coming within ``CONTACT_TOLERANCE``, is a collision; the footprint boxes handed to fcl's collision
+queries are grown by that tolerance on every side (distances use the true box).
+
+Thread safety: the cached world is shared by every thread that checks the same grid, so it holds no
+mutable fcl query object: each query builds its own ``fcl.CollisionObject`` (about 2 us) around a
+shared, immutable box geometry. The manager's tree is only read after construction.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from typing import Any
 
 import fcl
 import numpy as np
 
+from nnwarmstart.collision import CONTACT_TOLERANCE, merged_boxes
 from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.grid import OccupancyGrid
 
+__all__ = ["CollisionWorld", "merged_boxes", "world_for"]
+
 _BOX_HEIGHT = 1.0  # z extent [m] of every fcl box; all boxes sit at z = 0, so the problem stays planar.
-_AABB_PAD = 1e-9  # [m] widens footprint bounding boxes in the exact pre-filter against rounding.
-
-
-def merged_boxes(occupied: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Rectangles ``(i0, i1, j0, j1)`` (half-open cell ranges) whose union is exactly the occupied cells.
-
-    Runs of occupied cells along each row are stacked with identical runs of the following rows.
-    """
-    occ = np.asarray(occupied, dtype=bool)
-    boxes: list[tuple[int, int, int, int]] = []
-    open_runs: dict[tuple[int, int], int] = {}
-    for i in range(occ.shape[0] + 1):
-        runs: set[tuple[int, int]] = set()
-        if i < occ.shape[0]:
-            row = np.concatenate([[False], occ[i], [False]]).astype(np.int8)
-            edges = np.flatnonzero(np.diff(row))
-            runs = {(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])}
-        for run in list(open_runs):
-            if run not in runs:
-                boxes.append((open_runs.pop(run), i, run[0], run[1]))
-        for run in runs:
-            open_runs.setdefault(run, i)
-    return boxes
+_AABB_PAD = CONTACT_TOLERANCE + 1e-9  # [m] widens footprint bounding boxes in the exact pre-filter.
 
 
 def _quaternion(theta: float) -> np.ndarray:
@@ -82,7 +72,7 @@ class CollisionWorld:
         sat[1:, 1:] = np.cumsum(np.cumsum(grid.occupied, axis=0), axis=1)
         self._sat = sat
         self._edt: np.ndarray | None = None
-        self._footprints: dict[Vehicle, tuple[fcl.CollisionObject, float]] = {}
+        self._footprints: dict[tuple[Vehicle, bool], tuple[fcl.Box, float]] = {}
 
     @property
     def n_boxes(self) -> int:
@@ -90,19 +80,22 @@ class CollisionWorld:
         return len(self.boxes)
 
     # ------------------------------------------------------------------ helpers
-    def _footprint(self, vehicle: Vehicle) -> tuple[fcl.CollisionObject, float]:
-        """The vehicle's fcl box (centred on the body) and the offset [m] of its centre ahead of the rear axle."""
-        if vehicle not in self._footprints:
-            box = fcl.Box(vehicle.length, vehicle.width, _BOX_HEIGHT)
-            self._footprints[vehicle] = (fcl.CollisionObject(box, fcl.Transform()),
-                                         0.5 * (vehicle.front - vehicle.rear))
-        return self._footprints[vehicle]
+    def _footprint(self, vehicle: Vehicle, grown: bool) -> tuple[fcl.Box, float]:
+        """The vehicle's fcl box geometry (centred on the body; ``grown`` by the contact tolerance on every
+        side for collision queries) and the offset [m] of its centre ahead of the rear axle. Immutable."""
+        key = (vehicle, grown)
+        got = self._footprints.get(key)
+        if got is None:
+            g = 2.0 * CONTACT_TOLERANCE if grown else 0.0
+            got = (fcl.Box(vehicle.length + g, vehicle.width + g, _BOX_HEIGHT), 0.5 * (vehicle.front - vehicle.rear))
+            self._footprints[key] = got
+        return got
 
-    def _place(self, vehicle: Vehicle, x: float, y: float, theta: float) -> fcl.CollisionObject:
-        obj, off = self._footprint(vehicle)
+    def _place(self, vehicle: Vehicle, x: float, y: float, theta: float, grown: bool = True) -> fcl.CollisionObject:
+        """A new fcl query object for the footprint at one pose (never shared between calls or threads)."""
+        box, off = self._footprint(vehicle, grown)
         c, s = math.cos(theta), math.sin(theta)
-        obj.setTransform(fcl.Transform(_quaternion(theta), np.array([x + off * c, y + off * s, 0.0])))
-        return obj
+        return fcl.CollisionObject(box, fcl.Transform(_quaternion(theta), np.array([x + off * c, y + off * s, 0.0])))
 
     @staticmethod
     def _poses(poses: Any) -> np.ndarray:
@@ -137,7 +130,7 @@ class CollisionWorld:
 
     # ------------------------------------------------------------------ queries
     def pose_collides(self, vehicle: Vehicle, x: float, y: float, theta: float) -> bool:
-        """Whether the footprint at one pose overlaps (or touches) an occupied cell; no map-bounds test."""
+        """Whether the footprint at one pose overlaps or touches an occupied cell (the contact rule); no map-bounds test."""
         if not self._objects:
             return False
         data = fcl.CollisionData()
@@ -183,7 +176,7 @@ class CollisionWorld:
         if not self._objects:
             return math.inf
         data = fcl.DistanceData()
-        self.manager.distance(self._place(vehicle, x, y, theta), data, fcl.defaultDistanceCallback)
+        self.manager.distance(self._place(vehicle, x, y, theta, grown=False), data, fcl.defaultDistanceCallback)
         return max(float(data.result.min_distance), 0.0)
 
     def min_clearance(self, poses: Any, vehicle: Vehicle) -> tuple[float, int]:
@@ -229,14 +222,17 @@ class CollisionWorld:
 
 
 _WORLDS: "weakref.WeakKeyDictionary[OccupancyGrid, CollisionWorld]" = weakref.WeakKeyDictionary()
+_WORLDS_LOCK = threading.Lock()
 
 
 def world_for(grid: OccupancyGrid) -> CollisionWorld:
-    """The cached :class:`CollisionWorld` of ``grid`` (built on first use; dropped with the grid)."""
+    """The cached :class:`CollisionWorld` of ``grid`` (built on first use; dropped with the grid; thread-safe)."""
     if not isinstance(grid, OccupancyGrid):
         raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    world = _WORLDS.get(grid)
+    with _WORLDS_LOCK:
+        world = _WORLDS.get(grid)
     if world is None:
         world = CollisionWorld(grid)
-        _WORLDS[grid] = world
+        with _WORLDS_LOCK:
+            world = _WORLDS.setdefault(grid, world)
     return world

@@ -1,14 +1,24 @@
 """The exact feasibility judge of DESIGN 7, independent of the losses and of the optimizer.
 
 A plan is feasible when, sampled densely along its length (footprints at most ``max_spacing``
-apart, curvature at the 1024 curvature samples and between them), the footprint rectangle overlaps
-no occupied cell and stays inside the map, ``|kappa| <= kappa_max + kappa_tol``, it starts at the
-start pose and ends at the goal pose, and it never reverses.
+apart, curvature at the 1024 curvature samples and between them), neither the footprint rectangles
+nor the area swept between consecutive footprints collide with an occupied cell (touching counts:
+the one contact rule of :mod:`nnwarmstart.collision`) or leave the map, ``|kappa| <= kappa_max +
+kappa_tol``, it starts at the start pose and ends at the goal pose, and it never reverses.
 
-A plan is either a :class:`~nnwarmstart.bspline.BSplinePath` or a dense pose array ``(M, 3|4)`` of
+Between two footprints the car sweeps more than the two footprints: the checker tests the convex hull
+of both, each grown by :func:`nnwarmstart.collision.sweep_allowance` (the most a body point can leave
+its chord for the curvature, and for splines the curvature rate, between them: under 1 mm at 0.1 m
+spacing for the paper's car), which contains the true swept area.
+
+A plan is either a :class:`~nnwarmstart.bspline.BSplinePath` or a pose array ``(M, 3|4)`` of
 ``x, y, theta[, kappa]`` rows (as the scenario generator's reference paths and the OMPL baselines
-give). Between two poses of an array the path is taken as the straight interpolation of position
-and heading; its curvature there is the heading change over the arc length.
+give). Between two poses of an array the car is taken to drive the circular arc through both
+positions that turns by the heading change (the motion the poses imply); its curvature there is the
+heading change over the arc length. The headings at both ends of every segment must agree with the
+arc's tangents within ``motion_tol`` (a car does not slide sideways). Consecutive poses more than
+:data:`MAX_POSE_GAP` apart are too sparse to judge: between them any curvature-bounded motion may stray
+``kappa_max * gap**2 / 4`` from the arc (9 mm at 0.4 m for the paper's car), so such plans are refused.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from nnwarmstart.bspline import DEFAULT_SAMPLES, BSplinePath, curvature
+from nnwarmstart.collision import polygons_collide, polygons_inside, sweep_allowance, sweep_polygons
 from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
@@ -30,6 +41,10 @@ from .collision import world_for
 _ZERO_CHORD = 1e-12  # [m] segments shorter than this are duplicate poses
 _REFINE_ROUNDS = 2  # zoom rounds when refining a local curvature maximum of a spline
 _REFINE_POINTS = 65  # parameter values per round
+_SPLINE_DKAPPA_SAFETY = 2.0  # factor on a spline's sampled curvature rate in the sweep allowance
+
+#: Largest distance [m] between consecutive poses of a pose-array plan that the checker judges.
+MAX_POSE_GAP = 0.4
 
 
 @dataclass(frozen=True)
@@ -64,7 +79,9 @@ class Trace(NamedTuple):
     """A plan sampled for judging: footprint poses (K, 3) at arc lengths ``foot_s`` (K,); curvature values
     ``kappa`` at arc lengths ``kappa_s``; arc lengths ``reversal_s`` where the direction of travel flips;
     ``sideways``: (s, angle) pairs where the heading disagrees with the direction of travel;
-    first and last pose (x, y, theta); total ``length`` [m]."""
+    first and last pose (x, y, theta); total ``length`` [m]; between consecutive footprints, bounds on
+    ``|kappa|`` (``step_kappa``, K-1) [1/m] and ``|dkappa/ds|`` (``step_dkappa``, K-1) [1/m^2] for the
+    sweep allowance; ``sparse``: (s, gap [m]) of pose-array segments longer than :data:`MAX_POSE_GAP`."""
 
     foot: np.ndarray
     foot_s: np.ndarray
@@ -75,6 +92,9 @@ class Trace(NamedTuple):
     first: np.ndarray
     last: np.ndarray
     length: float
+    step_kappa: np.ndarray
+    step_dkappa: np.ndarray
+    sparse: tuple[np.ndarray, np.ndarray]
 
 
 def _thin(s: np.ndarray, max_spacing: float) -> np.ndarray:
@@ -89,12 +109,19 @@ def _thin(s: np.ndarray, max_spacing: float) -> np.ndarray:
 
 
 def refine_kappa_maxima(path: BSplinePath, t: np.ndarray, kappa: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """Parameters and curvatures of the local |kappa| maxima above ``threshold``, refined between samples."""
+    """Parameters and curvatures of the local |kappa| maxima above ``threshold``, refined between samples.
+
+    The two end samples count as local maxima when they are not below their neighbour (the curvature
+    may peak between the end and the next sample)."""
     a = np.abs(kappa)
-    inner = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > threshold)) + 1
+    if a.size < 2:
+        return np.empty(0), np.empty(0)
+    up = np.concatenate([[True], a[1:] >= a[:-1]])  # not below the left neighbour (the first: no left one)
+    down = np.concatenate([a[:-1] >= a[1:], [True]])
+    inner = np.flatnonzero(up & down & (a > threshold))
     if inner.size == 0:
         return np.empty(0), np.empty(0)
-    lo, hi = t[inner - 1], t[inner + 1]
+    lo, hi = t[np.maximum(inner - 1, 0)], t[np.minimum(inner + 1, a.size - 1)]
     frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
     best_t, best_k = t[inner], kappa[inner]
     for _ in range(_REFINE_ROUNDS):
@@ -138,39 +165,64 @@ def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Tra
     seg_s = 0.5 * (smp.s[:-1] + smp.s[1:])
     keep = _thin(smp.s, max_spacing)
     poses = smp.poses
+    # curvature and curvature-rate bounds between kept footprints, from every sample between them
+    abs_k = np.abs(smp.kappa)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.abs(np.diff(smp.kappa)) / np.diff(smp.s)
+    rate = np.nan_to_num(rate, nan=np.inf, posinf=np.inf)
+    step_k = np.maximum(np.maximum.reduceat(abs_k, keep[:-1]), abs_k[keep[1:]]) if keep.size > 1 else np.empty(0)
+    step_dk = _SPLINE_DKAPPA_SAFETY * np.maximum.reduceat(rate, keep[:-1]) if keep.size > 1 else np.empty(0)
     empty = np.empty(0)
     return Trace(poses[keep, :3], smp.s[keep], np.concatenate([smp.kappa, ref_k, seg_k]),
                  np.concatenate([smp.s, ref_s, seg_s]), smp.s[:-1][rev], (empty, empty),
-                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)))
+                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)), step_k, step_dk, (empty, empty))
 
 
 def trace_poses(poses: np.ndarray, max_spacing: float, motion_tol: float) -> Trace:
-    """Sample a pose array for judging: linear interpolation of position and heading between poses."""
+    """Sample a pose array for judging: footprints along the circular arc the car drives between poses.
+
+    Segment ``i`` leaves pose ``i`` at angle ``a = theta_i - phi`` off its chord direction ``phi`` and reaches
+    pose ``i+1`` at angle ``b``; the car drives the arc through both positions that turns by ``a + b`` (its
+    tangents leave the chord at ``(a + b) / 2`` at both ends), with the heading interpolated linearly, so
+    the headings at both ends differ from the arc's tangents by ``|a - b| / 2`` (checked against
+    ``motion_tol``).
+    """
     xy, th = poses[:, :2], poses[:, 2]
     disp = np.diff(xy, axis=0)
     chord = np.hypot(*disp.T)
-    dth = wrap_angle(np.diff(th))
-    s_nodes = np.concatenate([[0.0], np.cumsum(chord)])
-    seg_k, arc = _segment_kappa(dth, chord)
     moving = chord > _ZERO_CHORD
+    phi = np.arctan2(disp[:, 1], disp[:, 0])
+    depart = wrap_angle(phi - th[:-1])
+    arrive = wrap_angle(th[1:] - phi)
     c0, s0 = np.cos(th[:-1]), np.sin(th[:-1])
     c1, s1 = np.cos(th[1:]), np.sin(th[1:])
     rev = moving & ((disp[:, 0] * c0 + disp[:, 1] * s0 <= 0) | (disp[:, 0] * c1 + disp[:, 1] * s1 <= 0))
-    travel = np.arctan2(disp[:, 1], disp[:, 0])
-    dev = np.abs(wrap_angle(travel - (th[:-1] + 0.5 * dth)))
-    side = moving & ~rev & (dev > motion_tol)
-    n_sub = np.maximum(np.ceil(chord / max_spacing).astype(np.int64), 1)
+    turn = np.where(moving & ~rev, depart + arrive, wrap_angle(np.diff(th)))
+    slip = 0.5 * np.abs(depart - arrive)
+    side = moving & ~rev & (slip > motion_tol)
+    seg_k, arc = _segment_kappa(turn, chord)
+    arc = np.where(moving & ~rev, arc, chord)
+    s_nodes = np.concatenate([[0.0], np.cumsum(arc)])
+    n_sub = np.maximum(np.ceil(arc / max_spacing).astype(np.int64), 1)
     seg = np.repeat(np.arange(chord.size), n_sub)
     start = np.concatenate([[0], np.cumsum(n_sub)[:-1]])
     f = (np.arange(seg.size) - np.repeat(start, n_sub)) / np.repeat(n_sub, n_sub)
-    foot = np.column_stack([xy[seg] + f[:, None] * disp[seg], th[seg] + f * dth[seg]])
-    foot = np.vstack([foot, poses[-1:, :3]])
-    foot_s = np.concatenate([s_nodes[seg] + f * chord[seg], s_nodes[-1:]])
+    half = 0.5 * turn[seg]
+    curved = (moving & ~rev)[seg] & (np.abs(half) > 1e-9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = np.where(curved, np.sin(f * half) / np.sin(half), f)  # chord to the point / whole chord
+    direction = phi[seg] - np.where(curved, half * (1.0 - f), 0.0)
+    pos = xy[seg] + (along * chord[seg])[:, None] * np.column_stack([np.cos(direction), np.sin(direction)])
+    foot = np.vstack([np.column_stack([pos, th[seg] + f * turn[seg]]), poses[-1:, :3]])
+    foot_s = np.concatenate([s_nodes[seg] + f * arc[seg], s_nodes[-1:]])
     kappa, kappa_s = seg_k, 0.5 * (s_nodes[:-1] + s_nodes[1:])
     if poses.shape[1] >= 4:
         kappa, kappa_s = np.concatenate([kappa, poses[:, 3]]), np.concatenate([kappa_s, s_nodes])
-    return Trace(foot, foot_s, kappa, kappa_s, s_nodes[:-1][rev], (s_nodes[:-1][side], dev[side]),
-                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)))
+    sparse = chord > MAX_POSE_GAP
+    return Trace(foot, foot_s, kappa, kappa_s, s_nodes[:-1][rev], (s_nodes[:-1][side], slip[side]),
+                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)),
+                 np.where(np.isfinite(seg_k), seg_k, 0.0)[seg], np.zeros(seg.size),
+                 (s_nodes[:-1][sparse], chord[sparse]))
 
 
 def _pose_error(a: np.ndarray, b: Pose) -> tuple[float, float]:
@@ -206,11 +258,14 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as DESIGN 7 says.
 
     Footprints [at most ``max_spacing`` m apart] against the occupied cells (python-fcl boxes) and the map
-    bounds; ``|kappa| <= vehicle.kappa_max + kappa_tol`` [1/m] at every curvature sample and between samples;
-    first pose within ``pos_tol`` [m] / ``heading_tol`` [rad] of ``start``, last pose of ``goal``; no
-    reversal. For pose arrays, the heading must also agree with the direction of travel within
-    ``motion_tol`` [rad] (a car does not slide sideways). ``clearance=True`` also reports the footprints'
-    minimum clearance (exact fcl distances, a few ms more).
+    bounds, and the area swept between consecutive footprints (grown convex hulls, exact polygon test of
+    :mod:`nnwarmstart.collision`); touching counts as a collision. ``|kappa| <= vehicle.kappa_max +
+    kappa_tol`` [1/m] at every curvature sample and between samples; first pose within ``pos_tol`` [m] /
+    ``heading_tol`` [rad] of ``start``, last pose of ``goal``; no reversal. Pose arrays are judged on the
+    circular arcs between their poses (see the module docstring): the headings at both ends of every
+    segment must fit the arc within ``motion_tol`` [rad] (a car does not slide sideways), and poses more
+    than :data:`MAX_POSE_GAP` apart are refused as too sparse to judge. ``clearance=True`` also reports the
+    footprints' minimum clearance (exact fcl distances, a few ms more).
     """
     _check_inputs(grid, vehicle, start, goal, {"max_spacing": max_spacing, "kappa_tol": kappa_tol,
                                                "pos_tol": pos_tol, "heading_tol": heading_tol,
@@ -223,11 +278,26 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     def fail(mask: np.ndarray, s: np.ndarray, what: str) -> None:
         if np.any(mask):
             k = int(np.argmax(mask))
-            reasons.append(f"{what} at s = {s[k]:.2f} m ({int(np.sum(mask))} of {mask.size} footprints)")
+            unit = "footprints" if mask.size == tr.foot.shape[0] else "swept areas"
+            reasons.append(f"{what} at s = {s[k]:.2f} m ({int(np.sum(mask))} of {mask.size} {unit})")
             fail_s.append(float(s[k]))
 
-    fail(~world.inside_map(tr.foot, vehicle), tr.foot_s, "off the map")
-    fail(world.collides(tr.foot, vehicle), tr.foot_s, "collision")
+    sparse_s, sparse_gap = tr.sparse
+    if sparse_s.size:
+        reasons.append(f"too sparse to judge: poses {sparse_gap[0]:.2f} m apart at s = {sparse_s[0]:.2f} m "
+                       f"({sparse_s.size} gaps over {MAX_POSE_GAP} m; give poses at most {MAX_POSE_GAP} m apart)")
+        fail_s.append(float(sparse_s[0]))
+    off = ~world.inside_map(tr.foot, vehicle)
+    hit = world.collides(tr.foot, vehicle)
+    fail(off, tr.foot_s, "off the map")
+    fail(hit, tr.foot_s, "collision")
+    if tr.foot.shape[0] > 1:
+        # the area swept between consecutive footprints (their grown hull), where neither footprint fails
+        grow = sweep_allowance(vehicle, np.diff(tr.foot_s), tr.step_kappa, tr.step_dkappa)
+        hulls = sweep_polygons(vehicle, tr.foot, grow)
+        seg_s = tr.foot_s[:-1]
+        fail(~polygons_inside(grid, hulls) & ~off[:-1] & ~off[1:], seg_s, "swept area leaves the map between footprints")
+        fail(polygons_collide(grid, hulls) & ~hit[:-1] & ~hit[1:], seg_s, "collision between footprints")
     abs_k = np.abs(tr.kappa)
     max_k = float(np.max(abs_k)) if abs_k.size else 0.0
     bad = abs_k > vehicle.kappa_max + kappa_tol
@@ -243,7 +313,8 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     side_s, side_dev = tr.sideways
     if side_s.size:
         reasons.append(f"heading differs from the direction of travel by {side_dev[0]:.3f} rad"
-                       f" > {motion_tol:.3f} at s = {side_s[0]:.2f} m ({side_s.size} places)")
+                       f" > {motion_tol:.3f} at s = {side_s[0]:.2f} m ({side_s.size} places; the headings at both"
+                       f" ends of a segment must fit one circular arc)")
         fail_s.append(float(side_s[0]))
     start_err = _pose_error(tr.first, start)
     if start_err[0] > pos_tol or start_err[1] > heading_tol:

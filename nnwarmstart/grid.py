@@ -24,6 +24,11 @@ from .geometry import Pose, to_world
 LOCAL_SIZE = 128
 LOCAL_RESOLUTION = 0.2
 LOCAL_REAR = 1.4
+#: Origin (x, y) [m] of the local window in the start's frame: its lower-left corner.
+LOCAL_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)
+#: ``(xmin, xmax, ymin, ymax)`` [m] of the local window in the start's frame.
+LOCAL_EXTENT = (LOCAL_ORIGIN[0], LOCAL_ORIGIN[0] + LOCAL_SIZE * LOCAL_RESOLUTION,
+                LOCAL_ORIGIN[1], LOCAL_ORIGIN[1] + LOCAL_SIZE * LOCAL_RESOLUTION)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +67,7 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- constructors
     @classmethod
     def empty(cls, shape: tuple[int, int] = (LOCAL_SIZE, LOCAL_SIZE), resolution: float = LOCAL_RESOLUTION,
-              origin: tuple[float, float] = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)) -> "OccupancyGrid":
+              origin: tuple[float, float] = LOCAL_ORIGIN) -> "OccupancyGrid":
         """An obstacle-free grid; defaults to the paper's local window."""
         return cls(np.zeros(shape, dtype=bool), resolution, origin)
 
@@ -129,31 +134,12 @@ class OccupancyGrid:
         return out
 
     def rectangle_collides(self, corners: Any) -> bool:
-        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, overlaps the interior
-        of an occupied cell or leaves the grid. Exact (separating axes), for a few footprints such as
-        a planner's start and goal; the evaluator's checker is separate."""
-        c = as_float_array(corners, "corners", shape=(4, 2))
-        xmin, xmax, ymin, ymax = self.extent
-        if c[:, 0].min() < xmin or c[:, 0].max() > xmax or c[:, 1].min() < ymin or c[:, 1].max() > ymax:
-            return True
-        r, (ox, oy) = self.resolution, self.origin
-        j0, j1 = int(np.floor((c[:, 0].min() - ox) / r)), int(np.ceil((c[:, 0].max() - ox) / r))
-        i0, i1 = int(np.floor((c[:, 1].min() - oy) / r)), int(np.ceil((c[:, 1].max() - oy) / r))
-        ii, jj = np.nonzero(self.occupied[max(i0, 0):i1, max(j0, 0):j1])
-        if ii.size == 0:
-            return False
-        centres = self.cell_centres(ii + max(i0, 0), jj + max(j0, 0))
-        half = 0.5 * r
-        for edge in (c[1] - c[0], c[3] - c[0]):
-            axis = edge / np.hypot(*edge)
-            proj = c @ axis
-            mid = centres @ axis
-            reach = half * (abs(axis[0]) + abs(axis[1]))
-            overlap = (mid + reach > proj.min() + 1e-12) & (mid - reach < proj.max() - 1e-12)
-            centres = centres[overlap]
-            if centres.size == 0:
-                return False
-        return True
+        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, collides with an occupied
+        cell (overlap or touch, the one contact rule of :mod:`nnwarmstart.collision`) or leaves the grid.
+        Exact, for a few footprints such as a planner's start and goal."""
+        from .collision import rectangle_collides
+
+        return rectangle_collides(self, corners)
 
     # ----------------------------------------------------------------- distance field
     @cached_property
@@ -237,7 +223,7 @@ class OccupancyGrid:
                 raise InputError("a ROS YAML map carries its own resolution and origin; do not pass them")
             return cls.from_ros_yaml(path)
         res = LOCAL_RESOLUTION if resolution is None else resolution
-        org = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2) if origin is None else origin
+        org = LOCAL_ORIGIN if origin is None else origin
         if suffix in (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
             return cls.from_image(path, res, org)
         if suffix == ".npy":

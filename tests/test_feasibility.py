@@ -31,7 +31,7 @@ def grid_with_cells(i0: int, i1: int, j0: int, j1: int) -> OccupancyGrid:
     return OccupancyGrid(occ, RES, ORIGIN)
 
 
-def straight(y: float, x0: float = 0.0, x1: float = 15.0, n: int = 31, kappa: bool = True) -> np.ndarray:
+def straight(y: float, x0: float = 0.0, x1: float = 15.0, n: int = 61, kappa: bool = True) -> np.ndarray:
     x = np.linspace(x0, x1, n)
     cols = [x, np.full(n, y), np.zeros(n)] + ([np.zeros(n)] if kappa else [])
     return np.column_stack(cols)
@@ -103,8 +103,8 @@ def test_end_pose_mismatch_is_detected() -> None:
 
 
 def test_reversal_is_detected() -> None:
-    fwd = straight(0.0, 0.0, 8.0, 17)
-    back = straight(0.0, 8.0, 4.0, 9)[1:]
+    fwd = straight(0.0, 0.0, 8.0, 33)
+    back = straight(0.0, 8.0, 4.0, 17)[1:]
     f = check_feasible(np.vstack([fwd, back]), OccupancyGrid.empty(), V, Pose(0, 0, 0), Pose(4, 0, 0))
     assert not f.ok and any(r.startswith("reverses direction at s = 8.00 m") for r in f.reasons)
 
@@ -127,20 +127,20 @@ def test_sideways_motion_is_detected() -> None:
 
 def test_curvature_spike_in_the_kappa_column_is_caught() -> None:
     poses = straight(0.0)
-    poses[12, 3] = 0.3
+    poses[24, 3] = 0.3
     f = check_feasible(poses, OccupancyGrid.empty(), V, Pose(0, 0, 0), Pose(15, 0, 0))
     assert not f.ok and f.reasons == ("kappa 0.300 > 0.227 at s = 6.00 m (first violation at s = 6.00 m)",)
 
 
 def test_heading_kink_between_poses_is_caught_without_a_kappa_column() -> None:
     poses = straight(0.0, kappa=False)
-    # The heading turns 0.2 rad over one 0.5 m chord: a circular arc of curvature 2 sin(0.1) / 0.5 = 0.399.
-    poses[15:, 2] = 0.2
-    poses[15, :2] = poses[14, :2] + 0.5 * np.array([math.cos(0.1), math.sin(0.1)])
-    poses[16:, :2] = poses[15, :2] + np.outer(np.arange(1, 16) * 0.5, [math.cos(0.2), math.sin(0.2)])
+    # The heading turns 0.2 rad over one 0.25 m chord: a circular arc of curvature 2 sin(0.1) / 0.25 = 0.799.
+    poses[30:, 2] = 0.2
+    poses[30, :2] = poses[29, :2] + 0.25 * np.array([math.cos(0.1), math.sin(0.1)])
+    poses[31:, :2] = poses[30, :2] + np.outer(np.arange(1, 31) * 0.25, [math.cos(0.2), math.sin(0.2)])
     end = poses[-1]
     f = check_feasible(poses, OccupancyGrid.empty(), V, Pose(0, 0, 0), Pose(*end[:3]))
-    assert not f.ok and f.reasons[0].startswith("kappa 0.399 > 0.227 at s = 7.25 m")
+    assert not f.ok and f.reasons[0].startswith("kappa 0.799 > 0.227 at s = 7.3")
 
 
 def test_curvature_violation_between_the_1024_samples_is_caught() -> None:
@@ -238,10 +238,10 @@ def test_fcl_collision_agrees_with_a_separating_axis_reference(x: float, y: floa
     occ[max(i - 8, 0):i + 8:7, max(j - 8, 0):j + 8:5] = True  # some cells near the pose
     pose = np.array([x, y, th])
     corners = V.corners(pose)
-    # Skip configurations within 1e-6 m of touching, where "touching" versus "overlapping" is a matter of rounding.
+    # Skip configurations within 3e-6 m of touching, inside the contact rule's rounding band (CONTACT_TOLERANCE).
     inward = corners.mean(0) - corners
     inward /= np.linalg.norm(inward, axis=1, keepdims=True)
-    shrunk, grown = corners + 1e-6 * inward, corners - 1e-6 * inward
+    shrunk, grown = corners + 3e-6 * inward, corners - 3e-6 * inward
     truth_in, truth_out = _rect_overlaps_cells(shrunk, occ), _rect_overlaps_cells(grown, occ)
     if truth_in != truth_out:
         return

@@ -1,0 +1,241 @@
+"""The one contact rule between the car and an occupancy grid, and its exact numpy implementation.
+
+Rule (docs/design.md §7): a convex shape (a footprint rectangle, or the area a footprint sweeps
+between two poses) *collides* with the grid when its closed set overlaps, touches, or comes within
+:data:`CONTACT_TOLERANCE` of the closed square of an occupied cell. Touching is a collision. The
+tolerance is a rounding band only: it makes "exactly touching", computed in floating point, a
+collision on every code path (implementations may disagree only for distances inside
+``[CONTACT_TOLERANCE, 2 * CONTACT_TOLERANCE]``). A shape is *inside the map* when every vertex lies in
+the closed rectangle the grid covers (reaching the map's edge is allowed; the map edge is not an
+occupied cell).
+
+The planner's start/goal checks (``OccupancyGrid.rectangle_collides``), the scenario generator's checks
+and the evaluator's checker (``eval.feasibility``) all apply this rule. The evaluator's python-fcl world
+(``eval.collision``) applies the same rule to the footprint rectangles (its boxes grown by the
+tolerance) as a second, independent implementation; fcl stays in ``eval`` because it is an optional
+dependency the core must not need.
+
+Implementation: the occupied cells are merged into axis-aligned boxes (:func:`merged_boxes`, exactly
+their union); a convex polygon given by its vertices collides with a box unless some axis separates
+their projections by more than the tolerance. The axes tried are x, y and the normals of every pair of
+vertices: a superset of the polygon's hull edges, so the test is exact without building the hull.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import weakref
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import InputError, ShapeError, as_float_array
+
+if TYPE_CHECKING:
+    from .footprint import Vehicle
+    from .grid import OccupancyGrid
+
+_OUTWARD = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])  # Vehicle.body_corners order
+
+#: Distance [m] at or below which a shape counts as touching an occupied cell (a rounding band).
+CONTACT_TOLERANCE = 1e-6
+
+
+def merged_boxes(occupied: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Rectangles ``(i0, i1, j0, j1)`` (half-open cell ranges) whose union is exactly the occupied cells.
+
+    Runs of occupied cells along each row are stacked with identical runs of the following rows.
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    boxes: list[tuple[int, int, int, int]] = []
+    open_runs: dict[tuple[int, int], int] = {}
+    for i in range(occ.shape[0] + 1):
+        runs: set[tuple[int, int]] = set()
+        if i < occ.shape[0]:
+            row = np.concatenate([[False], occ[i], [False]]).astype(np.int8)
+            edges = np.flatnonzero(np.diff(row))
+            runs = {(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])}
+        for run in list(open_runs):
+            if run not in runs:
+                boxes.append((open_runs.pop(run), i, run[0], run[1]))
+        for run in runs:
+            open_runs.setdefault(run, i)
+    return boxes
+
+
+class CellBoxes:
+    """The occupied cells of one grid as merged axis-aligned boxes in world coordinates (immutable).
+
+    ``lo``, ``hi`` (B, 2) [m]: lower-left and upper-right corners; ``extent``: the grid's
+    ``(xmin, xmax, ymin, ymax)`` [m]. A summed-area table of the occupancy skips, exactly, every shape
+    whose bounding box holds no occupied cell. Get it with :func:`cell_boxes` (cached per grid).
+    """
+
+    def __init__(self, grid: "OccupancyGrid") -> None:
+        r, (ox, oy) = grid.resolution, grid.origin
+        boxes = np.array(merged_boxes(grid.occupied), dtype=np.float64).reshape(-1, 4)
+        self.lo = np.column_stack([ox + boxes[:, 2] * r, oy + boxes[:, 0] * r])
+        self.hi = np.column_stack([ox + boxes[:, 3] * r, oy + boxes[:, 1] * r])
+        self.extent = grid.extent
+        self.resolution, self.origin = r, (ox, oy)
+        self.height, self.width = grid.shape
+        sat = np.zeros((grid.height + 1, grid.width + 1), dtype=np.int64)
+        sat[1:, 1:] = np.cumsum(np.cumsum(grid.occupied, axis=0), axis=1)
+        self.sat = sat
+
+    def near(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Boolean (P,): the boxes ``[lo, hi]`` (P, 2), grown by the tolerance, reach an occupied cell.
+
+        Exact as a filter: a shape inside a box for which this is False cannot touch an occupied cell.
+        """
+        pad = CONTACT_TOLERANCE + 1e-9
+        r, (ox, oy), h, w = self.resolution, self.origin, self.height, self.width
+        j0 = np.clip(np.floor((lo[:, 0] - pad - ox) / r), 0, w).astype(np.int64)
+        j1 = np.clip(np.floor((hi[:, 0] + pad - ox) / r) + 1, 0, w).astype(np.int64)
+        i0 = np.clip(np.floor((lo[:, 1] - pad - oy) / r), 0, h).astype(np.int64)
+        i1 = np.clip(np.floor((hi[:, 1] + pad - oy) / r) + 1, 0, h).astype(np.int64)
+        s = self.sat
+        return (s[i1, j1] - s[i0, j1] - s[i1, j0] + s[i0, j0]) > 0
+
+
+_BOXES: "weakref.WeakKeyDictionary[Any, CellBoxes]" = weakref.WeakKeyDictionary()
+_BOXES_LOCK = threading.Lock()
+
+
+def cell_boxes(grid: "OccupancyGrid") -> CellBoxes:
+    """The cached :class:`CellBoxes` of ``grid`` (built on first use, dropped with the grid; thread-safe)."""
+    from .grid import OccupancyGrid
+
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    with _BOXES_LOCK:
+        boxes = _BOXES.get(grid)
+    if boxes is None:
+        boxes = CellBoxes(grid)
+        with _BOXES_LOCK:
+            boxes = _BOXES.setdefault(grid, boxes)
+    return boxes
+
+
+def _polygons(polygons: Any) -> np.ndarray:
+    p = as_float_array(polygons, "polygons", shape=None)
+    if p.ndim == 2:
+        p = p[None]
+    if p.ndim != 3 or p.shape[-1] != 2 or p.shape[1] < 1:
+        raise ShapeError(f"polygons must have shape (P, V, 2), got {p.shape}")
+    return p
+
+
+def _axes(poly: np.ndarray) -> np.ndarray:
+    """Unit axes (P, A, 2): x, y and the normal of every pair of vertices (a superset of the hull's edge normals)."""
+    v = poly.shape[1]
+    a, b = np.triu_indices(v, 1)
+    edge = poly[:, b] - poly[:, a]
+    norm = np.hypot(edge[..., 0], edge[..., 1])
+    normal = np.stack([-edge[..., 1], edge[..., 0]], -1) / np.where(norm > 1e-12, norm, 1.0)[..., None]
+    normal[norm <= 1e-12] = (1.0, 0.0)  # coincident vertices: any axis is a valid (redundant) candidate
+    unit = np.broadcast_to(np.array([[1.0, 0.0], [0.0, 1.0]]), (poly.shape[0], 2, 2))
+    return np.concatenate([unit, normal], axis=1)
+
+
+def polygons_collide(grid: "OccupancyGrid", polygons: Any, tolerance: float = CONTACT_TOLERANCE) -> np.ndarray:
+    """Boolean (P,): the convex hull of each polygon's vertices (P, V, 2) [m] collides with an occupied cell.
+
+    Exact separating-axis test against the merged cell boxes; touching, or coming within ``tolerance``
+    [m], counts as a collision. Map bounds are not included (see :func:`polygons_inside`).
+    """
+    poly = _polygons(polygons)
+    out = np.zeros(poly.shape[0], dtype=bool)
+    boxes = cell_boxes(grid)
+    if boxes.lo.shape[0] == 0 or poly.shape[0] == 0:
+        return out
+    plo, phi = poly.min(axis=1), poly.max(axis=1)
+    cand = np.flatnonzero(boxes.near(plo, phi))
+    if cand.size == 0:
+        return out
+    pad = tolerance + 1e-12
+    hit = ((boxes.lo[None, :, 0] <= phi[cand, None, 0] + pad) & (boxes.hi[None, :, 0] >= plo[cand, None, 0] - pad)
+           & (boxes.lo[None, :, 1] <= phi[cand, None, 1] + pad) & (boxes.hi[None, :, 1] >= plo[cand, None, 1] - pad))
+    pi, bi = np.nonzero(hit)
+    if pi.size == 0:
+        return out
+    axes = _axes(poly[cand])  # (C, A, 2)
+    proj = np.einsum("cvk,cak->cav", poly[cand], axes)  # (C, A, V)
+    pmin, pmax = proj.min(-1), proj.max(-1)
+    ax = axes[pi]  # (Q, A, 2)
+    centre = 0.5 * (boxes.lo[bi] + boxes.hi[bi])
+    half = 0.5 * (boxes.hi[bi] - boxes.lo[bi])
+    c = np.einsum("qak,qk->qa", ax, centre)
+    reach = np.abs(ax[..., 0]) * half[:, None, 0] + np.abs(ax[..., 1]) * half[:, None, 1]
+    gap = np.maximum(c - reach - pmax[pi], pmin[pi] - c - reach)
+    touching = ~np.any(gap > tolerance, axis=1)
+    np.logical_or.at(out, cand[pi], touching)
+    return out
+
+
+def polygons_inside(grid: "OccupancyGrid", polygons: Any) -> np.ndarray:
+    """Boolean (P,): every vertex of each polygon (P, V, 2) lies in the closed rectangle the grid covers."""
+    poly = _polygons(polygons)
+    xmin, xmax, ymin, ymax = grid.extent
+    x, y = poly[..., 0], poly[..., 1]
+    return np.all((x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax), axis=-1)
+
+
+def grown_corners(vehicle: "Vehicle", poses: Any, grow: Any = 0.0) -> np.ndarray:
+    """Corners (..., 4, 2) of the footprint rectangle grown by ``grow`` [m] on every side (scalar or (...,))."""
+    p = as_float_array(poses, "poses", shape=None)
+    g = np.asarray(grow, dtype=np.float64)[..., None, None]
+    body = vehicle.body_corners()
+    return p[..., None, :2] + _rotate(body + _OUTWARD * g, p[..., 2])
+
+
+def _rotate(body: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
+    return np.stack([c * body[..., 0] - s * body[..., 1], s * body[..., 0] + c * body[..., 1]], -1)
+
+
+def corner_radius(vehicle: "Vehicle") -> float:
+    """Largest distance [m] of a footprint point from the reference point (the rear-axle centre)."""
+    return math.hypot(max(vehicle.front, vehicle.rear), 0.5 * vehicle.width)
+
+
+def sweep_allowance(vehicle: "Vehicle", ds: Any, kappa: Any, dkappa: Any = 0.0) -> np.ndarray:
+    """How far [m] the footprint can leave the convex hull of its two end footprints while the reference
+    point moves ``ds`` [m] with ``|kappa| <= kappa`` [1/m] and ``|dkappa/ds| <= dkappa`` [1/m^2].
+
+    Every body point ``b`` moves on ``w(s) = r(s) + R(theta(s)) b`` with
+    ``|w''| <= |kappa| (1 + |kappa| |b|) + |dkappa/ds| |b|``, so it stays within ``ds^2 / 8 * max |w''|``
+    of the chord between its end positions, and that chord lies in the hull. On a circular arc
+    (``dkappa = 0``) this bounds the sagitta of the outer corner. Growing both footprints by this much
+    makes their hull contain the true swept area.
+    """
+    rho = corner_radius(vehicle)
+    k = np.abs(np.asarray(kappa, dtype=np.float64))
+    dk = np.abs(np.asarray(dkappa, dtype=np.float64))
+    return np.asarray(ds, dtype=np.float64) ** 2 / 8.0 * (k * (1.0 + k * rho) + dk * rho)
+
+
+def sweep_polygons(vehicle: "Vehicle", poses: Any, grow: Any = 0.0) -> np.ndarray:
+    """Vertices (K-1, 8, 2): the footprints at consecutive poses (K, >=3), both grown by ``grow`` (scalar or
+    (K-1,)) [m]; their convex hull contains the area swept between the two poses when ``grow`` is at least
+    :func:`sweep_allowance`."""
+    p = as_float_array(poses, "poses", shape=None)
+    if p.ndim != 2 or p.shape[1] < 3 or p.shape[0] < 2:
+        raise ShapeError(f"poses must have shape (K >= 2, >=3), got {p.shape}")
+    g = np.broadcast_to(np.asarray(grow, dtype=np.float64), (p.shape[0] - 1,))
+    return np.concatenate([grown_corners(vehicle, p[:-1], g), grown_corners(vehicle, p[1:], g)], axis=1)
+
+
+def footprints_collide(grid: "OccupancyGrid", vehicle: "Vehicle", poses: Any) -> np.ndarray:
+    """Boolean (M,): the footprint rectangle at each pose (M, >=3) collides with an occupied cell (the rule above)."""
+    p = as_float_array(poses, "poses", shape=None)
+    if p.ndim == 1:
+        p = p[None]
+    return polygons_collide(grid, vehicle.corners(p))
+
+
+def rectangle_collides(grid: "OccupancyGrid", corners: Any) -> bool:
+    """Whether the rectangle ``corners`` (4, 2) [m] collides with an occupied cell or leaves the map."""
+    c = as_float_array(corners, "corners", shape=(4, 2))
+    return bool(not polygons_inside(grid, c)[0] or polygons_collide(grid, c)[0])
