@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ._array import array_module
-from .errors import ShapeError, as_float_array, check_finite_scalar
+from .errors import InputError, ShapeError, as_float_array, check_finite_scalar
 
 
 def wrap_angle(theta: Any) -> Any:
@@ -67,6 +67,18 @@ class Pose:
     def distance_to(self, other: "Pose") -> float:
         """Euclidean distance between the two positions [m]."""
         return math.hypot(other.x - self.x, other.y - self.y)
+
+
+def as_pose(value: Any, name: str) -> Pose:
+    """``value`` as a :class:`Pose`: a Pose as is, or ``(x, y, theta[, kappa])``; a typed error naming ``name`` otherwise."""
+    if isinstance(value, Pose):
+        return value
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise InputError(f"{name} must be a Pose or (x, y, theta[, kappa]), got {type(value).__name__}")
+    try:
+        return Pose.from_array(value)
+    except InputError as exc:
+        raise type(exc)(f"{name}: {exc}") from exc
 
 
 def to_local(points: Any, frame: Pose) -> Any:

@@ -44,10 +44,8 @@ import numpy as np
 from .bspline import DEFAULT_DEGREE, DEFAULT_SAMPLES, basis_matrices, curvature, evaluate
 from .errors import InputError, ShapeError
 from .footprint import Vehicle, place_body_points
-from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, bilinear_batch
+from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, bilinear_batch
 
-#: Origin (x, y) [m] of the paper's local window in the start frame (DESIGN 2).
-LOCAL_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)
 
 #: Curvature tolerance of the feasibility rule (DESIGN 7) [1/m].
 KAPPA_TOLERANCE = 1e-3

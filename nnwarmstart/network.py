@@ -23,8 +23,7 @@ from .bspline import BSplinePath, n_outputs, tree_control_points
 from .errors import CheckpointError, InputError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
-from .grid import LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
-from .losses import LOCAL_ORIGIN
+from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 
 #: Where ``PlannerNet.default()`` looks for the bundled weights.
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "data" / "planner_default.pt"

@@ -19,16 +19,16 @@ import numpy as np
 from .bspline import BSplinePath, local_goal
 from .errors import GoalError, InputError, PoseError, ShapeError
 from .footprint import Vehicle
-from .geometry import Pose
-from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .geometry import Pose, as_pose
+from .grid import LOCAL_EXTENT, LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 
 if TYPE_CHECKING:
     from optimizer import Refiner
 
     from .network import PlannerNet
 
-#: Statuses of a :class:`PlanResult`.
-STATUSES = ("refined", "refine_failed", "network")
+#: Statuses of a :class:`PlanResult` (the refiner's own are ``optimizer.REFINE_STATUSES``).
+PLAN_STATUSES = ("refined", "refine_failed", "network")
 
 
 @dataclass(frozen=True)
@@ -90,17 +90,6 @@ class _Prepared:
     prep_ms: float
 
 
-def _as_pose(value: Any, name: str) -> Pose:
-    if isinstance(value, Pose):
-        return value
-    if isinstance(value, (str, bytes, dict)) or value is None:
-        raise InputError(f"{name} must be a Pose or (x, y, theta[, kappa]), got {type(value).__name__}")
-    try:
-        return Pose.from_array(value)
-    except InputError as exc:
-        raise type(exc)(f"{name}: {exc}") from exc
-
-
 class Planner:
     """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times."""
 
@@ -132,8 +121,8 @@ class Planner:
         t0 = time.perf_counter()
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        start = _as_pose(start, "start")
-        goal = _as_pose(goal, "goal")
+        start = as_pose(start, "start")
+        goal = as_pose(goal, "goal")
         for name, pose in (("start", start), ("goal", goal)):
             if not grid.contains([pose.xy])[0]:
                 xmin, xmax, ymin, ymax = grid.extent
@@ -143,8 +132,8 @@ class Planner:
         dist = math.hypot(g.x, g.y)
         if dist < self.options.min_goal_distance:
             raise GoalError(f"goal is {dist:.2f} m from the start; at least {self.options.min_goal_distance} m is needed")
-        half = LOCAL_SIZE * LOCAL_RESOLUTION / 2.0
-        window = (-LOCAL_REAR, LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR, -half, half)
+        window = LOCAL_EXTENT
+        half = window[3]
         corners = self.vehicle.corners(np.array([g.x, g.y, g.theta]))
         if not (np.all(corners[:, 0] >= window[0]) and np.all(corners[:, 0] <= window[1])
                 and np.all(np.abs(corners[:, 1]) <= half)):
@@ -243,7 +232,7 @@ def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:
     """True when ``grid`` already is ``start``'s local window (start at the origin, heading +x)."""
     return (start.x == 0.0 and start.y == 0.0 and start.theta == 0.0 and grid.shape == (LOCAL_SIZE, LOCAL_SIZE)
             and math.isclose(grid.resolution, LOCAL_RESOLUTION)
-            and np.allclose(grid.origin, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)))
+            and np.allclose(grid.origin, LOCAL_ORIGIN))
 
 
 _WORKER_PLANNER: Planner | None = None

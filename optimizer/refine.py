@@ -50,14 +50,15 @@ import numpy as np
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
 from nnwarmstart.errors import InputError, ShapeError, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
-from nnwarmstart.geometry import Pose
+from nnwarmstart.geometry import Pose, as_pose
 from nnwarmstart.grid import OccupancyGrid
 
 from .compiled import compile_functions
 from .config import RefinerConfig
 from .field import SplineField, gather, patch_values, spline_field
 
-STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
+#: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
+REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
 
 _IPOPT_STATUS = {
     "Solve_Succeeded": "solved",
@@ -112,15 +113,6 @@ class RefineResult:
     def max_violation(self) -> float:
         """The larger of the clearance [m] and curvature [1/m] violations."""
         return max(self.clearance_violation, self.curvature_violation)
-
-
-def _as_pose(value: Any, name: str) -> Pose:
-    if isinstance(value, Pose):
-        return value
-    try:
-        return Pose.from_array(value)
-    except InputError as exc:
-        raise type(exc)(f"{name}: {exc}") from exc
 
 
 def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
@@ -389,8 +381,8 @@ class Refiner:
         if h > self.config.grid_shape[0] or w > self.config.grid_shape[1]:
             raise ShapeError(f"grid of {h} x {w} cells is larger than the {self.config.grid_shape[0]} x "
                              f"{self.config.grid_shape[1]} cells this Refiner was compiled for (RefinerConfig.grid_shape)")
-        start = _as_pose(start, "start")
-        goal = _as_pose(goal, "goal")
+        start = as_pose(start, "start")
+        goal = as_pose(goal, "goal")
         local_goal(start, goal)
         if not isinstance(seed, BSplinePath):
             raise InputError(f"seed must be a BSplinePath, got {type(seed).__name__}")

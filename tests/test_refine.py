@@ -16,7 +16,7 @@ from nnwarmstart.errors import GoalError, InputError, NonFiniteError, ShapeError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
-from optimizer import STATUSES, Refiner, RefinerConfig
+from optimizer import REFINE_STATUSES, Refiner, RefinerConfig
 from optimizer.compiled import compile_functions
 from optimizer.field import gather, patch_values, spline_field
 from optimizer.fit import fit_reference, perturb
@@ -66,7 +66,7 @@ def test_curvature_limit_is_restored_and_start_curvature_kept(refiner):
 def test_walled_off_goal_is_a_result_not_an_exception(refiner):
     grid = OccupancyGrid.empty().with_box(9.0, 10.0, -13.0, 13.0)
     res = refiner.refine(grid, START, GOAL, naive())
-    assert res.status in STATUSES and res.status != "solved"
+    assert res.status in REFINE_STATUSES and res.status != "solved"
     assert not res.solved
     assert res.max_violation > 0.0
     assert isinstance(res.path, BSplinePath)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError, MapFileError
 from ..geometry import Pose
-from ..grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from ..grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 from .scenario import CATEGORIES, CATEGORY_NAMES, REFERENCE_POSES, Scenario
 
 #: Storage format version (bump when the layout of shards or manifest changes).
@@ -35,7 +35,7 @@ SPLITS: dict[str, tuple[int, int]] = {
 }
 DEFAULT_SHARD_SIZE = 1000
 MANIFEST = "manifest.json"
-_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)
+_ORIGIN = LOCAL_ORIGIN
 _CELLS = LOCAL_SIZE * LOCAL_SIZE
 
 

@@ -16,12 +16,11 @@ import numpy as np
 from scipy.ndimage import binary_dilation, binary_erosion, distance_transform_edt
 
 from ..footprint import Vehicle
-from ..grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE
+from ..grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
 
 RES = LOCAL_RESOLUTION
 N = LOCAL_SIZE
-OX = -LOCAL_REAR
-OY = -LOCAL_SIZE * LOCAL_RESOLUTION / 2
+OX, OY = LOCAL_ORIGIN
 #: x of column centres and y of row centres of the local window [m].
 XC = OX + (np.arange(N) + 0.5) * RES
 YC = OY + (np.arange(N) + 0.5) * RES
