@@ -1,7 +1,8 @@
 """Measurements of a scenario's reference path: exact clearance to the obstacles and quick sanity checks.
 
 These are the generator's own checks (numpy only); the evaluator's independent judge is
-``eval.feasibility.check_feasible``.
+``eval.feasibility.check_feasible``. Both use the one contact rule of :mod:`nnwarmstart.collision`:
+touching an occupied cell is a collision.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..collision import CONTACT_TOLERANCE, footprints_collide
 from ..footprint import Vehicle
 from .scenario import Scenario
 
@@ -103,8 +105,8 @@ def reference_problems(scenario: Scenario, vehicle: Vehicle | None = None, kappa
     corners = vehicle.corners(dense)
     if not np.all(scenario.grid.contains(corners.reshape(-1, 2))):
         problems.append("footprint leaves the map")
-    elif np.any(scenario.grid.occupied_at(corners.reshape(-1, 2))):
-        problems.append("a footprint corner lies on an occupied cell")
-    if reference_clearance(scenario, vehicle) <= 0.0:
+    elif np.any(footprints_collide(scenario.grid, vehicle, dense)):
+        problems.append("a footprint overlaps or touches an occupied cell")
+    if reference_clearance(scenario, vehicle) <= CONTACT_TOLERANCE:
         problems.append("footprint touches an occupied cell")
     return problems
