@@ -84,9 +84,12 @@ def random_case(seed: int, k: int) -> tuple[OccupancyGrid, object, np.ndarray, P
             smp = path.sample(n)
         fine = smp.poses[:, :3]
     occ = np.zeros((size, size), dtype=bool)
-    corners = V.corners(fine[:: max(fine.shape[0] // 60, 1)]).reshape(-1, 2)
-    pick = corners[rng.choice(corners.shape[0], size=int(rng.integers(1, 6)), replace=False)]
-    pick = pick + rng.normal(0.0, 0.03, pick.shape)
+    sub = fine[rng.choice(fine.shape[0], size=int(rng.integers(1, 3)))]
+    # cells beside the car's path, from touching distance to half a metre: a mix near contact
+    side = rng.choice([-1.0, 1.0], sub.shape[0]) * (0.5 * V.width + rng.uniform(-0.05, 0.8, sub.shape[0]))
+    along = rng.uniform(-V.rear, V.front, sub.shape[0])
+    c, s_ = np.cos(sub[:, 2]), np.sin(sub[:, 2])
+    pick = np.column_stack([sub[:, 0] + along * c - side * s_, sub[:, 1] + along * s_ + side * c])
     j = np.floor((pick[:, 0] - origin[0]) / res).astype(int)
     i = np.floor((pick[:, 1] - origin[1]) / res).astype(int)
     ok = (i >= 0) & (i < size) & (j >= 0) & (j < size)
