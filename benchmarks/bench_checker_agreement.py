@@ -10,8 +10,9 @@ computations that share no code with it:
 * ``truth``: the footprint rectangle placed every 2 mm along the true motion (the generating arcs, or the
   spline evaluated densely), its exact distance to the union of the occupied cells (``shapely.distance``);
   collision when that distance is at most ``CONTACT_TOLERANCE``. The checker must never accept a case the
-  truth rejects; it may reject a case within ``--band`` of contact (its swept hulls are conservative by the
-  sweep allowance, under 1 mm), which is reported apart.
+  truth rejects; it may reject a case within the near-contact band (``--band``, or twice the case's largest
+  sweep allowance when that is more: its swept hulls are conservative by about the allowance, under 1 mm on
+  paths the car can drive, centimetres on splines whose curvature changes fast), reported apart.
 * ``same rule``: shapely polygons of exactly the footprints and grown swept hulls the checker tests,
   against the cells; a check of the polygon geometry (fcl and the separating-axis test) alone.
 
@@ -122,7 +123,7 @@ def judge(seed: int, k: int) -> dict[str, object]:
     hulls = shapely.convex_hull(shapely.multipoints(sweep_polygons(V, tr.foot, grow)))
     d_rule = float(min(np.min(shapely.distance(_footprints(tr.foot), cells)), np.min(shapely.distance(hulls, cells))))
     return {"kind": "spline" if isinstance(path, BSplinePath) else "poses", "checker": checker,
-            "d_true": d_true, "d_rule": d_rule}
+            "d_true": d_true, "d_rule": d_rule, "allowance": float(np.max(grow, initial=0.0))}
 
 
 def run_shapely(n: int, seed: int, band: float) -> None:
@@ -134,7 +135,8 @@ def run_shapely(n: int, seed: int, band: float) -> None:
     d_rule = np.array([r["d_rule"] for r in rows])
     truth = d_true <= tol
     false_accept = ~checker & truth
-    in_band = (d_true > tol) & (d_true <= band)
+    allowance = np.array([r["allowance"] for r in rows])
+    in_band = (d_true > tol) & (d_true <= np.maximum(band, 2.0 * allowance))
     outside = ~in_band
     agree = checker == truth
     rule_clear = (d_rule < 0.5 * tol) | (d_rule > 3 * tol)
@@ -143,7 +145,7 @@ def run_shapely(n: int, seed: int, band: float) -> None:
           f"{sum(r['kind'] == 'poses' for r in rows)} pose arrays): {truth.mean():.1%} collide, "
           f"{np.mean(d_true <= 0.01):.1%} within 1 cm of contact; {time.perf_counter() - t0:.0f} s")
     print(f"truth (footprints every 2 mm along the true motion, shapely): agreement {agree[outside].mean():.2%} "
-          f"on {outside.sum()} cases outside the {band * 1e3:.1f} mm band; false accepts {false_accept.sum()} "
+          f"on {outside.sum()} cases outside the near-contact band; false accepts {false_accept.sum()} "
           f"(of {n}); {in_band.sum()} cases in the band, of which the checker rejects {checker[in_band].sum()}")
     print(f"same rule (shapely on the checker's footprints and grown hulls): agreement "
           f"{rule_agree[rule_clear].mean():.2%} on {rule_clear.sum()} cases ({(~rule_clear).sum()} within the "
