@@ -50,13 +50,9 @@ def _arc_motion(rng: np.random.Generator, start: np.ndarray, n_seg: int, spacing
         k = float(rng.uniform(-1.0, 1.0) * V.kappa_max) if rng.random() < 0.8 else 0.0
         m = max(int(math.ceil(spacing / fine_step)), 1)
         u = np.arange(1, m + 1) * (spacing / m)
-        th = p[2] + k * u
-        if abs(k) > 1e-12:
-            x = p[0] + (np.sin(th) - math.sin(p[2])) / k
-            y = p[1] - (np.cos(th) - math.cos(p[2])) / k
-        else:
-            x, y = p[0] + u * math.cos(p[2]), p[1] + u * math.sin(p[2])
-        seg = np.column_stack([x, y, th])
+        half = 0.5 * k * u
+        chord = u * np.sinc(half / math.pi)  # 2 sin(k u / 2) / k, stable as k -> 0
+        seg = np.column_stack([p[0] + chord * np.cos(p[2] + half), p[1] + chord * np.sin(p[2] + half), p[2] + k * u])
         fine.append(seg)
         p = seg[-1].copy()
         nodes.append(p)

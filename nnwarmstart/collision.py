@@ -77,6 +77,7 @@ class CellBoxes:
         boxes = np.array(merged_boxes(grid.occupied), dtype=np.float64).reshape(-1, 4)
         self.lo = np.column_stack([ox + boxes[:, 2] * r, oy + boxes[:, 0] * r])
         self.hi = np.column_stack([ox + boxes[:, 3] * r, oy + boxes[:, 1] * r])
+        self.centre, self.half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
         self.extent = grid.extent
         self.resolution, self.origin = r, (ox, oy)
         self.height, self.width = grid.shape
@@ -164,8 +165,7 @@ def polygons_collide(grid: "OccupancyGrid", polygons: Any, tolerance: float = CO
     proj = np.einsum("cvk,cak->cav", poly[cand], axes)  # (C, A, V)
     pmin, pmax = proj.min(-1), proj.max(-1)
     ax = axes[pi]  # (Q, A, 2)
-    centre = 0.5 * (boxes.lo[bi] + boxes.hi[bi])
-    half = 0.5 * (boxes.hi[bi] - boxes.lo[bi])
+    centre, half = boxes.centre[bi], boxes.half[bi]
     c = np.einsum("qak,qk->qa", ax, centre)
     reach = np.abs(ax[..., 0]) * half[:, None, 0] + np.abs(ax[..., 1]) * half[:, None, 1]
     gap = np.maximum(c - reach - pmax[pi], pmin[pi] - c - reach)
@@ -235,7 +235,28 @@ def footprints_collide(grid: "OccupancyGrid", vehicle: "Vehicle", poses: Any) ->
     return polygons_collide(grid, vehicle.corners(p))
 
 
-def rectangle_collides(grid: "OccupancyGrid", corners: Any) -> bool:
-    """Whether the rectangle ``corners`` (4, 2) [m] collides with an occupied cell or leaves the map."""
+def rectangle_collides(grid: "OccupancyGrid", corners: Any, tolerance: float = CONTACT_TOLERANCE) -> bool:
+    """Whether the rectangle ``corners`` (4, 2) [m], in order around it, collides with an occupied cell or
+    leaves the map. The same rule and result as :func:`polygons_collide` with fewer array operations (a
+    rectangle needs only its two edge normals and x, y as separating axes), for one footprint at a time."""
     c = as_float_array(corners, "corners", shape=(4, 2))
-    return bool(not polygons_inside(grid, c)[0] or polygons_collide(grid, c)[0])
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    xmin, xmax, ymin, ymax = grid.extent
+    if lo[0] < xmin or hi[0] > xmax or lo[1] < ymin or hi[1] > ymax:
+        return True
+    boxes = cell_boxes(grid)
+    if boxes.lo.shape[0] == 0 or not boxes.near(lo[None], hi[None])[0]:
+        return False
+    pad = tolerance + 1e-12
+    cand = np.flatnonzero((boxes.lo[:, 0] <= hi[0] + pad) & (boxes.hi[:, 0] >= lo[0] - pad)
+                          & (boxes.lo[:, 1] <= hi[1] + pad) & (boxes.hi[:, 1] >= lo[1] - pad))
+    if cand.size == 0:
+        return False
+    e1, e2 = c[1] - c[0], c[3] - c[0]
+    axes = np.array([[1.0, 0.0], [0.0, 1.0], [-e1[1], e1[0]], [-e2[1], e2[0]]])
+    axes[2:] /= np.hypot(axes[2:, 0], axes[2:, 1])[:, None]
+    proj = c @ axes.T  # (4 vertices, 4 axes)
+    mid = boxes.centre[cand] @ axes.T
+    reach = boxes.half[cand] @ np.abs(axes).T
+    gap = np.maximum(mid - reach - proj.max(axis=0), proj.min(axis=0) - mid - reach)
+    return bool(np.any(np.all(gap <= tolerance, axis=1)))
