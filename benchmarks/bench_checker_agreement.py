@@ -13,8 +13,9 @@ computations that share no code with it:
   truth rejects; it may reject a case within the near-contact band (``--band``, or twice the case's largest
   sweep allowance when that is more: its swept hulls are conservative by about the allowance, under 1 mm on
   paths the car can drive, centimetres on splines whose curvature changes fast), reported apart.
-* ``same rule``: shapely polygons of exactly the footprints and grown swept hulls the checker tests,
-  against the cells; a check of the polygon geometry (fcl and the separating-axis test) alone.
+* ``same rule``: shapely polygons of exactly the footprints and grown swept hulls the checker tests
+  (a hull that touches a cell is re-tested as 16 shorter steps, as the checker does), against the cells;
+  a check of the polygon geometry (fcl and the separating-axis test) alone.
 
 ``--against sdf``: the earlier comparison with the SDF judgement of the losses (``feasible_by_sdf``).
 The machine's load average is printed: the run time is not the point here.
@@ -31,7 +32,7 @@ import numpy as np
 import shapely
 
 from eval import check_feasible
-from eval.feasibility import trace
+from eval.feasibility import substeps, trace
 from nnwarmstart.bspline import BSplinePath, tree_path
 from nnwarmstart.collision import CONTACT_TOLERANCE, sweep_allowance, sweep_polygons
 from nnwarmstart.footprint import Vehicle
@@ -106,6 +107,10 @@ def _footprints(poses: np.ndarray):
     return shapely.polygons(V.corners(poses))
 
 
+def _hulls(vertices: np.ndarray):
+    return shapely.convex_hull(shapely.multipoints(vertices))
+
+
 def judge(seed: int, k: int) -> dict[str, object]:
     """The checker's verdict and the two shapely verdicts for case ``k``."""
     grid, path, fine, start, goal = random_case(seed, k)
@@ -116,8 +121,12 @@ def judge(seed: int, k: int) -> dict[str, object]:
     d_true = float(np.min(shapely.distance(_footprints(fine), cells)))
     tr = trace(path, 0.1, V.kappa_max)
     grow = sweep_allowance(V, np.diff(tr.foot_s), tr.step_kappa, tr.step_dkappa)
-    hulls = shapely.convex_hull(shapely.multipoints(sweep_polygons(V, tr.foot, grow)))
-    d_rule = float(min(np.min(shapely.distance(_footprints(tr.foot), cells)), np.min(shapely.distance(hulls, cells))))
+    d_foot = shapely.distance(_footprints(tr.foot), cells)
+    d_hull = shapely.distance(_hulls(sweep_polygons(V, tr.foot, grow)), cells)
+    d_rule = float(np.min(d_foot))
+    for k in np.flatnonzero((d_hull <= CONTACT_TOLERANCE) & (d_foot[:-1] > CONTACT_TOLERANCE) & (d_foot[1:] > CONTACT_TOLERANCE)):
+        sub, g = substeps(path, tr, int(k), V)  # the checker re-tests such a step as 16 shorter ones
+        d_rule = min(d_rule, float(np.min(shapely.distance(_hulls(sweep_polygons(V, sub, g)), cells))))
     return {"kind": "spline" if isinstance(path, BSplinePath) else "poses", "checker": checker,
             "d_true": d_true, "d_rule": d_rule, "allowance": float(np.max(grow, initial=0.0))}
 

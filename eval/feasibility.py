@@ -42,6 +42,7 @@ _ZERO_CHORD = 1e-12  # [m] segments shorter than this are duplicate poses
 _REFINE_ROUNDS = 2  # zoom rounds when refining a local curvature maximum of a spline
 _REFINE_POINTS = 65  # parameter values per round
 _SPLINE_DKAPPA_SAFETY = 2.0  # factor on a spline's sampled curvature rate in the sweep allowance
+_SUBSTEPS = 16  # a step whose grown hull collides is re-tested as this many shorter steps
 
 #: Largest distance [m] between consecutive poses of a pose-array plan that the checker judges.
 MAX_POSE_GAP = 0.4
@@ -81,7 +82,8 @@ class Trace(NamedTuple):
     ``sideways``: (s, angle) pairs where the heading disagrees with the direction of travel;
     first and last pose (x, y, theta); total ``length`` [m]; between consecutive footprints, bounds on
     ``|kappa|`` (``step_kappa``, K-1) [1/m] and ``|dkappa/ds|`` (``step_dkappa``, K-1) [1/m^2] for the
-    sweep allowance; ``sparse``: (s, gap [m]) of pose-array segments longer than :data:`MAX_POSE_GAP`."""
+    sweep allowance; ``sparse``: (s, gap [m]) of pose-array segments longer than :data:`MAX_POSE_GAP`;
+    ``foot_t``: spline parameters of the footprints (None for pose arrays)."""
 
     foot: np.ndarray
     foot_s: np.ndarray
@@ -95,6 +97,7 @@ class Trace(NamedTuple):
     step_kappa: np.ndarray
     step_dkappa: np.ndarray
     sparse: tuple[np.ndarray, np.ndarray]
+    foot_t: np.ndarray | None = None
 
 
 def _thin(s: np.ndarray, max_spacing: float) -> np.ndarray:
@@ -175,7 +178,8 @@ def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Tra
     empty = np.empty(0)
     return Trace(poses[keep, :3], smp.s[keep], np.concatenate([smp.kappa, ref_k, seg_k]),
                  np.concatenate([smp.s, ref_s, seg_s]), smp.s[:-1][rev], (empty, empty),
-                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)), step_k, step_dk, (empty, empty))
+                 poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)), step_k, step_dk, (empty, empty),
+                 smp.t[keep])
 
 
 def trace_poses(poses: np.ndarray, max_spacing: float, motion_tol: float) -> Trace:
@@ -223,6 +227,32 @@ def trace_poses(poses: np.ndarray, max_spacing: float, motion_tol: float) -> Tra
                  poses[0, :3].copy(), poses[-1, :3].copy(), float(np.sum(arc)),
                  np.where(np.isfinite(seg_k), seg_k, 0.0)[seg], np.zeros(seg.size),
                  (s_nodes[:-1][sparse], chord[sparse]))
+
+
+def substeps(path: Any, tr: Trace, k: int, vehicle: Vehicle, motion_tol: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """The step between footprints ``k`` and ``k+1`` of ``tr`` as :data:`_SUBSTEPS` shorter steps: poses
+    (n+1, 3) on the plan's motion and the sweep allowance [m] of each short step (n,).
+
+    The hull of two footprints that turn by ``dtheta`` relative to each other also covers a notch the car
+    never sweeps (about ``length * |dtheta| / 4`` deep: 1 cm on a tight turn at 0.1 m); shorter steps make it
+    16 times shallower while their grown hulls still contain the true sweep, so the test stays conservative.
+    """
+    n = _SUBSTEPS
+    if tr.foot_t is not None:
+        t = np.linspace(tr.foot_t[k], tr.foot_t[k + 1], n + 1)
+        d1 = path.evaluate(t, 1)
+        sub = np.column_stack([path.evaluate(t, 0), np.arctan2(d1[:, 1], d1[:, 0])])
+    else:
+        ds = tr.foot_s[k + 1] - tr.foot_s[k]
+        sub = trace_poses(tr.foot[k: k + 2], max(ds / n, 1e-9), motion_tol).foot
+    steps = 1.01 * np.hypot(*np.diff(sub[:, :2], axis=0).T)  # arc lengths: chords plus a margin (arc/chord - 1 < 1e-5)
+    return sub, sweep_allowance(vehicle, steps, tr.step_kappa[k], tr.step_dkappa[k])
+
+
+def _step_collides(path: Any, tr: Trace, k: int, grid: OccupancyGrid, vehicle: Vehicle, motion_tol: float) -> bool:
+    """Whether the step between footprints ``k`` and ``k+1`` collides, judged as its :func:`substeps`."""
+    sub, grow = substeps(path, tr, k, vehicle, motion_tol)
+    return bool(np.any(polygons_collide(grid, sweep_polygons(vehicle, sub, grow))))
 
 
 def _pose_error(a: np.ndarray, b: Pose) -> tuple[float, float]:
@@ -297,7 +327,10 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
         hulls = sweep_polygons(vehicle, tr.foot, grow)
         seg_s = tr.foot_s[:-1]
         fail(~polygons_inside(grid, hulls) & ~off[:-1] & ~off[1:], seg_s, "swept area leaves the map between footprints")
-        fail(polygons_collide(grid, hulls) & ~hit[:-1] & ~hit[1:], seg_s, "collision between footprints")
+        between = polygons_collide(grid, hulls) & ~hit[:-1] & ~hit[1:]
+        for k in np.flatnonzero(between):
+            between[k] = _step_collides(path, tr, k, grid, vehicle, motion_tol)
+        fail(between, seg_s, "collision between footprints")
     abs_k = np.abs(tr.kappa)
     max_k = float(np.max(abs_k)) if abs_k.size else 0.0
     bad = abs_k > vehicle.kappa_max + kappa_tol
