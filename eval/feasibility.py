@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from nnwarmstart.bspline import DEFAULT_SAMPLES, BSplinePath, curvature
-from nnwarmstart.collision import polygons_collide, polygons_inside, sweep_allowance, sweep_polygons
+from nnwarmstart.collision import footprints_collide, polygons_collide, polygons_inside, sweep_allowance, sweep_polygons
 from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
@@ -287,9 +287,10 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
                    heading_tol: float = 1e-3, motion_tol: float = 0.05, clearance: bool = False) -> Feasibility:
     """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as DESIGN 7 says.
 
-    Footprints [at most ``max_spacing`` m apart] against the occupied cells (python-fcl boxes) and the map
-    bounds, and the area swept between consecutive footprints (grown convex hulls, exact polygon test of
-    :mod:`nnwarmstart.collision`); touching counts as a collision. ``|kappa| <= vehicle.kappa_max +
+    Footprints [at most ``max_spacing`` m apart] and the area swept between consecutive footprints (grown
+    convex hulls) against the occupied cells and the map bounds, with the exact polygon test of
+    :mod:`nnwarmstart.collision` (touching counts as a collision; python-fcl, tested to agree, gives the
+    clearance). ``|kappa| <= vehicle.kappa_max +
     kappa_tol`` [1/m] at every curvature sample and between samples; first pose within ``pos_tol`` [m] /
     ``heading_tol`` [rad] of ``start``, last pose of ``goal``; no reversal. Pose arrays are judged on the
     circular arcs between their poses (see the module docstring): the headings at both ends of every
@@ -303,7 +304,6 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     tr = trace(path, max_spacing, vehicle.kappa_max, motion_tol)
     reasons: list[str] = []
     fail_s: list[float] = []
-    world = world_for(grid)
 
     def fail(mask: np.ndarray, s: np.ndarray, what: str) -> None:
         if np.any(mask):
@@ -317,8 +317,8 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
         reasons.append(f"too sparse to judge: poses {sparse_gap[0]:.2f} m apart at s = {sparse_s[0]:.2f} m "
                        f"({sparse_s.size} gaps over {MAX_POSE_GAP} m; give poses at most {MAX_POSE_GAP} m apart)")
         fail_s.append(float(sparse_s[0]))
-    off = ~world.inside_map(tr.foot, vehicle)
-    hit = world.collides(tr.foot, vehicle)
+    off = ~polygons_inside(grid, vehicle.corners(tr.foot))
+    hit = footprints_collide(grid, vehicle, tr.foot)
     fail(off, tr.foot_s, "off the map")
     fail(hit, tr.foot_s, "collision")
     if tr.foot.shape[0] > 1:
@@ -356,6 +356,6 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     end_err = _pose_error(tr.last, goal)
     if end_err[0] > pos_tol or end_err[1] > heading_tol:
         reasons.append(f"end pose misses the goal by {end_err[0]:.3f} m / {end_err[1]:.3f} rad")
-    min_clear = world.min_clearance(tr.foot, vehicle)[0] if clearance else None
+    min_clear = world_for(grid).min_clearance(tr.foot, vehicle)[0] if clearance else None
     return Feasibility(not reasons, tuple(reasons), min(fail_s) if fail_s else None, tr.length, max_k,
                        int(tr.foot.shape[0]), start_err, end_err, min_clear)

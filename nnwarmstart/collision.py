@@ -10,10 +10,12 @@ the closed rectangle the grid covers (reaching the map's edge is allowed; the ma
 occupied cell).
 
 The planner's start/goal checks (``OccupancyGrid.rectangle_collides``), the scenario generator's checks
-and the evaluator's checker (``eval.feasibility``) all apply this rule. The evaluator's python-fcl world
-(``eval.collision``) applies the same rule to the footprint rectangles (its boxes grown by the
-tolerance) as a second, independent implementation; fcl stays in ``eval`` because it is an optional
-dependency the core must not need.
+and the evaluator's checker (``eval.feasibility``) all apply this rule with this module. The evaluator's
+python-fcl world (``eval.collision``: exact clearance distances, the OMPL baselines' validity checks)
+applies the same rule to footprint rectangles (its boxes grown by the tolerance), a second implementation
+that the tests hold to agree with this one. fcl stays in ``eval`` because it is an evaluation dependency
+the core must not need, and the checker's verdicts come from here because one vectorised test of all
+footprints and swept hulls is faster than fcl's per-pose calls from Python.
 
 Implementation: the occupied cells are merged into axis-aligned boxes (:func:`merged_boxes`, exactly
 their union); a convex polygon given by its vertices collides with a box unless some axis separates
@@ -161,17 +163,37 @@ def polygons_collide(grid: "OccupancyGrid", polygons: Any, tolerance: float = CO
     pi, bi = np.nonzero(hit)
     if pi.size == 0:
         return out
-    axes = _axes(poly[cand])  # (C, A, 2)
-    proj = np.einsum("cvk,cak->cav", poly[cand], axes)  # (C, A, V)
+    sub = poly[cand]
+    # Stage 1: the normals of the first two edges (for footprints and hulls: the first car's own axes) and
+    # x, y separate most pairs; stage 2 tries every vertex pair's normal on the pairs left.
+    quick = _unit_rows(np.stack([sub[:, 1] - sub[:, 0], sub[:, 2] - sub[:, 1]], axis=1))
+    quick = np.stack([-quick[..., 1], quick[..., 0]], -1)
+    keep = _overlapping(sub, quick, pi, bi, boxes, tolerance)
+    pi, bi = pi[keep], bi[keep]
+    if pi.size:
+        touching = _overlapping(sub, _axes(sub), pi, bi, boxes, tolerance)
+        np.logical_or.at(out, cand[pi], touching)
+    return out
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    norm = np.hypot(v[..., 0], v[..., 1])
+    u = v / np.where(norm > 1e-12, norm, 1.0)[..., None]
+    u[norm <= 1e-12] = (0.0, 1.0)
+    return u
+
+
+def _overlapping(poly: np.ndarray, axes: np.ndarray, pi: np.ndarray, bi: np.ndarray, boxes: CellBoxes,
+                 tolerance: float) -> np.ndarray:
+    """Boolean (Q,): no axis of ``axes`` (C, A, 2) separates polygon ``pi`` from box ``bi`` by more than ``tolerance``."""
+    proj = np.einsum("cvk,cak->cav", poly, axes)  # (C, A, V)
     pmin, pmax = proj.min(-1), proj.max(-1)
     ax = axes[pi]  # (Q, A, 2)
     centre, half = boxes.centre[bi], boxes.half[bi]
     c = np.einsum("qak,qk->qa", ax, centre)
     reach = np.abs(ax[..., 0]) * half[:, None, 0] + np.abs(ax[..., 1]) * half[:, None, 1]
     gap = np.maximum(c - reach - pmax[pi], pmin[pi] - c - reach)
-    touching = ~np.any(gap > tolerance, axis=1)
-    np.logical_or.at(out, cand[pi], touching)
-    return out
+    return ~np.any(gap > tolerance, axis=1)
 
 
 def polygons_inside(grid: "OccupancyGrid", polygons: Any) -> np.ndarray:
