@@ -9,7 +9,7 @@ noise of sigma metres on its inner control points: a worse network), and ``netwo
 network's output: ``--weights`` or the bundled weights). Per seed kind it reports the
 median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's spline
 field; the grid's SDF is computed beforehand, once per map, and timed apart), the IPOPT call alone, iterations, status counts, and how many ``solved`` paths pass the exact checker
-(``eval.feasibility.check_feasible``, DESIGN 7). The machine's load average is printed: timings on a
+(``eval.feasibility.check_feasible``, docs/design.md §7). The machine's load average is printed: timings on a
 shared machine are noisy, CPU time less so.
 """
 

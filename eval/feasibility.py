@@ -1,4 +1,4 @@
-"""The exact feasibility judge of DESIGN 7, independent of the losses and of the optimizer.
+"""The exact feasibility judge of docs/design.md §7, independent of the losses and of the optimizer.
 
 A plan is feasible when, sampled densely along its length (footprints at most ``max_spacing``
 apart, curvature at the 1024 curvature samples and between them), neither the footprint rectangles
@@ -285,7 +285,7 @@ def trace(path: Any, max_spacing: float = 0.1, kappa_max: float = 0.227, motion_
 def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose, goal: Pose, *,
                    max_spacing: float = 0.1, kappa_tol: float = 1e-3, pos_tol: float = 1e-3,
                    heading_tol: float = 1e-3, motion_tol: float = 0.05, clearance: bool = False) -> Feasibility:
-    """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as DESIGN 7 says.
+    """Judge ``path`` (a BSplinePath or poses (M, 3|4) in the grid's frame) exactly, as docs/design.md §7 says.
 
     Footprints [at most ``max_spacing`` m apart] and the area swept between consecutive footprints (grown
     convex hulls) against the occupied cells and the map bounds, with the exact polygon test of

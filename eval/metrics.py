@@ -186,7 +186,7 @@ def _finite(values: Iterable[Any]) -> np.ndarray:
 
 
 def accuracy(feasible: Sequence[bool]) -> float:
-    """Fraction of problems with a feasible plan (DESIGN 7); NaN for no problems."""
+    """Fraction of problems with a feasible plan (docs/design.md §7); NaN for no problems."""
     flags = [bool(f) for f in feasible]
     return float(np.mean(flags)) if flags else math.nan
 

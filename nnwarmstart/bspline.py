@@ -290,7 +290,7 @@ def default_tangent_length(chord: Any, n_ctrl: int) -> Any:
 
 
 def start_offset_for_curvature(kappa0: Any, a: Any, knots: np.ndarray, degree: int) -> Any:
-    """Lateral offset ``c`` of ``P2`` that gives start curvature ``kappa0`` (DESIGN 4):
+    """Lateral offset ``c`` of ``P2`` that gives start curvature ``kappa0`` (docs/design.md §4):
     ``kappa(0) = (n-1) c u1 / (n a^2 u2)`` with ``u1, u2`` the first two non-zero knots."""
     u1 = knots[degree + 1] - knots[0]
     u2 = knots[degree + 2] - knots[0] if len(knots) > degree + 2 else u1
@@ -317,7 +317,7 @@ def boundary_points(goal: Any, kappa0: Any, a: Any, d: Any, knots: np.ndarray, d
 
 def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree: int = DEFAULT_DEGREE,
                         tangent_scale: float | None = None) -> Any:
-    """The paper's binary-tree construction (DESIGN 4), batched, numpy or differentiable torch.
+    """The paper's binary-tree construction (docs/design.md §4), batched, numpy or differentiable torch.
 
     ``goal`` (..., 3) in the start's frame, ``kappa0`` (...), ``phi`` (..., 2(2**D - 1)) in (-1, 1),
     consumed breadth-first. Returns control points (..., 2**D + 4, 2) in metric start-frame

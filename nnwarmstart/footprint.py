@@ -14,7 +14,7 @@ from .errors import InputError, check_finite_scalar
 
 @dataclass(frozen=True)
 class Vehicle:
-    """A car-like vehicle; lengths in metres, curvature in 1/m. Defaults: the paper's car (DESIGN 3).
+    """A car-like vehicle; lengths in metres, curvature in 1/m. Defaults: the paper's car (docs/design.md §3).
 
     The reference point is the centre of the rear axle. ``front_overhang`` is measured from the
     front axle to the front bumper, ``rear_overhang`` from the rear axle to the rear bumper.

@@ -1,6 +1,6 @@
 """Occupancy grids (ROS convention), their signed distance field, file formats and local windows.
 
-Convention (DESIGN 2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
+Convention (docs/design.md §2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
 covers ``x in [ox + j*res, ox + (j+1)*res)`` and ``y in [oy + i*res, oy + (i+1)*res)``.
 Images have row 0 at the top, so readers and writers flip them, as ROS ``map_server`` does.
 """
@@ -20,7 +20,7 @@ from ._array import array_module, is_torch
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
 from .geometry import Pose, to_world
 
-#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
+#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (docs/design.md §2).
 LOCAL_SIZE = 128
 LOCAL_RESOLUTION = 0.2
 LOCAL_REAR = 1.4
@@ -182,7 +182,7 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- local window
     def local(self, start: Pose, size: int = LOCAL_SIZE, resolution: float = LOCAL_RESOLUTION,
               rear: float = LOCAL_REAR, supersample: int = 3, outside_occupied: bool = True) -> "OccupancyGrid":
-        """Resample this map into ``start``'s frame as the network expects (DESIGN 2).
+        """Resample this map into ``start``'s frame as the network expects (docs/design.md §2).
 
         The result is ``size x size`` cells of ``resolution`` metres with the car at the origin
         heading +x, ``rear`` metres from the rear edge and centred across. A local cell is

@@ -1,4 +1,4 @@
-"""The paper's training loss (DESIGN 6), batched and differentiable, plus a fast SDF-based judgement.
+"""The paper's training loss (docs/design.md §6), batched and differentiable, plus a fast SDF-based judgement.
 
 ``L = L_curv + L_coll + w_sdf * L_sdf + s * gamma * L_tcurv`` per scenario, where
 
@@ -14,7 +14,7 @@
   samples. ``sigma`` carries no gradient; it is judged from the bilinear SDF (see below).
 * ``L_sdf = sum_i sum_p max(margin - sdf(p_i), 0) * l_i`` over points ``p`` on the footprint outline: a
   hinge on the signed distance field, so a colliding path feels a gradient out of the obstacle even
-  where the reference pull is weak (our addition, DESIGN 6 last sentence).
+  where the reference pull is weak (our addition, docs/design.md §6 last sentence).
 * ``s = 1`` only for scenarios with ``L_curv + L_coll == 0`` (detached gate), ``gamma = 0.1``.
 
 Cost control (the loss runs on ~1e5 poses per batch on a 2-core CPU): every collision sample is
@@ -47,7 +47,7 @@ from .footprint import Vehicle, place_body_points
 from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, bilinear_batch
 
 
-#: Curvature tolerance of the feasibility rule (DESIGN 7) [1/m].
+#: Curvature tolerance of the feasibility rule (docs/design.md §7) [1/m].
 KAPPA_TOLERANCE = 1e-3
 
 
@@ -225,7 +225,7 @@ def feasible_by_sdf(ctrl: Any, sdf: Any, vehicle: Vehicle | None = None, samples
 
     Poses whose 8-disc cover is clear are free without looking at the outline (the discs contain the
     rectangle), so only the few poses near obstacles cost the fine outline test. An approximation of
-    the exact checker of DESIGN 7 (``eval``), good as a training-time proxy: the bilinear SDF is not the
+    the exact checker of docs/design.md §7 (``eval``), good as a training-time proxy: the bilinear SDF is not the
     exact distance to the cells' boxes, so paths within a few centimetres of a cell may be judged
     differently."""
     import torch

@@ -1,10 +1,10 @@
 """The planner network: (local map, start curvature, goal) -> tree outputs ``phi`` -> B-spline control points.
 
-A small CNN replaces the paper's 10.5 M-parameter network (DESIGN 5): a strided "patchify" convolution
+A small CNN replaces the paper's 10.5 M-parameter network (docs/design.md §5): a strided "patchify" convolution
 turns the 128 x 128 map into 32 x 32 cells of 0.8 m at once, three stride-2 convolutions bring it to
 4 x 4, and one dense layer summarises it; a pose MLP encodes the goal and the start curvature; the
 fused features give ``2 * (2**D - 1)`` tanh outputs that :func:`nnwarmstart.bspline.tree_control_points`
-turns into control points (DESIGN 4). Everything downstream of the encoder is the shared, differentiable
+turns into control points (docs/design.md §4). Everything downstream of the encoder is the shared, differentiable
 core geometry, so training backpropagates the path loss straight into the weights.
 """
 
@@ -83,7 +83,7 @@ class PlannerNet(nn.Module):
 
     Inputs follow the dataset contract: ``occupied`` (B, 128, 128) uint8/bool, ``sdf`` (B, 128, 128)
     float [m] (only when ``use_sdf``), ``goal`` (B, 3) x, y [m], theta [rad] in the start frame,
-    ``kappa0`` (B,) [1/m]. The map window is the paper's (DESIGN 2).
+    ``kappa0`` (B,) [1/m]. The map window is the paper's (docs/design.md §2).
     """
 
     def __init__(self, depth: int = 3, width: int = 32, hidden: int = 256, use_sdf: bool = True, patch: int = 4,
@@ -106,7 +106,7 @@ class PlannerNet(nn.Module):
             nn.Linear(hidden, hidden // 2), nn.ReLU(),
             nn.Linear(hidden // 2, n_outputs(depth)),
         )
-        with torch.no_grad():  # start near phi = 0: the smooth naive tree path (DESIGN 4)
+        with torch.no_grad():  # start near phi = 0: the smooth naive tree path (docs/design.md §4)
             self.head[-1].weight.mul_(0.1)
             self.head[-1].bias.zero_()
 

@@ -366,7 +366,7 @@ def write_history(rows: Iterable[Mapping[str, Any]], out_dir: Path) -> None:
     ax1.set_xlabel("epoch")
     ax1.set_ylabel("mean loss")
     ax1.legend()
-    ax2.plot(ep, [100 * r["val_accuracy"] for r in rows], "o-", label="judge (DESIGN 7)")
+    ax2.plot(ep, [100 * r["val_accuracy"] for r in rows], "o-", label="judge (docs/design.md §7)")
     ax2.plot(ep, [100 * r["val_accuracy_sdf"] for r in rows], "--", label="SDF proxy")
     ax2.set_xlabel("epoch")
     ax2.set_ylabel("validation accuracy [%]")

@@ -1,4 +1,4 @@
-"""The exact feasibility checker (DESIGN 7): collisions, map bounds, curvature, end poses, reversal."""
+"""The exact feasibility checker (docs/design.md §7): collisions, map bounds, curvature, end poses, reversal."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Every generated reference path passes the evaluator's exact feasibility judge (DESIGN 7)."""
+"""Every generated reference path passes the evaluator's exact feasibility judge (docs/design.md §7)."""
 
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval", help="compare network, refined and classical planners on the same scenarios",
         description="Run each method on the same scenarios, judge every plan with the exact feasibility "
-                    "checker (DESIGN 7), print a table like the paper's Table I with a per-category "
+                    "checker (docs/design.md §7), print a table like the paper's Table I with a per-category "
                     "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
     p.add_argument("--split", choices=["train", "val", "test"], default="test",

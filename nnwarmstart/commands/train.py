@@ -1,7 +1,7 @@
 """``nnws train``: train the planner network from a YAML config, judging validation accuracy exactly.
 
 A command is a facade, so it may join the core with ``eval``: it hands the training loop a judge that
-runs the exact feasibility checker of DESIGN 7 on every validation plan.
+runs the exact feasibility checker of docs/design.md §7 on every validation plan.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "train", help="train the planner network",
         description="Train PlannerNet with the paper's loss (Adam, lr 5e-4, batch 128 by default) on the scenario "
                     "shards named in the config. Per epoch it logs train loss, validation loss and validation "
-                    "accuracy (exact checker of DESIGN 7) to DIR/history.csv and DIR/learning_curve.png, keeps "
+                    "accuracy (exact checker of docs/design.md §7) to DIR/history.csv and DIR/learning_curve.png, keeps "
                     "DIR/best.pt (best validation accuracy) and DIR/last.pt (every epoch and every "
                     "checkpoint_every steps, for --resume).")
     p.add_argument("--config", required=True, metavar="FILE", help="YAML config with sections data, network, loss, training "

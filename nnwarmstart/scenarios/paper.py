@@ -1,4 +1,4 @@
-"""Reader for the paper's dataset format (DESIGN 8) into :class:`Scenario` objects.
+"""Reader for the paper's dataset format (docs/design.md §8) into :class:`Scenario` objects.
 
 ``data/{train,val,test}/all/<name>.png`` is a map image (grey values above 0.5 are free, others are
 obstacles) whose pixel centres sit at ``x = (120 - r) * 0.2``, ``y = (64 - c) * 0.2`` for row ``r``,
