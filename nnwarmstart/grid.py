@@ -1,6 +1,6 @@
 """Occupancy grids (ROS convention), their signed distance field, file formats and local windows.
 
-Convention (DESIGN 2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
+Convention (docs/design.md §2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
 covers ``x in [ox + j*res, ox + (j+1)*res)`` and ``y in [oy + i*res, oy + (i+1)*res)``.
 Images have row 0 at the top, so readers and writers flip them, as ROS ``map_server`` does.
 
@@ -25,10 +25,15 @@ from ._array import array_module, is_torch
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
 from .geometry import Pose, to_world
 
-#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
+#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (docs/design.md §2).
 LOCAL_SIZE = 128
 LOCAL_RESOLUTION = 0.2
 LOCAL_REAR = 1.4
+#: Origin (x, y) [m] of the local window in the start's frame: its lower-left corner.
+LOCAL_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)
+#: ``(xmin, xmax, ymin, ymax)`` [m] of the local window in the start's frame.
+LOCAL_EXTENT = (LOCAL_ORIGIN[0], LOCAL_ORIGIN[0] + LOCAL_SIZE * LOCAL_RESOLUTION,
+                LOCAL_ORIGIN[1], LOCAL_ORIGIN[1] + LOCAL_SIZE * LOCAL_RESOLUTION)
 
 
 class MapAssumptionWarning(UserWarning):
@@ -83,7 +88,7 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- constructors
     @classmethod
     def empty(cls, shape: tuple[int, int] = (LOCAL_SIZE, LOCAL_SIZE), resolution: float = LOCAL_RESOLUTION,
-              origin: tuple[float, float] = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)) -> "OccupancyGrid":
+              origin: tuple[float, float] = LOCAL_ORIGIN) -> "OccupancyGrid":
         """An obstacle-free grid; defaults to the paper's local window."""
         return cls(np.zeros(shape, dtype=bool), resolution, origin)
 
@@ -231,31 +236,12 @@ class OccupancyGrid:
         return out
 
     def rectangle_collides(self, corners: Any) -> bool:
-        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, overlaps the interior
-        of an occupied cell or leaves the grid. Exact (separating axes), for a few footprints such as
-        a planner's start and goal; the evaluator's checker is separate."""
-        c = as_float_array(corners, "corners", shape=(4, 2))
-        xmin, xmax, ymin, ymax = self.extent
-        if c[:, 0].min() < xmin or c[:, 0].max() > xmax or c[:, 1].min() < ymin or c[:, 1].max() > ymax:
-            return True
-        r, (ox, oy) = self.resolution, self.origin
-        j0, j1 = int(np.floor((c[:, 0].min() - ox) / r)), int(np.ceil((c[:, 0].max() - ox) / r))
-        i0, i1 = int(np.floor((c[:, 1].min() - oy) / r)), int(np.ceil((c[:, 1].max() - oy) / r))
-        ii, jj = np.nonzero(self.occupied[max(i0, 0):i1, max(j0, 0):j1])
-        if ii.size == 0:
-            return False
-        centres = self.cell_centres(ii + max(i0, 0), jj + max(j0, 0))
-        half = 0.5 * r
-        for edge in (c[1] - c[0], c[3] - c[0]):
-            axis = edge / np.hypot(*edge)
-            proj = c @ axis
-            mid = centres @ axis
-            reach = half * (abs(axis[0]) + abs(axis[1]))
-            overlap = (mid + reach > proj.min() + 1e-12) & (mid - reach < proj.max() - 1e-12)
-            centres = centres[overlap]
-            if centres.size == 0:
-                return False
-        return True
+        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, collides with an occupied
+        cell (overlap or touch, the one contact rule of :mod:`nnwarmstart.collision`) or leaves the grid.
+        Exact, for a few footprints such as a planner's start and goal."""
+        from .collision import rectangle_collides
+
+        return rectangle_collides(self, corners)
 
     # ----------------------------------------------------------------- distance field
     @cached_property
@@ -298,7 +284,7 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- local window
     def local(self, start: Pose, size: int = LOCAL_SIZE, resolution: float = LOCAL_RESOLUTION,
               rear: float = LOCAL_REAR, outside_occupied: bool = True) -> "OccupancyGrid":
-        """Resample this map into ``start``'s frame as the network expects (DESIGN 2, 11).
+        """Resample this map into ``start``'s frame as the network expects (docs/design.md §2, §11).
 
         The result is ``size x size`` cells of ``resolution`` metres with the car at the origin
         heading +x, ``rear`` metres from the rear edge and centred across. Truly conservative at any
@@ -339,7 +325,7 @@ class OccupancyGrid:
                 raise InputError("a ROS YAML map carries its own resolution and origin; do not pass them")
             return cls.from_ros_yaml(path, unknown_occupied=unknown_occupied)
         res = LOCAL_RESOLUTION if resolution is None else resolution
-        org = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2) if origin is None else origin
+        org = LOCAL_ORIGIN if origin is None else origin
         if suffix in (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
             grid = cls.from_image(path, res, org, unknown_occupied=unknown_occupied)
         elif suffix == ".npy":

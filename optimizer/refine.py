@@ -55,7 +55,7 @@ import numpy as np
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
 from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
-from nnwarmstart.geometry import Pose
+from nnwarmstart.geometry import Pose, as_pose
 from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.raster import polygons_overlap
 
@@ -63,7 +63,8 @@ from .compiled import compile_functions
 from .config import RefinerConfig
 from .field import SplineField, gather, patch_values, pooled_grid, spline_field
 
-STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
+#: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
+REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
 
 _IPOPT_STATUS = {
     "Solve_Succeeded": "solved",
@@ -121,15 +122,6 @@ class RefineResult:
     def max_violation(self) -> float:
         """The larger of the clearance [m] and curvature [1/m] violations."""
         return max(self.clearance_violation, self.curvature_violation)
-
-
-def _as_pose(value: Any, name: str) -> Pose:
-    if isinstance(value, Pose):
-        return value
-    try:
-        return Pose.from_array(value)
-    except InputError as exc:
-        raise type(exc)(f"{name}: {exc}") from exc
 
 
 def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
@@ -404,8 +396,8 @@ class Refiner:
     def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        start = _as_pose(start, "start")
-        goal = _as_pose(goal, "goal")
+        start = as_pose(start, "start")
+        goal = as_pose(goal, "goal")
         local_goal(start, goal)
         if not isinstance(seed, BSplinePath):
             raise InputError(f"seed must be a BSplinePath, got {type(seed).__name__}")
