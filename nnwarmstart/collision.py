@@ -21,6 +21,15 @@ Implementation: the occupied cells are merged into axis-aligned boxes (:func:`me
 their union); a convex polygon given by its vertices collides with a box unless some axis separates
 their projections by more than the tolerance. The axes tried are x, y and the normals of every pair of
 vertices: a superset of the polygon's hull edges, so the test is exact without building the hull.
+
+A second, crop-first implementation serves the hot path, where every plan brings a fresh crop of the
+user's grid and building the merged boxes (a Python pass over every row) would cost more than the test:
+:func:`polygons_overlap` is a scanline test of polygons *given in order* against the cells under their
+bounding box (for every grid row a polygon spans, its x-range within the row's strip gives a column
+range; a row-wise prefix count answers "any occupied cell there"). It counts positive-area overlap, so
+callers apply the rule above by growing their polygons by at least the tolerance (the refiner's
+verification grows footprints by more: ``optimizer.refine``). ``tests/test_user_grid.py`` holds it to
+shapely's exact overlap.
 """
 
 from __future__ import annotations
@@ -282,3 +291,94 @@ def rectangle_collides(grid: "OccupancyGrid", corners: Any, tolerance: float = C
     reach = boxes.half[cand] @ np.abs(axes).T
     gap = np.maximum(mid - reach - proj.max(axis=0), proj.min(axis=0) - mid - reach)
     return bool(np.any(np.all(gap <= tolerance, axis=1)))
+
+
+# ---------------------------------------------------------------- crop-first scanline test
+_BLOCK = 0.25  # [m] block size of the first pass of polygons_overlap on fine grids
+
+
+def crop_ranges(grid, u0: float, u1: float, v0: float, v1: float, margin: int = 1) -> tuple[int, int, int, int]:
+    """Row/column ranges ``(i0, i1, j0, j1)`` (half-open, clipped to the grid) of cells whose squares may
+    meet the box ``[u0, u1] x [v0, v1]`` given in cell units."""
+    h, w = grid.shape
+    j0 = min(max(int(math.floor(u0)) - margin, 0), w)
+    j1 = min(max(int(math.ceil(u1)) + margin, 0), w)
+    i0 = min(max(int(math.floor(v0)) - margin, 0), h)
+    i1 = min(max(int(math.ceil(v1)) + margin, 0), h)
+    return i0, i1, j0, j1
+
+
+def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
+    """Boolean (K,): whether each convex polygon ``polygons`` (K, V, 2) [m, vertices in order] overlaps
+    the interior of an occupied cell of ``grid`` with positive area, or (``outside``) leaves the map.
+
+    Touching a cell along an edge or at a corner is not an overlap. Exact scanline test on the crop of
+    the grid under the polygons' bounding box; on fine grids, a first pass over blocks of cells (a block
+    is occupied when any of its cells is, so a polygon that misses every occupied block misses every
+    occupied cell) leaves only the polygons near obstacles to the cell-by-cell pass."""
+    p = as_float_array(polygons, "polygons")
+    if p.ndim != 3 or p.shape[-1] != 2 or p.shape[1] < 3:
+        raise ShapeError(f"polygons must have shape (K, V>=3, 2), got {p.shape}")
+    k = p.shape[0]
+    out = np.zeros(k, dtype=bool)
+    if k == 0:
+        return out
+    h, w = grid.shape
+    r = grid.resolution
+    u = (p[..., 0] - grid.origin[0]) / r
+    v = (p[..., 1] - grid.origin[1]) / r
+    if outside:
+        out |= np.any((u < 0) | (u > w) | (v < 0) | (v > h), axis=1)
+    i0, i1, j0, j1 = crop_ranges(grid, u.min(), u.max(), v.min(), v.max(), margin=0)
+    if i1 <= i0 or j1 <= j0:
+        return out
+    crop = grid.occupied[i0:i1, j0:j1]
+    if not crop.any():
+        return out
+    u, v = u - j0, v - i0
+    block = int(round(_BLOCK / r))
+    todo = np.arange(k)
+    if block > 1 and k > 8:
+        rows, cols = -(-crop.shape[0] // block), -(-crop.shape[1] // block)
+        coarse = np.zeros((rows * block, cols * block), dtype=bool)
+        coarse[:crop.shape[0], :crop.shape[1]] = crop
+        coarse = coarse.reshape(rows, block, cols, block).any(axis=(1, 3))
+        todo = np.flatnonzero(_scan(coarse, u / block, v / block))
+        if todo.size == 0:
+            return out
+    out[todo] |= _scan(crop, u[todo], v[todo])
+    return out
+
+
+def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Scanline core of :func:`polygons_overlap`: polygons with vertices ``(u, v)`` (K, V) in cell units of
+    ``occ`` (H, W); True where one overlaps an occupied cell of ``occ`` with positive area."""
+    h, w = occ.shape
+    prefix = np.zeros((h, w + 1), dtype=np.int32)
+    np.cumsum(occ, axis=1, out=prefix[:, 1:])
+    vmin, vmax = v.min(1), v.max(1)
+    first = np.floor(vmin).astype(np.int64)
+    n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))
+    rows = first[:, None] + np.arange(max(n_rows, 1))[None, :]                      # (K, R)
+    lo = np.maximum(rows, vmin[:, None])
+    hi = np.minimum(rows + 1, vmax[:, None])
+    valid = (lo < hi) & (rows >= 0) & (rows < h)
+    pu, pv = u, v
+    qu, qv = np.roll(u, -1, axis=1), np.roll(v, -1, axis=1)                        # edges p -> q, (K, V)
+    e_lo, e_hi = np.minimum(pv, qv)[:, None, :], np.maximum(pv, qv)[:, None, :]    # (K, 1, V)
+    a = np.maximum(lo[..., None], e_lo)
+    b = np.minimum(hi[..., None], e_hi)
+    meets = a <= b
+    dv = (qv - pv)[:, None, :]
+    flat = dv == 0
+    slope = np.where(flat, 0.0, (qu - pu)[:, None, :] / np.where(flat, 1.0, dv))
+    xa = np.where(flat, pu[:, None, :], pu[:, None, :] + (a - pv[:, None, :]) * slope)
+    xb = np.where(flat, qu[:, None, :], pu[:, None, :] + (b - pv[:, None, :]) * slope)
+    xmin = np.where(meets, np.minimum(xa, xb), np.inf).min(-1)
+    xmax = np.where(meets, np.maximum(xa, xb), -np.inf).max(-1)
+    valid &= xmin < xmax
+    c0 = np.clip(np.floor(np.where(valid, xmin, 0.0)), 0, w).astype(np.int64)
+    c1 = np.clip(np.ceil(np.where(valid, xmax, 0.0)), 0, w).astype(np.int64)
+    rr = np.clip(rows, 0, h - 1)
+    count = prefix[rr, c1] - prefix[rr, c0]
+    return np.any(valid & (count > 0), axis=1)

@@ -153,14 +153,17 @@ class Planner:
                 and np.all(np.abs(corners[:, 1]) <= half)):
             raise GoalError(f"goal footprint leaves the local window (x in [{window[0]}, {window[1]}] m, "
                             f"|y| <= {half} m in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
+        # the user's cells under the window: both end footprints lie inside it (the goal's was checked above,
+        # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
+        # on ``grid``, and nothing here scans the whole map
+        crop = crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))
         if self.options.check_endpoints:
             for name, pose in (("start", start), ("goal", goal)):
                 corners = self.vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
-                if grid.rectangle_collides(corners):
+                if crop.rectangle_collides(corners):
                     where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                     raise PoseError(f"{name} footprint {where}")
         local = grid if _is_local_window(grid, start) else grid.local(start)
-        crop = crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))
         return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3, crop)
 
     # ------------------------------------------------------------------ planning

@@ -28,7 +28,7 @@ The map
 Verification (exact, on the grid itself)
     a solution is ``solved`` only if the exact footprint rectangle overlaps no occupied cell of the
     grid and stays on it, at poses at most ``RefinerConfig.verify_spacing`` metres of arc length apart
-    (tolerance 0; :func:`nnwarmstart.raster.polygons_overlap`), and ``|kappa| <= kappa_max`` at
+    (tolerance 0; :func:`nnwarmstart.collision.polygons_overlap`), and ``|kappa| <= kappa_max`` at
     ``verify_samples`` parameters. The discs and the smooth field serve the optimizer only.
 Objective
     distance from the seed + ``int |r'''|^2`` relative to the seed's (smoothness, convex) + length,
@@ -57,7 +57,7 @@ from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_fin
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
 from nnwarmstart.grid import OccupancyGrid
-from nnwarmstart.raster import polygons_overlap
+from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
 from .compiled import compile_functions
 from .config import RefinerConfig
@@ -548,11 +548,23 @@ class Refiner:
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         return np.stack([s[1:-1], s[-1] - s[1:-1]])
 
+    def verify_grow(self, spacing: float) -> float:
+        """How much [m] the verification grows each footprint when poses are ``spacing`` [m] of arc apart.
+
+        Between two poses the footprint sweeps area outside both rectangles only at the rear corner on
+        the outside of the turn, which moves outward at ``kappa * rear`` per metre (the front corners move
+        inward, and the front and rear edges sweep inside the next and the previous rectangle): so at
+        ``|kappa| <= kappa_max`` the sweep lies within the two rectangles grown by
+        ``kappa_max * rear * spacing``. Adding 2 mm covers the exact checker's own allowance on swept
+        hulls (``eval.feasibility``) and :data:`~nnwarmstart.collision.CONTACT_TOLERANCE` (touching
+        collides), so a verified path is one the checker accepts (docs/design.md §7, §10)."""
+        return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
+
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
         pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
         at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
-        cells (:func:`nnwarmstart.raster.polygons_overlap`, off-map counts as collision), curvature at
+        cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
         the dense parameters."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         kappa = curvature(d1, d2)
@@ -574,7 +586,7 @@ class Refiner:
         keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]]))
         keep = keep[keep < s.size]
         poses = np.column_stack([xy[keep], theta[keep]])
-        hit = polygons_overlap(grid, self.vehicle.corners(poses), outside=True)
+        hit = polygons_overlap(grid, grown_corners(self.vehicle, poses, self.verify_grow(step)), outside=True)
         if not hit.any():
             return 0.0, None, curv
         sk = s[keep]

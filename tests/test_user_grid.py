@@ -20,7 +20,8 @@ from eval.feasibility import check_feasible
 from nnwarmstart import OccupancyGrid, Planner, Pose
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import to_world
-from nnwarmstart.raster import crop_grid, polygons_overlap, window_bounds
+from nnwarmstart.collision import polygons_overlap
+from nnwarmstart.raster import crop_grid, window_bounds
 
 EPS = 1e-9
 
