@@ -129,8 +129,11 @@ class OccupancyGrid:
         frame ``frame`` is given in, covering the rotated map's bounding box. Conservative, exactly: a
         target cell is occupied when its interior overlaps the interior of an occupied source cell or
         reaches off the source map, so a footprint that is free on the result is free on the source
-        (obstacles grow by up to about one cell). With a zero yaw the cells are copied unchanged.
+        (obstacles grow by up to about one cell), by :func:`nnwarmstart.raster.window_occupancy`. With a zero
+        yaw the cells are copied unchanged.
         """
+        from .raster import window_occupancy
+
         if not isinstance(frame, Pose):
             raise InputError(f"frame must be a Pose, got {type(frame).__name__}")
         src = cls(occupied, resolution, (0.0, 0.0))
@@ -143,39 +146,12 @@ class OccupancyGrid:
             return cls(src.occupied, r, (frame.x, frame.y))
         h, w = src.shape
         corners = to_world(np.array([[0.0, 0.0], [w * r, 0.0], [w * r, h * r], [0.0, h * r]]), frame)
-        ox, oy = corners.min(axis=0)
+        ox, oy = (float(v) for v in corners.min(axis=0))
         wt = max(int(math.ceil((corners[:, 0].max() - ox) / rt - 1e-9)), 2)
         ht = max(int(math.ceil((corners[:, 1].max() - oy) / rt - 1e-9)), 2)
-        tol = 1e-9 * min(r, rt)
-        # target cells that reach off the source map: some corner outside the source rectangle
-        gx, gy = np.meshgrid(ox + np.arange(wt + 1) * rt, oy + np.arange(ht + 1) * rt, indexing="xy")
-        u = c * (gx - frame.x) + s * (gy - frame.y)
-        v = -s * (gx - frame.x) + c * (gy - frame.y)
-        inside = (u > -tol) & (u < w * r + tol) & (v > -tol) & (v < h * r + tol)
-        out = ~(inside[:-1, :-1] & inside[:-1, 1:] & inside[1:, :-1] & inside[1:, 1:])
-        # occupied source cells against the target cells near their bounding boxes (separating axes),
-        # in chunks so that large costmaps stay within memory
-        ii, jj = np.nonzero(src.occupied)
-        span = int(math.ceil(r * (abs(c) + abs(s)) / rt)) + 2
-        off = np.arange(span)
-        reach = 0.5 * r + 0.5 * rt * (abs(c) + abs(s)) - tol
-        for k in range(0, ii.size, 1 << 15):
-            ci, cj = ii[k:k + (1 << 15)], jj[k:k + (1 << 15)]
-            sq = np.stack([np.stack([cj + dj, ci + di], -1) for dj, di in ((0, 0), (1, 0), (1, 1), (0, 1))], 1) * r
-            world = to_world(sq.reshape(-1, 2).astype(np.float64), frame).reshape(-1, 4, 2)
-            lo, hi = world.min(axis=1)[:, None, None], world.max(axis=1)[:, None, None]
-            tj = np.floor((lo[..., 0] - ox) / rt).astype(np.int64) + off[None, None, :]
-            ti = np.floor((lo[..., 1] - oy) / rt).astype(np.int64) + off[None, :, None]
-            tj, ti = np.broadcast_arrays(tj, ti)
-            x0, y0 = ox + tj * rt, oy + ti * rt
-            hit = ((x0 < hi[..., 0] - tol) & (x0 + rt > lo[..., 0] + tol)
-                   & (y0 < hi[..., 1] - tol) & (y0 + rt > lo[..., 1] + tol))
-            cu = c * (x0 + rt / 2 - frame.x) + s * (y0 + rt / 2 - frame.y)
-            cv = -s * (x0 + rt / 2 - frame.x) + c * (y0 + rt / 2 - frame.y)
-            hit &= (np.abs(cu - (cj[:, None, None] + 0.5) * r) < reach) & (np.abs(cv - (ci[:, None, None] + 0.5) * r) < reach)
-            hit &= (tj >= 0) & (tj < wt) & (ti >= 0) & (ti < ht)
-            out[ti[hit], tj[hit]] = True
-        return cls(out, rt, (float(ox), float(oy)))
+        # the target grid is a window on the source whose frame, in the source's own frame, is frame's inverse
+        inverse = Pose(0.0, 0.0, 0.0).relative_to(frame)
+        return cls(window_occupancy(src, inverse, (ht, wt), rt, (ox, oy), outside_occupied=True), rt, (ox, oy))
 
     @classmethod
     def from_ros(cls, msg: Any, unknown_occupied: bool = True, occupied_threshold: float = 50.0,

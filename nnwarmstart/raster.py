@@ -6,7 +6,8 @@
   cell, or it crosses the boundary of U and so overlaps a *boundary* cell (an occupied cell with a free
   4-neighbour). So: a point test at the window centres, plus a separating-axis test of every boundary
   cell of the crop against the few window cells its bounding box meets. Boundary cells are a small
-  fraction of the crop, which keeps this fast at 0.05 m.
+  fraction of the crop, which keeps this fast at 0.05 m. The one conservative resampler: the network's
+  window (``OccupancyGrid.local``) and rotated ROS maps into axis-aligned cells (``from_rotated``).
 * :func:`window_bounds` and :func:`crop_grid`: the user's own cells under the window (same frame and
   cells), on which refinement and verification work (docs/design.md §11).
 """
@@ -21,31 +22,34 @@ from .collision import crop_ranges
 from .geometry import Pose
 
 _ROUNDING = 1e-9  # [window cells] overlap depth below which two squares count as touching, not overlapping
+_CHUNK = 1 << 16  # boundary cells tested at once
 
 
-def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tuple[float, float],
+def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution: float, origin: tuple[float, float],
                      outside_occupied: bool = True) -> np.ndarray:
-    """(size, size) booleans: window cell ``(a, b)`` of a window in ``start``'s frame (cells of
+    """(rows, cols) booleans, ``size`` an int for a square window or ``(rows, cols)``: window cell ``(a, b)``
+    (row ``a`` along the window's y, column ``b`` along its x) of a window in ``start``'s frame (cells of
     ``resolution`` [m], lower-left corner ``origin`` in that frame) is True exactly when its open square
     overlaps an occupied cell of ``grid`` (or leaves ``grid`` when ``outside_occupied``)."""
+    ny, nx = (int(size), int(size)) if np.ndim(size) == 0 else (int(size[0]), int(size[1]))
     c, s = math.cos(start.theta), math.sin(start.theta)
     r = grid.resolution
     gox, goy = grid.origin
     wx0, wy0 = origin
-    span = size * resolution
+    span_x, span_y = nx * resolution, ny * resolution
     # window corners in the grid's cell units -> crop
-    lx = np.array([wx0, wx0 + span, wx0 + span, wx0])
-    ly = np.array([wy0, wy0, wy0 + span, wy0 + span])
+    lx = np.array([wx0, wx0 + span_x, wx0 + span_x, wx0])
+    ly = np.array([wy0, wy0, wy0 + span_y, wy0 + span_y])
     cu = (start.x + c * lx - s * ly - gox) / r
     cv = (start.y + s * lx + c * ly - goy) / r
     h, w = grid.shape
     # centres: point test
-    mx = wx0 + (np.arange(size) + 0.5) * resolution
-    my = mx - wx0 + wy0
+    mx = wx0 + (np.arange(nx) + 0.5) * resolution
+    my = mx - wx0 + wy0 if ny == nx else wy0 + (np.arange(ny) + 0.5) * resolution
     gu = np.floor(((start.x - gox + c * mx) / r)[None, :] - (s * my / r)[:, None]).astype(np.int64)
     gv = np.floor(((start.y - goy + s * mx) / r)[None, :] + (c * my / r)[:, None]).astype(np.int64)
     inside = (gu >= 0) & (gu < w) & (gv >= 0) & (gv < h)
-    occ = np.full((size, size), bool(outside_occupied))
+    occ = np.full((ny, nx), bool(outside_occupied))
     occ[inside] = grid.occupied[gv[inside], gu[inside]]
     # boundary cells of the crop against the window cells their bounding boxes meet
     i0, i1, j0, j1 = crop_ranges(grid, cu.min(), cu.max(), cv.min(), cv.max())
@@ -58,35 +62,35 @@ def window_occupancy(grid, start: Pose, size: int, resolution: float, origin: tu
             full &= crop[1:-1, 2:]
             np.greater(crop[1:-1, 1:-1], full, out=edge[1:-1, 1:-1])
         flat = np.flatnonzero(edge)
-        if flat.size:
-            ii, jj = np.divmod(flat, crop.shape[1])
+        hs = 0.5 * r / resolution
+        ac, as_ = abs(c), abs(s)
+        ext = hs * (ac + as_)
+        n = int(math.ceil(2 * ext)) + 1
+        off = np.arange(n)
+        # overlaps must exceed _ROUNDING window cells, so squares that only share an edge (aligned maps)
+        # do not overlap by float rounding
+        reach = hs + 0.5 * (ac + as_) - _ROUNDING
+        side = 0.5 + ext - _ROUNDING
+        for k in range(0, flat.size, _CHUNK):  # one pass for a window; whole maps in chunks, within memory
+            ii, jj = np.divmod(flat[k:k + _CHUNK], crop.shape[1])
             # source cell centres in the window's cell units; source axes are rotated by -theta there
             dx = gox + (jj + j0 + 0.5) * r - start.x
             dy = goy + (ii + i0 + 0.5) * r - start.y
             fu = (c * dx + s * dy - wx0) / resolution
             fv = (-s * dx + c * dy - wy0) / resolution
-            hs = 0.5 * r / resolution
-            ac, as_ = abs(c), abs(s)
-            ext = hs * (ac + as_)
-            n = int(math.ceil(2 * ext)) + 1
-            off = np.arange(n)
             bu = np.floor(fu - ext).astype(np.int64)[:, None, None] + off[None, None, :]   # (P, 1, n) columns
             bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
             du = fu[:, None, None] - (bu + 0.5)
             dv = fv[:, None, None] - (bv + 0.5)
-            # overlaps must exceed _ROUNDING window cells, so squares that only share an edge (aligned maps)
-            # do not overlap by float rounding
-            reach = hs + 0.5 * (ac + as_) - _ROUNDING
-            side = 0.5 + ext - _ROUNDING
             # the window's axes (x, y), then the source cell's axes (cos, -sin) and (sin, cos) in window units
             hit = ((np.abs(du) < side) & (np.abs(dv) < side)
                    & (np.abs(du * c - dv * s) < reach) & (np.abs(du * s + dv * c) < reach)
-                   & (bu >= 0) & (bu < size) & (bv >= 0) & (bv < size))
+                   & (bu >= 0) & (bu < nx) & (bv >= 0) & (bv < ny))
             p_idx, rest = np.divmod(np.flatnonzero(hit), n * n)
             a_idx, b_idx = np.divmod(rest, n)
             occ[bv[p_idx, a_idx, 0], bu[p_idx, 0, b_idx]] = True
     if outside_occupied and (cu.min() < 0 or cu.max() > w or cv.min() < 0 or cv.max() > h):
-        lat = wx0 + np.arange(size + 1) * resolution, wy0 + np.arange(size + 1) * resolution
+        lat = wx0 + np.arange(nx + 1) * resolution, wy0 + np.arange(ny + 1) * resolution
         px, py = np.meshgrid(lat[0], lat[1], indexing="xy")
         pu = (start.x + c * px - s * py - gox) / r
         pv = (start.y + s * px + c * py - goy) / r

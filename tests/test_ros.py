@@ -133,6 +133,24 @@ def test_zero_yaw_copies_cells_and_grid_mode_keeps_them():
     assert np.allclose([back.x, back.y, back.theta], [0.1, 0.2, 0.3])
 
 
+@pytest.mark.parametrize("res", [0.1, 0.05, 0.3])
+def test_zero_yaw_resampling_copies_cells_on_both_paths(res):
+    from nnwarmstart.raster import window_occupancy
+
+    cells = np.random.default_rng(7).random((11, 17)) < 0.3
+    for yaw in (0.0, 2 * math.pi):  # the shortcut, and a full turn that rounds to it
+        g = OccupancyGrid.from_rotated(cells, res, Pose(2.0, -3.0, yaw))
+        assert np.array_equal(g.occupied, cells) and g.origin == (2.0, -3.0) and g.resolution == res
+    # the general resampler at zero yaw (what from_rotated calls otherwise): a (rows, cols) window onto
+    # the source's own cells copies them, neighbours sharing only an edge stay free, nothing is off the map
+    src = OccupancyGrid(cells, res, (0.0, 0.0))
+    occ = window_occupancy(src, Pose(0.0, 0.0, 0.0), cells.shape, res, (0.0, 0.0), outside_occupied=True)
+    assert occ.shape == cells.shape and np.array_equal(occ, cells)
+    # and a shifted frame (the inverse of frame (2, -3, 0)) lands on the same cells
+    occ = window_occupancy(src, Pose(-2.0, 3.0, 0.0), cells.shape, res, (2.0, -3.0), outside_occupied=True)
+    assert np.array_equal(occ, cells)
+
+
 def test_plan_on_a_rotated_costmap_is_feasible_on_its_own_cells():
     from eval.feasibility import check_feasible
     from optimizer import Refiner, RefinerConfig
