@@ -2,7 +2,7 @@
 
 Every method is timed the same way: wall time of the whole call, including input checks, spline
 construction and sampling or conversion. Its output is judged afterwards by the same exact checker.
-Every method plans on the scenario's own grid, in its frame and resolution (DESIGN 11): the network
+Every method plans on the scenario's own grid, in its frame and resolution (docs/design.md §11): the network
 alone sees the start's resampled window; refinement and the OMPL baselines work on the user's cells
 under that window (:func:`user_cells`), a crop that keeps a large map from being scanned whole.
 """

@@ -3,7 +3,7 @@ which goals the planner reaches with a feasible path, network-only and refined.
 
 The network runs once over all goals in large batches on the start's window; judging (exact checker)
 and refinement run on worker processes that inherit the compiled refiner, on the user's own grid when
-one is given (``user_grid`` and the start pose ``frame`` in it: DESIGN 11), else on the window.
+one is given (``user_grid`` and the start pose ``frame`` in it: docs/design.md §11), else on the window.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Deployments run the network under ONNX Runtime (or TensorRT built from ONNX) and often ship without
 torch. :func:`export_onnx` writes one graph that holds the network *and* the tree construction of
-:func:`nnwarmstart.bspline.tree_control_points` (DESIGN 4), so the model maps
+:func:`nnwarmstart.bspline.tree_control_points` (docs/design.md §4), so the model maps
 
     occupied (B, 128, 128) float32 0/1, sdf (B, 128, 128) float32 [m] (only when the network uses it),
     goal (B, 3) float32 x [m], y [m], theta [rad] in the start frame, kappa0 (B,) float32 [1/m]

@@ -2,7 +2,7 @@
 
 This thin layer is the only place (besides the ``nnws`` command line) that joins the core,
 ``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame. Two frames
-of work (DESIGN 11): the network sees the start's 25.6 m window, resampled conservatively; the
+of work (docs/design.md §11): the network sees the start's 25.6 m window, resampled conservatively; the
 refinement, its exact verification and ``check=True`` work on the caller's own cells (a crop of the
 grid under the window, same frame, same resolution, nothing rotated), so a result that says
 ``refined`` has been verified on the user's grid.

@@ -17,7 +17,7 @@ aligned with the message's frame. Two correct readings, chosen by ``rotated``:
   (:meth:`OccupancyGrid.from_rotated`: a cell is occupied when it overlaps any occupied or off-map
   source cell). Start, goal and path stay in the message's frame; anything feasible on the result is
   feasible on the message's cells, and obstacles grow by up to about one cell.
-* ``"grid"``: keep the message's cells exactly (DESIGN 11: the user's grid is the truth, never rotate
+* ``"grid"``: keep the message's cells exactly (docs/design.md §11: the user's grid is the truth, never rotate
   occupancy) in the grid's own frame, whose origin is :func:`grid_frame`. Plan there: read poses with
   ``from_ros_pose(p, frame=grid_frame(msg))`` and publish with ``to_ros_path(..., frame=grid_frame(msg))``.
   Exact; costs the two transforms.

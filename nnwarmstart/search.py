@@ -1,4 +1,4 @@
-"""Classical fallback search: an exact-footprint, forward-only hybrid-A* lattice search (DESIGN 12).
+"""Classical fallback search: an exact-footprint, forward-only hybrid-A* lattice search (docs/design.md §12).
 
 What it does
     :func:`search_path` finds a forward path for the car's rectangle from ``start`` to ``goal`` on the

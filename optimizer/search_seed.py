@@ -1,4 +1,4 @@
-"""A refiner seed from the fallback search's path (DESIGN 12): its least-squares B-spline fit.
+"""A refiner seed from the fallback search's path (docs/design.md §12): its least-squares B-spline fit.
 
 The search (:func:`nnwarmstart.search.search_path`) returns dense G1 poses; the refiner takes a clamped
 degree-7 B-spline with its compiled number of control points. The fit is
