@@ -557,7 +557,7 @@ class Refiner:
         ``|kappa| <= kappa_max`` the sweep lies within the two rectangles grown by
         ``kappa_max * rear * spacing``. Adding 2 mm covers the exact checker's own allowance on swept
         hulls (``eval.feasibility``) and :data:`~nnwarmstart.collision.CONTACT_TOLERANCE` (touching
-        collides), so a verified path is one the checker accepts (docs/design.md §7, §10)."""
+        collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
         return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
