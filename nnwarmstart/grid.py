@@ -1,13 +1,18 @@
 """Occupancy grids (ROS convention), their signed distance field, file formats and local windows.
 
-Convention (DESIGN 2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
+Convention (docs/design.md §2): ``occupied[i, j]``, row ``i`` along y, column ``j`` along x; cell ``(i, j)``
 covers ``x in [ox + j*res, ox + (j+1)*res)`` and ``y in [oy + i*res, oy + (i+1)*res)``.
 Images have row 0 at the top, so readers and writers flip them, as ROS ``map_server`` does.
+
+Unknown cells (ROS ``-1``, a negative value in any numeric array, an image pixel between the
+thresholds) follow one policy everywhere: occupied unless a loader is told ``unknown_occupied=False``.
+A planner that treats unknown space as free may plan through a wall it has not seen yet.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -20,16 +25,41 @@ from ._array import array_module, is_torch
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
 from .geometry import Pose, to_world
 
-#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (DESIGN 2).
+#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (docs/design.md §2).
 LOCAL_SIZE = 128
 LOCAL_RESOLUTION = 0.2
 LOCAL_REAR = 1.4
+#: Origin (x, y) [m] of the local window in the start's frame: its lower-left corner.
+LOCAL_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)
+#: ``(xmin, xmax, ymin, ymax)`` [m] of the local window in the start's frame.
+LOCAL_EXTENT = (LOCAL_ORIGIN[0], LOCAL_ORIGIN[0] + LOCAL_SIZE * LOCAL_RESOLUTION,
+                LOCAL_ORIGIN[1], LOCAL_ORIGIN[1] + LOCAL_SIZE * LOCAL_RESOLUTION)
+
+
+class MapAssumptionWarning(UserWarning):
+    """A map file was read with a resolution or origin the file does not carry and the caller did not give."""
+
+
+def _occupancy(values: np.ndarray, unknown_occupied: bool, threshold: float) -> np.ndarray:
+    """Boolean occupancy of numeric ``values``: above ``threshold`` occupied, negative = unknown."""
+    if not np.issubdtype(values.dtype, np.number):
+        raise InputError(f"occupied must be boolean or numeric, got dtype {values.dtype}")
+    if not np.all(np.isfinite(values)):
+        raise InputError("occupied contains NaN or infinity")
+    occ = values > threshold
+    if unknown_occupied:
+        occ |= values < 0
+    return occ
 
 
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """A boolean occupancy grid: ``occupied`` (H, W), cell size ``resolution`` [m], ``origin`` (x, y) [m]
-    of the lower-left corner of cell (0, 0). The array is copied and made read-only."""
+    of the lower-left corner of cell (0, 0). The array is copied and made read-only.
+
+    A numeric ``occupied`` is read as occupancy values: above 0.5 occupied, negative (ROS ``-1``)
+    unknown and therefore occupied. :meth:`from_array` sets the threshold and the unknown policy,
+    :meth:`from_ros` reads a ``nav_msgs/OccupancyGrid`` message."""
 
     occupied: np.ndarray
     resolution: float
@@ -44,11 +74,7 @@ class OccupancyGrid:
         if occ.ndim != 2 or occ.shape[0] < 2 or occ.shape[1] < 2:
             raise ShapeError(f"occupied must be a 2-D array of at least 2 x 2 cells, got shape {occ.shape}")
         if occ.dtype != np.bool_:
-            if not np.issubdtype(occ.dtype, np.number):
-                raise InputError(f"occupied must be boolean or numeric, got dtype {occ.dtype}")
-            if not np.all(np.isfinite(occ)):
-                raise InputError("occupied contains NaN or infinity")
-            occ = occ > 0.5
+            occ = _occupancy(occ, True, 0.5)
         occ = np.array(occ, dtype=bool, copy=True)
         occ.setflags(write=False)
         res = check_finite_scalar(self.resolution, "resolution")
@@ -62,7 +88,7 @@ class OccupancyGrid:
     # ----------------------------------------------------------------- constructors
     @classmethod
     def empty(cls, shape: tuple[int, int] = (LOCAL_SIZE, LOCAL_SIZE), resolution: float = LOCAL_RESOLUTION,
-              origin: tuple[float, float] = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)) -> "OccupancyGrid":
+              origin: tuple[float, float] = LOCAL_ORIGIN) -> "OccupancyGrid":
         """An obstacle-free grid; defaults to the paper's local window."""
         return cls(np.zeros(shape, dtype=bool), resolution, origin)
 
@@ -78,6 +104,63 @@ class OccupancyGrid:
         if j1 > j0 and i1 > i0:
             occ[i0:i1, j0:j1] = True
         return OccupancyGrid(occ, r, self.origin)
+
+    @classmethod
+    def from_array(cls, values: Any, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
+                   unknown_occupied: bool = True, occupied_threshold: float = 0.5) -> "OccupancyGrid":
+        """Occupancy from numeric ``values`` (H, W), ROS row order: a cell is occupied when its value is
+        above ``occupied_threshold``; negative values (ROS ``-1``) are unknown and occupied unless
+        ``unknown_occupied=False``. Boolean arrays are taken as they are."""
+        arr = values.detach().cpu().numpy() if is_torch(values) else np.asarray(values)
+        if arr.dtype != np.bool_:
+            if not isinstance(unknown_occupied, (bool, np.bool_)):
+                raise InputError(f"unknown_occupied must be a bool, got {unknown_occupied!r}")
+            arr = _occupancy(arr, bool(unknown_occupied), check_finite_scalar(occupied_threshold, "occupied_threshold"))
+        return cls(arr, resolution, origin)
+
+    @classmethod
+    def from_rotated(cls, occupied: Any, resolution: float, frame: Pose,
+                     target_resolution: float | None = None) -> "OccupancyGrid":
+        """Resample a grid whose axes are rotated (a ROS map origin with a yaw) into an axis-aligned one.
+
+        ``occupied`` (H, W) boolean in the grid's own rows and columns, ``resolution`` [m] its cell size,
+        ``frame`` the pose (x, y [m], yaw [rad]) of the lower-left corner of cell (0, 0) and of the grid
+        axes. The result has cells of ``target_resolution`` (default ``resolution``) aligned with the
+        frame ``frame`` is given in, covering the rotated map's bounding box. Conservative, exactly: a
+        target cell is occupied when its interior overlaps the interior of an occupied source cell or
+        reaches off the source map, so a footprint that is free on the result is free on the source
+        (obstacles grow by up to about one cell), by :func:`nnwarmstart.raster.window_occupancy`. With a zero
+        yaw the cells are copied unchanged.
+        """
+        from .raster import window_occupancy
+
+        if not isinstance(frame, Pose):
+            raise InputError(f"frame must be a Pose, got {type(frame).__name__}")
+        src = cls(occupied, resolution, (0.0, 0.0))
+        r = src.resolution
+        rt = r if target_resolution is None else check_finite_scalar(target_resolution, "target_resolution")
+        if rt <= 0:
+            raise InputError(f"target_resolution must be positive, got {rt}")
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        if abs(s) < 1e-12 and c > 0 and rt == r:
+            return cls(src.occupied, r, (frame.x, frame.y))
+        h, w = src.shape
+        corners = to_world(np.array([[0.0, 0.0], [w * r, 0.0], [w * r, h * r], [0.0, h * r]]), frame)
+        ox, oy = (float(v) for v in corners.min(axis=0))
+        wt = max(int(math.ceil((corners[:, 0].max() - ox) / rt - 1e-9)), 2)
+        ht = max(int(math.ceil((corners[:, 1].max() - oy) / rt - 1e-9)), 2)
+        # the target grid is a window on the source whose frame, in the source's own frame, is frame's inverse
+        inverse = Pose(0.0, 0.0, 0.0).relative_to(frame)
+        return cls(window_occupancy(src, inverse, (ht, wt), rt, (ox, oy), outside_occupied=True), rt, (ox, oy))
+
+    @classmethod
+    def from_ros(cls, msg: Any, unknown_occupied: bool = True, occupied_threshold: float = 50.0,
+                 rotated: str = "resample") -> "OccupancyGrid":
+        """From an object shaped like ``nav_msgs/msg/OccupancyGrid`` (no rclpy needed); see
+        :func:`nnwarmstart.ros.grid_from_ros` for the unknown policy, the threshold and rotated origins."""
+        from .ros import grid_from_ros
+
+        return grid_from_ros(msg, unknown_occupied, occupied_threshold, rotated)
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -129,31 +212,12 @@ class OccupancyGrid:
         return out
 
     def rectangle_collides(self, corners: Any) -> bool:
-        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, overlaps the interior
-        of an occupied cell or leaves the grid. Exact (separating axes), for a few footprints such as
-        a planner's start and goal; the evaluator's checker is separate."""
-        c = as_float_array(corners, "corners", shape=(4, 2))
-        xmin, xmax, ymin, ymax = self.extent
-        if c[:, 0].min() < xmin or c[:, 0].max() > xmax or c[:, 1].min() < ymin or c[:, 1].max() > ymax:
-            return True
-        r, (ox, oy) = self.resolution, self.origin
-        j0, j1 = int(np.floor((c[:, 0].min() - ox) / r)), int(np.ceil((c[:, 0].max() - ox) / r))
-        i0, i1 = int(np.floor((c[:, 1].min() - oy) / r)), int(np.ceil((c[:, 1].max() - oy) / r))
-        ii, jj = np.nonzero(self.occupied[max(i0, 0):i1, max(j0, 0):j1])
-        if ii.size == 0:
-            return False
-        centres = self.cell_centres(ii + max(i0, 0), jj + max(j0, 0))
-        half = 0.5 * r
-        for edge in (c[1] - c[0], c[3] - c[0]):
-            axis = edge / np.hypot(*edge)
-            proj = c @ axis
-            mid = centres @ axis
-            reach = half * (abs(axis[0]) + abs(axis[1]))
-            overlap = (mid + reach > proj.min() + 1e-12) & (mid - reach < proj.max() - 1e-12)
-            centres = centres[overlap]
-            if centres.size == 0:
-                return False
-        return True
+        """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, collides with an occupied
+        cell (overlap or touch, the one contact rule of :mod:`nnwarmstart.collision`) or leaves the grid.
+        Exact, for a few footprints such as a planner's start and goal."""
+        from .collision import rectangle_collides
+
+        return rectangle_collides(self, corners)
 
     # ----------------------------------------------------------------- distance field
     @cached_property
@@ -195,54 +259,61 @@ class OccupancyGrid:
 
     # ----------------------------------------------------------------- local window
     def local(self, start: Pose, size: int = LOCAL_SIZE, resolution: float = LOCAL_RESOLUTION,
-              rear: float = LOCAL_REAR, supersample: int = 3, outside_occupied: bool = True) -> "OccupancyGrid":
-        """Resample this map into ``start``'s frame as the network expects (DESIGN 2).
+              rear: float = LOCAL_REAR, outside_occupied: bool = True) -> "OccupancyGrid":
+        """Resample this map into ``start``'s frame as the network expects (docs/design.md §2, §11).
 
         The result is ``size x size`` cells of ``resolution`` metres with the car at the origin
-        heading +x, ``rear`` metres from the rear edge and centred across. A local cell is
-        occupied if any of ``supersample**2`` points inside it falls on an occupied source cell
-        (or off the source map when ``outside_occupied``): conservative under rotation.
+        heading +x, ``rear`` metres from the rear edge and centred across. Truly conservative at any
+        heading and source resolution: a local cell is occupied exactly when its square overlaps an
+        occupied source cell with positive area (or leaves the source map when ``outside_occupied``),
+        by an exact area test on a crop of the map (:func:`nnwarmstart.raster.window_occupancy`).
+        So it inflates obstacles by up to a window cell: an input for the network, never the judge.
         """
+        from .raster import window_occupancy
+
         if not isinstance(start, Pose):
             raise InputError(f"start must be a Pose, got {type(start).__name__}")
-        if int(size) < 2 or int(supersample) < 1:
-            raise InputError(f"size must be >= 2 and supersample >= 1, got {size}, {supersample}")
+        if int(size) < 2:
+            raise InputError(f"size must be >= 2, got {size}")
         resolution = check_finite_scalar(resolution, "resolution")
         if resolution <= 0:
             raise InputError(f"resolution must be positive, got {resolution}")
-        size, s = int(size), int(supersample)
+        size = int(size)
         origin = (-float(rear), -size * resolution / 2.0)
-        sub = (np.arange(size * s) + 0.5) / s * resolution
-        lx = origin[0] + sub
-        ly = origin[1] + sub
-        pts = np.stack(np.meshgrid(lx, ly, indexing="xy"), -1)
-        world = to_world(pts, start)
-        occ = self.occupied_at(world, outside=outside_occupied)
-        occ = occ.reshape(size, s, size, s).any(axis=(1, 3))
+        occ = window_occupancy(self, start, size, resolution, origin, outside_occupied)
         return OccupancyGrid(occ, resolution, origin)
 
     # ----------------------------------------------------------------- files
     @classmethod
     def load(cls, path: str | Path, resolution: float | None = None,
-             origin: tuple[float, float] | None = None) -> "OccupancyGrid":
+             origin: tuple[float, float] | None = None, unknown_occupied: bool = True) -> "OccupancyGrid":
         """Read a map by suffix: ROS ``.yaml`` (+ image), ``.png``/``.pgm`` image, or ``.npy`` array.
 
-        ``resolution`` and ``origin`` are needed for images and arrays (default 0.2 m and the
-        paper's local-window origin) and must not be given for YAML, which carries its own.
+        ``resolution`` and ``origin`` are needed for images and arrays, which do not carry them; when
+        left out, the paper's local window is assumed (0.2 m, origin (-1.4, -12.8) m: the car at the
+        origin) and a :class:`MapAssumptionWarning` says so. YAML carries its own and refuses them.
+        Unknown cells are occupied unless ``unknown_occupied=False``.
         """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix in (".yaml", ".yml"):
             if resolution is not None or origin is not None:
                 raise InputError("a ROS YAML map carries its own resolution and origin; do not pass them")
-            return cls.from_ros_yaml(path)
+            return cls.from_ros_yaml(path, unknown_occupied=unknown_occupied)
         res = LOCAL_RESOLUTION if resolution is None else resolution
-        org = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2) if origin is None else origin
+        org = LOCAL_ORIGIN if origin is None else origin
         if suffix in (".png", ".pgm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
-            return cls.from_image(path, res, org)
-        if suffix == ".npy":
-            return cls.from_npy(path, res, org)
-        raise MapFileError(f"{path}: unknown map format {suffix!r} (use .yaml, .png, .pgm or .npy)")
+            grid = cls.from_image(path, res, org, unknown_occupied=unknown_occupied)
+        elif suffix == ".npy":
+            grid = cls.from_npy(path, res, org, unknown_occupied=unknown_occupied)
+        else:
+            raise MapFileError(f"{path}: unknown map format {suffix!r} (use .yaml, .png, .pgm or .npy)")
+        assumed = [f"resolution {res} m"] * (resolution is None) + [f"origin {tuple(org)} m"] * (origin is None)
+        if assumed:
+            warnings.warn(f"{path}: the file carries no geometry; assumed {' and '.join(assumed)} (the paper's "
+                          "local window with the car at the origin); pass resolution and origin to silence this",
+                          MapAssumptionWarning, stacklevel=2)
+        return grid
 
     @classmethod
     def from_image(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
@@ -280,8 +351,9 @@ class OccupancyGrid:
         return path
 
     @classmethod
-    def from_ros_yaml(cls, path: str | Path) -> "OccupancyGrid":
-        """Read a ROS ``map_server`` YAML file and the image it names."""
+    def from_ros_yaml(cls, path: str | Path, unknown_occupied: bool = True) -> "OccupancyGrid":
+        """Read a ROS ``map_server`` YAML file and the image it names. A non-zero yaw in ``origin`` is
+        resampled conservatively into cells aligned with the map frame (:meth:`from_rotated`)."""
         import yaml
 
         path = Path(path)
@@ -300,15 +372,14 @@ class OccupancyGrid:
             res = float(meta["resolution"])
         except (TypeError, ValueError, IndexError) as exc:
             raise MapFileError(f"{path}: malformed 'origin' or 'resolution' ({exc})") from exc
-        if abs(yaw) > 1e-9:
-            raise MapFileError(f"{path}: rotated map origins (yaw = {yaw}) are not supported")
         image = Path(str(meta["image"]))
         if not image.is_absolute():
             image = path.parent / image
         try:
-            return cls.from_image(image, res, (ox, oy), negate=bool(meta.get("negate", 0)),
+            grid = cls.from_image(image, res, (ox, oy), negate=bool(meta.get("negate", 0)),
                                   occupied_thresh=float(meta.get("occupied_thresh", 0.65)),
-                                  free_thresh=float(meta.get("free_thresh", 0.196)))
+                                  free_thresh=float(meta.get("free_thresh", 0.196)), unknown_occupied=unknown_occupied)
+            return grid if yaw == 0.0 else cls.from_rotated(grid.occupied, res, Pose(ox, oy, yaw))
         except InputError as exc:
             raise MapFileError(f"{path}: {exc}") from exc
 
@@ -326,8 +397,10 @@ class OccupancyGrid:
         return path
 
     @classmethod
-    def from_npy(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0)) -> "OccupancyGrid":
-        """Read a 2-D boolean or numeric ``.npy`` array in ROS row order (row 0 = lowest y)."""
+    def from_npy(cls, path: str | Path, resolution: float, origin: tuple[float, float] = (0.0, 0.0),
+                 unknown_occupied: bool = True) -> "OccupancyGrid":
+        """Read a 2-D boolean or numeric ``.npy`` array in ROS row order (row 0 = lowest y); numeric
+        values as :meth:`from_array` reads them (above 0.5 occupied, negative unknown)."""
         path = Path(path)
         try:
             arr = np.load(path, allow_pickle=False)
@@ -336,7 +409,7 @@ class OccupancyGrid:
         except (OSError, ValueError) as exc:
             raise MapFileError(f"{path}: not a readable .npy array ({exc})") from exc
         try:
-            return cls(arr, resolution, origin)
+            return cls.from_array(arr, resolution, origin, unknown_occupied=unknown_occupied)
         except ShapeError as exc:
             raise MapFileError(f"{path}: {exc}") from exc
 

@@ -1,8 +1,11 @@
 """The public planning facade: network warm start + CasADi refinement + optional exact check.
 
 This thin layer is the only place (besides the ``nnws`` command line) that joins the core,
-``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame, plans
-in the start's 25.6 m local window and returns the result in the caller's frame.
+``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame. Two frames
+of work (docs/design.md §11): the network sees the start's 25.6 m window, resampled conservatively; the
+refinement, its exact verification and ``check=True`` work on the caller's own cells (a crop of the
+grid under the window, same frame, same resolution, nothing rotated), so a result that says
+``refined`` has been verified on the user's grid.
 """
 
 from __future__ import annotations
@@ -19,16 +22,18 @@ import numpy as np
 from .bspline import BSplinePath, local_goal
 from .errors import GoalError, InputError, PoseError, ShapeError
 from .footprint import Vehicle
-from .geometry import Pose
-from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .geometry import Pose, as_pose
+from .grid import LOCAL_EXTENT, LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .raster import crop_grid, window_bounds
 
 if TYPE_CHECKING:
     from optimizer import Refiner
 
     from .network import PlannerNet
+    from .onnx_backend import OnnxNetwork
 
-#: Statuses of a :class:`PlanResult`.
-STATUSES = ("refined", "refine_failed", "network")
+#: Statuses of a :class:`PlanResult` (the refiner's own are ``optimizer.REFINE_STATUSES``).
+PLAN_STATUSES = ("refined", "refine_failed", "network")
 
 
 @dataclass(frozen=True)
@@ -76,8 +81,16 @@ class PlanResult:
 
     @property
     def ok(self) -> bool:
-        """True when the path was refined successfully (and, if checked, judged feasible)."""
+        """True when the path was refined and verified on the caller's grid (exact footprint rectangle
+        against its own cells, curvature; see ``optimizer.refine``), and, if checked, judged feasible.
+        Never True for an unverified path (``status="network"`` or ``"refine_failed"``)."""
         return self.status == "refined" and self.feasible is not False
+
+    def to_ros_path(self, frame_id: str, stamp: Any = 0.0, frame: Pose | None = None) -> Any:
+        """``poses`` as a ``nav_msgs/msg/Path``-shaped structure (:func:`nnwarmstart.ros.to_ros_path`)."""
+        from .ros import to_ros_path
+
+        return to_ros_path(self, frame_id, stamp, frame)
 
 
 @dataclass(frozen=True)
@@ -88,34 +101,24 @@ class _Prepared:
     local: OccupancyGrid
     goal_local: Pose
     prep_ms: float
-
-
-def _as_pose(value: Any, name: str) -> Pose:
-    if isinstance(value, Pose):
-        return value
-    if isinstance(value, (str, bytes, dict)) or value is None:
-        raise InputError(f"{name} must be a Pose or (x, y, theta[, kappa]), got {type(value).__name__}")
-    try:
-        return Pose.from_array(value)
-    except InputError as exc:
-        raise type(exc)(f"{name}: {exc}") from exc
+    crop: OccupancyGrid
 
 
 class Planner:
     """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times."""
 
-    def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | None" = None,
-                 refiner: "Refiner | None" = None, options: PlannerOptions | None = None) -> None:
+    def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
+                 refiner: "Refiner | None" = None, options: PlannerOptions | None = None,
+                 backend: str = "torch", model: "str | os.PathLike[str] | None" = None) -> None:
+        """``backend="torch"`` runs a :class:`PlannerNet` (``network``, else the checkpoint ``model``, else
+        the bundled weights); ``backend="onnxruntime"`` runs the graph ``nnws export`` wrote to ``model``
+        (or an :class:`~nnwarmstart.onnx_backend.OnnxNetwork` given as ``network``) and imports no torch."""
         from optimizer import Refiner
-
-        from .network import PlannerNet
 
         self.vehicle = Vehicle() if vehicle is None else vehicle
         if not isinstance(self.vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(self.vehicle).__name__}")
-        self.network = PlannerNet.default() if network is None else network
-        if not isinstance(self.network, PlannerNet):
-            raise InputError(f"network must be a PlannerNet, got {type(self.network).__name__}")
+        self.network = _network_backend(backend, network, model, self.vehicle)
         self.network.eval()
         self.refiner = Refiner(self.vehicle) if refiner is None else refiner
         if not isinstance(self.refiner, Refiner):
@@ -132,8 +135,8 @@ class Planner:
         t0 = time.perf_counter()
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        start = _as_pose(start, "start")
-        goal = _as_pose(goal, "goal")
+        start = as_pose(start, "start")
+        goal = as_pose(goal, "goal")
         for name, pose in (("start", start), ("goal", goal)):
             if not grid.contains([pose.xy])[0]:
                 xmin, xmax, ymin, ymax = grid.extent
@@ -143,21 +146,25 @@ class Planner:
         dist = math.hypot(g.x, g.y)
         if dist < self.options.min_goal_distance:
             raise GoalError(f"goal is {dist:.2f} m from the start; at least {self.options.min_goal_distance} m is needed")
-        half = LOCAL_SIZE * LOCAL_RESOLUTION / 2.0
-        window = (-LOCAL_REAR, LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR, -half, half)
+        window = LOCAL_EXTENT
+        half = window[3]
         corners = self.vehicle.corners(np.array([g.x, g.y, g.theta]))
         if not (np.all(corners[:, 0] >= window[0]) and np.all(corners[:, 0] <= window[1])
                 and np.all(np.abs(corners[:, 1]) <= half)):
             raise GoalError(f"goal footprint leaves the local window (x in [{window[0]}, {window[1]}] m, "
                             f"|y| <= {half} m in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
+        # the user's cells under the window: both end footprints lie inside it (the goal's was checked above,
+        # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
+        # on ``grid``, and nothing here scans the whole map
+        crop = crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))
         if self.options.check_endpoints:
             for name, pose in (("start", start), ("goal", goal)):
                 corners = self.vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
-                if grid.rectangle_collides(corners):
+                if crop.rectangle_collides(corners):
                     where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                     raise PoseError(f"{name} footprint {where}")
         local = grid if _is_local_window(grid, start) else grid.local(start)
-        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3)
+        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3, crop)
 
     # ------------------------------------------------------------------ planning
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
@@ -165,8 +172,10 @@ class Planner:
         """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
 
         ``refine=False`` returns the network's path alone; ``time_limit_ms`` bounds the refinement
-        (default: the refiner's configured limit); ``check=True`` judges the returned path with the
-        exact checker on ``grid``. Bad input raises a typed error; a failed refinement does not.
+        (default: the refiner's configured limit); ``check=True`` also judges the returned path with the
+        independent exact checker (``eval``) on ``grid``'s own cells around the path. The network sees the
+        start's conservative window; the refinement and its exact verification use ``grid`` itself (its
+        cells under the window, in its frame). Bad input raises a typed error; a failed refinement does not.
         """
         t0 = time.perf_counter()
         prep = self._prepare(grid, start, goal)
@@ -213,8 +222,8 @@ class Planner:
         return [self._finish(p, s, r, p.prep_ms + per_net, check, None) for p, s, r in zip(preps, seeds, refined)]
 
     def _refine(self, prep: _Prepared, seed_local: BSplinePath, time_limit_ms: float | None) -> Any:
-        origin = Pose(0.0, 0.0, 0.0, prep.start.kappa)
-        return self.refiner.refine(prep.local, origin, prep.goal_local, seed_local,
+        """Refine the network's seed on the caller's own cells (``prep.crop``), in the caller's frame."""
+        return self.refiner.refine(prep.crop, prep.start, prep.goal, seed_local.transformed(prep.start),
                                    **({} if time_limit_ms is None else {"time_limit_ms": time_limit_ms}))
 
     def _finish(self, prep: _Prepared, seed_local: BSplinePath, refined: Any, network_ms: float,
@@ -224,7 +233,7 @@ class Planner:
         if refined is None:
             status, path, refine_status, iters, refine_ms = "network", seed_world, None, 0, 0.0
         else:
-            refined_world = refined.path.transformed(prep.start)
+            refined_world = refined.path
             refine_status, iters, refine_ms = refined.status, int(refined.iterations), float(refined.total_ms)
             status, path = ("refined", refined_world) if refined.solved else ("refine_failed", seed_world)
         poses = path.sample(self.options.samples).poses
@@ -233,17 +242,51 @@ class Planner:
         if check:
             from eval.feasibility import check_feasible
 
-            verdict = check_feasible(path, prep.grid, self.vehicle, prep.start, prep.goal)
+            xy = poses[:, :2]
+            reach = self.vehicle.length + 1.0  # every footprint lies within this of its pose
+            around = crop_grid(prep.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
+                                           xy[:, 1].min() - reach, xy[:, 1].max() + reach))
+            verdict = check_feasible(path, around, self.vehicle, prep.start, prep.goal)
             feasible, reasons = verdict.ok, verdict.reasons
         return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
                           network_ms, refine_ms, total_ms, refined_world)
+
+
+def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:
+    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``."""
+    if backend == "onnxruntime":
+        from .onnx_backend import OnnxNetwork
+
+        if (network is None) == (model is None):
+            raise InputError('backend="onnxruntime" needs exactly one of model (an .onnx file) or network (an OnnxNetwork)')
+        net = OnnxNetwork(model) if network is None else network
+        if not isinstance(net, OnnxNetwork):
+            raise InputError(f"network must be an OnnxNetwork for the onnxruntime backend, got {type(net).__name__}")
+        if not math.isclose(net.info.kappa_max, vehicle.kappa_max):
+            raise InputError(f"{net.path} was exported for kappa_max {net.info.kappa_max} 1/m, the vehicle has "
+                             f"{vehicle.kappa_max} 1/m")
+        return net
+    if backend != "torch":
+        raise InputError(f'backend must be "torch" or "onnxruntime", got {backend!r}')
+    from .network import PlannerNet
+
+    if network is not None and model is not None:
+        raise InputError("give network or model (a checkpoint), not both")
+    if model is not None:
+        from .checkpoint import load_model
+
+        return load_model(model)
+    net = PlannerNet.default() if network is None else network
+    if not isinstance(net, PlannerNet):
+        raise InputError(f"network must be a PlannerNet, got {type(net).__name__}")
+    return net
 
 
 def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:
     """True when ``grid`` already is ``start``'s local window (start at the origin, heading +x)."""
     return (start.x == 0.0 and start.y == 0.0 and start.theta == 0.0 and grid.shape == (LOCAL_SIZE, LOCAL_SIZE)
             and math.isclose(grid.resolution, LOCAL_RESOLUTION)
-            and np.allclose(grid.origin, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)))
+            and np.allclose(grid.origin, LOCAL_ORIGIN))
 
 
 _WORKER_PLANNER: Planner | None = None
