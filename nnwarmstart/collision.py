@@ -268,29 +268,20 @@ def footprints_collide(grid: "OccupancyGrid", vehicle: "Vehicle", poses: Any) ->
 
 def rectangle_collides(grid: "OccupancyGrid", corners: Any, tolerance: float = CONTACT_TOLERANCE) -> bool:
     """Whether the rectangle ``corners`` (4, 2) [m], in order around it, collides with an occupied cell or
-    leaves the map. The same rule and result as :func:`polygons_collide` with fewer array operations (a
-    rectangle needs only its two edge normals and x, y as separating axes), for one footprint at a time."""
+    leaves the map: the rule above, for one footprint on a grid that is often seen only once (the planner's
+    start and goal checks on a fresh crop of the user's map). So it uses the crop-first scanline test
+    (:func:`polygons_overlap`) on the rectangle grown by ``tolerance`` rather than building the grid's
+    merged boxes: a rectangle within ``tolerance`` of a cell overlaps it once grown."""
     c = as_float_array(corners, "corners", shape=(4, 2))
     lo, hi = c.min(axis=0), c.max(axis=0)
     xmin, xmax, ymin, ymax = grid.extent
     if lo[0] < xmin or hi[0] > xmax or lo[1] < ymin or hi[1] > ymax:
         return True
-    boxes = cell_boxes(grid)
-    if boxes.lo.shape[0] == 0 or not boxes.near(lo[None], hi[None])[0]:
-        return False
-    pad = tolerance + 1e-12
-    cand = np.flatnonzero((boxes.lo[:, 0] <= hi[0] + pad) & (boxes.hi[:, 0] >= lo[0] - pad)
-                          & (boxes.lo[:, 1] <= hi[1] + pad) & (boxes.hi[:, 1] >= lo[1] - pad))
-    if cand.size == 0:
-        return False
-    e1, e2 = c[1] - c[0], c[3] - c[0]
-    axes = np.array([[1.0, 0.0], [0.0, 1.0], [-e1[1], e1[0]], [-e2[1], e2[0]]])
-    axes[2:] /= np.hypot(axes[2:, 0], axes[2:, 1])[:, None]
-    proj = c @ axes.T  # (4 vertices, 4 axes)
-    mid = boxes.centre[cand] @ axes.T
-    reach = boxes.half[cand] @ np.abs(axes).T
-    gap = np.maximum(mid - reach - proj.max(axis=0), proj.min(axis=0) - mid - reach)
-    return bool(np.any(np.all(gap <= tolerance, axis=1)))
+    u, v = c[1] - c[0], c[3] - c[0]
+    u = u / max(math.hypot(u[0], u[1]), 1e-12) * tolerance
+    v = v / max(math.hypot(v[0], v[1]), 1e-12) * tolerance
+    grown = c + np.array([-u - v, u - v, u + v, -u + v])
+    return bool(polygons_overlap(grid, grown[None], outside=False)[0])
 
 
 # ---------------------------------------------------------------- crop-first scanline test
