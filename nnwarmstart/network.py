@@ -183,7 +183,10 @@ class PlannerNet(nn.Module):
 
     def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
         """Single inference: the path for one local window ``grid`` (the paper's 128 x 128 at 0.2 m, start
-        frame) from the origin with start curvature ``kappa0`` to ``goal`` (start frame)."""
+        frame) from the origin with start curvature ``kappa0`` to ``goal`` (start frame). Safe to call from
+        several threads at once; it runs on torch's process-wide intra-op threads (one scenario is too
+        small to split: one thread takes 1.5 ms where two take 2.9 ms on the 2-core machine, see
+        ``benchmarks/bench_network.py``), which :class:`nnwarmstart.Planner` sets once at construction."""
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
         if grid.shape != (LOCAL_SIZE, LOCAL_SIZE) or not math.isclose(grid.resolution, LOCAL_RESOLUTION) \
@@ -199,15 +202,10 @@ class PlannerNet(nn.Module):
         }
         if self.config.use_sdf:
             batch["sdf"] = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32))[None]
-        threads = torch.get_num_threads()
-        try:
-            # one scenario is too small to split: on the 2-core machine one thread takes 1.5 ms where two
-            # take 2.9 ms (benchmarks/bench_network.py); batches (paths, forward) keep every thread
-            torch.set_num_threads(1)
-            with torch.inference_mode():
-                phi = self(batch)[0].double().cpu().numpy()
-        finally:
-            torch.set_num_threads(threads)
+        # thread-safe: no state changes here (torch's thread count is the process's; Planner sets it once,
+        # see PlannerOptions.torch_threads), so one network may serve several threads at once
+        with torch.inference_mode():
+            phi = self(batch)[0].double().cpu().numpy()
         ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
         return BSplinePath(ctrl)
 

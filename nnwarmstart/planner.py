@@ -8,7 +8,6 @@ in the start's 25.6 m local window and returns the result in the caller's frame.
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import time
 from dataclasses import dataclass, field
@@ -38,13 +37,16 @@ class PlannerOptions:
     ``min_goal_distance`` [m]: closer goals are refused (the paper drops tasks under 5 m; the
     construction needs room to turn); ``check_endpoints``: refuse starts and goals whose footprint
     touches an obstacle or leaves the map (exact geometry); ``samples``: poses returned in
-    ``PlanResult.poses``; ``workers``: processes :meth:`Planner.plan_batch` refines with.
+    ``PlanResult.poses``; ``workers``: processes :meth:`Planner.plan_batch` refines with;
+    ``torch_threads``: torch's intra-op threads, set process-wide once when the :class:`Planner` is
+    built (``None`` leaves them alone; one scenario is too small to split, so 1 is fastest).
     """
 
     min_goal_distance: float = 2.0
     check_endpoints: bool = True
     samples: int = 256
     workers: int = 2
+    torch_threads: int | None = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +104,13 @@ def _as_pose(value: Any, name: str) -> Pose:
 
 
 class Planner:
-    """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times."""
+    """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times.
+
+    Thread-safe: :meth:`plan` and :meth:`plan_batch` may run on several threads at once (the network
+    is shared under ``torch.inference_mode``; the refiner checks out one IPOPT instance per call).
+    :meth:`plan_batch` starts persistent worker processes on first use: :meth:`close` them, or use the
+    planner as a context manager (``with Planner.default() as planner: ...``).
+    """
 
     def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | None" = None,
                  refiner: "Refiner | None" = None, options: PlannerOptions | None = None) -> None:
@@ -121,6 +129,24 @@ class Planner:
         if not isinstance(self.refiner, Refiner):
             raise InputError(f"refiner must be an optimizer.Refiner, got {type(self.refiner).__name__}")
         self.options = PlannerOptions() if options is None else options
+        if self.options.torch_threads is not None:
+            import torch
+
+            torch.set_num_threads(int(self.options.torch_threads))
+        from .workers import RefinePools
+
+        self._pools = RefinePools(self.vehicle, self.refiner.config, self.options)
+
+    def close(self) -> None:
+        """Stop :meth:`plan_batch`'s worker processes; :meth:`plan` keeps working, ``plan_batch`` with
+        more than one worker then raises :class:`~nnwarmstart.errors.InputError`."""
+        self._pools.close()
+
+    def __enter__(self) -> "Planner":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
     @classmethod
     def default(cls, options: PlannerOptions | None = None) -> "Planner":
@@ -179,12 +205,13 @@ class Planner:
     def plan_batch(self, problems: Sequence[tuple[OccupancyGrid, Pose, Pose]], refine: bool = True,
                    time_limit_ms: float | None = None, check: bool = False,
                    workers: int | None = None) -> list[PlanResult]:
-        """Plan many ``(grid, start, goal)`` problems: one network forward, then refinement on ``workers`` processes.
+        """Plan many ``(grid, start, goal)`` problems: the network in this process, refinement on ``workers``
+        persistent processes (default ``PlannerOptions.workers``; 1 refines here).
 
-        Results equal those of :meth:`plan` called one by one (up to float rounding of the batched network).
+        Results equal those of :meth:`plan` called one by one (timings aside). The workers start on the
+        first call with that many workers (seconds: each builds the refiner once) and stay until
+        :meth:`close`; each job carries the local window, start, goal and seed, not the whole grid.
         """
-        import torch
-
         problems = list(problems)
         for k, prob in enumerate(problems):
             if not isinstance(prob, (tuple, list)) or len(prob) != 3:
@@ -192,25 +219,20 @@ class Planner:
         if not problems:
             return []
         preps = [self._prepare(*prob) for prob in problems]
-        t1 = time.perf_counter()
-        batch = {
-            "occupied": torch.from_numpy(np.stack([p.local.occupied for p in preps]).astype(np.uint8)),
-            "goal": torch.tensor([[p.goal_local.x, p.goal_local.y, p.goal_local.theta] for p in preps], dtype=torch.float32),
-            "kappa0": torch.tensor([p.start.kappa for p in preps], dtype=torch.float32),
-        }
-        if self.network.config.use_sdf:
-            batch["sdf"] = torch.from_numpy(np.stack([p.local.sdf for p in preps]).astype(np.float32))
-        seeds = self.network.paths(batch)
-        per_net = ((time.perf_counter() - t1) * 1e3) / len(preps)
+        seeds, net_ms = [], []
+        for p in preps:
+            t1 = time.perf_counter()
+            seeds.append(self.network.plan_local(p.local, p.goal_local, p.start.kappa))
+            net_ms.append(p.prep_ms + (time.perf_counter() - t1) * 1e3)
         refined: list[Any] = [None] * len(preps)
         if refine:
-            n = max(1, min(int(workers or self.options.workers), len(preps), os.cpu_count() or 1))
+            n = max(1, min(int(self.options.workers if workers is None else workers), os.cpu_count() or 1))
             jobs = list(zip(preps, seeds))
-            if n == 1:
+            if n == 1 or len(jobs) == 1:
                 refined = [self._refine(p, s, time_limit_ms) for p, s in jobs]
             else:
-                refined = _refine_parallel(self, jobs, time_limit_ms, n)
-        return [self._finish(p, s, r, p.prep_ms + per_net, check, None) for p, s, r in zip(preps, seeds, refined)]
+                refined = self._pools.refine(jobs, time_limit_ms, n)
+        return [self._finish(p, s, r, ms, check, None) for p, s, r, ms in zip(preps, seeds, refined, net_ms)]
 
     def _refine(self, prep: _Prepared, seed_local: BSplinePath, time_limit_ms: float | None) -> Any:
         origin = Pose(0.0, 0.0, 0.0, prep.start.kappa)
@@ -244,24 +266,3 @@ def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:
     return (start.x == 0.0 and start.y == 0.0 and start.theta == 0.0 and grid.shape == (LOCAL_SIZE, LOCAL_SIZE)
             and math.isclose(grid.resolution, LOCAL_RESOLUTION)
             and np.allclose(grid.origin, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)))
-
-
-_WORKER_PLANNER: Planner | None = None
-
-
-def _refine_job(job: tuple[_Prepared, BSplinePath, float | None]) -> Any:
-    prep, seed, limit = job
-    assert _WORKER_PLANNER is not None
-    return _WORKER_PLANNER._refine(prep, seed, limit)
-
-
-def _refine_parallel(planner: Planner, jobs: list[tuple[_Prepared, BSplinePath]], limit: float | None, n: int) -> list[Any]:
-    """Refine on ``n`` forked processes that inherit the compiled refiner (no rebuild per worker)."""
-    global _WORKER_PLANNER
-    _WORKER_PLANNER = planner
-    try:
-        ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(n) as pool:
-            return pool.map(_refine_job, [(p, s, limit) for p, s in jobs], chunksize=max(1, len(jobs) // (4 * n)))
-    finally:
-        _WORKER_PLANNER = None

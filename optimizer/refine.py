@@ -33,12 +33,14 @@ Solving
     IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the map's 25k spline
     coefficients are copied into a caller-owned buffer that the solver reads directly
     (``Function.buffer``), because converting them to a CasADi matrix costs about 2 ms per call.
-    A Refiner is therefore not thread-safe: use one per thread or process.
+    Such an instance is not re-entrant, so a Refiner keeps a small pool of them and each call checks
+    one out: one Refiner is safe to share between threads.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 import weakref
 from dataclasses import dataclass
@@ -170,6 +172,7 @@ class Refiner:
         self.n_ctrl = probe.n_control
         self.field_shape = (config.grid_shape[0] + 2 * config.pad_cells, config.grid_shape[1] + 2 * config.pad_cells)
         self._fields: "weakref.WeakKeyDictionary[OccupancyGrid, SplineField]" = weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()  # guards _fields and _solvers; never held during a solve
         t0 = time.perf_counter()
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -314,53 +317,72 @@ class Refiner:
         self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
-        self._solvers: dict[float, _Solver] = {}
-        self._solver_for(cfg.time_limit)
+        # idle solver instances per time limit [s]; a call checks one out (or builds one) and returns it
+        self._solvers: dict[float, list[_Solver]] = {}
+        self._release(cfg.time_limit, self._checkout(cfg.time_limit))
         gx_, gw_ = np.polynomial.legendre.leggauss(16)
         breaks = np.unique(self.knots)
         lo, hi = breaks[:-1, None], breaks[1:, None]
         self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
         self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
 
-    def _solver_for(self, time_limit: float) -> "_Solver":
-        """The IPOPT solver bounded by ``time_limit`` [s] (IPOPT fixes options at creation, so one
-        per distinct limit; they share every derivative function)."""
-        solver = self._solvers.get(time_limit)
-        if solver is None:
-            cfg = self.config
-            opts = {
-                "print_time": False,
-                "error_on_fail": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.max_iter": cfg.max_iter,
-                f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
-                "ipopt.tol": cfg.tol,
-                "ipopt.constr_viol_tol": cfg.constr_viol_tol,
-                "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
-                "ipopt.compl_inf_tol": cfg.compl_inf_tol,
-                "ipopt.acceptable_iter": cfg.acceptable_iter,
-                "ipopt.acceptable_tol": cfg.acceptable_tol,
-                "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
-                "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
-                "ipopt.hessian_approximation": cfg.hessian,
-                "ipopt.mu_strategy": cfg.mu_strategy,
-                "ipopt.mu_init": cfg.mu_init,
-                "ipopt.bound_push": cfg.bound_push,
-                "ipopt.bound_frac": cfg.bound_push,
-                "ipopt.nlp_scaling_method": cfg.scaling,
-                "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
-                "grad_f": self._custom["grad_f"],
-                "jac_g": self._custom["jac_g"],
-                **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
-            }
-            if cfg.hessian == "exact":
-                opts["hess_lag"] = self._custom["hess_lag"]
-            if len(self._solvers) >= 8:
-                self._solvers.pop(next(iter(self._solvers)))
-            solver = _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
-            self._solvers[time_limit] = solver
-        return solver
+    def _checkout(self, time_limit: float) -> "_Solver":
+        """An IPOPT solver bounded by ``time_limit`` [s] that this call alone uses until :meth:`_release`.
+
+        A CasADi ``nlpsol`` with caller-owned buffers is not re-entrant (two threads in one instance
+        crash the process), so concurrent calls each get their own instance: an idle one of this limit,
+        or a new one (about 2 ms) built from the same derivative functions. IPOPT fixes options at
+        creation, so instances are kept per distinct limit (eight limits at most)."""
+        with self._lock:
+            idle = self._solvers.get(time_limit)
+            if idle:
+                return idle.pop()
+            return self._new_solver(time_limit)
+
+    def _release(self, time_limit: float, solver: "_Solver") -> None:
+        """Return ``solver`` to the idle instances of ``time_limit`` [s] (dropped when that limit was evicted)."""
+        with self._lock:
+            idle = self._solvers.get(time_limit)
+            if idle is None:
+                if len(self._solvers) >= 8:
+                    self._solvers.pop(next(iter(self._solvers)))
+                idle = self._solvers[time_limit] = []
+            if len(idle) < 16:
+                idle.append(solver)
+
+    def _new_solver(self, time_limit: float) -> "_Solver":
+        """A fresh IPOPT instance bounded by ``time_limit`` [s] (called under ``self._lock``: building
+        CasADi functions is not thread-safe)."""
+        cfg = self.config
+        opts = {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": cfg.max_iter,
+            f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
+            "ipopt.tol": cfg.tol,
+            "ipopt.constr_viol_tol": cfg.constr_viol_tol,
+            "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
+            "ipopt.compl_inf_tol": cfg.compl_inf_tol,
+            "ipopt.acceptable_iter": cfg.acceptable_iter,
+            "ipopt.acceptable_tol": cfg.acceptable_tol,
+            "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
+            "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
+            "ipopt.hessian_approximation": cfg.hessian,
+            "ipopt.mu_strategy": cfg.mu_strategy,
+            "ipopt.mu_init": cfg.mu_init,
+            "ipopt.bound_push": cfg.bound_push,
+            "ipopt.bound_frac": cfg.bound_push,
+            "ipopt.nlp_scaling_method": cfg.scaling,
+            "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
+            "grad_f": self._custom["grad_f"],
+            "jac_g": self._custom["jac_g"],
+            **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
+        }
+        if cfg.hessian == "exact":
+            opts["hess_lag"] = self._custom["hess_lag"]
+        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
 
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
@@ -376,10 +398,12 @@ class Refiner:
     # ------------------------------------------------------------------ per call
     def field(self, grid: OccupancyGrid) -> SplineField:
         """The smooth SDF of ``grid`` the NLP sees (cached per grid object)."""
-        f = self._fields.get(grid)
+        with self._lock:
+            f = self._fields.get(grid)
         if f is None:
             f = spline_field(grid, self.config.grid_shape, self.config.pad_cells)
-            self._fields[grid] = f
+            with self._lock:
+                f = self._fields.setdefault(grid, f)
         return f
 
     def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
@@ -425,7 +449,9 @@ class Refiner:
         """Refine ``seed`` (from ``start`` to ``goal``) on ``grid``; all four in the same frame.
 
         ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call (each distinct value
-        creates one more IPOPT instance once, about 2 ms; eight are kept). Bad input (a grid
+        creates one more IPOPT instance once, about 2 ms; eight are kept). Safe to call from several
+        threads at once: each call checks out its own IPOPT instance (one more is built, once, per
+        concurrent call), and the compiled problem is shared. Bad input (a grid
         larger than the compiled one, non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
@@ -439,7 +465,7 @@ class Refiner:
             limit = check_finite_scalar(time_limit_ms, "time_limit_ms") / 1e3
             if limit <= 0:
                 raise InputError(f"time_limit_ms must be positive, got {time_limit_ms}")
-        solver = self._solver_for(limit)
+        solver = self._checkout(limit)
         field = self.field(grid)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
@@ -483,6 +509,8 @@ class Refiner:
             status = _IPOPT_STATUS.get(ipopt_status, "error")
         except RuntimeError as exc:
             w, objective, ipopt_status, iterations, status = buf["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
+        finally:
+            self._release(limit, solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3
         path = seed
         clearance_violation = curvature_violation = math.inf

@@ -1,0 +1,112 @@
+"""Threads and worker processes: one planner shared by several threads gives exactly the sequential results.
+
+Each check runs in a subprocess, so that a crash (the segmentation fault a shared IPOPT instance caused)
+fails the test instead of killing pytest.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# problems: 20 synthetic local windows (shared grid objects, so the refiner's field cache is hit from several
+# threads) and 10 of them moved into a world frame (the planner resamples the window on every call)
+PROBLEMS = """
+import numpy as np
+from synthetic_scenarios import make_scenarios
+from nnwarmstart import OccupancyGrid, Pose
+
+grids, goals, k0s, _ = make_scenarios(20, 11)
+problems = [(g, Pose(0.0, 0.0, 0.0, float(k)), Pose(*goal)) for g, goal, k in zip(grids, goals, k0s)]
+for g, goal, k in list(zip(grids, goals, k0s))[:10]:
+    dx, dy = 40.0, -6.0  # whole cells: the world window is the same map
+    world = OccupancyGrid(g.occupied, g.resolution, (g.origin[0] + dx, g.origin[1] + dy))
+    problems.append((world, Pose(dx, dy, 0.0, float(k)), Pose(goal[0] + dx, goal[1] + dy, goal[2])))
+"""
+
+
+def _run(body: str, timeout: float = 600.0) -> str:
+    script = textwrap.dedent(PROBLEMS) + textwrap.dedent(body)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout, env=env,
+                          cwd=ROOT)
+    assert proc.returncode == 0, f"exit {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return proc.stdout
+
+
+def test_threads_equal_sequential():
+    out = _run("""
+        import threading
+        from nnwarmstart import Planner
+
+        planner = Planner.default()
+        LIMIT = 20000.0  # generous: every solve ends on convergence or the iteration cap, never on the clock
+        order = [[(7 * k + i) % len(problems) for i in range(30)] for k in range(4)]
+
+        def key(r):
+            return (r.status, r.refine_status, r.iterations, r.path.control_points.tobytes(),
+                    r.network_path.control_points.tobytes())
+
+        sequential = [[key(planner.plan(*problems[j], time_limit_ms=LIMIT)) for j in seq] for seq in order]
+        threaded = [[None] * 30 for _ in order]
+        errors = []
+
+        def work(k):
+            try:
+                for i, j in enumerate(order[k]):
+                    threaded[k][i] = key(planner.plan(*problems[j], time_limit_ms=LIMIT))
+            except BaseException as exc:
+                errors.append(repr(exc))
+
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors, errors
+        diff = sum(a != b for s, t in zip(sequential, threaded) for a, b in zip(s, t))
+        assert diff == 0, f"{diff} of 120 plans differ"
+        statuses = {s[0] for seq in sequential for s in seq}
+        print("OK", sorted(statuses), "instances", len(planner.refiner._solvers[LIMIT / 1e3]))
+    """)
+    assert out.startswith("OK"), out
+    assert "refined" in out  # the plans are not all trivial failures
+
+
+def test_plan_batch_workers_equal_plan():
+    out = _run("""
+        import threading
+        from nnwarmstart import Planner
+
+        LIMIT = 20000.0
+        with Planner.default() as planner:
+            single = [planner.plan(*p, time_limit_ms=LIMIT) for p in problems]
+            batch = planner.plan_batch(problems, time_limit_ms=LIMIT, workers=2)
+            # a second call reuses the same pool; two threads at once share it without crossing results
+            got = {}
+            threads = [threading.Thread(target=lambda k=k: got.__setitem__(k, planner.plan_batch(
+                problems[k::2], time_limit_ms=LIMIT, workers=2))) for k in range(2)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            pool = planner._pools.pool(2)
+        assert pool._shutdown_thread
+        for name, results, ref in (("batch", batch, single), ("thread0", got[0], single[0::2]),
+                                   ("thread1", got[1], single[1::2])):
+            assert len(results) == len(ref), name
+            for a, b in zip(results, ref):
+                assert (a.status, a.refine_status, a.iterations) == (b.status, b.refine_status, b.iterations), name
+                assert (a.path.control_points == b.path.control_points).all(), name
+                assert (a.poses == b.poses).all(), name
+        try:
+            planner.plan_batch(problems[:2], workers=2)
+        except Exception as exc:
+            print("closed:", type(exc).__name__)
+        print("OK", sorted({r.status for r in single}))
+    """)
+    assert "closed: InputError" in out
+    assert "OK" in out and "refined" in out
