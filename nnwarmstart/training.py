@@ -6,6 +6,15 @@ little and ``resume`` continues exactly where it stopped), ``best.pt`` by valida
 row and a redrawn learning-curve PNG per epoch. Validation accuracy is judged by a function passed in
 (the command layer passes the exact checker of ``eval``; the core must not import it); without one, the
 fast SDF judgement :func:`nnwarmstart.losses.feasible_by_sdf` is used.
+
+Data parallel: started by ``torchrun --nproc_per_node N -m nnwarmstart train ...`` (``WORLD_SIZE > 1``
+in the environment), :func:`train` joins the process group (gloo on CPU, NCCL on CUDA, one GPU per
+local rank) and wraps the network in ``DistributedDataParallel``. Each rank trains on its
+``DistributedSampler`` share (reshuffled per epoch with ``set_epoch``) with ``batch_size / N`` scenarios
+per step, so a step still sees ``batch_size`` scenarios and the epochs match a single process; rank 0
+alone loads the data first (and fills the cache), validates, logs and writes checkpoints, and its
+time budget decides for every rank. ``--resume`` works as in one process (every rank reads ``last.pt``;
+a run stopped inside an epoch resumes only with the same number of processes).
 """
 
 from __future__ import annotations
@@ -404,22 +413,88 @@ def _resumable(stored: Mapping[str, Any], current: Mapping[str, Any]) -> list[st
     return diffs
 
 
+class _Group:
+    """This process's place in a data-parallel run (``rank 0 of 1`` without one)."""
+
+    def __init__(self, device: str) -> None:
+        import os
+
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.device = device
+        self.owned = False
+        if self.world > 1:
+            import torch.distributed as dist
+
+            cuda = str(device).startswith("cuda")
+            if cuda:
+                self.device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
+                torch.cuda.set_device(self.device)
+            if not dist.is_initialized():
+                dist.init_process_group("nccl" if cuda else "gloo")
+                self.owned = True
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def barrier(self) -> None:
+        if self.world > 1:
+            import torch.distributed as dist
+
+            dist.barrier()
+
+    def agree(self, loss: torch.Tensor, stop: bool) -> tuple[bool, float, bool]:
+        """Every rank's view of one step: (all losses finite, mean loss, rank 0 asks to stop)."""
+        finite = bool(torch.isfinite(loss))
+        if self.world == 1:
+            return finite, loss.item() if finite else math.nan, stop
+        import torch.distributed as dist
+
+        flags = torch.tensor([loss.item() if finite else 0.0, 0.0 if finite else 1.0, 1.0 if stop and self.main else 0.0],
+                             dtype=torch.float64, device=self.device)
+        dist.all_reduce(flags)
+        return bool(flags[1] == 0), float(flags[0]) / self.world, bool(flags[2] > 0)
+
+    def close(self) -> None:
+        if self.owned:
+            import torch.distributed as dist
+
+            dist.destroy_process_group()
+
+
 def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume: bool = False,
           judge: Judge | None = None, train_data: PackedScenarios | None = None,
           val_data: PackedScenarios | None = None, progress: bool = True, judge_name: str = "sdf") -> TrainResult:
     """Train a :class:`PlannerNet` as ``config`` says, writing checkpoints and logs to ``out_dir``.
 
     ``train_data``/``val_data`` default to the shards named in ``config.data``. ``resume`` continues from
-    ``out_dir/last.pt`` (its settings must match, else :class:`CheckpointError`)."""
-    from tqdm import tqdm
-
+    ``out_dir/last.pt`` (its settings must match, else :class:`CheckpointError`). Under ``torchrun``
+    it trains data-parallel (see the module docstring); only rank 0 writes to ``out_dir``."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     opt_cfg = config.training
     if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
         raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise InputError("--device cuda was asked for, but torch sees no CUDA device")
+    group = _Group(device)
+    try:
+        return _train(config, out, group, resume, judge, train_data, val_data, progress and group.main, judge_name)
+    finally:
+        group.close()
+
+
+def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: Judge | None,
+           train_data: PackedScenarios | None, val_data: PackedScenarios | None, progress: bool,
+           judge_name: str) -> TrainResult:
+    from tqdm import tqdm
+
+    device = group.device
+    opt_cfg = config.training
+    if group.main:
+        out.mkdir(parents=True, exist_ok=True)
+    if group.world > 1 and opt_cfg.batch_size % group.world:
+        raise InputError(f"batch_size {opt_cfg.batch_size} must be a multiple of the {group.world} processes")
     if opt_cfg.threads:
         torch.set_num_threads(int(opt_cfg.threads))
     torch.manual_seed(opt_cfg.seed)
@@ -443,21 +518,30 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
         except (KeyError, ValueError) as exc:
             raise CheckpointError(f"{last_path} holds no usable optimizer state: {exc}") from exc
         state.update(data["meta"]["state"])
+        stored_world = int(data["meta"].get("world_size", 1))
+        if state["step_in_epoch"] and stored_world != group.world:
+            raise CheckpointError(f"cannot resume {last_path} inside an epoch with {group.world} processes: it was "
+                                  f"written by {stored_world}")
     elif resume:
         raise CheckpointError(f"--resume: no checkpoint {last_path} to resume from")
     model.train()
 
     t_load = time.perf_counter()
-    if train_data is None:
-        train_data = load_split(config.data.train, config.data.train_limit, progress, config.data.workers,
-                                config.data.cache_dir)
-    elif config.data.train_limit is not None and len(train_data) > config.data.train_limit:
-        train_data = _subset(train_data, config.data.train_limit)
-    if val_data is None:
-        val_data = load_split(config.data.val, config.data.val_limit, progress, config.data.workers,
-                              config.data.cache_dir)
-    elif config.data.val_limit is not None and len(val_data) > config.data.val_limit:
-        val_data = _subset(val_data, config.data.val_limit)
+    for turn in (True, False) if config.data.cache_dir is not None else (None,):
+        # with a cache, rank 0 packs the data first and the other ranks then read its cache
+        if turn is None or turn == group.main:
+            if train_data is None:
+                train_data = load_split(config.data.train, config.data.train_limit, progress, config.data.workers,
+                                        config.data.cache_dir)
+            elif config.data.train_limit is not None and len(train_data) > config.data.train_limit:
+                train_data = _subset(train_data, config.data.train_limit)
+            if val_data is None:
+                val_data = load_split(config.data.val, config.data.val_limit, progress, config.data.workers,
+                                      config.data.cache_dir)
+            elif config.data.val_limit is not None and len(val_data) > config.data.val_limit:
+                val_data = _subset(val_data, config.data.val_limit)
+        if turn:
+            group.barrier()
     load_seconds = time.perf_counter() - t_load
     if progress:
         tqdm.write(f"data: {len(train_data)} training and {len(val_data)} validation scenarios ready in {load_seconds:.0f} s")
@@ -469,14 +553,18 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
 
     def meta() -> dict[str, Any]:
         state["elapsed"] = elapsed0 + time.perf_counter() - t_start
-        return {"config": cfg_dict, "state": state, "device": str(device), "judge": judge_name,
+        return {"config": cfg_dict, "state": state, "device": str(device), "judge": judge_name, "world_size": group.world,
                 "n_parameters": model.n_parameters, "train_size": n, "val_size": len(val_data),
                 "data_seconds": round(load_seconds, 1)}
 
     def save_last() -> None:
-        save_checkpoint(last_path, model, meta(), optimizer)
+        if group.main:
+            save_checkpoint(last_path, model, meta(), optimizer)
 
     def end_epoch(epoch_value: float, epoch_seconds: float) -> None:
+        if not group.main:
+            group.barrier()  # wait for rank 0's validation and checkpoints
+            return
         ev = evaluate_model(model, val_data, config.loss, judge, device, vehicle=vehicle)
         model.train()
         row = {"epoch": round(epoch_value, 3), "step": state["global_step"],
@@ -493,33 +581,50 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
             tqdm.write(f"epoch {row['epoch']}: train loss {row['train_loss']:.4g}, val loss {ev.loss:.4g}, "
                        f"val accuracy {100 * ev.accuracy:.1f}% ({judge_name}), SDF proxy {100 * ev.accuracy_sdf:.1f}%, "
                        f"mean max kappa {ev.mean_max_kappa:.3f}, {epoch_seconds:.0f} s")
+        group.barrier()
+
+    if group.world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+        from torch.utils.data.distributed import DistributedSampler
+
+        forward = DistributedDataParallel(model, device_ids=[device] if str(device).startswith("cuda") else None)
+        sampler = DistributedSampler(range(n), num_replicas=group.world, rank=group.rank, shuffle=True,
+                                     seed=opt_cfg.seed)
+    else:
+        forward, sampler = model, None
 
     finished = True
     for epoch in range(int(state["epoch"]), opt_cfg.epochs):
-        gen = torch.Generator().manual_seed(opt_cfg.seed * 100_003 + epoch)
-        batches = torch.randperm(n, generator=gen).split(opt_cfg.batch_size)
+        if sampler is None:
+            gen = torch.Generator().manual_seed(opt_cfg.seed * 100_003 + epoch)
+            batches = torch.randperm(n, generator=gen).split(opt_cfg.batch_size)
+        else:
+            sampler.set_epoch(epoch)
+            batches = torch.tensor(list(sampler)).split(opt_cfg.batch_size // group.world)
         t_epoch = time.perf_counter()
         bar = tqdm(range(int(state["step_in_epoch"]), len(batches)), desc=f"epoch {epoch + 1}/{opt_cfg.epochs}",
                    disable=not progress, leave=False, initial=int(state["step_in_epoch"]), total=len(batches))
         stopped = False
         for k in bar:
             batch = train_data.batch(batches[k], device)
-            ctrl = model.control_points(batch)
+            ctrl = model.control_points(batch, forward(batch))
             terms = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss)
             loss = terms.total.mean()
             optimizer.zero_grad(set_to_none=True)
-            if torch.isfinite(loss):
+            # every rank takes the same decisions (a step all ranks skip together; rank 0's clock)
+            finite, mean_loss, stop = group.agree(loss.detach(), time.perf_counter() - t_start > budget)
+            if finite:
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
                 optimizer.step()
-                state["running_loss"] += loss.item()
+                state["running_loss"] += mean_loss
                 state["running_count"] += 1
             state["global_step"] += 1
             state["step_in_epoch"] = k + 1
             bar.set_postfix(loss=f"{state['running_loss'] / max(state['running_count'], 1):.3g}")
             if (k + 1) % opt_cfg.checkpoint_every == 0:
                 save_last()
-            if time.perf_counter() - t_start > budget:
+            if stop:
                 stopped = True
                 break
         bar.close()

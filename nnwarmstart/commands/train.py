@@ -17,11 +17,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "shards named in the config. Per epoch it logs train loss, validation loss and validation "
                     "accuracy (exact checker of DESIGN 7) to DIR/history.csv and DIR/learning_curve.png, keeps "
                     "DIR/best.pt (best validation accuracy) and DIR/last.pt (every epoch and every "
-                    "checkpoint_every steps, for --resume).")
+                    "checkpoint_every steps, for --resume). Data parallel on N processes: "
+                    "torchrun --nproc_per_node N -m nnwarmstart train ... (gloo on CPU, NCCL with --device cuda; "
+                    "rank 0 validates, logs and writes the checkpoints).")
     p.add_argument("--config", required=True, metavar="FILE", help="YAML config with sections data, network, loss, training "
                    "(see configs/default.yaml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder for checkpoints and logs")
-    p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
+    p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda (under torchrun: one GPU per "
+                   "local rank)")
     p.add_argument("--resume", action="store_true", help="continue from DIR/last.pt (the config must match)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
                    help="wall-clock budget: stop after M minutes, validate and checkpoint (overrides the config)")
@@ -65,6 +68,8 @@ def exact_judge() -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
+
     from ..training import TrainConfig, train
 
     config = TrainConfig.load(args.config)
@@ -81,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
     judge = exact_judge() if args.judge == "exact" else None
     result = train(config, args.out, device=args.device, resume=args.resume, judge=judge,
                    progress=not args.quiet, judge_name=args.judge)
+    if int(os.environ.get("RANK", "0")) != 0:
+        return 0  # rank 0 reports for a data-parallel run
     last = result.history[-1] if result.history else {}
     print(f"best validation accuracy {100 * result.best_accuracy:.1f}% ({args.judge} judge) -> {result.best_path}")
     if last:
