@@ -75,8 +75,21 @@ _STATE: dict[str, Any] = {}
 
 def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
     k, seed, refine = job
+    return _work_goal((k, seed, refine, _STATE["goals"][k]))
+
+
+def _init_actor(vehicle: Any, config: Any, grid: OccupancyGrid, start: Pose) -> None:
+    """A Ray actor's state: its own compiled refiner, built once, and the map."""
+    from types import SimpleNamespace
+
+    from optimizer import Refiner
+
+    _STATE.update(planner=SimpleNamespace(vehicle=vehicle, refiner=Refiner(vehicle, config)), grid=grid, start=start)
+
+
+def _work_goal(job: tuple[int, BSplinePath, bool, Pose]) -> tuple[int, bool, bool]:
+    k, seed, refine, goal = job
     planner, grid, start = _STATE["planner"], _STATE["grid"], _STATE["start"]
-    goal = _STATE["goals"][k]
     net_ok = check_feasible(seed, grid, planner.vehicle, start, goal).ok
     ref_ok = False
     if refine:
@@ -87,8 +100,11 @@ def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
 
 def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride: int = 4, headings: int = 46,
                   methods: Sequence[str] = METHODS, workers: int = 2, batch: int = 1024,
-                  progress: bool = True) -> ReachableSet:
-    """Sweep goals over ``grid`` (a local window, start at the origin with curvature ``kappa0``)."""
+                  progress: bool = True, ray_actors: int | None = None) -> ReachableSet:
+    """Sweep goals over ``grid`` (a local window, start at the origin with curvature ``kappa0``).
+
+    ``ray_actors``: judge and refine on that many Ray actors (each with its own compiled refiner; needs a
+    session, :func:`nnwarmstart.distributed.ray_session`) instead of ``workers`` processes."""
     import torch
     from tqdm import tqdm
 
@@ -117,7 +133,13 @@ def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride
     t1 = time.perf_counter()
     bar = tqdm(total=len(jobs), desc="reachable", unit="goal", disable=not progress)
     try:
-        if workers > 1:
+        if ray_actors is not None:
+            from nnwarmstart.distributed import actor_map
+
+            init = (planner.vehicle, planner.refiner.config, grid, start)
+            got = actor_map(_work_goal, [(k, s, r, goals[k]) for k, s, r in jobs], ray_actors, _init_actor, init,
+                            chunk=64, progress=bar.update)
+        elif workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
                 for r in pool.imap_unordered(_work, jobs, chunksize=64):
                     got.append(r)

@@ -58,8 +58,12 @@ def _run_one(job: tuple[int, Scenario]) -> list[dict[str, Any]]:
 
 
 def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str | None = None, workers: int = 1,
-             progress: bool = True) -> list[dict[str, Any]]:
-    """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan."""
+             progress: bool = True, ray_actors: int | None = None) -> list[dict[str, Any]]:
+    """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan.
+
+    ``ray_actors``: run on that many Ray actors instead (needs a session,
+    :func:`nnwarmstart.distributed.ray_session`), each holding its own methods (network, compiled refiner);
+    the rows come back in the same order as in process."""
     from tqdm import tqdm
 
     if workers < 1:
@@ -68,7 +72,13 @@ def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str |
     jobs = list(enumerate(scenarios))
     rows: list[dict[str, Any]] = []
     bar = tqdm(total=len(jobs), desc="eval", unit="scenario", disable=not progress)
-    if workers == 1:
+    if ray_actors is not None:
+        from nnwarmstart.distributed import actor_map
+
+        for got in actor_map(_run_one, jobs, ray_actors, _init_worker, (names, weights, 1), chunk=1,
+                             progress=bar.update):
+            rows.extend(got)
+    elif workers == 1:
         _init_worker(names, weights, 2)
         for job in jobs:
             rows.extend(_run_one(job))

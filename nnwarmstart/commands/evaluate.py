@@ -14,6 +14,8 @@ QUICK_N = 12
 def register(sub: argparse._SubParsersAction) -> None:
     from eval.methods import ALL_METHODS, DEFAULT_METHODS
 
+    from ..distributed import add_ray_arguments
+
     p = sub.add_parser(
         "eval", help="compare network, refined and classical planners on the same scenarios",
         description="Run each method on the same scenarios, judge every plan with the exact feasibility "
@@ -36,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help=f"a smoke run of under a minute: the first {QUICK_N} test scenarios, default methods")
     p.add_argument("--examples", type=int, default=6, help="scenarios drawn in examples.png (default 6)")
+    add_ray_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -76,10 +79,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
     scenarios = load_scenarios(args)
     t0 = time.perf_counter()
-    rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
+    if args.ray:
+        from ..distributed import ray_session
+
+        with ray_session(args.ray, args.ray_cpus) as cpus:
+            rows = evaluate(scenarios, names, weights, progress=not args.quiet, ray_actors=cpus)
+    else:
+        rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
     summary = summarize_rows(rows, names)
     meta = {"split": None if args.scenarios or args.data else args.split, "n": len(scenarios), "methods": list(names),
-            "workers": args.workers, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
+            "workers": args.workers, "ray": args.ray, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
     out = write_results(args.out, rows, summary, meta)
     accuracy_vs_time(summary, out / "accuracy_vs_time.png")
     time_histograms(rows, names, out / "time_histograms.png")

@@ -10,6 +10,8 @@ from .plan import parse_origin, parse_pose
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..distributed import add_ray_arguments
+
     p = sub.add_parser(
         "reachable", help="heatmap of the goals the planner reaches on a map (network-only and refined)",
         description="Sweep goal positions (every --stride-th cell of the 25.6 m local window) and --headings "
@@ -31,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", type=Path, default=None, help="network checkpoint (default: the bundled weights)")
     p.add_argument("--out", required=True, type=Path, help="folder for the outputs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_ray_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -53,8 +56,15 @@ def run(args: argparse.Namespace) -> int:
         network = load_model(args.weights)
     planner = Planner(network=network)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-    rs = reachable_set(planner, local, start.kappa, args.stride, args.headings, methods, args.workers,
-                       progress=not args.quiet)
+    if args.ray:
+        from ..distributed import ray_session
+
+        with ray_session(args.ray, args.ray_cpus) as cpus:
+            rs = reachable_set(planner, local, start.kappa, args.stride, args.headings, methods, args.workers,
+                               progress=not args.quiet, ray_actors=cpus)
+    else:
+        rs = reachable_set(planner, local, start.kappa, args.stride, args.headings, methods, args.workers,
+                           progress=not args.quiet)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot_reachable(rs, out / "reachable.png")
