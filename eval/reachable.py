@@ -138,7 +138,7 @@ def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride
 
             init = (planner.vehicle, planner.refiner.config, grid, start)
             got = actor_map(_work_goal, [(k, s, r, goals[k]) for k, s, r in jobs], ray_actors, _init_actor, init,
-                            chunk=64, progress=bar.update)
+                            chunk=64, progress=lambda part: bar.update(len(part)))
         elif workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
                 for r in pool.imap_unordered(_work, jobs, chunksize=64):

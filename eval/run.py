@@ -76,7 +76,7 @@ def evaluate(scenarios: Sequence[Scenario], names: Sequence[str], weights: str |
         from nnwarmstart.distributed import actor_map
 
         for got in actor_map(_run_one, jobs, ray_actors, _init_worker, (names, weights, 1), chunk=1,
-                             progress=bar.update):
+                             progress=lambda part: bar.update(len(part))):
             rows.extend(got)
     elif workers == 1:
         _init_worker(names, weights, 2)

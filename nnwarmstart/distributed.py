@@ -76,9 +76,10 @@ def _actor_class() -> Any:
 
 
 def actor_map(fn: Callable[[Any], Any], jobs: Sequence[Any], actors: int, init: Callable[..., None] | None = None,
-              init_args: tuple = (), chunk: int = 1, progress: Callable[[int], None] | None = None) -> list:
+              init_args: tuple = (), chunk: int = 1, progress: Callable[[list], None] | None = None) -> list:
     """``[fn(job) for job in jobs]`` on ``actors`` Ray actors that each ran ``init(*init_args)`` once, in job
-    order; ``chunk`` jobs per remote call; ``progress(done)`` after every chunk. Needs a Ray session."""
+    order; ``chunk`` jobs per remote call; ``progress(results of the chunk)`` after every chunk. Needs a Ray
+    session."""
     import ray
     from ray.util import ActorPool
 
@@ -95,5 +96,5 @@ def actor_map(fn: Callable[[Any], Any], jobs: Sequence[Any], actors: int, init: 
     for part in pool.map(lambda actor, c: actor.run.remote(fn, c), chunks):
         out.extend(part)
         if progress is not None:
-            progress(len(part))
+            progress(part)
     return out

@@ -6,6 +6,8 @@ import argparse
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..distributed import add_ray_arguments
+
     p = sub.add_parser(
         "generate", help="generate a scenario dataset (shards of maps, goals and reference paths)",
         description="Generate planning scenarios (path first, then a local map that keeps clear of its swept "
@@ -21,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--categories", nargs="+", metavar="NAME",
                    help="only these categories (default: all six, mixed evenly)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_ray_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -35,7 +38,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--split {args.split} fixes seed {seed} and n {n}; drop --n/--seed or the split")
     n = args.n if args.n is not None else n
     seed = args.seed if args.seed is not None else seed
-    out = generate_dataset(args.out, n, seed, shard_size=args.shard_size, workers=args.workers,
-                           categories=args.categories, split=args.split, progress=not args.quiet)
+    kwargs = dict(shard_size=args.shard_size, workers=args.workers, categories=args.categories, split=args.split,
+                  progress=not args.quiet)
+    if args.ray:
+        from ..distributed import ray_session
+
+        with ray_session(args.ray, args.ray_cpus) as cpus:
+            out = generate_dataset(args.out, n, seed, ray_actors=cpus, **kwargs)
+    else:
+        out = generate_dataset(args.out, n, seed, **kwargs)
     print(f"wrote {n} scenarios (seed {seed}) to {out}")
     return 0

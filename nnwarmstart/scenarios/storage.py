@@ -178,8 +178,12 @@ def _make_shard(job: tuple[str, int, int, int, int, tuple[str, ...]]) -> int:
 
 
 def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAULT_SHARD_SIZE, workers: int = 2,
-                     categories: Sequence[str] | None = None, split: str | None = None, progress: bool = True) -> Path:
-    """Generate ``n`` scenarios of ``seed`` into shards under ``out`` using ``workers`` processes.
+                     categories: Sequence[str] | None = None, split: str | None = None, progress: bool = True,
+                     ray_actors: int | None = None) -> Path:
+    """Generate ``n`` scenarios of ``seed`` into shards under ``out`` using ``workers`` processes (or
+    ``ray_actors`` Ray actors, in a session of :func:`nnwarmstart.distributed.ray_session`; every shard
+    depends only on the seed and its index, so the files are the same; on a multi-node cluster ``out``
+    must be a folder every node can write).
 
     Resumable: shards already on disk are kept (they are written atomically, so an existing
     shard is complete). Refuses a directory that holds a different dataset.
@@ -215,7 +219,11 @@ def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAU
             jobs.append((str(out), k, int(seed), k * shard_size, count, cats))
     bar = tqdm(total=n, initial=done, unit="scen", desc=f"generate {out.name}", disable=not progress)
     try:
-        if workers == 1 or len(jobs) <= 1:
+        if ray_actors is not None:
+            from ..distributed import actor_map
+
+            actor_map(_make_shard, jobs, ray_actors, progress=lambda counts: bar.update(sum(counts)))
+        elif workers == 1 or len(jobs) <= 1:
             for job in jobs:
                 bar.update(_make_shard(job))
         else:
