@@ -1,7 +1,7 @@
 """Throughput of the public planning API (issue 7): ``Planner.plan`` one by one against ``plan_batch``.
 
-Both refine every problem; ``plan_batch`` runs one network forward for all problems, then refines on
-``--workers`` processes. Prints per-call times of ``plan`` (median, p95 of ``total_ms``) and problems
+Both refine every problem; ``plan_batch`` runs the network here, then refines on ``--workers``
+persistent processes (started by a warm-up call before the clock starts). Prints per-call times of ``plan`` (median, p95 of ``total_ms``) and problems
 per second of both, with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE] [--json OUT]
@@ -38,6 +38,7 @@ def main() -> None:
     scenarios = generate(args.n, SPLITS["test"][0])
     problems = [(s.grid, s.start, s.goal) for s in scenarios]
     planner.plan(*problems[0])  # warm up torch and the solver
+    planner.plan_batch(problems[:2 * args.workers], workers=args.workers)  # start the worker processes
     t0 = time.perf_counter()
     singles = [planner.plan(*p) for p in problems]
     single_s = time.perf_counter() - t0

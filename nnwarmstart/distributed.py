@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 from typing import Any, Callable, Iterator, Sequence
 
 from .errors import InputError
@@ -44,6 +45,8 @@ def ray_session(address: str | None, num_cpus: int | None = None) -> Iterator[in
     started = not ray.is_initialized()
     if started:
         if address == "auto":
+            # Ray renices its workers to 15 by default; on a machine shared with other jobs that starves them
+            os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level="ERROR",
                      log_to_driver=True)
         else:
