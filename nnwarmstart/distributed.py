@@ -50,6 +50,7 @@ def ray_session(address: str | None, num_cpus: int | None = None) -> Iterator[in
             ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level="ERROR",
                      log_to_driver=True)
         else:
+            _check_reachable(address)
             try:
                 ray.init(address=address, logging_level="ERROR")
             except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -59,6 +60,20 @@ def ray_session(address: str | None, num_cpus: int | None = None) -> Iterator[in
     finally:
         if started:
             ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast with :class:`InputError` when ``[ray://]HOST:PORT`` refuses a TCP connection (Ray itself
+    retries for minutes)."""
+    import socket
+
+    host, _, port = address.split("://", 1)[-1].rpartition(":")
+    if not host or not port.isdigit():
+        return  # another form Ray understands (e.g. "local"); let Ray judge it
+    try:
+        socket.create_connection((host, int(port)), timeout=5.0).close()
+    except OSError as exc:
+        raise InputError(f"cannot reach the Ray cluster at {address}: {exc}") from exc
 
 
 def _actor_class() -> Any:

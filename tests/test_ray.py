@@ -61,3 +61,15 @@ def test_generate_and_reachable_on_ray_equal_in_process(tmp_path):
     assert a["valid"].sum() > 0
     for key in a.files:
         assert np.array_equal(a[key], b[key]), key
+
+
+def test_bad_ray_settings_are_typed_errors():
+    from nnwarmstart.distributed import ray_session
+    from nnwarmstart.errors import InputError
+
+    with pytest.raises(InputError, match="cannot reach"):
+        with ray_session("127.0.0.1:1"):
+            pass
+    with pytest.raises(InputError, match="positive"):
+        with ray_session("auto", num_cpus=0):
+            pass
