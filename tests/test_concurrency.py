@@ -110,3 +110,42 @@ def test_plan_batch_workers_equal_plan():
     """)
     assert "closed: InputError" in out
     assert "OK" in out and "refined" in out
+
+
+def test_refiner_threads_equal_sequential_and_pool_stays_bounded():
+    out = _run("""
+        import threading
+        from nnwarmstart.bspline import tree_path
+        from optimizer import Refiner
+
+        refiner = Refiner()
+        seeds = [tree_path(s, g, np.zeros(14)) for _, s, g in problems[:20]]
+        # two time limits: each has its own instances; both far above any solve here
+        jobs = [(k % 20, 20000.0 if k % 3 else 30000.0) for k in range(48)]
+
+        def key(r):
+            return (r.status, r.ipopt_status, r.iterations, r.path.control_points.tobytes())
+
+        def solve(k, limit):
+            g, s, goal = problems[k]
+            return key(refiner.refine(g, s, goal, seeds[k], time_limit_ms=limit))
+
+        sequential = [solve(*j) for j in jobs]
+        threaded = [None] * len(jobs)
+
+        def work(t):
+            for i in range(t, len(jobs), 4):
+                threaded[i] = solve(*jobs[i])
+
+        threads = [threading.Thread(target=work, args=(t,)) for t in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert threaded == sequential, sum(a != b for a, b in zip(threaded, sequential))
+        for limit in range(1, 12):
+            refiner.refine(*problems[0], seeds[0], time_limit_ms=1000.0 + limit)
+        assert len(refiner._solvers) <= 8
+        print("OK", sorted({s[0] for s in sequential}))
+    """)
+    assert "OK" in out and "solved" in out
