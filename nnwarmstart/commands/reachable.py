@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..geometry import Pose
     from ..grid import OccupancyGrid
-    from ..planner import Planner
+    from ..planner import Planner, PlannerOptions
 
     grid = OccupancyGrid.load(args.map, args.resolution, args.origin)
     start = parse_pose(args.start, "start") if args.start else Pose(0.0, 0.0, 0.0)
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         from ..checkpoint import load_model
 
         network = load_model(args.weights)
-    planner = Planner(network=network)
+    planner = Planner(network=network, options=PlannerOptions(torch_threads=None))  # batches use every thread
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.ray:
         from ..distributed import ray_session
