@@ -36,13 +36,16 @@ def test_eval_quick_on_ray_equals_in_process(tmp_path):
     nnws(["eval", "--quick", "--out", "ray", *methods, *RAY], tmp_path)
     local, ray = rows(tmp_path / "local"), rows(tmp_path / "ray")
     assert len(local) == len(ray) == 12 * 4
+    strict = 0
     for a, b in zip(local, ray):
         a, b = dict(a), dict(b)
-        for r in (a, b):
-            r.pop("time_ms")
-            if r["status"] == "time_limit":  # stopped by IPOPT's CPU-time limit: the iteration count is a timing
-                r.pop("iterations")
+        a.pop("time_ms"), b.pop("time_ms")
+        assert (a["scenario"], a["method"]) == (b["scenario"], b["method"])
+        if "time_limit" in (a["status"], b["status"]):
+            continue  # a solve that IPOPT's CPU-time limit (0.1 s) cut or nearly cut is a timing, not a result
         assert a == b
+        strict += 1
+    assert strict >= 44
     assert any(r["feasible"] == "True" and r["method"] == "refined" for r in local)
 
 
