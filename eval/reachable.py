@@ -76,8 +76,22 @@ _STATE: dict[str, Any] = {}
 
 def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
     k, seed, refine = job
+    return _work_goal((k, seed, refine, _STATE["goals"][k]))
+
+
+def _init_actor(vehicle: Any, config: Any, grid: OccupancyGrid, start: Pose, frame: Pose | None) -> None:
+    """A Ray actor's state: its own compiled refiner, built once, and the map (and the start's frame on it)."""
+    from types import SimpleNamespace
+
+    from optimizer import Refiner
+
+    _STATE.update(planner=SimpleNamespace(vehicle=vehicle, refiner=Refiner(vehicle, config)), grid=grid, start=start,
+                  frame=frame)
+
+
+def _work_goal(job: tuple[int, BSplinePath, bool, Pose]) -> tuple[int, bool, bool]:
+    k, seed, refine, goal = job
     planner, grid, start = _STATE["planner"], _STATE["grid"], _STATE["start"]
-    goal = _STATE["goals"][k]
     frame = _STATE.get("frame")
     if frame is not None:  # judge and refine in the user's frame, on the user's cells
         seed, goal = seed.transformed(frame), goal.to_world(frame)
@@ -92,12 +106,13 @@ def _work(job: tuple[int, BSplinePath, bool]) -> tuple[int, bool, bool]:
 def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride: int = 4, headings: int = 46,
                   methods: Sequence[str] = METHODS, workers: int = 2, batch: int = 1024,
                   progress: bool = True, user_grid: OccupancyGrid | None = None,
-                  frame: Pose | None = None) -> ReachableSet:
+                  frame: Pose | None = None, ray_actors: int | None = None) -> ReachableSet:
     """Sweep goals over ``grid`` (a local window, start at the origin with curvature ``kappa0``).
 
     With ``user_grid`` (the map the window was resampled from) and ``frame`` (the start's pose on it), the
     paths are refined and judged on the user's cells, in its frame; the results stay indexed by the
-    window's goals."""
+    window's goals. ``ray_actors``: judge and refine on that many Ray actors (each with its own compiled
+    refiner; needs a session, :func:`nnwarmstart.distributed.ray_session`) instead of ``workers`` processes."""
     import torch
     from tqdm import tqdm
 
@@ -120,21 +135,27 @@ def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride
         ctrl.extend(planner.network.paths(b))
     net_s = time.perf_counter() - t0
     refine = "refined" in methods
-    _STATE.update(planner=planner, grid=grid, start=start, goals=goals)
+    _STATE.update(planner=planner, grid=grid, start=start, goals=goals, frame=None)
     if (user_grid is None) != (frame is None):
         raise InputError("user_grid and frame go together")
     if user_grid is not None:
-        from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE
+        from nnwarmstart.grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
         from nnwarmstart.raster import crop_grid, window_bounds
 
-        bounds = window_bounds(frame, LOCAL_SIZE, LOCAL_RESOLUTION, (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2))
+        bounds = window_bounds(frame, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN)
         _STATE.update(grid=crop_grid(user_grid, bounds), start=Pose(frame.x, frame.y, frame.theta, kappa0), frame=frame)
     jobs = [(k, ctrl[k], refine) for k in range(len(goals))]
     got: list[tuple[int, bool, bool]] = []
     t1 = time.perf_counter()
     bar = tqdm(total=len(jobs), desc="reachable", unit="goal", disable=not progress)
     try:
-        if workers > 1:
+        if ray_actors is not None:
+            from nnwarmstart.distributed import actor_map
+
+            init = (planner.vehicle, planner.refiner.config, _STATE["grid"], _STATE["start"], _STATE.get("frame"))
+            got = actor_map(_work_goal, [(k, s, r, goals[k]) for k, s, r in jobs], ray_actors, _init_actor, init,
+                            chunk=64, progress=lambda part: bar.update(len(part)))
+        elif workers > 1:
             with multiprocessing.get_context("fork").Pool(workers) as pool:
                 for r in pool.imap_unordered(_work, jobs, chunksize=64):
                     got.append(r)

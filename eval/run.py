@@ -92,11 +92,13 @@ def _run_one(job: tuple[int, Scenario | ScenarioSource]) -> list[dict[str, Any]]
 
 
 def evaluate(scenarios: Iterable[Scenario | ScenarioSource], names: Sequence[str], weights: str | None = None,
-             workers: int = 1, progress: bool = True) -> list[dict[str, Any]]:
+             workers: int = 1, progress: bool = True, ray_actors: int | None = None) -> list[dict[str, Any]]:
     """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan.
 
     ``scenarios`` may be sources (:data:`~nnwarmstart.scenarios.ScenarioSource`), loaded one at a time
-    by the process that plans them; it is consumed lazily."""
+    by the process that plans them; it is consumed lazily. ``ray_actors``: run on that many Ray actors
+    instead (needs a session, :func:`nnwarmstart.distributed.ray_session`), each holding its own methods
+    (network, compiled refiner); the rows come back in the same order as in process."""
     from tqdm import tqdm
 
     if workers < 1:
@@ -106,7 +108,13 @@ def evaluate(scenarios: Iterable[Scenario | ScenarioSource], names: Sequence[str
     jobs = enumerate(scenarios)
     rows: list[dict[str, Any]] = []
     bar = tqdm(total=total, desc="eval", unit="scenario", disable=not progress)
-    if workers == 1:
+    if ray_actors is not None:
+        from nnwarmstart.distributed import actor_map
+
+        for got in actor_map(_run_one, list(jobs), ray_actors, _init_worker, (names, weights, 1), chunk=1,
+                             progress=lambda part: bar.update(len(part))):
+            rows.extend(got)
+    elif workers == 1:
         _init_worker(names, weights, 2)
         for job in jobs:
             rows.extend(_run_one(job))

@@ -39,12 +39,14 @@ Solving
     IPOPT (MUMPS) from the seed, with hand-built sparse derivative functions; the field's 83k spline
     coefficients are copied into a caller-owned buffer that the solver reads directly
     (``Function.buffer``), because converting them to a CasADi matrix costs about 2 ms per call.
-    A Refiner is therefore not thread-safe: use one per thread or process.
+    Such an instance is not re-entrant, so a Refiner keeps a small pool of them and each call checks
+    one out: one Refiner is safe to share between threads.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -170,6 +172,7 @@ class Refiner:
         self.knots = np.array(probe.knots)
         self.n_ctrl = probe.n_control
         self.field_shape = (config.grid_shape[0] + 2 * config.pad_cells, config.grid_shape[1] + 2 * config.pad_cells)
+        self._lock = threading.Lock()  # guards the solver pool; never held during a solve
         t0 = time.perf_counter()
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -316,53 +319,72 @@ class Refiner:
         self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
-        self._solvers: dict[float, _Solver] = {}
-        self._solver_for(cfg.time_limit)
+        # idle solver instances per time limit [s]; a call checks one out (or builds one) and returns it
+        self._solvers: dict[float, list[_Solver]] = {}
+        self._release(cfg.time_limit, self._checkout(cfg.time_limit))
         gx_, gw_ = np.polynomial.legendre.leggauss(16)
         breaks = np.unique(self.knots)
         lo, hi = breaks[:-1, None], breaks[1:, None]
         self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
         self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
 
-    def _solver_for(self, time_limit: float) -> "_Solver":
-        """The IPOPT solver bounded by ``time_limit`` [s] (IPOPT fixes options at creation, so one
-        per distinct limit; they share every derivative function)."""
-        solver = self._solvers.get(time_limit)
-        if solver is None:
-            cfg = self.config
-            opts = {
-                "print_time": False,
-                "error_on_fail": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.max_iter": cfg.max_iter,
-                f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
-                "ipopt.tol": cfg.tol,
-                "ipopt.constr_viol_tol": cfg.constr_viol_tol,
-                "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
-                "ipopt.compl_inf_tol": cfg.compl_inf_tol,
-                "ipopt.acceptable_iter": cfg.acceptable_iter,
-                "ipopt.acceptable_tol": cfg.acceptable_tol,
-                "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
-                "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
-                "ipopt.hessian_approximation": cfg.hessian,
-                "ipopt.mu_strategy": cfg.mu_strategy,
-                "ipopt.mu_init": cfg.mu_init,
-                "ipopt.bound_push": cfg.bound_push,
-                "ipopt.bound_frac": cfg.bound_push,
-                "ipopt.nlp_scaling_method": cfg.scaling,
-                "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
-                "grad_f": self._custom["grad_f"],
-                "jac_g": self._custom["jac_g"],
-                **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
-            }
-            if cfg.hessian == "exact":
-                opts["hess_lag"] = self._custom["hess_lag"]
-            if len(self._solvers) >= 8:
-                self._solvers.pop(next(iter(self._solvers)))
-            solver = _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
-            self._solvers[time_limit] = solver
-        return solver
+    def _checkout(self, time_limit: float) -> "_Solver":
+        """An IPOPT solver bounded by ``time_limit`` [s] that this call alone uses until :meth:`_release`.
+
+        A CasADi ``nlpsol`` with caller-owned buffers is not re-entrant (two threads in one instance
+        crash the process), so concurrent calls each get their own instance: an idle one of this limit,
+        or a new one (about 2 ms) built from the same derivative functions. IPOPT fixes options at
+        creation, so instances are kept per distinct limit (eight limits at most)."""
+        with self._lock:
+            idle = self._solvers.get(time_limit)
+            if idle:
+                return idle.pop()
+            return self._new_solver(time_limit)
+
+    def _release(self, time_limit: float, solver: "_Solver") -> None:
+        """Return ``solver`` to the idle instances of ``time_limit`` [s] (dropped when that limit was evicted)."""
+        with self._lock:
+            idle = self._solvers.get(time_limit)
+            if idle is None:
+                if len(self._solvers) >= 8:
+                    self._solvers.pop(next(iter(self._solvers)))
+                idle = self._solvers[time_limit] = []
+            if len(idle) < 16:
+                idle.append(solver)
+
+    def _new_solver(self, time_limit: float) -> "_Solver":
+        """A fresh IPOPT instance bounded by ``time_limit`` [s] (called under ``self._lock``: building
+        CasADi functions is not thread-safe)."""
+        cfg = self.config
+        opts = {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": cfg.max_iter,
+            f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
+            "ipopt.tol": cfg.tol,
+            "ipopt.constr_viol_tol": cfg.constr_viol_tol,
+            "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
+            "ipopt.compl_inf_tol": cfg.compl_inf_tol,
+            "ipopt.acceptable_iter": cfg.acceptable_iter,
+            "ipopt.acceptable_tol": cfg.acceptable_tol,
+            "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
+            "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
+            "ipopt.hessian_approximation": cfg.hessian,
+            "ipopt.mu_strategy": cfg.mu_strategy,
+            "ipopt.mu_init": cfg.mu_init,
+            "ipopt.bound_push": cfg.bound_push,
+            "ipopt.bound_frac": cfg.bound_push,
+            "ipopt.nlp_scaling_method": cfg.scaling,
+            "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
+            "grad_f": self._custom["grad_f"],
+            "jac_g": self._custom["jac_g"],
+            **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
+        }
+        if cfg.hessian == "exact":
+            opts["hess_lag"] = self._custom["hess_lag"]
+        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
 
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
@@ -437,7 +459,9 @@ class Refiner:
         verified exactly on ``grid`` itself.
 
         ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call (each distinct value
-        creates one more IPOPT instance once, about 2 ms; eight are kept). Bad input (non-finite poses, a goal behind the start, a seed of the wrong
+        creates one more IPOPT instance once, about 2 ms; eight are kept). Safe to call from several
+        threads at once: each call checks out its own IPOPT instance (one more is built, once, per
+        concurrent call), and the compiled problem is shared. Bad input (non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
         """
@@ -450,7 +474,6 @@ class Refiner:
             limit = check_finite_scalar(time_limit_ms, "time_limit_ms") / 1e3
             if limit <= 0:
                 raise InputError(f"time_limit_ms must be positive, got {time_limit_ms}")
-        solver = self._solver_for(limit)
         if region is None:
             region = self.region(grid, seed)
         else:
@@ -474,17 +497,9 @@ class Refiner:
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
         z_hi = np.concatenate([np.tile([x_hi, y_hi, np.inf, np.inf], cfg.n_samples), np.full(nk, np.inf)])
-        buf = solver.inputs
-        buf["x0"][:nx] = x0
-        buf["x0"][nx:] = np.clip(self._lifted(x0, ps), z_lo, z_hi)
-        buf["lbx"][:nx], buf["lbx"][nx:] = lbx, z_lo
-        buf["ubx"][:nx], buf["ubx"][nx:] = ubx, z_hi
-        buf["p"][:ps.size] = ps
-        buf["p"][ps.size:] = field.coeffs.ravel()
-        buf["lam_x0"][:] = 0.0
-        buf["lam_g0"][:] = 0.0
+        z0 = np.clip(self._lifted(x0, ps), z_lo, z_hi)
         end_clear, growth = self._end_clearance(field, start, goal)
-        reach = self._end_distances(buf["x0"][nx:nx + 4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
+        reach = self._end_distances(z0[:4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
         deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
         # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
         # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
@@ -493,7 +508,17 @@ class Refiner:
         fade = np.maximum(fade, 1e-12)
         allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
         ps[_N_SMALL + nx:] = allow.ravel()
-        buf["p"][_N_SMALL + nx:ps.size] = ps[_N_SMALL + nx:]
+        # this call's own IPOPT instance, from here until the solve returns (released in ``finally``)
+        solver = self._checkout(limit)
+        buf = solver.inputs
+        buf["x0"][:nx] = x0
+        buf["x0"][nx:] = z0
+        buf["lbx"][:nx], buf["lbx"][nx:] = lbx, z_lo
+        buf["ubx"][:nx], buf["ubx"][nx:] = ubx, z_hi
+        buf["p"][:ps.size] = ps
+        buf["p"][ps.size:] = field.coeffs.ravel()
+        buf["lam_x0"][:] = 0.0
+        buf["lam_g0"][:] = 0.0
         t_solve = time.perf_counter()
         try:
             solver.evaluate()
@@ -505,6 +530,8 @@ class Refiner:
             status = _IPOPT_STATUS.get(ipopt_status, "error")
         except RuntimeError as exc:
             w, objective, ipopt_status, iterations, status = buf["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
+        finally:
+            self._release(limit, solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3
         path = seed
         clearance_violation = curvature_violation = math.inf
