@@ -44,7 +44,8 @@ class PlannerOptions:
     touches an obstacle or leaves the map (exact geometry); ``samples``: poses returned in
     ``PlanResult.poses``; ``workers``: processes :meth:`Planner.plan_batch` refines with;
     ``torch_threads``: torch's intra-op threads, set process-wide once when the :class:`Planner` is
-    built (``None`` leaves them alone; one scenario is too small to split, so 1 is fastest).
+    built with the torch backend (``None`` leaves them alone; one scenario is too small to split, so 1 is
+    fastest).
     """
 
     min_goal_distance: float = 2.0
@@ -132,7 +133,7 @@ class Planner:
         if not isinstance(self.refiner, Refiner):
             raise InputError(f"refiner must be an optimizer.Refiner, got {type(self.refiner).__name__}")
         self.options = PlannerOptions() if options is None else options
-        if self.options.torch_threads is not None:
+        if self.options.torch_threads is not None and backend == "torch":
             import torch
 
             torch.set_num_threads(int(self.options.torch_threads))
