@@ -18,8 +18,8 @@ import numpy as np
 from nnwarmstart.bspline import BSplinePath, tree_path
 from nnwarmstart.errors import InputError
 from nnwarmstart.footprint import Vehicle
-from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
-from nnwarmstart.raster import crop_grid, window_bounds
+from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.raster import window_crop
 from nnwarmstart.scenarios import Scenario
 
 from .baselines import BASELINES, plan_ompl
@@ -101,8 +101,7 @@ def _planner_method(planner: Any, refine: bool) -> Method:
 def user_cells(scenario: Scenario) -> OccupancyGrid:
     """The scenario's own cells under the start's window (its bounding box in the grid's axes; the whole
     grid for a window-frame scenario)."""
-    half = LOCAL_SIZE * LOCAL_RESOLUTION / 2
-    return crop_grid(scenario.grid, window_bounds(scenario.start, LOCAL_SIZE, LOCAL_RESOLUTION, (-LOCAL_REAR, -half)))
+    return window_crop(scenario.grid, scenario.start)
 
 
 def _naive_method(refiner: Any) -> Method:

@@ -139,11 +139,9 @@ def reachable_set(planner: Any, grid: OccupancyGrid, kappa0: float = 0.0, stride
     if (user_grid is None) != (frame is None):
         raise InputError("user_grid and frame go together")
     if user_grid is not None:
-        from nnwarmstart.grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
-        from nnwarmstart.raster import crop_grid, window_bounds
+        from nnwarmstart.raster import window_crop
 
-        bounds = window_bounds(frame, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN)
-        _STATE.update(grid=crop_grid(user_grid, bounds), start=Pose(frame.x, frame.y, frame.theta, kappa0), frame=frame)
+        _STATE.update(grid=window_crop(user_grid, frame), start=Pose(frame.x, frame.y, frame.theta, kappa0), frame=frame)
     jobs = [(k, ctrl[k], refine) for k in range(len(goals))]
     got: list[tuple[int, bool, bool]] = []
     t1 = time.perf_counter()

@@ -9,7 +9,7 @@ import numpy as np
 
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import to_world
-from nnwarmstart.grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE
+from nnwarmstart.grid import LOCAL_EXTENT
 from nnwarmstart.plotting import draw_footprint, draw_grid, draw_path, save_figure, use_agg
 from nnwarmstart.scenarios import Scenario
 
@@ -82,9 +82,8 @@ def example_sheet(scenarios: Sequence[Scenario], plans: Sequence[dict[str, Any]]
                       driver_view=driver, lw=1.0)
         draw_footprint(ax, sc.goal, vehicle, "tab:orange", lw=1.2, driver_view=driver)
         if not driver:
-            half, far = LOCAL_SIZE * LOCAL_RESOLUTION / 2, LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR
-            window = to_world(np.array([[-LOCAL_REAR, -half], [-LOCAL_REAR, half], [far, -half], [far, half]]),
-                              sc.start)
+            x0, x1, y0, y1 = LOCAL_EXTENT
+            window = to_world(np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]), sc.start)
             ax.set_xlim(window[:, 0].min(), window[:, 0].max())
             ax.set_ylim(window[:, 1].min(), window[:, 1].max())
         ax.set_xticks([])

@@ -17,7 +17,7 @@ import torch
 from torch.utils.data import Dataset
 
 from .errors import InputError
-from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, OccupancyGrid
 from .scenarios.storage import read_manifest, read_shard, shard_paths, unpack_occupied
 
 _ORIGIN = LOCAL_ORIGIN

@@ -490,3 +490,26 @@ def bilinear_batch(values: Any, points: Any, resolution: float, origin: tuple[fl
     vc = torch.clamp(v, 0.0, h - 1.0)
     outside = torch.sqrt((u - uc) ** 2 + (v - vc) ** 2 + 1e-12) - 1e-6
     return interp - outside * resolution
+
+
+def is_local_window(grid: "OccupancyGrid") -> bool:
+    """True when ``grid`` has the local window's cells: ``LOCAL_SIZE`` squared cells of ``LOCAL_RESOLUTION``
+    with its lower-left corner at ``LOCAL_ORIGIN`` (the network's input)."""
+    return (grid.shape == (LOCAL_SIZE, LOCAL_SIZE) and math.isclose(grid.resolution, LOCAL_RESOLUTION)
+            and bool(np.allclose(grid.origin, LOCAL_ORIGIN)))
+
+
+def require_local_window(grid: Any) -> None:
+    """Raise a typed error unless ``grid`` is an :class:`OccupancyGrid` with the local window's cells."""
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    if not is_local_window(grid):
+        raise ShapeError(f"the network needs the local window ({LOCAL_SIZE} x {LOCAL_SIZE} cells of "
+                         f"{LOCAL_RESOLUTION} m, origin {LOCAL_ORIGIN}); use OccupancyGrid.local(start)")
+
+
+def footprint_in_window(corners: Any) -> bool:
+    """Whether footprint ``corners`` (4, 2) [m], given in the start's frame, lie inside the local window."""
+    c = np.asarray(corners, dtype=np.float64)
+    x0, x1, y0, y1 = LOCAL_EXTENT
+    return bool(c[:, 0].min() >= x0 and c[:, 0].max() <= x1 and c[:, 1].min() >= y0 and c[:, 1].max() <= y1)

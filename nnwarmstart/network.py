@@ -10,7 +10,6 @@ core geometry, so training backpropagates the path loss straight into the weight
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
@@ -23,7 +22,7 @@ from .bspline import BSplinePath, n_outputs, tree_control_points
 from .errors import CheckpointError, InputError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
-from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .grid import LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid, require_local_window
 
 #: Where ``PlannerNet.default()`` looks for the bundled weights.
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "data" / "planner_default.pt"
@@ -186,12 +185,7 @@ class PlannerNet(nn.Module):
         several threads at once; it runs on torch's process-wide intra-op threads (one scenario is too
         small to split: one thread takes 1.5 ms where two take 2.9 ms on the 2-core machine, see
         ``benchmarks/bench_network.py``), which :class:`nnwarmstart.Planner` sets once at construction."""
-        if not isinstance(grid, OccupancyGrid):
-            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        if grid.shape != (LOCAL_SIZE, LOCAL_SIZE) or not math.isclose(grid.resolution, LOCAL_RESOLUTION) \
-                or not np.allclose(grid.origin, LOCAL_ORIGIN):
-            raise ShapeError(f"the network needs the local window ({LOCAL_SIZE} x {LOCAL_SIZE} cells of "
-                             f"{LOCAL_RESOLUTION} m, origin {LOCAL_ORIGIN}); use OccupancyGrid.local(start)")
+        require_local_window(grid)
         if not isinstance(goal, Pose):
             raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
         batch = {

@@ -24,7 +24,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +34,7 @@ import numpy as np
 from .bspline import BSplinePath, tree_degree
 from .errors import CheckpointError, InputError, ShapeError
 from .geometry import Pose
-from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid, require_local_window
 
 #: Opset written by :func:`export_onnx` unless asked otherwise (onnxruntime >= 1.16 runs it).
 DEFAULT_OPSET = 17
@@ -254,13 +253,7 @@ class OnnxNetwork:
 
     def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
         """Single inference for one local window, as :meth:`PlannerNet.plan_local`."""
-        if not isinstance(grid, OccupancyGrid):
-            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        origin = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2.0)
-        if grid.shape != (LOCAL_SIZE, LOCAL_SIZE) or not math.isclose(grid.resolution, LOCAL_RESOLUTION) \
-                or not np.allclose(grid.origin, origin):
-            raise ShapeError(f"the network needs the local window ({LOCAL_SIZE} x {LOCAL_SIZE} cells of "
-                             f"{LOCAL_RESOLUTION} m, origin {origin}); use OccupancyGrid.local(start)")
+        require_local_window(grid)
         if not isinstance(goal, Pose):
             raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
         ctrl = self.control_points(grid.occupied[None], [[goal.x, goal.y, goal.theta]], [float(kappa0)],

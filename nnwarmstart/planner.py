@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from .bspline import BSplinePath, local_goal
-from .errors import GoalError, InputError, PoseError, ShapeError
+from .errors import GoalError, InputError, PoseError
 from .footprint import Vehicle
 from .geometry import Pose, as_pose
-from .grid import LOCAL_EXTENT, LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
-from .raster import crop_grid, window_bounds
+from .grid import LOCAL_EXTENT, OccupancyGrid, footprint_in_window, is_local_window
+from .raster import crop_grid, window_crop
 
 if TYPE_CHECKING:
     from optimizer import Refiner
@@ -173,24 +173,22 @@ class Planner:
         dist = math.hypot(g.x, g.y)
         if dist < self.options.min_goal_distance:
             raise GoalError(f"goal is {dist:.2f} m from the start; at least {self.options.min_goal_distance} m is needed")
-        window = LOCAL_EXTENT
-        half = window[3]
-        corners = self.vehicle.corners(np.array([g.x, g.y, g.theta]))
-        if not (np.all(corners[:, 0] >= window[0]) and np.all(corners[:, 0] <= window[1])
-                and np.all(np.abs(corners[:, 1]) <= half)):
-            raise GoalError(f"goal footprint leaves the local window (x in [{window[0]}, {window[1]}] m, "
-                            f"|y| <= {half} m in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
+        if not footprint_in_window(self.vehicle.corners(np.array([g.x, g.y, g.theta]))):
+            x0, x1, y0, y1 = LOCAL_EXTENT
+            raise GoalError(f"goal footprint leaves the local window (x in [{x0}, {x1}] m, y in [{y0}, {y1}] m "
+                            f"in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
         # the user's cells under the window: both end footprints lie inside it (the goal's was checked above,
         # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
         # on ``grid``, and nothing here scans the whole map
-        crop = crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))
+        crop = window_crop(grid, start)
         if self.options.check_endpoints:
             for name, pose in (("start", start), ("goal", goal)):
                 corners = self.vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
                 if crop.rectangle_collides(corners):
                     where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                     raise PoseError(f"{name} footprint {where}")
-        local = grid if _is_local_window(grid, start) else grid.local(start)
+        at_origin = start.x == 0.0 and start.y == 0.0 and start.theta == 0.0
+        local = grid if at_origin and is_local_window(grid) else grid.local(start)
         return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3, crop)
 
     # ------------------------------------------------------------------ planning
@@ -305,8 +303,3 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
     return net
 
 
-def _is_local_window(grid: OccupancyGrid, start: Pose) -> bool:
-    """True when ``grid`` already is ``start``'s local window (start at the origin, heading +x)."""
-    return (start.x == 0.0 and start.y == 0.0 and start.theta == 0.0 and grid.shape == (LOCAL_SIZE, LOCAL_SIZE)
-            and math.isclose(grid.resolution, LOCAL_RESOLUTION)
-            and np.allclose(grid.origin, LOCAL_ORIGIN))

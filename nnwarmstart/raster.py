@@ -8,7 +8,7 @@
   cell of the crop against the few window cells its bounding box meets. Boundary cells are a small
   fraction of the crop, which keeps this fast at 0.05 m. The one conservative resampler: the network's
   window (``OccupancyGrid.local``) and rotated ROS maps into axis-aligned cells (``from_rotated``).
-* :func:`window_bounds` and :func:`crop_grid`: the user's own cells under the window (same frame and
+* :func:`window_bounds`, :func:`crop_grid` and :func:`window_crop`: the user's own cells under the window (same frame and
   cells), on which refinement and verification work (docs/design.md §11).
 """
 
@@ -126,3 +126,12 @@ def crop_grid(grid, bounds: tuple[float, float, float, float]):
     i1, j1 = min(max(i1, i0 + 2), h), min(max(j1, j0 + 2), w)
     i0, j0 = max(min(i0, i1 - 2), 0), max(min(j0, j1 - 2), 0)
     return type(grid)(grid.occupied[i0:i1, j0:j1], r, (grid.origin[0] + j0 * r, grid.origin[1] + i0 * r))
+
+
+def window_crop(grid, start: Pose):
+    """The cells of ``grid`` under ``start``'s local window (``nnwarmstart.grid.LOCAL_*``): the bounding box
+    of the window in the grid's axes, same frame and cells (:func:`crop_grid`). Refinement, verification,
+    the checker's view of a plan and the baselines all work on it (docs/design.md §11)."""
+    from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
+
+    return crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))

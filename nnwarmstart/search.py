@@ -93,7 +93,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .errors import InputError, PoseError, check_finite_scalar
-from .footprint import Vehicle, place_body_points
+from .footprint import Vehicle
 from .geometry import Pose, wrap_angle
 from .grid import OccupancyGrid
 

@@ -472,7 +472,6 @@ def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume:
     ``out_dir/last.pt`` (its settings must match, else :class:`CheckpointError`). Under ``torchrun``
     it trains data-parallel (see the module docstring); only rank 0 writes to ``out_dir``."""
     out = Path(out_dir)
-    opt_cfg = config.training
     if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
         raise InputError(f"device must be 'cpu' or 'cuda', got {device!r}")
     if str(device).startswith("cuda") and not torch.cuda.is_available():

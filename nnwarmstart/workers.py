@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 
     from .bspline import BSplinePath
     from .footprint import Vehicle
-    from .planner import Planner, PlannerOptions
+    from .planner import PlannerOptions
 
 _WORKER: dict[str, Any] = {}
 

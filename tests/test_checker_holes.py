@@ -6,7 +6,6 @@ They use only the public API that existed before (``check_feasible``, ``world_fo
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

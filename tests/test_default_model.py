@@ -1,7 +1,6 @@
 """The bundled network: it loads safely, and the default planner solves test scenarios with timings."""
 
 import numpy as np
-import pytest
 
 from nnwarmstart import Planner
 from nnwarmstart.network import DEFAULT_WEIGHTS, PlannerNet

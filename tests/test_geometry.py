@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from nnwarmstart import InputError, NonFiniteError, Pose, ShapeError, to_local, to_world, wrap_angle

@@ -7,7 +7,7 @@ from nnwarmstart import network
 from nnwarmstart.bspline import BSplinePath, n_outputs
 from nnwarmstart.errors import CheckpointError, InputError, ShapeError
 from nnwarmstart.geometry import Pose
-from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.grid import LOCAL_ORIGIN, OccupancyGrid
 from nnwarmstart.network import NetConfig, PlannerNet
 
 
@@ -81,7 +81,7 @@ def test_gradients_reach_every_weight(data):
 def test_plan_local_equals_batched_paths(data):
     net = PlannerNet(width=8, hidden=32).eval()
     batch = data.batch(torch.arange(1))
-    grid = OccupancyGrid(batch["occupied"][0].numpy().astype(bool), 0.2, network.LOCAL_ORIGIN)
+    grid = OccupancyGrid(batch["occupied"][0].numpy().astype(bool), 0.2, LOCAL_ORIGIN)
     goal = Pose(*batch["goal"][0].double().tolist())
     path = net.plan_local(grid, goal, float(batch["kappa0"][0]))
     assert isinstance(path, BSplinePath)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from nnwarmstart import GoalError, InputError, NonFiniteError, OccupancyGrid, Planner, PlannerOptions, Pose, PoseError
+from nnwarmstart import GoalError, InputError, NonFiniteError, OccupancyGrid, Planner, Pose, PoseError
 from nnwarmstart.geometry import to_world
 from nnwarmstart.network import PlannerNet
 

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from ..collision import CONTACT_TOLERANCE, footprints_collide
 from ..footprint import Vehicle
 from ..geometry import Pose
-from ..grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from ..grid import OccupancyGrid, footprint_in_window
 from .scenario import Scenario
 
 
@@ -132,10 +132,7 @@ def problem_issues(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicl
     rel = goal.relative_to(start)
     if rel.x <= 0.0 or math.hypot(rel.x, rel.y) < 1e-6:
         issues.append(f"goal lies behind or on the start (x = {rel.x:.2f} m in the start's frame)")
-    half = LOCAL_SIZE * LOCAL_RESOLUTION / 2.0
-    corners = vehicle.corners(np.array([rel.x, rel.y, rel.theta]))
-    if not (corners[:, 0].min() >= -LOCAL_REAR and corners[:, 0].max() <= LOCAL_SIZE * LOCAL_RESOLUTION - LOCAL_REAR
-            and np.abs(corners[:, 1]).max() <= half):
+    if not footprint_in_window(vehicle.corners(np.array([rel.x, rel.y, rel.theta]))):
         issues.append(f"goal footprint leaves the start's local window (goal at ({rel.x:.2f}, {rel.y:.2f}) m "
                       f"in the start's frame)")
     return issues
