@@ -4,7 +4,8 @@ Each test-split problem is drawn into a 64 m world map (``frame="world"``, the c
 pose, cells of ``--resolution``) and the same map is embedded in a larger free map (``--big`` metres
 square, same cells; the 64 m map's own edges are not seen from the window, so the problems are the
 same). ``Planner.plan`` runs on both, interleaved, network-only and refined; the medians must agree
-within about 2 ms, and the statuses must be equal.
+within about 2 ms, and the statuses must be equal (the control points agree up to float rounding,
+because the two crops' origins are computed from different map origins).
 
     python benchmarks/bench_map_size.py --n 100 --resolution 0.05 --big 200
 """
@@ -44,7 +45,7 @@ def main() -> None:
     seed, _ = SPLITS["test"]
     planner = Planner.default()
     times: dict[tuple[str, bool], list[float]] = {}
-    same = 0
+    same, diffs = 0, []
     for k in range(args.n):
         sc = generate_one(seed, k, frame="world", resolution=args.resolution)
         maps = {"64 m": sc.grid, f"{args.big:.0f} m": embedded(sc.grid, args.big)}
@@ -55,8 +56,9 @@ def main() -> None:
                 res = planner.plan(grid, sc.start, sc.goal, refine=refine)
                 times.setdefault((name, refine), []).append((time.perf_counter() - t0) * 1e3)
                 if refine:
-                    statuses.append((res.status, res.path.control_points.tobytes()))
-        same += statuses[0] == statuses[1]
+                    statuses.append((res.status, res.path.control_points))
+        same += statuses[0][0] == statuses[1][0]
+        diffs.append(float(np.abs(statuses[0][1] - statuses[1][1]).max()))
     print(f"{args.n} problems at {args.resolution} m; each planned on the 64 m map and on a {args.big:.0f} m map")
     print("| map | cells | network-only median | refined median | refined p95 |")
     print("|---|---|---|---|---|")
@@ -65,7 +67,8 @@ def main() -> None:
         net, ref = np.array(times[(name, False)]), np.array(times[(name, True)])
         print(f"| {name} | {cells[1]} x {cells[0]} | {np.median(net):.2f} ms | {np.median(ref):.2f} ms | "
               f"{np.percentile(ref, 95):.2f} ms |")
-    print(f"identical refined results on both maps: {same} / {args.n}")
+    print(f"same refined status on both maps: {same} / {args.n}; control points differ by at most "
+          f"{max(diffs):.2e} m (median {np.median(diffs):.1e} m: the crops' origins round differently)")
 
 
 if __name__ == "__main__":
