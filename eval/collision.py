@@ -19,14 +19,12 @@ shared, immutable box geometry. The manager's tree is only read after constructi
 from __future__ import annotations
 
 import math
-import threading
-import weakref
 from typing import Any
 
 import fcl
 import numpy as np
 
-from nnwarmstart.collision import CONTACT_TOLERANCE, merged_boxes
+from nnwarmstart.collision import CONTACT_TOLERANCE, PerGridCache, merged_boxes
 from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.grid import OccupancyGrid
@@ -221,18 +219,9 @@ class CollisionWorld:
         return self._edt[i.astype(np.int64), j.astype(np.int64)] - to_cell - r / math.sqrt(2.0) - radius
 
 
-_WORLDS: "weakref.WeakKeyDictionary[OccupancyGrid, CollisionWorld]" = weakref.WeakKeyDictionary()
-_WORLDS_LOCK = threading.Lock()
+_WORLDS = PerGridCache(CollisionWorld)
 
 
 def world_for(grid: OccupancyGrid) -> CollisionWorld:
     """The cached :class:`CollisionWorld` of ``grid`` (built on first use; dropped with the grid; thread-safe)."""
-    if not isinstance(grid, OccupancyGrid):
-        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    with _WORLDS_LOCK:
-        world = _WORLDS.get(grid)
-    if world is None:
-        world = CollisionWorld(grid)
-        with _WORLDS_LOCK:
-            world = _WORLDS.setdefault(grid, world)
-    return world
+    return _WORLDS.get(grid)

@@ -111,23 +111,37 @@ class CellBoxes:
         return (s[i1, j1] - s[i0, j1] - s[i1, j0] + s[i0, j0]) > 0
 
 
-_BOXES: "weakref.WeakKeyDictionary[Any, CellBoxes]" = weakref.WeakKeyDictionary()
-_BOXES_LOCK = threading.Lock()
+class PerGridCache:
+    """One object derived from each grid by ``build(grid)``, built on first use and dropped with the grid
+    (grids are immutable, so it never goes stale). Thread-safe: the lock is not held while building, and
+    the first object stored wins."""
+
+    def __init__(self, build: Any) -> None:
+        self._build = build
+        self._items: "weakref.WeakKeyDictionary[Any, Any]" = weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()
+
+    def get(self, grid: "OccupancyGrid") -> Any:
+        """The object of ``grid``; a typed error for anything but an :class:`~nnwarmstart.grid.OccupancyGrid`."""
+        from .grid import OccupancyGrid
+
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        with self._lock:
+            item = self._items.get(grid)
+        if item is None:
+            item = self._build(grid)
+            with self._lock:
+                item = self._items.setdefault(grid, item)
+        return item
+
+
+_BOXES = PerGridCache(CellBoxes)
 
 
 def cell_boxes(grid: "OccupancyGrid") -> CellBoxes:
     """The cached :class:`CellBoxes` of ``grid`` (built on first use, dropped with the grid; thread-safe)."""
-    from .grid import OccupancyGrid
-
-    if not isinstance(grid, OccupancyGrid):
-        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    with _BOXES_LOCK:
-        boxes = _BOXES.get(grid)
-    if boxes is None:
-        boxes = CellBoxes(grid)
-        with _BOXES_LOCK:
-            boxes = _BOXES.setdefault(grid, boxes)
-    return boxes
+    return _BOXES.get(grid)
 
 
 def _polygons(polygons: Any) -> np.ndarray:
