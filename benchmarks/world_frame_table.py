@@ -7,7 +7,7 @@ for R = 0.2, 0.1, 0.05; then `python benchmarks/world_frame_table.py`. "Tight" i
 reference clearance in the window frame is at most 0.2 m; "ok but rejected" counts refined results that
 claim `solved` while the exact checker rejects them.
 """
-import csv, sys, statistics
+import csv, statistics
 base = list(csv.DictReader(open('results/eval/per_scenario.csv')))
 tight = {r['scenario'] for r in base if r['method'] == 'reference' and float(r['min_clearance']) <= 0.2}
 print(f"tight subset: {len(tight)} problems")
