@@ -355,12 +355,25 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     return out
 
 
-def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Scanline core of :func:`polygons_overlap`: polygons with vertices ``(u, v)`` (K, V) in cell units of
-    ``occ`` (H, W); True where one overlaps an occupied cell of ``occ`` with positive area."""
+def row_prefix(occ: np.ndarray) -> np.ndarray:
+    """Row-wise prefix counts (H, W + 1) of occupied cells ``occ`` (H, W), as :func:`scan_rows` reads them."""
     h, w = occ.shape
     prefix = np.zeros((h, w + 1), dtype=np.int32)
-    np.cumsum(occ, axis=1, out=prefix[:, 1:])
+    np.cumsum(occ, axis=1, dtype=np.int32, out=prefix[:, 1:])
+    return prefix
+
+
+def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`scan_rows` on ``occ`` (H, W) itself."""
+    return scan_rows(row_prefix(occ), u, v)
+
+
+def scan_rows(prefix: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Scanline core of :func:`polygons_overlap` (and of the fallback search's batched footprint test, which
+    keeps ``prefix`` of its crop): convex polygons with vertices ``(u, v)`` (K, V), in order, in cell units
+    of a grid whose row prefix counts are ``prefix`` (:func:`row_prefix`); True where one overlaps an
+    occupied cell with positive area."""
+    h, w = prefix.shape[0], prefix.shape[1] - 1
     vmin, vmax = v.min(1), v.max(1)
     first = np.floor(vmin).astype(np.int64)
     n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))

@@ -92,6 +92,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from .collision import scan_rows
 from .errors import InputError, PoseError, check_finite_scalar
 from .footprint import Vehicle
 from .geometry import Pose, wrap_angle
@@ -266,48 +267,9 @@ class CellTable:
         return self.count(i0, i1, j0, j1) > 0
 
     def rows_collide(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Exact test of rectangles inside the crop, corners (K, 4) in cell units ``u, v``, row by row: the
-        rectangle's x-extent in each row slab of cells, then the row's occupied count over it.
-
-        On a horizontal line the rectangle is the intersection of its two strips, each an interval
-        linear in the line's height; over a slab, the extent is the union of that at its two bounding
-        lines (clipped to the rectangle) and the left-most / right-most corner if it lies inside."""
-        vmin, vmax = v.min(1), v.max(1)
-        i0 = np.floor(vmin).astype(np.int64)
-        i1 = np.maximum(np.ceil(vmax).astype(np.int64), i0 + 1)
-        n_rows = int(np.max(i1 - i0))
-        rows = i0[:, None] + np.arange(n_rows)  # (K, R)
-        row_ok = rows < i1[:, None]
-        lines = _clamp(i0[:, None] + np.arange(n_rows + 1, dtype=np.float64), vmin[:, None], vmax[:, None])
-        mu, mv = u.mean(1), v.mean(1)
-        dv = lines - mv[:, None]
-        lo_line = np.full(lines.shape, -np.inf)
-        hi_line = np.full(lines.shape, np.inf)
-        for a, b in ((0, 1), (1, 2)):  # the two strips: |(p - m) . e| <= |edge| / 2 along both edges
-            eu, ev = u[:, b] - u[:, a], v[:, b] - v[:, a]
-            n = np.hypot(eu, ev)
-            cu, cv, half = eu / n, ev / n, 0.5 * n
-            steep = np.abs(cu) > 1e-12
-            cs = np.where(steep, cu, 1.0)[:, None]
-            b1 = mu[:, None] + (-half[:, None] - dv * cv[:, None]) / cs
-            b2 = mu[:, None] + (half[:, None] - dv * cv[:, None]) / cs
-            lo_line = np.where(steep[:, None], np.maximum(lo_line, np.minimum(b1, b2)), lo_line)
-            hi_line = np.where(steep[:, None], np.minimum(hi_line, np.maximum(b1, b2)), hi_line)
-        lo = np.minimum(lo_line[:, :-1], lo_line[:, 1:])
-        hi = np.maximum(hi_line[:, :-1], hi_line[:, 1:])
-        col = np.arange(n_rows)
-        k = np.arange(u.shape[0])
-        for pick, better in ((np.argmin(u, 1), np.minimum), (np.argmax(u, 1), np.maximum)):
-            at = col[None, :] == _clamp(np.floor(v[k, pick]).astype(np.int64) - i0, 0, n_rows - 1)[:, None]
-            if better is np.minimum:
-                lo = np.where(at, np.minimum(lo, u[k, pick][:, None]), lo)
-            else:
-                hi = np.where(at, np.maximum(hi, u[k, pick][:, None]), hi)
-        jl = _clamp(np.floor(lo), 0, self.width).astype(np.int64)
-        jr = _clamp(np.ceil(hi), 0, self.width).astype(np.int64)
-        r = np.where(row_ok, rows, 0)
-        cnt = self.row_sums[r, np.maximum(jr, jl)] - self.row_sums[r, jl]
-        return np.any(row_ok & (jr > jl) & (cnt > 0), axis=1)
+        """Exact test of rectangles inside the crop, corners (K, 4) in cell units ``u, v``: the core's
+        scanline (:func:`nnwarmstart.collision.scan_rows`) on this crop's row prefix counts."""
+        return scan_rows(self.row_sums, u, v)
 
 
 def inflated_body(vehicle: Vehicle, margin: float) -> np.ndarray:
