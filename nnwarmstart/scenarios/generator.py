@@ -22,10 +22,10 @@ from ..errors import InputError, NNWarmstartError
 from ..footprint import Vehicle
 from ..geometry import Pose, to_world
 from ..grid import OccupancyGrid
-from .categories import CATEGORY_BUILDERS
+from .families import BUILDERS, CLEARANCE_RULES
 from .checks import dense_reference
-from .paths import DensePath, integrate
-from .scenario import CATEGORIES, REFERENCE_POSES, Scenario
+from .paths import CURVATURE_FRACTION, DensePath, integrate
+from .scenario import ALL_CATEGORIES, CATEGORIES, REFERENCE_POSES, Scenario
 from .world import OX, OY, RES, SWEEP_SPACING, Canvas, N, World
 
 #: Goal distance bounds [m] and the smallest goal x in the start frame [m].
@@ -33,8 +33,6 @@ GOAL_DISTANCE = (5.0, 25.0)
 GOAL_MIN_X = 1.0
 #: Margin [m] between every footprint of the path and the window's edge.
 WINDOW_MARGIN = 0.2
-#: Bound on path curvature as a fraction of the vehicle's limit.
-CURVATURE_FRACTION = 0.95
 #: Range of the curvature rate [1/m^2] of the path's clothoid ramps.
 RATE_RANGE = (0.08, 0.25)
 #: Largest angle [rad] between a stored reference pose's heading and the chord to its neighbour.
@@ -132,7 +130,7 @@ def generate_one(seed: int, index: int, categories: Sequence[str] | None = None,
     category = cats[index % len(cats)]
     rng = np.random.default_rng([int(seed), int(index)])
     limit = CURVATURE_FRACTION * vehicle.kappa_max
-    make_path, furnish = CATEGORY_BUILDERS[category]
+    make_path, furnish = BUILDERS[category]
     for _ in range(_ATTEMPTS):
         kappa0 = 0.0 if rng.random() < 0.3 else float(rng.uniform(-0.5, 0.5) * vehicle.kappa_max)
         kappa0 = float(np.float32(kappa0))
@@ -147,7 +145,8 @@ def generate_one(seed: int, index: int, categories: Sequence[str] | None = None,
     # the world keeps clear of the stored reference as the judge reads it (linear interpolation)
     sweep = dense_reference(reference, SWEEP_SPACING)
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(sweep[:, 0]), np.diff(sweep[:, 1])))])
-    clearance = draw_clearance(rng)
+    rule = CLEARANCE_RULES.get(category)
+    clearance = draw_clearance(rng) if rule is None else rule(rng, params)
     canvas = start = None
     if world_res is not None:
         canvas, start = world_placement(seed, index, world_res)
@@ -168,9 +167,9 @@ def _check_categories(categories: Sequence[str] | None) -> tuple[str, ...]:
     if isinstance(categories, str):
         categories = [categories]
     cats = tuple(categories)
-    unknown = [c for c in cats if c not in CATEGORY_BUILDERS]
+    unknown = [c for c in cats if c not in BUILDERS]
     if not cats or unknown:
-        raise InputError(f"unknown categories {unknown}; choose from {', '.join(CATEGORIES)}")
+        raise InputError(f"unknown categories {unknown}; choose from {', '.join(ALL_CATEGORIES)}")
     return cats
 
 

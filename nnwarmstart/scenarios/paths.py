@@ -13,6 +13,9 @@ import numpy as np
 
 #: Arc-length step [m] of the fine integration of a profile.
 DS = 0.02
+#: Bound on a generated path's curvature as a fraction of the vehicle's limit (the builders receive
+#: ``limit = CURVATURE_FRACTION * kappa_max``).
+CURVATURE_FRACTION = 0.95
 
 
 class CurvatureProfile:

@@ -10,11 +10,21 @@ from ..errors import InputError, ShapeError, as_float_array
 from ..geometry import Pose
 from ..grid import OccupancyGrid
 
-#: The generated maneuver categories, in the order that defines their indices.
+#: The six original maneuver categories (the default mix of the generator and of the train/val/test splits),
+#: in the order that defines their indices.
 CATEGORIES: tuple[str, ...] = ("curved_road", "intersection", "narrow_passage", "parking", "lane_change", "open_area")
-#: The category names with an index, which dataset shards store (generated ones, the paper's data, and
-#: ``custom``, the default of user files). A user's own scenario may carry any other name.
-CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom")
+#: The families of maneuvers at the vehicle's limits (issue 11; :mod:`nnwarmstart.scenarios.families`).
+FAMILIES: tuple[str, ...] = ("u_turn", "side_street", "bay_entry", "chicane")
+#: Suffix of a category's tight variant (``u_turn_tight``): same path, obstacles hugging it all along.
+TIGHT_SUFFIX = "_tight"
+#: The tight variants of the six categories and the four families.
+TIGHT_CATEGORIES: tuple[str, ...] = tuple(c + TIGHT_SUFFIX for c in CATEGORIES + FAMILIES)
+#: Every category the generator can draw.
+ALL_CATEGORIES: tuple[str, ...] = CATEGORIES + FAMILIES + TIGHT_CATEGORIES
+#: The category names with an index, which dataset shards store (the six originals, the paper's data,
+#: ``custom``, the default of user files, then the families and the tight variants, appended so that
+#: older shards keep their indices). A user's own scenario may carry any other name.
+CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom") + FAMILIES + TIGHT_CATEGORIES
 #: Number of poses of a stored reference path (evenly spaced in arc length).
 REFERENCE_POSES = 64
 

@@ -257,6 +257,7 @@ class World:
         self.rng = rng
         self.poses = poses
         self.clearance = clearance
+        self.vehicle = vehicle
         self.canvas = canvas or Canvas.window()
         self.X, self.Y = self.canvas.X, self.canvas.Y
         self.forbidden, pidx = swept_forbidden(self.canvas.to_grid(poses), clearance + sweep_margin(vehicle),
