@@ -22,8 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "checker (docs/design.md §7), print a table like the paper's Table I with a per-category "
                     "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
-    p.add_argument("--split", choices=["train", "val", "test"], default="test",
-                   help="fixed scenario split to evaluate (regenerated from its recorded seed; default test)")
+    p.add_argument("--split", choices=["train", "val", "test", "hard", "train-mix", "val-mix"], default="test",
+                   help="fixed scenario split to evaluate (regenerated from its recorded seed and category mix; "
+                        "default test; hard: the families at the vehicle's limits and the tight variants)")
     p.add_argument("--data", type=Path, default=None,
                    help="read the split from this dataset folder (written by `nnws generate`) instead of regenerating it")
     p.add_argument("--scenarios", type=Path, default=None,
@@ -54,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def load_scenarios(args: argparse.Namespace) -> list:
     """What ``--scenarios``, ``--data`` or ``--split`` (first ``--n``) select: scenario files and generated
     scenarios as sources (each is loaded by the process that plans it), a dataset folder as scenarios."""
-    from ..scenarios import SPLITS, GeneratedScenario, ScenarioFile, load_split
+    from ..scenarios import CATEGORIES, SPLITS, GeneratedScenario, ScenarioFile, load_split, split_categories
     from ..scenarios.generator import check_frame
 
     n = QUICK_N if args.quick and args.n is None else args.n
@@ -80,7 +81,9 @@ def load_scenarios(args: argparse.Namespace) -> list:
     if args.data is not None:
         return load_split(args.data, limit=n)
     seed, size = SPLITS[args.split]
-    return [GeneratedScenario(seed, k, frame, resolution) for k in range(min(n or size, size))]
+    cats = split_categories(args.split)
+    cats = None if cats == CATEGORIES else cats
+    return [GeneratedScenario(seed, k, frame, resolution, cats) for k in range(min(n or size, size))]
 
 
 def run(args: argparse.Namespace) -> int:

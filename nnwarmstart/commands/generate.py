@@ -7,21 +7,28 @@ import argparse
 
 def register(sub: argparse._SubParsersAction) -> None:
     from ..distributed import add_ray_arguments
+    from ..scenarios.storage import SPLITS
 
     p = sub.add_parser(
         "generate", help="generate a scenario dataset (shards of maps, goals and reference paths)",
         description="Generate planning scenarios (path first, then a local map that keeps clear of its swept "
                     "footprint) into compressed .npz shards plus manifest.json. Resumable: complete shards are kept. "
-                    "Use --split train|val|test for the fixed, shared splits, or --n and --seed for your own.")
+                    "Use --split for the fixed, shared splits (train/val/test: the six original categories; hard: "
+                    "the families at the vehicle's limits and the tight variants; train-mix/val-mix: half original, "
+                    "half new), or --n and --seed (with --categories or --mix) for your own.")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
-    p.add_argument("--split", choices=["train", "val", "test"],
-                   help="a fixed split: picks its seed and size (train 100000, val 2000, test 1000)")
+    p.add_argument("--split", choices=list(SPLITS),
+                   help="a fixed split: picks its seed, size and category mix ("
+                        + ", ".join(f"{k} {n} (seed {s})" for k, (s, n) in SPLITS.items()) + ")")
     p.add_argument("--n", type=int, help="number of scenarios (default: the split's size)")
     p.add_argument("--seed", type=int, help="random seed (default: the split's seed)")
     p.add_argument("--workers", type=int, default=2, help="processes to use (default 2)")
     p.add_argument("--shard-size", type=int, default=1000, help="scenarios per shard (default 1000)")
     p.add_argument("--categories", nargs="+", metavar="NAME",
-                   help="only these categories (default: all six, mixed evenly)")
+                   help="only these categories, round robin (default: the six originals, mixed evenly)")
+    p.add_argument("--mix", metavar="NAME=W,...",
+                   help="category fractions, e.g. u_turn=0.3,chicane_tight=0.7 (normalised), or a named mix "
+                        "(hard, train-mix, val-mix)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_ray_arguments(p)
     p.set_defaults(func=run)
@@ -29,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
+    from ..scenarios.mixes import MIXES, parse_mix
     from ..scenarios.storage import SPLITS, generate_dataset
 
     if args.split is None and (args.n is None or args.seed is None):
@@ -36,10 +44,15 @@ def run(args: argparse.Namespace) -> int:
     seed, n = SPLITS[args.split] if args.split else (None, None)
     if args.split and ((args.n is not None and args.n != n) or (args.seed is not None and args.seed != seed)):
         raise InputError(f"--split {args.split} fixes seed {seed} and n {n}; drop --n/--seed or the split")
+    if args.split and (args.categories or args.mix):
+        raise InputError(f"--split {args.split} fixes its categories; drop --categories/--mix or the split")
+    if args.categories and args.mix:
+        raise InputError("give --categories or --mix, not both")
     n = args.n if args.n is not None else n
     seed = args.seed if args.seed is not None else seed
+    weights = parse_mix(args.mix) if args.mix else (dict(MIXES[args.split]) if args.split in MIXES else None)
     kwargs = dict(shard_size=args.shard_size, workers=args.workers, categories=args.categories, split=args.split,
-                  progress=not args.quiet)
+                  progress=not args.quiet, weights=weights)
     if args.ray:
         from ..distributed import ray_session
 

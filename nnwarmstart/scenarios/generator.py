@@ -14,7 +14,7 @@ rasterised is rotated.
 from __future__ import annotations
 
 import math
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from ..footprint import Vehicle
 from ..geometry import Pose, to_world
 from ..grid import OccupancyGrid
 from .families import BUILDERS, CLEARANCE_RULES
+from .mixes import mix_cycle
 from .checks import dense_reference
 from .paths import CURVATURE_FRACTION, DensePath, integrate
 from .scenario import ALL_CATEGORIES, CATEGORIES, REFERENCE_POSES, Scenario
@@ -174,20 +175,28 @@ def _check_categories(categories: Sequence[str] | None) -> tuple[str, ...]:
 
 
 def iter_generate(n: int, seed: int, categories: Sequence[str] | None = None, vehicle: Vehicle | None = None,
-                  start: int = 0, frame: str = "window", resolution: float | None = None) -> Iterator[Scenario]:
+                  start: int = 0, frame: str = "window", resolution: float | None = None,
+                  weights: Mapping[str, float] | None = None) -> Iterator[Scenario]:
     """Scenarios ``start .. start+n-1`` of ``seed`` one at a time (a world-frame map at 0.05 m is
     1280 x 1280 cells: stream them rather than holding many). Arguments as :func:`generate`."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise InputError(f"n must be a non-negative integer, got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    if weights is not None:
+        if categories is not None:
+            raise InputError("give categories or weights, not both")
+        categories = mix_cycle(weights)
     cats = _check_categories(categories)
     check_frame(frame, resolution)
     return (generate_one(int(seed), k, cats, vehicle, frame, resolution) for k in range(int(start), int(start) + int(n)))
 
 
 def generate(n: int, seed: int, categories: Sequence[str] | None = None, vehicle: Vehicle | None = None,
-             start: int = 0, frame: str = "window", resolution: float | None = None) -> list[Scenario]:
-    """Scenarios ``start .. start+n-1`` of ``seed``, categories mixed evenly (round robin), in ``frame``
-    (``"window"`` or ``"world"`` at ``resolution`` metres; see :func:`generate_one`)."""
-    return list(iter_generate(n, seed, categories, vehicle, start, frame, resolution))
+             start: int = 0, frame: str = "window", resolution: float | None = None,
+             weights: Mapping[str, float] | None = None) -> list[Scenario]:
+    """Scenarios ``start .. start+n-1`` of ``seed``, in ``frame`` (``"window"`` or ``"world"`` at
+    ``resolution`` metres; see :func:`generate_one`). Categories round robin over ``categories``
+    (default: the six originals; repeat a name to give it more scenarios), or by the mix ``weights``
+    (category -> fraction, e.g. ``mixes.MIXES["train-mix"]``; see :func:`.mixes.mix_cycle`)."""
+    return list(iter_generate(n, seed, categories, vehicle, start, frame, resolution, weights))

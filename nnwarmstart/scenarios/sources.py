@@ -18,12 +18,14 @@ from .scenario import Scenario
 @dataclass(frozen=True)
 class GeneratedScenario:
     """Scenario ``index`` of ``seed`` in ``frame`` (``"window"`` or ``"world"``) at ``resolution`` [m]
-    (world frame only; ``None`` = the generator's default)."""
+    (world frame only; ``None`` = the generator's default), with the category cycle ``categories``
+    (``None`` = the six originals; a mixed split's cycle from ``storage.split_categories``)."""
 
     seed: int
     index: int
     frame: str = "window"
     resolution: float | None = None
+    categories: tuple[str, ...] | None = None
 
     @property
     def label(self) -> str:
@@ -34,13 +36,14 @@ class GeneratedScenario:
         """The category (round robin over the generator's categories), known without generating."""
         from .scenario import CATEGORIES
 
-        return CATEGORIES[self.index % len(CATEGORIES)]
+        cats = self.categories or CATEGORIES
+        return cats[self.index % len(cats)]
 
     def load(self) -> Scenario:
         """Generate the scenario (deterministic)."""
         from .generator import generate_one
 
-        return generate_one(self.seed, self.index, frame=self.frame, resolution=self.resolution)
+        return generate_one(self.seed, self.index, self.categories, frame=self.frame, resolution=self.resolution)
 
 
 @dataclass(frozen=True)

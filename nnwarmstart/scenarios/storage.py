@@ -7,6 +7,8 @@ kappa), ``reference`` (K, R, 4) float32, ``category`` (K,) int16 (index into ``C
 when made, so a stored dataset reproduces them exactly.
 
 The fixed splits (:data:`SPLITS`) let everyone regenerate identical data: ``nnws generate --split test``.
+``train``, ``val`` and ``test`` mix the six original categories evenly; ``hard``, ``train-mix`` and
+``val-mix`` follow the named mixes of :mod:`.mixes` (:func:`split_categories`).
 """
 
 from __future__ import annotations
@@ -32,11 +34,24 @@ SPLITS: dict[str, tuple[int, int]] = {
     "train": (1001, 100_000),
     "val": (2002, 2_000),
     "test": (3003, 1_000),
+    "hard": (4004, 600),
+    "train-mix": (5005, 100_000),
+    "val-mix": (6006, 2_000),
 }
 DEFAULT_SHARD_SIZE = 1000
 MANIFEST = "manifest.json"
 _ORIGIN = LOCAL_ORIGIN
 _CELLS = LOCAL_SIZE * LOCAL_SIZE
+
+
+def split_categories(split: str) -> tuple[str, ...]:
+    """The category cycle of a fixed split: the six categories for train/val/test, the named mix's
+    cycle (:func:`.mixes.mix_cycle`) for the others."""
+    from .mixes import MIXES, mix_cycle
+
+    if split not in SPLITS:
+        raise InputError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    return mix_cycle(MIXES[split]) if split in MIXES else CATEGORIES
 
 
 def shard_name(k: int) -> str:
@@ -179,11 +194,14 @@ def _make_shard(job: tuple[str, int, int, int, int, tuple[str, ...]]) -> int:
 
 def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAULT_SHARD_SIZE, workers: int = 2,
                      categories: Sequence[str] | None = None, split: str | None = None, progress: bool = True,
-                     ray_actors: int | None = None) -> Path:
+                     ray_actors: int | None = None, weights: dict[str, float] | None = None) -> Path:
     """Generate ``n`` scenarios of ``seed`` into shards under ``out`` using ``workers`` processes (or
     ``ray_actors`` Ray actors, in a session of :func:`nnwarmstart.distributed.ray_session`; every shard
     depends only on the seed and its index, so the files are the same; on a multi-node cluster ``out``
     must be a folder every node can write).
+
+    ``categories`` is the category cycle (default: the six, evenly); ``weights`` (category -> fraction)
+    gives it as a mix instead (:func:`.mixes.mix_cycle`, recorded in the manifest as ``mix``).
 
     Resumable: shards already on disk are kept (they are written atomically, so an existing
     shard is complete). Refuses a directory that holds a different dataset.
@@ -191,6 +209,12 @@ def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAU
     from tqdm import tqdm
 
     from .generator import _check_categories
+    from .mixes import check_weights, mix_cycle
+
+    if weights is not None:
+        if categories is not None:
+            raise InputError("give categories or weights, not both")
+        categories = mix_cycle(weights)
 
     if n < 1 or shard_size < 1 or workers < 1:
         raise InputError(f"n, shard size and workers must be positive, got {n}, {shard_size}, {workers}")
@@ -200,6 +224,7 @@ def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAU
     manifest = {"format": "nnwarmstart-scenarios", "version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION,
                 "seed": int(seed), "n": int(n), "shard_size": int(shard_size), "categories": list(cats),
                 "category_names": list(CATEGORY_NAMES), "reference_poses": REFERENCE_POSES, "split": split,
+                "mix": None if weights is None else {c: round(w, 12) for c, w in check_weights(weights).items()},
                 "grid": {"size": LOCAL_SIZE, "resolution": LOCAL_RESOLUTION, "origin": list(_ORIGIN)}}
     path = out / MANIFEST
     if path.exists():
@@ -239,5 +264,5 @@ def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAU
 
 
 __all__ = ["CATEGORIES", "DEFAULT_SHARD_SIZE", "FORMAT_VERSION", "SPLITS", "generate_dataset", "load_split",
-           "pack", "read_manifest", "read_shard", "shard_paths", "unpack", "unpack_occupied", "write_scenarios",
-           "write_shard"]
+           "pack", "read_manifest", "read_shard", "shard_paths", "split_categories", "unpack", "unpack_occupied",
+           "write_scenarios", "write_shard"]
