@@ -30,6 +30,7 @@ from typing import Callable
 
 import numpy as np
 
+from .checks import footprint_clearance
 from .categories import CATEGORY_BUILDERS, Params, _intervals, _in_intervals, _scatter, furnish_roadside, world_noise
 from .paths import CURVATURE_FRACTION, CurvatureProfile
 from .scenario import CATEGORIES, FAMILIES, TIGHT_SUFFIX
@@ -155,7 +156,7 @@ def side_street_path(rng: np.random.Generator, kappa0: float, rate: float, limit
     k = min(_kmax(limit) * rng.uniform(0.8, 0.95), limit)
     p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
     p.turn(delta - p.heading, k)
-    p.hold(rng.uniform(2.5, 7.0))
+    p.hold(rng.uniform(1.0, 3.5))
     width = rng.uniform(2.2, 3.0)
     slack = (width - 1.72) / 2  # the default car's half width is 0.86 m
     clearance = rng.uniform(0.02, max(0.03, min(0.25, slack - 0.15)))
@@ -213,43 +214,60 @@ BAY_GAP = (0.15, 0.3)
 
 
 def bay_entry_path(rng: np.random.Generator, kappa0: float, rate: float, limit: float) -> tuple[CurvatureProfile, Params]:
-    """Turn forward into a perpendicular or angled bay, straight for the last 3-5 m."""
+    """Turn forward into a bay and drive straight into it for the last 3.5-5.2 m (a bay 0.3-0.6 m wider than
+    the car takes a car that is straight before its front passes the neighbours).
+
+    Perpendicular bays (60 %): the aisle runs at right angles to the bay, and the car starts at an angle to
+    it (the heading change is 50-85 deg; a straight entry from along the aisle would not end in the window).
+    Angled bays: the aisle runs along the start's heading, the bay at 45-70 deg to it."""
     sigma = 1.0 if rng.random() < 0.5 else -1.0
-    angle = math.radians(rng.uniform(84.0, 96.0) if rng.random() < 0.6 else rng.uniform(45.0, 70.0))
+    perpendicular = rng.random() < 0.6
+    angle = math.radians(rng.uniform(50.0, 85.0) if perpendicular else rng.uniform(45.0, 70.0))
     k = min(_kmax(limit) * rng.uniform(0.75, 0.95), limit)
-    p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
+    p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 4.0))
     p.turn(sigma * angle - p.heading, k)
-    p.hold(rng.uniform(3.0, 5.0))
+    p.hold(rng.uniform(4.4, 5.2) if perpendicular else rng.uniform(3.5, 5.0))
+    aisle = sigma * (angle - math.radians(rng.uniform(88.0, 92.0))) if perpendicular else 0.0
     gaps = (rng.uniform(*BAY_GAP), rng.uniform(*BAY_GAP))
-    return p, {"sigma": sigma, "gaps": gaps, "clearance": rng.uniform(0.02, 0.06)}
+    # the clearance keeps the sensor artefacts (ragged edges, speckle) about as far as the neighbours
+    return p, {"sigma": sigma, "aisle": aisle, "gaps": gaps, "clearance": max(0.02, min(gaps) - 0.06)}
 
 
 def _neighbour(world: World, x: float, y: float, th: float, lateral: tuple[float, float], length: float,
-               width: float, car: bool) -> float:
-    """Place a neighbour (a car of ``length`` x ``width`` or a wall) at the first lateral offset from
-    ``(x, y)`` along ``lateral`` (2 cm steps, up to 1 m) where it keeps clear of the forbidden set;
-    returns the offset used (inf if none)."""
+               width: float, gap: float, hollow: bool) -> float:
+    """Place a bay's neighbour (a rectangle of ``length`` x ``width`` centred at ``(x, y)``, heading ``th``)
+    at the first offset along ``lateral`` (2 cm steps, up to 1.5 m) where it keeps clear of the forbidden
+    set and its cells lie at least ``gap`` [m] (exactly, as cell squares) from the parked car's footprint.
+    Decided on the window; returns the offset used (inf if none)."""
     win = world.window
-    for step in range(51):
+    goal = win.poses[-1:, :3]
+    for step in range(76):
         t = 0.02 * step
         cx, cy = x + lateral[0] * t, y + lateral[1] * t
-        if win._gap(win.rect_cells(cx, cy, th, length, width)) > 0:
-            world.place("rect", cx, cy, th, length, width, hollow=car and world.rng.random() < 0.15)
+        cells = win.rect_cells(cx, cy, th, length, width)
+        if cells[0].size == 0:
+            return math.inf
+        if win._gap(cells) <= 0:
+            continue
+        centres = np.stack([win.X[cells], win.Y[cells]], -1)
+        if footprint_clearance(goal, centres, win.canvas.resolution / 2, world.vehicle, 1.0)[0] >= gap:
+            world.place("rect", cx, cy, th, length, width, hollow=hollow)
             return t
     return math.inf
 
 
 def bay_entry_furnish(world: World, params: Params) -> None:
     rng = world.rng
-    sigma = params["sigma"]
+    sigma, aisle = params["sigma"], params["aisle"]
     veh = world.vehicle
     gx, gy, gth = world.poses[-1, :3]
     c, s = math.cos(gth), math.sin(gth)
-    left = (-s, c)
-    # the bay: the parked car's centre, the neighbours' centres beside it, the row's back
+    ad = (math.cos(aisle), math.sin(aisle))  # along the aisle (and the row of bays)
+    sb = max(abs(math.sin(gth - aisle)), 0.5)  # the bay's angle to the aisle
     mid = (veh.front - veh.rear) / 2
-    bx, by = gx + c * mid, gy + s * mid
+    bx, by = gx + c * mid, gy + s * mid  # the parked car's centre
     hw = veh.width / 2
+    # the two neighbours, each at its own gap, then further cars of the row
     for k, side in enumerate((-1.0, 1.0)):
         wall = rng.random() < 0.25
         if wall:
@@ -257,33 +275,44 @@ def bay_entry_furnish(world: World, params: Params) -> None:
         else:
             length, width = rng.uniform(3.9, 4.9), rng.uniform(1.7, 1.95)
         along = rng.normal(0.0, 0.2) + (length - veh.length) / 2 * (1.0 if wall else rng.uniform(-1.0, 1.0))
-        off = hw + params["gaps"][k] + 0.1 + width / 2
-        x = bx + c * along + side * left[0] * off
-        y = by + s * along + side * left[1] * off
-        _neighbour(world, x, y, gth + rng.normal(0, 0.01), (side * left[0], side * left[1]), length, width, not wall)
-    # further cars of the row, the row's back, the opposite row across the aisle
+        gap = params["gaps"][k]
+        off = (hw + gap + width / 2 - 0.15) / sb
+        x = bx + c * along + side * ad[0] * off
+        y = by + s * along + side * ad[1] * off
+        _neighbour(world, x, y, gth + rng.normal(0, 0.01), (side * ad[0], side * ad[1]), length, width, gap,
+                   not wall and rng.random() < 0.15)
     pitch = rng.uniform(2.35, 2.8)
     for k in (-4, -3, -2, 2, 3, 4):
         if rng.random() < 0.75:
-            off = math.copysign(hw + 0.25 + 0.95 + (abs(k) - 1) * pitch, k)
-            x, y = bx + left[0] * off + c * rng.normal(0, 0.2), by + left[1] * off + s * rng.normal(0, 0.2)
-            world.car(x, y, gth + rng.normal(0, 0.04), push=(-math.copysign(left[0], k), -math.copysign(left[1], k)))
-    u, _ = _frame(world, gx, gy, gth)
-    back = veh.front + rng.uniform(0.2, 0.7)
+            off = math.copysign((hw + 0.25 + 0.95 + (abs(k) - 1) * pitch) / sb, k)
+            x, y = bx + ad[0] * off + c * rng.normal(0, 0.2), by + ad[1] * off + s * rng.normal(0, 0.2)
+            world.car(x, y, gth + rng.normal(0, 0.04), push=(-math.copysign(ad[0], k), -math.copysign(ad[1], k)))
+    # across the aisle (q > 0 toward the row): the row's back, the aisle's far side and the opposite row
+    def across(w: World) -> np.ndarray:
+        return sigma * (w.Y * ad[0] - w.X * ad[1])
+
+    q = across(world)
+    corners = veh.corners(np.array([gx, gy, gth]))
+    q_front = float(np.max(sigma * (corners[:, 1] * ad[0] - corners[:, 0] * ad[1])))
+    back = q_front + rng.uniform(0.2, 0.7)
     if rng.random() < 0.7:
-        world.occ |= (u > back) & (u <= back + 0.2 * rng.integers(1, 3))
-    world.occ |= u > back + rng.uniform(0.5, 4.0)
+        world.occ |= (q > back) & (q <= back + 0.2 * rng.integers(1, 3))
+    world.occ |= q > back + rng.uniform(0.5, 4.0)
     win = world.window
-    lo, _ = _forbidden_extent(win, sigma * win.Y)
+    lo, _ = _forbidden_extent(win, across(win))
     opp = lo - rng.uniform(0.3, 2.5)
     if rng.random() < 0.8:
-        x = XC[0] + rng.uniform(0, 2.6)
-        while x < XC[-1] + 2:
+        head = aisle + sigma * math.pi / 2 * (1.0 if rng.random() < 0.5 else -1.0)
+        t = -26.0 + rng.uniform(0, 2.6)
+        n = (ad[1] * sigma, -ad[0] * sigma)  # across the aisle, away from the row
+        while t < 26.0:
             if rng.random() < 0.75:
-                world.car(x, sigma * (opp - 2.4), math.pi / 2 * rng.choice([-1.0, 1.0]) + rng.normal(0, 0.04),
-                          push=(0.0, sigma), tight=rng.random() < 0.4)
-            x += rng.uniform(2.4, 2.9)
-    world.occ |= (opp - 5.0 - sigma * world.Y) > rng.uniform(0.3, 3.0)
+                x = ad[0] * t + n[0] * (2.4 - opp)
+                y = ad[1] * t + n[1] * (2.4 - opp)
+                if XC[0] - 3 < x < XC[-1] + 3 and abs(y) < 16:
+                    world.car(x, y, head + rng.normal(0, 0.04), push=(-n[0], -n[1]), tight=rng.random() < 0.4)
+            t += rng.uniform(2.4, 2.9)
+    world.occ |= (opp - 5.0 - q) > rng.uniform(0.3, 3.0)
     _scatter(world, int(rng.integers(0, 2)), near=0.0)
 
 
