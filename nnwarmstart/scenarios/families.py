@@ -156,7 +156,7 @@ def side_street_path(rng: np.random.Generator, kappa0: float, rate: float, limit
     k = min(_kmax(limit) * rng.uniform(0.8, 0.95), limit)
     p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
     p.turn(delta - p.heading, k)
-    p.hold(rng.uniform(1.0, 3.5))
+    p.hold(rng.uniform(1.5, 3.5))
     width = rng.uniform(2.2, 3.0)
     slack = (width - 1.72) / 2  # the default car's half width is 0.86 m
     clearance = rng.uniform(0.02, max(0.03, min(0.25, slack - 0.15)))
@@ -179,7 +179,9 @@ def side_street_furnish(world: World, params: Params) -> None:
     _, in_top = _forbidden_extent(win, yw, inner_v)
     _, out_top = _forbidden_extent(win, yw, outer_v)
     edge_in = max(in_top, 0.9) + rng.uniform(0.05, 0.4)
-    edge_out = max(out_top, 0.9) + rng.uniform(0.05, 0.4)
+    # the outer corner starts at the latest 1 m before the goal; where the car's front still swings
+    # over it, the corner is cut along the swept footprint (a chamfered kerb)
+    edge_out = max(edge_in, min(max(out_top, 0.9) + rng.uniform(0.05, 0.4), sigma * gy - 1.0))
     half = width / 2
     block_in = (sigma * v > half) & (yp > edge_in)
     block_out = (sigma * v < -half) & (yp > edge_out)
