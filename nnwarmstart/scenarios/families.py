@@ -38,7 +38,7 @@ from .world import XC, World
 
 #: Clearance [m] range kept from the swept footprint in the tight variants (before the sweep margin and
 #: the cell size, which add about 0.05-0.2 m to the exact clearance).
-TIGHT_CLEARANCE = (0.03, 0.12)
+TIGHT_CLEARANCE = (0.06, 0.16)
 #: Fraction of the path's length that the tight variants' hugging obstacles line on each side (range).
 TIGHT_COVER = (0.8, 0.95)
 
