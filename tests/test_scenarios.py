@@ -113,7 +113,7 @@ def test_clearance_detects_an_obstacle_on_the_path(batch: list[Scenario]) -> Non
 
 def test_splits_are_fixed() -> None:
     assert SPLITS["test"][1] == 1000 and SPLITS["val"][1] == 2000 and SPLITS["train"][1] >= 100_000
-    assert len({seed for seed, _ in SPLITS.values()}) == 3
+    assert len({seed for seed, _ in SPLITS.values()}) == len(SPLITS)
 
 
 def test_storage_round_trip_and_resume(tmp_path) -> None:
