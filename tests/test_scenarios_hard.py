@@ -210,3 +210,17 @@ def test_world_frame_draws_the_new_families() -> None:
         window = generate_one(SEED, 1, [cat])
         assert np.allclose(window.goal.relative_to(window.start).as_array(),
                            s.goal.relative_to(s.start).as_array(), atol=1e-6)
+
+
+def test_cli_generate_with_a_mix_and_show_the_hard_split(tmp_path) -> None:
+    from nnwarmstart.cli import main
+
+    out = tmp_path / "mix"
+    assert main(["generate", "--n", "3", "--seed", "2", "--mix", "u_turn=1,chicane=1", "--out", str(out),
+                 "--workers", "1", "--quiet"]) == 0
+    assert read_manifest(out)["mix"] == {"u_turn": 0.5, "chicane": 0.5}
+    assert main(["generate", "--split", "hard", "--mix", "u_turn=1", "--out", str(tmp_path / "x")]) == 2
+    assert main(["generate", "--n", "3", "--seed", "2", "--mix", "bogus=1", "--out", str(tmp_path / "y")]) == 2
+    assert main(["show-scenarios", "--out", str(tmp_path), "--split", "hard", "--per-category", "1", "--dpi", "30",
+                 "--name", "hard.png"]) == 0
+    assert (tmp_path / "hard.png").stat().st_size > 0
