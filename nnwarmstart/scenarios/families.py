@@ -8,8 +8,10 @@ The families (issue 11) follow the six of :mod:`.categories`: a path builder
   hairpin bend (inner island, outer wall), at the end of a dead-end road, or in a fenced turn-around area;
 - ``side_street``: an 80-100 deg turn at 0.8-0.95 kappa_max into a street 2.2-3.0 m wide between
   building walls, whose corners come as close to the swept footprint as the clearance allows;
-- ``bay_entry``: forward entry into a perpendicular (84-96 deg) or angled (45-70 deg) bay whose
-  neighbours (parked cars or walls) stand 0.15-0.3 m from the parked car on each side;
+- ``bay_entry``: forward entry into a perpendicular bay (from an aisle at an angle to the start: a
+  heading change of 50-85 deg) or an angled one (45-70 deg to an aisle along the start's heading),
+  whose neighbours (parked cars or walls) stand 0.15-0.3 m (exactly, :data:`BAY_GAP`) from the parked
+  car on each side;
 - ``chicane``: an S of two or three lobes of alternating sign, the sharpest at 0.8-0.95 kappa_max,
   with an obstacle on the inside of every lobe (which a straighter path would hit) and walls outside.
 
