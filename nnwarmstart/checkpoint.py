@@ -1,9 +1,14 @@
 """Planner checkpoints: plain tensors and JSON metadata, loaded with ``torch.load(weights_only=True)``.
 
-A checkpoint is a dict ``{"format", "format_version", "network" (JSON of NetConfig), "meta" (JSON:
-training config, epoch, metrics, software versions), "state_dict", and optionally "optimizer" and
-"rng"}``. Nothing in it needs pickle's arbitrary code execution; anything else (a corrupt file, another
-format, weights that do not fit the stated architecture) raises :class:`CheckpointError`.
+A checkpoint is a dict ``{"format", "format_version", "network" (JSON of NetConfig), "vehicle" (JSON of
+the :class:`~nnwarmstart.footprint.Vehicle` the network was trained for), "meta" (JSON: training config,
+epoch, metrics, software versions), "state_dict", and optionally "optimizer" and "rng"}``. Nothing in
+it needs pickle's arbitrary code execution; anything else (a corrupt file, another format, weights that
+do not fit the stated architecture) raises :class:`CheckpointError`.
+
+Vehicle: checkpoints written before issue 11 have no "vehicle" entry; they were all trained for the
+paper's car, so they load as ``Vehicle()`` (the default). :func:`require_same_vehicle` is the one check
+:class:`nnwarmstart.Planner` applies to its network, refiner and checker.
 """
 
 from __future__ import annotations
@@ -11,12 +16,14 @@ from __future__ import annotations
 import json
 import os
 import platform
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, Mapping
 
 import torch
 
 from .errors import CheckpointError, InputError
+from .footprint import Vehicle, require_same_vehicle, same_vehicle  # noqa: F401 (re-exported)
 
 FORMAT = "nnwarmstart-planner"
 FORMAT_VERSION = 1
@@ -34,9 +41,8 @@ def software_versions() -> dict[str, str]:
 
 def save_checkpoint(path: str | Path, model: Any, meta: Mapping[str, Any] | None = None,
                     optimizer: torch.optim.Optimizer | None = None, rng: Mapping[str, torch.Tensor] | None = None) -> Path:
-    """Write ``model`` (a :class:`PlannerNet`) with JSON-able ``meta`` atomically (temp file + rename)."""
-    from dataclasses import asdict
-
+    """Write ``model`` (a :class:`PlannerNet`, with its ``vehicle``) and JSON-able ``meta`` atomically
+    (temp file + rename)."""
     path = Path(path)
     info = dict(meta or {})
     info.setdefault("versions", software_versions())
@@ -48,6 +54,7 @@ def save_checkpoint(path: str | Path, model: Any, meta: Mapping[str, Any] | None
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "network": json.dumps(asdict(model.config)),
+        "vehicle": json.dumps(asdict(model.vehicle)),
         "meta": meta_json,
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
     }
@@ -62,8 +69,19 @@ def save_checkpoint(path: str | Path, model: Any, meta: Mapping[str, Any] | None
     return path
 
 
+def vehicle_from_dict(values: Mapping[str, Any]) -> Vehicle:
+    """A :class:`Vehicle` from the mapping ``asdict(vehicle)`` wrote; unknown or missing keys raise
+    :class:`InputError`."""
+    known = {f.name for f in fields(Vehicle)}
+    if not isinstance(values, Mapping) or set(values) != known:
+        raise InputError(f"a stored vehicle needs exactly the keys {sorted(known)}, got "
+                         f"{sorted(values) if isinstance(values, Mapping) else type(values).__name__}")
+    return Vehicle(**dict(values))
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read and validate a checkpoint; ``network`` and ``meta`` come back as dicts."""
+    """Read and validate a checkpoint; ``network`` and ``meta`` come back as dicts, ``vehicle`` as a
+    :class:`Vehicle` (``Vehicle()`` for checkpoints older than the entry)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
@@ -80,8 +98,9 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         data["network"] = json.loads(data["network"])
         data["meta"] = json.loads(data["meta"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"checkpoint {path} has unreadable network or metadata: {exc}") from exc
+        data["vehicle"] = vehicle_from_dict(json.loads(data["vehicle"])) if "vehicle" in data else Vehicle()
+    except (KeyError, TypeError, ValueError) as exc:  # InputError is a ValueError: a bad stored vehicle
+        raise CheckpointError(f"checkpoint {path} has unreadable network, vehicle or metadata: {exc}") from exc
     if not isinstance(data.get("state_dict"), dict):
         raise CheckpointError(f"checkpoint {path} holds no state_dict")
     return data
@@ -96,9 +115,7 @@ def load_model(path: str | Path, device: str | torch.device = "cpu", expect: Map
 
 def model_from_checkpoint(data: Mapping[str, Any], path: str | Path, device: str | torch.device = "cpu",
                           expect: Mapping[str, Any] | None = None) -> Any:
-    """Build the network a loaded checkpoint describes and fill in its weights."""
-    from dataclasses import asdict
-
+    """Build the network a loaded checkpoint describes (for its recorded vehicle) and fill in its weights."""
     from .network import NetConfig, PlannerNet
 
     try:
@@ -111,7 +128,8 @@ def model_from_checkpoint(data: Mapping[str, Any], path: str | Path, device: str
         if diff:
             raise CheckpointError(f"checkpoint {path} does not match the configured network "
                                   + ", ".join(f"{k}: stored {a!r}, configured {b!r}" for k, (a, b) in diff.items()))
-    model = PlannerNet.from_config(cfg)
+    vehicle = data.get("vehicle", Vehicle())
+    model = PlannerNet.from_config(cfg, vehicle=vehicle if isinstance(vehicle, Vehicle) else Vehicle())
     try:
         model.load_state_dict(data["state_dict"], strict=True)
     except (RuntimeError, KeyError, TypeError) as exc:

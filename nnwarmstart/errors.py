@@ -35,6 +35,10 @@ class GoalError(PoseError):
     """The goal cannot be planned to: behind the start, too close, or out of reach."""
 
 
+class VehicleMismatchError(InputError):
+    """A network, refiner or checker was built for another vehicle than the one it is used with."""
+
+
 class MapFileError(NNWarmstartError, OSError):
     """A map or scenario file is missing, unreadable or malformed."""
 

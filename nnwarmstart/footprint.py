@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from ._array import array_module, like
-from .errors import InputError, check_finite_scalar
+from .errors import InputError, VehicleMismatchError, check_finite_scalar
 
 
 @dataclass(frozen=True)
@@ -95,3 +95,21 @@ def place_body_points(body: np.ndarray, poses: Any) -> Any:
     x = poses[..., 0][..., None] + c * b[:, 0] - s * b[:, 1]
     y = poses[..., 1][..., None] + s * b[:, 0] + c * b[:, 1]
     return xp.stack([x, y], -1)
+
+
+def same_vehicle(a: Vehicle, b: Vehicle) -> bool:
+    """True when two vehicles have the same dimensions and kappa_max (to 1e-9 relative: a JSON round trip)."""
+    return all(math.isclose(getattr(a, f.name), getattr(b, f.name), rel_tol=1e-9, abs_tol=1e-12) for f in fields(Vehicle))
+
+
+def require_same_vehicle(expected: Vehicle, actual: Any, what: str) -> None:
+    """Raise :class:`VehicleMismatchError` unless ``actual`` (the vehicle ``what`` was built or trained
+    for) is ``expected``; the message names every differing dimension."""
+    if not isinstance(actual, Vehicle):
+        raise VehicleMismatchError(f"{what} declares no vehicle (got {type(actual).__name__})")
+    if not same_vehicle(expected, actual):
+        diff = ", ".join(f"{f.name} {getattr(actual, f.name):g} (planner: {getattr(expected, f.name):g})"
+                         for f in fields(Vehicle) if not math.isclose(getattr(actual, f.name), getattr(expected, f.name),
+                                                                       rel_tol=1e-9, abs_tol=1e-12))
+        raise VehicleMismatchError(f"{what} was built for another vehicle: {diff}; build it for the planner's "
+                                   "vehicle (a network: train or fine-tune one for it)")

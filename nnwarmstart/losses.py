@@ -26,6 +26,22 @@ from the discs (conservative).
 
 * ``s = 1`` only for scenarios with ``L_curv + L_coll == 0`` (detached gate), ``gamma = 0.1``.
 
+Hypotheses (issue 11, :func:`hypothesis_loss`): a network with K hypotheses is trained winner-takes-all.
+Per scenario, the hypothesis with the smallest loss (the winner) gets the loss above; every other one gets
+``wta_epsilon`` times its loss (averaged over them), so a head that never wins still feels a gradient
+towards a good path instead of dying, while being too small to pull the heads together. A score head
+learns, by binary cross entropy (weight ``score_weight``), whether each hypothesis is feasible: the score
+then predicts what the planner wants to know (refine the likeliest feasible first), not merely which
+hypothesis wins the loss. The target is chosen by ``score_target``: ``"loss"`` (default) takes
+feasible = ``L_curv + L_coll == 0`` of the per-hypothesis loss already computed (free; it agreed with
+:func:`feasible_by_sdf` on 98.2-98.5 % of 600 paths of the bundled network, unperturbed and with phi
+noise 0.1); ``"sdf"`` runs :func:`feasible_by_sdf` on ``score_samples`` samples (closer to the
+exact checker, but ~150 ms more per batch of 128 with K = 4 on one CPU thread, about 30 % of a step).
+Cost control: with ``select_samples`` set, all K hypotheses get the loss only on that many curvature
+samples (collision stride scaled to keep the spacing), which picks the winner and gives the epsilon term;
+the full loss (``samples``) runs on the winner alone. K hypotheses then cost about one full loss plus K
+cheap ones instead of K full ones.
+
 All geometry comes from the shared core: :func:`nnwarmstart.bspline.basis_matrices`, ``evaluate``,
 ``curvature``; :class:`nnwarmstart.footprint.Vehicle` (characteristic points, disc cover, point
 placement); :func:`nnwarmstart.grid.bilinear_batch` (the fused form of ``bilinear``) on the
@@ -61,6 +77,12 @@ class LossConfig:
     ``sdf_weight``, ``sdf_margin`` [m]: weight and clearance target of the SDF hinge. ``outline_poses``:
     samples per scenario (those closest to obstacles) that get the outline test and the hinge;
     ``outline_spacing`` [m]: distance between the outline points there.
+
+    For networks with K > 1 hypotheses (:func:`hypothesis_loss`): ``wta_epsilon``: weight of the
+    non-winning hypotheses' mean loss; ``score_weight``: weight of the score's cross entropy;
+    ``select_samples``: curvature samples of the per-hypothesis loss that picks the winner (``None``:
+    the full loss on every hypothesis); ``score_target``: ``"loss"`` or ``"sdf"`` (see the module
+    docstring); ``score_samples``: samples of the SDF judge when ``score_target == "sdf"``.
     """
 
     gamma: float = 0.1
@@ -71,6 +93,11 @@ class LossConfig:
     sdf_margin: float = 0.05
     outline_poses: int = 16
     outline_spacing: float = 0.4
+    wta_epsilon: float = 0.02
+    score_weight: float = 0.1
+    select_samples: int | None = 256
+    score_target: str = "loss"
+    score_samples: int = 256
 
     def __post_init__(self) -> None:
         if self.samples < 8 or not 1 <= self.collision_stride <= self.samples // 4:
@@ -79,7 +106,13 @@ class LossConfig:
             raise InputError(f"LossConfig.discs and outline_poses must be >= 1, got {self.discs}, {self.outline_poses}")
         if not self.outline_spacing > 0:
             raise InputError(f"LossConfig.outline_spacing must be positive, got {self.outline_spacing}")
-        for name in ("gamma", "sdf_weight", "sdf_margin"):
+        if self.select_samples is not None and not 8 <= self.select_samples:
+            raise InputError(f"LossConfig.select_samples must be None or >= 8, got {self.select_samples}")
+        if self.score_target not in ("loss", "sdf"):
+            raise InputError(f'LossConfig.score_target must be "loss" or "sdf", got {self.score_target!r}')
+        if self.score_samples < 8:
+            raise InputError(f"LossConfig.score_samples must be >= 8, got {self.score_samples}")
+        for name in ("gamma", "sdf_weight", "sdf_margin", "wta_epsilon", "score_weight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"LossConfig.{name} must be finite and >= 0, got {value}")
@@ -212,6 +245,75 @@ def planner_loss(ctrl: Any, sdf: Any, reference: Any, vehicle: Vehicle | None = 
     gate = ((curv + coll).detach() == 0).to(ctrl.dtype)
     total = curv + coll + cfg.sdf_weight * hinge + gate * cfg.gamma * tcurv
     return LossTerms(total, curv, tcurv, coll, hinge, gate)
+
+
+class HypothesisTerms(NamedTuple):
+    """Per-scenario terms of :func:`hypothesis_loss`, each (B,) unless said: ``total`` (to minimise),
+    ``path`` (the winner's full loss terms, a :class:`LossTerms`), ``others`` (mean loss of the other
+    hypotheses, as weighed by ``wta_epsilon``), ``score`` (mean cross entropy of the K scores),
+    ``winner`` (index of the winning hypothesis), ``feasible`` (B, K) the score targets (``None`` for K = 1)."""
+
+    total: Any
+    path: LossTerms
+    others: Any
+    score: Any
+    winner: Any
+    feasible: Any
+
+
+def _repeat(x: Any, k: int) -> Any:
+    """``x`` (B, ...) -> (B * K, ...), each scenario repeated K times in a row (hypothesis-major inside)."""
+    return x.repeat_interleave(k, 0) if k > 1 else x
+
+
+def hypothesis_loss(ctrl: Any, logits: Any, sdf: Any, reference: Any, vehicle: Vehicle | None = None,
+                    config: LossConfig | None = None, resolution: float = LOCAL_RESOLUTION,
+                    origin: tuple[float, float] = LOCAL_ORIGIN) -> HypothesisTerms:
+    """Winner-takes-all loss of K hypotheses ``ctrl`` (B, K, N, 2) with score logits ``logits`` (B, K)
+    (see the module docstring). For K = 1 it is :func:`planner_loss` (no score term). Vectorised over
+    K: the hypotheses are reshaped to a batch of B * K; differentiable in ``ctrl`` and ``logits``."""
+    import dataclasses
+
+    import torch
+    import torch.nn.functional as F
+
+    vehicle = vehicle or Vehicle()
+    cfg = config or LossConfig()
+    if ctrl.ndim != 4 or ctrl.shape[-1] != 2:
+        raise ShapeError(f"hypotheses must have shape (B, K, N, 2), got {tuple(ctrl.shape)}")
+    b, k = ctrl.shape[:2]
+    if tuple(logits.shape) != (b, k):
+        raise ShapeError(f"score logits must have shape ({b}, {k}), got {tuple(logits.shape)}")
+    rows = torch.arange(b, device=ctrl.device)
+    if k == 1:
+        terms = planner_loss(ctrl[:, 0], sdf, reference, vehicle, cfg, resolution, origin)
+        zero = terms.total.new_zeros(b)
+        return HypothesisTerms(terms.total, terms, zero, zero, rows.new_zeros(b), None)
+    flat = ctrl.reshape(b * k, *ctrl.shape[2:])
+    sdf_k, ref_k = _repeat(sdf, k), _repeat(reference, k)
+    if cfg.select_samples is None or cfg.select_samples >= cfg.samples:
+        every = planner_loss(flat, sdf_k, ref_k, vehicle, cfg, resolution, origin)
+        per = every.total.reshape(b, k)
+        winner = per.detach().argmin(1)
+        path = LossTerms(*(t.reshape(b, k)[rows, winner] for t in every))
+        proxy = every
+    else:
+        stride = max(1, min(cfg.collision_stride * cfg.select_samples // cfg.samples, cfg.select_samples // 4))
+        cheap = dataclasses.replace(cfg, samples=cfg.select_samples, collision_stride=stride)
+        proxy = planner_loss(flat, sdf_k, ref_k, vehicle, cheap, resolution, origin)
+        per = proxy.total.reshape(b, k)
+        winner = per.detach().argmin(1)
+        path = planner_loss(ctrl[rows, winner], sdf, reference, vehicle, cfg, resolution, origin)
+    lose = torch.ones_like(per).scatter(1, winner[:, None], 0.0)
+    others = (per * lose).sum(1) / (k - 1)
+    if cfg.score_target == "sdf":
+        feasible = feasible_by_sdf(flat.detach(), sdf_k, vehicle, cfg.score_samples, resolution=resolution,
+                                   origin=origin).reshape(b, k)
+    else:
+        feasible = ((proxy.curv + proxy.coll).detach() == 0).reshape(b, k)
+    score = F.binary_cross_entropy_with_logits(logits, feasible.to(logits.dtype), reduction="none").mean(1)
+    total = path.total + cfg.wta_epsilon * others + cfg.score_weight * score
+    return HypothesisTerms(total, path, others, score, winner, feasible)
 
 
 def feasible_by_sdf(ctrl: Any, sdf: Any, vehicle: Vehicle | None = None, samples: int = DEFAULT_SAMPLES,

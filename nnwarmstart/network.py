@@ -6,6 +6,16 @@ turns the 128 x 128 map into 32 x 32 cells of 0.8 m at once, three stride-2 conv
 fused features give ``2 * (2**D - 1)`` tanh outputs that :func:`nnwarmstart.bspline.tree_control_points`
 turns into control points (docs/design.md §4). Everything downstream of the encoder is the shared, differentiable
 core geometry, so training backpropagates the path loss straight into the weights.
+
+Hypotheses (issue 11): with ``NetConfig.hypotheses = K > 1`` one forward pass gives K sets of tree outputs
+and K score logits. Everything up to the head's last hidden layer is shared; the head's last layer is one
+``Linear(hidden // 2, K * 2(2**D - 1))`` (hypothesis ``k`` owns rows ``k * n .. (k + 1) * n - 1``) and the
+score head one ``Linear(hidden // 2, K)``, so K hypotheses cost two slightly wider matrix products, not K
+networks. The score is a logit of the probability that the hypothesis is feasible (trained against the
+SDF judge, see :func:`nnwarmstart.losses.hypothesis_loss`). A K = 1 network is exactly the network of
+before (same modules, same state_dict keys, no score head); its single hypothesis gets the uninformative
+score logit 0 (probability 0.5). ``forward(batch)`` returns the best-scored hypothesis' ``phi`` for any K
+(the K = 1 output unchanged), ``forward(batch, hypotheses=True)`` all of them with their logits.
 """
 
 from __future__ import annotations
@@ -40,7 +50,8 @@ class NetConfig:
     ``depth``: tree depth D (``2**D + 4`` control points). ``width``: channels of the first convolution
     (the next ones have width, 2 width, 4 width). ``hidden``: size of the map summary and of the fused
     layer. ``use_sdf``: feed the signed distance field as a second map channel. ``patch``: stride of the
-    first ("patchify") convolution, 4 -> 32 x 32 cells of 0.8 m.
+    first ("patchify") convolution, 4 -> 32 x 32 cells of 0.8 m. ``hypotheses``: K, paths (and scores)
+    per inference (1 = a single path, no score head: the network of before).
     """
 
     depth: int = 3
@@ -48,9 +59,10 @@ class NetConfig:
     hidden: int = 256
     use_sdf: bool = True
     patch: int = 4
+    hypotheses: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("depth", "width", "hidden", "patch"):
+        for name in ("depth", "width", "hidden", "patch", "hypotheses"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
                 raise InputError(f"NetConfig.{name} must be a positive integer, got {value!r}")
@@ -78,17 +90,21 @@ def _as_map(x: Any, name: str, batch: int | None) -> torch.Tensor:
 
 
 class PlannerNet(nn.Module):
-    """Map + start curvature + goal -> tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1).
+    """Map + start curvature + goal -> tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1), or K hypotheses
+    ``phi`` (B, K, 2(2**D - 1)) with score logits (B, K) (see the module docstring).
 
     Inputs follow the dataset contract: ``occupied`` (B, 128, 128) uint8/bool, ``sdf`` (B, 128, 128)
     float [m] (only when ``use_sdf``), ``goal`` (B, 3) x, y [m], theta [rad] in the start frame,
-    ``kappa0`` (B,) [1/m]. The map window is the paper's (docs/design.md §2).
+    ``kappa0`` (B,) [1/m]. The map window is the paper's (docs/design.md §2). ``vehicle``: the car the
+    network plans for (its ``kappa_max`` scales ``kappa0``; checkpoints record it).
     """
 
     def __init__(self, depth: int = 3, width: int = 32, hidden: int = 256, use_sdf: bool = True, patch: int = 4,
-                 vehicle: Vehicle | None = None) -> None:
+                 hypotheses: int = 1, vehicle: Vehicle | None = None) -> None:
         super().__init__()
-        self.config = NetConfig(depth, width, hidden, use_sdf, patch)
+        self.config = NetConfig(depth, width, hidden, use_sdf, patch, hypotheses)
+        if vehicle is not None and not isinstance(vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
         self.vehicle = vehicle or Vehicle()
         w, c = width, 2 if use_sdf else 1
         cells = LOCAL_SIZE // (patch * 8)
@@ -103,8 +119,10 @@ class PlannerNet(nn.Module):
         self.head = nn.Sequential(
             nn.Linear(hidden + 64, hidden), nn.ReLU(),
             nn.Linear(hidden, hidden // 2), nn.ReLU(),
-            nn.Linear(hidden // 2, n_outputs(depth)),
+            nn.Linear(hidden // 2, hypotheses * n_outputs(depth)),
         )
+        # K > 1 only: a K = 1 network keeps the modules (and state_dict keys) of before
+        self.score_head = nn.Linear(hidden // 2, hypotheses) if hypotheses > 1 else None
         with torch.no_grad():  # start near phi = 0: the smooth naive tree path (docs/design.md §4)
             self.head[-1].weight.mul_(0.1)
             self.head[-1].bias.zero_()
@@ -131,6 +149,11 @@ class PlannerNet(nn.Module):
     @property
     def depth(self) -> int:
         return self.config.depth
+
+    @property
+    def hypotheses(self) -> int:
+        """K, hypotheses per inference."""
+        return self.config.hypotheses
 
     @property
     def n_parameters(self) -> int:
@@ -161,11 +184,47 @@ class PlannerNet(nn.Module):
                             torch.cos(goal[:, 2]), kappa0.to(ref.device, ref.dtype) / self.vehicle.kappa_max], 1)
         return maps, pose
 
-    def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
-        """Tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1)."""
+    def forward(self, batch: Mapping[str, Any], hypotheses: bool = False) -> Any:
+        """Tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1) of the best-scored hypothesis (the only one
+        when K = 1); with ``hypotheses=True`` the pair ``phi`` (B, K, 2(2**D - 1)), score logits (B, K)."""
         maps, pose = self.encode_inputs(batch)
         features = torch.cat([self.map_encoder(maps), self.pose_encoder(pose)], 1)
-        return torch.tanh(self.head(features))
+        if self.score_head is None:
+            phi = torch.tanh(self.head(features))
+            if not hypotheses:
+                return phi
+            return phi[:, None], phi.new_zeros(phi.shape[0], 1)
+        trunk = self.head[:-1](features)
+        phi = torch.tanh(self.head[-1](trunk)).reshape(trunk.shape[0], self.hypotheses, n_outputs(self.depth))
+        logits = self.score_head(trunk)
+        if hypotheses:
+            return phi, logits
+        best = logits.argmax(1)
+        return torch.gather(phi, 1, best[:, None, None].expand(-1, 1, phi.shape[-1]))[:, 0]
+
+    def hypothesis_control_points(self, batch: Mapping[str, Any], phi: torch.Tensor) -> torch.Tensor:
+        """Control points (B, K, 2**D + 4, 2) of hypotheses ``phi`` (B, K, 2(2**D - 1)); differentiable."""
+        if phi.ndim != 3:
+            raise ShapeError(f"phi must have shape (B, K, {n_outputs(self.depth)}), got {tuple(phi.shape)}")
+        k = phi.shape[1]
+        goal = batch["goal"].to(phi.device, phi.dtype)[:, None].expand(-1, k, -1)
+        kappa0 = batch["kappa0"].to(phi.device, phi.dtype)[:, None].expand(-1, k)
+        return tree_control_points(goal, kappa0, phi, self.depth)
+
+    def hypotheses_of(self, batch: Mapping[str, Any]) -> list[list[tuple[BSplinePath, float]]]:
+        """Per scenario of the batch, its K hypotheses as ``(path, score)``, best score first (score: the
+        sigmoid probability that the path is feasible; 0.5 for a K = 1 network). The tree construction
+        runs in float64 on the network's outputs, as in :meth:`plan_local`, so a scenario's hypotheses
+        here equal those of :meth:`plan_hypotheses` (to float32 rounding of the network)."""
+        with torch.inference_mode():
+            phi, logits = self(batch, hypotheses=True)
+        phi = phi.double().cpu().numpy()
+        logits = logits.double().cpu().numpy()
+        goal = batch["goal"].double().cpu().numpy()
+        kappa0 = batch["kappa0"].double().cpu().numpy()
+        ctrl = tree_control_points(np.repeat(goal[:, None], phi.shape[1], 1),
+                                   np.repeat(kappa0[:, None], phi.shape[1], 1), phi, self.depth)
+        return [_ranked(c, s) for c, s in zip(ctrl, logits)]
 
     def control_points(self, batch: Mapping[str, Any], phi: torch.Tensor | None = None) -> torch.Tensor:
         """Control points (B, 2**D + 4, 2) in the start frame; differentiable in the weights (or ``phi``)."""
@@ -185,6 +244,21 @@ class PlannerNet(nn.Module):
         several threads at once; it runs on torch's process-wide intra-op threads (one scenario is too
         small to split: one thread takes 1.5 ms where two take 2.9 ms on the 2-core machine, see
         ``benchmarks/bench_network.py``), which :class:`nnwarmstart.Planner` sets once at construction."""
+        batch = self._single_batch(grid, goal, kappa0)
+        # thread-safe: no state changes here (torch's thread count is the process's; Planner sets it once,
+        # see PlannerOptions.torch_threads), so one network may serve several threads at once
+        with torch.inference_mode():
+            phi = self(batch)[0].double().cpu().numpy()
+        ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
+        return BSplinePath(ctrl)
+
+    def plan_hypotheses(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> list[tuple[BSplinePath, float]]:
+        """Single inference of all K hypotheses for one local window (as :meth:`plan_local`): ``(path,
+        score)`` pairs, best score first; score = sigmoid probability that the path is feasible (0.5, no
+        information, for a K = 1 network). The first path is the one :meth:`plan_local` returns."""
+        return self.hypotheses_of(self._single_batch(grid, goal, kappa0))[0]
+
+    def _single_batch(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> dict[str, torch.Tensor]:
         require_local_window(grid)
         if not isinstance(goal, Pose):
             raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
@@ -195,10 +269,14 @@ class PlannerNet(nn.Module):
         }
         if self.config.use_sdf:
             batch["sdf"] = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32))[None]
-        # thread-safe: no state changes here (torch's thread count is the process's; Planner sets it once,
-        # see PlannerOptions.torch_threads), so one network may serve several threads at once
-        with torch.inference_mode():
-            phi = self(batch)[0].double().cpu().numpy()
-        ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
-        return BSplinePath(ctrl)
+        return batch
+
+
+def _ranked(ctrl: np.ndarray, logits: np.ndarray) -> list[tuple[BSplinePath, float]]:
+    """Hypotheses ``ctrl`` (K, N, 2) with score logits (K,) as ``(path, sigmoid(logit))``, best first. The
+    order is by logit (probabilities of large logits round to equal values), ties lower index first, so
+    the first is the argmax of :meth:`PlannerNet.forward`."""
+    order = np.argsort(-logits, kind="stable")
+    prob = 1.0 / (1.0 + np.exp(-logits))
+    return [(BSplinePath(ctrl[k]), float(prob[k])) for k in order]
 

@@ -15,6 +15,13 @@ per step, so a step still sees ``batch_size`` scenarios and the epochs match a s
 alone loads the data first (and fills the cache), validates, logs and writes checkpoints, and its
 time budget decides for every rank. ``--resume`` works as in one process (every rank reads ``last.pt``;
 a run stopped inside an epoch resumes only with the same number of processes).
+
+Hypotheses (issue 11): a network with ``network.hypotheses = K > 1`` is trained with
+:func:`nnwarmstart.losses.hypothesis_loss` (winner-takes-all + score cross entropy, one forward pass for
+all K); validation then reports the exact judge's accuracy on the best-scored hypothesis
+(``val_accuracy``, which picks ``best.pt``) and on any of the K (``val_accuracy_any``). Fine-tuning:
+``training.init_from`` names a checkpoint (read with ``weights_only``) whose weights start the run, see
+:func:`init_from_checkpoint`; ``--resume`` continues from ``last.pt`` and ignores it.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from .checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
 from .errors import CheckpointError, InputError, MapFileError, ShapeError
 from .footprint import Vehicle
 from .grid import LOCAL_SIZE
-from .losses import LossConfig, feasible_by_sdf, path_samples, planner_loss
+from .losses import LossConfig, feasible_by_sdf, hypothesis_loss, path_samples, planner_loss
 from .network import NetConfig, PlannerNet
 
 #: A validation judge: control points (B, N, 2) float64 CPU and the CPU batch -> feasible (B,) bool.
@@ -61,8 +68,10 @@ class DataConfig:
 @dataclass(frozen=True)
 class OptimConfig:
     """Optimisation settings: ``seed``, ``epochs``, ``batch_size``, Adam ``lr``, gradient-norm clip,
-    mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` (None = unlimited) and torch
-    CPU ``threads`` (None = torch's default)."""
+    mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` (None = unlimited), torch
+    CPU ``threads`` (None = torch's default), ``init_from``: a checkpoint whose weights start the run
+    (fine-tuning, see :func:`init_from_checkpoint`; None = random initialisation) and ``init_noise``: the
+    relative size of the perturbation that makes the copied hypothesis heads diverge."""
 
     seed: int = 0
     epochs: int = 20
@@ -72,6 +81,8 @@ class OptimConfig:
     checkpoint_every: int = 200
     max_minutes: float | None = None
     threads: int | None = None
+    init_from: str | None = None
+    init_noise: float = 0.1
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
@@ -80,6 +91,10 @@ class OptimConfig:
             raise InputError("lr and grad_clip must be positive")
         if self.max_minutes is not None and not self.max_minutes > 0:
             raise InputError(f"max_minutes must be positive, got {self.max_minutes}")
+        if not (math.isfinite(self.init_noise) and self.init_noise >= 0):
+            raise InputError(f"init_noise must be finite and >= 0, got {self.init_noise}")
+        if self.init_from is not None and not isinstance(self.init_from, str):
+            raise InputError(f"init_from must be a checkpoint path or null, got {self.init_from!r}")
 
 
 def _section(cls: type, values: Any, name: str) -> Any:
@@ -311,7 +326,9 @@ def sdf_judge(ctrl: torch.Tensor, batch: Mapping[str, torch.Tensor]) -> torch.Te
 @dataclass
 class Evaluation:
     """Validation figures: mean loss and its terms, accuracy by the judge and by the SDF proxy, mean of
-    the maximum |kappa| [1/m]."""
+    the maximum |kappa| [1/m]; all of the best-scored hypothesis (the only one when K = 1). With K > 1:
+    ``accuracy_any``: share of scenarios where some hypothesis is feasible by the judge, ``score_loss``:
+    mean score cross entropy (0 for K = 1, where ``accuracy_any == accuracy``)."""
 
     loss: float
     accuracy: float
@@ -320,6 +337,30 @@ class Evaluation:
     curv: float
     coll: float
     sdf: float
+    accuracy_any: float = math.nan
+    score_loss: float = 0.0
+
+
+def _any_feasible(judge: Judge, ctrl: torch.Tensor, batch: Mapping[str, torch.Tensor], best: torch.Tensor,
+                  best_ok: torch.Tensor) -> torch.Tensor:
+    """(B,) bool: some hypothesis of ``ctrl`` (B, K, N, 2) passes ``judge``. Only scenarios whose
+    best-scored hypothesis ``best`` failed (``best_ok`` False) have their other hypotheses judged."""
+    out = best_ok.clone()
+    todo = (~best_ok).nonzero(as_tuple=True)[0]
+    k = ctrl.shape[1]
+    if len(todo) == 0 or k == 1:
+        return out
+    rows, cols = [], []
+    for i in todo.tolist():
+        for j in range(k):
+            if j != int(best[i]):
+                rows.append(i)
+                cols.append(j)
+    r, c = torch.tensor(rows), torch.tensor(cols)
+    sub = {key: value[r] for key, value in batch.items()}
+    ok = judge(ctrl[r, c], sub)
+    out[r[ok]] = True
+    return out
 
 
 def evaluate_model(model: PlannerNet, data: PackedScenarios, loss_cfg: LossConfig, judge: Judge | None = None,
@@ -327,12 +368,15 @@ def evaluate_model(model: PlannerNet, data: PackedScenarios, loss_cfg: LossConfi
     """Loss terms and accuracy of ``model`` on ``data`` (no gradient)."""
     was_training = model.training
     model.eval()
-    sums = dict(loss=0.0, ok=0.0, ok_sdf=0.0, kmax=0.0, curv=0.0, coll=0.0, sdf=0.0)
+    sums = dict(loss=0.0, ok=0.0, ok_sdf=0.0, kmax=0.0, curv=0.0, coll=0.0, sdf=0.0, any=0.0, score=0.0)
     n = len(data)
     with torch.no_grad():
         for lo in range(0, n, batch_size):
             batch = data.batch(torch.arange(lo, min(lo + batch_size, n)), device)
-            phi = model(batch)
+            phi_all, logits = model(batch, hypotheses=True)
+            best = logits.argmax(1)
+            rows = torch.arange(len(best), device=best.device)
+            phi = phi_all[rows, best]
             ctrl = model.control_points(batch, phi)
             terms = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, loss_cfg)
             sums["loss"] += float(terms.total.sum())
@@ -343,16 +387,74 @@ def evaluate_model(model: PlannerNet, data: PackedScenarios, loss_cfg: LossConfi
             cpu = {k: v.cpu() for k, v in batch.items()}
             by_sdf = sdf_judge(c64, cpu)
             sums["ok_sdf"] += float(by_sdf.sum())
-            sums["ok"] += float((judge(c64, cpu) if judge is not None else by_sdf).sum())
+            ok = judge(c64, cpu) if judge is not None else by_sdf
+            sums["ok"] += float(ok.sum())
             sums["kmax"] += float(path_samples(c64, loss_cfg.samples)[1].abs().amax(-1).sum())
+            if phi_all.shape[1] > 1:
+                all64 = model.hypothesis_control_points(batch, phi_all.double()).cpu()
+                sums["any"] += float(_any_feasible(judge or sdf_judge, all64, cpu, best.cpu(), ok.cpu()).sum())
+                h = hypothesis_loss(model.hypothesis_control_points(batch, phi_all), logits, batch["sdf"],
+                                    batch["reference"], vehicle, loss_cfg)
+                sums["score"] += float(h.score.sum())
+            else:
+                sums["any"] += float(ok.sum())
     model.train(was_training)
     return Evaluation(sums["loss"] / n, sums["ok"] / n, sums["ok_sdf"] / n, sums["kmax"] / n,
-                      sums["curv"] / n, sums["coll"] / n, sums["sdf"] / n)
+                      sums["curv"] / n, sums["coll"] / n, sums["sdf"] / n, sums["any"] / n, sums["score"] / n)
+
+
+# ---------------------------------------------------------------------------------------------- fine-tuning
+def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noise: float = 0.1) -> PlannerNet:
+    """``model`` with its weights started from the checkpoint ``path`` (loaded with ``weights_only``).
+
+    The stored network must have ``model``'s architecture except for the number of hypotheses. Same K:
+    every weight is copied. A K = 1 checkpoint into a K-network: the encoders and the head's hidden
+    layers are copied; the head's last layer is the stored one repeated K times, hypothesis 0 exactly
+    (so the best of K starts at least as good as the stored network) and hypotheses 1..K-1 with seeded
+    Gaussian perturbations (weights: ``noise`` times the stored layer's weight standard deviation;
+    biases: ``noise`` in pre-tanh units) so that they diverge under the winner-takes-all loss; the score
+    head keeps its fresh initialisation. Anything else raises :class:`CheckpointError`. The returned
+    network plans for the checkpoint's vehicle."""
+    from .bspline import n_outputs
+
+    data = load_checkpoint(path)
+    source = model_from_checkpoint(data, path)
+    mine, theirs = asdict(model.config), asdict(source.config)
+    diff = {k: (theirs[k], v) for k, v in mine.items() if k != "hypotheses" and theirs[k] != v}
+    if diff:
+        raise CheckpointError(f"init_from {path}: its network differs from the configured one in "
+                              + ", ".join(f"{k} (stored {a!r}, configured {b!r})" for k, (a, b) in diff.items()))
+    k_src, k = source.hypotheses, model.hypotheses
+    if k_src != k and k_src != 1:
+        raise CheckpointError(f"init_from {path}: a network with {k_src} hypotheses can start one with {k_src} "
+                              f"(or any K from one hypothesis), not {k}")
+    model.vehicle = source.vehicle
+    if k_src == k:
+        model.load_state_dict(source.state_dict(), strict=True)
+        return model
+    last = f"head.{len(model.head) - 1}."
+    copied = {name: value for name, value in source.state_dict().items() if not name.startswith(last)}
+    missing = model.load_state_dict(copied, strict=False)
+    unexpected_missing = [m for m in missing.missing_keys if not (m.startswith(last) or m.startswith("score_head."))]
+    if missing.unexpected_keys or unexpected_missing:
+        raise CheckpointError(f"init_from {path}: weights do not fit ({missing.unexpected_keys + unexpected_missing})")
+    gen = torch.Generator().manual_seed(int(seed) * 7919 + 17)
+    w, b = source.head[-1].weight.detach(), source.head[-1].bias.detach()
+    n = n_outputs(model.depth)
+    with torch.no_grad():
+        weight = w.repeat(k, 1)
+        bias = b.repeat(k)
+        weight[n:] += noise * float(w.std()) * torch.randn(weight[n:].shape, generator=gen)
+        bias[n:] += noise * torch.randn(bias[n:].shape, generator=gen)
+        model.head[-1].weight.copy_(weight)
+        model.head[-1].bias.copy_(bias)
+    return model
 
 
 # ---------------------------------------------------------------------------------------------- logs
-HISTORY_FIELDS = ["epoch", "step", "train_loss", "val_loss", "val_accuracy", "val_accuracy_sdf", "val_mean_max_kappa",
-                  "val_curv", "val_coll", "val_sdf", "epoch_seconds", "elapsed_seconds"]
+HISTORY_FIELDS = ["epoch", "step", "train_loss", "val_loss", "val_accuracy", "val_accuracy_any", "val_accuracy_sdf",
+                  "val_mean_max_kappa", "val_curv", "val_coll", "val_sdf", "val_score_loss", "epoch_seconds",
+                  "elapsed_seconds", "samples_per_s"]
 
 
 def write_history(rows: Iterable[Mapping[str, Any]], out_dir: Path) -> None:
@@ -376,6 +478,8 @@ def write_history(rows: Iterable[Mapping[str, Any]], out_dir: Path) -> None:
     ax1.set_ylabel("mean loss")
     ax1.legend()
     ax2.plot(ep, [100 * r["val_accuracy"] for r in rows], "o-", label="judge (docs/design.md §7)")
+    if any(r.get("val_accuracy_any") not in (None, r["val_accuracy"]) for r in rows):
+        ax2.plot(ep, [100 * (r.get("val_accuracy_any") or math.nan) for r in rows], "^-", label="judge, any hypothesis")
     ax2.plot(ep, [100 * r["val_accuracy_sdf"] for r in rows], "--", label="SDF proxy")
     ax2.set_xlabel("epoch")
     ax2.set_ylabel("validation accuracy [%]")
@@ -400,13 +504,20 @@ class TrainResult:
     finished: bool
 
 
+#: Defaults of settings added after the first checkpoints: a run stored without them ran with these.
+_ADDED_DEFAULTS = {"network": asdict(NetConfig()), "loss": asdict(LossConfig()), "training": asdict(OptimConfig())}
+
+
 def _resumable(stored: Mapping[str, Any], current: Mapping[str, Any]) -> list[str]:
-    """Settings that must not change between a run and its resumption (epochs and budget may)."""
+    """Settings that must not change between a run and its resumption (epochs and budget may; a setting
+    the stored run predates counts as its default)."""
     diffs = []
     for section in ("data", "network", "loss", "training"):
         a, b = stored.get(section, {}), current[section]
         for key, value in b.items():
             if section == "training" and key in ("epochs", "max_minutes", "checkpoint_every", "threads"):
+                continue
+            if key not in a and value == _ADDED_DEFAULTS.get(section, {}).get(key, object()):
                 continue
             if a.get(key) != value:
                 diffs.append(f"{section}.{key}: stored {a.get(key)!r}, now {value!r}")
@@ -502,6 +613,8 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
     last_path, best_path = out / "last.pt", out / "best.pt"
 
     model = PlannerNet.from_config(config.network).to(device)
+    if opt_cfg.init_from is not None and not (resume and last_path.exists()):
+        model = init_from_checkpoint(model, opt_cfg.init_from, opt_cfg.seed, opt_cfg.init_noise).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=opt_cfg.lr)
     state = {"epoch": 0, "step_in_epoch": 0, "global_step": 0, "best_accuracy": -1.0, "history": [],
              "running_loss": 0.0, "running_count": 0, "elapsed": 0.0}
@@ -568,9 +681,11 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
         model.train()
         row = {"epoch": round(epoch_value, 3), "step": state["global_step"],
                "train_loss": state["running_loss"] / max(state["running_count"], 1),
-               "val_loss": ev.loss, "val_accuracy": ev.accuracy, "val_accuracy_sdf": ev.accuracy_sdf,
-               "val_mean_max_kappa": ev.mean_max_kappa, "val_curv": ev.curv, "val_coll": ev.coll, "val_sdf": ev.sdf,
-               "epoch_seconds": round(epoch_seconds, 2), "elapsed_seconds": round(elapsed0 + time.perf_counter() - t_start, 2)}
+               "val_loss": ev.loss, "val_accuracy": ev.accuracy, "val_accuracy_any": ev.accuracy_any,
+               "val_accuracy_sdf": ev.accuracy_sdf, "val_mean_max_kappa": ev.mean_max_kappa, "val_curv": ev.curv,
+               "val_coll": ev.coll, "val_sdf": ev.sdf, "val_score_loss": ev.score_loss,
+               "epoch_seconds": round(epoch_seconds, 2), "elapsed_seconds": round(elapsed0 + time.perf_counter() - t_start, 2),
+               "samples_per_s": round(state.pop("epoch_samples", 0) / max(epoch_seconds, 1e-9), 1)}
         state["history"].append(row)
         write_history(state["history"], out)
         if ev.accuracy > state["best_accuracy"]:
@@ -578,7 +693,9 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
             save_checkpoint(best_path, model, {**meta(), "metrics": row})
         if progress:
             tqdm.write(f"epoch {row['epoch']}: train loss {row['train_loss']:.4g}, val loss {ev.loss:.4g}, "
-                       f"val accuracy {100 * ev.accuracy:.1f}% ({judge_name}), SDF proxy {100 * ev.accuracy_sdf:.1f}%, "
+                       f"val accuracy {100 * ev.accuracy:.1f}% ({judge_name}"
+                       + (f"; any of {model.hypotheses}: {100 * ev.accuracy_any:.1f}%" if model.hypotheses > 1 else "")
+                       + f"), SDF proxy {100 * ev.accuracy_sdf:.1f}%, "
                        f"mean max kappa {ev.mean_max_kappa:.3f}, {epoch_seconds:.0f} s")
         group.barrier()
 
@@ -601,14 +718,19 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
             sampler.set_epoch(epoch)
             batches = torch.tensor(list(sampler)).split(opt_cfg.batch_size // group.world)
         t_epoch = time.perf_counter()
+        state["epoch_samples"] = 0  # training throughput of this epoch (this process's steps, all ranks)
         bar = tqdm(range(int(state["step_in_epoch"]), len(batches)), desc=f"epoch {epoch + 1}/{opt_cfg.epochs}",
                    disable=not progress, leave=False, initial=int(state["step_in_epoch"]), total=len(batches))
         stopped = False
         for k in bar:
             batch = train_data.batch(batches[k], device)
-            ctrl = model.control_points(batch, forward(batch))
-            terms = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss)
-            loss = terms.total.mean()
+            if model.hypotheses > 1:
+                phi, logits = forward(batch, hypotheses=True)
+                ctrl = model.hypothesis_control_points(batch, phi)
+                loss = hypothesis_loss(ctrl, logits, batch["sdf"], batch["reference"], vehicle, config.loss).total.mean()
+            else:
+                ctrl = model.control_points(batch, forward(batch))
+                loss = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss).total.mean()
             optimizer.zero_grad(set_to_none=True)
             # every rank takes the same decisions (a step all ranks skip together; rank 0's clock)
             finite, mean_loss, stop = group.agree(loss.detach(), time.perf_counter() - t_start > budget)
@@ -618,6 +740,7 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
                 optimizer.step()
                 state["running_loss"] += mean_loss
                 state["running_count"] += 1
+            state["epoch_samples"] += len(batches[k]) * group.world
             state["global_step"] += 1
             state["step_in_epoch"] = k + 1
             bar.set_postfix(loss=f"{state['running_loss'] / max(state['running_count'], 1):.3g}")

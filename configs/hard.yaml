@@ -1,0 +1,48 @@
+# Retrain recipe of issue 11: fine-tune the bundled network (K = 1) into a K = 4 hypothesis network on the
+# broadened mix (today's categories + u_turn, side_street, bay_entry, chicane and their tight variants).
+#   nnws generate --split train-mix --out data/train-mix     (the generator's mixed splits)
+#   nnws generate --split val-mix --out data/val-mix
+#   nnws train --config configs/hard.yaml --out runs/hard    (add --resume to continue a stopped run)
+#   cp runs/hard/best.pt nnwarmstart/data/planner_default.pt
+# Budget: ~45 min on the 2-core CPU with 2 threads. Measured training throughput on this machine (1 thread,
+# batch 128, loaded by other jobs): K = 1 ~480 samples/s, K = 4 ~340 samples/s, K = 8 ~270 samples/s, so
+# 40 min of steps see ~800k samples at K = 4: the epochs below stop early at max_minutes if the mix is large
+# (the guard writes best.pt/last.pt at its stop; `--resume` with a larger max_minutes continues).
+data:
+  train: data/train-mix
+  val: data/val-mix
+  train_limit: null
+  val_limit: 1000            # judged each epoch by the exact checker (best-scored; the other hypotheses
+                             # only where the best-scored one fails, for "any")
+  workers: 2
+  cache_dir: data/cache
+network:                     # must equal the bundled network's architecture except `hypotheses`
+  depth: 3
+  width: 32
+  hidden: 256
+  use_sdf: false
+  patch: 4
+  hypotheses: 4              # K: paths + feasibility scores per inference (one shared trunk)
+loss:
+  gamma: 0.1
+  samples: 1024
+  collision_stride: 8
+  discs: 8
+  sdf_weight: 1.0
+  sdf_margin: 0.05
+  wta_epsilon: 0.02          # weight of the non-winning hypotheses' mean loss (keeps heads alive)
+  score_weight: 0.1          # score cross entropy against per-hypothesis feasibility
+  select_samples: 256        # winner chosen on a 256-sample loss over all K; full loss on the winner
+  score_target: loss         # feasible = L_curv + L_coll == 0 (free); "sdf" = feasible_by_sdf (+30 % time)
+  score_samples: 256
+training:
+  seed: 11
+  epochs: 8
+  batch_size: 128
+  lr: 2.5e-4                 # half the from-scratch rate: fine-tuning
+  grad_clip: 10.0
+  checkpoint_every: 200
+  max_minutes: 45
+  threads: 2
+  init_from: nnwarmstart/data/planner_default.pt
+  init_noise: 0.1            # perturbation of hypotheses 1..K-1 of the copied head (hypothesis 0 exact)
