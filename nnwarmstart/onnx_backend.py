@@ -7,11 +7,15 @@ torch. :func:`export_onnx` writes one graph that holds the network *and* the tre
     occupied (B, 128, 128) float32 0/1, sdf (B, 128, 128) float32 [m] (only when the network uses it),
     goal (B, 3) float32 x [m], y [m], theta [rad] in the start frame, kappa0 (B,) float32 [1/m]
     -> control_points (B, 2**D + 4, 2) float32 [m] in the start frame, phi (B, 2(2**D - 1)) tanh outputs
+       (both of the best-scored hypothesis), hypotheses (B, K, 2**D + 4, 2) float32 [m] (all K),
+       scores (B, K) float32 score logits (0 for a K = 1 network)
 
 with a dynamic batch size. The signed distance field is an input (computed by
 :attr:`OccupancyGrid.sdf` with scipy, as for the torch network): an exact Euclidean distance transform
 has no ONNX operator. The model's metadata records the opset, the exporter, the network config, the
-vehicle's ``kappa_max`` the pose inputs are scaled by, the local window and the weights' digest.
+number of hypotheses K, the vehicle the network was trained for (its ``kappa_max`` scales the pose
+inputs), the local window and the weights' digest. Models exported before the hypotheses (two outputs,
+no ``vehicle`` entry) still load: K = 1, and the default car with the recorded ``kappa_max``.
 
 :class:`OnnxNetwork` offers the interface :class:`nnwarmstart.Planner` calls on a
 :class:`~nnwarmstart.network.PlannerNet` (``plan_local``, ``paths``, ``config``, ``depth``) on top of an
@@ -22,6 +26,7 @@ planning path (window, spline, refiner) stays torch-free.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import warnings
@@ -33,6 +38,7 @@ import numpy as np
 
 from .bspline import BSplinePath, tree_degree
 from .errors import CheckpointError, InputError, ShapeError
+from .footprint import Vehicle
 from .geometry import Pose
 from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid, require_local_window
 
@@ -40,7 +46,7 @@ from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid, requi
 DEFAULT_OPSET = 17
 #: Names of the graph's inputs and outputs.
 INPUTS = ("occupied", "sdf", "goal", "kappa0")
-OUTPUTS = ("control_points", "phi")
+OUTPUTS = ("control_points", "phi", "hypotheses", "scores")
 #: ``metadata_props`` key prefix of everything nnwarmstart writes into a model.
 META_PREFIX = "nnwarmstart."
 
@@ -52,7 +58,8 @@ class OnnxModelInfo:
     ``depth``: tree depth D; ``degree``: spline degree of the control points; ``use_sdf``: the model
     takes the ``sdf`` input; ``kappa_max`` [1/m]: the vehicle limit the network scales ``kappa0`` by;
     ``opset``: ONNX opset of the default domain; ``exporter``: which torch exporter wrote it;
-    ``window``: (cells, resolution [m], rear [m]) of the local map the network was trained on.
+    ``window``: (cells, resolution [m], rear [m]) of the local map the network was trained on;
+    ``hypotheses``: K; ``vehicle``: the car the network was trained for.
     """
 
     depth: int
@@ -63,6 +70,8 @@ class OnnxModelInfo:
     exporter: str
     window: tuple[int, float, float]
     weights_sha256: str = ""
+    hypotheses: int = 1
+    vehicle: Vehicle = Vehicle()
 
 
 def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dynamo: bool = False,
@@ -94,10 +103,15 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
             super().__init__()
             self.net = net
 
-        def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, ...]:
             batch = dict(zip(names, inputs))
-            phi = self.net(batch)
-            return self.net.control_points(batch, phi), phi
+            phi_all, logits = self.net(batch, hypotheses=True)
+            hyp = self.net.hypothesis_control_points(batch, phi_all)
+            best = logits.argmax(1)
+            index = best[:, None, None]
+            phi = torch.gather(phi_all, 1, index.expand(-1, 1, phi_all.shape[-1]))[:, 0]
+            ctrl = torch.gather(hyp.flatten(2), 1, index.expand(-1, 1, hyp.shape[2] * 2))[:, 0].reshape(-1, hyp.shape[2], 2)
+            return ctrl, phi, hyp, logits
 
     net = copy.deepcopy(network).cpu().eval()  # leave the caller's module (device, training mode) alone
     graph = _Graph(net).eval()
@@ -135,7 +149,8 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
     from . import __version__
 
     meta = {"depth": net.depth, "degree": tree_degree(net.depth), "use_sdf": use_sdf,
-            "kappa_max": float(net.vehicle.kappa_max), "opset": int(written),
+            "kappa_max": float(net.vehicle.kappa_max), "hypotheses": int(net.hypotheses),
+            "vehicle": dataclasses.asdict(net.vehicle), "opset": int(written),
             "exporter": "torch.onnx dynamo" if dynamo else "torch.onnx torchscript",
             "window": [LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_REAR], "weights_sha256": digest.hexdigest(),
             "weights_source": str(weights_source), "version": __version__, "torch": torch.__version__}
@@ -156,10 +171,13 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
 def _read_info(meta: Mapping[str, str], path: Path) -> OnnxModelInfo:
     try:
         values = {k[len(META_PREFIX):]: json.loads(v) for k, v in meta.items() if k.startswith(META_PREFIX)}
+        kappa_max = float(values["kappa_max"])
+        vehicle = Vehicle(**values["vehicle"]) if "vehicle" in values else Vehicle(kappa_max=kappa_max)
         info = OnnxModelInfo(int(values["depth"]), int(values["degree"]), bool(values["use_sdf"]),
-                             float(values["kappa_max"]), int(values["opset"]), str(values["exporter"]),
-                             tuple(values["window"]), str(values.get("weights_sha256", "")))
-    except (KeyError, TypeError, ValueError) as exc:
+                             kappa_max, int(values["opset"]), str(values["exporter"]),
+                             tuple(values["window"]), str(values.get("weights_sha256", "")),
+                             int(values.get("hypotheses", 1)), vehicle)
+    except (KeyError, TypeError, ValueError) as exc:  # InputError (a bad stored vehicle) is a ValueError
         raise CheckpointError(f"{path} is not a model written by `nnws export` (metadata: {exc})") from exc
     if info.window != (LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_REAR):
         raise CheckpointError(f"{path} was exported for window {info.window}, this nnwarmstart uses "
@@ -201,6 +219,9 @@ class OnnxNetwork:
         want = tuple(n for n in INPUTS if self.info.use_sdf or n != "sdf")
         if self.input_names != want:
             raise CheckpointError(f"{self.path} has inputs {self.input_names}, expected {want}")
+        self.output_names = tuple(o.name for o in self.session.get_outputs())
+        if self.output_names not in (OUTPUTS, OUTPUTS[:2]):
+            raise CheckpointError(f"{self.path} has outputs {self.output_names}, expected {OUTPUTS}")
 
     # the attributes Planner reads on a PlannerNet
     @property
@@ -212,13 +233,38 @@ class OnnxNetwork:
     def depth(self) -> int:
         return self.info.depth
 
+    @property
+    def hypotheses(self) -> int:
+        """K, hypotheses per inference."""
+        return self.info.hypotheses
+
+    @property
+    def vehicle(self) -> Vehicle:
+        """The vehicle the exported network was trained for."""
+        return self.info.vehicle
+
     def eval(self) -> "OnnxNetwork":
         """No-op (an exported graph is always in inference mode); mirrors ``torch.nn.Module.eval``."""
         return self
 
     def control_points(self, occupied: Any, goal: Any, kappa0: Any, sdf: Any = None) -> np.ndarray:
-        """Control points (B, 2**D + 4, 2) float64 [m] for numpy inputs ``occupied`` (B, 128, 128),
-        ``goal`` (B, 3), ``kappa0`` (B,) and ``sdf`` (B, 128, 128) when the model uses it."""
+        """Control points (B, 2**D + 4, 2) float64 [m] of the best-scored hypothesis for numpy inputs
+        ``occupied`` (B, 128, 128), ``goal`` (B, 3), ``kappa0`` (B,) and ``sdf`` (B, 128, 128) when the
+        model uses it."""
+        return self.session.run(["control_points"], self._feeds(occupied, goal, kappa0, sdf))[0].astype(np.float64)
+
+    def hypothesis_control_points(self, occupied: Any, goal: Any, kappa0: Any,
+                                  sdf: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """All K hypotheses: control points (B, K, 2**D + 4, 2) float64 [m] and score logits (B, K)
+        (zeros for a model exported before hypotheses existed), inputs as :meth:`control_points`."""
+        feeds = self._feeds(occupied, goal, kappa0, sdf)
+        if self.output_names == OUTPUTS[:2]:
+            ctrl = self.session.run(["control_points"], feeds)[0].astype(np.float64)[:, None]
+            return ctrl, np.zeros(ctrl.shape[:2])
+        ctrl, logits = self.session.run(["hypotheses", "scores"], feeds)
+        return ctrl.astype(np.float64), logits.astype(np.float64)
+
+    def _feeds(self, occupied: Any, goal: Any, kappa0: Any, sdf: Any) -> dict[str, np.ndarray]:
         occ = np.asarray(occupied, dtype=np.float32)
         goal = np.asarray(goal, dtype=np.float32)
         kappa0 = np.asarray(kappa0, dtype=np.float32)
@@ -238,18 +284,27 @@ class OnnxNetwork:
         for name, value in feeds.items():
             if not np.all(np.isfinite(value)):
                 raise InputError(f"{name} contains NaN or infinity")
-        ctrl = self.session.run(["control_points"], feeds)[0]
-        return ctrl.astype(np.float64)
+        return feeds
 
     def paths(self, batch: Mapping[str, Any]) -> list[BSplinePath]:
         """One :class:`BSplinePath` per scenario of a batch dict (``occupied``, ``goal``, ``kappa0``,
-        ``sdf``: numpy arrays or CPU torch tensors), in the start frame."""
+        ``sdf``: numpy arrays or CPU torch tensors), in the start frame; the best-scored hypothesis."""
+        ctrl = self.control_points(*self._batch_inputs(batch))
+        return [BSplinePath(c, self.info.degree) for c in ctrl]
+
+    def hypotheses_of(self, batch: Mapping[str, Any]) -> list[list[tuple[BSplinePath, float]]]:
+        """Per scenario of a batch dict (as :meth:`paths`), its K ``(path, score)`` pairs, best score first
+        (score: sigmoid probability of feasibility; 0.5 for a K = 1 model), as
+        :meth:`PlannerNet.hypotheses_of`."""
+        ctrl, logits = self.hypothesis_control_points(*self._batch_inputs(batch))
+        return [_ranked(c, s, self.info.degree) for c, s in zip(ctrl, logits)]
+
+    def _batch_inputs(self, batch: Mapping[str, Any]) -> tuple[Any, ...]:
         for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.info.use_sdf else ()):
             if key not in batch:
                 raise InputError(f"batch lacks '{key}'")
-        ctrl = self.control_points(*(np.asarray(batch[k]) for k in ("occupied", "goal", "kappa0")),
-                                   sdf=np.asarray(batch["sdf"]) if self.info.use_sdf else None)
-        return [BSplinePath(c, self.info.degree) for c in ctrl]
+        return (*(np.asarray(batch[k]) for k in ("occupied", "goal", "kappa0")),
+                np.asarray(batch["sdf"]) if self.info.use_sdf else None)
 
     def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
         """Single inference for one local window, as :meth:`PlannerNet.plan_local`."""
@@ -260,3 +315,19 @@ class OnnxNetwork:
                                    sdf=grid.sdf[None] if self.info.use_sdf else None)
         return BSplinePath(ctrl[0], self.info.degree)
 
+    def plan_hypotheses(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> list[tuple[BSplinePath, float]]:
+        """All K hypotheses for one local window as ``(path, score)``, best score first, as
+        :meth:`PlannerNet.plan_hypotheses`; the first path is :meth:`plan_local`'s."""
+        require_local_window(grid)
+        if not isinstance(goal, Pose):
+            raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
+        ctrl, logits = self.hypothesis_control_points(grid.occupied[None], [[goal.x, goal.y, goal.theta]], [float(kappa0)],
+                                                      sdf=grid.sdf[None] if self.info.use_sdf else None)
+        return _ranked(ctrl[0], logits[0], self.info.degree)
+
+
+def _ranked(ctrl: np.ndarray, logits: np.ndarray, degree: int) -> list[tuple[BSplinePath, float]]:
+    """``(path, sigmoid(logit))`` pairs best logit first, ties lower index first (the graph's argmax)."""
+    order = np.argsort(-logits, kind="stable")
+    prob = 1.0 / (1.0 + np.exp(-logits))
+    return [(BSplinePath(ctrl[k], degree), float(prob[k])) for k in order]

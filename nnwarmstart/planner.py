@@ -20,7 +20,7 @@ import numpy as np
 
 from .bspline import BSplinePath, local_goal
 from .errors import GoalError, InputError, PoseError
-from .footprint import Vehicle
+from .footprint import Vehicle, require_same_vehicle
 from .geometry import Pose, as_pose
 from .grid import LOCAL_EXTENT, OccupancyGrid, footprint_in_window, is_local_window
 from .raster import crop_grid, window_crop
@@ -132,6 +132,9 @@ class Planner:
         self.refiner = Refiner(self.vehicle) if refiner is None else refiner
         if not isinstance(self.refiner, Refiner):
             raise InputError(f"refiner must be an optimizer.Refiner, got {type(self.refiner).__name__}")
+        # one vehicle throughout: a network trained, or a refiner built, for another car is refused (the
+        # exact checker of check=True is always called with self.vehicle)
+        require_same_vehicle(self.vehicle, self.refiner.vehicle, "the refiner")
         self.options = PlannerOptions() if options is None else options
         if self.options.torch_threads is not None and backend == "torch":
             import torch
@@ -274,7 +277,8 @@ class Planner:
 
 
 def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:
-    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``."""
+    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``; one
+    trained for another vehicle than ``vehicle`` raises :class:`~nnwarmstart.errors.VehicleMismatchError`."""
     if backend == "onnxruntime":
         from .onnx_backend import OnnxNetwork
 
@@ -283,9 +287,7 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
         net = OnnxNetwork(model) if network is None else network
         if not isinstance(net, OnnxNetwork):
             raise InputError(f"network must be an OnnxNetwork for the onnxruntime backend, got {type(net).__name__}")
-        if not math.isclose(net.info.kappa_max, vehicle.kappa_max):
-            raise InputError(f"{net.path} was exported for kappa_max {net.info.kappa_max} 1/m, the vehicle has "
-                             f"{vehicle.kappa_max} 1/m")
+        require_same_vehicle(vehicle, net.vehicle, f"the ONNX model {net.path}")
         return net
     if backend != "torch":
         raise InputError(f'backend must be "torch" or "onnxruntime", got {backend!r}')
@@ -296,10 +298,13 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
     if model is not None:
         from .checkpoint import load_model
 
-        return load_model(model)
+        net = load_model(model)
+        require_same_vehicle(vehicle, net.vehicle, f"the network of {model}")
+        return net
     net = PlannerNet.default() if network is None else network
     if not isinstance(net, PlannerNet):
         raise InputError(f"network must be a PlannerNet, got {type(net).__name__}")
+    require_same_vehicle(vehicle, net.vehicle, "the bundled network" if network is None else "the network")
     return net
 
 

@@ -1,0 +1,330 @@
+"""K hypotheses per inference (issue 11): network, loss, fine-tuning, checkpoints with their vehicle,
+the Planner's vehicle checks and the ONNX export of all K."""
+
+import hashlib
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from synthetic_scenarios import make_packed
+
+from nnwarmstart import network
+from nnwarmstart.bspline import BSplinePath
+from nnwarmstart.checkpoint import load_checkpoint, load_model, save_checkpoint
+from nnwarmstart.errors import CheckpointError, InputError, ShapeError, VehicleMismatchError
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose
+from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.losses import LOCAL_ORIGIN, LossConfig, hypothesis_loss, planner_loss
+from nnwarmstart.network import NetConfig, PlannerNet
+from nnwarmstart.training import DataConfig, OptimConfig, TrainConfig, init_from_checkpoint, train
+
+FIXTURES = Path(__file__).resolve().parent / "data"
+TINY = dict(width=8, hidden=32, use_sdf=False)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_packed(12, seed=21)
+
+
+def _grid(batch, i):
+    return OccupancyGrid(batch["occupied"][i].numpy().astype(bool), 0.2, LOCAL_ORIGIN)
+
+
+def _goal(batch, i):
+    return Pose(*batch["goal"][i].double().tolist())
+
+
+def _spread(net: PlannerNet, seed: int = 0, scale: float = 1.0) -> PlannerNet:
+    """Heads and scores far apart (a fresh network's are all near phi = 0 and logit 0)."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        net.head[-1].bias.copy_(scale * torch.randn(net.head[-1].bias.shape, generator=gen))
+        if net.score_head is not None:
+            net.score_head.bias.copy_(3 * torch.randn(net.score_head.bias.shape, generator=gen))
+    return net.eval()
+
+
+# ------------------------------------------------------------------ network
+def test_k_hypotheses_shapes_and_best_scored_forward(data):
+    torch.manual_seed(0)
+    net = _spread(PlannerNet(**TINY, hypotheses=5))
+    batch = data.batch(torch.arange(4))
+    with torch.no_grad():
+        phi, logits = net(batch, hypotheses=True)
+        best = net(batch)
+    assert phi.shape == (4, 5, 14) and logits.shape == (4, 5)
+    assert (phi.abs() < 1).all()
+    assert torch.equal(best, phi[torch.arange(4), logits.argmax(1)])
+    ctrl = net.hypothesis_control_points(batch, phi)
+    assert ctrl.shape == (4, 5, 12, 2)
+    goals = batch["goal"][:, None, :2].expand(-1, 5, -1)
+    assert torch.allclose(ctrl[:, :, -1], goals, atol=1e-4)  # every hypothesis ends at the goal
+    assert (phi[:, 0] - phi[:, 1]).abs().max() > 0.1  # the heads differ
+
+
+def test_hypotheses_of_a_batch_equal_single_calls(data):
+    torch.manual_seed(1)
+    net = _spread(PlannerNet(**TINY, hypotheses=4), seed=1)
+    batch = data.batch(torch.arange(6))
+    many = net.hypotheses_of(batch)
+    assert len(many) == 6
+    for i, hyps in enumerate(many):
+        single = net.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        assert len(single) == len(hyps) == 4
+        scores = [s for _, s in single]
+        assert scores == sorted(scores, reverse=True) and all(0 < s < 1 for s in scores)
+        for (pa, sa), (pb, sb) in zip(single, hyps):
+            assert isinstance(pa, BSplinePath)
+            np.testing.assert_allclose(pa.control_points, pb.control_points, atol=1e-6, rtol=0)
+            assert sa == pytest.approx(sb, abs=1e-6)
+        best = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        np.testing.assert_allclose(best.control_points, single[0][0].control_points, atol=1e-12, rtol=0)
+
+
+def test_k1_network_is_the_network_of_before():
+    """A checkpoint written before issue 11 (no vehicle, no hypotheses; tests/data/legacy_k1.pt, made by
+    commit 96e554e's code) loads as K = 1 for the default car and gives the same outputs as then."""
+    ref = np.load(FIXTURES / "legacy_k1_outputs.npz")
+    data = make_packed(4, seed=5)
+    batch = data.batch(torch.arange(4))
+    raw = torch.load(FIXTURES / "legacy_k1.pt", weights_only=True)
+    assert "vehicle" not in raw and "hypotheses" not in raw["network"]
+    net = load_model(FIXTURES / "legacy_k1.pt")
+    assert net.hypotheses == 1 and net.score_head is None and net.vehicle == Vehicle()
+    with torch.no_grad():
+        np.testing.assert_array_equal(net(batch).numpy(), ref["tiny_phi"])
+    for i in range(4):
+        path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        np.testing.assert_array_equal(path.control_points, ref["tiny_plan_local"][i])
+        (only, score), = net.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        np.testing.assert_array_equal(only.control_points, ref["tiny_plan_local"][i])
+        assert score == 0.5  # no score head: uninformative
+
+
+@pytest.mark.skipif(not network.DEFAULT_WEIGHTS.is_file(), reason="no bundled weights")
+def test_bundled_k1_checkpoint_behaves_as_before():
+    ref = np.load(FIXTURES / "legacy_k1_outputs.npz")
+    if hashlib.sha256(network.DEFAULT_WEIGHTS.read_bytes()).hexdigest() != str(ref["bundled_sha256"]):
+        pytest.skip("the bundled weights are no longer the K = 1 network the fixture was made with")
+    net = PlannerNet.default()
+    batch = make_packed(4, seed=5).batch(torch.arange(4))
+    with torch.no_grad():
+        np.testing.assert_array_equal(net(batch).numpy(), ref["bundled_phi"])
+    for i in range(4):
+        path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        np.testing.assert_array_equal(path.control_points, ref["bundled_plan_local"][i])
+
+
+def test_bad_hypotheses_settings_raise_typed_errors(data):
+    with pytest.raises(InputError):
+        NetConfig(hypotheses=0)
+    with pytest.raises(InputError):
+        PlannerNet(**TINY, vehicle="car")
+    net = PlannerNet(**TINY, hypotheses=2)
+    batch = data.batch(torch.arange(2))
+    with pytest.raises(ShapeError):
+        net.hypothesis_control_points(batch, torch.zeros(2, 14))
+
+
+# ------------------------------------------------------------------ loss
+def test_wta_loss_is_the_loss_of_the_best_hypothesis(data):
+    torch.manual_seed(2)
+    net = _spread(PlannerNet(**TINY, hypotheses=3), seed=2)
+    batch = data.batch(torch.arange(8))
+    phi, logits = net(batch, hypotheses=True)
+    ctrl = net.hypothesis_control_points(batch, phi)
+    cfg = LossConfig(samples=256, select_samples=None)
+    per = torch.stack([planner_loss(ctrl[:, k], batch["sdf"], batch["reference"], config=cfg).total for k in range(3)], 1)
+    terms = hypothesis_loss(ctrl, logits, batch["sdf"], batch["reference"], config=cfg)
+    assert torch.equal(terms.winner, per.argmin(1))
+    assert torch.allclose(terms.path.total, per.min(1).values, rtol=1e-5, atol=1e-6)
+    others = (per.sum(1) - per.min(1).values) / 2
+    assert torch.allclose(terms.others, others, rtol=1e-5, atol=1e-6)
+    expected = terms.path.total + cfg.wta_epsilon * others + cfg.score_weight * terms.score
+    assert torch.allclose(terms.total, expected, rtol=1e-5, atol=1e-6)
+    assert terms.feasible.shape == (8, 3) and terms.feasible.dtype == torch.bool
+    # the winner gets the full gradient, the others only epsilon of theirs
+    terms.total.sum().backward()
+    assert net.head[-1].weight.grad.abs().sum() > 0 and net.score_head.weight.grad.abs().sum() > 0
+
+
+def test_cheap_selection_picks_the_winner_on_the_cheap_loss_and_scores_the_full_one(data):
+    torch.manual_seed(3)
+    net = _spread(PlannerNet(**TINY, hypotheses=4), seed=3)
+    batch = data.batch(torch.arange(8))
+    with torch.no_grad():
+        phi, logits = net(batch, hypotheses=True)
+        ctrl = net.hypothesis_control_points(batch, phi)
+        cfg = LossConfig(samples=512, collision_stride=8, select_samples=128)
+        cheap = replace(cfg, samples=128, collision_stride=2)
+        per = torch.stack([planner_loss(ctrl[:, k], batch["sdf"], batch["reference"], config=cheap).total
+                           for k in range(4)], 1)
+        terms = hypothesis_loss(ctrl, logits, batch["sdf"], batch["reference"], config=cfg)
+        full = planner_loss(ctrl[torch.arange(8), terms.winner], batch["sdf"], batch["reference"], config=cfg)
+    assert torch.equal(terms.winner, per.argmin(1))
+    assert torch.allclose(terms.path.total, full.total, rtol=1e-5, atol=1e-6)
+
+
+def test_k1_hypothesis_loss_is_the_planner_loss(data):
+    net = PlannerNet(**TINY)
+    batch = data.batch(torch.arange(4))
+    with torch.no_grad():
+        phi, logits = net(batch, hypotheses=True)
+        ctrl = net.hypothesis_control_points(batch, phi)
+        terms = hypothesis_loss(ctrl, logits, batch["sdf"], batch["reference"])
+        plain = planner_loss(net.control_points(batch), batch["sdf"], batch["reference"])
+    assert torch.allclose(terms.total, plain.total) and terms.feasible is None
+    with pytest.raises(ShapeError):
+        hypothesis_loss(ctrl[:, 0], logits, batch["sdf"], batch["reference"])
+    with pytest.raises(InputError):
+        LossConfig(score_target="exact")
+
+
+@pytest.mark.parametrize("target", ["loss", "sdf"])
+def test_score_loss_decreases_on_a_tiny_overfit(data, target):
+    torch.manual_seed(4)
+    net = _spread(PlannerNet(**TINY, hypotheses=3), seed=4, scale=0.15).train()
+    batch = data.batch(torch.arange(8))
+    cfg = LossConfig(samples=128, collision_stride=4, select_samples=None, score_target=target, score_samples=128)
+    opt = torch.optim.Adam(net.score_head.parameters(), lr=3e-2)  # the score alone: targets stay fixed
+
+    def score():
+        phi, logits = net(batch, hypotheses=True)
+        return hypothesis_loss(net.hypothesis_control_points(batch, phi), logits, batch["sdf"], batch["reference"],
+                               config=cfg)
+
+    first = score()
+    assert 0 < first.feasible.float().mean() < 1
+    for _ in range(60):
+        opt.zero_grad()
+        score().score.mean().backward()
+        opt.step()
+    last = score()
+    assert torch.equal(first.feasible, last.feasible)
+    assert last.score.mean() < 0.5 * first.score.mean()
+
+
+# ------------------------------------------------------------------ fine-tuning and checkpoints
+def test_init_from_a_k1_checkpoint(tmp_path):
+    torch.manual_seed(5)
+    old = PlannerNet(**TINY, vehicle=Vehicle(width=1.9, kappa_max=0.2))
+    save_checkpoint(tmp_path / "k1.pt", old)
+    new = init_from_checkpoint(PlannerNet(**TINY, hypotheses=4), tmp_path / "k1.pt", seed=7, noise=0.1)
+    again = init_from_checkpoint(PlannerNet(**TINY, hypotheses=4), tmp_path / "k1.pt", seed=7, noise=0.1)
+    assert new.vehicle == Vehicle(width=1.9, kappa_max=0.2)
+    for name, value in old.state_dict().items():
+        if not name.startswith("head.4."):
+            assert torch.equal(new.state_dict()[name], value), name
+    w, b = new.head[-1].weight, new.head[-1].bias
+    assert torch.equal(w[:14], old.head[-1].weight) and torch.equal(b[:14], old.head[-1].bias)
+    for k in range(1, 4):
+        assert not torch.equal(b[14 * k:14 * (k + 1)], old.head[-1].bias)
+    with torch.no_grad():  # small perturbations: 0.1 of the stored weights' spread
+        spread = (w[14:] - old.head[-1].weight.repeat(3, 1)).std() / old.head[-1].weight.std()
+        assert 0.07 < spread < 0.13 and 0.07 < (b[14:] - old.head[-1].bias.repeat(3)).std() < 0.13
+    assert torch.equal(w, again.head[-1].weight) and torch.equal(b, again.head[-1].bias)  # seeded
+    with pytest.raises(CheckpointError, match="width"):
+        init_from_checkpoint(PlannerNet(width=16, hidden=32, use_sdf=False, hypotheses=2), tmp_path / "k1.pt")
+    save_checkpoint(tmp_path / "k4.pt", new)
+    with pytest.raises(CheckpointError, match="hypotheses"):
+        init_from_checkpoint(PlannerNet(**TINY, hypotheses=2), tmp_path / "k4.pt")
+
+
+def test_checkpoint_round_trip_keeps_vehicle_and_hypotheses(data, tmp_path):
+    torch.manual_seed(6)
+    car = Vehicle(wheelbase=2.8, front_overhang=0.9, rear_overhang=0.8, width=1.85, kappa_max=0.19)
+    net = _spread(PlannerNet(**TINY, hypotheses=3, vehicle=car))
+    save_checkpoint(tmp_path / "c.pt", net)
+    assert load_checkpoint(tmp_path / "c.pt")["vehicle"] == car
+    back = load_model(tmp_path / "c.pt")
+    assert back.vehicle == car and back.hypotheses == 3
+    batch = data.batch(torch.arange(3))
+    with torch.no_grad():
+        a, b = net(batch, hypotheses=True), back(batch, hypotheses=True)
+    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+    bad = torch.load(tmp_path / "c.pt", weights_only=True)
+    bad["vehicle"] = '{"width": 1.0}'
+    torch.save(bad, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="vehicle"):
+        load_model(tmp_path / "bad.pt")
+
+
+def test_training_a_k_network_from_a_k1_checkpoint_logs_both_accuracies_and_resumes(tmp_path):
+    train_data, val_data = make_packed(16, seed=31), make_packed(8, seed=32)
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "k1.pt", PlannerNet(**TINY))
+    net_cfg = NetConfig(**TINY, hypotheses=3)
+
+    def cfg(epochs):
+        return TrainConfig(DataConfig(val_limit=None, cache_dir=None), net_cfg, LossConfig(samples=128, collision_stride=4),
+                           OptimConfig(seed=1, epochs=epochs, batch_size=8, checkpoint_every=1,
+                                       init_from=str(tmp_path / "k1.pt")))
+
+    res = train(cfg(1), tmp_path / "run", train_data=train_data, val_data=val_data, progress=False)
+    row = res.history[-1]
+    assert 0 <= row["val_accuracy"] <= row["val_accuracy_any"] <= 1 and row["samples_per_s"] > 0
+    assert "val_accuracy_any" in (tmp_path / "run" / "history.csv").read_text().splitlines()[0]
+    res2 = train(cfg(2), tmp_path / "run", resume=True, train_data=train_data, val_data=val_data, progress=False)
+    assert len(res2.history) == 2
+    assert load_model(res2.last_path).hypotheses == 3
+
+
+# ------------------------------------------------------------------ planner
+def test_planner_refuses_a_network_or_refiner_for_another_vehicle(tmp_path):
+    from optimizer import Refiner
+
+    from nnwarmstart import Planner
+
+    other = Vehicle(width=2.0)
+    with pytest.raises(VehicleMismatchError, match="width"):
+        Planner(vehicle=other)  # the bundled network was trained for the default car
+    with pytest.raises(VehicleMismatchError, match="network"):
+        Planner(vehicle=other, network=PlannerNet(**TINY))
+    save_checkpoint(tmp_path / "n.pt", PlannerNet(**TINY))
+    with pytest.raises(VehicleMismatchError):
+        Planner(vehicle=other, model=tmp_path / "n.pt")
+    refiner = Refiner(other)
+    with pytest.raises(VehicleMismatchError, match="refiner"):
+        Planner(network=PlannerNet(**TINY), refiner=refiner)
+    planner = Planner(vehicle=other, network=PlannerNet(**TINY, vehicle=other), refiner=refiner)
+    assert planner.network.vehicle == other
+    planner.close()
+    assert issubclass(VehicleMismatchError, InputError)
+
+
+# ------------------------------------------------------------------ ONNX
+def test_onnx_export_of_k_hypotheses_matches_torch(data, tmp_path):
+    pytest.importorskip("onnxruntime")
+    from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx
+
+    torch.manual_seed(8)
+    car = Vehicle(kappa_max=0.25)
+    net = _spread(PlannerNet(**TINY, hypotheses=4, vehicle=car), seed=8)
+    model = OnnxNetwork(export_onnx(net, tmp_path / "k4.onnx"))
+    assert model.hypotheses == 4 and model.vehicle == car
+    batch = data.batch(torch.arange(5))
+    ours, theirs = net.hypotheses_of(batch), model.hypotheses_of(batch)
+    for i in range(5):
+        single = model.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        for (pa, sa), (pb, sb), (pc, sc) in zip(ours[i], theirs[i], single):
+            np.testing.assert_allclose(pa.control_points, pb.control_points, atol=1e-4)
+            np.testing.assert_allclose(pb.control_points, pc.control_points, atol=1e-5)
+            assert sa == pytest.approx(sb, abs=1e-5) and sb == pytest.approx(sc, abs=1e-6)
+        best = model.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
+        np.testing.assert_allclose(best.control_points, single[0][0].control_points, atol=1e-6)
+    from nnwarmstart import Planner
+
+    with pytest.raises(VehicleMismatchError, match="kappa_max"):
+        Planner(backend="onnxruntime", model=tmp_path / "k4.onnx")
