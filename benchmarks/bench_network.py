@@ -6,7 +6,15 @@ sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and
 threads; onnxruntime intra-op threads). Batch = network + control points for 256 scenarios: scenarios
 per second. The onnxruntime model is the same network exported by :func:`export_onnx` (tree included).
 
-    .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500] [--json OUT]
+Hypotheses (issue 11): for each K of ``--hypotheses`` (default 1,2,4,8), a network of the timed
+architecture with K hypotheses (the timed weights where their K matches, else a seeded initialisation:
+the time does not depend on the weights) runs ``plan_hypotheses`` (all K paths and scores, best first)
+plus sampling the best path at 1024 parameters, one thread, torch and onnxruntime; the K values are
+timed in interleaved rounds so machine load hits them alike. The ratio is to the K = 1 ``plan_local``
+time of the same rounds (target of issue 11: <= 1.3).
+
+    .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500]
+                     [--hypotheses 1,2,4,8] [--json OUT]
 
 Without ``--weights`` it uses the bundled network if present, else a randomly initialised one of the
 default architecture (the time does not depend on the weights). Scenarios come from ``data/test`` when
@@ -23,6 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 # Passive OpenMP waiting (set before torch loads): on this shared 2-core machine spinning threads make
 # 2-thread timings 5-70x worse whenever another process runs (measured: 8.9 ms vs 1.4 ms median).
@@ -126,13 +135,59 @@ def batched_onnx(model: OnnxNetwork, scenarios: list, size: int = 256, repeats: 
     return {"batch": size, "seconds": sec, "scenarios_per_s": size / sec}
 
 
+def hypothesis_rows(model: PlannerNet, scenarios: list, ks: list[int], repeats: int, rounds: int = 5) -> dict:
+    """Median [ms] of ``plan_hypotheses`` + sampling the best path, per K and backend, against the K = 1
+    ``plan_local`` baseline of the same interleaved rounds (one thread)."""
+    from dataclasses import replace
+
+    torch.set_num_threads(1)
+    tmp = tempfile.TemporaryDirectory()
+    torch_nets: dict[int, PlannerNet] = {}
+    for k in ks:
+        torch.manual_seed(k)
+        net = model if model.hypotheses == k else PlannerNet.from_config(replace(model.config, hypotheses=k), model.vehicle)
+        torch_nets[k] = net.eval()
+    onnx_nets = {k: OnnxNetwork(export_onnx(net, Path(tmp.name) / f"k{k}.onnx"), threads=1) for k, net in torch_nets.items()}
+    base_torch = torch_nets.get(1) or PlannerNet.from_config(replace(model.config, hypotheses=1), model.vehicle).eval()
+    base_onnx = onnx_nets.get(1) or OnnxNetwork(export_onnx(base_torch, Path(tmp.name) / "k1.onnx"), threads=1)
+    calls = {("torch", "plan_local"): lambda g, p, k0: base_torch.plan_local(g, p, k0),
+             ("onnxruntime", "plan_local"): lambda g, p, k0: base_onnx.plan_local(g, p, k0)}
+    for k in ks:
+        calls[("torch", k)] = lambda g, p, k0, n=torch_nets[k]: n.plan_hypotheses(g, p, k0)[0][0]
+        calls[("onnxruntime", k)] = lambda g, p, k0, n=onnx_nets[k]: n.plan_hypotheses(g, p, k0)[0][0]
+    times: dict[Any, list[float]] = {key: [] for key in calls}
+    for key, fn in calls.items():  # warm up
+        for j in range(20):
+            fn(*scenarios[j % len(scenarios)]).sample(1024)
+    per_round = max(1, repeats // rounds)
+    for _ in range(rounds):
+        for key, fn in calls.items():
+            for j in range(per_round):
+                g, goal, k0 = scenarios[j % len(scenarios)]
+                t0 = time.perf_counter()
+                fn(g, goal, k0).sample(1024)
+                times[key].append(time.perf_counter() - t0)
+    tmp.cleanup()
+    out: dict[str, Any] = {}
+    for backend in ("torch", "onnxruntime"):
+        base = float(np.median(times[(backend, "plan_local")])) * 1e3
+        out[f"{backend}_k1_plan_local_ms"] = base
+        for k in ks:
+            med = float(np.median(times[(backend, k)])) * 1e3
+            out[f"{backend}_k{k}_plan_hypotheses_ms"] = med
+            out[f"{backend}_k{k}_ratio"] = med / base
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--weights", default=None, help="checkpoint to time (default: bundled or random)")
     ap.add_argument("--repeats", type=int, default=500, help="single-scenario calls per thread setting")
     ap.add_argument("--onnx", default=None, help="exported model to time (default: export --weights to a temporary file)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--hypotheses", default="1,2,4,8", help="K values of the hypotheses rows (empty: none)")
     args = ap.parse_args(argv)
+    ks = [int(v) for v in args.hypotheses.split(",") if v.strip()]
     model, source = _model(args.weights)
     model.eval()
     scenarios = _scenarios(64, 0)
@@ -147,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         onnx_model = OnnxNetwork(onnx_path, threads=threads)
         result[f"onnxruntime_single_{threads}_thread"] = single(onnx_model, scenarios, args.repeats)
         result[f"onnxruntime_batch256_{threads}_thread"] = batched_onnx(onnx_model, scenarios)
+    if ks:
+        result["hypotheses"] = hypothesis_rows(model, scenarios, ks, args.repeats)
     result["load_after"] = os.getloadavg()
     tmp.cleanup()
     print(f"PlannerNet {model.config} ({model.n_parameters:,} parameters, weights: {source})")
@@ -158,6 +215,14 @@ def main(argv: list[str] | None = None) -> int:
             s, b = result[f"{prefix}single_{threads}_thread"], result[f"{prefix}batch256_{threads}_thread"]
             print(f"| {backend} | {threads} | {s['median_ms']:.3f} | {s['p95_ms']:.3f} | {b['seconds'] * 1e3:.1f} | "
                   f"{b['scenarios_per_s']:.0f} |")
+    if ks:
+        h = result["hypotheses"]
+        print("\n| backend | K | single, plan_hypotheses: median ms | ratio to K = 1 plan_local |")
+        print("|---|---|---|---|")
+        for backend in ("torch", "onnxruntime"):
+            print(f"| {backend} | 1 (plan_local) | {h[f'{backend}_k1_plan_local_ms']:.3f} | 1.00 |")
+            for k in ks:
+                print(f"| {backend} | {k} | {h[f'{backend}_k{k}_plan_hypotheses_ms']:.3f} | {h[f'{backend}_k{k}_ratio']:.2f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0
