@@ -1,4 +1,5 @@
-"""Ablations: what the warm start, the tree depth, the optimizer's sample count and knot insertion buy.
+"""Ablations: what the warm start, the tree depth, the optimizer's sample count, knot insertion and the
+number of hypotheses per inference buy.
 
 Each study returns rows (one per setting) with the same columns: success and accuracy (exact
 checker), time and iterations; :func:`write_ablation` writes every table and a plot per study.
@@ -84,6 +85,67 @@ def depth_study(models: dict[int, Any], refiner_for: Callable[[int], Any], scena
         rows.append({"setting": f"D = {depth}", "n": len(scenarios), "network_accuracy": float(np.mean(net_ok)),
                      "inference_ms_median": infer_ms, "parameters": int(model.n_parameters),
                      **{f"refined_{k}": v for k, v in ref.items() if k != "n"}})
+    return rows
+
+
+def hypotheses_study(network: Any, refiner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle,
+                     ks: Sequence[int], progress: Callable[[Any], Any] = iter) -> list[dict[str, Any]]:
+    """(5) K hypotheses: one network with K_max hypotheses, truncated to its top-k scored ones per k.
+
+    Per scenario, every hypothesis of ``network.plan_hypotheses`` is judged by the exact checker once
+    and the refiner runs on them in score order until one is refined and judged feasible (each result
+    is reused for every k). Per k: ``network_accuracy`` (some of the top k is feasible),
+    ``network_best_accuracy`` (the best-scored one is: the same for every k, truncation keeps it),
+    ``refined_accuracy`` (one of the top k, refined in score order, is), ``refined_time_ms_median``
+    (refinement time summed over the tries until the first success, or over all k), ``refined_tries_mean``,
+    and ``inference_ms_median``: single-scenario ``plan_hypotheses`` of a k-hypothesis network of the
+    same architecture (seeded weights: the time does not depend on them). k above K_max is skipped."""
+    from nnwarmstart.network import PlannerNet
+
+    k_max = int(getattr(network, "hypotheses", 1))
+    ks = sorted({int(k) for k in ks if 1 <= int(k) <= k_max})
+    if not ks:
+        return []
+    hyps, feasible = [], []
+    for sc in scenarios:
+        ranked = network.plan_hypotheses(sc.grid, sc.goal, sc.start.kappa)
+        hyps.append([p for p, _ in ranked])
+        feasible.append([check_feasible(p, sc.grid, vehicle, sc.start, sc.goal).ok for p, _ in ranked])
+    tries: list[list[tuple[bool, float]]] = []  # per scenario: (refined and feasible, ms) in score order
+    for sc, paths in progress(list(zip(scenarios, hyps))):
+        done = []
+        for path in paths[:max(ks)]:
+            r = refiner.refine(sc.grid, sc.start, sc.goal, path)
+            ok = bool(r.solved and check_feasible(r.path, sc.grid, vehicle, sc.start, sc.goal).ok)
+            done.append((ok, float(r.total_ms)))
+            if ok:
+                break
+        tries.append(done)
+    rows = []
+    for k in ks:
+        if isinstance(network, PlannerNet) and k != k_max:
+            import torch
+
+            torch.manual_seed(k)
+            timed = PlannerNet.from_config(dataclasses.replace(network.config, hypotheses=k), network.vehicle).eval()
+        else:
+            timed = network
+        times = []
+        for sc in scenarios:
+            t0 = time.perf_counter()
+            timed.plan_hypotheses(sc.grid, sc.goal, sc.start.kappa)
+            times.append((time.perf_counter() - t0) * 1e3)
+        ok, ms, n_tries = [], [], []
+        for done in tries:
+            first = done[:k]
+            ok.append(any(o for o, _ in first))
+            ms.append(sum(t for _, t in first))
+            n_tries.append(len(first))
+        rows.append({"setting": f"K = {k}" + (f" (top {k} of {k_max})" if k != k_max else ""), "n": len(scenarios),
+                     "network_accuracy": float(np.mean([any(f[:k]) for f in feasible])),
+                     "network_best_accuracy": float(np.mean([f[0] for f in feasible])),
+                     "refined_accuracy": float(np.mean(ok)), "refined_time_ms_median": float(np.median(ms)),
+                     "refined_tries_mean": float(np.mean(n_tries)), "inference_ms_median": float(np.median(times))})
     return rows
 
 

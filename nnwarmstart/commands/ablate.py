@@ -1,4 +1,4 @@
-"""``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion."""
+"""``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion, hypotheses K."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import InputError
 
-STUDIES = ("warm", "depth", "samples", "knots")
+STUDIES = ("warm", "depth", "samples", "knots", "hypotheses")
 
 
 def _ints(text: str) -> list[int]:
@@ -26,11 +26,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "ablation.json and a plot per study to --out: (1) warm: the refiner from network seeds against "
                     "the naive phi = 0 seed (iterations, time, success); (2) depth: one small model per tree depth, "
                     "trained by `nnws train`'s own loop (or taken from --depth-runs if already there); (3) samples: "
-                    "the optimizer's number of curvature and collision samples; (4) knots: knot insertion on or off.")
+                    "the optimizer's number of curvature and collision samples; (4) knots: knot insertion on or off; "
+                    "(5) hypotheses: the --weights network (K_max hypotheses) truncated to its top k scored ones for "
+                    "each k of --k-values: any-hypothesis and best-scored network accuracy, refined accuracy "
+                    "(hypotheses refined in score order), inference time of a k-hypothesis network.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results")
     p.add_argument("--studies", default=",".join(STUDIES), help=f"comma-separated subset of {', '.join(STUDIES)}")
     p.add_argument("--n", type=int, default=200, help="test scenarios per study (default 200)")
-    p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4 (default: bundled weights)")
+    p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4, 5 (default: bundled weights)")
+    p.add_argument("--k-values", type=_ints, default=[1, 2, 4, 8],
+                   help="hypotheses per inference for study 5 (default 1,2,4,8; those above the network's K are skipped)")
     p.add_argument("--samples-values", type=_ints, default=[12, 20, 40, 80],
                    help="optimizer sample counts to compare (default 12,20,40,80)")
     p.add_argument("--knots-values", type=_ints, default=[0, 2, 4], help="extra knots to compare (default 0,2,4)")
@@ -72,7 +77,7 @@ def depth_models(args: argparse.Namespace) -> dict[int, object]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from eval.ablate import depth_study, refiner_variants, warm_start, write_ablation
+    from eval.ablate import depth_study, hypotheses_study, refiner_variants, warm_start, write_ablation
     from optimizer import Refiner, RefinerConfig
 
     from ..footprint import Vehicle
@@ -93,13 +98,15 @@ def run(args: argparse.Namespace) -> int:
         return tqdm(items, leave=False, disable=args.quiet)
 
     network = None
-    if any(s in studies for s in ("warm", "samples", "knots")):
+    if any(s in studies for s in ("warm", "samples", "knots", "hypotheses")):
         if args.weights is None:
             network = PlannerNet.default()
         else:
             from ..checkpoint import load_model
 
             network = load_model(args.weights)
+    if network is not None:
+        vehicle = network.vehicle  # the car the network was trained for (checkpoints record it)
     refiner = Refiner(vehicle, RefinerConfig(n_control=2 ** network.depth + 4)) if network is not None else None
     results: dict[str, list] = {}
     t0 = time.perf_counter()
@@ -118,6 +125,12 @@ def run(args: argparse.Namespace) -> int:
     if "knots" in studies:
         results["(4) knot insertion"] = refiner_variants(network, refiner, scenarios, vehicle, "extra_knots",
                                                          args.knots_values, progress)
+    if "hypotheses" in studies:
+        k_max = network.hypotheses
+        if any(k > k_max for k in args.k_values):
+            print(f"study (5): the network has {k_max} hypotheses; k above it is skipped")
+        results["(5) hypotheses per inference"] = hypotheses_study(network, refiner, scenarios, vehicle, args.k_values,
+                                                                   progress)
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
                                              "weights": str(args.weights or "bundled"),
                                              "wall_s": time.perf_counter() - t0})
