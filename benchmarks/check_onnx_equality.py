@@ -2,7 +2,8 @@
 
 For each scenario: the network's control points in the start's local window from the torch network
 (``PlannerNet.plan_local``) and from the exported graph under onnxruntime (``OnnxNetwork.plan_local``),
-their largest difference [m]; then ``Planner.plan(..., check=True)`` with each backend, and whether the
+their largest difference [m] (with K > 1 hypotheses: over all K hypotheses of ``plan_hypotheses``, in
+score order, and the largest score difference); then ``Planner.plan(..., check=True)`` with each backend, and whether the
 exact checker's verdicts (and the statuses) agree. Exits 1 when a control point differs by more than
 ``--tol`` or a verdict differs.
 
@@ -35,7 +36,7 @@ def compare(n: int, model: Path, weights: str | None = None) -> dict:
     torch_planner = Planner(model=weights)
     onnx_planner = Planner(backend="onnxruntime", model=model)
     seed, size = SPLITS["test"]
-    diffs, agree, status_agree, feasible = [], 0, 0, [0, 0]
+    diffs, score_diffs, agree, status_agree, feasible = [], [0.0], 0, 0, [0, 0]
     disagreements = []
     t0 = time.perf_counter()
     for k, s in enumerate(generate(n, seed)):
@@ -44,6 +45,11 @@ def compare(n: int, model: Path, weights: str | None = None) -> dict:
         a = torch_planner.network.plan_local(local, goal, s.start.kappa).control_points
         b = onnx_planner.network.plan_local(local, goal, s.start.kappa).control_points
         diffs.append(float(np.abs(a - b).max()))
+        if torch_planner.network.hypotheses > 1:
+            ha = torch_planner.network.plan_hypotheses(local, goal, s.start.kappa)
+            hb = onnx_planner.network.plan_hypotheses(local, goal, s.start.kappa)
+            diffs.append(max(float(np.abs(pa.control_points - pb.control_points).max()) for (pa, _), (pb, _) in zip(ha, hb)))
+            score_diffs.append(max(abs(sa - sb) for (_, sa), (_, sb) in zip(ha, hb)))
         rt = torch_planner.plan(s.grid, s.start, s.goal, check=True)
         ro = onnx_planner.plan(s.grid, s.start, s.goal, check=True)
         agree += rt.feasible == ro.feasible
@@ -54,7 +60,8 @@ def compare(n: int, model: Path, weights: str | None = None) -> dict:
             disagreements.append({"scenario": k, "torch": [rt.status, rt.feasible], "onnxruntime": [ro.status, ro.feasible]})
     d = np.array(diffs)
     return {"n": n, "split_seed": seed, "max_control_point_diff_m": float(d.max()),
-            "mean_control_point_diff_m": float(d.mean()), "feasibility_agree": int(agree),
+            "mean_control_point_diff_m": float(d.mean()), "max_score_diff": float(max(score_diffs)),
+            "hypotheses": int(torch_planner.network.hypotheses), "feasibility_agree": int(agree),
             "status_agree": int(status_agree), "feasible_torch": feasible[0], "feasible_onnxruntime": feasible[1],
             "disagreements": disagreements, "model": str(model), "seconds": time.perf_counter() - t0,
             "opset": onnx_planner.network.info.opset, "exporter": onnx_planner.network.info.exporter}
@@ -85,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{result['status_agree']}/{result['n']}; {result['seconds']:.0f} s; load {os.getloadavg()[0]:.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
-    ok = result["max_control_point_diff_m"] <= args.tol and result["feasibility_agree"] == result["n"]
+    if result["hypotheses"] > 1:
+        print(f"K = {result['hypotheses']} hypotheses compared; max score difference {result['max_score_diff']:.2e}")
+    ok = (result["max_control_point_diff_m"] <= args.tol and result["feasibility_agree"] == result["n"]
+          and result["max_score_diff"] <= args.tol)
     return 0 if ok else 1
 
 

@@ -328,3 +328,24 @@ def test_onnx_export_of_k_hypotheses_matches_torch(data, tmp_path):
 
     with pytest.raises(VehicleMismatchError, match="kappa_max"):
         Planner(backend="onnxruntime", model=tmp_path / "k4.onnx")
+
+
+# ------------------------------------------------------------------ ablation
+def test_ablate_hypotheses_study_truncates_one_network(tmp_path):
+    import json
+
+    from nnwarmstart.cli import main
+
+    torch.manual_seed(9)
+    save_checkpoint(tmp_path / "k4.pt", _spread(PlannerNet(hypotheses=4, use_sdf=False), seed=9, scale=0.3))
+    code = main(["ablate", "--out", str(tmp_path / "out"), "--n", "3", "--weights", str(tmp_path / "k4.pt"),
+                 "--studies", "hypotheses", "--k-values", "1,2,4,8", "--quiet"])
+    assert code == 0
+    rows = json.loads((tmp_path / "out" / "ablation.json").read_text())["studies"]["(5) hypotheses per inference"]
+    assert [r["setting"] for r in rows] == ["K = 1 (top 1 of 4)", "K = 2 (top 2 of 4)", "K = 4"]  # 8 > K_max
+    any_acc = [r["network_accuracy"] for r in rows]
+    assert any_acc == sorted(any_acc) and rows[0]["network_accuracy"] == rows[0]["network_best_accuracy"]
+    assert len({r["network_best_accuracy"] for r in rows}) == 1
+    refined = [r["refined_accuracy"] for r in rows]
+    assert refined == sorted(refined) and all(1 <= r["refined_tries_mean"] <= 4 for r in rows)
+    assert all(r["inference_ms_median"] > 0 for r in rows)
