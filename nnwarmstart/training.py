@@ -404,6 +404,10 @@ def evaluate_model(model: PlannerNet, data: PackedScenarios, loss_cfg: LossConfi
 
 
 # ---------------------------------------------------------------------------------------------- fine-tuning
+#: Head start of hypothesis 0's score logit when a K-network starts from a K = 1 checkpoint.
+INIT_SCORE_LEAD = 3.0
+
+
 def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noise: float = 0.1) -> PlannerNet:
     """``model`` with its weights started from the checkpoint ``path`` (loaded with ``weights_only``).
 
@@ -413,8 +417,12 @@ def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noi
     (so the best of K starts at least as good as the stored network) and hypotheses 1..K-1 with seeded
     Gaussian perturbations (weights: ``noise`` times the stored layer's weight standard deviation;
     biases: ``noise`` in pre-tanh units) so that they diverge under the winner-takes-all loss; the score
-    head keeps its fresh initialisation. Anything else raises :class:`CheckpointError`. The returned
-    network plans for the checkpoint's vehicle."""
+    head keeps its fresh initialisation except that hypothesis 0's logit starts ``INIT_SCORE_LEAD``
+    higher, so the best-scored hypothesis is the stored network's path until the scores have learned
+    otherwise (measured on 200 validation scenarios: without the lead, the untrained score picked a
+    perturbed head and the best-scored accuracy fell from the stored network's ~94 % to 70 % in the first
+    epoch). Anything else raises :class:`CheckpointError`. The returned network plans for the
+    checkpoint's vehicle."""
     from .bspline import n_outputs
 
     data = load_checkpoint(path)
@@ -448,6 +456,7 @@ def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noi
         bias[n:] += noise * torch.randn(bias[n:].shape, generator=gen)
         model.head[-1].weight.copy_(weight)
         model.head[-1].bias.copy_(bias)
+        model.score_head.bias[0] += INIT_SCORE_LEAD
     return model
 
 

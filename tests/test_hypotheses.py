@@ -235,6 +235,10 @@ def test_init_from_a_k1_checkpoint(tmp_path):
         spread = (w[14:] - old.head[-1].weight.repeat(3, 1)).std() / old.head[-1].weight.std()
         assert 0.07 < spread < 0.13 and 0.07 < (b[14:] - old.head[-1].bias.repeat(3)).std() < 0.13
     assert torch.equal(w, again.head[-1].weight) and torch.equal(b, again.head[-1].bias)  # seeded
+    batch = make_packed(6, seed=41).batch(torch.arange(6))
+    with torch.no_grad():  # the best-scored hypothesis starts as the stored network's path
+        assert torch.equal(new.eval()(batch), old.eval()(batch))
+        assert (new(batch, hypotheses=True)[1].argmax(1) == 0).all()
     with pytest.raises(CheckpointError, match="width"):
         init_from_checkpoint(PlannerNet(width=16, hidden=32, use_sdf=False, hypotheses=2), tmp_path / "k1.pt")
     save_checkpoint(tmp_path / "k4.pt", new)
