@@ -4,10 +4,13 @@
 #   nnws generate --split val-mix --out data/val-mix
 #   nnws train --config configs/hard.yaml --out runs/hard    (add --resume to continue a stopped run)
 #   cp runs/hard/best.pt nnwarmstart/data/planner_default.pt
-# Budget: ~45 min on the 2-core CPU with 2 threads. Measured training throughput on this machine (1 thread,
-# batch 128, loaded by other jobs): K = 1 ~480 samples/s, K = 4 ~340 samples/s, K = 8 ~270 samples/s, so
-# 40 min of steps see ~800k samples at K = 4: the epochs below stop early at max_minutes if the mix is large
-# (the guard writes best.pt/last.pt at its stop; `--resume` with a larger max_minutes continues).
+# Budget: ~45 min of steps on the 2-core CPU with 2 threads. Measured (benchmarks/bench_training.py, batch 128,
+# load ~1.3-1.6 from other jobs): K = 1 490-590 samples/s, K = 4 370-420, K = 8 270-280; validation with the
+# exact judge ~1.1 s per 100 scenarios at K = 4 (more where the best-scored path fails and the others are
+# judged). So 45 min at K = 4 see ~0.9-1.1 M samples (~7,000 steps): 8 epochs of up to ~120k scenarios; with a
+# larger mix max_minutes stops the run first (best.pt and last.pt are written at the stop; `--resume` with a
+# larger max_minutes continues). Loading packs every map's SDF once (~5 ms a map on 2 workers; cached in
+# data/cache for --resume), before the max_minutes clock starts.
 data:
   train: data/train-mix
   val: data/val-mix
