@@ -14,7 +14,7 @@
 data:
   train: data/train-mix
   val: data/val-mix
-  train_limit: null
+  train_limit: 60000        # the first 60 % of train-mix (prefixes keep the mix): fits the CPU budget
   val_limit: 1000            # judged each epoch by the exact checker (best-scored; the other hypotheses
                              # only where the best-scored one fails, for "any")
   workers: 2
@@ -40,7 +40,7 @@ loss:
   score_samples: 256
 training:
   seed: 11
-  epochs: 8
+  epochs: 10
   batch_size: 128
   lr: 2.5e-4                 # half the from-scratch rate: fine-tuning
   grad_clip: 10.0
