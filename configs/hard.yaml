@@ -14,7 +14,7 @@
 data:
   train: data/train-mix
   val: data/val-mix
-  train_limit: 60000        # the first 60 % of train-mix (prefixes keep the mix): fits the CPU budget
+  train_limit: 50000        # the first half of train-mix (prefixes keep the mix): fits the CPU budget
   val_limit: 1000            # judged each epoch by the exact checker (best-scored; the other hypotheses
                              # only where the best-scored one fails, for "any")
   workers: 2
