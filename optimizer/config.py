@@ -67,9 +67,10 @@ class RefinerConfig:
         the seed's; ``w_seed``: mean squared distance [m^2] of the free variables (control points and
         tangent lengths) from the seed's, per square metre.
     Solver (IPOPT)
-        ``max_iter``; ``time_limit`` [s] per call; ``time_limit_clock``: ``"cpu"`` (IPOPT
-        ``max_cpu_time``: results do not depend on the machine's load, but it counts the CPU time of
-        every thread of the process, e.g. busy torch threads) or ``"wall"`` (``max_wall_time``); ``tol`` and
+        ``max_iter``; ``time_limit`` [s] per call, from its start (enforced by an iteration callback,
+        see ``optimizer.refine``); ``time_limit_clock``: ``"cpu"`` (the calling thread's CPU time,
+        ``time.thread_time``: results do not depend on the machine's load, nor on other busy threads
+        such as torch's) or ``"wall"`` (``time.perf_counter``); ``tol`` and
         ``constr_viol_tol`` (constraint units: metres of clearance, fractions of ``kappa_max``);
         ``compl_inf_tol`` (complementarity); ``acceptable_iter``, ``acceptable_tol``,
         ``acceptable_dual_inf_tol``, ``acceptable_compl_inf_tol``: IPOPT's "acceptable" stop after

@@ -41,6 +41,20 @@ Solving
     (``Function.buffer``), because converting them to a CasADi matrix costs about 2 ms per call.
     Such an instance is not re-entrant, so a Refiner keeps a small pool of them and each call checks
     one out: one Refiner is safe to share between threads.
+Time limit (a deadline, not an IPOPT option)
+    IPOPT fixes ``max_cpu_time`` when an instance is built (3-5 ms here), so a planner that passes its
+    remaining budget, a new value on every call, would have to build an instance per call. Instead
+    every instance has an iteration callback (:class:`_Deadline`) that stops IPOPT at the first
+    iteration ending after the call's deadline (``time_limit_ms`` from the start of the call, on the
+    calling thread's CPU clock by default), so one instance serves every limit. Cost, measured by
+    ``python benchmarks/bench_deadline.py --n 100``: 2.8 us per check through CasADi's raw-buffer
+    callback interface (``eval_buffer``; the ordinary ``eval`` builds a DM of every input, 0.2 ms per
+    iteration with the field's 74k parameters), 4.1 checks per call on network seeds: 0.012 ms per
+    call. Precision: a limited call returns 6.5-8.7 ms (median) and at most 15 ms past its limit: the
+    iteration running at the limit (0.7-2.9 ms, median) and then IPOPT's finish and the exact
+    verification (about 5.5 ms, the verification of a colliding iterate being the larger part). Alternatives
+    weighed: instances per time bucket waste up to a bucket of budget and still multiply instances;
+    IPOPT's own clock counts the CPU time of every thread of the process.
 """
 
 from __future__ import annotations
@@ -76,6 +90,7 @@ _IPOPT_STATUS = {
     "Maximum_WallTime_Exceeded": "time_limit",
     "Infeasible_Problem_Detected": "infeasible",
     "Restoration_Failed": "infeasible",
+    "User_Requested_Stop": "time_limit",  # the deadline callback (_Deadline) is the only one that asks
 }
 
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
@@ -138,11 +153,54 @@ def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
     return b.T @ (w[:, None] * b)
 
 
-class _Solver:
-    """An IPOPT solver with caller-owned numpy buffers for every input and for x, f, g."""
+class _Deadline(ca.Callback):
+    """IPOPT's iteration callback: asks IPOPT to stop once ``clock()`` has passed ``deadline`` [s].
 
-    def __init__(self, solver: ca.Function, lbg: np.ndarray, ubg: np.ndarray, n_w: int) -> None:
+    One per IPOPT instance (set ``deadline`` before each solve, while the instance is checked out).
+    IPOPT calls it after every iteration, restoration iterations included, in the calling thread, so
+    ``time.thread_time`` measures the calling thread's CPU time; ``time.perf_counter`` is the wall
+    clock. Why a callback, its cost and its precision: the module docstring ("Time limit").
+    """
+
+    def __init__(self, n_w: int, n_g: int, n_p: int, clock: Any) -> None:
+        ca.Callback.__init__(self)
+        self._dims = {"x": n_w, "lam_x": n_w, "f": 1, "g": n_g, "lam_g": n_g, "lam_p": n_p}
+        self.clock = clock
+        self.deadline = math.inf
+        self.construct("deadline", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._dims[ca.nlpsol_out(i)], 1)
+
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: Any, res: Any) -> int:
+        # the raw-buffer interface: CasADi hands over memoryviews instead of building a DM per input
+        # (the field's 74k parameter multipliers made that about 0.2 ms per iteration)
+        res[0].cast("d")[0] = 1.0 if self.clock() >= self.deadline else 0.0
+        return 0
+
+
+class _Solver:
+    """An IPOPT solver with caller-owned numpy buffers for every input and for x, f, g, and its deadline
+    callback (set :attr:`_Deadline.deadline` before each solve)."""
+
+    def __init__(self, solver: ca.Function, lbg: np.ndarray, ubg: np.ndarray, n_w: int, deadline: _Deadline) -> None:
         self.solver = solver
+        self.deadline = deadline
         self.buffer, self.evaluate = solver.buffer()
         self.inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
         self.inputs["lbg"][:] = lbg
@@ -319,50 +377,50 @@ class Refiner:
         self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
-        # idle solver instances per time limit [s]; a call checks one out (or builds one) and returns it
-        self._solvers: dict[float, list[_Solver]] = {}
-        self._release(cfg.time_limit, self._checkout(cfg.time_limit))
+        # idle solver instances; a call checks one out (or builds one) and returns it
+        self._solvers: list[_Solver] = []
+        self._release(self._checkout())
         gx_, gw_ = np.polynomial.legendre.leggauss(16)
         breaks = np.unique(self.knots)
         lo, hi = breaks[:-1, None], breaks[1:, None]
         self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
         self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
 
-    def _checkout(self, time_limit: float) -> "_Solver":
-        """An IPOPT solver bounded by ``time_limit`` [s] that this call alone uses until :meth:`_release`.
+    def _checkout(self) -> "_Solver":
+        """An IPOPT solver that this call alone uses until :meth:`_release`.
 
         A CasADi ``nlpsol`` with caller-owned buffers is not re-entrant (two threads in one instance
-        crash the process), so concurrent calls each get their own instance: an idle one of this limit,
-        or a new one (about 2 ms) built from the same derivative functions. IPOPT fixes options at
-        creation, so instances are kept per distinct limit (eight limits at most)."""
+        crash the process), so concurrent calls each get their own instance: an idle one, or a new one
+        (about 5 ms) built from the same derivative functions. Every instance serves every time limit
+        (:class:`_Deadline`)."""
         with self._lock:
-            idle = self._solvers.get(time_limit)
-            if idle:
-                return idle.pop()
-            return self._new_solver(time_limit)
+            if self._solvers:
+                return self._solvers.pop()
+            return self._new_solver()
 
-    def _release(self, time_limit: float, solver: "_Solver") -> None:
-        """Return ``solver`` to the idle instances of ``time_limit`` [s] (dropped when that limit was evicted)."""
+    def _release(self, solver: "_Solver") -> None:
+        """Return ``solver`` to the idle instances (at most 16 are kept)."""
         with self._lock:
-            idle = self._solvers.get(time_limit)
-            if idle is None:
-                if len(self._solvers) >= 8:
-                    self._solvers.pop(next(iter(self._solvers)))
-                idle = self._solvers[time_limit] = []
-            if len(idle) < 16:
-                idle.append(solver)
+            if len(self._solvers) < 16:
+                self._solvers.append(solver)
 
-    def _new_solver(self, time_limit: float) -> "_Solver":
-        """A fresh IPOPT instance bounded by ``time_limit`` [s] (called under ``self._lock``: building
-        CasADi functions is not thread-safe)."""
+    def _new_solver(self) -> "_Solver":
+        """A fresh IPOPT instance with its own deadline callback (called under ``self._lock``: building
+        CasADi functions is not thread-safe). IPOPT's own time limits stay at their defaults: the
+        callback enforces each call's limit."""
         cfg = self.config
+        clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
+        deadline = _Deadline(self.n_w, self._lbg.size, self.n_params + self.field_shape[0] * self.field_shape[1], clock)
         opts = {
             "print_time": False,
             "error_on_fail": False,
+            # the parameters' multipliers are never read; computing them (through the field's 74k
+            # coefficients) cost about 1.2 ms at the end of every solve
+            "calc_lam_p": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.max_iter": cfg.max_iter,
-            f"ipopt.max_{cfg.time_limit_clock}_time": time_limit,
+            "iteration_callback": deadline,
             "ipopt.tol": cfg.tol,
             "ipopt.constr_viol_tol": cfg.constr_viol_tol,
             "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
@@ -384,7 +442,7 @@ class Refiner:
         }
         if cfg.hessian == "exact":
             opts["hess_lag"] = self._custom["hess_lag"]
-        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
+        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w, deadline)
 
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
@@ -458,14 +516,17 @@ class Refiner:
         ymax)`` [m] bounds the part of it the optimizer sees (default :meth:`region`); the result is
         verified exactly on ``grid`` itself.
 
-        ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call (each distinct value
-        creates one more IPOPT instance once, about 2 ms; eight are kept). Safe to call from several
-        threads at once: each call checks out its own IPOPT instance (one more is built, once, per
-        concurrent call), and the compiled problem is shared. Bad input (non-finite poses, a goal behind the start, a seed of the wrong
+        ``time_limit_ms`` overrides ``RefinerConfig.time_limit`` for this call: it bounds the whole call
+        from its start, on ``RefinerConfig.time_limit_clock``, and any value costs nothing extra (every
+        IPOPT instance serves every limit through its deadline callback; IPOPT stops at the first
+        iteration that ends past the limit, and the verification after it is not interrupted). Safe to
+        call from several threads at once: each call checks out its own IPOPT instance (one more is
+        built, once, per concurrent call), and the compiled problem is shared. Bad input (non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
         """
         t_start = time.perf_counter()
+        t_clock = time.thread_time() if self.config.time_limit_clock == "cpu" else t_start
         grid, start, goal, seed = self._check(grid, start, goal, seed)
         cfg = self.config
         if time_limit_ms is None:
@@ -509,7 +570,8 @@ class Refiner:
         allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
         ps[_N_SMALL + nx:] = allow.ravel()
         # this call's own IPOPT instance, from here until the solve returns (released in ``finally``)
-        solver = self._checkout(limit)
+        solver = self._checkout()
+        solver.deadline.deadline = t_clock + limit
         buf = solver.inputs
         buf["x0"][:nx] = x0
         buf["x0"][nx:] = z0
@@ -531,7 +593,7 @@ class Refiner:
         except RuntimeError as exc:
             w, objective, ipopt_status, iterations, status = buf["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
         finally:
-            self._release(limit, solver)
+            self._release(solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3
         path = seed
         clearance_violation = curvature_violation = math.inf
