@@ -1,7 +1,11 @@
-"""Ablations: what the warm start, the tree depth, the optimizer's sample count and knot insertion buy.
+"""Ablations: what the warm start, the tree depth, the optimizer's sample count, knot insertion and each
+stage of the planning pipeline buy.
 
 Each study returns rows (one per setting) with the same columns: success and accuracy (exact
 checker), time and iterations; :func:`write_ablation` writes every table and a plot per study.
+:func:`pipeline_stages` is the exception in kind: one row per stage that ends a plan (the first
+hypothesis, a later one, the search seed, the search path alone, nothing), with the share of problems
+it ends and what every stage cost on them.
 """
 
 from __future__ import annotations
@@ -87,13 +91,57 @@ def depth_study(models: dict[int, Any], refiner_for: Callable[[int], Any], scena
     return rows
 
 
+#: The rows of :func:`pipeline_stages`: (label, test on a plan's status and seed source).
+PIPELINE_ROWS: tuple[tuple[str, Callable[[str, str | None], bool]], ...] = (
+    ("solved by hypothesis 1", lambda st, src: st == "refined" and src == "network[0]"),
+    ("solved by a later hypothesis", lambda st, src: st == "refined" and bool(src) and src.startswith("network[")
+     and src != "network[0]"),
+    ("solved from the search seed", lambda st, src: st == "refined" and src == "search"),
+    ("search path only (search_only)", lambda st, src: st == "search_only"),
+    ("failed", lambda st, src: st == "failed"),
+    ("all", lambda st, src: True),
+)
+
+
+def pipeline_stages(planner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle,
+                    progress: Callable[[Any], Any] = iter, budget_ms: float | None = None) -> list[dict[str, Any]]:
+    """(5) the contribution of each pipeline stage: ``Planner.plan`` on every scenario (``budget_ms``, default
+    the planner's), grouped by the stage that ended the plan. Per row: ``share`` of all problems,
+    ``accuracy`` (exact checker) and the CPU time of the whole plan (the budget's clock) of the plans
+    in it, and the mean CPU time [ms] each stage cost them (``network_ms``: input checks and inference;
+    ``refine_network_ms``: every hypothesis refined; ``search_ms``; ``refine_search_ms``), with the
+    mean number of hypotheses refined."""
+    plans = []
+    for sc in progress(list(scenarios)):
+        r = planner.plan(sc.grid, sc.start, sc.goal, budget_ms=budget_ms)
+        ok = check_feasible(r.plan, sc.grid, vehicle, sc.start, sc.goal).ok
+        plans.append((r, ok))
+    rows = []
+    for label, test in PIPELINE_ROWS:
+        mine = [(r, ok) for r, ok in plans if test(r.status, r.seed_source)]
+        t = time_stats([r.stage_ms["total"] for r, _ in mine])
+
+        def mean(key: str) -> float:
+            return float(np.mean([r.stage_ms.get(key, 0.0) for r, _ in mine])) if mine else float("nan")
+
+        rows.append({"setting": label, "n": len(mine), "share": len(mine) / len(plans),
+                     "accuracy": float(np.mean([ok for _, ok in mine])) if mine else float("nan"),
+                     "time_ms_median": t["median"],
+                     "time_ms_p95": t["p95"], "network_ms": mean("prepare") + mean("network"),
+                     "refine_network_ms": mean("refine_network"), "search_ms": mean("search"),
+                     "refine_search_ms": mean("refine_search"),
+                     "hypotheses_refined": float(np.mean([sum(a.source != "search" for a in r.attempts)
+                                                          for r, _ in mine])) if mine else float("nan")})
+    return rows
+
+
 def table(rows: Sequence[dict[str, Any]]) -> str:
     """Markdown table of ``rows`` (floats to 3 significant decimals, shares as %)."""
     cols = list(rows[0])
 
     def cell(k: str, v: Any) -> str:
         if isinstance(v, float):
-            if k in ("solved", "accuracy") or k.endswith("_accuracy") or k.endswith("_solved"):
+            if k in ("solved", "accuracy", "share") or k.endswith("_accuracy") or k.endswith("_solved"):
                 return f"{100 * v:.1f} %"
             return f"{v:.2f}"
         return str(v)

@@ -24,10 +24,12 @@ from nnwarmstart.scenarios import Scenario
 
 from .baselines import BASELINES, plan_ompl
 
-#: Methods built on the network and/or the optimizer, then the OMPL baselines.
-LEARNED = ("network", "refined", "refined-naive", "reference")
+#: Methods built on the network and/or the optimizer, then the OMPL baselines. ``planner`` is the whole
+#: pipeline of ``Planner.plan`` (hypotheses, fallback search, budget; docs/design.md §12); ``refined`` is the
+#: single-seed refinement it grew from (the network's first hypothesis, refined once), kept for comparison.
+LEARNED = ("network", "refined", "planner", "refined-naive", "reference")
 ALL_METHODS = LEARNED + tuple(BASELINES)
-DEFAULT_METHODS = ("network", "refined", "refined-naive", "reference", "bitstar-dubins")
+DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,7 +57,7 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     vehicle = Vehicle() if vehicle is None else vehicle
     methods: dict[str, Method] = {}
     planner = refiner = None
-    if any(n in ("network", "refined") for n in names):
+    if any(n in ("network", "refined", "planner") for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -75,9 +77,11 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
 
     for name in names:
         if name == "network":
-            methods[name] = _planner_method(planner, refine=False)
+            methods[name] = _network_method(planner)
         elif name == "refined":
-            methods[name] = _planner_method(planner, refine=True)
+            methods[name] = _refined_method(planner)
+        elif name == "planner":
+            methods[name] = _pipeline_method(planner)
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":
@@ -87,14 +91,40 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     return methods
 
 
-def _planner_method(planner: Any, refine: bool) -> Method:
+def _network_method(planner: Any) -> Method:
     def run(scenario: Scenario, index: int) -> Outcome:
         t0 = time.perf_counter()
-        r = planner.plan(scenario.grid, scenario.start, scenario.goal, refine=refine)
+        r = planner.plan(scenario.grid, scenario.start, scenario.goal, refine=False)
         r.path.sample()  # the caller receives sampled poses too; count their cost
-        ms = (time.perf_counter() - t0) * 1e3
-        status = r.status if r.refine_status is None else r.refine_status
-        return Outcome(r.path, status, ms, r.iterations, r.network_path)
+        return Outcome(r.path, r.status, (time.perf_counter() - t0) * 1e3, 0, r.network_path)
+    return run
+
+
+def _refined_method(planner: Any) -> Method:
+    """The network's first hypothesis refined once on the user's cells (the refiner's own time limit): the
+    returned path is the refined one when solved, else the network's; the status is the refiner's."""
+    from nnwarmstart.planning import network_seeds, prepare
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        problem = prepare(scenario.grid, scenario.start, scenario.goal, planner.vehicle, planner.options)
+        seed = network_seeds(planner.network, problem)[0].path
+        res = planner.refiner.refine(problem.crop, problem.start, problem.goal, seed)
+        path = res.path if res.solved else seed
+        path.sample()
+        return Outcome(path, res.status, (time.perf_counter() - t0) * 1e3, int(res.iterations), seed)
+    return run
+
+
+def _pipeline_method(planner: Any) -> Method:
+    """``Planner.plan`` as a user calls it; the status is the plan's (``refined``, ``search_only``, ``failed``)
+    and the path its plan (a spline, or the search's poses)."""
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        r = planner.plan(scenario.grid, scenario.start, scenario.goal)
+        if r.path is not None:
+            r.path.sample()
+        return Outcome(r.plan, r.status, (time.perf_counter() - t0) * 1e3, r.iterations, r.network_path)
     return run
 
 

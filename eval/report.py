@@ -13,7 +13,7 @@ from nnwarmstart.grid import LOCAL_EXTENT
 from nnwarmstart.plotting import draw_footprint, draw_grid, draw_path, save_figure, use_agg
 from nnwarmstart.scenarios import Scenario
 
-COLOURS = {"network": "tab:blue", "refined": "tab:red", "refined-naive": "tab:purple", "reference": "tab:gray",
+COLOURS = {"network": "tab:blue", "refined": "tab:red", "planner": "tab:orange", "refined-naive": "tab:purple", "reference": "tab:gray",
            "bitstar-dubins": "tab:green", "rrtstar-dubins": "tab:olive", "rrtconnect-dubins": "tab:cyan"}
 
 

@@ -1,11 +1,14 @@
-"""The public planning facade: network warm start + CasADi refinement + optional exact check.
+"""The public planning facade: ``Planner.plan`` / ``plan_batch`` and ``PlanResult`` (the small public surface).
 
 This thin layer is the only place (besides the ``nnws`` command line) that joins the core,
-``optimizer`` and ``eval``. ``Planner.plan(grid, start, goal)`` takes any map in any frame. Two frames
-of work (docs/design.md §11): the network sees the start's 25.6 m window, resampled conservatively; the
-refinement, its exact verification and ``check=True`` work on the caller's own cells (a crop of the
-grid under the window, same frame, same resolution, nothing rotated), so a result that says
-``refined`` has been verified on the user's grid.
+``optimizer`` and ``eval`` (lazily, inside functions). A plan runs the stages of
+:mod:`nnwarmstart.planning` top-down: input checks and the two frames of work
+(:func:`~nnwarmstart.planning.prepare`: the network's window, the crop of the caller's cells), the
+network's hypotheses (:func:`~nnwarmstart.planning.network_seeds`), then
+:class:`~nnwarmstart.planning.Pipeline`: hypotheses refined in score order, a search seed if none is
+solved, all within one CPU-time budget, and the decision ``refined`` / ``search_only`` / ``failed``
+(docs/design.md §11, §12). A result that is not ``failed`` (or ``network``) is feasible by the exact rule
+on the caller's own cells; ``check=True`` also asks the independent checker.
 """
 
 from __future__ import annotations
@@ -18,12 +21,13 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from .bspline import BSplinePath, local_goal
-from .errors import GoalError, InputError, PoseError
+from .bspline import BSplinePath
+from .errors import InputError, check_finite_scalar
 from .footprint import Vehicle
-from .geometry import Pose, as_pose
-from .grid import LOCAL_EXTENT, OccupancyGrid, footprint_in_window, is_local_window
-from .raster import crop_grid, window_crop
+from .geometry import Pose
+from .grid import OccupancyGrid
+from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, network_seeds, prepare
+from .raster import crop_grid
 
 if TYPE_CHECKING:
     from optimizer import Refiner
@@ -31,45 +35,43 @@ if TYPE_CHECKING:
     from .network import PlannerNet
     from .onnx_backend import OnnxNetwork
 
-#: Statuses of a :class:`PlanResult` (the refiner's own are ``optimizer.REFINE_STATUSES``).
-PLAN_STATUSES = ("refined", "refine_failed", "network")
-
-
-@dataclass(frozen=True)
-class PlannerOptions:
-    """Checks and behaviour of :class:`Planner`.
-
-    ``min_goal_distance`` [m]: closer goals are refused (the paper drops tasks under 5 m; the
-    construction needs room to turn); ``check_endpoints``: refuse starts and goals whose footprint
-    touches an obstacle or leaves the map (exact geometry); ``samples``: poses returned in
-    ``PlanResult.poses``; ``workers``: processes :meth:`Planner.plan_batch` refines with;
-    ``torch_threads``: torch's intra-op threads, set process-wide once when the :class:`Planner` is
-    built with the torch backend (``None`` leaves them alone; one scenario is too small to split, so 1 is
-    fastest).
-    """
-
-    min_goal_distance: float = 2.0
-    check_endpoints: bool = True
-    samples: int = 256
-    workers: int = 2
-    torch_threads: int | None = 1
+__all__ = ["PLAN_STATUSES", "PlanResult", "Planner", "PlannerOptions"]
 
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """One plan, in the caller's frame.
 
-    ``path``: the refined path when ``status == "refined"``, else the network's path;
-    ``poses``: ``path`` sampled, (M, 4) rows x [m], y [m], theta [rad], kappa [1/m];
-    ``network_path``: the network's seed; ``status``: ``refined``, ``refine_failed`` (the optimizer
-    did not solve; ``path`` is the network's) or ``network`` (``refine=False``);
-    ``refine_status``: the optimizer's own status (``None`` without refinement); ``iterations``:
-    IPOPT iterations; ``feasible``/``reasons``: the exact checker's verdict on ``path`` when
-    ``check=True`` (``None`` otherwise); timings in milliseconds of wall time: ``network_ms``
-    (window resampling, inference and spline construction), ``refine_ms``, ``total_ms``.
+    Status (``status``, one of :data:`PLAN_STATUSES`)
+        ``refined``: a refined spline verified on the caller's cells (``seed_source``: ``network[k]``, the
+        k-th hypothesis, or ``search``); ``search_only``: the fallback search's path, which refinement
+        could not improve (``path`` is None, ``poses`` is the plan, ``g1`` True where its curvature
+        jumps); ``failed``: nothing feasible within the budget (``path``: the best attempt,
+        ``feasible=False``, ``reasons`` say why); ``network``: ``refine=False``, the first hypothesis,
+        unverified.
+    The plan
+        ``path``: the spline the status refers to (see above); ``poses`` (M, 4): x [m], y [m], theta [rad],
+        kappa [1/m] along the plan (``PlannerOptions.samples`` samples of ``path``, or the search's poses
+        at most 0.1 m apart); :attr:`plan`: what to drive or judge (``path``, else ``poses``);
+        ``network_path``: the first hypothesis; ``hypotheses`` / ``scores``: every hypothesis of the
+        network (caller's frame) and its score (NaN for a network without scores); ``refined_path``:
+        the refiner's output of the attempt the status comes from (the solved one, or the best failed one;
+        None without refinement); ``refine_status``: that attempt's optimizer status; ``iterations``:
+        IPOPT iterations over all attempts; ``attempts``: every refinement
+        (:class:`~nnwarmstart.planning.Attempt`); ``search_status``: the search's (``not_run`` when a
+        hypothesis was solved).
+    The verdict
+        ``feasible``/``reasons``: the independent exact checker's verdict on the plan with ``check=True``;
+        without it ``feasible`` is None, except for ``failed`` (False, with the pipeline's reasons).
+    Time
+        ``budget_ms``: the CPU-time budget the plan ran under; ``stage_ms``: CPU time [ms] of the calling
+        thread (the budget's clock; for ``plan_batch`` the worker's from ``refine_network`` on) per stage:
+        ``prepare``, ``network``, ``refine_network``, ``search``, ``refine_search``, ``total``; wall times
+        [ms]: ``network_ms`` (input checks, window, inference), ``refine_ms`` (everything after the
+        network), ``total_ms``.
     """
 
-    path: BSplinePath
+    path: BSplinePath | None
     poses: np.ndarray
     network_path: BSplinePath
     status: str
@@ -81,13 +83,33 @@ class PlanResult:
     refine_ms: float
     total_ms: float
     refined_path: BSplinePath | None = field(default=None, repr=False)
+    seed_source: str | None = None
+    g1: bool = False
+    hypotheses: tuple[BSplinePath, ...] = field(default=(), repr=False)
+    scores: tuple[float, ...] = ()
+    attempts: tuple[Attempt, ...] = field(default=(), repr=False)
+    search_status: str = "not_run"
+    stage_ms: dict[str, float] = field(default_factory=dict)
+    budget_ms: float = math.nan
 
     @property
     def ok(self) -> bool:
-        """True when the path was refined and verified on the caller's grid (exact footprint rectangle
-        against its own cells, curvature; see ``optimizer.refine``), and, if checked, judged feasible.
-        Never True for an unverified path (``status="network"`` or ``"refine_failed"``)."""
-        return self.status == "refined" and self.feasible is not False
+        """True for a plan the pipeline guarantees feasible by the exact rule on the caller's cells
+        (``refined``, ``search_only``) that the checker, if asked, did not reject; never for ``failed``
+        or an unverified ``network`` path."""
+        return self.status in ("refined", "search_only") and self.feasible is not False
+
+    @property
+    def plan(self) -> BSplinePath | np.ndarray:
+        """The plan in the form the exact checker judges: ``path``, or the search's poses (``search_only``)."""
+        return self.poses if self.path is None else self.path
+
+    @property
+    def length(self) -> float:
+        """Arc length of the plan [m]."""
+        if self.path is not None:
+            return float(self.path.length)
+        return float(np.sum(np.hypot(*np.diff(self.poses[:, :2], axis=0).T)))
 
     def to_ros_path(self, frame_id: str, stamp: Any = 0.0, frame: Pose | None = None) -> Any:
         """``poses`` as a ``nav_msgs/msg/Path``-shaped structure (:func:`nnwarmstart.ros.to_ros_path`)."""
@@ -96,24 +118,13 @@ class PlanResult:
         return to_ros_path(self, frame_id, stamp, frame)
 
 
-@dataclass(frozen=True)
-class _Prepared:
-    grid: OccupancyGrid
-    start: Pose
-    goal: Pose
-    local: OccupancyGrid
-    goal_local: Pose
-    prep_ms: float
-    crop: OccupancyGrid
-
-
 class Planner:
-    """Neural warm start + refinement for one vehicle. Build once, call :meth:`plan` many times.
+    """Neural warm start + refinement + fallback search for one vehicle. Build once, call :meth:`plan` often.
 
     Thread-safe: :meth:`plan` and :meth:`plan_batch` may run on several threads at once (the network
-    is shared under ``torch.inference_mode``; the refiner checks out one IPOPT instance per call).
-    :meth:`plan_batch` starts persistent worker processes on first use: :meth:`close` them, or use the
-    planner as a context manager (``with Planner.default() as planner: ...``).
+    is shared under ``torch.inference_mode``; the refiner checks out one IPOPT instance per call; the
+    search holds no shared state). :meth:`plan_batch` starts persistent worker processes on first use:
+    :meth:`close` them, or use the planner as a context manager (``with Planner.default() as planner: ...``).
     """
 
     def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
@@ -137,6 +148,7 @@ class Planner:
             import torch
 
             torch.set_num_threads(int(self.options.torch_threads))
+        self.pipeline = Pipeline(self.refiner, self.vehicle, self.options)
         from .workers import RefinePools
 
         self._pools = RefinePools(self.vehicle, self.refiner.config, self.options)
@@ -157,68 +169,47 @@ class Planner:
         """The paper's car, the bundled network weights and the default refiner."""
         return cls(options=options)
 
-    # ------------------------------------------------------------------ checks
-    def _prepare(self, grid: Any, start: Any, goal: Any) -> _Prepared:
-        t0 = time.perf_counter()
-        if not isinstance(grid, OccupancyGrid):
-            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        start = as_pose(start, "start")
-        goal = as_pose(goal, "goal")
-        for name, pose in (("start", start), ("goal", goal)):
-            if not grid.contains([pose.xy])[0]:
-                xmin, xmax, ymin, ymax = grid.extent
-                raise PoseError(f"{name} ({pose.x:.2f}, {pose.y:.2f}) is off the map "
-                                f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]")
-        g = local_goal(start, goal)
-        dist = math.hypot(g.x, g.y)
-        if dist < self.options.min_goal_distance:
-            raise GoalError(f"goal is {dist:.2f} m from the start; at least {self.options.min_goal_distance} m is needed")
-        if not footprint_in_window(self.vehicle.corners(np.array([g.x, g.y, g.theta]))):
-            x0, x1, y0, y1 = LOCAL_EXTENT
-            raise GoalError(f"goal footprint leaves the local window (x in [{x0}, {x1}] m, y in [{y0}, {y1}] m "
-                            f"in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
-        # the user's cells under the window: both end footprints lie inside it (the goal's was checked above,
-        # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
-        # on ``grid``, and nothing here scans the whole map
-        crop = window_crop(grid, start)
-        if self.options.check_endpoints:
-            for name, pose in (("start", start), ("goal", goal)):
-                corners = self.vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
-                if crop.rectangle_collides(corners):
-                    where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
-                    raise PoseError(f"{name} footprint {where}")
-        at_origin = start.x == 0.0 and start.y == 0.0 and start.theta == 0.0
-        local = grid if at_origin and is_local_window(grid) else grid.local(start)
-        return _Prepared(grid, start, goal, local, g, (time.perf_counter() - t0) * 1e3, crop)
-
     # ------------------------------------------------------------------ planning
+    def _front(self, grid: Any, start: Any, goal: Any) -> tuple[Problem, tuple[Seed, ...], float, float]:
+        """Input checks, window, network: (problem, seeds, their CPU ms, their wall ms)."""
+        t0, c0 = time.perf_counter(), time.thread_time()
+        problem = prepare(grid, start, goal, self.vehicle, self.options)
+        seeds = network_seeds(self.network, problem)
+        return problem, seeds, (time.thread_time() - c0) * 1e3, (time.perf_counter() - t0) * 1e3
+
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
-             time_limit_ms: float | None = None, check: bool = False) -> PlanResult:
+             time_limit_ms: float | None = None, check: bool = False,
+             budget_ms: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
 
-        ``refine=False`` returns the network's path alone; ``time_limit_ms`` bounds the refinement
-        (default: the refiner's configured limit); ``check=True`` also judges the returned path with the
-        independent exact checker (``eval``) on ``grid``'s own cells around the path. The network sees the
-        start's conservative window; the refinement and its exact verification use ``grid`` itself (its
-        cells under the window, in its frame). Bad input raises a typed error; a failed refinement does not.
+        ``budget_ms``: CPU time of the calling thread for the whole plan (default
+        ``PlannerOptions.budget_ms``); ``time_limit_ms`` caps each refinement (default
+        ``PlannerOptions.refine_ms``); ``refine=False`` returns the network's first hypothesis alone
+        (status ``network``); ``check=True`` also judges the plan with the independent exact checker
+        (``eval``) on ``grid``'s own cells around it (outside the budget). The network sees the start's
+        conservative window; refinement, its verification and the search use ``grid``'s own cells under
+        the window, in its frame. Bad input raises a typed error; a plan that fails does not.
         """
         t0 = time.perf_counter()
-        prep = self._prepare(grid, start, goal)
-        t1 = time.perf_counter()
-        seed_local = self.network.plan_local(prep.local, prep.goal_local, prep.start.kappa)
-        network_ms = prep.prep_ms + (time.perf_counter() - t1) * 1e3
-        refined = self._refine(prep, seed_local, time_limit_ms) if refine else None
-        return self._finish(prep, seed_local, refined, network_ms, check, t0)
+        budget = self._budget(budget_ms)
+        problem, seeds, front_cpu, front_ms = self._front(grid, start, goal)
+        outcome = None
+        if refine:
+            outcome = self.pipeline.run(problem, seeds, front_cpu, budget, self._limit(time_limit_ms))
+        return self._finish(problem, seeds, outcome, front_cpu, front_ms, budget, check, t0)
 
     def plan_batch(self, problems: Sequence[tuple[OccupancyGrid, Pose, Pose]], refine: bool = True,
                    time_limit_ms: float | None = None, check: bool = False,
-                   workers: int | None = None) -> list[PlanResult]:
-        """Plan many ``(grid, start, goal)`` problems: the network in this process, refinement on ``workers``
-        persistent processes (default ``PlannerOptions.workers``; 1 refines here).
+                   workers: int | None = None, budget_ms: float | None = None) -> list[PlanResult]:
+        """Plan many ``(grid, start, goal)`` problems: input checks and the network in this process, the rest
+        of the pipeline on ``workers`` persistent processes (default ``PlannerOptions.workers``; 1 runs it
+        here).
 
-        Results equal those of :meth:`plan` called one by one (timings aside). The workers start on the
+        Results have the statuses of :meth:`plan` called one by one, each under its own budget (its
+        input checks and network as measured here, the rest in the worker). The workers start on the
         first call with that many workers (seconds: each builds the refiner once) and stay until
-        :meth:`close`; each job carries the local window, start, goal and seed, not the whole grid.
+        :meth:`close`; each job carries the crop of the caller's cells, the poses and the hypotheses,
+        not the whole grid.
         """
         problems = list(problems)
         for k, prob in enumerate(problems):
@@ -226,51 +217,77 @@ class Planner:
                 raise InputError(f"problem {k} must be a (grid, start, goal) tuple")
         if not problems:
             return []
-        preps = [self._prepare(*prob) for prob in problems]
-        seeds, net_ms = [], []
-        for p in preps:
-            t1 = time.perf_counter()
-            seeds.append(self.network.plan_local(p.local, p.goal_local, p.start.kappa))
-            net_ms.append(p.prep_ms + (time.perf_counter() - t1) * 1e3)
-        refined: list[Any] = [None] * len(preps)
+        budget, limit = self._budget(budget_ms), self._limit(time_limit_ms)
+        fronts = [self._front(*prob) for prob in problems]
+        outcomes: list[Outcome | None] = [None] * len(fronts)
         if refine:
             n = max(1, min(int(self.options.workers if workers is None else workers), os.cpu_count() or 1))
-            jobs = list(zip(preps, seeds))
+            jobs = [(p, s, cpu) for p, s, cpu, _ in fronts]
             if n == 1 or len(jobs) == 1:
-                refined = [self._refine(p, s, time_limit_ms) for p, s in jobs]
+                outcomes = [self.pipeline.run(p, s, cpu, budget, limit) for p, s, cpu in jobs]
             else:
-                refined = self._pools.refine(jobs, time_limit_ms, n)
-        return [self._finish(p, s, r, ms, check, None) for p, s, r, ms in zip(preps, seeds, refined, net_ms)]
+                outcomes = self._pools.run(jobs, budget, limit, n)
+        return [self._finish(p, s, o, cpu, ms, budget, check, None) for (p, s, cpu, ms), o in zip(fronts, outcomes)]
 
-    def _refine(self, prep: _Prepared, seed_local: BSplinePath, time_limit_ms: float | None) -> Any:
-        """Refine the network's seed on the caller's own cells (``prep.crop``), in the caller's frame."""
-        return self.refiner.refine(prep.crop, prep.start, prep.goal, seed_local.transformed(prep.start),
-                                   **({} if time_limit_ms is None else {"time_limit_ms": time_limit_ms}))
+    def _budget(self, budget_ms: float | None) -> float:
+        if budget_ms is None:
+            return self.options.budget_ms
+        b = check_finite_scalar(budget_ms, "budget_ms")
+        if b <= 0:
+            raise InputError(f"budget_ms must be positive, got {budget_ms}")
+        return b
 
-    def _finish(self, prep: _Prepared, seed_local: BSplinePath, refined: Any, network_ms: float,
-                check: bool, t0: float | None) -> PlanResult:
-        seed_world = seed_local.transformed(prep.start)
-        refined_world = None
-        if refined is None:
-            status, path, refine_status, iters, refine_ms = "network", seed_world, None, 0, 0.0
+    @staticmethod
+    def _limit(time_limit_ms: float | None) -> float | None:
+        if time_limit_ms is None:
+            return None
+        v = check_finite_scalar(time_limit_ms, "time_limit_ms")
+        if v <= 0:
+            raise InputError(f"time_limit_ms must be positive, got {time_limit_ms}")
+        return v
+
+    def _finish(self, problem: Problem, seeds: tuple[Seed, ...], outcome: Outcome | None, front_cpu: float,
+                front_ms: float, budget: float, check: bool, t0: float | None) -> PlanResult:
+        first = seeds[0].path
+        stage = {"prepare": problem.prepare_ms, "network": front_cpu - problem.prepare_ms}
+        if outcome is None:
+            status, path, poses, source, g1 = "network", first, None, seeds[0].source, False
+            attempts: tuple[Attempt, ...] = ()
+            search_status, reasons = "not_run", ()
+            stage["total"] = front_cpu
         else:
-            refined_world = refined.path
-            refine_status, iters, refine_ms = refined.status, int(refined.iterations), float(refined.total_ms)
-            status, path = ("refined", refined_world) if refined.solved else ("refine_failed", seed_world)
-        poses = path.sample(self.options.samples).poses
-        feasible, reasons = None, ()
-        total_ms = network_ms + refine_ms if t0 is None else (time.perf_counter() - t0) * 1e3
+            status, path, poses, source, g1 = (outcome.status, outcome.path, outcome.search_poses,
+                                               outcome.seed_source, outcome.g1)
+            attempts, search_status, reasons = outcome.attempts, outcome.search_status, outcome.reasons
+            stage.update(outcome.stage_ms)
+            stage["total"] = outcome.cpu_ms
+        if path is not None:
+            poses = path.sample(self.options.samples).poses
+        # the attempt the status comes from: the solved one, else the closest to feasible
+        solved = [a for a in attempts if a.solved]
+        chosen = solved[0] if solved else min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation),
+                                              default=None)
+        if t0 is not None:
+            total_ms = (time.perf_counter() - t0) * 1e3
+        else:
+            total_ms = front_ms + (0.0 if outcome is None else outcome.wall_ms)
+        feasible: bool | None = False if status == "failed" else None
         if check:
             from eval.feasibility import check_feasible
 
             xy = poses[:, :2]
             reach = self.vehicle.length + 1.0  # every footprint lies within this of its pose
-            around = crop_grid(prep.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
-                                           xy[:, 1].min() - reach, xy[:, 1].max() + reach))
-            verdict = check_feasible(path, around, self.vehicle, prep.start, prep.goal)
-            feasible, reasons = verdict.ok, verdict.reasons
-        return PlanResult(path, poses, seed_world, status, refine_status, iters, feasible, reasons,
-                          network_ms, refine_ms, total_ms, refined_world)
+            around = crop_grid(problem.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
+                                              xy[:, 1].min() - reach, xy[:, 1].max() + reach))
+            plan = poses if path is None else path
+            verdict = check_feasible(plan, around, self.vehicle, problem.start, problem.goal)
+            feasible, reasons = verdict.ok, (verdict.reasons if status != "failed" or not verdict.reasons
+                                             else tuple(verdict.reasons) + tuple(reasons))
+        return PlanResult(path, poses, first, status, None if chosen is None else chosen.status,
+                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms,
+                          max(total_ms - front_ms, 0.0), total_ms, None if chosen is None else chosen.path,
+                          source, g1, tuple(s.path for s in seeds), tuple(s.score for s in seeds), attempts,
+                          search_status, stage, budget)
 
 
 def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:

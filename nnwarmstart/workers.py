@@ -1,18 +1,19 @@
-"""Persistent refinement worker processes for :meth:`nnwarmstart.Planner.plan_batch` (part of the facade).
+"""Persistent worker processes for :meth:`nnwarmstart.Planner.plan_batch` (part of the facade).
 
 A pool is started once per :class:`~nnwarmstart.Planner` and size, and its initializer builds the
 refiner once per worker (a fresh interpreter: ``forkserver`` where the platform has it, else
 ``spawn``; forking a process after torch has started its thread pools is unsafe, and macOS and
-Windows have no ``fork`` default anyway). Workers never import torch. A job carries only what the
-refinement needs: the prepared problem without the caller's grid (the local window or crop, the
-start and goal), the seed's control points and the time limit. The worker runs the same
-``Planner._refine`` as the single-problem path, so both give the same result for the same seed.
-``Planner.close()`` (or leaving ``with Planner(...)``) shuts the pools down.
+Windows have no ``fork`` default anyway). Workers never import torch: the network runs in the caller's
+process, and a job carries what the rest of the pipeline needs: the checked problem without the
+caller's grid or the network's window (:meth:`~nnwarmstart.planning.Problem.for_worker`: the poses and
+the crop of the caller's cells), the network's hypotheses, the CPU time already spent on the plan, the
+budget and the refinement cap. The worker runs the same :class:`~nnwarmstart.planning.Pipeline` as
+:meth:`Planner.plan`, so both give the same statuses. ``Planner.close()`` (or leaving ``with
+Planner(...)``) shuts the pools down.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 import threading
 from concurrent.futures import ProcessPoolExecutor
@@ -21,9 +22,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 if TYPE_CHECKING:
     from optimizer import RefinerConfig
 
-    from .bspline import BSplinePath
     from .footprint import Vehicle
-    from .planner import PlannerOptions
+    from .planning import Outcome, PlannerOptions, Problem, Seed
 
 _WORKER: dict[str, Any] = {}
 
@@ -35,30 +35,18 @@ def _context() -> multiprocessing.context.BaseContext:
 
 
 def _init(vehicle: "Vehicle", config: "RefinerConfig", options: "PlannerOptions") -> None:
-    """Worker initializer: build the refiner (the compiled problem) once for every job of this worker."""
+    """Worker initializer: build the refiner (the compiled problem) and the pipeline once for every job."""
     from optimizer import Refiner
 
-    from .planner import Planner
+    from .planning import Pipeline
 
-    class _RefineOnly(Planner):
-        """A planner that only refines: the worker needs no network (and so never imports torch)."""
-
-        def __init__(self) -> None:
-            self.vehicle, self.refiner, self.options = vehicle, Refiner(vehicle, config), options
-
-    _WORKER["planner"] = _RefineOnly()
+    _WORKER["pipeline"] = Pipeline(Refiner(vehicle, config), vehicle, options)
 
 
-def _job(job: tuple[Any, Any, float | None]) -> Any:
-    """Refine one prepared problem in a worker: ``(prepared problem without the user grid, seed, limit)``."""
-    prep, seed, limit = job
-    return _WORKER["planner"]._refine(prep, seed, limit)
-
-
-def _strip(prep: Any) -> Any:
-    """What a worker needs of a prepared problem: the poses and the crop of the caller's cells under the
-    window (``Planner._refine``), neither the caller's whole grid nor the network's window."""
-    return dataclasses.replace(prep, grid=None, local=None)
+def _job(job: tuple[Any, ...]) -> "Outcome":
+    """Run the pipeline for one problem in a worker: ``(problem, seeds, spent_ms, budget_ms, time_limit_ms)``."""
+    problem, seeds, spent, budget, limit = job
+    return _WORKER["pipeline"].run(problem, seeds, spent, budget, limit)
 
 
 class RefinePools:
@@ -83,11 +71,14 @@ class RefinePools:
                 self._pools[workers] = pool
             return pool
 
-    def refine(self, jobs: Sequence[tuple[Any, "BSplinePath"]], limit: float | None, workers: int) -> list[Any]:
-        """Refine every ``(prepared problem, seed)`` on ``workers`` processes; results in job order."""
+    def run(self, jobs: Sequence[tuple["Problem", tuple["Seed", ...], float]], budget_ms: float,
+            time_limit_ms: float | None, workers: int) -> list["Outcome"]:
+        """Run the pipeline for every ``(problem, seeds, spent_ms)`` on ``workers`` processes; results in
+        job order."""
         pool = self.pool(workers)
         chunk = max(1, len(jobs) // (4 * workers))
-        return list(pool.map(_job, [(_strip(p), s, limit) for p, s in jobs], chunksize=chunk))
+        return list(pool.map(_job, [(p.for_worker(), s, spent, budget_ms, time_limit_ms) for p, s, spent in jobs],
+                             chunksize=chunk))
 
     def close(self) -> None:
         """Stop every worker (waits for running jobs); later use raises :class:`~nnwarmstart.errors.InputError`."""

@@ -1,4 +1,4 @@
-"""``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion."""
+"""``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion, pipeline stages."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
+from ..scenarios.storage import SPLITS
 
-STUDIES = ("warm", "depth", "samples", "knots")
+STUDIES = ("warm", "depth", "samples", "knots", "pipeline")
 
 
 def _ints(text: str) -> list[int]:
@@ -21,16 +22,24 @@ def _ints(text: str) -> list[int]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "ablate", help="ablation studies: warm start, tree depth, optimizer samples, knot insertion",
-        description="Run the ablations on the first --n test scenarios and write ablation.md (a table per study), "
-                    "ablation.json and a plot per study to --out: (1) warm: the refiner from network seeds against "
-                    "the naive phi = 0 seed (iterations, time, success); (2) depth: one small model per tree depth, "
-                    "trained by `nnws train`'s own loop (or taken from --depth-runs if already there); (3) samples: "
-                    "the optimizer's number of curvature and collision samples; (4) knots: knot insertion on or off.")
+        "ablate", help="ablation studies: warm start, tree depth, optimizer samples, knot insertion, pipeline stages",
+        description="Run the ablations on the first --n scenarios of --split (or of --data) and write ablation.md (a "
+                    "table per study), ablation.json and a plot per study to --out: (1) warm: the refiner from network "
+                    "seeds against the naive phi = 0 seed (iterations, time, success); (2) depth: one small model per "
+                    "tree depth, trained by `nnws train`'s own loop (or taken from --depth-runs if already there); "
+                    "(3) samples: the optimizer's number of curvature and collision samples; (4) knots: knot "
+                    "insertion on or off; (5) pipeline: Planner.plan on every scenario, grouped by the stage that "
+                    "ended the plan (hypothesis 1, a later hypothesis, the search seed, the search path alone, "
+                    "failed): the share of problems each ends, their accuracy and what every stage cost them.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results")
     p.add_argument("--studies", default=",".join(STUDIES), help=f"comma-separated subset of {', '.join(STUDIES)}")
-    p.add_argument("--n", type=int, default=200, help="test scenarios per study (default 200)")
-    p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4 (default: bundled weights)")
+    p.add_argument("--n", type=int, default=200, help="scenarios per study (default 200)")
+    p.add_argument("--split", choices=sorted(SPLITS), default="test", help="fixed split to regenerate (default test)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="read the scenarios from this dataset folder (written by `nnws generate`) instead")
+    p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4, 5 (default: bundled weights)")
+    p.add_argument("--budget-ms", type=float, default=None,
+                   help="CPU-time budget per plan for study 5 (default: PlannerOptions.budget_ms)")
     p.add_argument("--samples-values", type=_ints, default=[12, 20, 40, 80],
                    help="optimizer sample counts to compare (default 12,20,40,80)")
     p.add_argument("--knots-values", type=_ints, default=[0, 2, 4], help="extra knots to compare (default 0,2,4)")
@@ -72,12 +81,12 @@ def depth_models(args: argparse.Namespace) -> dict[int, object]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from eval.ablate import depth_study, refiner_variants, warm_start, write_ablation
+    from eval.ablate import depth_study, pipeline_stages, refiner_variants, warm_start, write_ablation
     from optimizer import Refiner, RefinerConfig
 
     from ..footprint import Vehicle
     from ..network import PlannerNet
-    from ..scenarios import SPLITS, generate
+    from ..scenarios import generate, load_split
 
     studies = [s.strip() for s in args.studies.split(",") if s.strip()]
     unknown = [s for s in studies if s not in STUDIES]
@@ -85,15 +94,18 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--studies must name some of {', '.join(STUDIES)}, got {args.studies!r}")
     if args.n < 1:
         raise InputError("--n must be positive")
-    seed, size = SPLITS["test"]
-    scenarios = generate(min(args.n, size), seed)
+    if args.data is not None:
+        scenarios = load_split(args.data, limit=args.n)
+    else:
+        seed, size = SPLITS[args.split]
+        scenarios = generate(min(args.n, size), seed)
     vehicle = Vehicle()
 
     def progress(items):  # noqa: ANN001, ANN202
         return tqdm(items, leave=False, disable=args.quiet)
 
     network = None
-    if any(s in studies for s in ("warm", "samples", "knots")):
+    if any(s in studies for s in ("warm", "samples", "knots", "pipeline")):
         if args.weights is None:
             network = PlannerNet.default()
         else:
@@ -118,7 +130,14 @@ def run(args: argparse.Namespace) -> int:
     if "knots" in studies:
         results["(4) knot insertion"] = refiner_variants(network, refiner, scenarios, vehicle, "extra_knots",
                                                          args.knots_values, progress)
+    if "pipeline" in studies:
+        from ..planner import Planner
+
+        planner = Planner(vehicle, network, refiner)
+        results["(5) pipeline stages"] = pipeline_stages(planner, scenarios, vehicle, progress, args.budget_ms)
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
+                                             "split": None if args.data else args.split,
+                                             "data": None if args.data is None else str(args.data),
                                              "weights": str(args.weights or "bundled"),
                                              "wall_s": time.perf_counter() - t0})
     print((out / "ablation.md").read_text())

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from ..distributed import add_ray_arguments
 
     p = sub.add_parser(
-        "eval", help="compare network, refined and classical planners on the same scenarios",
+        "eval", help="compare network, refined, the whole planner and classical planners on the same scenarios",
         description="Run each method on the same scenarios, judge every plan with the exact feasibility "
                     "checker (docs/design.md §7), print a table like the paper's Table I with a per-category "
                     "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
                 picks.setdefault(r["category"], r["scenario"])
         chosen = list(picks.values())[: args.examples]
         loaded = {k: scenarios[k] if hasattr(scenarios[k], "grid") else scenarios[k].load() for k in chosen}
-        drawn = [n for n in ("network", "refined", "bitstar-dubins", "refined-naive") if n in names][:3]
+        drawn = [n for n in ("network", "planner", "refined", "bitstar-dubins", "refined-naive") if n in names][:3]
         methods = build_methods(tuple(drawn), weights) if drawn else {}
         vehicle = Vehicle()
         plans = []

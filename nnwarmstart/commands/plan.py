@@ -39,8 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "plan", help="plan one maneuver on a map file and write PNG, CSV and JSON",
         description="Plan a forward, curvature-limited path for the car on a map (ROS YAML, PNG or .npy): "
-                    "network warm start in the start's 25.6 m local window, refined by CasADi/IPOPT, judged "
-                    "by the exact checker. Writes plan.png, path.csv and path.json to --out.")
+                    "the network's hypotheses in the start's 25.6 m local window refined by CasADi/IPOPT, a "
+                    "fallback search if none is solved, all within a CPU-time budget, judged by the exact "
+                    "checker. Prints the status (refined, search_only, failed; network with --no-refine) and "
+                    "writes plan.png, path.csv and path.json to --out.")
     p.add_argument("--map", required=True, type=Path,
                    help="map file: ROS map_server .yaml (carries resolution and origin), .png/.pgm image "
                         "(dark = occupied) or .npy boolean array (row 0 = lowest y)")
@@ -55,7 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-refine", action="store_true", help="return the network's path without refinement")
     p.add_argument("--weights", type=Path, default=None,
                    help="network checkpoint written by `nnws train` (default: the bundled weights)")
-    p.add_argument("--samples", type=int, default=256, help="poses written to path.csv (default 256)")
+    p.add_argument("--samples", type=int, default=256,
+                   help="poses written to path.csv for a spline plan (default 256; a search plan keeps its own poses)")
+    p.add_argument("--budget-ms", type=float, default=None,
+                   help="CPU-time budget of the whole plan in ms (default: PlannerOptions.budget_ms, 100)")
     p.set_defaults(func=run)
 
 
@@ -74,15 +79,18 @@ def run(args: argparse.Namespace) -> int:
 
         network = load_model(args.weights)
     planner = Planner(network=network, options=PlannerOptions(samples=args.samples))
-    result = planner.plan(grid, start, goal, refine=not args.no_refine, check=True)
+    result = planner.plan(grid, start, goal, refine=not args.no_refine, check=True, budget_ms=args.budget_ms)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_plan(result, grid, planner.vehicle, start, goal, out)
-    print(f"status: {result.status}" + (f" (optimizer: {result.refine_status}, {result.iterations} iterations)"
-                                        if result.refine_status else ""))
+    source = f" from {result.seed_source}" if result.status in ("refined", "search_only") else ""
+    print(f"status: {result.status}{source}" + (" (G1: curvature jumps)" if result.g1 else "")
+          + (f" (optimizer: {result.refine_status}, {result.iterations} iterations)" if result.refine_status else ""))
     print(f"feasible (exact check): {result.feasible}" + ("" if result.feasible else f" - {'; '.join(result.reasons)}"))
-    print(f"time: network {result.network_ms:.1f} ms, refine {result.refine_ms:.1f} ms, total {result.total_ms:.1f} ms")
-    print(f"length {result.path.length:.2f} m; wrote {out / 'plan.png'}, {out / 'path.csv'}, {out / 'path.json'}")
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items() if k != "total" and v > 0)
+    print(f"time: total {result.total_ms:.1f} ms wall; CPU {result.stage_ms['total']:.1f} of {result.budget_ms:.0f} ms "
+          f"budget ({stages})")
+    print(f"length {result.length:.2f} m; wrote {out / 'plan.png'}, {out / 'path.csv'}, {out / 'path.json'}")
     return 0 if result.feasible else 1
 
 
@@ -105,12 +113,17 @@ def write_plan(result, grid, vehicle, start, goal, out: Path) -> None:  # noqa: 
                                           "control_points": path.control_points.tolist()}
 
     doc = {
-        "status": result.status, "refine_status": result.refine_status, "iterations": result.iterations,
+        "status": result.status, "seed_source": result.seed_source, "g1": result.g1,
+        "refine_status": result.refine_status, "iterations": result.iterations, "search_status": result.search_status,
         "feasible": result.feasible, "reasons": list(result.reasons),
         "timings_ms": {"network": result.network_ms, "refine": result.refine_ms, "total": result.total_ms},
+        "budget_ms": result.budget_ms, "stage_cpu_ms": dict(result.stage_ms),
+        "attempts": [{"source": a.source, "status": a.status, "iterations": a.iterations, "cpu_ms": a.cpu_ms}
+                     for a in result.attempts],
         "start": start.as_array().tolist(), "goal": goal.as_array()[:3].tolist(),
-        "length_m": result.path.length, "path": spline(result.path),
+        "length_m": result.length, "path": spline(result.path),
         "network_path": spline(result.network_path), "refined_path": spline(result.refined_path),
+        "hypotheses": [spline(h) for h in result.hypotheses], "scores": [None if v != v else v for v in result.scores],
         "poses": {"columns": ["x", "y", "theta", "kappa"], "rows": poses.tolist()},
     }
     (out / "path.json").write_text(json.dumps(doc, indent=1))
@@ -118,10 +131,15 @@ def write_plan(result, grid, vehicle, start, goal, out: Path) -> None:  # noqa: 
     plt = use_agg()
     fig, ax = plt.subplots(figsize=(7, 7))
     draw_grid(ax, grid)
-    draw_path(ax, result.network_path.sample(256).poses, vehicle, "tab:blue", "network", footprint_every=None, lw=1.0)
+    for k, h in enumerate(result.hypotheses):
+        draw_path(ax, h.sample(256).poses, vehicle, "tab:blue", "network" if k == 0 else None,
+                  footprint_every=None, lw=1.0 if k == 0 else 0.6)
+    if result.status == "search_only":
+        draw_path(ax, poses, vehicle, "tab:orange", "search (the plan)", footprint_every=2.0)
     if result.refined_path is not None:
-        draw_path(ax, result.refined_path.sample(256).poses, vehicle, "tab:red",
-                  f"refined ({result.refine_status})", footprint_every=2.0)
+        label = f"refined from {result.seed_source}" if result.status == "refined" else f"refinement ({result.refine_status})"
+        draw_path(ax, result.refined_path.sample(256).poses, vehicle, "tab:red", label,
+                  footprint_every=2.0 if result.status != "search_only" else None)
     draw_footprint(ax, start, vehicle, "tab:green", lw=1.5)
     draw_footprint(ax, goal, vehicle, "tab:orange", lw=1.5)
     pad = 4.0

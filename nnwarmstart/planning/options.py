@@ -1,0 +1,65 @@
+"""Options of :class:`nnwarmstart.Planner`: input checks, the CPU-time budget and how the pipeline spends it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import InputError, check_finite_scalar
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Checks and behaviour of :class:`~nnwarmstart.Planner`.
+
+    Checks and output
+        ``min_goal_distance`` [m]: closer goals are refused (the paper drops tasks under 5 m; the
+        construction needs room to turn); ``check_endpoints``: refuse starts and goals whose footprint
+        touches an obstacle or leaves the map (exact geometry); ``samples``: poses returned in
+        ``PlanResult.poses`` for a spline; ``workers``: processes :meth:`~nnwarmstart.Planner.plan_batch`
+        plans with; ``torch_threads``: torch's intra-op threads, set process-wide once when the planner
+        is built with the torch backend (``None`` leaves them alone; one scenario is too small to split,
+        so 1 is fastest, and with 1 the network's time counts in the budget below).
+    The budget (CPU time of the calling thread, ``time.thread_time``: another process or thread does not
+    make a plan fail; docs/design.md §12)
+        ``budget_ms``: the whole :meth:`~nnwarmstart.Planner.plan` (input checks, network, refinements,
+        search; not ``check=True``); ``refine_ms``: the most any one refinement may take;
+        ``search_share``: the share of the budget kept for the search stage (the hypotheses are
+        refined until ``(1 - search_share) budget_ms`` has passed); ``stop_margin_ms``: how long before
+        a stage's end a refinement is told to stop (IPOPT finishes its iteration, then the exact
+        verification runs: about 6 ms, ``benchmarks/bench_deadline.py``); ``min_refine_ms``: a
+        refinement is not started with less time than this; ``distinct_m``: a hypothesis whose
+        control points all lie within this distance [m] of a hypothesis already refined is skipped
+        (a near copy fails the same way). The defaults: on the test split every refinement of a
+        network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
+        finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
+    """
+
+    min_goal_distance: float = 2.0
+    check_endpoints: bool = True
+    samples: int = 256
+    workers: int = 2
+    torch_threads: int | None = 1
+    budget_ms: float = 100.0
+    refine_ms: float = 40.0
+    search_share: float = 0.4
+    stop_margin_ms: float = 6.0
+    min_refine_ms: float = 4.0
+    distinct_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("budget_ms", "refine_ms", "stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance"):
+            v = check_finite_scalar(getattr(self, name), f"PlannerOptions.{name}")
+            if v < 0 or (v == 0 and name in ("budget_ms", "refine_ms")):
+                raise InputError(f"PlannerOptions.{name} must be {'positive' if name in ('budget_ms', 'refine_ms') else '>= 0'}, got {v}")
+            object.__setattr__(self, name, v)
+        share = check_finite_scalar(self.search_share, "PlannerOptions.search_share")
+        if not 0.0 <= share < 1.0:
+            raise InputError(f"PlannerOptions.search_share must lie in [0, 1), got {share}")
+        object.__setattr__(self, "search_share", share)
+        for name in ("samples", "workers"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "samples" else 1):
+                raise InputError(f"PlannerOptions.{name} must be an integer >= {2 if name == 'samples' else 1}, got {v!r}")
+        t = self.torch_threads
+        if t is not None and (isinstance(t, bool) or not isinstance(t, int) or t < 1):
+            raise InputError(f"PlannerOptions.torch_threads must be None or an integer >= 1, got {t!r}")

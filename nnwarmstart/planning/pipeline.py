@@ -1,0 +1,206 @@
+"""The planning pipeline: every stage under one CPU-time budget, and the decision (docs/design.md §12).
+
+Order, cheapest first
+    1. the network's hypotheses, refined in score order (``network[0]``, ``network[1]``, ...) until one
+       is solved; a hypothesis within ``PlannerOptions.distinct_m`` of one already refined is skipped;
+    2. if none is solved: the fallback search (exact rectangle, ``kappa_max``) on the crop of the
+       caller's cells, then its path fitted and refined as a seed (``search``);
+    3. the decision: ``refined`` (a solved refinement; ``seed_source`` says which seed), ``search_only``
+       (the search found a path that refinement could not turn into a solved spline: the search path
+       itself is the plan), or ``failed`` (nothing feasible within the budget: the best attempt is
+       attached, with the reasons).
+The budget
+    ``PlannerOptions.budget_ms`` of CPU time of the calling thread (``time.thread_time``), counted from
+    the start of ``Planner.plan`` (input checks and network included; ``spent_ms`` carries them into
+    :meth:`Pipeline.run`). The hypotheses may use the budget up to ``(1 - search_share)`` of it, the rest
+    is the search stage's; every refinement is capped at ``refine_ms`` and told to stop
+    ``stop_margin_ms`` before its stage ends (the refiner's deadline callback: any limit costs nothing,
+    ``optimizer.refine``); the search gets what is left of the budget and checks its clock at every
+    expansion. A plan therefore ends within a few ms of the budget (one IPOPT iteration, the exact
+    verification, a search expansion); ``tests/test_pipeline.py`` holds it to the budget + 10 ms.
+Why nothing but ``failed`` can be infeasible
+    ``refined`` needs the refiner's ``solved``: IPOPT converged and the exact footprint rectangle,
+    grown to cover the sweep between poses, passed a zero-tolerance test against the caller's cells
+    (``Refiner._verify``). ``search_only`` needs a found search path (exact rectangle grown by 0.03 m
+    against the cells, whole motions covered) that also passes
+    :func:`~nnwarmstart.planning.seeds.search_path_reasons` (ends, spacing, forward motion, arcs,
+    curvature). Neither pays the independent checker (``eval``), which ``check=True`` adds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from ..bspline import BSplinePath
+from ..footprint import Vehicle
+from ..search import SearchConfig, SearchResult
+from .options import PlannerOptions
+from .problem import Problem
+from .seeds import Seed, fit_search_seed, search_path_reasons, search_stage
+
+if TYPE_CHECKING:
+    from optimizer import RefineResult, Refiner
+
+#: Statuses of a plan: the pipeline's three, and ``network`` for ``refine=False``.
+PLAN_STATUSES = ("refined", "search_only", "failed", "network")
+
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One refinement the pipeline ran: ``source`` of its seed (``network[k]`` or ``search``), the refiner's
+    ``status`` and ``iterations``, its CPU time ``cpu_ms`` (the budget's clock), the time limit it was
+    given ``limit_ms``, the refiner's ``clearance_violation`` [m of arc] and ``curvature_violation``
+    [1/m], and its ``path`` (caller's frame; the seed after an error)."""
+
+    source: str
+    status: str
+    iterations: int
+    cpu_ms: float
+    limit_ms: float
+    clearance_violation: float
+    curvature_violation: float
+    path: BSplinePath
+
+    @property
+    def solved(self) -> bool:
+        return self.status == "solved"
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """What :meth:`Pipeline.run` decided, in the caller's frame.
+
+    ``status``: ``refined``, ``search_only`` or ``failed``; ``path``: the solved spline (``refined``), the
+    best attempt's spline (``failed``; the first hypothesis when nothing was refined) or None
+    (``search_only``); ``search_poses`` (M, 4): the search's path when it found one (the plan itself for
+    ``search_only``); ``g1``: the search path's curvature jumps (it is G1, not G2); ``seed_source``:
+    where the plan's seed came from (``network[k]``, ``search``; for ``failed`` the best attempt's);
+    ``attempts``: every refinement in order; ``search_status``: the search's status (``found``,
+    ``no_path``, ``time_limit``), ``not_run`` or ``blocked`` (an end within the search's margin of an
+    obstacle); ``reasons``: why a ``failed`` plan failed (empty otherwise); ``stage_ms``: CPU time [ms]
+    of each stage run here (``refine_network``, ``search``, ``refine_search``); ``cpu_ms``: CPU time of
+    the whole plan, ``spent_ms`` included; ``wall_ms``: wall time of :meth:`Pipeline.run` alone.
+    """
+
+    status: str
+    path: BSplinePath | None
+    search_poses: np.ndarray | None
+    g1: bool
+    seed_source: str | None
+    attempts: tuple[Attempt, ...]
+    search_status: str
+    reasons: tuple[str, ...]
+    stage_ms: dict[str, float]
+    cpu_ms: float
+    wall_ms: float
+
+
+def _describe(a: Attempt) -> str:
+    """One line on a failed refinement: its status and how far its path is from feasible."""
+    parts = [f"{a.source}: refinement {a.status} after {a.iterations} iterations ({a.cpu_ms:.0f} ms)"]
+    if math.isfinite(a.clearance_violation) and a.clearance_violation > 0:
+        parts.append(f"footprint in collision or off the map over {a.clearance_violation:.2f} m of arc")
+    if math.isfinite(a.curvature_violation) and a.curvature_violation > 1e-4:
+        parts.append(f"curvature {a.curvature_violation:.3f} 1/m above kappa_max")
+    return ", ".join(parts)
+
+
+class Pipeline:
+    """The stages after the network, for one refiner and vehicle; thread-safe (it holds no per-call state).
+
+    :meth:`run` takes the checked problem and the network's seeds, so a worker process that never runs
+    the network (``nnwarmstart.workers``) runs exactly the same stages as :meth:`Planner.plan`."""
+
+    def __init__(self, refiner: "Refiner", vehicle: Vehicle, options: PlannerOptions,
+                 search_config: SearchConfig | None = None) -> None:
+        self.refiner, self.vehicle, self.options = refiner, vehicle, options
+        self.search_config = SearchConfig() if search_config is None else search_config
+
+    def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
+            time_limit_ms: float | None = None) -> Outcome:
+        """Refine ``seeds`` in order, then the search seed, within ``budget_ms`` (default
+        ``PlannerOptions.budget_ms``) of CPU time of which ``spent_ms`` is already gone (input checks,
+        network); ``time_limit_ms`` caps each refinement (default ``PlannerOptions.refine_ms``)."""
+        opt = self.options
+        budget = opt.budget_ms if budget_ms is None else float(budget_ms)
+        cap = opt.refine_ms if time_limit_ms is None else float(time_limit_ms)
+        t0, w0 = time.thread_time(), time.perf_counter()
+
+        def elapsed() -> float:
+            return spent_ms + (time.thread_time() - t0) * 1e3
+
+        stage = {"refine_network": 0.0, "search": 0.0, "refine_search": 0.0}
+        attempts: list[Attempt] = []
+        tried: list[np.ndarray] = []
+        hyp_end = (1.0 - opt.search_share) * budget
+        for seed in seeds:
+            limit = min(cap, hyp_end - elapsed() - opt.stop_margin_ms)
+            if limit < opt.min_refine_ms:
+                break
+            cp = seed.path.control_points
+            if any(c.shape == cp.shape and np.max(np.abs(c - cp)) <= opt.distinct_m for c in tried):
+                continue
+            tried.append(cp)
+            a = self._refine(problem, seed, limit)
+            attempts.append(a)
+            stage["refine_network"] += a.cpu_ms
+            if a.solved:
+                return self._outcome(w0, "refined", a.path, None, False, a.source, attempts, "not_run", (), stage, elapsed())
+        ts = time.thread_time()
+        search_budget = budget - elapsed() - 1.0
+        found: SearchResult | None = None
+        search_status, search_reason = "not_run", "no budget left for the search"
+        if search_budget > 0:
+            result, why = search_stage(problem, self.vehicle, search_budget, self.search_config)
+            if result is None:
+                search_status, search_reason = "blocked", why
+            else:
+                search_status = result.status
+                search_reason = {"no_path": "no path exists in the search region (or the lattice was exhausted)",
+                                 "time_limit": f"out of budget after {result.expansions} expansions"}.get(result.status, "")
+                if result.found:
+                    problems = search_path_reasons(result.poses, problem.start, problem.goal, self.vehicle)
+                    if problems:
+                        search_status, search_reason = "rejected", "; ".join(problems)
+                    else:
+                        found = result
+        stage["search"] = (time.thread_time() - ts) * 1e3
+        if found is not None:
+            limit = min(cap, budget - elapsed() - opt.stop_margin_ms)
+            if limit >= opt.min_refine_ms:
+                seed = Seed("search", fit_search_seed(found, problem, self.refiner.config), math.nan)
+                a = self._refine(problem, seed, limit)
+                attempts.append(a)
+                stage["refine_search"] = a.cpu_ms
+                if a.solved:
+                    return self._outcome(w0, "refined", a.path, found.poses, False, "search", attempts, search_status,
+                                         (), stage, elapsed())
+            return self._outcome(w0, "search_only", None, found.poses, found.g1, "search", attempts, search_status, (),
+                                 stage, elapsed())
+        reasons = tuple(_describe(a) for a in attempts) + (f"search: {search_status}: {search_reason}",)
+        if attempts:
+            best = min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
+            path, source = best.path, best.source
+        else:
+            path, source = seeds[0].path, seeds[0].source
+        return self._outcome(w0, "failed", path, None, False, source, attempts, search_status, reasons, stage, elapsed())
+
+    def _refine(self, problem: Problem, seed: Seed, limit_ms: float) -> Attempt:
+        """Refine one seed on the problem's crop with a time limit [ms] (the refiner's deadline)."""
+        t = time.thread_time()
+        r: RefineResult = self.refiner.refine(problem.crop, problem.start, problem.goal, seed.path,
+                                              time_limit_ms=limit_ms)
+        return Attempt(seed.source, r.status, int(r.iterations), (time.thread_time() - t) * 1e3, float(limit_ms),
+                       float(r.clearance_violation), float(r.curvature_violation), r.path)
+
+    @staticmethod
+    def _outcome(w0: float, status: str, path: BSplinePath | None, poses: np.ndarray | None, g1: bool, source: str | None,
+                 attempts: list[Attempt], search_status: str, reasons: tuple[str, ...], stage: dict[str, float],
+                 cpu_ms: float) -> Outcome:
+        return Outcome(status, path, poses, bool(g1), source, tuple(attempts), search_status, reasons, dict(stage),
+                       float(cpu_ms), (time.perf_counter() - w0) * 1e3)
