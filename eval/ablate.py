@@ -141,6 +141,8 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
 
     def cell(k: str, v: Any) -> str:
         if isinstance(v, float):
+            if v != v:
+                return "-"
             if k in ("solved", "accuracy", "share") or k.endswith("_accuracy") or k.endswith("_solved"):
                 return f"{100 * v:.1f} %"
             return f"{v:.2f}"

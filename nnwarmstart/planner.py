@@ -67,8 +67,9 @@ class PlanResult:
         ``budget_ms``: the CPU-time budget the plan ran under; ``stage_ms``: CPU time [ms] of the calling
         thread (the budget's clock; for ``plan_batch`` the worker's from ``refine_network`` on) per stage:
         ``prepare``, ``network``, ``refine_network``, ``search``, ``refine_search``, ``total``; wall times
-        [ms]: ``network_ms`` (input checks, window, inference), ``refine_ms`` (everything after the
-        network), ``total_ms``.
+        [ms]: ``network_ms`` (input checks, window, inference), ``refine_ms`` (the pipeline after the
+        network: refinements and search; 0 with ``refine=False``), ``total_ms`` (the whole call, ``check``
+        included; for ``plan_batch`` the sum of the two).
     """
 
     path: BSplinePath | None
@@ -267,10 +268,8 @@ class Planner:
         solved = [a for a in attempts if a.solved]
         chosen = solved[0] if solved else min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation),
                                               default=None)
-        if t0 is not None:
-            total_ms = (time.perf_counter() - t0) * 1e3
-        else:
-            total_ms = front_ms + (0.0 if outcome is None else outcome.wall_ms)
+        rest_ms = 0.0 if outcome is None else outcome.wall_ms
+        total_ms = front_ms + rest_ms if t0 is None else (time.perf_counter() - t0) * 1e3
         feasible: bool | None = False if status == "failed" else None
         if check:
             from eval.feasibility import check_feasible
@@ -284,8 +283,7 @@ class Planner:
             feasible, reasons = verdict.ok, (verdict.reasons if status != "failed" or not verdict.reasons
                                              else tuple(verdict.reasons) + tuple(reasons))
         return PlanResult(path, poses, first, status, None if chosen is None else chosen.status,
-                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms,
-                          max(total_ms - front_ms, 0.0), total_ms, None if chosen is None else chosen.path,
+                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms, rest_ms, total_ms, None if chosen is None else chosen.path,
                           source, g1, tuple(s.path for s in seeds), tuple(s.score for s in seeds), attempts,
                           search_status, stage, budget)
 

@@ -44,20 +44,21 @@ def test_threads_equal_sequential():
 
         planner = Planner.default()
         LIMIT = 20000.0  # generous: every solve ends on convergence or the iteration cap, never on the clock
+        BUDGET = 100000.0
         order = [[(7 * k + i) % len(problems) for i in range(30)] for k in range(4)]
 
         def key(r):
-            return (r.status, r.refine_status, r.iterations, r.path.control_points.tobytes(),
+            return (r.status, r.seed_source, r.refine_status, r.iterations, r.poses.tobytes(),
                     r.network_path.control_points.tobytes())
 
-        sequential = [[key(planner.plan(*problems[j], time_limit_ms=LIMIT)) for j in seq] for seq in order]
+        sequential = [[key(planner.plan(*problems[j], time_limit_ms=LIMIT, budget_ms=BUDGET)) for j in seq] for seq in order]
         threaded = [[None] * 30 for _ in order]
         errors = []
 
         def work(k):
             try:
                 for i, j in enumerate(order[k]):
-                    threaded[k][i] = key(planner.plan(*problems[j], time_limit_ms=LIMIT))
+                    threaded[k][i] = key(planner.plan(*problems[j], time_limit_ms=LIMIT, budget_ms=BUDGET))
             except BaseException as exc:
                 errors.append(repr(exc))
 
@@ -70,7 +71,7 @@ def test_threads_equal_sequential():
         diff = sum(a != b for s, t in zip(sequential, threaded) for a, b in zip(s, t))
         assert diff == 0, f"{diff} of 120 plans differ"
         statuses = {s[0] for seq in sequential for s in seq}
-        print("OK", sorted(statuses), "instances", len(planner.refiner._solvers[LIMIT / 1e3]))
+        print("OK", sorted(statuses), "instances", len(planner.refiner._solvers))
     """)
     assert out.startswith("OK"), out
     assert "refined" in out  # the plans are not all trivial failures
@@ -81,14 +82,14 @@ def test_plan_batch_workers_equal_plan():
         import threading
         from nnwarmstart import Planner
 
-        LIMIT = 20000.0
+        LIMIT, BUDGET = 20000.0, 100000.0
         with Planner.default() as planner:
-            single = [planner.plan(*p, time_limit_ms=LIMIT) for p in problems]
-            batch = planner.plan_batch(problems, time_limit_ms=LIMIT, workers=2)
+            single = [planner.plan(*p, time_limit_ms=LIMIT, budget_ms=BUDGET) for p in problems]
+            batch = planner.plan_batch(problems, time_limit_ms=LIMIT, workers=2, budget_ms=BUDGET)
             # a second call reuses the same pool; two threads at once share it without crossing results
             got = {}
             threads = [threading.Thread(target=lambda k=k: got.__setitem__(k, planner.plan_batch(
-                problems[k::2], time_limit_ms=LIMIT, workers=2))) for k in range(2)]
+                problems[k::2], time_limit_ms=LIMIT, workers=2, budget_ms=BUDGET))) for k in range(2)]
             for t in threads:
                 t.start()
             for t in threads:
@@ -99,8 +100,8 @@ def test_plan_batch_workers_equal_plan():
                                    ("thread1", got[1], single[1::2])):
             assert len(results) == len(ref), name
             for a, b in zip(results, ref):
-                assert (a.status, a.refine_status, a.iterations) == (b.status, b.refine_status, b.iterations), name
-                assert (a.path.control_points == b.path.control_points).all(), name
+                assert (a.status, a.seed_source, a.refine_status, a.iterations) == \
+                    (b.status, b.seed_source, b.refine_status, b.iterations), name
                 assert (a.poses == b.poses).all(), name
         try:
             planner.plan_batch(problems[:2], workers=2)
@@ -120,7 +121,7 @@ def test_refiner_threads_equal_sequential_and_pool_stays_bounded():
 
         refiner = Refiner()
         seeds = [tree_path(s, g, np.zeros(14)) for _, s, g in problems[:20]]
-        # two time limits: each has its own instances; both far above any solve here
+        # two time limits, both far above any solve here: the same instances serve both
         jobs = [(k % 20, 20000.0 if k % 3 else 30000.0) for k in range(48)]
 
         def key(r):
@@ -143,9 +144,11 @@ def test_refiner_threads_equal_sequential_and_pool_stays_bounded():
         for t in threads:
             t.join()
         assert threaded == sequential, sum(a != b for a, b in zip(threaded, sequential))
+        before = len(refiner._solvers)
+        assert before <= 4  # one per concurrent call at most
         for limit in range(1, 12):
             refiner.refine(*problems[0], seeds[0], time_limit_ms=1000.0 + limit)
-        assert len(refiner._solvers) <= 8
+        assert len(refiner._solvers) == before  # a new limit builds no instance
         print("OK", sorted({s[0] for s in sequential}))
     """)
     assert "OK" in out and "solved" in out

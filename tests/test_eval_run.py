@@ -22,7 +22,7 @@ def weights(tmp_path_factory):
 @pytest.fixture(scope="module")
 def results(tmp_path_factory, weights):
     out = tmp_path_factory.mktemp("eval")
-    code = main(["eval", "--n", "4", "--methods", "network,refined,refined-naive,reference,bitstar-dubins",
+    code = main(["eval", "--n", "4", "--methods", "network,refined,planner,refined-naive,reference,bitstar-dubins",
                  "--out", str(out), "--weights", str(weights), "--examples", "2", "--quiet"])
     assert code == 0
     return out
@@ -31,15 +31,19 @@ def results(tmp_path_factory, weights):
 def test_eval_writes_summary_csv_table_and_plots(results):
     summary = json.loads((results / "summary.json").read_text())
     methods = summary["methods"]
-    assert list(methods) == ["network", "refined", "refined-naive", "reference", "bitstar-dubins"]
+    assert list(methods) == ["network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins"]
     for name, m in methods.items():
         assert m["n"] == 4 and 0.0 <= m["accuracy"] <= 1.0
         assert set(m["time_ms"]) == {"mean", "std", "median", "p95"}
         assert "by_category" in m and sum(b["n"] for b in m["by_category"].values()) == 4
     assert methods["reference"]["accuracy"] == 1.0  # the generator's paths are feasible by construction
     assert methods["network"]["time_ms"]["median"] > 0
+    # the pipeline falls back on the search where the (untrained) network's seed does not refine
+    assert methods["planner"]["accuracy"] >= methods["refined"]["accuracy"]
     rows = (results / "per_scenario.csv").read_text().splitlines()
-    assert len(rows) == 1 + 4 * 5 and rows[0].startswith("scenario,category,method")
+    assert len(rows) == 1 + 4 * 6 and rows[0].startswith("scenario,category,method")
+    planner_rows = [r.split(",") for r in rows[1:] if r.split(",")[2] == "planner"]
+    assert {r[3] for r in planner_rows} <= {"refined", "search_only", "failed"}
     for name in ("accuracy_vs_time.png", "time_histograms.png", "examples.png"):
         assert (results / name).stat().st_size > 5_000
     assert "| refined |" in (results / "table.md").read_text()
@@ -71,6 +75,22 @@ def test_ablate_small(tmp_path, weights):
     assert len(doc["studies"]["(4) knot insertion"]) == 2
     md = (tmp_path / "ablation.md").read_text().splitlines()
     assert sum(line.startswith("|---") for line in md) == 2
+
+
+def test_ablate_pipeline_stages_add_up(tmp_path):
+    code = main(["ablate", "--out", str(tmp_path), "--n", "6", "--studies", "pipeline", "--quiet"])
+    assert code == 0
+    rows = json.loads((tmp_path / "ablation.json").read_text())["studies"]["(5) pipeline stages"]
+    assert [r["setting"] for r in rows] == ["solved by hypothesis 1", "solved by a later hypothesis",
+                                            "solved from the search seed", "search path only (search_only)",
+                                            "failed", "all"]
+    *stages, everything = rows
+    assert everything["n"] == 6 and sum(r["n"] for r in stages) == 6
+    assert sum(r["share"] for r in stages) == pytest.approx(1.0)
+    assert rows[0]["n"] >= 4 and rows[0]["accuracy"] == 1.0  # the bundled network solves most test problems
+    assert rows[0]["search_ms"] == 0.0 and rows[0]["refine_network_ms"] > 0
+    assert (tmp_path / "5.png").stat().st_size > 5_000
+    assert "| failed |" in (tmp_path / "ablation.md").read_text()
 
 
 def test_reachable_small(tmp_path, weights):

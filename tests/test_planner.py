@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from nnwarmstart import GoalError, InputError, NonFiniteError, OccupancyGrid, Planner, Pose, PoseError
+from nnwarmstart import BSplinePath, GoalError, InputError, NonFiniteError, OccupancyGrid, Planner, Pose, PoseError
 from nnwarmstart.geometry import to_world
+from nnwarmstart.planner import PlannerOptions
 from nnwarmstart.network import PlannerNet
 
 
@@ -17,8 +18,9 @@ def planner():
     from optimizer import Refiner, RefinerConfig
 
     torch.manual_seed(0)
-    # a generous time limit: solves end on convergence or the iteration cap, so results are repeatable
-    return Planner(network=PlannerNet(), refiner=Refiner(config=RefinerConfig(time_limit=5.0)))
+    # a generous budget: solves end on convergence or the iteration cap, so results are repeatable
+    return Planner(network=PlannerNet(), refiner=Refiner(config=RefinerConfig(time_limit=5.0)),
+                   options=PlannerOptions(budget_ms=20000.0, refine_ms=5000.0))
 
 
 @pytest.fixture(scope="module")
@@ -85,12 +87,15 @@ def test_result_is_in_the_callers_frame(planner, world):
     assert isinstance(r.feasible, bool) and (r.feasible or r.reasons)
 
 
-def test_failed_refinement_carries_the_network_path(planner):
+def test_a_wall_across_the_window_fails_with_the_best_attempt_and_reasons(planner):
     grid = OccupancyGrid.empty().with_box(6.0, 7.0, -12.8, 12.8)  # a wall across the whole window
-    r = planner.plan(grid, Pose(0, 0, 0), Pose(12.0, 0.0, 0.0), check=True)
-    assert r.status == "refine_failed" and r.refine_status != "solved"
-    assert r.path is r.network_path or np.allclose(r.path.control_points, r.network_path.control_points)
-    assert r.feasible is False and not r.ok
+    r = planner.plan(grid, Pose(0, 0, 0), Pose(12.0, 0.0, 0.0), check=True, budget_ms=300.0)
+    assert r.status == "failed" and r.refine_status != "solved" and r.search_status == "no_path"
+    assert isinstance(r.path, BSplinePath) and r.refined_path is r.path
+    assert r.feasible is False and not r.ok and r.reasons
+    assert any("network[0]" in line for line in r.reasons) and any(line.startswith("search") for line in r.reasons)
+    unchecked = planner.plan(grid, Pose(0, 0, 0), Pose(12.0, 0.0, 0.0), budget_ms=300.0)
+    assert unchecked.feasible is False and unchecked.reasons and not unchecked.ok
 
 
 def test_batch_equals_single_calls(planner, world):
@@ -102,7 +107,8 @@ def test_batch_equals_single_calls(planner, world):
         single = planner.plan(g, s, goal)
         assert b.status == single.status and b.refine_status == single.refine_status
         np.testing.assert_allclose(b.network_path.control_points, single.network_path.control_points, atol=1e-4)
-        np.testing.assert_allclose(b.path.control_points, single.path.control_points, atol=1e-3)
+        assert b.seed_source == single.seed_source and (b.path is None) == (single.path is None)
+        np.testing.assert_allclose(b.poses, single.poses, atol=1e-3)
     assert planner.plan_batch([]) == []
     with pytest.raises(InputError):
         planner.plan_batch([(world, Pose(0, 0, 0))])
@@ -120,10 +126,12 @@ def test_nnws_plan_writes_its_files(tmp_path, world):
                  "--out", str(out), "--weights", str(weights)])
     assert code in (0, 1)
     doc = json.loads((out / "path.json").read_text())
-    assert doc["status"] in ("refined", "refine_failed")
-    assert len(doc["path"]["control_points"]) >= 12 and doc["timings_ms"]["total"] > 0
+    assert doc["status"] in ("refined", "search_only", "failed")
+    assert doc["timings_ms"]["total"] > 0 and doc["budget_ms"] == 100.0 and len(doc["hypotheses"]) >= 1
     rows = (out / "path.csv").read_text().splitlines()
-    assert rows[0].startswith("s_m,x_m") and len(rows) == 257
+    assert rows[0].startswith("s_m,x_m") and len(rows) == len(doc["poses"]["rows"]) + 1
+    if doc["status"] != "search_only":
+        assert len(doc["path"]["control_points"]) >= 12 and len(rows) == 257
     assert (out / "plan.png").stat().st_size > 10_000
     assert main(["plan", "--map", str(tmp_path / "map.yaml"), "--start", "42,-3", "--goal", "58,1,0.3",
                  "--out", str(out), "--weights", str(weights)]) == 2

@@ -173,10 +173,12 @@ def test_tight_start_refines_on_the_user_grid_though_the_window_closes_the_gap(p
     window = grid.local(start)
     assert window.rectangle_collides(vehicle.corners(np.array([0.0, 0.0, 0.0])))
     goal = Pose(*to_world(np.array([[15.0, -6.0, -0.6]]), start)[0])
-    result = planner.plan(grid, start, goal, time_limit_ms=3000.0, check=True)
+    result = planner.plan(grid, start, goal, time_limit_ms=3000.0, budget_ms=6000.0, check=True)
     assert result.status == "refined", result.refine_status
     assert result.ok and result.feasible
     assert check_feasible(result.path, grid, vehicle, start, goal).ok
+    quick = planner.plan(grid, start, goal, check=True)  # the default budget: refined, or the search's path
+    assert quick.ok and quick.feasible and check_feasible(quick.plan, grid, vehicle, start, goal).ok
 
 
 def test_goal_before_a_wall_beside_a_parked_car_never_succeeds_with_a_corner_in_the_car(planner):
@@ -197,7 +199,8 @@ def test_goal_before_a_wall_beside_a_parked_car_never_succeeds_with_a_corner_in_
     for r in results:
         if r.ok:
             assert r.feasible
-            assert not _corners_inside(r.path.sample_dense(0.02).poses, vehicle, *car)
+            dense = r.path.sample_dense(0.02).poses if r.path is not None else r.poses
+            assert not _corners_inside(dense, vehicle, *car)
     if refined.solved:
         assert check_feasible(refined.path, grid, vehicle, start, goal).ok
         assert not _corners_inside(refined.path.sample_dense(0.02).poses, vehicle, *car)
