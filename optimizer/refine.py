@@ -111,8 +111,9 @@ class RefineResult:
     ``clearance_violation`` [m]: arc length of ``path`` along which its exact footprint rectangle
     overlaps an occupied cell of the grid or leaves it (at the verification poses, at most
     ``RefinerConfig.verify_spacing`` apart); ``curvature_violation`` [1/m]: how far ``|kappa|`` exceeds
-    ``kappa_max`` at ``RefinerConfig.verify_samples`` parameters (``max_violation`` is the larger of
-    the two; ``solved`` needs a clearance violation of exactly 0 and a curvature violation within 1e-4);
+    ``kappa_max`` at ``RefinerConfig.verify_samples`` parameters, infinite where the direction of travel
+    turns back between two of them (``max_violation`` is the larger of the two; ``solved`` needs a
+    clearance violation of exactly 0 and a curvature violation within 1e-4, :attr:`verified` only that);
     ``first_collision_s`` [m]: arc length of the first colliding verification pose (None when clear);
     ``objective``: final objective value;
     ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
@@ -134,6 +135,15 @@ class RefineResult:
     def solved(self) -> bool:
         """IPOPT converged and the path meets every NLP constraint."""
         return self.status == "solved"
+
+    @property
+    def verified(self) -> bool:
+        """The path passed the exact verification, whatever IPOPT's status: its footprint overlaps no occupied
+        cell and stays on the grid (``clearance_violation == 0``), ``|kappa|`` stays within 1e-4 of
+        ``kappa_max`` and it never turns back. Every ``solved`` result is verified; an iterate cut by the
+        time or iteration limit may be too (the exact rule does not need IPOPT's convergence, only the
+        NLP's stricter disc margins do)."""
+        return self.clearance_violation == 0.0 and self.curvature_violation <= 1e-4
 
     @property
     def max_violation(self) -> float:
@@ -651,13 +661,16 @@ class Refiner:
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
-        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
-        at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
-        cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
-        the dense parameters."""
+        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m], infinite where the direction
+        of travel turns back between neighbouring dense parameters). Footprint rectangles at poses at most
+        ``verify_spacing`` of arc length apart (start and goal included) against the grid's own cells
+        (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at the
+        dense parameters."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
+        if np.any(np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0.0):
+            curv = math.inf  # the direction of travel turns back between two parameters: a cusp or reversal
         chord = np.hypot(*np.diff(xy, axis=0).T)
         step = self.config.verify_spacing
         if chord.max() > 0.5 * step:

@@ -19,9 +19,13 @@ The budget
     expansion. A plan therefore ends within a few ms of the budget (one IPOPT iteration, the exact
     verification, a search expansion); ``tests/test_pipeline.py`` holds it to the budget + 10 ms.
 Why nothing but ``failed`` can be infeasible
-    ``refined`` needs the refiner's ``solved``: IPOPT converged and the exact footprint rectangle,
-    grown to cover the sweep between poses, passed a zero-tolerance test against the caller's cells
-    (``Refiner._verify``). ``search_only`` needs a found search path (exact rectangle grown by 0.03 m
+    ``refined`` needs a refinement whose path passed the refiner's exact verification
+    (``RefineResult.verified``): the footprint rectangle, grown to cover the sweep between poses, passed
+    a zero-tolerance test against the caller's cells, ``|kappa| <= kappa_max`` and no reversal at the
+    dense parameters (``Refiner._verify``); the start and goal poses hold by construction. IPOPT's
+    convergence is not required: an iterate cut by the time limit that passes the verification is as
+    feasible (IPOPT's status stays in ``Attempt.status``), and on the test split that rescues plans
+    whose solve needs longer than ``refine_ms``. ``search_only`` needs a found search path (exact rectangle grown by 0.03 m
     against the cells, whole motions covered) that also passes
     :func:`~nnwarmstart.planning.seeds.search_path_reasons` (ends, spacing, forward motion, arcs,
     curvature). Neither pays the independent checker (``eval``), which ``check=True`` adds.
@@ -55,7 +59,8 @@ class Attempt:
     """One refinement the pipeline ran: ``source`` of its seed (``network[k]`` or ``search``), the refiner's
     ``status`` and ``iterations``, its CPU time ``cpu_ms`` (the budget's clock), the time limit it was
     given ``limit_ms``, the refiner's ``clearance_violation`` [m of arc] and ``curvature_violation``
-    [1/m], and its ``path`` (caller's frame; the seed after an error)."""
+    [1/m], ``verified`` (``RefineResult.verified``: the path passed the refiner's exact verification on the
+    caller's cells) and its ``path`` (caller's frame; the seed after an error)."""
 
     source: str
     status: str
@@ -64,11 +69,15 @@ class Attempt:
     limit_ms: float
     clearance_violation: float
     curvature_violation: float
+    verified: bool
     path: BSplinePath
 
     @property
     def solved(self) -> bool:
-        return self.status == "solved"
+        """The pipeline can report this path as ``refined``: the exact verification passed. IPOPT's own
+        status may still be ``time_limit`` or ``max_iter`` (an iterate that is exactly feasible before the
+        NLP's stricter disc margins hold), which ``status`` keeps."""
+        return self.verified
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,7 +205,7 @@ class Pipeline:
         r: RefineResult = self.refiner.refine(problem.crop, problem.start, problem.goal, seed.path,
                                               time_limit_ms=limit_ms)
         return Attempt(seed.source, r.status, int(r.iterations), (time.thread_time() - t) * 1e3, float(limit_ms),
-                       float(r.clearance_violation), float(r.curvature_violation), r.path)
+                       float(r.clearance_violation), float(r.curvature_violation), bool(r.verified), r.path)
 
     @staticmethod
     def _outcome(w0: float, status: str, path: BSplinePath | None, poses: np.ndarray | None, g1: bool, source: str | None,
