@@ -26,8 +26,10 @@ class PlannerOptions:
         ``search_share``: the share of the budget kept for the search stage (the hypotheses are
         refined until ``(1 - search_share) budget_ms`` has passed); ``stop_margin_ms``: how long before
         a stage's end a refinement is told to stop (IPOPT finishes its iteration, then the exact
-        verification runs: 6-9 ms median, ``benchmarks/bench_deadline.py``); ``min_refine_ms``: a
-        refinement is not started with less time than this; ``distinct_m``: a hypothesis whose
+        verification runs: 6-9 ms median, up to 15 ms, ``benchmarks/bench_deadline.py``); ``min_refine_ms``: a
+        refinement is not started with a shorter limit (nor one shorter than a smaller ``time_limit_ms``
+        given to ``plan``; the distance field and one IPOPT iteration alone
+        take about 8 ms, so a shorter one cannot succeed and only overruns the budget); ``distinct_m``: a hypothesis whose
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way). The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
@@ -42,8 +44,8 @@ class PlannerOptions:
     budget_ms: float = 100.0
     refine_ms: float = 40.0
     search_share: float = 0.4
-    stop_margin_ms: float = 8.0
-    min_refine_ms: float = 4.0
+    stop_margin_ms: float = 10.0
+    min_refine_ms: float = 10.0
     distinct_m: float = 0.3
 
     def __post_init__(self) -> None:

@@ -16,8 +16,9 @@ The budget
     is the search stage's; every refinement is capped at ``refine_ms`` and told to stop
     ``stop_margin_ms`` before its stage ends (the refiner's deadline callback: any limit costs nothing,
     ``optimizer.refine``); the search gets what is left of the budget and checks its clock at every
-    expansion. A plan therefore ends within a few ms of the budget (one IPOPT iteration, the exact
-    verification, a search expansion); ``tests/test_pipeline.py`` holds it to the budget + 10 ms.
+    expansion. A plan therefore ends within a few ms of the budget (what a refinement overruns its limit
+    by, one IPOPT iteration and the exact verification, is up to about 15 ms, of which the margin takes
+    10); ``tests/test_pipeline.py`` holds it to the budget + 10 ms.
 Why nothing but ``failed`` can be infeasible
     ``refined`` needs a refinement whose path passed the refiner's exact verification
     (``RefineResult.verified``): the footprint rectangle, grown to cover the sweep between poses, passed
@@ -138,6 +139,7 @@ class Pipeline:
         opt = self.options
         budget = opt.budget_ms if budget_ms is None else float(budget_ms)
         cap = opt.refine_ms if time_limit_ms is None else float(time_limit_ms)
+        least = min(opt.min_refine_ms, cap)  # a smaller cap, asked for, is a smaller minimum too
         t0, w0 = time.thread_time(), time.perf_counter()
 
         def elapsed() -> float:
@@ -149,7 +151,7 @@ class Pipeline:
         hyp_end = (1.0 - opt.search_share) * budget
         for seed in seeds:
             limit = min(cap, hyp_end - elapsed() - opt.stop_margin_ms)
-            if limit < opt.min_refine_ms:
+            if limit < least:
                 break
             cp = seed.path.control_points
             if any(c.shape == cp.shape and np.max(np.abs(c - cp)) <= opt.distinct_m for c in tried):
@@ -181,7 +183,7 @@ class Pipeline:
         stage["search"] = (time.thread_time() - ts) * 1e3
         if found is not None:
             limit = min(cap, budget - elapsed() - opt.stop_margin_ms)
-            if limit >= opt.min_refine_ms:
+            if limit >= least:
                 seed = Seed("search", fit_search_seed(found, problem, self.refiner.config), math.nan)
                 a = self._refine(problem, seed, limit)
                 attempts.append(a)
