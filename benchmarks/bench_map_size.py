@@ -56,9 +56,10 @@ def main() -> None:
                 res = planner.plan(grid, sc.start, sc.goal, refine=refine)
                 times.setdefault((name, refine), []).append((time.perf_counter() - t0) * 1e3)
                 if refine:
-                    statuses.append((res.status, res.path.control_points))
+                    statuses.append((res.status, res.poses))
         same += statuses[0][0] == statuses[1][0]
-        diffs.append(float(np.abs(statuses[0][1] - statuses[1][1]).max()))
+        a, b = statuses[0][1], statuses[1][1]
+        diffs.append(float(np.abs(a - b).max()) if a.shape == b.shape else float("inf"))
     print(f"{args.n} problems at {args.resolution} m; each planned on the 64 m map and on a {args.big:.0f} m map")
     print("| map | cells | network-only median | refined median | refined p95 |")
     print("|---|---|---|---|---|")
@@ -67,7 +68,7 @@ def main() -> None:
         net, ref = np.array(times[(name, False)]), np.array(times[(name, True)])
         print(f"| {name} | {cells[1]} x {cells[0]} | {np.median(net):.2f} ms | {np.median(ref):.2f} ms | "
               f"{np.percentile(ref, 95):.2f} ms |")
-    print(f"same refined status on both maps: {same} / {args.n}; control points differ by at most "
+    print(f"same refined status on both maps: {same} / {args.n}; poses differ by at most "
           f"{max(diffs):.2e} m (median {np.median(diffs):.1e} m: the crops' origins round differently)")
 
 

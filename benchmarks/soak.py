@@ -4,9 +4,9 @@ Plans ``--n`` problems (default 10,000) with one ``Planner`` in one process, cyc
 ``--scenarios`` generated test scenarios, and samples the resident set size (``VmRSS``) every
 ``--every`` plans. Pass criteria: RSS after the warm-up (``--warmup`` plans) grows by at most
 ``--max-growth-mb`` (20 MB) to the end, and the first 100 plans, planned again at the end, repeat bit
-for bit (status, iterations, control points). The refinement's time limit is generous by default
-(``--time-limit-ms``), so that solves end on convergence or the iteration cap, not on a clock that
-the shared machine's load moves. Prints the figures with the machine load; exit status 1 on a failure.
+for bit (status, seed source, iterations, poses). The refinement's time limit and the plan's budget
+are generous by default (``--time-limit-ms``, ``--budget-ms``), so that solves end on convergence or
+the iteration cap, not on a clock. Prints the figures with the machine load; exit status 1 on a failure.
 
     .venv/bin/python benchmarks/soak.py [--n 10000] [--scenarios 200] [--check] [--json OUT]
 """
@@ -42,7 +42,7 @@ def rss_mb() -> float:
 
 def key(result) -> tuple:
     """What must repeat bit for bit."""
-    return (result.status, result.refine_status, result.iterations, result.path.control_points.tobytes(),
+    return (result.status, result.seed_source, result.refine_status, result.iterations, result.poses.tobytes(),
             result.feasible)
 
 
@@ -54,6 +54,7 @@ def main() -> int:
     ap.add_argument("--every", type=int, default=500, help="plans between RSS samples (default 500)")
     ap.add_argument("--max-growth-mb", type=float, default=20.0, help="allowed RSS growth after warm-up (default 20)")
     ap.add_argument("--time-limit-ms", type=float, default=20_000.0, help="refinement time limit (default 20000)")
+    ap.add_argument("--budget-ms", type=float, default=100_000.0, help="CPU-time budget per plan (default 100000)")
     ap.add_argument("--check", action="store_true", help="also judge every plan with the exact checker")
     ap.add_argument("--seed", type=int, default=SPLITS["test"][0], help="scenario seed (default: the test split's)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
@@ -69,7 +70,8 @@ def main() -> int:
     statuses: dict[str, int] = {}
     baseline = None
     for i in range(args.n):
-        r = planner.plan(*problems[i % len(problems)], time_limit_ms=args.time_limit_ms, check=args.check)
+        r = planner.plan(*problems[i % len(problems)], time_limit_ms=args.time_limit_ms, budget_ms=args.budget_ms,
+                         check=args.check)
         statuses[r.status] = statuses.get(r.status, 0) + 1
         if i < 100:
             first.append(key(r))
@@ -82,7 +84,8 @@ def main() -> int:
             print(f"{done:>7} plans  {time.perf_counter() - t0:8.1f} s  RSS {samples[-1][1]:7.1f} MB  "
                   f"load {os.getloadavg()[0]:.2f}", flush=True)
     wall = time.perf_counter() - t0
-    again = [key(planner.plan(*problems[i % len(problems)], time_limit_ms=args.time_limit_ms, check=args.check))
+    again = [key(planner.plan(*problems[i % len(problems)], time_limit_ms=args.time_limit_ms, budget_ms=args.budget_ms,
+                         check=args.check))
              for i in range(100)]
     repeat = sum(a == b for a, b in zip(first, again))
     growth = samples[-1][1] - baseline
