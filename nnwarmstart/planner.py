@@ -61,8 +61,10 @@ class PlanResult:
         (:class:`~nnwarmstart.planning.Attempt`); ``search_status``: the search's (``not_run`` when a
         hypothesis was solved).
     The verdict
-        ``feasible``/``reasons``: the independent exact checker's verdict on the plan with ``check=True``;
-        without it ``feasible`` is None, except for ``failed`` (False, with the pipeline's reasons).
+        ``feasible``/``reasons``: the independent exact checker's verdict on the plan with ``check=True``
+        (for ``failed``, the pipeline's reasons follow the checker's; the checker may accept a failed
+        plan's best attempt that the pipeline could not verify, ``ok`` stays False); without it
+        ``feasible`` is None, except for ``failed`` (False, with the pipeline's reasons).
     Time
         ``budget_ms``: the CPU-time budget the plan ran under; ``stage_ms``: CPU time [ms] of the calling
         thread (the budget's clock; for ``plan_batch`` the worker's from ``refine_network`` on) per stage:
@@ -280,12 +282,12 @@ class Planner:
                                               xy[:, 1].min() - reach, xy[:, 1].max() + reach))
             plan = poses if path is None else path
             verdict = check_feasible(plan, around, self.vehicle, problem.start, problem.goal)
-            feasible, reasons = verdict.ok, (verdict.reasons if status != "failed" or not verdict.reasons
-                                             else tuple(verdict.reasons) + tuple(reasons))
+            # a failed plan keeps the pipeline's reasons after the checker's
+            feasible, reasons = verdict.ok, tuple(verdict.reasons) + (tuple(reasons) if status == "failed" else ())
         return PlanResult(path, poses, first, status, None if chosen is None else chosen.status,
-                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms, rest_ms, total_ms, None if chosen is None else chosen.path,
-                          source, g1, tuple(s.path for s in seeds), tuple(s.score for s in seeds), attempts,
-                          search_status, stage, budget)
+                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms, rest_ms, total_ms,
+                          None if chosen is None else chosen.path, source, g1, tuple(s.path for s in seeds),
+                          tuple(s.score for s in seeds), attempts, search_status, stage, budget)
 
 
 def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:
