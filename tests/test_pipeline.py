@@ -239,3 +239,13 @@ def test_options_are_checked():
                 {"workers": 0}, {"torch_threads": 0}, {"budget_ms": math.nan}):
         with pytest.raises(InputError):
             PlannerOptions(**bad)
+
+
+def test_the_facade_imports_neither_optimizer_nor_eval_at_module_level():
+    import subprocess
+    import sys
+
+    code = ("import sys, nnwarmstart.planner, nnwarmstart.planning, nnwarmstart.workers; "
+            "print(sorted(m for m in ('optimizer', 'eval') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
