@@ -211,17 +211,20 @@ class PlannerNet(nn.Module):
         kappa0 = batch["kappa0"].to(phi.device, phi.dtype)[:, None].expand(-1, k)
         return tree_control_points(goal, kappa0, phi, self.depth)
 
-    def hypotheses_of(self, batch: Mapping[str, Any]) -> list[list[tuple[BSplinePath, float]]]:
+    def hypotheses_of(self, batch: Mapping[str, Any], goal: np.ndarray | None = None,
+                      kappa0: np.ndarray | None = None) -> list[list[tuple[BSplinePath, float]]]:
         """Per scenario of the batch, its K hypotheses as ``(path, score)``, best score first (score: the
         sigmoid probability that the path is feasible; 0.5 for a K = 1 network). The tree construction
         runs in float64 on the network's outputs, as in :meth:`plan_local`, so a scenario's hypotheses
-        here equal those of :meth:`plan_hypotheses` (to float32 rounding of the network)."""
+        here equal those of :meth:`plan_hypotheses` (to float32 rounding of the network). ``goal`` (B, 3)
+        and ``kappa0`` (B,) in float64 replace the batch's float32 copies in that construction, so every
+        path ends exactly at the goal (the network still reads the float32 inputs)."""
         with torch.inference_mode():
             phi, logits = self(batch, hypotheses=True)
         phi = phi.double().cpu().numpy()
         logits = logits.double().cpu().numpy()
-        goal = batch["goal"].double().cpu().numpy()
-        kappa0 = batch["kappa0"].double().cpu().numpy()
+        goal = batch["goal"].double().cpu().numpy() if goal is None else np.asarray(goal, dtype=np.float64)
+        kappa0 = batch["kappa0"].double().cpu().numpy() if kappa0 is None else np.asarray(kappa0, dtype=np.float64)
         ctrl = tree_control_points(np.repeat(goal[:, None], phi.shape[1], 1),
                                    np.repeat(kappa0[:, None], phi.shape[1], 1), phi, self.depth)
         return [_ranked(c, s) for c, s in zip(ctrl, logits)]
@@ -256,7 +259,8 @@ class PlannerNet(nn.Module):
         """Single inference of all K hypotheses for one local window (as :meth:`plan_local`): ``(path,
         score)`` pairs, best score first; score = sigmoid probability that the path is feasible (0.5, no
         information, for a K = 1 network). The first path is the one :meth:`plan_local` returns."""
-        return self.hypotheses_of(self._single_batch(grid, goal, kappa0))[0]
+        return self.hypotheses_of(self._single_batch(grid, goal, kappa0), np.array([[goal.x, goal.y, goal.theta]]),
+                                  np.array([float(kappa0)]))[0]
 
     def _single_batch(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> dict[str, torch.Tensor]:
         require_local_window(grid)
