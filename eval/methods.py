@@ -26,8 +26,11 @@ from .baselines import BASELINES, plan_ompl
 
 #: Methods built on the network and/or the optimizer, then the OMPL baselines. ``planner`` is the whole
 #: pipeline of ``Planner.plan`` (hypotheses, fallback search, budget; docs/design.md §12); ``refined`` is the
-#: single-seed refinement it grew from (the network's first hypothesis, refined once), kept for comparison.
-LEARNED = ("network", "refined", "planner", "refined-naive", "reference")
+#: single-seed refinement it grew from (the network's first hypothesis, refined once), kept for comparison;
+#: ``hypotheses`` is the pipeline without its search stage (every hypothesis refined in score order within
+#: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
+#: order, that the exact checker accepts (else the best-scored), timed as one inference.
+LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
 ALL_METHODS = LEARNED + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
@@ -57,7 +60,7 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     vehicle = Vehicle() if vehicle is None else vehicle
     methods: dict[str, Method] = {}
     planner = refiner = None
-    if any(n in ("network", "refined", "planner") for n in names):
+    if any(n in ("network", "network-any", "refined", "hypotheses", "planner") for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -80,6 +83,16 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _network_method(planner)
         elif name == "refined":
             methods[name] = _refined_method(planner)
+        elif name == "network-any":
+            methods[name] = _any_hypothesis_method(planner)
+        elif name == "hypotheses":
+            import dataclasses
+
+            from nnwarmstart.planner import Planner
+
+            alone = Planner(vehicle, planner.network, planner.refiner,
+                            dataclasses.replace(planner.options, search=False))
+            methods[name] = _pipeline_method(alone)
         elif name == "planner":
             methods[name] = _pipeline_method(planner)
         elif name == "refined-naive":
@@ -97,6 +110,26 @@ def _network_method(planner: Any) -> Method:
         r = planner.plan(scenario.grid, scenario.start, scenario.goal, refine=False)
         r.path.sample()  # the caller receives sampled poses too; count their cost
         return Outcome(r.path, r.status, (time.perf_counter() - t0) * 1e3, 0, r.network_path)
+    return run
+
+
+def _any_hypothesis_method(planner: Any) -> Method:
+    """Oracle over the network's hypotheses: the first, in score order, that the exact checker accepts on the
+    scenario's cells (the best-scored one if none is); time: input checks and one inference (judging the
+    hypotheses is the oracle's, not the planner's, cost)."""
+    from eval.feasibility import check_feasible
+    from nnwarmstart.planning import network_seeds, prepare
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        problem = prepare(scenario.grid, scenario.start, scenario.goal, planner.vehicle, planner.options)
+        seeds = network_seeds(planner.network, problem)
+        ms = (time.perf_counter() - t0) * 1e3
+        cells = user_cells(scenario)
+        for k, seed in enumerate(seeds):
+            if check_feasible(seed.path, cells, planner.vehicle, scenario.start, scenario.goal).ok:
+                return Outcome(seed.path, f"hypothesis[{k}]", ms, 0, seeds[0].path)
+        return Outcome(seeds[0].path, "none_feasible", ms, 0, seeds[0].path)
     return run
 
 
@@ -118,13 +151,16 @@ def _refined_method(planner: Any) -> Method:
 
 def _pipeline_method(planner: Any) -> Method:
     """``Planner.plan`` as a user calls it; the status is the plan's (``refined``, ``search_only``, ``failed``)
-    and the path its plan (a spline, or the search's poses)."""
+    and the path its plan (a spline, or the search's poses; none for ``failed``, which counts as not
+    feasible)."""
     def run(scenario: Scenario, index: int) -> Outcome:
         t0 = time.perf_counter()
         r = planner.plan(scenario.grid, scenario.start, scenario.goal)
         if r.path is not None:
             r.path.sample()
-        return Outcome(r.plan, r.status, (time.perf_counter() - t0) * 1e3, r.iterations, r.network_path)
+        ms = (time.perf_counter() - t0) * 1e3
+        # a plan that says failed gives the caller nothing to drive: no path is judged, whatever its best attempt
+        return Outcome(None if r.status == "failed" else r.plan, r.status, ms, r.iterations, r.network_path)
     return run
 
 

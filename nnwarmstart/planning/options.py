@@ -31,7 +31,9 @@ class PlannerOptions:
         given to ``plan``; the distance field and one IPOPT iteration alone
         take about 8 ms, so a shorter one cannot succeed and only overruns the budget); ``distinct_m``: a hypothesis whose
         control points all lie within this distance [m] of a hypothesis already refined is skipped
-        (a near copy fails the same way). The defaults: on the test split every refinement of a
+        (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
+        hypotheses alone, refined in score order within the whole budget; what ``nnws eval`` calls
+        ``hypotheses``). The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
     """
@@ -47,6 +49,7 @@ class PlannerOptions:
     stop_margin_ms: float = 10.0
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
+    search: bool = True
 
     def __post_init__(self) -> None:
         for name in ("budget_ms", "refine_ms", "stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance"):
@@ -62,6 +65,8 @@ class PlannerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "samples" else 1):
                 raise InputError(f"PlannerOptions.{name} must be an integer >= {2 if name == 'samples' else 1}, got {v!r}")
+        if not isinstance(self.search, bool):
+            raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads
         if t is not None and (isinstance(t, bool) or not isinstance(t, int) or t < 1):
             raise InputError(f"PlannerOptions.torch_threads must be None or an integer >= 1, got {t!r}")

@@ -148,7 +148,7 @@ class Pipeline:
         stage = {"refine_network": 0.0, "search": 0.0, "refine_search": 0.0}
         attempts: list[Attempt] = []
         tried: list[np.ndarray] = []
-        hyp_end = (1.0 - opt.search_share) * budget
+        hyp_end = (1.0 - opt.search_share) * budget if opt.search else budget
         for seed in seeds:
             limit = min(cap, hyp_end - elapsed() - opt.stop_margin_ms)
             if limit < least:
@@ -166,7 +166,9 @@ class Pipeline:
         search_budget = budget - elapsed() - 1.0
         found: SearchResult | None = None
         search_status, search_reason = "not_run", "no budget left for the search"
-        if search_budget > 0:
+        if not opt.search:
+            search_status, search_reason = "disabled", "the search stage is off (PlannerOptions.search=False)"
+        elif search_budget > 0:
             result, why = search_stage(problem, self.vehicle, search_budget, self.search_config)
             if result is None:
                 search_status, search_reason = "blocked", why
