@@ -7,8 +7,9 @@ Scenarios are the first ``n`` of a fixed split (``SPLITS``; default ``test``). S
 feasible reference: a stand-in for a good network output) and ``fit+<sigma>`` (the fit with Gaussian
 noise of sigma metres on its inner control points: a worse network), and ``network`` (the trained
 network's output: ``--weights`` or the bundled weights). Per seed kind it reports the
-median / p95 wall and CPU time of ``Refiner.refine`` (the whole call, including the map's spline
-field; the grid's SDF is computed beforehand, once per map, and timed apart), the IPOPT call alone, iterations, status counts, and how many ``solved`` paths pass the exact checker
+median / p95 wall and CPU (this thread's) time of ``Refiner.refine`` (the whole call, including the map's spline
+field; the grid's SDF is computed beforehand, once per map, and timed apart), the solver calls alone, each step's share (field build, NLP solve, verification, Python overhead:
+:class:`StepTimer`), iterations, status counts, and how many ``solved`` paths pass the exact checker
 (``eval.feasibility.check_feasible``, docs/design.md §7). The machine's load average is printed: timings on a
 shared machine are noisy, CPU time less so.
 """
@@ -31,6 +32,46 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner, RefinerConfig
 from optimizer.fit import fit_reference, perturb
+
+
+class StepTimer:
+    """Wall and CPU (this thread's) time of the refiner's steps, by wrapping its methods on the instance:
+    ``field`` (pooled grid, SDF and spline coefficients), ``verify`` (the exact check of a result); the NLP
+    solve is ``RefineResult.solve_ms``; the rest of ``total_ms`` is Python overhead (input checks, seeds,
+    bounds, end allowances, result)."""
+
+    def __init__(self, refiner: Refiner) -> None:
+        import optimizer.refine as module
+
+        self.wall = {"field": 0.0, "verify": 0.0}
+        self.cpu = {"field": 0.0, "verify": 0.0}
+        self._module = module
+        self._originals = (module.pooled_grid, module.spline_field)
+        verify = refiner._verify
+        refiner._verify = self._timed("verify", verify)
+        module.pooled_grid = self._timed("field", module.pooled_grid)
+        module.spline_field = self._timed("field", module.spline_field)
+
+    def _timed(self, step: str, fn):
+        def wrapper(*args, **kwargs):
+            w0, c0 = time.perf_counter(), time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.wall[step] += (time.perf_counter() - w0) * 1e3
+                self.cpu[step] += (time.thread_time() - c0) * 1e3
+        return wrapper
+
+    def take(self) -> dict[str, float]:
+        """Wall and CPU milliseconds per step since the last call, then reset."""
+        out = {f"{k}_ms": v for k, v in self.wall.items()} | {f"{k}_cpu_ms": v for k, v in self.cpu.items()}
+        for d in (self.wall, self.cpu):
+            for k in d:
+                d[k] = 0.0
+        return out
+
+    def close(self) -> None:
+        self._module.pooled_grid, self._module.spline_field = self._originals
 
 
 def _stats(values: list[float]) -> dict[str, float]:
@@ -85,18 +126,23 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
     for kind in kinds:
         seeds = seeds_for(kind, scenarios, rng, config.n_control, weights)
         rows = []
+        timer = StepTimer(refiner)
         for sc, s in tqdm(list(zip(scenarios, seeds)), desc=kind, disable=not progress, leave=False):
-            c0 = time.process_time()
+            timer.take()
+            c0 = time.thread_time()
             res = refiner.refine(sc.grid, sc.start, sc.goal, s)
-            cpu_ms = (time.process_time() - c0) * 1e3
+            cpu_ms = (time.thread_time() - c0) * 1e3
+            steps = timer.take()
             seed_ok = check_feasible(s, sc.grid, vehicle, sc.start, sc.goal).ok
             exact_ok = check_feasible(res.path, sc.grid, vehicle, sc.start, sc.goal).ok if res.solved else None
             max_k = float(np.abs(res.path.sample(512).kappa).max())
             seed_k = float(np.abs(s.sample(512).kappa).max())
             rows.append({"category": sc.category, "status": res.status, "iterations": res.iterations,
                          "max_kappa": max_k, "seed_max_kappa": seed_k,
-                         "total_ms": res.total_ms, "solve_ms": res.solve_ms, "cpu_ms": cpu_ms,
+                         "total_ms": res.total_ms, "solve_ms": res.solve_ms, "cpu_ms": cpu_ms, **steps,
+                         "other_ms": res.total_ms - res.solve_ms - steps["field_ms"] - steps["verify_ms"],
                          "seed_feasible": seed_ok, "solved_feasible": exact_ok})
+        timer.close()
         solved = [r for r in rows if r["status"] == "solved"]
         passed = sum(1 for r in solved if r["solved_feasible"])
         by_cat: dict[str, list[int]] = {}
@@ -108,6 +154,8 @@ def run(n: int, kinds: list[str], config: RefinerConfig, seed: int = 0, progress
             "total_ms": _stats([r["total_ms"] for r in rows]),
             "solve_ms": _stats([r["solve_ms"] for r in rows]),
             "cpu_ms": _stats([r["cpu_ms"] for r in rows]),
+            "steps": {step: _stats([r[step] for r in rows]) for step in
+                      ("field_ms", "field_cpu_ms", "verify_ms", "verify_cpu_ms", "other_ms")},
             "iterations": _stats([r["iterations"] for r in rows]),
             "status": dict(Counter(r["status"] for r in rows)),
             "seed_feasible": sum(r["seed_feasible"] for r in rows),
@@ -131,12 +179,19 @@ def report(result: dict) -> str:
     for kind, k in result["kinds"].items():
         t, s, c, it = k["total_ms"], k["solve_ms"], k["cpu_ms"], k["iterations"]
         lines.append(
-            f"  {kind:>9}: refine wall median {t['median']:.1f} ms, p95 {t['p95']:.1f} ms (IPOPT call {s['median']:.1f} / "
+            f"  {kind:>9}: refine wall median {t['median']:.1f} ms, p95 {t['p95']:.1f} ms (solver calls {s['median']:.2f} / "
             f"{s['p95']:.1f}); CPU median {c['median']:.1f} ms, p95 {c['p95']:.1f}; iterations median {it['median']:.0f}, "
             f"p95 {it['p95']:.0f}; status {k['status']}; seeds feasible {k['seed_feasible']}/{result['n']}; "
             f"solved passing the exact checker {k['solved_pass_exact']}/{k['solved']} "
             f"({100 * k['solved_pass_rate']:.1f} %); mean max |kappa| solved {k['solved_mean_max_kappa']:.3f} "
             f"(seeds {k['seed_mean_max_kappa']:.3f}); feasible after refinement by category {k['by_category_feasible']}")
+        st, total = k["steps"], t["mean"]
+        share = {"field": st["field_ms"]["mean"], "NLP solve": s["mean"], "verification": st["verify_ms"]["mean"],
+                 "python overhead": st["other_ms"]["mean"]}
+        lines.append("             steps (mean wall ms, share of the mean call): " + ", ".join(
+            f"{name} {v:.2f} ({100 * v / total:.0f} %)" for name, v in share.items())
+            + f"; CPU medians: field {st['field_cpu_ms']['median']:.2f}, verification {st['verify_cpu_ms']['median']:.2f}, "
+              f"whole call {c['median']:.2f}")
     return "\n".join(lines)
 
 

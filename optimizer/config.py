@@ -9,6 +9,8 @@ from nnwarmstart.errors import InputError, check_finite_scalar
 HESSIANS = ("exact", "limited-memory")
 MU_STRATEGIES = ("monotone", "adaptive")
 SCALINGS = ("none", "gradient-based")
+SOLVERS = ("sqp", "ipopt")
+QP_SOLVERS = ("qpoases", "daqp", "qrqp", "osqp", "proxqp")
 
 
 @dataclass(frozen=True)
@@ -129,11 +131,16 @@ class RefinerConfig:
     scaling: str = "none"
     least_squares_multipliers: bool = False
     compile: bool = False
+    compile_fallback: bool = False
+    solver: str = "sqp"
+    sqp_samples: int = 24
+    sqp_qpsol: str = "daqp"
+    sqp_max_iter: int = 20
     ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2,
-                "n_discs": 1, "max_iter": 1, "verify_samples": 2, "acceptable_iter": 0}
+                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "sqp_samples": 2, "verify_samples": 2, "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -168,6 +175,12 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
         if not isinstance(self.least_squares_multipliers, bool):
             raise InputError(f"RefinerConfig.least_squares_multipliers must be a bool, got {self.least_squares_multipliers!r}")
+        if not isinstance(self.compile_fallback, bool):
+            raise InputError(f"RefinerConfig.compile_fallback must be a bool, got {self.compile_fallback!r}")
+        if self.solver not in SOLVERS:
+            raise InputError(f"RefinerConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.sqp_qpsol not in QP_SOLVERS:
+            raise InputError(f"RefinerConfig.sqp_qpsol must be one of {QP_SOLVERS}, got {self.sqp_qpsol!r}")
         if self.time_limit_clock not in ("cpu", "wall"):
             raise InputError(f"RefinerConfig.time_limit_clock must be 'cpu' or 'wall', got {self.time_limit_clock!r}")
         if self.hessian not in HESSIANS:

@@ -64,6 +64,7 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_ove
 from .compiled import compile_functions
 from .config import RefinerConfig
 from .field import SplineField, gather, patch_values, pooled_grid, spline_field
+from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
 REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
@@ -78,6 +79,7 @@ _IPOPT_STATUS = {
     "Restoration_Failed": "infeasible",
 }
 
+_SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -136,6 +138,19 @@ def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
     w = (0.5 * (hi - lo) * gw).ravel()
     b = basis_at(knots, degree, t, deriv)
     return b.T @ (w[:, None] * b)
+
+
+@dataclass(frozen=True)
+class _Solve:
+    """What one solver call left: variables ``w``, objective, the solver's own status text, iterations,
+    the refiner's status before verification and the call's wall time [ms]."""
+
+    w: np.ndarray
+    objective: float
+    solver_status: str
+    iterations: int
+    status: str
+    solve_ms: float
 
 
 class _Solver:
@@ -197,63 +212,50 @@ class Refiner:
         rows += [ca.horzcat(gx - d * ca.cos(gth), gy - d * ca.sin(gth)), ca.horzcat(gx, gy)]
         return ca.vertcat(*rows)
 
-    def _build(self) -> None:
+    def _expressions(self, x: Any, ps: Any, m: int, lifted: bool, shape: Any) -> dict[str, Any]:
+        """SX expressions of one NLP with ``m`` disc samples on a field array of ``shape`` (Hp, Wp) nodes
+        (numbers, or symbols): its variables ``w``, objective, constraints (equalities first when
+        ``lifted``), the field's node coordinates of every disc (``cells``) and the gathered field symbols
+        ``fl``, ``c16`` they are evaluated with."""
         cfg, veh = self.config, self.vehicle
-        nx, m = self.n_variables, cfg.n_samples
-        x = ca.SX.sym("x", nx)
-        n_d = cfg.n_discs
-        self.n_params = _N_SMALL + nx + n_d * m
-        ps = ca.SX.sym("ps", self.n_params)
+        nx, n_d, mk = self.n_variables, cfg.n_discs, cfg.n_kappa_samples
         ctrl = self._control_points(x, ps)
-        self._ctrl_fn = ca.Function("ctrl", [x, ps], [ctrl])
         kmax = veh.kappa_max
         l0, ox, oy, res, jerk0 = ps[7], ps[8], ps[9], ps[10], ps[11]
         seed_x = ps[_N_SMALL:_N_SMALL + nx]
-        allow = ca.reshape(ps[_N_SMALL + nx:], n_d, m)
-
-        # Lifting: zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
-        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
-        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
-        # Lagrangian is sparse and cheap (instead of dense through the whole spline).
-        mk = cfg.n_kappa_samples
-        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
-        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
-        # curvature change fastest
-        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
-        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
-        self.sample_t, self.kappa_t = t, tk
-        self._lift_np = [basis_at(self.knots, cfg.degree, t, 0), basis_at(self.knots, cfg.degree, t, 1),
-                         basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
-        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
-        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
-        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
-        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
-        bd0, bd1, bk1, bk2 = (ca.DM(b_) for b_ in self._lift_np)
-        zd = ca.SX.sym("zd", 4, m)
+        allow = ca.reshape(ps[_N_SMALL + nx:_N_SMALL + nx + n_d * m], n_d, m)
+        bd0, bd1 = (ca.DM(b_) for b_ in self._sample_basis(m))
+        bk1, bk2 = (ca.DM(b_) for b_ in self._kappa_np)
         tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
         tied_k = ca.vertcat(ca.mtimes(bk1, ctrl).T / l0, ca.mtimes(bk2, ctrl).T / l0)
-        if cfg.lift_curvature:
-            zk = ca.SX.sym("zk", 4, mk + 1)
-            eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+        # Lifting (IPOPT): zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
+        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
+        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
+        # Lagrangian is sparse and cheap (instead of dense through the whole spline). Unlifted (SQP), the
+        # samples are expressions of the spline variables and the dense QP has nx variables.
+        if lifted:
+            zd = ca.SX.sym("zd", 4, m)
+            if cfg.lift_curvature:
+                zk = ca.SX.sym("zk", 4, mk + 1)
+                eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+            else:
+                zk = ca.SX.sym("zk", 4, 0)
+                eq = ca.vec(zd - tied_d)
+            w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
+            kz = zk if cfg.lift_curvature else tied_k
         else:
-            zk = ca.SX.sym("zk", 4, 0)
-            eq = ca.vec(zd - tied_d)
-        self._n_eq = eq.shape[0]
+            zd, kz, eq, w = tied_d, tied_k, ca.SX(0, 1), x
         xy, d1 = zd[0:2, :], zd[2:4, :]
-        kz = zk if cfg.lift_curvature else tied_k
         k1, k2 = kz[0:2, :], kz[2:4, :]
         speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
         kspeed2 = k1[0, :] ** 2 + k1[1, :] ** 2
         kappa = ((k1[0, :] * k2[1, :] - k1[1, :] * k2[0, :]) / kspeed2 ** 1.5 / l0).T
 
-        centres, radius = veh.disc_cover(cfg.n_discs)
-        self.disc_radius = float(radius)
-        self._disc_body = np.array(centres)
         speed = ca.sqrt(speed2.T)
         hx, hy = d1[0, :] / speed, d1[1, :] / speed
         # field node coordinates of every disc, sample-major: slot k = sample k // n_d, disc k % n_d
-        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in centres])
-        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in centres])
+        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in self._disc_body])
+        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in self._disc_body])
         cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
 
         kap_all = ca.vertcat(ps[3], kappa)
@@ -264,7 +266,6 @@ class Refiner:
         seg = pts[:, 1:] - pts[:, :-1]
         length = ca.sum2(ca.sqrt(seg[0, :] ** 2 + seg[1, :] ** 2 + 1e-8))
         j_seed = ca.sumsqr(x - seed_x) / nx
-        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
         jerk_q = ca.DM(self._jerk_q)
         j_jerk = sum(ca.dot(ctrl[:, i], ca.mtimes(jerk_q, ctrl[:, i])) for i in range(2)) / jerk0
         obj = (cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv
@@ -273,7 +274,7 @@ class Refiner:
         k = m * n_d
         fl = ca.SX.sym("fl", 2, k)
         c16 = ca.SX.sym("c16", 16, k)
-        clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin), n_d, m)
+        clearance = ca.reshape(patch_values(cells, fl, c16, shape, res) - (self.disc_radius + cfg.margin), n_d, m)
         clearance = clearance + allow
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
@@ -281,32 +282,86 @@ class Refiner:
             spread = clearance - ca.repmat(mean, n_d, 1)
             clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * spread))) / cfg.softmin_beta
         clearance = ca.vec(clearance)
-        k = clearance.shape[0]
-        g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2)
-        w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
+        g = ca.vertcat(eq, clearance, kappa / kmax, speed2)
+        lim = 1.0 - cfg.kappa_margin
+        n_c = clearance.shape[0]
+        lbg = np.concatenate([np.zeros(eq.shape[0]), np.zeros(n_c), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
+        ubg = np.concatenate([np.zeros(eq.shape[0]), np.full(n_c, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
+        return {"w": w, "obj": obj, "g": g, "cells": cells, "fl": fl, "c16": c16, "n_eq": eq.shape[0],
+                "lbg": lbg, "ubg": ubg}
+
+    def _sample_basis(self, m: int) -> list[np.ndarray]:
+        """Basis matrices (value, first derivative) at ``m`` interior disc samples, uniform in t."""
+        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
+        return [basis_at(self.knots, self.config.degree, t, 0), basis_at(self.knots, self.config.degree, t, 1)]
+
+    def _mx_functions(self, functions: dict[str, ca.Function], n_w: int, n_params: int) -> dict[str, Any]:
+        """MX wrappers ``(w, p)`` of the SX functions ``functions`` (``cells`` and the others taking
+        ``(w, ps, fl, c16, ...)``): ``p = (ps, coefficients)``, the field gathered by :func:`gather`."""
+        W = ca.MX.sym("w", n_w)
+        PS = ca.MX.sym("ps", n_params)
+        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
+        fl_mx, c16_mx = gather(functions["cells"](W, PS), C, self.field_shape)
+        return {"W": W, "P": ca.vertcat(PS, C), "mx_in": [W, PS, fl_mx, c16_mx]}
+
+    def _build(self) -> None:
+        cfg, veh = self.config, self.vehicle
+        nx, m = self.n_variables, cfg.n_samples
+        n_d = cfg.n_discs
+        self.n_params = _N_SMALL + nx + n_d * m
+        x = ca.SX.sym("x", nx)
+        ps = ca.SX.sym("ps", self.n_params)
+        mk = cfg.n_kappa_samples
+        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
+        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
+        # curvature change fastest
+        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
+        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
+        self.sample_t, self.kappa_t = t, tk
+        self._kappa_np = [basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
+        self._lift_np = [*self._sample_basis(m), *self._kappa_np]
+        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
+        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
+        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
+        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
+        centres, radius = veh.disc_cover(cfg.n_discs)
+        self.disc_radius = float(radius)
+        self._disc_body = np.array(centres)
+        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
+        gx_, gw_ = np.polynomial.legendre.leggauss(16)
+        breaks = np.unique(self.knots)
+        lo, hi = breaks[:-1, None], breaks[1:, None]
+        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
+        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
+        self._clamped = clamped_knots(cfg.n_control, cfg.degree)
+        if cfg.solver == "sqp":
+            self._build_sqp(x)
+        self._build_ipopt(x, ps)
+
+    def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:
+        """The lifted NLP, solved by IPOPT with its exact sparse Hessian (the fallback of the SQP)."""
+        cfg, m = self.config, self.config.n_samples
+        e = self._expressions(x, ps, m, lifted=True, shape=self.field_shape)
+        w, obj, g_all = e["w"], e["obj"], e["g"]
+        self._n_eq = e["n_eq"]
         self.n_w = w.shape[0]
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", g_all.shape[0])
         hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g_all), w)[0])
-        sx_in = [w, ps, fl, c16]
-        f_cells = ca.Function("cells", [w, ps], [cells])
+        sx_in = [w, ps, e["fl"], e["c16"]]
+        f_cells = ca.Function("cells", [w, ps], [e["cells"]])
         f_nlp = ca.Function("nlp_sx", sx_in, [obj, g_all])
         f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
         f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
         f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
-        if cfg.compile:
+        if cfg.compile and cfg.compile_fallback:
             # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
             # differentiates it for its own bookkeeping
             f_grad, f_jac, f_hess = compile_functions([f_grad, f_jac, f_hess], "refiner")
-
-        W = ca.MX.sym("w", self.n_w)
-        PS = ca.MX.sym("ps", self.n_params)
-        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
-        P = ca.vertcat(PS, C)
+        mx = self._mx_functions({"cells": f_cells}, self.n_w, self.n_params)
+        W, P, mx_in = mx["W"], mx["P"], mx["mx_in"]
         LF = ca.MX.sym("lam_f")
         LG = ca.MX.sym("lam_g", g_all.shape[0])
-        fl_mx, c16_mx = gather(f_cells(W, PS), C, self.field_shape)
-        mx_in = [W, PS, fl_mx, c16_mx]
         obj_mx, g = f_nlp(*mx_in)
         custom = {
             "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
@@ -314,19 +369,31 @@ class Refiner:
             "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         }
-        lim = 1.0 - cfg.kappa_margin
-        self._lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(k), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
-        self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
+        self._lbg, self._ubg = e["lbg"], e["ubg"]
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
         # idle solver instances per time limit [s]; a call checks one out (or builds one) and returns it
         self._solvers: dict[float, list[_Solver]] = {}
         self._release(cfg.time_limit, self._checkout(cfg.time_limit))
-        gx_, gw_ = np.polynomial.legendre.leggauss(16)
-        breaks = np.unique(self.knots)
-        lo, hi = breaks[:-1, None], breaks[1:, None]
-        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
-        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
+
+    def _build_sqp(self, x: ca.SX) -> None:
+        """The unlifted NLP (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP` on a field array of
+        any size (its stencil clamp ``hi`` is an input): compiled functions of the discs' node coordinates, of
+        the objective, its gradient, the constraints and their dense Jacobian, and of the objective's Hessian."""
+        cfg, m = self.config, self.config.sqp_samples
+        ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
+        hi = ca.SX.sym("hi", 2)
+        e = self._expressions(x, ps, m, lifted=False, shape=(hi[1] + 3.0, hi[0] + 3.0))
+        obj, g_all = e["obj"], e["g"]
+        f_cells = ca.Function("sqp_cells", [x, ps], [e["cells"]])
+        f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"], hi],
+                            [obj, ca.gradient(obj, x), g_all, ca.densify(ca.jacobian(g_all, x))])
+        f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
+        if cfg.compile:
+            f_cells, f_jac, f_hess = compile_functions([f_cells, f_jac, f_hess], "refiner_sqp")
+        self._sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
+                             cfg.constr_viol_tol)
+        self._sqp_basis = self._sample_basis(m)
 
     def _checkout(self, time_limit: float) -> "_Solver":
         """An IPOPT solver bounded by ``time_limit`` [s] that this call alone uses until :meth:`_release`.
@@ -386,9 +453,24 @@ class Refiner:
             opts["hess_lag"] = self._custom["hess_lag"]
         return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w)
 
+    def _ctrl_np(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
+        """Control points (N, 2) of spline variables ``x`` (numpy; :meth:`_control_points` in numbers)."""
+        a, b, d = float(x[0]), float(x[1]), float(x[2])
+        sx, sy, sth, sk, gx, gy, gth = (float(v) for v in ps[:7])
+        ch, sh = math.cos(sth), math.sin(sth)
+        c = start_offset_for_curvature(sk, a, self.knots, self.config.degree)
+        out = np.empty((self.n_ctrl, 2))
+        out[0] = sx, sy
+        out[1] = sx + a * ch, sy + a * sh
+        out[2] = sx + b * ch - c * sh, sy + b * sh + c * ch
+        out[3:-2] = np.reshape(x[3:self.n_variables], (-1, 2))
+        out[-2] = gx - d * math.cos(gth), gy - d * math.sin(gth)
+        out[-1] = gx, gy
+        return out
+
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
-        ctrl = np.array(self._ctrl_fn(x, ps))
+        ctrl = self._ctrl_np(x, ps)
         l0 = ps[7]
         b0, b1, k1, k2 = self._lift_np
         zd = np.vstack([(b0 @ ctrl).T, (b1 @ ctrl).T / l0])
@@ -480,34 +562,43 @@ class Refiner:
             region = tuple(float(v) for v in as_float_array(region, "region", shape=(4,)))  # type: ignore[assignment]
             if not (region[0] < region[1] and region[2] < region[3]):
                 raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
-        field = self.field(grid, region)
+        pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
+        near = spline_field(pooled, pooled.shape, _SQP_PAD)  # the region's field in the fewest nodes
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
         nx = self.n_variables
         hp, wp = self.field_shape
-        ox, oy = field.origin
-        x_hi, y_hi = ox + wp * field.resolution, oy + hp * field.resolution
+        res = pooled.resolution
+        ox, oy = pooled.origin[0] - cfg.pad_cells * res, pooled.origin[1] - cfg.pad_cells * res  # IPOPT's field
+        x_hi, y_hi = ox + wp * res, oy + hp * res
         lbx = np.concatenate([[0.01 * l0, 0.0, 0.01 * l0], np.tile([ox, oy], nx // 2 - 1)])
         ubx = np.concatenate([[0.5 * l0, l0, 0.5 * l0], np.tile([x_hi, y_hi], nx // 2 - 1)])
         x0 = np.clip(x0, lbx, ubx)
         jerk0 = max(float(np.sum(cp_seed * (self._jerk_q @ cp_seed))), 1e-9 * l0 ** 2)
-        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution, jerk0], x0,
-                             np.zeros(cfg.n_discs * cfg.n_samples)])
+        small = np.array([*start.as_array(), goal.x, goal.y, goal.theta, l0, ox, oy, res, jerk0])
+        end_clear, growth = self._end_clearance(near, start, goal)
+        ctrl0 = self._ctrl_np(x0, np.concatenate([small, x0]))
+        first = None
+        if cfg.solver == "sqp":
+            xy = self._sqp_basis[0] @ ctrl0
+            ps_sqp = np.concatenate([small, x0, self._allowance(xy, start, goal, end_clear, growth).ravel()])
+            ps_sqp[8:10] = near.origin
+            t_solve = time.perf_counter()
+            out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs)
+            first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
+                           (time.perf_counter() - t_solve) * 1e3)
+            done = self._outcome(first, ps_sqp, grid, seed, t_start)
+            if done.solved:
+                return done
+        field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
         z_hi = np.concatenate([np.tile([x_hi, y_hi, np.inf, np.inf], cfg.n_samples), np.full(nk, np.inf)])
         z0 = np.clip(self._lifted(x0, ps), z_lo, z_hi)
-        end_clear, growth = self._end_clearance(field, start, goal)
-        reach = self._end_distances(z0[:4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
-        deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
-        # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
-        # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
-        rate = cfg.end_relax_slope * np.clip(growth, 0.0, 1.0)
-        fade = np.minimum(cfg.end_relax_length, deficit / np.maximum(rate, 1e-9))
-        fade = np.maximum(fade, 1e-12)
-        allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
-        ps[_N_SMALL + nx:] = allow.ravel()
+        reach_xy = z0[:4 * cfg.n_samples].reshape(-1, 4)[:, :2]
+        ps[_N_SMALL + nx:] = self._allowance(reach_xy, start, goal, end_clear, growth).ravel()
         # this call's own IPOPT instance, from here until the solve returns (released in ``finally``)
         solver = self._checkout(limit)
         buf = solver.inputs
@@ -533,20 +624,43 @@ class Refiner:
         finally:
             self._release(limit, solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3
-        path = seed
+        if first is not None:
+            iterations += first.iterations
+            solve_ms += first.solve_ms
+        return self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start)
+
+    def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
+                 t_start: float) -> RefineResult:
+        """The result of solver output ``run``: its path verified exactly on ``grid`` (``solved`` only if it
+        passes), or the seed when the solver gave no finite point."""
+        path, status = seed, run.status
         clearance_violation = curvature_violation = math.inf
         first_collision = None
-        if np.all(np.isfinite(w)):
-            ctrl = np.array(self._ctrl_fn(w[:nx], ps))
+        if np.all(np.isfinite(run.w)):
+            ctrl = self._ctrl_np(run.w[:self.n_variables], ps)
             clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid)
-            path = BSplinePath(ctrl, cfg.degree, self.knots)
+            path = BSplinePath(ctrl, self.config.degree, self.knots)
         else:
             status = "error"
         if status == "solved" and (clearance_violation > 0.0 or curvature_violation > 1e-4):
             status = "infeasible"
         total_ms = (time.perf_counter() - t_start) * 1e3
-        return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
-                            objective, ipopt_status, seed, first_collision)
+        return RefineResult(path, status, run.iterations, run.solve_ms, total_ms, clearance_violation,
+                            curvature_violation, run.objective, run.solver_status, seed, first_collision)
+
+    def _allowance(self, xy: np.ndarray, start: Pose, goal: Pose, end_clear: np.ndarray,
+                   growth: np.ndarray) -> np.ndarray:
+        """Clearance allowances (n_samples, n_discs) [m] of the disc samples at ``xy`` (n_samples, 2): a disc
+        of an end pose short of the margin keeps that shortfall near its end (see :meth:`_end_distances`)."""
+        cfg = self.config
+        reach = self._end_distances(xy, start, goal)
+        deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
+        # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
+        # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
+        rate = cfg.end_relax_slope * np.clip(growth, 0.0, 1.0)
+        fade = np.minimum(cfg.end_relax_length, deficit / np.maximum(rate, 1e-9))
+        fade = np.maximum(fade, 1e-12)
+        return np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
 
     def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Clearance [m] (field minus radius, no margin) of every disc (2, n_discs) of the fixed start

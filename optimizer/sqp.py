@@ -1,0 +1,192 @@
+"""A small dense SQP for the refiner's unlifted NLP: feasibility first, the field gathered in numpy.
+
+Why not IPOPT or CasADi's ``sqpmethod`` here: on this problem (17 spline variables, about a hundred
+constraints) both spend most of a call on overhead, not on the problem. IPOPT sets up its vector spaces,
+its MUMPS analysis and its barrier machinery per solve (about 4 ms here); any MX function that takes the
+map's spline coefficients as a parameter copies that vector several times per evaluation (0.5 ms for
+288 x 288 nodes). This solver instead evaluates one compiled SX function per iterate, to which numpy hands
+only the 4 x 4 coefficient stencils around the discs (:func:`gather`), so the map's size costs nothing
+per iteration, and solves a dense QP of ``nx`` variables with a CasADi conic solver.
+
+Each iteration linearises the constraints at ``x`` and solves ``min 1/2 d'Hd + grad f'd`` subject to
+``lbg <= g + J d <= ubg`` and ``lbx <= x + d <= ubx``, with ``H`` the objective's Hessian (plus a small
+multiple of the identity): the constraints' curvature is left out, which keeps the QP convex and is
+enough for the stop this refiner wants, the first iterate that meets every constraint within ``tol``. A
+step is halved until the constraint violation (1-norm) decreases. It reports ``solved``, ``max_iter`` or
+``infeasible`` (the QP had no solution, or no step decreased the violation); the refiner then falls back
+to IPOPT.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+_STENCIL = np.array([(a, b) for a in range(4) for b in range(4)])       # (16, 2): row offset a, column offset b
+
+
+@dataclass(frozen=True)
+class SqpOutcome:
+    """What :meth:`DenseSQP.solve` left: the last iterate ``x``, its objective, the status (``solved``,
+    ``max_iter``, ``infeasible``), iterations (QP solves) and a short reason."""
+
+    x: np.ndarray
+    objective: float
+    status: str
+    iterations: int
+    reason: str
+
+
+def gather(coeffs: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Floors (2, K) and 4 x 4 coefficient stencils (16, K) of points ``cells`` (2, K) [node coordinates
+    (x, y)] on spline coefficients ``coeffs`` (Hp, Wp): the numpy twin of ``optimizer.field.gather``
+    (clamped to ``[1, W - 3] x [1, H - 3]``, stencil row-major from the node below-left)."""
+    hp, wp = coeffs.shape
+    fx = np.floor(np.clip(cells[0], 1.0, wp - 3.0))
+    fy = np.floor(np.clip(cells[1], 1.0, hp - 3.0))
+    base = (fy.astype(np.int64) - 1) * wp + (fx.astype(np.int64) - 1)
+    idx = base[None, :] + (_STENCIL[:, 0] * wp + _STENCIL[:, 1])[:, None]
+    return np.stack([fx, fy]), coeffs.ravel()[idx]
+
+
+class _Function:
+    """A CasADi function with numpy buffers for its inputs and outputs (one per workspace: not re-entrant)."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.buffer, self.evaluate = fn.buffer()
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.inputs):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outputs):
+            self.buffer.set_res(i, memoryview(a))
+
+
+class _Workspace:
+    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, qp: ca.Function) -> None:
+        self.cells, self.jac, self.hess, self.qp = _Function(cells), _Function(jac), _Function(hess), _Function(qp)
+        self.qp_names = {name: i for i, name in enumerate(qp.name_in())}
+
+
+class DenseSQP:
+    """Feasibility-first SQP over compiled functions of ``(x, ps)`` (see the module docstring).
+
+    ``cells(x, ps) -> (2, K)`` node coordinates of the discs; ``jac(x, ps, fl, c16, hi) -> (f, grad f, g,
+    J)`` with ``J`` dense (ng, nx) column-major and ``hi`` = the stencil clamp ``(W - 3, H - 3)``;
+    ``hess(x, ps) -> H`` dense (nx, nx) of the objective; ``lbg``, ``ubg`` the constraint bounds. Safe to
+    call from several threads: each call checks out its own workspace."""
+
+    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, lbg: np.ndarray, ubg: np.ndarray,
+                 qpsol: str = "daqp", max_iter: int = 20, tol: float = 1e-4, regularization: float = 1e-6) -> None:
+        self.nx = jac.nnz_in(0)
+        self.ng = lbg.size
+        self.lbg, self.ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
+        self.max_iter, self.tol, self.reg = int(max_iter), float(tol), float(regularization)
+        self._fns = (cells, jac, hess)
+        opts: dict[str, Any] = {"error_on_fail": False}
+        if qpsol == "qpoases":
+            opts.update(printLevel="none", sparse=False)
+        elif qpsol == "qrqp":
+            opts.update(print_iter=False, print_header=False, print_info=False)
+        elif qpsol == "osqp":
+            opts.update(osqp={"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "polish": True})
+        self._qp = ca.conic("refine_qp", qpsol, {"h": ca.Sparsity.dense(self.nx, self.nx),
+                                                 "a": ca.Sparsity.dense(self.ng, self.nx)}, opts)
+        self._idle: list[_Workspace] = []
+        self._lock = threading.Lock()
+        self._release(self._checkout())
+
+    def _checkout(self) -> _Workspace:
+        with self._lock:
+            if self._idle:
+                return self._idle.pop()
+        return _Workspace(*self._fns, self._qp)
+
+    def _release(self, ws: _Workspace) -> None:
+        with self._lock:
+            if len(self._idle) < 16:
+                self._idle.append(ws)
+
+    def _violation(self, g: np.ndarray, x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> tuple[float, float]:
+        """(largest, summed) violation of the constraint and variable bounds."""
+        v = np.maximum(self.lbg - g, 0.0) + np.maximum(g - self.ubg, 0.0)
+        vb = np.maximum(lbx - x, 0.0) + np.maximum(x - ubx, 0.0)
+        return max(float(v.max(initial=0.0)), float(vb.max(initial=0.0))), float(v.sum() + vb.sum())
+
+    def _evaluate(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray) -> None:
+        """Every output of ``jac`` at ``x`` into ``ws.jac.outputs`` (the discs' stencils gathered first)."""
+        ws.cells.inputs[0][:] = x
+        ws.cells.evaluate()
+        fl, c16 = gather(coeffs, ws.cells.outputs[0].reshape(-1, 2).T)
+        ins = ws.jac.inputs
+        ins[0][:] = x
+        ins[2][:] = fl.ravel(order="F")
+        ins[3][:] = c16.ravel(order="F")
+        ws.jac.evaluate()
+
+    def solve(self, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
+              coeffs: np.ndarray) -> SqpOutcome:
+        """Iterate from ``x0`` (inside ``[lbx, ubx]``) with parameters ``ps`` on field coefficients ``coeffs``."""
+        ws = self._checkout()
+        try:
+            return self._solve(ws, np.array(x0, dtype=float), lbx, ubx, ps, coeffs)
+        finally:
+            self._release(ws)
+
+    def _solve(self, ws: _Workspace, x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
+               coeffs: np.ndarray) -> SqpOutcome:
+        hp, wp = coeffs.shape
+        ws.cells.inputs[1][:] = ps
+        ws.jac.inputs[1][:] = ps
+        ws.jac.inputs[4][:] = (wp - 3.0, hp - 3.0)
+        ws.hess.inputs[1][:] = ps
+        out = ws.jac.outputs
+        self._evaluate(ws, x, coeffs)
+        worst, total = self._violation(out[2], x, lbx, ubx)
+        q, qi = ws.qp.inputs, ws.qp_names
+        eye = self.reg * np.eye(self.nx)
+        for it in range(self.max_iter + 1):
+            if not np.isfinite(total) or not np.isfinite(out[0][0]):
+                return SqpOutcome(x, math.nan, "infeasible", it, "non-finite evaluation")
+            if worst <= self.tol:
+                return SqpOutcome(x, float(out[0][0]), "solved", it, "feasible")
+            if it == self.max_iter:
+                break
+            ws.hess.inputs[0][:] = x
+            ws.hess.evaluate()
+            q[qi["h"]][:] = (ws.hess.outputs[0].reshape(self.nx, self.nx) + eye).ravel(order="F")
+            q[qi["g"]][:] = out[1]
+            q[qi["a"]][:] = out[3]
+            q[qi["lba"]][:] = self.lbg - out[2]
+            q[qi["uba"]][:] = self.ubg - out[2]
+            q[qi["lbx"]][:] = lbx - x
+            q[qi["ubx"]][:] = ubx - x
+            q[qi["x0"]][:] = 0.0
+            q[qi["lam_x0"]][:] = 0.0
+            q[qi["lam_a0"]][:] = 0.0
+            try:
+                ws.qp.evaluate()
+            except RuntimeError as exc:
+                return SqpOutcome(x, float(out[0][0]), "infeasible", it, f"QP failed: {exc}")
+            stats = ws.qp.buffer.stats()
+            step = ws.qp.outputs[0].copy()
+            if not stats.get("success", True) or not np.all(np.isfinite(step)):
+                return SqpOutcome(x, float(out[0][0]), "infeasible", it, f"QP: {stats.get('return_status', '?')}")
+            alpha = 1.0
+            for _ in range(6):
+                trial = np.clip(x + alpha * step, lbx, ubx)
+                self._evaluate(ws, trial, coeffs)
+                t_worst, t_total = self._violation(out[2], trial, lbx, ubx)
+                if np.isfinite(t_total) and (t_worst <= self.tol or t_total < (1.0 - 1e-4 * alpha) * total):
+                    break
+                alpha *= 0.5
+            else:
+                self._evaluate(ws, x, coeffs)
+                return SqpOutcome(x, float(out[0][0]), "infeasible", it + 1, "no step decreased the violation")
+            x, worst, total = trial, t_worst, t_total
+        return SqpOutcome(x, float(out[0][0]), "max_iter", self.max_iter, "iteration limit")
