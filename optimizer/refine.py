@@ -80,6 +80,7 @@ _IPOPT_STATUS = {
 }
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
+_VERIFY_DISCS = 5  # discs along the car in the verification's distance-field pre-test
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -588,7 +589,7 @@ class Refiner:
             out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs)
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
                            (time.perf_counter() - t_solve) * 1e3)
-            done = self._outcome(first, ps_sqp, grid, seed, t_start)
+            done = self._outcome(first, ps_sqp, grid, seed, t_start, pooled)
             if done.solved:
                 return done
         field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
@@ -627,18 +628,20 @@ class Refiner:
         if first is not None:
             iterations += first.iterations
             solve_ms += first.solve_ms
-        return self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start)
+        return self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
+                             pooled)
 
     def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
-                 t_start: float) -> RefineResult:
+                 t_start: float, cover: OccupancyGrid | None = None) -> RefineResult:
         """The result of solver output ``run``: its path verified exactly on ``grid`` (``solved`` only if it
-        passes), or the seed when the solver gave no finite point."""
+        passes; ``cover`` only skips work, see :meth:`_verify`), or the seed when the solver gave no finite
+        point."""
         path, status = seed, run.status
         clearance_violation = curvature_violation = math.inf
         first_collision = None
         if np.all(np.isfinite(run.w)):
             ctrl = self._ctrl_np(run.w[:self.n_variables], ps)
-            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid)
+            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid, cover)
             path = BSplinePath(ctrl, self.config.degree, self.knots)
         else:
             status = "error"
@@ -701,12 +704,36 @@ class Refiner:
         collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
         return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
 
-    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
+    def _certified_clear(self, poses: np.ndarray, cover: OccupancyGrid, grow: float) -> np.ndarray:
+        """Boolean (K,): poses whose footprint rectangle grown by ``grow`` [m] is certainly clear of every
+        occupied cell of ``cover`` and inside it, by its distance field alone: the rectangle lies in
+        ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a cell with signed distance
+        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz).
+        ``cover`` is the field's pooled grid, whose obstacles contain the user's grid's and whose outside is
+        obstacle, so a certified pose is one the exact test would clear too: this only skips work."""
+        veh, n = self.vehicle, _VERIFY_DISCS
+        length = veh.front + veh.rear + 2.0 * grow
+        half = length / (2 * n)
+        body = np.column_stack([-veh.rear - grow + half * (2 * np.arange(n) + 1), np.zeros(n)])
+        radius = math.hypot(half, veh.width / 2.0 + grow)
+        pts = place_body_points(body, poses)                                    # (K, n, 2)
+        r = cover.resolution
+        j = np.floor((pts[..., 0] - cover.origin[0]) / r).astype(np.int64)
+        i = np.floor((pts[..., 1] - cover.origin[1]) / r).astype(np.int64)
+        h, w = cover.shape
+        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        d = cover.sdf[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
+        return np.all(inside & (d - r * math.sqrt(0.5) > radius + 1e-9), axis=1)
+
+    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
+                cover: OccupancyGrid | None = None) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
         pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
         at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
         cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
-        the dense parameters."""
+        the dense parameters. ``cover``: a grid whose obstacles contain ``grid``'s and whose extent lies in
+        it (the field's pooled grid); poses its distance field clears (:meth:`_certified_clear`) skip the
+        exact test, which gives the same verdicts in less time."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
@@ -727,7 +754,11 @@ class Refiner:
         keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]]))
         keep = keep[keep < s.size]
         poses = np.column_stack([xy[keep], theta[keep]])
-        hit = polygons_overlap(grid, grown_corners(self.vehicle, poses, self.verify_grow(step)), outside=True)
+        grow = self.verify_grow(step)
+        hit = np.zeros(poses.shape[0], dtype=bool)
+        todo = np.arange(poses.shape[0]) if cover is None else np.flatnonzero(~self._certified_clear(poses, cover, grow))
+        if todo.size:
+            hit[todo] = polygons_overlap(grid, grown_corners(self.vehicle, poses[todo], grow), outside=True)
         if not hit.any():
             return 0.0, None, curv
         sk = s[keep]

@@ -209,3 +209,26 @@ def test_goal_close_to_a_wall_ahead(refiner):
     assert res.status == "solved", res.ipopt_status
     assert check_feasible(res.path, grid, refiner.vehicle, START, goal).ok
 
+
+
+@pytest.mark.parametrize("frame, resolution", [("window", None), ("world", 0.05)])
+def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolution):
+    # the pooled field only skips poses it proves clear: violations, first collisions and curvature agree
+    # with the exact test on every pose, for clear and colliding paths alike
+    from nnwarmstart.raster import window_crop
+    from nnwarmstart.scenarios import SPLITS, generate
+    from optimizer.field import pooled_grid
+
+    rng = np.random.default_rng(3)
+    colliding = 0
+    for sc in generate(12, SPLITS["test"][0], frame=frame, resolution=resolution):
+        grid = window_crop(sc.grid, sc.start)
+        for sigma in (0.0, 0.4, 1.0):
+            seed = fit_reference(sc.start, sc.goal, sc.reference, 12)
+            if sigma:
+                seed = perturb(seed, sigma, rng)
+            cover = pooled_grid(grid, refiner.region(grid, seed), refiner.config.grid_shape, refiner.config.field_spacing)
+            exact = refiner._verify(seed.control_points, grid)
+            assert refiner._verify(seed.control_points, grid, cover) == exact
+            colliding += exact[0] > 0
+    assert colliding >= 5
