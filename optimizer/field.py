@@ -124,6 +124,39 @@ def patch_values(cells: ca.SX, fl: ca.SX, coeffs16: ca.SX, shape: tuple[int, int
     return ca.vertcat(*out)
 
 
+def _cubic_weights_np(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_cubic_weights` (4, K) and their derivatives in ``t`` (4, K), numpy."""
+    t2 = t * t
+    t3 = t2 * t
+    w = np.stack([(1 - t) ** 3 / 6, (3 * t3 - 6 * t2 + 4) / 6, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6, t3 / 6])
+    dw = np.stack([-(1 - t) ** 2 / 2, (9 * t2 - 12 * t) / 6, (-9 * t2 + 6 * t + 3) / 6, t2 / 2])
+    return w, dw
+
+
+def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float,
+                eps: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`patch_values` in numpy on a whole coefficient array ``coeffs`` (Hp, Wp): values (K,) [m] at
+    node coordinates ``cells`` (2, K) and their gradients (2, K) [m per node] in those coordinates (where a
+    point is clamped, the spline part's derivative is zero, as CasADi's ``fmin``/``fmax`` give)."""
+    hp, wp = coeffs.shape
+    lo = 1.0
+    ux = np.clip(cells[0], lo, wp - 3.0)
+    uy = np.clip(cells[1], lo, hp - 3.0)
+    fx, fy = np.floor(ux), np.floor(uy)
+    wx, dwx = _cubic_weights_np(ux - fx)
+    wy, dwy = _cubic_weights_np(uy - fy)
+    base = (fy.astype(np.int64) - 1) * wp + (fx.astype(np.int64) - 1)
+    c = coeffs.ravel()[base[None, None, :] + (np.arange(4)[:, None, None] * wp + np.arange(4)[None, :, None])]
+    rows = np.einsum("bk,abk->ak", wx, c)                      # (4 rows a, K): sum over columns b
+    val = np.einsum("ak,ak->k", wy, rows)
+    gx = np.einsum("ak,ak->k", wy, np.einsum("bk,abk->ak", dwx, c)) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
+    gy = np.einsum("ak,ak->k", dwy, rows) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
+    ox, oy = cells[0] - ux, cells[1] - uy
+    root = np.sqrt(ox * ox + oy * oy + eps * eps)
+    val = val - resolution * (root - eps)
+    return val, np.stack([gx - resolution * ox / root, gy - resolution * oy / root])
+
+
 def gather(cells: ca.MX, coeffs: ca.MX, shape: tuple[int, int]) -> tuple[ca.MX, ca.MX]:
     """Floors (2, K) and the 4 x 4 stencils of coefficients (16, K) around points ``cells`` (2, K)
     [node coordinates], picked from the flattened (row-major) ``coeffs`` of ``shape`` (Hp, Wp) by

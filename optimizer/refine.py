@@ -213,11 +213,12 @@ class Refiner:
         rows += [ca.horzcat(gx - d * ca.cos(gth), gy - d * ca.sin(gth)), ca.horzcat(gx, gy)]
         return ca.vertcat(*rows)
 
-    def _expressions(self, x: Any, ps: Any, m: int, lifted: bool, shape: Any) -> dict[str, Any]:
-        """SX expressions of one NLP with ``m`` disc samples on a field array of ``shape`` (Hp, Wp) nodes
-        (numbers, or symbols): its variables ``w``, objective, constraints (equalities first when
-        ``lifted``), the field's node coordinates of every disc (``cells``) and the gathered field symbols
-        ``fl``, ``c16`` they are evaluated with."""
+    def _expressions(self, x: Any, ps: Any, m: int, lifted: bool, shape: Any = None) -> dict[str, Any]:
+        """SX expressions of one NLP with ``m`` disc samples: its variables ``w``, objective, constraints
+        (equalities first when ``lifted``) and the field's node coordinates of every disc (``cells``).
+        Lifted (IPOPT), the field is the spline on an array of ``shape`` (Hp, Wp) nodes, from the gathered
+        floors ``fl`` (2, K) and stencils ``c16`` (16, K); unlifted (SQP), its first-order model at node
+        coordinates ``fl`` (2, K) with values and gradients ``c16`` (3, K)."""
         cfg, veh = self.config, self.vehicle
         nx, n_d, mk = self.n_variables, cfg.n_discs, cfg.n_kappa_samples
         ctrl = self._control_points(x, ps)
@@ -233,7 +234,8 @@ class Refiner:
         # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
         # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
         # Lagrangian is sparse and cheap (instead of dense through the whole spline). Unlifted (SQP), the
-        # samples are expressions of the spline variables and the dense QP has nx variables.
+        # samples are symbols ``z`` that the caller replaces by their expressions ``z_of_x`` after
+        # differentiating (the chain rule through 4 values per sample keeps the generated code small).
         if lifted:
             zd = ca.SX.sym("zd", 4, m)
             if cfg.lift_curvature:
@@ -245,7 +247,8 @@ class Refiner:
             w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
             kz = zk if cfg.lift_curvature else tied_k
         else:
-            zd, kz, eq, w = tied_d, tied_k, ca.SX(0, 1), x
+            zd, zk, eq, w = ca.SX.sym("zd", 4, m), ca.SX.sym("zk", 4, mk + 1), ca.SX(0, 1), x
+            kz = zk
         xy, d1 = zd[0:2, :], zd[2:4, :]
         k1, k2 = kz[0:2, :], kz[2:4, :]
         speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
@@ -273,9 +276,18 @@ class Refiner:
                + cfg.w_length * length / l0 + cfg.w_seed * j_seed)
 
         k = m * n_d
-        fl = ca.SX.sym("fl", 2, k)
-        c16 = ca.SX.sym("c16", 16, k)
-        clearance = ca.reshape(patch_values(cells, fl, c16, shape, res) - (self.disc_radius + cfg.margin), n_d, m)
+        if lifted:
+            fl = ca.SX.sym("fl", 2, k)
+            c16 = ca.SX.sym("c16", 16, k)
+            values = patch_values(cells, fl, c16, shape, res)
+        else:
+            # the field's first-order model at the current iterate, whose node coordinates are ``c0``: value
+            # ``v0`` and gradient ``dv`` there (computed in numpy from the field, optimizer.field.patch_numpy),
+            # so the value and the first derivatives at that iterate are the field's own
+            fl = ca.SX.sym("c0", 2, k)
+            c16 = ca.vertcat(ca.SX.sym("v0", 1, k), ca.SX.sym("dv", 2, k))
+            values = (c16[0, :] + c16[1, :] * (cells[0, :] - fl[0, :]) + c16[2, :] * (cells[1, :] - fl[1, :])).T
+        clearance = ca.reshape(values - (self.disc_radius + cfg.margin), n_d, m)
         clearance = clearance + allow
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
@@ -289,7 +301,8 @@ class Refiner:
         lbg = np.concatenate([np.zeros(eq.shape[0]), np.zeros(n_c), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
         ubg = np.concatenate([np.zeros(eq.shape[0]), np.full(n_c, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
         return {"w": w, "obj": obj, "g": g, "cells": cells, "fl": fl, "c16": c16, "n_eq": eq.shape[0],
-                "lbg": lbg, "ubg": ubg}
+                "lbg": lbg, "ubg": ubg, "z": ca.vertcat(ca.vec(zd), ca.vec(zk)),
+                "z_of_x": ca.vertcat(ca.vec(tied_d), ca.vec(tied_k))}
 
     def _sample_basis(self, m: int) -> list[np.ndarray]:
         """Basis matrices (value, first derivative) at ``m`` interior disc samples, uniform in t."""
@@ -378,17 +391,22 @@ class Refiner:
         self._release(cfg.time_limit, self._checkout(cfg.time_limit))
 
     def _build_sqp(self, x: ca.SX) -> None:
-        """The unlifted NLP (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP` on a field array of
-        any size (its stencil clamp ``hi`` is an input): compiled functions of the discs' node coordinates, of
-        the objective, its gradient, the constraints and their dense Jacobian, and of the objective's Hessian."""
+        """The unlifted NLP (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`: functions of the
+        discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
+        (given the field's values and gradients at those coordinates, so the map is not part of them and
+        the generated code stays small), and of the objective's Hessian."""
         cfg, m = self.config, self.config.sqp_samples
         ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
-        hi = ca.SX.sym("hi", 2)
-        e = self._expressions(x, ps, m, lifted=False, shape=(hi[1] + 3.0, hi[0] + 3.0))
-        obj, g_all = e["obj"], e["g"]
-        f_cells = ca.Function("sqp_cells", [x, ps], [e["cells"]])
-        f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"], hi],
-                            [obj, ca.gradient(obj, x), g_all, ca.densify(ca.jacobian(g_all, x))])
+        e = self._expressions(x, ps, m, lifted=False)
+        z, z_of_x = e["z"], e["z_of_x"]
+        zx = ca.jacobian(z_of_x, x)                      # sparse, linear but for P2's offset
+        obj_z, g_z = e["obj"], e["g"]
+        grad = ca.gradient(obj_z, x) + ca.mtimes(zx.T, ca.gradient(obj_z, z))
+        jac = ca.jacobian(g_z, x) + ca.mtimes(ca.jacobian(g_z, z), zx)
+        chain = ca.Function("chain", [x, z, ps, e["fl"], e["c16"]], [obj_z, grad, g_z, ca.densify(jac), e["cells"]])
+        obj, grad, g_all, jac, cells = chain(x, z_of_x, ps, e["fl"], e["c16"])
+        f_cells = ca.Function("sqp_cells", [x, ps], [cells])
+        f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
         f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
         if cfg.compile:
             f_cells, f_jac, f_hess = compile_functions([f_cells, f_jac, f_hess], "refiner_sqp")

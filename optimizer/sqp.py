@@ -4,9 +4,10 @@ Why not IPOPT or CasADi's ``sqpmethod`` here: on this problem (17 spline variabl
 constraints) both spend most of a call on overhead, not on the problem. IPOPT sets up its vector spaces,
 its MUMPS analysis and its barrier machinery per solve (about 4 ms here); any MX function that takes the
 map's spline coefficients as a parameter copies that vector several times per evaluation (0.5 ms for
-288 x 288 nodes). This solver instead evaluates one compiled SX function per iterate, to which numpy hands
-only the 4 x 4 coefficient stencils around the discs (:func:`gather`), so the map's size costs nothing
-per iteration, and solves a dense QP of ``nx`` variables with a CasADi conic solver.
+288 x 288 nodes). This solver instead evaluates the field in numpy at the discs (value and gradient of the
+cubic spline, :func:`optimizer.field.patch_numpy`) and hands only those to one compiled SX function per
+iterate, so neither the map's size nor its interpolation is part of the generated code, and solves a
+dense QP of ``nx`` variables with a CasADi conic solver.
 
 Each iteration linearises the constraints at ``x`` and solves ``min 1/2 d'Hd + grad f'd`` subject to
 ``lbg <= g + J d <= ubg`` and ``lbx <= x + d <= ubx``, with ``H`` the objective's Hessian (plus a small
@@ -27,7 +28,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-_STENCIL = np.array([(a, b) for a in range(4) for b in range(4)])       # (16, 2): row offset a, column offset b
+from .field import patch_numpy
+
 
 
 @dataclass(frozen=True)
@@ -40,18 +42,6 @@ class SqpOutcome:
     status: str
     iterations: int
     reason: str
-
-
-def gather(coeffs: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Floors (2, K) and 4 x 4 coefficient stencils (16, K) of points ``cells`` (2, K) [node coordinates
-    (x, y)] on spline coefficients ``coeffs`` (Hp, Wp): the numpy twin of ``optimizer.field.gather``
-    (clamped to ``[1, W - 3] x [1, H - 3]``, stencil row-major from the node below-left)."""
-    hp, wp = coeffs.shape
-    fx = np.floor(np.clip(cells[0], 1.0, wp - 3.0))
-    fy = np.floor(np.clip(cells[1], 1.0, hp - 3.0))
-    base = (fy.astype(np.int64) - 1) * wp + (fx.astype(np.int64) - 1)
-    idx = base[None, :] + (_STENCIL[:, 0] * wp + _STENCIL[:, 1])[:, None]
-    return np.stack([fx, fy]), coeffs.ravel()[idx]
 
 
 class _Function:
@@ -76,8 +66,10 @@ class _Workspace:
 class DenseSQP:
     """Feasibility-first SQP over compiled functions of ``(x, ps)`` (see the module docstring).
 
-    ``cells(x, ps) -> (2, K)`` node coordinates of the discs; ``jac(x, ps, fl, c16, hi) -> (f, grad f, g,
-    J)`` with ``J`` dense (ng, nx) column-major and ``hi`` = the stencil clamp ``(W - 3, H - 3)``;
+    ``cells(x, ps) -> (2, K)`` node coordinates of the discs; ``jac(x, ps, c0, v) -> (f, grad f, g, J)``
+    with ``J`` dense (ng, nx) column-major, given the discs' node coordinates ``c0`` (2, K) and the field's
+    values and gradients there, ``v`` (3, K) (:func:`optimizer.field.patch_numpy`; ``ps[10]`` is the
+    field's node spacing);
     ``hess(x, ps) -> H`` dense (nx, nx) of the objective; ``lbg``, ``ubg`` the constraint bounds. Safe to
     call from several threads: each call checks out its own workspace."""
 
@@ -118,15 +110,19 @@ class DenseSQP:
         vb = np.maximum(lbx - x, 0.0) + np.maximum(x - ubx, 0.0)
         return max(float(v.max(initial=0.0)), float(vb.max(initial=0.0))), float(v.sum() + vb.sum())
 
-    def _evaluate(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray) -> None:
-        """Every output of ``jac`` at ``x`` into ``ws.jac.outputs`` (the discs' stencils gathered first)."""
+    def _evaluate(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray, resolution: float) -> None:
+        """Every output of ``jac`` at ``x`` into ``ws.jac.outputs`` (the field's values and gradients at the
+        discs computed first)."""
         ws.cells.inputs[0][:] = x
         ws.cells.evaluate()
-        fl, c16 = gather(coeffs, ws.cells.outputs[0].reshape(-1, 2).T)
+        cells = ws.cells.outputs[0].reshape(-1, 2).T
+        val, grad = patch_numpy(coeffs, cells, resolution)
         ins = ws.jac.inputs
         ins[0][:] = x
-        ins[2][:] = fl.ravel(order="F")
-        ins[3][:] = c16.ravel(order="F")
+        ins[2][:] = ws.cells.outputs[0]
+        ins[3][0::3] = val
+        ins[3][1::3] = grad[0]
+        ins[3][2::3] = grad[1]
         ws.jac.evaluate()
 
     def solve(self, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
@@ -140,13 +136,12 @@ class DenseSQP:
 
     def _solve(self, ws: _Workspace, x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
                coeffs: np.ndarray) -> SqpOutcome:
-        hp, wp = coeffs.shape
+        res = float(ps[10])
         ws.cells.inputs[1][:] = ps
         ws.jac.inputs[1][:] = ps
-        ws.jac.inputs[4][:] = (wp - 3.0, hp - 3.0)
         ws.hess.inputs[1][:] = ps
         out = ws.jac.outputs
-        self._evaluate(ws, x, coeffs)
+        self._evaluate(ws, x, coeffs, res)
         worst, total = self._violation(out[2], x, lbx, ubx)
         q, qi = ws.qp.inputs, ws.qp_names
         eye = self.reg * np.eye(self.nx)
@@ -180,13 +175,13 @@ class DenseSQP:
             alpha = 1.0
             for _ in range(6):
                 trial = np.clip(x + alpha * step, lbx, ubx)
-                self._evaluate(ws, trial, coeffs)
+                self._evaluate(ws, trial, coeffs, res)
                 t_worst, t_total = self._violation(out[2], trial, lbx, ubx)
                 if np.isfinite(t_total) and (t_worst <= self.tol or t_total < (1.0 - 1e-4 * alpha) * total):
                     break
                 alpha *= 0.5
             else:
-                self._evaluate(ws, x, coeffs)
+                self._evaluate(ws, x, coeffs, res)
                 return SqpOutcome(x, float(out[0][0]), "infeasible", it + 1, "no step decreased the violation")
             x, worst, total = trial, t_worst, t_total
         return SqpOutcome(x, float(out[0][0]), "max_iter", self.max_iter, "iteration limit")
