@@ -36,7 +36,7 @@ from optimizer.fit import fit_reference, perturb
 
 class StepTimer:
     """Wall and CPU (this thread's) time of the refiner's steps, by wrapping its methods on the instance:
-    ``field`` (pooled grid, SDF and spline coefficients), ``verify`` (the exact check of a result); the NLP
+    ``field`` (pooled grid, SDF and spline coefficients, for the SQP and, on a fallback, for IPOPT), ``verify`` (the exact check of a result); the NLP
     solve is ``RefineResult.solve_ms``; the rest of ``total_ms`` is Python overhead (input checks, seeds,
     bounds, end allowances, result)."""
 
@@ -47,8 +47,8 @@ class StepTimer:
         self.cpu = {"field": 0.0, "verify": 0.0}
         self._module = module
         self._originals = (module.pooled_grid, module.spline_field)
-        verify = refiner._verify
-        refiner._verify = self._timed("verify", verify)
+        refiner._verify = self._timed("verify", refiner._verify)
+        refiner._near_field = self._timed("field", refiner._near_field)
         module.pooled_grid = self._timed("field", module.pooled_grid)
         module.spline_field = self._timed("field", module.spline_field)
 

@@ -65,16 +65,24 @@ def padded_sdf(grid: OccupancyGrid, shape: tuple[int, int], pad: int) -> tuple[n
     if h > shape[0] or w > shape[1]:
         raise ShapeError(f"grid of {h} x {w} cells is larger than the {shape[0]} x {shape[1]} cells the "
                          "problem was compiled for (RefinerConfig.grid_shape)")
-    res = grid.resolution
+    return padded_values(grid.sdf, grid.origin, grid.resolution, shape, pad)
+
+
+def padded_values(sdf: np.ndarray, origin: tuple[float, float], resolution: float, shape: tuple[int, int],
+                  pad: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """:func:`padded_sdf` of a signed distance array ``sdf`` (h, w) [m] whose cell (0, 0) has its lower-left
+    corner at ``origin`` [m], cells of ``resolution`` [m]; ``shape`` >= (h, w)."""
+    h, w = sdf.shape
+    res = resolution
     hp, wp = shape[0] + 2 * pad, shape[1] + 2 * pad
-    ox, oy = grid.origin[0] - pad * res, grid.origin[1] - pad * res
+    ox, oy = origin[0] - pad * res, origin[1] - pad * res
     xs = ox + (np.arange(wp) + 0.5) * res
     ys = oy + (np.arange(hp) + 0.5) * res
-    x0, x1, y0, y1 = grid.extent
+    x0, x1, y0, y1 = origin[0], origin[0] + w * res, origin[1], origin[1] + h * res
     dx = np.maximum(np.maximum(x0 - xs, xs - x1), 0.0)
     dy = np.maximum(np.maximum(y0 - ys, ys - y1), 0.0)
     values = -np.hypot(dy[:, None], dx[None, :])
-    values[pad:pad + h, pad:pad + w] = grid.sdf
+    values[pad:pad + h, pad:pad + w] = sdf
     return values, (ox, oy)
 
 

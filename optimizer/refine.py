@@ -63,7 +63,7 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_ove
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, patch_values, pooled_grid, spline_field
+from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
 from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
@@ -582,7 +582,7 @@ class Refiner:
             if not (region[0] < region[1] and region[2] < region[3]):
                 raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
         pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
-        near = spline_field(pooled, pooled.shape, _SQP_PAD)  # the region's field in the fewest nodes
+        near = self._near_field(grid, pooled)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
@@ -607,7 +607,7 @@ class Refiner:
             out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs)
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
                            (time.perf_counter() - t_solve) * 1e3)
-            done = self._outcome(first, ps_sqp, grid, seed, t_start, pooled)
+            done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
             if done.solved:
                 return done
         field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
@@ -647,10 +647,10 @@ class Refiner:
             iterations += first.iterations
             solve_ms += first.solve_ms
         return self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
-                             pooled)
+                             near)
 
     def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
-                 t_start: float, cover: OccupancyGrid | None = None) -> RefineResult:
+                 t_start: float, cover: SplineField | None = None) -> RefineResult:
         """The result of solver output ``run``: its path verified exactly on ``grid`` (``solved`` only if it
         passes; ``cover`` only skips work, see :meth:`_verify`), or the seed when the solver gave no finite
         point."""
@@ -668,6 +668,26 @@ class Refiner:
         total_ms = (time.perf_counter() - t_start) * 1e3
         return RefineResult(path, status, run.iterations, run.solve_ms, total_ms, clearance_violation,
                             curvature_violation, run.objective, run.solver_status, seed, first_collision)
+
+    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> SplineField:
+        """The SQP's field: the region's SDF in its own nodes plus ``_SQP_PAD``, as spline coefficients that
+        are the SDF values themselves (``spline_field``'s quasi-interpolant). When the region keeps the
+        grid's cells and the grid's SDF is already computed (the network's input needs it when the grid is
+        the local window), its cells are taken from there: the distances to the whole grid's obstacles and
+        edges, never below the region's own; else the pooled region's SDF."""
+        res = pooled.resolution
+        sdf = None
+        if res == grid.resolution and "sdf" in grid.__dict__:
+            j0 = int(round((pooled.origin[0] - grid.origin[0]) / res))
+            i0 = int(round((pooled.origin[1] - grid.origin[1]) / res))
+            rows, cols = pooled.shape
+            if i0 >= 0 and j0 >= 0 and i0 + rows <= grid.height and j0 + cols <= grid.width:
+                sdf = grid.sdf[i0:i0 + rows, j0:j0 + cols]
+        if sdf is None:
+            sdf = pooled.sdf
+        values, origin = padded_values(sdf, pooled.origin, res, sdf.shape, _SQP_PAD)
+        values.setflags(write=False)
+        return SplineField(values, origin, res)
 
     def _allowance(self, xy: np.ndarray, start: Pose, goal: Pose, end_clear: np.ndarray,
                    growth: np.ndarray) -> np.ndarray:
@@ -722,13 +742,15 @@ class Refiner:
         collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
         return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
 
-    def _certified_clear(self, poses: np.ndarray, cover: OccupancyGrid, grow: float) -> np.ndarray:
+    def _certified_clear(self, poses: np.ndarray, cover: SplineField, grow: float) -> np.ndarray:
         """Boolean (K,): poses whose footprint rectangle grown by ``grow`` [m] is certainly clear of every
-        occupied cell of ``cover`` and inside it, by its distance field alone: the rectangle lies in
-        ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a cell with signed distance
-        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz).
-        ``cover`` is the field's pooled grid, whose obstacles contain the user's grid's and whose outside is
-        obstacle, so a certified pose is one the exact test would clear too: this only skips work."""
+        occupied cell and inside the map, by a signed distance array alone: ``cover.coeffs`` holds, at each
+        node, a lower bound on the distance from that node's cell centre to the nearest occupied square or
+        the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
+        region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
+        in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
+        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz), so
+        a certified pose is one the exact test clears too: this only skips work."""
         veh, n = self.vehicle, _VERIFY_DISCS
         length = veh.front + veh.rear + 2.0 * grow
         half = length / (2 * n)
@@ -738,20 +760,19 @@ class Refiner:
         r = cover.resolution
         j = np.floor((pts[..., 0] - cover.origin[0]) / r).astype(np.int64)
         i = np.floor((pts[..., 1] - cover.origin[1]) / r).astype(np.int64)
-        h, w = cover.shape
+        h, w = cover.coeffs.shape
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        d = cover.sdf[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
+        d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
         return np.all(inside & (d - r * math.sqrt(0.5) > radius + 1e-9), axis=1)
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
-                cover: OccupancyGrid | None = None) -> tuple[float, float | None, float]:
+                cover: SplineField | None = None) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
         pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
         at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
         cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
-        the dense parameters. ``cover``: a grid whose obstacles contain ``grid``'s and whose extent lies in
-        it (the field's pooled grid); poses its distance field clears (:meth:`_certified_clear`) skip the
-        exact test, which gives the same verdicts in less time."""
+        the dense parameters. ``cover``: the SQP's field (:meth:`_near_field`); poses its distances clear
+        (:meth:`_certified_clear`) skip the exact test, which gives the same verdicts in less time."""
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))

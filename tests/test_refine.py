@@ -213,8 +213,9 @@ def test_goal_close_to_a_wall_ahead(refiner):
 
 @pytest.mark.parametrize("frame, resolution", [("window", None), ("world", 0.05)])
 def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolution):
-    # the pooled field only skips poses it proves clear: violations, first collisions and curvature agree
-    # with the exact test on every pose, for clear and colliding paths alike
+    # the SQP's field (the grid's own SDF where it is cached, else the pooled region's) only skips poses it
+    # proves clear: violations, first collisions and curvature agree with the exact test on every pose, for
+    # clear and colliding paths alike
     from nnwarmstart.raster import window_crop
     from nnwarmstart.scenarios import SPLITS, generate
     from optimizer.field import pooled_grid
@@ -223,11 +224,14 @@ def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolut
     colliding = 0
     for sc in generate(12, SPLITS["test"][0], frame=frame, resolution=resolution):
         grid = window_crop(sc.grid, sc.start)
+        if frame == "window":
+            grid.sdf  # noqa: B018  (cached: the field takes the grid's own distances)
         for sigma in (0.0, 0.4, 1.0):
             seed = fit_reference(sc.start, sc.goal, sc.reference, 12)
             if sigma:
                 seed = perturb(seed, sigma, rng)
-            cover = pooled_grid(grid, refiner.region(grid, seed), refiner.config.grid_shape, refiner.config.field_spacing)
+            pooled = pooled_grid(grid, refiner.region(grid, seed), refiner.config.grid_shape, refiner.config.field_spacing)
+            cover = refiner._near_field(grid, pooled)
             exact = refiner._verify(seed.control_points, grid)
             assert refiner._verify(seed.control_points, grid, cover) == exact
             colliding += exact[0] > 0
