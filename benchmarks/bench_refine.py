@@ -1,6 +1,6 @@
 """CasADi/IPOPT refinement: build time, per-call time, iterations, statuses and exact feasibility.
 
-``python benchmarks/bench_refine.py [--n 200] [--compile] [--json out.json]``
+``python benchmarks/bench_refine.py [--n 200] [--interpreted] [--json out.json]``
 
 Scenarios are the first ``n`` of a fixed split (``SPLITS``; default ``test``). Seeds, each refined once:
 ``naive`` (``tree_path(..., phi=0)``), ``fit`` (least-squares fit of the tree spline to the scenario's
@@ -200,7 +200,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="scenarios (default 200)")
     ap.add_argument("--split", default="test", choices=sorted(SPLITS), help="scenario split (default test)")
     ap.add_argument("--kinds", default="naive,fit,fit+0.2", help="seed kinds, comma separated (default naive,fit,fit+0.2)")
-    ap.add_argument("--compile", action="store_true", help="RefinerConfig(compile=True): gcc-compiled derivatives")
+    ap.add_argument("--interpreted", action="store_true",
+                    help="RefinerConfig(compile=False): CasADi's virtual machine instead of gcc-compiled functions")
     ap.add_argument("--time-limit", type=float, default=None, help="IPOPT time limit per call [s] (default: config's)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a RefinerConfig field (repeatable), e.g. --set n_discs=6 --set margin=0.08")
@@ -211,7 +212,7 @@ def main() -> None:
                     help="network checkpoint for the 'network' seed kind (default: the bundled weights)")
     ap.add_argument("--json", type=Path, default=None, help="write all figures (and per-call rows) to this JSON file")
     args = ap.parse_args()
-    changes: dict = {"compile": args.compile}
+    changes: dict = {"compile": not args.interpreted}
     if args.time_limit is not None:
         changes["time_limit"] = args.time_limit
     if args.optimise:

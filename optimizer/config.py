@@ -84,10 +84,19 @@ class RefinerConfig:
         ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
         ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction: ``"none"``);
         ``least_squares_multipliers``: let IPOPT estimate the initial constraint multipliers by least
-        squares (one extra linear solve per call); False starts them at zero; ``compile``: evaluate
-        the derivative functions as gcc-compiled C (``optimizer.compiled``; built once per
-        configuration, 30-80 s here, and cached on disk) instead of CasADi's virtual machine;
-        ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs, applied last.
+        squares (one extra linear solve per call); False starts them at zero; ``ipopt_options``:
+        further IPOPT options as ``(name, value)`` pairs, applied last.
+    Solver choice and compilation
+        ``solver``: ``"sqp"`` (default) solves first with :class:`optimizer.sqp.DenseSQP` on the unlifted
+        NLP (``nx`` variables, dense QP by the CasADi conic plugin ``sqp_qpsol``, at most
+        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples) and falls back to IPOPT on the lifted NLP with
+        ``n_samples`` samples when it fails or its path fails the exact verification; ``"ipopt"`` uses
+        IPOPT alone. On the test split's network seeds the SQP solves in a median of 0 iterations (the
+        seed already meets the constraints) and 0.4 ms, IPOPT in 3 iterations and 10-15 ms.
+        ``compile``: evaluate the SQP's functions as gcc-compiled C (``optimizer.compiled``; about 12 s
+        once per configuration, cached on disk), with a ``CompilerWarning`` and CasADi's virtual machine
+        when no compiler works; ``compile_fallback``: compile IPOPT's derivative functions too (60-80 s
+        once: they are large, and IPOPT runs on few calls).
     """
 
     n_control: int = 12
@@ -130,7 +139,7 @@ class RefinerConfig:
     bound_push: float = 1e-6
     scaling: str = "none"
     least_squares_multipliers: bool = False
-    compile: bool = False
+    compile: bool = True
     compile_fallback: bool = False
     solver: str = "sqp"
     sqp_samples: int = 24

@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
-from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_finite_scalar
+from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
 from nnwarmstart.grid import OccupancyGrid
@@ -127,6 +128,21 @@ class RefineResult:
     def max_violation(self) -> float:
         """The larger of the clearance [m] and curvature [1/m] violations."""
         return max(self.clearance_violation, self.curvature_violation)
+
+
+def _compiled_or_not(functions: list[ca.Function], name: str) -> list[ca.Function]:
+    """``functions`` compiled to C (``optimizer.compiled``, cached on disk), or as they are, with a
+    :class:`CompilerWarning`, when there is no C compiler or it fails: CasADi's virtual machine evaluates
+    the same functions, more slowly."""
+    try:
+        return compile_functions(functions, name)
+    except CompileError as exc:
+        warnings.warn(f"RefinerConfig.compile: {exc}; evaluating {name} interpreted", CompilerWarning, stacklevel=3)
+        return functions
+
+
+class CompilerWarning(UserWarning):
+    """The refiner's functions could not be compiled and run interpreted (slower, same results)."""
 
 
 def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
@@ -371,7 +387,7 @@ class Refiner:
         if cfg.compile and cfg.compile_fallback:
             # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
             # differentiates it for its own bookkeeping
-            f_grad, f_jac, f_hess = compile_functions([f_grad, f_jac, f_hess], "refiner")
+            f_grad, f_jac, f_hess = _compiled_or_not([f_grad, f_jac, f_hess], "refiner")
         mx = self._mx_functions({"cells": f_cells}, self.n_w, self.n_params)
         W, P, mx_in = mx["W"], mx["P"], mx["mx_in"]
         LF = ca.MX.sym("lam_f")
@@ -409,7 +425,7 @@ class Refiner:
         f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
         f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
         if cfg.compile:
-            f_cells, f_jac, f_hess = compile_functions([f_cells, f_jac, f_hess], "refiner_sqp")
+            f_cells, f_jac, f_hess = _compiled_or_not([f_cells, f_jac, f_hess], "refiner_sqp")
         self._sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
                              cfg.constr_viol_tol)
         self._sqp_basis = self._sample_basis(m)
@@ -604,11 +620,12 @@ class Refiner:
             ps_sqp = np.concatenate([small, x0, self._allowance(xy, start, goal, end_clear, growth).ravel()])
             ps_sqp[8:10] = near.origin
             t_solve = time.perf_counter()
-            out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs)
+            clock = time.process_time if cfg.time_limit_clock == "cpu" else time.perf_counter
+            out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs, clock() + limit, clock)
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
                            (time.perf_counter() - t_solve) * 1e3)
             done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
-            if done.solved:
+            if done.solved or out.status == "time_limit":
                 return done
         field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
         ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])

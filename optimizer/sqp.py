@@ -13,15 +13,17 @@ Each iteration linearises the constraints at ``x`` and solves ``min 1/2 d'Hd + g
 ``lbg <= g + J d <= ubg`` and ``lbx <= x + d <= ubx``, with ``H`` the objective's Hessian (plus a small
 multiple of the identity): the constraints' curvature is left out, which keeps the QP convex and is
 enough for the stop this refiner wants, the first iterate that meets every constraint within ``tol``. A
-step is halved until the constraint violation (1-norm) decreases. It reports ``solved``, ``max_iter`` or
-``infeasible`` (the QP had no solution, or no step decreased the violation); the refiner then falls back
-to IPOPT.
+step is halved until the constraint violation (1-norm) decreases. Where the linearised constraints admit
+no step (a seed deep in an obstacle), an elastic QP minimises their largest violation instead. It reports
+``solved``, ``max_iter``, ``time_limit`` or ``infeasible`` (no QP step, or no step decreased the
+violation); the refiner falls back to IPOPT on all but ``solved`` and ``time_limit``.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,8 +60,10 @@ class _Function:
 
 
 class _Workspace:
-    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, qp: ca.Function) -> None:
+    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, qp: ca.Function,
+                 elastic: ca.Function) -> None:
         self.cells, self.jac, self.hess, self.qp = _Function(cells), _Function(jac), _Function(hess), _Function(qp)
+        self.elastic = _Function(elastic)
         self.qp_names = {name: i for i, name in enumerate(qp.name_in())}
 
 
@@ -89,6 +93,15 @@ class DenseSQP:
             opts.update(osqp={"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "polish": True})
         self._qp = ca.conic("refine_qp", qpsol, {"h": ca.Sparsity.dense(self.nx, self.nx),
                                                  "a": ca.Sparsity.dense(self.ng, self.nx)}, opts)
+        # elastic QP (the step and one slack t >= 0 shared by every constraint) for linearisations without a
+        # feasible step: it minimises the largest linearised violation, weighted by ``penalty``; one row per
+        # finite bound
+        self._lower = np.flatnonzero(np.isfinite(self.lbg))
+        self._upper = np.flatnonzero(np.isfinite(self.ubg))
+        rows = self._lower.size + self._upper.size
+        self._elastic = ca.conic("refine_qp_elastic", qpsol, {"h": ca.Sparsity.dense(self.nx + 1, self.nx + 1),
+                                                            "a": ca.Sparsity.dense(rows, self.nx + 1)}, opts)
+        self.penalty = 1e3
         self._idle: list[_Workspace] = []
         self._lock = threading.Lock()
         self._release(self._checkout())
@@ -97,7 +110,7 @@ class DenseSQP:
         with self._lock:
             if self._idle:
                 return self._idle.pop()
-        return _Workspace(*self._fns, self._qp)
+        return _Workspace(*self._fns, self._qp, self._elastic)
 
     def _release(self, ws: _Workspace) -> None:
         with self._lock:
@@ -125,17 +138,69 @@ class DenseSQP:
         ins[3][2::3] = grad[1]
         ws.jac.evaluate()
 
-    def solve(self, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
-              coeffs: np.ndarray) -> SqpOutcome:
-        """Iterate from ``x0`` (inside ``[lbx, ubx]``) with parameters ``ps`` on field coefficients ``coeffs``."""
+    def _step(self, qp: _Function, qi: dict[str, int], hess: np.ndarray, out: list[np.ndarray], x: np.ndarray,
+              lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray | None:
+        """The QP step at ``x`` (None when the linearised constraints admit none or the QP solver fails)."""
+        q = qp.inputs
+        q[qi["h"]][:] = hess.ravel(order="F")
+        q[qi["g"]][:] = out[1]
+        q[qi["a"]][:] = out[3]
+        q[qi["lba"]][:] = self.lbg - out[2]
+        q[qi["uba"]][:] = self.ubg - out[2]
+        q[qi["lbx"]][:] = lbx - x
+        q[qi["ubx"]][:] = ubx - x
+        for name in ("x0", "lam_x0", "lam_a0"):
+            q[qi[name]][:] = 0.0
+        return self._run(qp, self.nx)
+
+    def _elastic_step(self, qp: _Function, qi: dict[str, int], hess: np.ndarray, out: list[np.ndarray],
+                      x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray | None:
+        """The step of the elastic QP: ``min 1/2 d'Hd + grad f'd + penalty t`` subject to
+        ``g + J d + t >= lbg``, ``g + J d - t <= ubg`` (finite bounds), ``t >= 0`` and the variable bounds."""
+        nx, lo, up = self.nx, self._lower, self._upper
+        h = np.zeros((nx + 1, nx + 1))
+        h[:nx, :nx] = hess
+        h[nx, nx] = self.reg
+        jac = out[3].reshape(self.ng, nx, order="F")
+        a = np.zeros((lo.size + up.size, nx + 1))
+        a[:lo.size, :nx], a[:lo.size, nx] = jac[lo], 1.0
+        a[lo.size:, :nx], a[lo.size:, nx] = jac[up], -1.0
+        q = qp.inputs
+        q[qi["h"]][:] = h.ravel(order="F")
+        q[qi["g"]][:] = np.concatenate([out[1], [self.penalty]])
+        q[qi["a"]][:] = a.ravel(order="F")
+        q[qi["lba"]][:] = np.concatenate([self.lbg[lo] - out[2][lo], np.full(up.size, -np.inf)])
+        q[qi["uba"]][:] = np.concatenate([np.full(lo.size, np.inf), self.ubg[up] - out[2][up]])
+        q[qi["lbx"]][:] = np.concatenate([lbx - x, [0.0]])
+        q[qi["ubx"]][:] = np.concatenate([ubx - x, [np.inf]])
+        for name in ("x0", "lam_x0", "lam_a0"):
+            q[qi[name]][:] = 0.0
+        step = self._run(qp, nx + 1)
+        return None if step is None else step[:nx]
+
+    @staticmethod
+    def _run(qp: _Function, n: int) -> np.ndarray | None:
+        try:
+            qp.evaluate()
+        except RuntimeError:
+            return None
+        step = qp.outputs[0][:n].copy()
+        if not qp.buffer.stats().get("success", True) or not np.all(np.isfinite(step)):
+            return None
+        return step
+
+    def solve(self, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray, coeffs: np.ndarray,
+              deadline: float = math.inf, clock: Any = time.perf_counter) -> SqpOutcome:
+        """Iterate from ``x0`` (inside ``[lbx, ubx]``) with parameters ``ps`` on field coefficients ``coeffs``;
+        ``time_limit`` when ``clock()`` [s] passes ``deadline`` before an iterate meets the constraints."""
         ws = self._checkout()
         try:
-            return self._solve(ws, np.array(x0, dtype=float), lbx, ubx, ps, coeffs)
+            return self._solve(ws, np.array(x0, dtype=float), lbx, ubx, ps, coeffs, deadline, clock)
         finally:
             self._release(ws)
 
     def _solve(self, ws: _Workspace, x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, ps: np.ndarray,
-               coeffs: np.ndarray) -> SqpOutcome:
+               coeffs: np.ndarray, deadline: float, clock: Any) -> SqpOutcome:
         res = float(ps[10])
         ws.cells.inputs[1][:] = ps
         ws.jac.inputs[1][:] = ps
@@ -143,7 +208,7 @@ class DenseSQP:
         out = ws.jac.outputs
         self._evaluate(ws, x, coeffs, res)
         worst, total = self._violation(out[2], x, lbx, ubx)
-        q, qi = ws.qp.inputs, ws.qp_names
+        qi = ws.qp_names
         eye = self.reg * np.eye(self.nx)
         for it in range(self.max_iter + 1):
             if not np.isfinite(total) or not np.isfinite(out[0][0]):
@@ -152,26 +217,16 @@ class DenseSQP:
                 return SqpOutcome(x, float(out[0][0]), "solved", it, "feasible")
             if it == self.max_iter:
                 break
+            if clock() > deadline:
+                return SqpOutcome(x, float(out[0][0]), "time_limit", it, "time limit")
             ws.hess.inputs[0][:] = x
             ws.hess.evaluate()
-            q[qi["h"]][:] = (ws.hess.outputs[0].reshape(self.nx, self.nx) + eye).ravel(order="F")
-            q[qi["g"]][:] = out[1]
-            q[qi["a"]][:] = out[3]
-            q[qi["lba"]][:] = self.lbg - out[2]
-            q[qi["uba"]][:] = self.ubg - out[2]
-            q[qi["lbx"]][:] = lbx - x
-            q[qi["ubx"]][:] = ubx - x
-            q[qi["x0"]][:] = 0.0
-            q[qi["lam_x0"]][:] = 0.0
-            q[qi["lam_a0"]][:] = 0.0
-            try:
-                ws.qp.evaluate()
-            except RuntimeError as exc:
-                return SqpOutcome(x, float(out[0][0]), "infeasible", it, f"QP failed: {exc}")
-            stats = ws.qp.buffer.stats()
-            step = ws.qp.outputs[0].copy()
-            if not stats.get("success", True) or not np.all(np.isfinite(step)):
-                return SqpOutcome(x, float(out[0][0]), "infeasible", it, f"QP: {stats.get('return_status', '?')}")
+            hess = ws.hess.outputs[0].reshape(self.nx, self.nx) + eye
+            step = self._step(ws.qp, qi, hess, out, x, lbx, ubx)
+            if step is None:
+                step = self._elastic_step(ws.elastic, qi, hess, out, x, lbx, ubx)
+            if step is None:
+                return SqpOutcome(x, float(out[0][0]), "infeasible", it, "no QP step")
             alpha = 1.0
             for _ in range(6):
                 trial = np.clip(x + alpha * step, lbx, ubx)

@@ -236,3 +236,29 @@ def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolut
             assert refiner._verify(seed.control_points, grid, cover) == exact
             colliding += exact[0] > 0
     assert colliding >= 5
+
+
+def test_no_compiler_falls_back_to_interpreted_functions(monkeypatch):
+    import optimizer.refine as refine_module
+    from nnwarmstart.errors import CompileError
+
+    def no_compiler(functions, name, **kwargs):
+        raise CompileError("C compiler 'gcc' not found")
+
+    monkeypatch.setattr(refine_module, "compile_functions", no_compiler)
+    with pytest.warns(refine_module.CompilerWarning, match="interpreted"):
+        ref = Refiner(Vehicle(), RefinerConfig(compile=True, time_limit=5.0))
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    res = ref.refine(grid, START, GOAL, naive(), region=grid.extent)
+    assert res.solved and check_feasible(res.path, grid, Vehicle(), START, GOAL).ok
+
+
+def test_sqp_and_ipopt_alone_both_solve_the_box(refiner):
+    # the SQP's result, and IPOPT's when it runs alone, pass the exact checker on the same problem
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    alone = Refiner(Vehicle(), RefinerConfig(solver="ipopt", time_limit=5.0))
+    for ref in (refiner, alone):
+        res = ref.refine(grid, START, GOAL, naive(), region=grid.extent)
+        assert res.solved, res.ipopt_status
+        assert check_feasible(res.path, grid, Vehicle(), START, GOAL).ok
+    assert refiner.refine(grid, START, GOAL, naive(), region=grid.extent).ipopt_status.startswith("sqp")
