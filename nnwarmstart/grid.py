@@ -495,8 +495,9 @@ def bilinear_batch(values: Any, points: Any, resolution: float, origin: tuple[fl
 def is_local_window(grid: "OccupancyGrid") -> bool:
     """True when ``grid`` has the local window's cells: ``LOCAL_SIZE`` squared cells of ``LOCAL_RESOLUTION``
     with its lower-left corner at ``LOCAL_ORIGIN`` (the network's input)."""
+    # np.allclose's test (rtol 1e-5, atol 1e-8) on the two origin coordinates, without its array overhead
     return (grid.shape == (LOCAL_SIZE, LOCAL_SIZE) and math.isclose(grid.resolution, LOCAL_RESOLUTION)
-            and bool(np.allclose(grid.origin, LOCAL_ORIGIN)))
+            and all(abs(a - b) <= 1e-8 + 1e-5 * abs(b) for a, b in zip(grid.origin, LOCAL_ORIGIN)))
 
 
 def require_local_window(grid: Any) -> None:

@@ -81,7 +81,7 @@ _IPOPT_STATUS = {
 }
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
-_VERIFY_DISCS = 5  # discs along the car in the verification's distance-field pre-test
+_VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -544,7 +544,7 @@ class Refiner:
         if seed.degree != cfg.degree or seed.n_control != cfg.n_control:
             raise ShapeError(f"seed has {seed.n_control} control points of degree {seed.degree}; this Refiner "
                              f"was compiled for {cfg.n_control} of degree {cfg.degree}")
-        if not np.allclose(seed.knots, clamped_knots(cfg.n_control, cfg.degree), atol=1e-12):
+        if not np.all(np.abs(seed.knots - self._clamped) <= 1e-12 + 1e-5 * np.abs(self._clamped)):  # np.allclose
             raise InputError("seed must have the clamped uniform knot vector")
         cp = seed.control_points
         scale = 1e-6 * max(1.0, start.distance_to(goal))
@@ -620,7 +620,9 @@ class Refiner:
             ps_sqp = np.concatenate([small, x0, self._allowance(xy, start, goal, end_clear, growth).ravel()])
             ps_sqp[8:10] = near.origin
             t_solve = time.perf_counter()
-            clock = time.process_time if cfg.time_limit_clock == "cpu" else time.perf_counter
+            # the SQP runs in this thread: its CPU clock (the process's CPU clock is slow to read, about
+            # 1 ms, while other threads of the process run, e.g. torch's)
+            clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
             out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs, clock() + limit, clock)
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
                            (time.perf_counter() - t_solve) * 1e3)
@@ -728,10 +730,10 @@ class Refiner:
         (the others keep the full margin). Also returns how fast (2, n_discs) [m/m] each disc's clearance
         grows as the end pose backs off along its heading by ``_BACK_OFF`` (start forward, goal backward)."""
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
-        clear = field(place_body_points(self._disc_body, poses)) - self.disc_radius
         step = _BACK_OFF * np.array([[1.0], [-1.0]])
         moved = poses + np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2]), np.zeros(2)]) * step
-        grown = field(place_body_points(self._disc_body, moved)) - self.disc_radius
+        both = field(place_body_points(self._disc_body, np.concatenate([poses, moved]))) - self.disc_radius
+        clear, grown = both[:2], both[2:]
         return clear, (grown - clear) / _BACK_OFF
 
     def _end_distances(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
@@ -771,12 +773,12 @@ class Refiner:
         veh, n = self.vehicle, _VERIFY_DISCS
         length = veh.front + veh.rear + 2.0 * grow
         half = length / (2 * n)
-        body = np.column_stack([-veh.rear - grow + half * (2 * np.arange(n) + 1), np.zeros(n)])
+        body = np.column_stack([-veh.rear - grow + half * (2 * np.arange(n) + 1), np.zeros(n)])  # on the axis
         radius = math.hypot(half, veh.width / 2.0 + grow)
-        pts = place_body_points(body, poses)                                    # (K, n, 2)
         r = cover.resolution
-        j = np.floor((pts[..., 0] - cover.origin[0]) / r).astype(np.int64)
-        i = np.floor((pts[..., 1] - cover.origin[1]) / r).astype(np.int64)
+        ct, st = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        j = np.floor((poses[:, 0:1] + ct * body[:, 0] - cover.origin[0]) / r).astype(np.int64)     # (K, n)
+        i = np.floor((poses[:, 1:2] + st * body[:, 0] - cover.origin[1]) / r).astype(np.int64)
         h, w = cover.coeffs.shape
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
         d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
@@ -803,13 +805,13 @@ class Refiner:
                 xy, d1 = smp.xy, np.column_stack([np.cos(smp.heading), np.sin(smp.heading)])
                 chord = np.hypot(*np.diff(xy, axis=0).T)
         s = np.concatenate([[0.0], np.cumsum(chord)])
-        theta = np.arctan2(d1[:, 1], d1[:, 0])
         # targets h apart: the first sample at or after each target is at most h + max(chord) <= step
-        # after the previous one
+        # after the previous one (the indices come sorted: repeats are neighbours)
         h = step - chord.max()
-        keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]]))
+        keep = np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]])
+        keep = keep[np.concatenate([[True], keep[1:] != keep[:-1]])]
         keep = keep[keep < s.size]
-        poses = np.column_stack([xy[keep], theta[keep]])
+        poses = np.column_stack([xy[keep], np.arctan2(d1[keep, 1], d1[keep, 0])])
         grow = self.verify_grow(step)
         hit = np.zeros(poses.shape[0], dtype=bool)
         todo = np.arange(poses.shape[0]) if cover is None else np.flatnonzero(~self._certified_clear(poses, cover, grow))
