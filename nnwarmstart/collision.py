@@ -351,8 +351,48 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
         todo = np.flatnonzero(_scan(coarse, u / block, v / block))
         if todo.size == 0:
             return out
+    if k == 1:
+        out[0] |= _scan_one(crop, u[0].tolist(), v[0].tolist())
+        return out
     out[todo] |= _scan(crop, u[todo], v[todo])
     return out
+
+
+def _scan_one(occ: np.ndarray, u: list[float], v: list[float]) -> bool:
+    """:func:`scan_rows` for one polygon (vertices ``u``, ``v`` in order, cell units of ``occ``), with the
+    same float operations in the same order on Python floats, so the same verdict without the array
+    overhead (a planner's start and goal checks test one footprint each)."""
+    h, w = occ.shape
+    vmin, vmax = min(v), max(v)
+    first = math.floor(vmin)
+    n_rows = max(math.ceil(vmax) - first, 1)
+    nv = len(u)
+    edges = [(u[e], v[e], u[(e + 1) % nv], v[(e + 1) % nv]) for e in range(nv)]
+    rows, c0s, c1s = [], [], []
+    for row in range(first, first + n_rows):
+        lo, hi = max(row, vmin), min(row + 1, vmax)
+        if not (lo < hi and 0 <= row < h):
+            continue
+        xmin, xmax = math.inf, -math.inf
+        for pu, pv, qu, qv in edges:
+            a, b = max(lo, min(pv, qv)), min(hi, max(pv, qv))
+            if a <= b:
+                dv = qv - pv
+                if dv == 0:
+                    xa, xb = pu, qu
+                else:
+                    slope = (qu - pu) / dv
+                    xa, xb = pu + (a - pv) * slope, pu + (b - pv) * slope
+                xmin, xmax = min(xmin, xa, xb), max(xmax, xa, xb)
+        if xmin < xmax:
+            rows.append(row)
+            c0s.append(min(max(math.floor(xmin), 0), w))
+            c1s.append(min(max(math.ceil(xmax), 0), w))
+    if not rows:
+        return False
+    prefix = row_prefix(occ[rows[0]:rows[-1] + 1])
+    r = np.asarray(rows) - rows[0]
+    return bool(np.any(prefix[r, c1s] - prefix[r, c0s] > 0))
 
 
 def row_prefix(occ: np.ndarray) -> np.ndarray:

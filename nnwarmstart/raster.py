@@ -78,6 +78,14 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
             dy = goy + (ii + i0 + 0.5) * r - start.y
             fu = (c * dx + s * dy - wx0) / resolution
             fv = (-s * dx + c * dy - wy0) / resolution
+            if 2 * ext < 1 - 2 * _ROUNDING:
+                # a source square whose bounding box lies inside one window cell (beyond the rounding band)
+                # overlaps that cell alone, with positive area: set it without the separating-axis test
+                lu, lv = np.floor(fu - ext + _ROUNDING), np.floor(fv - ext + _ROUNDING)
+                inner = ((lu == np.floor(fu + ext - _ROUNDING)) & (lv == np.floor(fv + ext - _ROUNDING))
+                         & (lu >= 0) & (lu < nx) & (lv >= 0) & (lv < ny))
+                occ[lv[inner].astype(np.int64), lu[inner].astype(np.int64)] = True
+                fu, fv = fu[~inner], fv[~inner]
             bu = np.floor(fu - ext).astype(np.int64)[:, None, None] + off[None, None, :]   # (P, 1, n) columns
             bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
             du = fu[:, None, None] - (bu + 0.5)

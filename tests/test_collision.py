@@ -113,3 +113,27 @@ def test_checker_hulls_contain_the_spline_sweep(seed: int) -> None:
     k = np.clip(np.searchsorted(tr.foot_s, smp.s, side="right") - 1, 0, len(hulls) - 1)
     fps = shapely.polygons(V.corners(smp.poses[:, :3]))
     assert all(hulls[a].buffer(1e-9).covers(fp) for a, fp in zip(k, fps))
+
+
+def test_single_polygon_scan_matches_the_batched_scanline():
+    # the one-footprint path of polygons_overlap (start and goal checks) gives scan_rows' verdicts, including
+    # footprints on cell edges and corners (rounded coordinates) and axis-aligned ones
+    from nnwarmstart.collision import _scan, _scan_one
+
+    rng = np.random.default_rng(11)
+    hits = 0
+    for trial in range(3000):
+        h, w = rng.integers(2, 30, 2)
+        occ = rng.random((h, w)) < rng.uniform(0.01, 0.3)
+        centre = rng.uniform(-3, max(h, w) + 3, 2)
+        length, width = rng.uniform(0.1, 10, 2)
+        theta = rng.choice([0.0, np.pi / 2, np.pi / 4, np.pi]) if trial % 5 == 0 else rng.uniform(-4, 4)
+        body = np.array([[length, width], [length, -width], [-length, -width], [-length, width]]) / 2
+        rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        pts = centre + body @ rot.T
+        if trial % 3 == 0:
+            pts = np.round(pts * 2) / 2
+        batched = bool(_scan(occ, pts[None, :, 0], pts[None, :, 1])[0])
+        assert _scan_one(occ, pts[:, 0].tolist(), pts[:, 1].tolist()) == batched
+        hits += batched
+    assert 300 < hits < 2700
