@@ -89,9 +89,11 @@ class RefinerConfig:
     Solver choice and compilation
         ``solver``: ``"sqp"`` (default) solves first with :class:`optimizer.sqp.DenseSQP` on the unlifted
         NLP (``nx`` variables, dense QP by the CasADi conic plugin ``sqp_qpsol``, at most
-        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples) and falls back to IPOPT on the lifted NLP with
-        ``n_samples`` samples when it fails or its path fails the exact verification; ``"ipopt"`` uses
-        IPOPT alone. On the test split's network seeds the SQP solves in a median of 0 iterations (the
+        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples); when it fails or its path fails the exact
+        verification, again with ``sqp_retry_samples`` samples (0: no retry) from its last point, then
+        IPOPT on the lifted NLP with ``n_samples`` samples; ``"ipopt"`` uses IPOPT alone. Whatever solver
+        gave it, a path that passes the exact verification is ``solved`` (the NLP's margins are stricter
+        than feasibility). On the test split's network seeds the SQP solves in a median of 0 iterations (the
         seed already meets the constraints) and 0.4 ms, IPOPT in 3 iterations and 10-15 ms.
         ``compile``: evaluate the SQP's functions as gcc-compiled C (``optimizer.compiled``; about 12 s
         once per configuration, cached on disk), with a ``CompilerWarning`` and CasADi's virtual machine
@@ -143,13 +145,14 @@ class RefinerConfig:
     compile_fallback: bool = False
     solver: str = "sqp"
     sqp_samples: int = 24
+    sqp_retry_samples: int = 48
     sqp_qpsol: str = "daqp"
     sqp_max_iter: int = 20
     ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2,
-                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "sqp_samples": 2, "verify_samples": 2, "acceptable_iter": 0}
+                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "sqp_samples": 2, "sqp_retry_samples": 0, "verify_samples": 2, "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:

@@ -45,6 +45,7 @@ Solving
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -93,9 +94,11 @@ class RefineResult:
 
     ``path``: the refined path in the caller's frame (on failure IPOPT's last iterate, or the seed
     after an error); ``status``: one of ``solved``, ``max_iter``, ``time_limit``, ``infeasible``,
-    ``error`` (``solved``: IPOPT met every NLP constraint within ``constr_viol_tol`` and the path passed
-    the dense verification below; ``infeasible`` also covers a converged path that failed it);
-    ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
+    ``error`` (``solved``: the path passed the dense verification below, and no status but ``solved``
+    does: the solver met every NLP constraint within ``constr_viol_tol``, or its last point passed the
+    verification though it missed the NLP's margins; otherwise the last solver's own outcome, ``infeasible``
+    also covering a converged path that failed the verification); ``iterations``: solver iterations (SQP
+    QPs and IPOPT iterations, added); ``solve_ms``: wall time of the solver calls [ms]; ``total_ms``:
     wall time of the whole call including input checks and the map's field [ms];
     ``clearance_violation`` [m]: arc length of ``path`` along which its exact footprint rectangle
     overlaps an occupied cell of the grid or leaves it (at the verification poses, at most
@@ -104,7 +107,8 @@ class RefineResult:
     the two; ``solved`` needs a clearance violation of exactly 0 and a curvature violation within 1e-4);
     ``first_collision_s`` [m]: arc length of the first colliding verification pose (None when clear);
     ``objective``: final objective value;
-    ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
+    ``ipopt_status``: the last solver's own return status (IPOPT's, or ``"sqp: ..."``); ``seed``: the seed
+    as given.
     """
 
     path: BSplinePath
@@ -168,6 +172,13 @@ class _Solve:
     iterations: int
     status: str
     solve_ms: float
+
+
+def verified(result: RefineResult) -> bool:
+    """Whether ``result``'s path passed the exact verification (no footprint overlap, curvature within
+    1e-4 of ``kappa_max``, no reversal), whether or not its solver met the NLP's own constraints, which are
+    stricter (margins) than feasibility: such a path is ``solved`` too."""
+    return result.clearance_violation == 0.0 and result.curvature_violation <= 1e-4 and result.status != "error"
 
 
 class _Solver:
@@ -364,8 +375,9 @@ class Refiner:
         self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
         self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
         self._clamped = clamped_knots(cfg.n_control, cfg.degree)
-        if cfg.solver == "sqp":
-            self._build_sqp(x)
+        # the SQP, then (after a failure or a failed verification) the same with denser disc samples
+        samples = [cfg.sqp_samples] + ([cfg.sqp_retry_samples] if cfg.sqp_retry_samples else [])
+        self._sqps = [self._build_sqp(x, m) for m in samples] if cfg.solver == "sqp" else []
         self._build_ipopt(x, ps)
 
     def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:
@@ -406,12 +418,13 @@ class Refiner:
         self._solvers: dict[float, list[_Solver]] = {}
         self._release(cfg.time_limit, self._checkout(cfg.time_limit))
 
-    def _build_sqp(self, x: ca.SX) -> None:
-        """The unlifted NLP (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`: functions of the
+    def _build_sqp(self, x: ca.SX, m: int) -> tuple[DenseSQP, np.ndarray]:
+        """The unlifted NLP with ``m`` disc samples (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`
+        and the samples' basis matrix (m, N): functions of the
         discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
         (given the field's values and gradients at those coordinates, so the map is not part of them and
         the generated code stays small), and of the objective's Hessian."""
-        cfg, m = self.config, self.config.sqp_samples
+        cfg = self.config
         ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
         e = self._expressions(x, ps, m, lifted=False)
         z, z_of_x = e["z"], e["z_of_x"]
@@ -425,10 +438,9 @@ class Refiner:
         f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
         f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
         if cfg.compile:
-            f_cells, f_jac, f_hess = _compiled_or_not([f_cells, f_jac, f_hess], "refiner_sqp")
-        self._sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
-                             cfg.constr_viol_tol)
-        self._sqp_basis = self._sample_basis(m)
+            f_cells, f_jac, f_hess = _compiled_or_not([f_cells, f_jac, f_hess], f"refiner_sqp{m}")
+        sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter, cfg.constr_viol_tol)
+        return sqp, self._sample_basis(m)[0]
 
     def _checkout(self, time_limit: float) -> "_Solver":
         """An IPOPT solver bounded by ``time_limit`` [s] that this call alone uses until :meth:`_release`.
@@ -615,20 +627,25 @@ class Refiner:
         end_clear, growth = self._end_clearance(near, start, goal)
         ctrl0 = self._ctrl_np(x0, np.concatenate([small, x0]))
         first = None
-        if cfg.solver == "sqp":
-            xy = self._sqp_basis[0] @ ctrl0
-            ps_sqp = np.concatenate([small, x0, self._allowance(xy, start, goal, end_clear, growth).ravel()])
+        # the SQP; after a failure or a failed verification, the denser SQP from its last point (or the
+        # seed); a time limit ends the call
+        clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
+        deadline = clock() + limit  # the SQPs run in this thread: its CPU clock (the process's is slow to read)
+        start_x, iterations, solve_ms = x0, 0, 0.0
+        for sqp, basis in self._sqps:
+            ps_sqp = np.concatenate([small, x0, self._allowance(basis @ ctrl0, start, goal, end_clear, growth).ravel()])
             ps_sqp[8:10] = near.origin
             t_solve = time.perf_counter()
-            # the SQP runs in this thread: its CPU clock (the process's CPU clock is slow to read, about
-            # 1 ms, while other threads of the process run, e.g. torch's)
-            clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
-            out = self._sqp.solve(x0, lbx, ubx, ps_sqp, near.coeffs, clock() + limit, clock)
-            first = _Solve(out.x, out.objective, f"sqp: {out.reason}", out.iterations, out.status,
-                           (time.perf_counter() - t_solve) * 1e3)
+            out = sqp.solve(start_x, lbx, ubx, ps_sqp, near.coeffs, deadline, clock)
+            iterations += out.iterations
+            solve_ms += (time.perf_counter() - t_solve) * 1e3
+            first = _Solve(out.x, out.objective, f"sqp: {out.reason}", iterations, out.status, solve_ms)
             done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
             if done.solved or out.status == "time_limit":
                 return done
+            if verified(done):
+                return dataclasses.replace(done, status="solved")
+            start_x = out.x if np.all(np.isfinite(out.x)) else x0
         field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
         ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
@@ -665,8 +682,9 @@ class Refiner:
         if first is not None:
             iterations += first.iterations
             solve_ms += first.solve_ms
-        return self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
+        done = self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
                              near)
+        return dataclasses.replace(done, status="solved") if verified(done) else done
 
     def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
                  t_start: float, cover: SplineField | None = None) -> RefineResult:
@@ -787,7 +805,8 @@ class Refiner:
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
                 cover: SplineField | None = None) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
-        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m]). Footprint rectangles at poses
+        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m], infinite where the direction of
+        travel flips between dense samples). Footprint rectangles at poses
         at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
         cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
         the dense parameters. ``cover``: the SQP's field (:meth:`_near_field`); poses its distances clear
@@ -795,7 +814,12 @@ class Refiner:
         xy, d1, d2 = (b @ ctrl for b in self._dense_np)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
-        chord = np.hypot(*np.diff(xy, axis=0).T)
+        disp = np.diff(xy, axis=0)
+        # the direction of travel flips (a cusp: unbounded curvature), as the exact checker tests it
+        if np.any((np.einsum("ij,ij->i", disp, d1[:-1]) <= 0) | (np.einsum("ij,ij->i", disp, d1[1:]) <= 0)
+                  | (np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0)):
+            curv = math.inf
+        chord = np.hypot(*disp.T)
         step = self.config.verify_spacing
         if chord.max() > 0.5 * step:
             xy, d1 = self._fine_np[0] @ ctrl, self._fine_np[1] @ ctrl
