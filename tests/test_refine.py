@@ -262,3 +262,32 @@ def test_sqp_and_ipopt_alone_both_solve_the_box(refiner):
         assert res.solved, res.ipopt_status
         assert check_feasible(res.path, grid, Vehicle(), START, GOAL).ok
     assert refiner.refine(grid, START, GOAL, naive(), region=grid.extent).ipopt_status.startswith("sqp")
+
+
+@pytest.mark.parametrize("half_width, fits", [(0.92, True), (0.84, False)])
+def test_corridor_narrower_than_the_disc_cover_is_judged_by_the_exact_verification(refiner, half_width, fits):
+    # the 8-disc cover plus margin needs about 2 m; a straight 1.84 m corridor takes the 1.72 m car: the NLP
+    # cannot meet its margins, the exact verification passes the straight path, so it is solved, and the
+    # checker agrees; a corridor narrower than the car is never solved
+    grid = OccupancyGrid(np.zeros((200, 480), bool), 0.05, (-2.0, -5.0))
+    grid = grid.with_box(-2.0, 22.0, -5.0, -half_width).with_box(-2.0, 22.0, half_width, 5.0)
+    res = refiner.refine(grid, START, GOAL, naive())
+    assert res.solved == fits, (res.status, res.ipopt_status)
+    if fits:
+        assert not res.ipopt_status.endswith("feasible")  # the solver itself did not meet the NLP's constraints
+        assert check_feasible(res.path, grid, refiner.vehicle, START, GOAL).ok
+    else:
+        assert res.clearance_violation > 0
+
+
+def test_verification_refuses_a_reversal(refiner):
+    # a straight spline that runs out and back has zero curvature wherever it is defined, but reverses:
+    # the verification reports an unbounded curvature violation, as the checker refuses it
+    x = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 5.0, 4.0, 3.5, 3.2, 3.0])
+    ctrl = np.column_stack([x, np.zeros_like(x)])
+    grid = OccupancyGrid.empty()
+    _, _, curv = refiner._verify(ctrl, grid)
+    assert curv == math.inf
+    assert not check_feasible(BSplinePath(ctrl, 7), grid, refiner.vehicle, START, Pose(3.0, 0.0, math.pi)).ok
+    forward = np.column_stack([np.linspace(0.0, 18.0, 12), np.zeros(12)])
+    assert refiner._verify(forward, grid) == (0.0, None, 0.0)
