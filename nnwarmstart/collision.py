@@ -300,6 +300,7 @@ def rectangle_collides(grid: "OccupancyGrid", corners: Any, tolerance: float = C
 
 # ---------------------------------------------------------------- crop-first scanline test
 _BLOCK = 0.25  # [m] block size of the first pass of polygons_overlap on fine grids
+_ONE_ROWS = 24  # rows up to which one polygon is scanned on Python floats (beyond, the array pass is faster)
 
 
 def crop_ranges(grid, u0: float, u1: float, v0: float, v1: float, margin: int = 1) -> tuple[int, int, int, int]:
@@ -351,7 +352,7 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
         todo = np.flatnonzero(_scan(coarse, u / block, v / block))
         if todo.size == 0:
             return out
-    if k == 1:
+    if k == 1 and v[0].max() - v[0].min() <= _ONE_ROWS:
         out[0] |= _scan_one(crop, u[0].tolist(), v[0].tolist())
         return out
     out[todo] |= _scan(crop, u[todo], v[todo])
