@@ -1,8 +1,9 @@
 """Throughput of the public planning API (issue 7): ``Planner.plan`` one by one against ``plan_batch``.
 
 Both refine every problem; ``plan_batch`` runs the network here, then refines on ``--workers``
-persistent processes (started by a warm-up call before the clock starts). Prints per-call times of ``plan`` (median, p95 of ``total_ms``) and problems
-per second of both, with the machine load (the 2-core machine may be shared).
+persistent processes (started by a warm-up call before the clock starts). Prints per-call times of ``plan`` (median, p95 of ``total_ms``; and of this thread's CPU time, which a
+shared machine disturbs less), the CPU time of ``plan(refine=False)``, and problems per second of both,
+with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE] [--json OUT]
 """
@@ -40,8 +41,17 @@ def main() -> None:
     planner.plan(*problems[0])  # warm up torch and the solver
     planner.plan_batch(problems[:2 * args.workers], workers=args.workers)  # start the worker processes
     t0 = time.perf_counter()
-    singles = [planner.plan(*p) for p in problems]
+    singles, cpu = [], []
+    for p in problems:
+        c0 = time.thread_time()
+        singles.append(planner.plan(*p))
+        cpu.append((time.thread_time() - c0) * 1e3)
     single_s = time.perf_counter() - t0
+    network_cpu = []
+    for p in problems:
+        c0 = time.thread_time()
+        planner.plan(*p, refine=False)
+        network_cpu.append((time.thread_time() - c0) * 1e3)
     t0 = time.perf_counter()
     batch = planner.plan_batch(problems, workers=args.workers)
     batch_s = time.perf_counter() - t0
@@ -51,6 +61,8 @@ def main() -> None:
         "plan_total_ms_median": float(np.median(total)), "plan_total_ms_p95": float(np.percentile(total, 95)),
         "plan_network_ms_median": float(np.median([r.network_ms for r in singles])),
         "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),
+        "plan_cpu_ms_median": float(np.median(cpu)), "plan_cpu_ms_p95": float(np.percentile(cpu, 95)),
+        "plan_refine_false_cpu_ms_median": float(np.median(network_cpu)),
         "plan_per_s": args.n / single_s, "plan_batch_per_s": args.n / batch_s,
         "refined_share": float(np.mean([r.status == "refined" for r in singles])),
         "batch_status_equal": float(np.mean([a.status == b.status for a, b in zip(singles, batch)])),
