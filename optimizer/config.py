@@ -95,10 +95,11 @@ class RefinerConfig:
         gave it, a path that passes the exact verification is ``solved`` (the NLP's margins are stricter
         than feasibility). On the test split's network seeds the SQP solves in a median of 0 iterations (the
         seed already meets the constraints) and 0.4 ms, IPOPT in 3 iterations and 10-15 ms.
-        ``compile``: evaluate the SQP's functions as gcc-compiled C (``optimizer.compiled``; about 12 s
-        once per configuration, cached on disk), with a ``CompilerWarning`` and CasADi's virtual machine
-        when no compiler works; ``compile_fallback``: compile IPOPT's derivative functions too (60-80 s
-        once: they are large, and IPOPT runs on few calls).
+        ``compile``: evaluate the SQP's functions as gcc-compiled C (``optimizer.compiled``; 12-25 s
+        once per configuration, cached on disk; measured: solver call median 0.48 -> 0.33 ms, p95 4.9 ->
+        1.6 ms), with a ``CompilerWarning`` and CasADi's virtual machine when no compiler works;
+        ``compile_fallback``: compile the retry SQP's and IPOPT's functions too (IPOPT's take 60-80 s
+        once: they are large; both run on few calls).
     """
 
     n_control: int = 12

@@ -376,8 +376,12 @@ class Refiner:
         self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
         self._clamped = clamped_knots(cfg.n_control, cfg.degree)
         # the SQP, then (after a failure or a failed verification) the same with denser disc samples
-        samples = [cfg.sqp_samples] + ([cfg.sqp_retry_samples] if cfg.sqp_retry_samples else [])
-        self._sqps = [self._build_sqp(x, m) for m in samples] if cfg.solver == "sqp" else []
+        # (the retry runs on few calls: compiled only with compile_fallback, like IPOPT's functions)
+        self._sqps = []
+        if cfg.solver == "sqp":
+            self._sqps.append(self._build_sqp(x, cfg.sqp_samples, cfg.compile))
+            if cfg.sqp_retry_samples:
+                self._sqps.append(self._build_sqp(x, cfg.sqp_retry_samples, cfg.compile and cfg.compile_fallback))
         self._build_ipopt(x, ps)
 
     def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:
@@ -418,7 +422,7 @@ class Refiner:
         self._solvers: dict[float, list[_Solver]] = {}
         self._release(cfg.time_limit, self._checkout(cfg.time_limit))
 
-    def _build_sqp(self, x: ca.SX, m: int) -> tuple[DenseSQP, np.ndarray]:
+    def _build_sqp(self, x: ca.SX, m: int, compile: bool) -> tuple[DenseSQP, np.ndarray]:
         """The unlifted NLP with ``m`` disc samples (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`
         and the samples' basis matrix (m, N): functions of the
         discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
@@ -437,7 +441,7 @@ class Refiner:
         f_cells = ca.Function("sqp_cells", [x, ps], [cells])
         f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
         f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
-        if cfg.compile:
+        if compile:
             f_cells, f_jac, f_hess = _compiled_or_not([f_cells, f_jac, f_hess], f"refiner_sqp{m}")
         sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter, cfg.constr_viol_tol)
         return sqp, self._sample_basis(m)[0]
