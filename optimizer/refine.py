@@ -541,12 +541,16 @@ class Refiner:
     def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
         """The default field region: the bounding box of ``seed``'s disc cover widened by
         ``RefinerConfig.field_slack`` [m] on every side, within the grid."""
-        poses = seed.sample(64).poses
-        centres = place_body_points(self._disc_body, poses).reshape(-1, 2)
+        b = seed.basis(64)  # the 64 uniform parameters of seed.sample(64), positions and headings only
+        xy, d1 = b.b0 @ seed.control_points, b.b1 @ seed.control_points
+        theta = np.arctan2(d1[:, 1], d1[:, 0])[:, None]
+        c, s = np.cos(theta), np.sin(theta)
+        bx, by = self._disc_body[:, 0], self._disc_body[:, 1]
+        px, py = xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by
         reach = self.disc_radius + self.config.field_slack
         xmin, xmax, ymin, ymax = grid.extent
-        return (max(xmin, float(centres[:, 0].min()) - reach), min(xmax, float(centres[:, 0].max()) + reach),
-                max(ymin, float(centres[:, 1].min()) - reach), min(ymax, float(centres[:, 1].max()) + reach))
+        return (max(xmin, float(px.min()) - reach), min(xmax, float(px.max()) + reach),
+                max(ymin, float(py.min()) - reach), min(ymax, float(py.max()) + reach))
 
     def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
         if not isinstance(grid, OccupancyGrid):
