@@ -363,6 +363,7 @@ class Refiner:
         self._lift_np = [*self._sample_basis(m), *self._kappa_np]
         t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
         self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
+        self._dense_stack = np.vstack(self._dense_np)  # value, first, second derivative: one product
         t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
         self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
         centres, radius = veh.disc_cover(cfg.n_discs)
@@ -819,13 +820,14 @@ class Refiner:
         cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
         the dense parameters. ``cover``: the SQP's field (:meth:`_near_field`); poses its distances clear
         (:meth:`_certified_clear`) skip the exact test, which gives the same verdicts in less time."""
-        xy, d1, d2 = (b @ ctrl for b in self._dense_np)
+        xy, d1, d2 = np.split(self._dense_stack @ ctrl, 3)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
         disp = np.diff(xy, axis=0)
         # the direction of travel flips (a cusp: unbounded curvature), as the exact checker tests it
-        if np.any((np.einsum("ij,ij->i", disp, d1[:-1]) <= 0) | (np.einsum("ij,ij->i", disp, d1[1:]) <= 0)
-                  | (np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0)):
+        dx, dy, ux, uy = disp[:, 0], disp[:, 1], d1[:, 0], d1[:, 1]
+        if (np.any(dx * ux[:-1] + dy * uy[:-1] <= 0) or np.any(dx * ux[1:] + dy * uy[1:] <= 0)
+                or np.any(ux[:-1] * ux[1:] + uy[:-1] * uy[1:] <= 0)):
             curv = math.inf
         chord = np.hypot(*disp.T)
         step = self.config.verify_spacing
