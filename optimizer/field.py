@@ -141,11 +141,12 @@ def _cubic_weights_np(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return w, dw
 
 
-def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float,
-                eps: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float, eps: float = 1e-3,
+                gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`patch_values` in numpy on a whole coefficient array ``coeffs`` (Hp, Wp): values (K,) [m] at
     node coordinates ``cells`` (2, K) and their gradients (2, K) [m per node] in those coordinates (where a
-    point is clamped, the spline part's derivative is zero, as CasADi's ``fmin``/``fmax`` give)."""
+    point is clamped, the spline part's derivative is zero, as CasADi's ``fmin``/``fmax`` give); None for
+    the gradients when ``gradient`` is False."""
     hp, wp = coeffs.shape
     lo = 1.0
     ux = np.clip(cells[0], lo, wp - 3.0)
@@ -157,11 +158,13 @@ def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float,
     c = coeffs.ravel()[base[None, None, :] + (np.arange(4)[:, None, None] * wp + np.arange(4)[None, :, None])]
     rows = np.einsum("bk,abk->ak", wx, c)                      # (4 rows a, K): sum over columns b
     val = np.einsum("ak,ak->k", wy, rows)
-    gx = np.einsum("ak,ak->k", wy, np.einsum("bk,abk->ak", dwx, c)) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
-    gy = np.einsum("ak,ak->k", dwy, rows) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
     ox, oy = cells[0] - ux, cells[1] - uy
     root = np.sqrt(ox * ox + oy * oy + eps * eps)
     val = val - resolution * (root - eps)
+    if not gradient:
+        return val, None
+    gx = np.einsum("ak,ak->k", wy, np.einsum("bk,abk->ak", dwx, c)) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
+    gy = np.einsum("ak,ak->k", dwy, rows) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
     return val, np.stack([gx - resolution * ox / root, gy - resolution * oy / root])
 
 

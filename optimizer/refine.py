@@ -428,7 +428,8 @@ class Refiner:
         and the samples' basis matrix (m, N): functions of the
         discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
         (given the field's values and gradients at those coordinates, so the map is not part of them and
-        the generated code stays small), and of the objective's Hessian."""
+        the generated code stays small), of the objective's Hessian, and of the objective and constraints
+        alone (for the feasibility test and the line search)."""
         cfg = self.config
         ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
         e = self._expressions(x, ps, m, lifted=False)
@@ -441,10 +442,12 @@ class Refiner:
         obj, grad, g_all, jac, cells = chain(x, z_of_x, ps, e["fl"], e["c16"])
         f_cells = ca.Function("sqp_cells", [x, ps], [cells])
         f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
+        f_val = ca.Function("sqp_val", [x, ps, e["fl"], e["c16"]], [obj, g_all])
         f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
         if compile:
-            f_cells, f_jac, f_hess = _compiled_or_not([f_cells, f_jac, f_hess], f"refiner_sqp{m}")
-        sqp = DenseSQP(f_cells, f_jac, f_hess, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter, cfg.constr_viol_tol)
+            f_cells, f_jac, f_hess, f_val = _compiled_or_not([f_cells, f_jac, f_hess, f_val], f"refiner_sqp{m}")
+        sqp = DenseSQP(f_cells, f_jac, f_hess, f_val, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
+                       cfg.constr_viol_tol)
         return sqp, self._sample_basis(m)[0]
 
     def _checkout(self, time_limit: float) -> "_Solver":

@@ -60,9 +60,10 @@ class _Function:
 
 
 class _Workspace:
-    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, qp: ca.Function,
+    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, val: ca.Function, qp: ca.Function,
                  elastic: ca.Function) -> None:
         self.cells, self.jac, self.hess, self.qp = _Function(cells), _Function(jac), _Function(hess), _Function(qp)
+        self.val = _Function(val)
         self.elastic = _Function(elastic)
         self.qp_names = {name: i for i, name in enumerate(qp.name_in())}
 
@@ -74,16 +75,18 @@ class DenseSQP:
     with ``J`` dense (ng, nx) column-major, given the discs' node coordinates ``c0`` (2, K) and the field's
     values and gradients there, ``v`` (3, K) (:func:`optimizer.field.patch_numpy`; ``ps[10]`` is the
     field's node spacing);
-    ``hess(x, ps) -> H`` dense (nx, nx) of the objective; ``lbg``, ``ubg`` the constraint bounds. Safe to
+    ``hess(x, ps) -> H`` dense (nx, nx) of the objective; ``val(x, ps, c0, v) -> (f, g)`` as ``jac`` without
+    the derivatives; ``lbg``, ``ubg`` the constraint bounds. Safe to
     call from several threads: each call checks out its own workspace."""
 
-    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, lbg: np.ndarray, ubg: np.ndarray,
+    def __init__(self, cells: ca.Function, jac: ca.Function, hess: ca.Function, val: ca.Function, lbg: np.ndarray,
+                 ubg: np.ndarray,
                  qpsol: str = "daqp", max_iter: int = 20, tol: float = 1e-4, regularization: float = 1e-6) -> None:
         self.nx = jac.nnz_in(0)
         self.ng = lbg.size
         self.lbg, self.ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
         self.max_iter, self.tol, self.reg = int(max_iter), float(tol), float(regularization)
-        self._fns = (cells, jac, hess)
+        self._fns = (cells, jac, hess, val)
         opts: dict[str, Any] = {"error_on_fail": False}
         if qpsol == "qpoases":
             opts.update(printLevel="none", sparse=False)
@@ -123,20 +126,33 @@ class DenseSQP:
         vb = np.maximum(lbx - x, 0.0) + np.maximum(x - ubx, 0.0)
         return max(float(v.max(initial=0.0)), float(vb.max(initial=0.0))), float(v.sum() + vb.sum())
 
-    def _evaluate(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray, resolution: float) -> None:
-        """Every output of ``jac`` at ``x`` into ``ws.jac.outputs`` (the field's values and gradients at the
-        discs computed first)."""
+    def _field_at(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray, resolution: float,
+                  fn: _Function, gradient: bool) -> None:
+        """Inputs of ``fn`` (``jac`` or ``val``) at ``x``: the discs' node coordinates and the field's values
+        (and gradients) there."""
         ws.cells.inputs[0][:] = x
         ws.cells.evaluate()
         cells = ws.cells.outputs[0].reshape(-1, 2).T
-        val, grad = patch_numpy(coeffs, cells, resolution)
-        ins = ws.jac.inputs
+        val, grad = patch_numpy(coeffs, cells, resolution, gradient=gradient)
+        ins = fn.inputs
         ins[0][:] = x
         ins[2][:] = ws.cells.outputs[0]
         ins[3][0::3] = val
-        ins[3][1::3] = grad[0]
-        ins[3][2::3] = grad[1]
+        if grad is not None:
+            ins[3][1::3] = grad[0]
+            ins[3][2::3] = grad[1]
+
+    def _values(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray, resolution: float) -> tuple[float, np.ndarray]:
+        """Objective and constraints at ``x``."""
+        self._field_at(ws, x, coeffs, resolution, ws.val, gradient=False)
+        ws.val.evaluate()
+        return float(ws.val.outputs[0][0]), ws.val.outputs[1]
+
+    def _derivatives(self, ws: _Workspace, x: np.ndarray, coeffs: np.ndarray, resolution: float) -> list[np.ndarray]:
+        """Every output of ``jac`` at ``x`` (f, grad f, g, J)."""
+        self._field_at(ws, x, coeffs, resolution, ws.jac, gradient=True)
         ws.jac.evaluate()
+        return ws.jac.outputs
 
     def _step(self, qp: _Function, qi: dict[str, int], hess: np.ndarray, out: list[np.ndarray], x: np.ndarray,
               lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray | None:
@@ -204,21 +220,22 @@ class DenseSQP:
         res = float(ps[10])
         ws.cells.inputs[1][:] = ps
         ws.jac.inputs[1][:] = ps
+        ws.val.inputs[1][:] = ps
         ws.hess.inputs[1][:] = ps
-        out = ws.jac.outputs
-        self._evaluate(ws, x, coeffs, res)
-        worst, total = self._violation(out[2], x, lbx, ubx)
+        f, g = self._values(ws, x, coeffs, res)
+        worst, total = self._violation(g, x, lbx, ubx)
         qi = ws.qp_names
         eye = self.reg * np.eye(self.nx)
         for it in range(self.max_iter + 1):
-            if not np.isfinite(total) or not np.isfinite(out[0][0]):
+            if not np.isfinite(total) or not np.isfinite(f):
                 return SqpOutcome(x, math.nan, "infeasible", it, "non-finite evaluation")
             if worst <= self.tol:
-                return SqpOutcome(x, float(out[0][0]), "solved", it, "feasible")
+                return SqpOutcome(x, f, "solved", it, "feasible")
             if it == self.max_iter:
                 break
             if clock() > deadline:
-                return SqpOutcome(x, float(out[0][0]), "time_limit", it, "time limit")
+                return SqpOutcome(x, f, "time_limit", it, "time limit")
+            out = self._derivatives(ws, x, coeffs, res)
             ws.hess.inputs[0][:] = x
             ws.hess.evaluate()
             hess = ws.hess.outputs[0].reshape(self.nx, self.nx) + eye
@@ -226,17 +243,16 @@ class DenseSQP:
             if step is None:
                 step = self._elastic_step(ws.elastic, qi, hess, out, x, lbx, ubx)
             if step is None:
-                return SqpOutcome(x, float(out[0][0]), "infeasible", it, "no QP step")
+                return SqpOutcome(x, f, "infeasible", it, "no QP step")
             alpha = 1.0
             for _ in range(6):
                 trial = np.clip(x + alpha * step, lbx, ubx)
-                self._evaluate(ws, trial, coeffs, res)
-                t_worst, t_total = self._violation(out[2], trial, lbx, ubx)
+                t_f, t_g = self._values(ws, trial, coeffs, res)
+                t_worst, t_total = self._violation(t_g, trial, lbx, ubx)
                 if np.isfinite(t_total) and (t_worst <= self.tol or t_total < (1.0 - 1e-4 * alpha) * total):
                     break
                 alpha *= 0.5
             else:
-                self._evaluate(ws, x, coeffs, res)
-                return SqpOutcome(x, float(out[0][0]), "infeasible", it + 1, "no step decreased the violation")
-            x, worst, total = trial, t_worst, t_total
-        return SqpOutcome(x, float(out[0][0]), "max_iter", self.max_iter, "iteration limit")
+                return SqpOutcome(x, f, "infeasible", it + 1, "no step decreased the violation")
+            x, f, worst, total = trial, t_f, t_worst, t_total
+        return SqpOutcome(x, f, "max_iter", self.max_iter, "iteration limit")
