@@ -132,13 +132,22 @@ def patch_values(cells: ca.SX, fl: ca.SX, coeffs16: ca.SX, shape: tuple[int, int
     return ca.vertcat(*out)
 
 
+#: the uniform cubic B-spline weights of :func:`_cubic_weights` as polynomials: ``w = [1, t, t^2, t^3] @ _CUBIC``
+_CUBIC = np.array([[1.0, 4.0, 1.0, 0.0], [-3.0, 0.0, 3.0, 0.0], [3.0, -6.0, 3.0, 0.0], [-1.0, 3.0, -3.0, 1.0]]) / 6.0
+_CUBIC_DT = _CUBIC[1:] * np.array([[1.0], [2.0], [3.0]])  # d/dt: [1, t, t^2] @ _CUBIC_DT
+
+
 def _cubic_weights_np(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_cubic_weights` (4, K) and their derivatives in ``t`` (4, K), numpy."""
-    t2 = t * t
-    t3 = t2 * t
-    w = np.stack([(1 - t) ** 3 / 6, (3 * t3 - 6 * t2 + 4) / 6, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6, t3 / 6])
-    dw = np.stack([-(1 - t) ** 2 / 2, (9 * t2 - 12 * t) / 6, (-9 * t2 + 6 * t + 3) / 6, t2 / 2])
-    return w, dw
+    """:func:`_cubic_weights` (K, 4) and their derivatives in ``t`` (K, 4), numpy."""
+    powers = np.empty((t.size, 4))
+    powers[:, 0] = 1.0
+    powers[:, 1] = t
+    np.multiply(t, t, out=powers[:, 2])
+    np.multiply(powers[:, 2], t, out=powers[:, 3])
+    return powers @ _CUBIC, powers[:, :3] @ _CUBIC_DT
+
+
+_STENCIL_ROWS, _STENCIL_COLS = np.divmod(np.arange(16), 4)  # stencil slot 4 a + b: row offset a, column offset b
 
 
 def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float, eps: float = 1e-3,
@@ -155,16 +164,16 @@ def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float, eps: f
     wx, dwx = _cubic_weights_np(ux - fx)
     wy, dwy = _cubic_weights_np(uy - fy)
     base = (fy.astype(np.int64) - 1) * wp + (fx.astype(np.int64) - 1)
-    c = coeffs.ravel()[base[None, None, :] + (np.arange(4)[:, None, None] * wp + np.arange(4)[None, :, None])]
-    rows = np.einsum("bk,abk->ak", wx, c)                      # (4 rows a, K): sum over columns b
-    val = np.einsum("ak,ak->k", wy, rows)
+    c = coeffs.ravel()[base[:, None] + (_STENCIL_ROWS * wp + _STENCIL_COLS)]          # (K, 16)
+    val = np.einsum("ka,kb,kab->k", wy, wx, c.reshape(-1, 4, 4), optimize=False)
     ox, oy = cells[0] - ux, cells[1] - uy
     root = np.sqrt(ox * ox + oy * oy + eps * eps)
     val = val - resolution * (root - eps)
     if not gradient:
         return val, None
-    gx = np.einsum("ak,ak->k", wy, np.einsum("bk,abk->ak", dwx, c)) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
-    gy = np.einsum("ak,ak->k", dwy, rows) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
+    c4 = c.reshape(-1, 4, 4)
+    gx = np.einsum("ka,kb,kab->k", wy, dwx, c4, optimize=False) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
+    gy = np.einsum("ka,kb,kab->k", dwy, wx, c4, optimize=False) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
     return val, np.stack([gx - resolution * ox / root, gy - resolution * oy / root])
 
 

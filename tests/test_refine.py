@@ -291,3 +291,27 @@ def test_verification_refuses_a_reversal(refiner):
     assert not check_feasible(BSplinePath(ctrl, 7), grid, refiner.vehicle, START, Pose(3.0, 0.0, math.pi)).ok
     forward = np.column_stack([np.linspace(0.0, 18.0, 12), np.zeros(12)])
     assert refiner._verify(forward, grid) == (0.0, None, 0.0)
+
+
+def test_numpy_field_equals_the_nlp_field_and_its_gradient():
+    # the SQP's field (values and node-coordinate gradients in numpy) is the IPOPT NLP's, inside the array,
+    # on its clamped border and beyond it
+    from optimizer.field import patch_numpy
+
+    rng = np.random.default_rng(5)
+    coeffs = rng.normal(size=(30, 40))
+    k = 300
+    cells = np.stack([rng.uniform(-5, 45, k), rng.uniform(-5, 35, k)])
+    u, fl, c16 = ca.SX.sym("u", 2, k), ca.SX.sym("fl", 2, k), ca.SX.sym("c", 16, k)
+    v = patch_values(u, fl, c16, coeffs.shape, 0.2)
+    f = ca.Function("f", [u, fl, c16], [v, ca.jacobian(v, u)])
+    hp, wp = coeffs.shape
+    floors = np.floor(np.stack([np.clip(cells[0], 1, wp - 3), np.clip(cells[1], 1, hp - 3)]))
+    idx = ((floors[1] - 1)[None, :] + np.repeat(np.arange(4), 4)[:, None]) * wp \
+        + (floors[0] - 1)[None, :] + np.tile(np.arange(4), 4)[:, None]
+    val, jac = (np.array(a) for a in f(cells, floors, coeffs.ravel()[idx.astype(int)]))
+    got, grad = patch_numpy(coeffs, cells, 0.2)
+    assert np.allclose(got, val.ravel(), atol=1e-12)
+    assert np.allclose(grad[0], np.diag(jac[:, 0::2]), atol=1e-12)
+    assert np.allclose(grad[1], np.diag(jac[:, 1::2]), atol=1e-12)
+    assert np.array_equal(patch_numpy(coeffs, cells, 0.2, gradient=False)[0], got)
