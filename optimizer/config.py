@@ -89,8 +89,9 @@ class RefinerConfig:
     Solver choice and compilation
         ``solver``: ``"sqp"`` (default) solves first with :class:`optimizer.sqp.DenseSQP` on the unlifted
         NLP (``nx`` variables, dense QP by the CasADi conic plugin ``sqp_qpsol``, at most
-        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples); when it fails or its path fails the exact
-        verification, again with ``sqp_retry_samples`` samples (0: no retry) from its last point, then
+        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples, None: ``n_samples``); when it fails or its path
+        fails the exact verification, again with ``sqp_retry_samples`` samples (None: twice as many; 0: no
+        retry) from its last point, then
         IPOPT on the lifted NLP with ``n_samples`` samples; ``"ipopt"`` uses IPOPT alone. Whatever solver
         gave it, a path that passes the exact verification is ``solved`` (the NLP's margins are stricter
         than feasibility). On the test split's network seeds the SQP solves in a median of 0 iterations (the
@@ -145,15 +146,15 @@ class RefinerConfig:
     compile: bool = True
     compile_fallback: bool = False
     solver: str = "sqp"
-    sqp_samples: int = 24
-    sqp_retry_samples: int = 48
+    sqp_samples: int | None = None
+    sqp_retry_samples: int | None = None
     sqp_qpsol: str = "daqp"
     sqp_max_iter: int = 20
     ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2,
-                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "sqp_samples": 2, "sqp_retry_samples": 0, "verify_samples": 2, "acceptable_iter": 0}
+                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "verify_samples": 2, "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -188,6 +189,10 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
         if not isinstance(self.least_squares_multipliers, bool):
             raise InputError(f"RefinerConfig.least_squares_multipliers must be a bool, got {self.least_squares_multipliers!r}")
+        for name, low in (("sqp_samples", 2), ("sqp_retry_samples", 0)):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < low):
+                raise InputError(f"RefinerConfig.{name} must be None or an integer >= {low}, got {v!r}")
         if not isinstance(self.compile_fallback, bool):
             raise InputError(f"RefinerConfig.compile_fallback must be a bool, got {self.compile_fallback!r}")
         if self.solver not in SOLVERS:
@@ -202,3 +207,10 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.scaling must be one of {SCALINGS}, got {self.scaling!r}")
         if self.mu_strategy not in MU_STRATEGIES:
             raise InputError(f"RefinerConfig.mu_strategy must be one of {MU_STRATEGIES}, got {self.mu_strategy!r}")
+
+    @property
+    def sqp_sample_counts(self) -> tuple[int, ...]:
+        """Disc samples of the SQP and of its retry (none when ``sqp_retry_samples`` is 0)."""
+        first = self.n_samples if self.sqp_samples is None else self.sqp_samples
+        retry = 2 * first if self.sqp_retry_samples is None else self.sqp_retry_samples
+        return (first, retry) if retry else (first,)

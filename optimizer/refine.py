@@ -380,9 +380,8 @@ class Refiner:
         # (the retry runs on few calls: compiled only with compile_fallback, like IPOPT's functions)
         self._sqps = []
         if cfg.solver == "sqp":
-            self._sqps.append(self._build_sqp(x, cfg.sqp_samples, cfg.compile))
-            if cfg.sqp_retry_samples:
-                self._sqps.append(self._build_sqp(x, cfg.sqp_retry_samples, cfg.compile and cfg.compile_fallback))
+            for k, m in enumerate(cfg.sqp_sample_counts):
+                self._sqps.append(self._build_sqp(x, m, cfg.compile and (k == 0 or cfg.compile_fallback)))
         self._build_ipopt(x, ps)
 
     def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:

@@ -121,7 +121,9 @@ def test_per_call_time_limit(refiner):
 
 @pytest.mark.parametrize("change", [{"n_samples": 0}, {"hessian": "bfgs"}, {"margin": -0.1}, {"kappa_margin": 1.0},
                                     {"grid_shape": (128,)}, {"time_limit": math.inf}, {"compile": 1},
-                                    {"ipopt_options": (("tol",),)}, {"time_limit_clock": "sun"}])
+                                    {"ipopt_options": (("tol",),)}, {"time_limit_clock": "sun"}, {"solver": "newton"},
+                                    {"sqp_qpsol": "simplex"}, {"sqp_samples": 1}, {"sqp_retry_samples": -1},
+                                    {"sqp_max_iter": 0}, {"compile_fallback": "yes"}])
 def test_config_validation(change):
     with pytest.raises(InputError):
         dataclasses.replace(RefinerConfig(), **change)
