@@ -9,6 +9,8 @@ from nnwarmstart.errors import InputError, check_finite_scalar
 HESSIANS = ("exact", "limited-memory")
 MU_STRATEGIES = ("monotone", "adaptive")
 SCALINGS = ("none", "gradient-based")
+SOLVERS = ("sqp", "ipopt")
+QP_SOLVERS = ("qpoases", "daqp", "qrqp", "osqp", "proxqp")
 
 
 @dataclass(frozen=True)
@@ -83,10 +85,23 @@ class RefinerConfig:
         ``bound_push``: how far IPOPT moves the start point into the bounds (small: keeps the seed);
         ``scaling``: IPOPT's ``nlp_scaling_method`` (the NLP is scaled by construction: ``"none"``);
         ``least_squares_multipliers``: let IPOPT estimate the initial constraint multipliers by least
-        squares (one extra linear solve per call); False starts them at zero; ``compile``: evaluate
-        the derivative functions as gcc-compiled C (``optimizer.compiled``; built once per
-        configuration, 30-80 s here, and cached on disk) instead of CasADi's virtual machine;
-        ``ipopt_options``: further IPOPT options as ``(name, value)`` pairs, applied last.
+        squares (one extra linear solve per call); False starts them at zero; ``ipopt_options``:
+        further IPOPT options as ``(name, value)`` pairs, applied last.
+    Solver choice and compilation
+        ``solver``: ``"sqp"`` (default) solves first with :class:`optimizer.sqp.DenseSQP` on the unlifted
+        NLP (``nx`` variables, dense QP by the CasADi conic plugin ``sqp_qpsol``, at most
+        ``sqp_max_iter`` QPs, ``sqp_samples`` disc samples, None: ``n_samples``); when it fails or its path
+        fails the exact verification, again with ``sqp_retry_samples`` samples (None: twice as many; 0: no
+        retry) from its last point, then
+        IPOPT on the lifted NLP with ``n_samples`` samples; ``"ipopt"`` uses IPOPT alone. Whatever solver
+        gave it, a path that passes the exact verification is ``solved`` (the NLP's margins are stricter
+        than feasibility). On the test split's network seeds the SQP solves in a median of 0 iterations (the
+        seed already meets the constraints) and 0.4 ms, IPOPT in 3 iterations and 10-15 ms.
+        ``compile``: evaluate the SQP's functions as gcc-compiled C (``optimizer.compiled``; 12-25 s
+        once per configuration, cached on disk; measured: solver call median 0.48 -> 0.33 ms, p95 4.9 ->
+        1.6 ms), with a ``CompilerWarning`` and CasADi's virtual machine when no compiler works;
+        ``compile_fallback``: compile the retry SQP's and IPOPT's functions too (IPOPT's take 60-80 s
+        once: they are large; both run on few calls).
     """
 
     n_control: int = 12
@@ -129,12 +144,18 @@ class RefinerConfig:
     bound_push: float = 1e-6
     scaling: str = "none"
     least_squares_multipliers: bool = False
-    compile: bool = False
+    compile: bool = True
+    compile_fallback: bool = False
+    solver: str = "sqp"
+    sqp_samples: int | None = None
+    sqp_retry_samples: int | None = None
+    sqp_qpsol: str = "daqp"
+    sqp_max_iter: int = 20
     ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         ints = {"n_control": 8, "degree": 2, "extra_knots": 0, "pad_cells": 3, "n_samples": 2, "n_kappa_samples": 2,
-                "n_discs": 1, "max_iter": 1, "verify_samples": 2, "acceptable_iter": 0}
+                "n_discs": 1, "max_iter": 1, "sqp_max_iter": 1, "verify_samples": 2, "acceptable_iter": 0}
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -169,6 +190,16 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.compile must be a bool, got {self.compile!r}")
         if not isinstance(self.least_squares_multipliers, bool):
             raise InputError(f"RefinerConfig.least_squares_multipliers must be a bool, got {self.least_squares_multipliers!r}")
+        for name, low in (("sqp_samples", 2), ("sqp_retry_samples", 0)):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < low):
+                raise InputError(f"RefinerConfig.{name} must be None or an integer >= {low}, got {v!r}")
+        if not isinstance(self.compile_fallback, bool):
+            raise InputError(f"RefinerConfig.compile_fallback must be a bool, got {self.compile_fallback!r}")
+        if self.solver not in SOLVERS:
+            raise InputError(f"RefinerConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.sqp_qpsol not in QP_SOLVERS:
+            raise InputError(f"RefinerConfig.sqp_qpsol must be one of {QP_SOLVERS}, got {self.sqp_qpsol!r}")
         if self.time_limit_clock not in ("cpu", "wall"):
             raise InputError(f"RefinerConfig.time_limit_clock must be 'cpu' or 'wall', got {self.time_limit_clock!r}")
         if self.hessian not in HESSIANS:
@@ -177,3 +208,10 @@ class RefinerConfig:
             raise InputError(f"RefinerConfig.scaling must be one of {SCALINGS}, got {self.scaling!r}")
         if self.mu_strategy not in MU_STRATEGIES:
             raise InputError(f"RefinerConfig.mu_strategy must be one of {MU_STRATEGIES}, got {self.mu_strategy!r}")
+
+    @property
+    def sqp_sample_counts(self) -> tuple[int, ...]:
+        """Disc samples of the SQP and of its retry (none when ``sqp_retry_samples`` is 0)."""
+        first = self.n_samples if self.sqp_samples is None else self.sqp_samples
+        retry = 2 * first if self.sqp_retry_samples is None else self.sqp_retry_samples
+        return (first, retry) if retry else (first,)

@@ -65,16 +65,24 @@ def padded_sdf(grid: OccupancyGrid, shape: tuple[int, int], pad: int) -> tuple[n
     if h > shape[0] or w > shape[1]:
         raise ShapeError(f"grid of {h} x {w} cells is larger than the {shape[0]} x {shape[1]} cells the "
                          "problem was compiled for (RefinerConfig.grid_shape)")
-    res = grid.resolution
+    return padded_values(grid.sdf, grid.origin, grid.resolution, shape, pad)
+
+
+def padded_values(sdf: np.ndarray, origin: tuple[float, float], resolution: float, shape: tuple[int, int],
+                  pad: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """:func:`padded_sdf` of a signed distance array ``sdf`` (h, w) [m] whose cell (0, 0) has its lower-left
+    corner at ``origin`` [m], cells of ``resolution`` [m]; ``shape`` >= (h, w)."""
+    h, w = sdf.shape
+    res = resolution
     hp, wp = shape[0] + 2 * pad, shape[1] + 2 * pad
-    ox, oy = grid.origin[0] - pad * res, grid.origin[1] - pad * res
+    ox, oy = origin[0] - pad * res, origin[1] - pad * res
     xs = ox + (np.arange(wp) + 0.5) * res
     ys = oy + (np.arange(hp) + 0.5) * res
-    x0, x1, y0, y1 = grid.extent
+    x0, x1, y0, y1 = origin[0], origin[0] + w * res, origin[1], origin[1] + h * res
     dx = np.maximum(np.maximum(x0 - xs, xs - x1), 0.0)
     dy = np.maximum(np.maximum(y0 - ys, ys - y1), 0.0)
     values = -np.hypot(dy[:, None], dx[None, :])
-    values[pad:pad + h, pad:pad + w] = grid.sdf
+    values[pad:pad + h, pad:pad + w] = sdf
     return values, (ox, oy)
 
 
@@ -122,6 +130,51 @@ def patch_values(cells: ca.SX, fl: ca.SX, coeffs16: ca.SX, shape: tuple[int, int
         off2 = (cells[0, k] - uc[0]) ** 2 + (cells[1, k] - uc[1]) ** 2
         out.append(val - resolution * (ca.sqrt(off2 + eps * eps) - eps))
     return ca.vertcat(*out)
+
+
+#: the uniform cubic B-spline weights of :func:`_cubic_weights` as polynomials: ``w = [1, t, t^2, t^3] @ _CUBIC``
+_CUBIC = np.array([[1.0, 4.0, 1.0, 0.0], [-3.0, 0.0, 3.0, 0.0], [3.0, -6.0, 3.0, 0.0], [-1.0, 3.0, -3.0, 1.0]]) / 6.0
+_CUBIC_DT = _CUBIC[1:] * np.array([[1.0], [2.0], [3.0]])  # d/dt: [1, t, t^2] @ _CUBIC_DT
+
+
+def _cubic_weights_np(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_cubic_weights` (K, 4) and their derivatives in ``t`` (K, 4), numpy."""
+    powers = np.empty((t.size, 4))
+    powers[:, 0] = 1.0
+    powers[:, 1] = t
+    np.multiply(t, t, out=powers[:, 2])
+    np.multiply(powers[:, 2], t, out=powers[:, 3])
+    return powers @ _CUBIC, powers[:, :3] @ _CUBIC_DT
+
+
+_STENCIL_ROWS, _STENCIL_COLS = np.divmod(np.arange(16), 4)  # stencil slot 4 a + b: row offset a, column offset b
+
+
+def patch_numpy(coeffs: np.ndarray, cells: np.ndarray, resolution: float, eps: float = 1e-3,
+                gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`patch_values` in numpy on a whole coefficient array ``coeffs`` (Hp, Wp): values (K,) [m] at
+    node coordinates ``cells`` (2, K) and their gradients (2, K) [m per node] in those coordinates (where a
+    point is clamped, the spline part's derivative is zero, as CasADi's ``fmin``/``fmax`` give); None for
+    the gradients when ``gradient`` is False."""
+    hp, wp = coeffs.shape
+    lo = 1.0
+    ux = np.clip(cells[0], lo, wp - 3.0)
+    uy = np.clip(cells[1], lo, hp - 3.0)
+    fx, fy = np.floor(ux), np.floor(uy)
+    wx, dwx = _cubic_weights_np(ux - fx)
+    wy, dwy = _cubic_weights_np(uy - fy)
+    base = (fy.astype(np.int64) - 1) * wp + (fx.astype(np.int64) - 1)
+    c = coeffs.ravel()[base[:, None] + (_STENCIL_ROWS * wp + _STENCIL_COLS)]          # (K, 16)
+    val = np.einsum("ka,kb,kab->k", wy, wx, c.reshape(-1, 4, 4), optimize=False)
+    ox, oy = cells[0] - ux, cells[1] - uy
+    root = np.sqrt(ox * ox + oy * oy + eps * eps)
+    val = val - resolution * (root - eps)
+    if not gradient:
+        return val, None
+    c4 = c.reshape(-1, 4, 4)
+    gx = np.einsum("ka,kb,kab->k", wy, dwx, c4, optimize=False) * ((cells[0] > lo) & (cells[0] < wp - 3.0))
+    gy = np.einsum("ka,kb,kab->k", dwy, wx, c4, optimize=False) * ((cells[1] > lo) & (cells[1] < hp - 3.0))
+    return val, np.stack([gx - resolution * ox / root, gy - resolution * oy / root])
 
 
 def gather(cells: ca.MX, coeffs: ca.MX, shape: tuple[int, int]) -> tuple[ca.MX, ca.MX]:

@@ -59,9 +59,11 @@ Time limit (a deadline, not an IPOPT option)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,7 +71,7 @@ import casadi as ca
 import numpy as np
 
 from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
-from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_finite_scalar
+from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
 from nnwarmstart.grid import OccupancyGrid
@@ -77,7 +79,8 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_ove
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, patch_values, pooled_grid, spline_field
+from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
+from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
 REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
@@ -93,6 +96,8 @@ _IPOPT_STATUS = {
     "User_Requested_Stop": "time_limit",  # the deadline callback (_Deadline) is the only one that asks
 }
 
+_SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
+_VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -104,9 +109,11 @@ class RefineResult:
 
     ``path``: the refined path in the caller's frame (on failure IPOPT's last iterate, or the seed
     after an error); ``status``: one of ``solved``, ``max_iter``, ``time_limit``, ``infeasible``,
-    ``error`` (``solved``: IPOPT met every NLP constraint within ``constr_viol_tol`` and the path passed
-    the dense verification below; ``infeasible`` also covers a converged path that failed it);
-    ``iterations``: IPOPT iterations; ``solve_ms``: wall time of the IPOPT call [ms]; ``total_ms``:
+    ``error`` (``solved``: the path passed the dense verification below, and no status but ``solved``
+    does: the solver met every NLP constraint within ``constr_viol_tol``, or its last point passed the
+    verification though it missed the NLP's margins; otherwise the last solver's own outcome, ``infeasible``
+    also covering a converged path that failed the verification); ``iterations``: solver iterations (SQP
+    QPs and IPOPT iterations, added); ``solve_ms``: wall time of the solver calls [ms]; ``total_ms``:
     wall time of the whole call including input checks and the map's field [ms];
     ``clearance_violation`` [m]: arc length of ``path`` along which its exact footprint rectangle
     overlaps an occupied cell of the grid or leaves it (at the verification poses, at most
@@ -116,7 +123,8 @@ class RefineResult:
     clearance violation of exactly 0 and a curvature violation within 1e-4, :attr:`verified` only that);
     ``first_collision_s`` [m]: arc length of the first colliding verification pose (None when clear);
     ``objective``: final objective value;
-    ``ipopt_status``: IPOPT's own return status; ``seed``: the seed as given.
+    ``ipopt_status``: the last solver's own return status (IPOPT's, or ``"sqp: ..."``); ``seed``: the seed
+    as given.
     """
 
     path: BSplinePath
@@ -151,6 +159,21 @@ class RefineResult:
         return max(self.clearance_violation, self.curvature_violation)
 
 
+def _compiled_or_not(functions: list[ca.Function], name: str) -> list[ca.Function]:
+    """``functions`` compiled to C (``optimizer.compiled``, cached on disk), or as they are, with a
+    :class:`CompilerWarning`, when there is no C compiler or it fails: CasADi's virtual machine evaluates
+    the same functions, more slowly."""
+    try:
+        return compile_functions(functions, name)
+    except CompileError as exc:
+        warnings.warn(f"RefinerConfig.compile: {exc}; evaluating {name} interpreted", CompilerWarning, stacklevel=3)
+        return functions
+
+
+class CompilerWarning(UserWarning):
+    """The refiner's functions could not be compiled and run interpreted (slower, same results)."""
+
+
 def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
     """``Q = int_0^1 B^(k)(t)^T B^(k)(t) dt`` (N, N), exact by Gauss-Legendre quadrature on every knot span,
     so ``int |r^(k)|^2 dt = x^T Q x + y^T Q y`` for control points ``(x, y)``."""
@@ -161,6 +184,26 @@ def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
     w = (0.5 * (hi - lo) * gw).ravel()
     b = basis_at(knots, degree, t, deriv)
     return b.T @ (w[:, None] * b)
+
+
+@dataclass(frozen=True)
+class _Solve:
+    """What one solver call left: variables ``w``, objective, the solver's own status text, iterations,
+    the refiner's status before verification and the call's wall time [ms]."""
+
+    w: np.ndarray
+    objective: float
+    solver_status: str
+    iterations: int
+    status: str
+    solve_ms: float
+
+
+def verified(result: RefineResult) -> bool:
+    """Whether ``result``'s path passed the exact verification (no footprint overlap, curvature within
+    1e-4 of ``kappa_max``, no reversal), whether or not its solver met the NLP's own constraints, which are
+    stricter (margins) than feasibility: such a path is ``solved`` too."""
+    return result.clearance_violation == 0.0 and result.curvature_violation <= 1e-4 and result.status != "error"
 
 
 class _Deadline(ca.Callback):
@@ -265,63 +308,53 @@ class Refiner:
         rows += [ca.horzcat(gx - d * ca.cos(gth), gy - d * ca.sin(gth)), ca.horzcat(gx, gy)]
         return ca.vertcat(*rows)
 
-    def _build(self) -> None:
+    def _expressions(self, x: Any, ps: Any, m: int, lifted: bool, shape: Any = None) -> dict[str, Any]:
+        """SX expressions of one NLP with ``m`` disc samples: its variables ``w``, objective, constraints
+        (equalities first when ``lifted``) and the field's node coordinates of every disc (``cells``).
+        Lifted (IPOPT), the field is the spline on an array of ``shape`` (Hp, Wp) nodes, from the gathered
+        floors ``fl`` (2, K) and stencils ``c16`` (16, K); unlifted (SQP), its first-order model at node
+        coordinates ``fl`` (2, K) with values and gradients ``c16`` (3, K)."""
         cfg, veh = self.config, self.vehicle
-        nx, m = self.n_variables, cfg.n_samples
-        x = ca.SX.sym("x", nx)
-        n_d = cfg.n_discs
-        self.n_params = _N_SMALL + nx + n_d * m
-        ps = ca.SX.sym("ps", self.n_params)
+        nx, n_d, mk = self.n_variables, cfg.n_discs, cfg.n_kappa_samples
         ctrl = self._control_points(x, ps)
-        self._ctrl_fn = ca.Function("ctrl", [x, ps], [ctrl])
         kmax = veh.kappa_max
         l0, ox, oy, res, jerk0 = ps[7], ps[8], ps[9], ps[10], ps[11]
         seed_x = ps[_N_SMALL:_N_SMALL + nx]
-        allow = ca.reshape(ps[_N_SMALL + nx:], n_d, m)
-
-        # Lifting: zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
-        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
-        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
-        # Lagrangian is sparse and cheap (instead of dense through the whole spline).
-        mk = cfg.n_kappa_samples
-        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
-        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
-        # curvature change fastest
-        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
-        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
-        self.sample_t, self.kappa_t = t, tk
-        self._lift_np = [basis_at(self.knots, cfg.degree, t, 0), basis_at(self.knots, cfg.degree, t, 1),
-                         basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
-        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
-        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
-        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
-        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
-        bd0, bd1, bk1, bk2 = (ca.DM(b_) for b_ in self._lift_np)
-        zd = ca.SX.sym("zd", 4, m)
+        allow = ca.reshape(ps[_N_SMALL + nx:_N_SMALL + nx + n_d * m], n_d, m)
+        bd0, bd1 = (ca.DM(b_) for b_ in self._sample_basis(m))
+        bk1, bk2 = (ca.DM(b_) for b_ in self._kappa_np)
         tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
         tied_k = ca.vertcat(ca.mtimes(bk1, ctrl).T / l0, ca.mtimes(bk2, ctrl).T / l0)
-        if cfg.lift_curvature:
-            zk = ca.SX.sym("zk", 4, mk + 1)
-            eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+        # Lifting (IPOPT): zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
+        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
+        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
+        # Lagrangian is sparse and cheap (instead of dense through the whole spline). Unlifted (SQP), the
+        # samples are symbols ``z`` that the caller replaces by their expressions ``z_of_x`` after
+        # differentiating (the chain rule through 4 values per sample keeps the generated code small).
+        if lifted:
+            zd = ca.SX.sym("zd", 4, m)
+            if cfg.lift_curvature:
+                zk = ca.SX.sym("zk", 4, mk + 1)
+                eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
+            else:
+                zk = ca.SX.sym("zk", 4, 0)
+                eq = ca.vec(zd - tied_d)
+            w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
+            kz = zk if cfg.lift_curvature else tied_k
         else:
-            zk = ca.SX.sym("zk", 4, 0)
-            eq = ca.vec(zd - tied_d)
-        self._n_eq = eq.shape[0]
+            zd, zk, eq, w = ca.SX.sym("zd", 4, m), ca.SX.sym("zk", 4, mk + 1), ca.SX(0, 1), x
+            kz = zk
         xy, d1 = zd[0:2, :], zd[2:4, :]
-        kz = zk if cfg.lift_curvature else tied_k
         k1, k2 = kz[0:2, :], kz[2:4, :]
         speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
         kspeed2 = k1[0, :] ** 2 + k1[1, :] ** 2
         kappa = ((k1[0, :] * k2[1, :] - k1[1, :] * k2[0, :]) / kspeed2 ** 1.5 / l0).T
 
-        centres, radius = veh.disc_cover(cfg.n_discs)
-        self.disc_radius = float(radius)
-        self._disc_body = np.array(centres)
         speed = ca.sqrt(speed2.T)
         hx, hy = d1[0, :] / speed, d1[1, :] / speed
         # field node coordinates of every disc, sample-major: slot k = sample k // n_d, disc k % n_d
-        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in centres])
-        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in centres])
+        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in self._disc_body])
+        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in self._disc_body])
         cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
 
         kap_all = ca.vertcat(ps[3], kappa)
@@ -332,16 +365,24 @@ class Refiner:
         seg = pts[:, 1:] - pts[:, :-1]
         length = ca.sum2(ca.sqrt(seg[0, :] ** 2 + seg[1, :] ** 2 + 1e-8))
         j_seed = ca.sumsqr(x - seed_x) / nx
-        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
         jerk_q = ca.DM(self._jerk_q)
         j_jerk = sum(ca.dot(ctrl[:, i], ca.mtimes(jerk_q, ctrl[:, i])) for i in range(2)) / jerk0
         obj = (cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv
                + cfg.w_length * length / l0 + cfg.w_seed * j_seed)
 
         k = m * n_d
-        fl = ca.SX.sym("fl", 2, k)
-        c16 = ca.SX.sym("c16", 16, k)
-        clearance = ca.reshape(patch_values(cells, fl, c16, self.field_shape, res) - (radius + cfg.margin), n_d, m)
+        if lifted:
+            fl = ca.SX.sym("fl", 2, k)
+            c16 = ca.SX.sym("c16", 16, k)
+            values = patch_values(cells, fl, c16, shape, res)
+        else:
+            # the field's first-order model at the current iterate, whose node coordinates are ``c0``: value
+            # ``v0`` and gradient ``dv`` there (computed in numpy from the field, optimizer.field.patch_numpy),
+            # so the value and the first derivatives at that iterate are the field's own
+            fl = ca.SX.sym("c0", 2, k)
+            c16 = ca.vertcat(ca.SX.sym("v0", 1, k), ca.SX.sym("dv", 2, k))
+            values = (c16[0, :] + c16[1, :] * (cells[0, :] - fl[0, :]) + c16[2, :] * (cells[1, :] - fl[1, :])).T
+        clearance = ca.reshape(values - (self.disc_radius + cfg.margin), n_d, m)
         clearance = clearance + allow
         if cfg.softmin_beta > 0:
             # one constraint per sample: a smooth minimum over its discs, never above the true minimum
@@ -349,32 +390,92 @@ class Refiner:
             spread = clearance - ca.repmat(mean, n_d, 1)
             clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * spread))) / cfg.softmin_beta
         clearance = ca.vec(clearance)
-        k = clearance.shape[0]
-        g_all = ca.vertcat(eq, clearance, kappa / kmax, speed2)
-        w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
+        g = ca.vertcat(eq, clearance, kappa / kmax, speed2)
+        lim = 1.0 - cfg.kappa_margin
+        n_c = clearance.shape[0]
+        lbg = np.concatenate([np.zeros(eq.shape[0]), np.zeros(n_c), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
+        ubg = np.concatenate([np.zeros(eq.shape[0]), np.full(n_c, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
+        return {"w": w, "obj": obj, "g": g, "cells": cells, "fl": fl, "c16": c16, "n_eq": eq.shape[0],
+                "lbg": lbg, "ubg": ubg, "z": ca.vertcat(ca.vec(zd), ca.vec(zk)),
+                "z_of_x": ca.vertcat(ca.vec(tied_d), ca.vec(tied_k))}
+
+    def _sample_basis(self, m: int) -> list[np.ndarray]:
+        """Basis matrices (value, first derivative) at ``m`` interior disc samples, uniform in t."""
+        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
+        return [basis_at(self.knots, self.config.degree, t, 0), basis_at(self.knots, self.config.degree, t, 1)]
+
+    def _mx_functions(self, functions: dict[str, ca.Function], n_w: int, n_params: int) -> dict[str, Any]:
+        """MX wrappers ``(w, p)`` of the SX functions ``functions`` (``cells`` and the others taking
+        ``(w, ps, fl, c16, ...)``): ``p = (ps, coefficients)``, the field gathered by :func:`gather`."""
+        W = ca.MX.sym("w", n_w)
+        PS = ca.MX.sym("ps", n_params)
+        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
+        fl_mx, c16_mx = gather(functions["cells"](W, PS), C, self.field_shape)
+        return {"W": W, "P": ca.vertcat(PS, C), "mx_in": [W, PS, fl_mx, c16_mx]}
+
+    def _build(self) -> None:
+        cfg, veh = self.config, self.vehicle
+        nx, m = self.n_variables, cfg.n_samples
+        n_d = cfg.n_discs
+        self.n_params = _N_SMALL + nx + n_d * m
+        x = ca.SX.sym("x", nx)
+        ps = ca.SX.sym("ps", self.n_params)
+        mk = cfg.n_kappa_samples
+        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
+        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
+        # curvature change fastest
+        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
+        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
+        self.sample_t, self.kappa_t = t, tk
+        self._kappa_np = [basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
+        self._lift_np = [*self._sample_basis(m), *self._kappa_np]
+        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
+        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
+        self._dense_stack = np.vstack(self._dense_np)  # value, first, second derivative: one product
+        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
+        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
+        centres, radius = veh.disc_cover(cfg.n_discs)
+        self.disc_radius = float(radius)
+        self._disc_body = np.array(centres)
+        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
+        gx_, gw_ = np.polynomial.legendre.leggauss(16)
+        breaks = np.unique(self.knots)
+        lo, hi = breaks[:-1, None], breaks[1:, None]
+        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
+        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
+        self._clamped = clamped_knots(cfg.n_control, cfg.degree)
+        # the SQP, then (after a failure or a failed verification) the same with denser disc samples
+        # (the retry runs on few calls: compiled only with compile_fallback, like IPOPT's functions)
+        self._sqps = []
+        if cfg.solver == "sqp":
+            for k, m in enumerate(cfg.sqp_sample_counts):
+                self._sqps.append(self._build_sqp(x, m, cfg.compile and (k == 0 or cfg.compile_fallback)))
+        self._build_ipopt(x, ps)
+
+    def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:
+        """The lifted NLP, solved by IPOPT with its exact sparse Hessian (the fallback of the SQP)."""
+        cfg, m = self.config, self.config.n_samples
+        e = self._expressions(x, ps, m, lifted=True, shape=self.field_shape)
+        w, obj, g_all = e["w"], e["obj"], e["g"]
+        self._n_eq = e["n_eq"]
         self.n_w = w.shape[0]
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", g_all.shape[0])
         hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g_all), w)[0])
-        sx_in = [w, ps, fl, c16]
-        f_cells = ca.Function("cells", [w, ps], [cells])
+        sx_in = [w, ps, e["fl"], e["c16"]]
+        f_cells = ca.Function("cells", [w, ps], [e["cells"]])
         f_nlp = ca.Function("nlp_sx", sx_in, [obj, g_all])
         f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
         f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
         f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
-        if cfg.compile:
+        if cfg.compile and cfg.compile_fallback:
             # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
             # differentiates it for its own bookkeeping
-            f_grad, f_jac, f_hess = compile_functions([f_grad, f_jac, f_hess], "refiner")
-
-        W = ca.MX.sym("w", self.n_w)
-        PS = ca.MX.sym("ps", self.n_params)
-        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
-        P = ca.vertcat(PS, C)
+            f_grad, f_jac, f_hess = _compiled_or_not([f_grad, f_jac, f_hess], "refiner")
+        mx = self._mx_functions({"cells": f_cells}, self.n_w, self.n_params)
+        W, P, mx_in = mx["W"], mx["P"], mx["mx_in"]
         LF = ca.MX.sym("lam_f")
         LG = ca.MX.sym("lam_g", g_all.shape[0])
-        fl_mx, c16_mx = gather(f_cells(W, PS), C, self.field_shape)
-        mx_in = [W, PS, fl_mx, c16_mx]
         obj_mx, g = f_nlp(*mx_in)
         custom = {
             "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
@@ -382,19 +483,39 @@ class Refiner:
             "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         }
-        lim = 1.0 - cfg.kappa_margin
-        self._lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(k), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
-        self._ubg = np.concatenate([np.zeros(self._n_eq), np.full(k, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
+        self._lbg, self._ubg = e["lbg"], e["ubg"]
         self._custom = custom
         self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
         # idle solver instances; a call checks one out (or builds one) and returns it
         self._solvers: list[_Solver] = []
         self._release(self._checkout())
-        gx_, gw_ = np.polynomial.legendre.leggauss(16)
-        breaks = np.unique(self.knots)
-        lo, hi = breaks[:-1, None], breaks[1:, None]
-        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
-        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
+
+    def _build_sqp(self, x: ca.SX, m: int, compile: bool) -> tuple[DenseSQP, np.ndarray]:
+        """The unlifted NLP with ``m`` disc samples (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`
+        and the samples' basis matrix (m, N): functions of the
+        discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
+        (given the field's values and gradients at those coordinates, so the map is not part of them and
+        the generated code stays small), of the objective's Hessian, and of the objective and constraints
+        alone (for the feasibility test and the line search)."""
+        cfg = self.config
+        ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
+        e = self._expressions(x, ps, m, lifted=False)
+        z, z_of_x = e["z"], e["z_of_x"]
+        zx = ca.jacobian(z_of_x, x)                      # sparse, linear but for P2's offset
+        obj_z, g_z = e["obj"], e["g"]
+        grad = ca.gradient(obj_z, x) + ca.mtimes(zx.T, ca.gradient(obj_z, z))
+        jac = ca.jacobian(g_z, x) + ca.mtimes(ca.jacobian(g_z, z), zx)
+        chain = ca.Function("chain", [x, z, ps, e["fl"], e["c16"]], [obj_z, grad, g_z, ca.densify(jac), e["cells"]])
+        obj, grad, g_all, jac, cells = chain(x, z_of_x, ps, e["fl"], e["c16"])
+        f_cells = ca.Function("sqp_cells", [x, ps], [cells])
+        f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
+        f_val = ca.Function("sqp_val", [x, ps, e["fl"], e["c16"]], [obj, g_all])
+        f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
+        if compile:
+            f_cells, f_jac, f_hess, f_val = _compiled_or_not([f_cells, f_jac, f_hess, f_val], f"refiner_sqp{m}")
+        sqp = DenseSQP(f_cells, f_jac, f_hess, f_val, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
+                       cfg.constr_viol_tol)
+        return sqp, self._sample_basis(m)[0]
 
     def _checkout(self) -> "_Solver":
         """An IPOPT solver that this call alone uses until :meth:`_release`.
@@ -454,9 +575,24 @@ class Refiner:
             opts["hess_lag"] = self._custom["hess_lag"]
         return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w, deadline)
 
+    def _ctrl_np(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
+        """Control points (N, 2) of spline variables ``x`` (numpy; :meth:`_control_points` in numbers)."""
+        a, b, d = float(x[0]), float(x[1]), float(x[2])
+        sx, sy, sth, sk, gx, gy, gth = (float(v) for v in ps[:7])
+        ch, sh = math.cos(sth), math.sin(sth)
+        c = start_offset_for_curvature(sk, a, self.knots, self.config.degree)
+        out = np.empty((self.n_ctrl, 2))
+        out[0] = sx, sy
+        out[1] = sx + a * ch, sy + a * sh
+        out[2] = sx + b * ch - c * sh, sy + b * sh + c * ch
+        out[3:-2] = np.reshape(x[3:self.n_variables], (-1, 2))
+        out[-2] = gx - d * math.cos(gth), gy - d * math.sin(gth)
+        out[-1] = gx, gy
+        return out
+
     def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
-        ctrl = np.array(self._ctrl_fn(x, ps))
+        ctrl = self._ctrl_np(x, ps)
         l0 = ps[7]
         b0, b1, k1, k2 = self._lift_np
         zd = np.vstack([(b0 @ ctrl).T, (b1 @ ctrl).T / l0])
@@ -476,12 +612,16 @@ class Refiner:
     def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
         """The default field region: the bounding box of ``seed``'s disc cover widened by
         ``RefinerConfig.field_slack`` [m] on every side, within the grid."""
-        poses = seed.sample(64).poses
-        centres = place_body_points(self._disc_body, poses).reshape(-1, 2)
+        b = seed.basis(64)  # the 64 uniform parameters of seed.sample(64), positions and headings only
+        xy, d1 = b.b0 @ seed.control_points, b.b1 @ seed.control_points
+        theta = np.arctan2(d1[:, 1], d1[:, 0])[:, None]
+        c, s = np.cos(theta), np.sin(theta)
+        bx, by = self._disc_body[:, 0], self._disc_body[:, 1]
+        px, py = xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by
         reach = self.disc_radius + self.config.field_slack
         xmin, xmax, ymin, ymax = grid.extent
-        return (max(xmin, float(centres[:, 0].min()) - reach), min(xmax, float(centres[:, 0].max()) + reach),
-                max(ymin, float(centres[:, 1].min()) - reach), min(ymax, float(centres[:, 1].max()) + reach))
+        return (max(xmin, float(px.min()) - reach), min(xmax, float(px.max()) + reach),
+                max(ymin, float(py.min()) - reach), min(ymax, float(py.max()) + reach))
 
     def _check(self, grid: Any, start: Any, goal: Any, seed: Any) -> tuple[OccupancyGrid, Pose, Pose, BSplinePath]:
         if not isinstance(grid, OccupancyGrid):
@@ -495,7 +635,7 @@ class Refiner:
         if seed.degree != cfg.degree or seed.n_control != cfg.n_control:
             raise ShapeError(f"seed has {seed.n_control} control points of degree {seed.degree}; this Refiner "
                              f"was compiled for {cfg.n_control} of degree {cfg.degree}")
-        if not np.allclose(seed.knots, clamped_knots(cfg.n_control, cfg.degree), atol=1e-12):
+        if not np.all(np.abs(seed.knots - self._clamped) <= 1e-12 + 1e-5 * np.abs(self._clamped)):  # np.allclose
             raise InputError("seed must have the clamped uniform knot vector")
         cp = seed.control_points
         scale = 1e-6 * max(1.0, start.distance_to(goal))
@@ -551,34 +691,52 @@ class Refiner:
             region = tuple(float(v) for v in as_float_array(region, "region", shape=(4,)))  # type: ignore[assignment]
             if not (region[0] < region[1] and region[2] < region[3]):
                 raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
-        field = self.field(grid, region)
+        pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
+        near = self._near_field(grid, pooled)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
         nx = self.n_variables
         hp, wp = self.field_shape
-        ox, oy = field.origin
-        x_hi, y_hi = ox + wp * field.resolution, oy + hp * field.resolution
+        res = pooled.resolution
+        ox, oy = pooled.origin[0] - cfg.pad_cells * res, pooled.origin[1] - cfg.pad_cells * res  # IPOPT's field
+        x_hi, y_hi = ox + wp * res, oy + hp * res
         lbx = np.concatenate([[0.01 * l0, 0.0, 0.01 * l0], np.tile([ox, oy], nx // 2 - 1)])
         ubx = np.concatenate([[0.5 * l0, l0, 0.5 * l0], np.tile([x_hi, y_hi], nx // 2 - 1)])
         x0 = np.clip(x0, lbx, ubx)
         jerk0 = max(float(np.sum(cp_seed * (self._jerk_q @ cp_seed))), 1e-9 * l0 ** 2)
-        ps = np.concatenate([start.as_array(), [goal.x, goal.y, goal.theta, l0, ox, oy, field.resolution, jerk0], x0,
-                             np.zeros(cfg.n_discs * cfg.n_samples)])
+        small = np.array([*start.as_array(), goal.x, goal.y, goal.theta, l0, ox, oy, res, jerk0])
+        end_clear, growth = self._end_clearance(near, start, goal)
+        ctrl0 = self._ctrl_np(x0, np.concatenate([small, x0]))
+        first = None
+        # the SQP; after a failure or a failed verification, the denser SQP from its last point (or the
+        # seed); a time limit ends the call
+        clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
+        # the SQPs run in this thread: its CPU clock (the process's is slow to read), from the call's start
+        deadline = t_clock + limit
+        start_x, iterations, solve_ms = x0, 0, 0.0
+        for sqp, basis in self._sqps:
+            ps_sqp = np.concatenate([small, x0, self._allowance(basis @ ctrl0, start, goal, end_clear, growth).ravel()])
+            ps_sqp[8:10] = near.origin
+            t_solve = time.perf_counter()
+            out = sqp.solve(start_x, lbx, ubx, ps_sqp, near.coeffs, deadline, clock)
+            iterations += out.iterations
+            solve_ms += (time.perf_counter() - t_solve) * 1e3
+            first = _Solve(out.x, out.objective, f"sqp: {out.reason}", iterations, out.status, solve_ms)
+            done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
+            if verified(done):
+                return done if done.solved else dataclasses.replace(done, status="solved")
+            if out.status == "time_limit":
+                return done
+            start_x = out.x if np.all(np.isfinite(out.x)) else x0
+        field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
         z_hi = np.concatenate([np.tile([x_hi, y_hi, np.inf, np.inf], cfg.n_samples), np.full(nk, np.inf)])
         z0 = np.clip(self._lifted(x0, ps), z_lo, z_hi)
-        end_clear, growth = self._end_clearance(field, start, goal)
-        reach = self._end_distances(z0[:4 * cfg.n_samples].reshape(-1, 4)[:, :2], start, goal)
-        deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
-        # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
-        # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
-        rate = cfg.end_relax_slope * np.clip(growth, 0.0, 1.0)
-        fade = np.minimum(cfg.end_relax_length, deficit / np.maximum(rate, 1e-9))
-        fade = np.maximum(fade, 1e-12)
-        allow = np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
-        ps[_N_SMALL + nx:] = allow.ravel()
+        reach_xy = z0[:4 * cfg.n_samples].reshape(-1, 4)[:, :2]
+        ps[_N_SMALL + nx:] = self._allowance(reach_xy, start, goal, end_clear, growth).ravel()
         # this call's own IPOPT instance, from here until the solve returns (released in ``finally``)
         solver = self._checkout()
         solver.deadline.deadline = t_clock + limit
@@ -605,20 +763,66 @@ class Refiner:
         finally:
             self._release(solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3
-        path = seed
+        if first is not None:
+            iterations += first.iterations
+            solve_ms += first.solve_ms
+        done = self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
+                             near)
+        return dataclasses.replace(done, status="solved") if verified(done) else done
+
+    def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
+                 t_start: float, cover: SplineField | None = None) -> RefineResult:
+        """The result of solver output ``run``: its path verified exactly on ``grid`` (``solved`` only if it
+        passes; ``cover`` only skips work, see :meth:`_verify`), or the seed when the solver gave no finite
+        point."""
+        path, status = seed, run.status
         clearance_violation = curvature_violation = math.inf
         first_collision = None
-        if np.all(np.isfinite(w)):
-            ctrl = np.array(self._ctrl_fn(w[:nx], ps))
-            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid)
-            path = BSplinePath(ctrl, cfg.degree, self.knots)
+        if np.all(np.isfinite(run.w)):
+            ctrl = self._ctrl_np(run.w[:self.n_variables], ps)
+            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid, cover)
+            path = BSplinePath(ctrl, self.config.degree, self.knots)
         else:
             status = "error"
         if status == "solved" and (clearance_violation > 0.0 or curvature_violation > 1e-4):
             status = "infeasible"
         total_ms = (time.perf_counter() - t_start) * 1e3
-        return RefineResult(path, status, iterations, solve_ms, total_ms, clearance_violation, curvature_violation,
-                            objective, ipopt_status, seed, first_collision)
+        return RefineResult(path, status, run.iterations, run.solve_ms, total_ms, clearance_violation,
+                            curvature_violation, run.objective, run.solver_status, seed, first_collision)
+
+    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> SplineField:
+        """The SQP's field: the region's SDF in its own nodes plus ``_SQP_PAD``, as spline coefficients that
+        are the SDF values themselves (``spline_field``'s quasi-interpolant). When the region keeps the
+        grid's cells and the grid's SDF is already computed (the network's input needs it when the grid is
+        the local window), its cells are taken from there: the distances to the whole grid's obstacles and
+        edges, never below the region's own; else the pooled region's SDF."""
+        res = pooled.resolution
+        sdf = None
+        if res == grid.resolution and "sdf" in grid.__dict__:
+            j0 = int(round((pooled.origin[0] - grid.origin[0]) / res))
+            i0 = int(round((pooled.origin[1] - grid.origin[1]) / res))
+            rows, cols = pooled.shape
+            if i0 >= 0 and j0 >= 0 and i0 + rows <= grid.height and j0 + cols <= grid.width:
+                sdf = grid.sdf[i0:i0 + rows, j0:j0 + cols]
+        if sdf is None:
+            sdf = pooled.sdf
+        values, origin = padded_values(sdf, pooled.origin, res, sdf.shape, _SQP_PAD)
+        values.setflags(write=False)
+        return SplineField(values, origin, res)
+
+    def _allowance(self, xy: np.ndarray, start: Pose, goal: Pose, end_clear: np.ndarray,
+                   growth: np.ndarray) -> np.ndarray:
+        """Clearance allowances (n_samples, n_discs) [m] of the disc samples at ``xy`` (n_samples, 2): a disc
+        of an end pose short of the margin keeps that shortfall near its end (see :meth:`_end_distances`)."""
+        cfg = self.config
+        reach = self._end_distances(xy, start, goal)
+        deficit = np.maximum(0.0, cfg.margin - end_clear)                                   # (2, n_discs)
+        # the allowance fades as fast as the disc's clearance grows when the end pose backs off along its
+        # heading (a wall ahead of the goal: fast; a wall alongside: over end_relax_length)
+        rate = cfg.end_relax_slope * np.clip(growth, 0.0, 1.0)
+        fade = np.minimum(cfg.end_relax_length, deficit / np.maximum(rate, 1e-9))
+        fade = np.maximum(fade, 1e-12)
+        return np.max(np.clip(1.0 - reach[:, :, None] / fade[:, None, :], 0.0, 1.0) * deficit[:, None, :], axis=0)
 
     def _end_clearance(self, field: SplineField, start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Clearance [m] (field minus radius, no margin) of every disc (2, n_discs) of the fixed start
@@ -628,10 +832,10 @@ class Refiner:
         (the others keep the full margin). Also returns how fast (2, n_discs) [m/m] each disc's clearance
         grows as the end pose backs off along its heading by ``_BACK_OFF`` (start forward, goal backward)."""
         poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]])
-        clear = field(place_body_points(self._disc_body, poses)) - self.disc_radius
         step = _BACK_OFF * np.array([[1.0], [-1.0]])
         moved = poses + np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2]), np.zeros(2)]) * step
-        grown = field(place_body_points(self._disc_body, moved)) - self.disc_radius
+        both = field(place_body_points(self._disc_body, np.concatenate([poses, moved]))) - self.disc_radius
+        clear, grown = both[:2], both[2:]
         return clear, (grown - clear) / _BACK_OFF
 
     def _end_distances(self, xy: np.ndarray, start: Pose, goal: Pose) -> np.ndarray:
@@ -659,19 +863,48 @@ class Refiner:
         collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
         return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
 
-    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid) -> tuple[float, float | None, float]:
+    def _certified_clear(self, poses: np.ndarray, cover: SplineField, grow: float) -> np.ndarray:
+        """Boolean (K,): poses whose footprint rectangle grown by ``grow`` [m] is certainly clear of every
+        occupied cell and inside the map, by a signed distance array alone: ``cover.coeffs`` holds, at each
+        node, a lower bound on the distance from that node's cell centre to the nearest occupied square or
+        the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
+        region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
+        in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
+        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz), so
+        a certified pose is one the exact test clears too: this only skips work."""
+        veh, n = self.vehicle, _VERIFY_DISCS
+        length = veh.front + veh.rear + 2.0 * grow
+        half = length / (2 * n)
+        body = np.column_stack([-veh.rear - grow + half * (2 * np.arange(n) + 1), np.zeros(n)])  # on the axis
+        radius = math.hypot(half, veh.width / 2.0 + grow)
+        r = cover.resolution
+        ct, st = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        j = np.floor((poses[:, 0:1] + ct * body[:, 0] - cover.origin[0]) / r).astype(np.int64)     # (K, n)
+        i = np.floor((poses[:, 1:2] + st * body[:, 0] - cover.origin[1]) / r).astype(np.int64)
+        h, w = cover.coeffs.shape
+        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
+        return np.all(inside & (d - r * math.sqrt(0.5) > radius + 1e-9), axis=1)
+
+    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
+                cover: SplineField | None = None) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
-        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m], infinite where the direction
-        of travel turns back between neighbouring dense parameters). Footprint rectangles at poses at most
-        ``verify_spacing`` of arc length apart (start and goal included) against the grid's own cells
-        (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at the
-        dense parameters."""
-        xy, d1, d2 = (b @ ctrl for b in self._dense_np)
+        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m], infinite where the direction of
+        travel flips between dense samples). Footprint rectangles at poses
+        at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
+        cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
+        the dense parameters. ``cover``: the SQP's field (:meth:`_near_field`); poses its distances clear
+        (:meth:`_certified_clear`) skip the exact test, which gives the same verdicts in less time."""
+        xy, d1, d2 = np.split(self._dense_stack @ ctrl, 3)
         kappa = curvature(d1, d2)
         curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
-        if np.any(np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0.0):
-            curv = math.inf  # the direction of travel turns back between two parameters: a cusp or reversal
-        chord = np.hypot(*np.diff(xy, axis=0).T)
+        disp = np.diff(xy, axis=0)
+        # the direction of travel flips (a cusp: unbounded curvature), as the exact checker tests it
+        dx, dy, ux, uy = disp[:, 0], disp[:, 1], d1[:, 0], d1[:, 1]
+        if (np.any(dx * ux[:-1] + dy * uy[:-1] <= 0) or np.any(dx * ux[1:] + dy * uy[1:] <= 0)
+                or np.any(ux[:-1] * ux[1:] + uy[:-1] * uy[1:] <= 0)):
+            curv = math.inf
+        chord = np.hypot(*disp.T)
         step = self.config.verify_spacing
         if chord.max() > 0.5 * step:
             xy, d1 = self._fine_np[0] @ ctrl, self._fine_np[1] @ ctrl
@@ -681,14 +914,18 @@ class Refiner:
                 xy, d1 = smp.xy, np.column_stack([np.cos(smp.heading), np.sin(smp.heading)])
                 chord = np.hypot(*np.diff(xy, axis=0).T)
         s = np.concatenate([[0.0], np.cumsum(chord)])
-        theta = np.arctan2(d1[:, 1], d1[:, 0])
         # targets h apart: the first sample at or after each target is at most h + max(chord) <= step
-        # after the previous one
+        # after the previous one (the indices come sorted: repeats are neighbours)
         h = step - chord.max()
-        keep = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]]))
+        keep = np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]])
+        keep = keep[np.concatenate([[True], keep[1:] != keep[:-1]])]
         keep = keep[keep < s.size]
-        poses = np.column_stack([xy[keep], theta[keep]])
-        hit = polygons_overlap(grid, grown_corners(self.vehicle, poses, self.verify_grow(step)), outside=True)
+        poses = np.column_stack([xy[keep], np.arctan2(d1[keep, 1], d1[keep, 0])])
+        grow = self.verify_grow(step)
+        hit = np.zeros(poses.shape[0], dtype=bool)
+        todo = np.arange(poses.shape[0]) if cover is None else np.flatnonzero(~self._certified_clear(poses, cover, grow))
+        if todo.size:
+            hit[todo] = polygons_overlap(grid, grown_corners(self.vehicle, poses[todo], grow), outside=True)
         if not hit.any():
             return 0.0, None, curv
         sk = s[keep]

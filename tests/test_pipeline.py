@@ -130,24 +130,31 @@ def test_later_hypotheses_in_score_order_and_near_copies_skipped(planner):
 
 def test_narrow_opening_is_found_by_the_search_seed(planner):
     grid, start, goal = in_window_opening()
+    # the whole planner gets through (the network's seed may already do, since the SQP refiner)
     r, ms = plan_cpu_ms(planner, grid, start, goal, budget_ms=300.0, check=True)
-    assert r.status in ("refined", "search_only") and r.seed_source == "search", (r.status, r.reasons)
-    assert r.attempts[0].source == "network[0]" and not r.attempts[0].solved
+    assert r.status in ("refined", "search_only"), (r.status, r.reasons)
     assert r.ok and r.feasible and ms <= 300.0 + BUDGET_SLACK_MS
     assert_exact(r, grid, start, goal)
+    # and the search stage alone finds the opening: no hypothesis at all, the search seed is all there is
+    problem = prepare(grid, start, goal, VEHICLE, planner.options)
+    out = planner.pipeline.run(problem, (), problem.prepare_ms, budget_ms=300.0)
+    assert out.status in ("refined", "search_only") and out.seed_source == "search", (out.status, out.search_status)
+    assert out.search_status == "found"
+    plan = out.path if out.path is not None else out.search_poses
+    assert check_feasible(plan, grid, VEHICLE, start, goal).ok
 
 
 def test_search_only_when_refinement_cannot_finish(planner):
     grid, start, goal = in_window_opening()
-    # 5 ms per refinement: neither the network's seed nor the search's can be refined, the search path stays
-    r = planner.plan(grid, start, goal, time_limit_ms=5.0, check=True)
-    assert r.status == "search_only" and r.seed_source == "search" and r.path is None
-    assert r.plan is r.poses and r.poses.shape[1] == 4 and r.ok and r.feasible
-    assert all(a.status == "time_limit" for a in r.attempts) and r.attempts[-1].source == "search"
-    jumps = np.abs(np.diff(np.concatenate([[start.kappa], r.poses[:-1, 3]]))) > 1e-9
-    assert r.g1 == bool(jumps.any())
-    assert r.length == pytest.approx(float(np.sum(np.hypot(*np.diff(r.poses[:, :2], axis=0).T))))
-    assert_exact(r, grid, start, goal)
+    problem = prepare(grid, start, goal, VEHICLE, planner.options)
+    # no hypothesis, and 0.5 ms per refinement: the search's seed cannot be refined, the search path stays
+    out = planner.pipeline.run(problem, (), problem.prepare_ms, budget_ms=300.0, time_limit_ms=0.5)
+    assert out.status == "search_only" and out.seed_source == "search" and out.path is None
+    poses = out.search_poses
+    assert poses.shape[1] == 4 and check_feasible(poses, grid, VEHICLE, start, goal).ok
+    assert [a.source for a in out.attempts] == ["search"] and not out.attempts[0].solved
+    jumps = np.abs(np.diff(np.concatenate([[start.kappa], poses[:-1, 3]]))) > 1e-9
+    assert out.g1 == bool(jumps.any())
 
 
 @pytest.mark.parametrize("door", [0.0, 1.2])
@@ -182,10 +189,11 @@ def test_plan_batch_gives_the_statuses_of_plan(planner, scenarios):
     here = planner.plan_batch(problems, workers=1, budget_ms=300.0)
     for a, b, c in zip(single, batch, here):
         assert (a.status, a.seed_source) == (b.status, b.seed_source) == (c.status, c.seed_source)
+        assert a.search_status == b.search_status == c.search_status
         assert [x.source for x in a.attempts] == [x.source for x in b.attempts]
         assert b.stage_ms["total"] <= 300.0 + BUDGET_SLACK_MS and b.budget_ms == 300.0
     assert {r.status for r in single} >= {"refined", "failed"}
-    assert any(r.seed_source == "search" for r in single)
+    assert any(r.search_status == "no_path" for r in batch)  # the workers ran the search stage too
 
 
 def test_no_result_but_failed_is_rejected_by_the_exact_checker(planner, scenarios):

@@ -121,7 +121,9 @@ def test_per_call_time_limit(refiner):
 
 @pytest.mark.parametrize("change", [{"n_samples": 0}, {"hessian": "bfgs"}, {"margin": -0.1}, {"kappa_margin": 1.0},
                                     {"grid_shape": (128,)}, {"time_limit": math.inf}, {"compile": 1},
-                                    {"ipopt_options": (("tol",),)}, {"time_limit_clock": "sun"}])
+                                    {"ipopt_options": (("tol",),)}, {"time_limit_clock": "sun"}, {"solver": "newton"},
+                                    {"sqp_qpsol": "simplex"}, {"sqp_samples": 1}, {"sqp_retry_samples": -1},
+                                    {"sqp_max_iter": 0}, {"compile_fallback": "yes"}])
 def test_config_validation(change):
     with pytest.raises(InputError):
         dataclasses.replace(RefinerConfig(), **change)
@@ -209,3 +211,109 @@ def test_goal_close_to_a_wall_ahead(refiner):
     assert res.status == "solved", res.ipopt_status
     assert check_feasible(res.path, grid, refiner.vehicle, START, goal).ok
 
+
+
+@pytest.mark.parametrize("frame, resolution", [("window", None), ("world", 0.05)])
+def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolution):
+    # the SQP's field (the grid's own SDF where it is cached, else the pooled region's) only skips poses it
+    # proves clear: violations, first collisions and curvature agree with the exact test on every pose, for
+    # clear and colliding paths alike
+    from nnwarmstart.raster import window_crop
+    from nnwarmstart.scenarios import SPLITS, generate
+    from optimizer.field import pooled_grid
+
+    rng = np.random.default_rng(3)
+    colliding = 0
+    for sc in generate(12, SPLITS["test"][0], frame=frame, resolution=resolution):
+        grid = window_crop(sc.grid, sc.start)
+        if frame == "window":
+            grid.sdf  # noqa: B018  (cached: the field takes the grid's own distances)
+        for sigma in (0.0, 0.4, 1.0):
+            seed = fit_reference(sc.start, sc.goal, sc.reference, 12)
+            if sigma:
+                seed = perturb(seed, sigma, rng)
+            pooled = pooled_grid(grid, refiner.region(grid, seed), refiner.config.grid_shape, refiner.config.field_spacing)
+            cover = refiner._near_field(grid, pooled)
+            exact = refiner._verify(seed.control_points, grid)
+            assert refiner._verify(seed.control_points, grid, cover) == exact
+            colliding += exact[0] > 0
+    assert colliding >= 5
+
+
+def test_no_compiler_falls_back_to_interpreted_functions(monkeypatch):
+    import optimizer.refine as refine_module
+    from nnwarmstart.errors import CompileError
+
+    def no_compiler(functions, name, **kwargs):
+        raise CompileError("C compiler 'gcc' not found")
+
+    monkeypatch.setattr(refine_module, "compile_functions", no_compiler)
+    with pytest.warns(refine_module.CompilerWarning, match="interpreted"):
+        ref = Refiner(Vehicle(), RefinerConfig(compile=True, time_limit=5.0))
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    res = ref.refine(grid, START, GOAL, naive(), region=grid.extent)
+    assert res.solved and check_feasible(res.path, grid, Vehicle(), START, GOAL).ok
+
+
+def test_sqp_and_ipopt_alone_both_solve_the_box(refiner):
+    # the SQP's result, and IPOPT's when it runs alone, pass the exact checker on the same problem
+    grid = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    alone = Refiner(Vehicle(), RefinerConfig(solver="ipopt", time_limit=5.0))
+    for ref in (refiner, alone):
+        res = ref.refine(grid, START, GOAL, naive(), region=grid.extent)
+        assert res.solved, res.ipopt_status
+        assert check_feasible(res.path, grid, Vehicle(), START, GOAL).ok
+    assert refiner.refine(grid, START, GOAL, naive(), region=grid.extent).ipopt_status.startswith("sqp")
+
+
+@pytest.mark.parametrize("half_width, fits", [(0.92, True), (0.84, False)])
+def test_corridor_narrower_than_the_disc_cover_is_judged_by_the_exact_verification(refiner, half_width, fits):
+    # the 8-disc cover plus margin needs about 2 m; a straight 1.84 m corridor takes the 1.72 m car: the NLP
+    # cannot meet its margins, the exact verification passes the straight path, so it is solved, and the
+    # checker agrees; a corridor narrower than the car is never solved
+    grid = OccupancyGrid(np.zeros((200, 480), bool), 0.05, (-2.0, -5.0))
+    grid = grid.with_box(-2.0, 22.0, -5.0, -half_width).with_box(-2.0, 22.0, half_width, 5.0)
+    res = refiner.refine(grid, START, GOAL, naive())
+    assert res.solved == fits, (res.status, res.ipopt_status)
+    if fits:
+        assert not res.ipopt_status.endswith("feasible")  # the solver itself did not meet the NLP's constraints
+        assert check_feasible(res.path, grid, refiner.vehicle, START, GOAL).ok
+    else:
+        assert res.clearance_violation > 0
+
+
+def test_verification_refuses_a_reversal(refiner):
+    # a straight spline that runs out and back has zero curvature wherever it is defined, but reverses:
+    # the verification reports an unbounded curvature violation, as the checker refuses it
+    x = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 5.0, 4.0, 3.5, 3.2, 3.0])
+    ctrl = np.column_stack([x, np.zeros_like(x)])
+    grid = OccupancyGrid.empty()
+    _, _, curv = refiner._verify(ctrl, grid)
+    assert curv == math.inf
+    assert not check_feasible(BSplinePath(ctrl, 7), grid, refiner.vehicle, START, Pose(3.0, 0.0, math.pi)).ok
+    forward = np.column_stack([np.linspace(0.0, 18.0, 12), np.zeros(12)])
+    assert refiner._verify(forward, grid) == (0.0, None, 0.0)
+
+
+def test_numpy_field_equals_the_nlp_field_and_its_gradient():
+    # the SQP's field (values and node-coordinate gradients in numpy) is the IPOPT NLP's, inside the array,
+    # on its clamped border and beyond it
+    from optimizer.field import patch_numpy
+
+    rng = np.random.default_rng(5)
+    coeffs = rng.normal(size=(30, 40))
+    k = 300
+    cells = np.stack([rng.uniform(-5, 45, k), rng.uniform(-5, 35, k)])
+    u, fl, c16 = ca.SX.sym("u", 2, k), ca.SX.sym("fl", 2, k), ca.SX.sym("c", 16, k)
+    v = patch_values(u, fl, c16, coeffs.shape, 0.2)
+    f = ca.Function("f", [u, fl, c16], [v, ca.jacobian(v, u)])
+    hp, wp = coeffs.shape
+    floors = np.floor(np.stack([np.clip(cells[0], 1, wp - 3), np.clip(cells[1], 1, hp - 3)]))
+    idx = ((floors[1] - 1)[None, :] + np.repeat(np.arange(4), 4)[:, None]) * wp \
+        + (floors[0] - 1)[None, :] + np.tile(np.arange(4), 4)[:, None]
+    val, jac = (np.array(a) for a in f(cells, floors, coeffs.ravel()[idx.astype(int)]))
+    got, grad = patch_numpy(coeffs, cells, 0.2)
+    assert np.allclose(got, val.ravel(), atol=1e-12)
+    assert np.allclose(grad[0], np.diag(jac[:, 0::2]), atol=1e-12)
+    assert np.allclose(grad[1], np.diag(jac[:, 1::2]), atol=1e-12)
+    assert np.array_equal(patch_numpy(coeffs, cells, 0.2, gradient=False)[0], got)

@@ -199,8 +199,10 @@ class Pipeline:
         if attempts:
             best = min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
             path, source = best.path, best.source
-        else:
+        elif seeds:
             path, source = seeds[0].path, seeds[0].source
+        else:
+            path, source = None, None
         return self._outcome(w0, "failed", path, None, False, source, attempts, search_status, reasons, stage, elapsed())
 
     def _refine(self, problem: Problem, seed: Seed, limit_ms: float) -> Attempt:
