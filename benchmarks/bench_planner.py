@@ -5,7 +5,11 @@ persistent processes (started by a warm-up call before the clock starts). Prints
 shared machine disturbs less), the CPU time of ``plan(refine=False)``, and problems per second of both,
 with the machine load (the 2-core machine may be shared).
 
-    .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE] [--json OUT]
+    .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE]
+        [--backend torch|onnxruntime] [--json OUT]
+
+``--backend onnxruntime`` exports the network (``nnwarmstart.onnx_backend.export_onnx``) to a temporary
+file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration.
 """
 
 from __future__ import annotations
@@ -28,14 +32,28 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
     ap.add_argument("--workers", type=int, default=2, help="processes for plan_batch (default 2)")
     ap.add_argument("--weights", default=None, help="network checkpoint (default: bundled)")
+    ap.add_argument("--backend", default="torch", choices=["torch", "onnxruntime"],
+                    help="the network's runtime (default torch; onnxruntime exports the network first)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
-    network = None
+    from nnwarmstart.network import PlannerNet
+
     if args.weights:
         from nnwarmstart.checkpoint import load_model
 
         network = load_model(args.weights)
-    planner = Planner(network=network)
+    else:
+        network = PlannerNet.default()
+    if args.backend == "onnxruntime":
+        import tempfile
+        from pathlib import Path
+
+        from nnwarmstart.onnx_backend import export_onnx
+
+        model = export_onnx(network, Path(tempfile.mkdtemp()) / "planner.onnx")
+        planner = Planner(backend="onnxruntime", model=model)
+    else:
+        planner = Planner(network=network)
     scenarios = generate(args.n, SPLITS["test"][0])
     problems = [(s.grid, s.start, s.goal) for s in scenarios]
     planner.plan(*problems[0])  # warm up torch and the solver
@@ -57,7 +75,7 @@ def main() -> None:
     batch_s = time.perf_counter() - t0
     total = np.array([r.total_ms for r in singles])
     out = {
-        "n": args.n, "workers": args.workers, "load": os.getloadavg()[0],
+        "n": args.n, "workers": args.workers, "backend": args.backend, "load": os.getloadavg()[0],
         "plan_total_ms_median": float(np.median(total)), "plan_total_ms_p95": float(np.percentile(total, 95)),
         "plan_network_ms_median": float(np.median([r.network_ms for r in singles])),
         "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),
