@@ -97,14 +97,22 @@ def _side_walls(world: World, offsets: tuple[float, float], solid_beyond: tuple[
             world.occ |= beyond & (world.dist > o + solid_beyond[k])
 
 
+def _approach_and_turn(rng: np.random.Generator, kappa0: float, rate: float, limit: float,
+                       degrees: tuple[float, float], fraction: tuple[float, float]) -> tuple[CurvatureProfile, float]:
+    """A straight approach of 0.5-6 m, then a turn of ``degrees`` (uniform, left or right) held at a
+    ``fraction`` (uniform) of kappa_max: the profile and the turn's sign."""
+    sigma = 1.0 if rng.random() < 0.5 else -1.0
+    delta = sigma * math.radians(rng.uniform(*degrees))
+    k = min(_kmax(limit) * rng.uniform(*fraction), limit)
+    p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
+    p.turn(delta - p.heading, k)
+    return p, sigma
+
+
 # ---------------------------------------------------------------- u-turn
 def u_turn_path(rng: np.random.Generator, kappa0: float, rate: float, limit: float) -> tuple[CurvatureProfile, Params]:
     """Turn around: 120-180 deg at 0.85-0.95 kappa_max after a short approach."""
-    sigma = 1.0 if rng.random() < 0.5 else -1.0
-    delta = sigma * math.radians(rng.uniform(120.0, 180.0))
-    k = min(_kmax(limit) * rng.uniform(0.85, 0.95), limit)
-    p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
-    p.turn(delta - p.heading, k)
+    p, sigma = _approach_and_turn(rng, kappa0, rate, limit, (120.0, 180.0), (0.85, 0.95))
     p.hold(rng.uniform(0.0, 2.5))
     u = rng.random()
     variant = "hairpin" if u < 0.4 else ("dead_end" if u < 0.75 else "turnaround")
@@ -153,11 +161,7 @@ def u_turn_furnish(world: World, params: Params) -> None:
 # ---------------------------------------------------------------- side street
 def side_street_path(rng: np.random.Generator, kappa0: float, rate: float, limit: float) -> tuple[CurvatureProfile, Params]:
     """Turn 80-100 deg at 0.8-0.95 kappa_max into a street 2.2-3.0 m wide."""
-    sigma = 1.0 if rng.random() < 0.5 else -1.0
-    delta = sigma * math.radians(rng.uniform(80.0, 100.0))
-    k = min(_kmax(limit) * rng.uniform(0.8, 0.95), limit)
-    p = CurvatureProfile(kappa0, rate, limit).ramp(0.0).hold(rng.uniform(0.5, 6.0))
-    p.turn(delta - p.heading, k)
+    p, sigma = _approach_and_turn(rng, kappa0, rate, limit, (80.0, 100.0), (0.8, 0.95))
     p.hold(rng.uniform(1.5, 3.5))
     width = rng.uniform(2.2, 3.0)
     slack = (width - 1.72) / 2  # the default car's half width is 0.86 m
