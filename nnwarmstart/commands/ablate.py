@@ -103,8 +103,10 @@ def run(args: argparse.Namespace) -> int:
     if args.data is not None:
         scenarios = load_split(args.data, limit=args.n)
     else:
+        from ..scenarios.storage import split_categories
+
         seed, size = SPLITS[args.split]
-        scenarios = generate(min(args.n, size), seed)
+        scenarios = generate(min(args.n, size), seed, split_categories(args.split))  # the split's own mix
     vehicle = Vehicle()
 
     def progress(items):  # noqa: ANN001, ANN202
