@@ -80,7 +80,7 @@ def test_ablate_small(tmp_path, weights):
 def test_ablate_pipeline_stages_add_up(tmp_path):
     code = main(["ablate", "--out", str(tmp_path), "--n", "6", "--studies", "pipeline", "--quiet"])
     assert code == 0
-    rows = json.loads((tmp_path / "ablation.json").read_text())["studies"]["(5) pipeline stages"]
+    rows = json.loads((tmp_path / "ablation.json").read_text())["studies"]["(6) pipeline stages"]
     assert [r["setting"] for r in rows] == ["solved by hypothesis 1", "solved by a later hypothesis",
                                             "solved from the search seed", "search path only (search_only)",
                                             "failed", "all"]
@@ -89,7 +89,7 @@ def test_ablate_pipeline_stages_add_up(tmp_path):
     assert sum(r["share"] for r in stages) == pytest.approx(1.0)
     assert rows[0]["n"] >= 4 and rows[0]["accuracy"] == 1.0  # the bundled network solves most test problems
     assert rows[0]["search_ms"] == 0.0 and rows[0]["refine_network_ms"] > 0
-    assert (tmp_path / "5.png").stat().st_size > 5_000
+    assert (tmp_path / "6.png").stat().st_size > 5_000
     assert "| failed |" in (tmp_path / "ablation.md").read_text()
 
 

@@ -1,7 +1,6 @@
 """K hypotheses per inference (issue 11): network, loss, fine-tuning, checkpoints with their vehicle,
 the Planner's vehicle checks and the ONNX export of all K."""
 
-import hashlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -10,7 +9,6 @@ import pytest
 import torch
 from synthetic_scenarios import make_packed
 
-from nnwarmstart import network
 from nnwarmstart.bspline import BSplinePath
 from nnwarmstart.checkpoint import load_checkpoint, load_model, save_checkpoint
 from nnwarmstart.errors import CheckpointError, InputError, ShapeError, VehicleMismatchError
@@ -111,20 +109,6 @@ def test_k1_network_is_the_network_of_before():
         (only, score), = net.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
         np.testing.assert_array_equal(only.control_points, ref["tiny_plan_local"][i])
         assert score == 0.5  # no score head: uninformative
-
-
-@pytest.mark.skipif(not network.DEFAULT_WEIGHTS.is_file(), reason="no bundled weights")
-def test_bundled_k1_checkpoint_behaves_as_before():
-    ref = np.load(FIXTURES / "legacy_k1_outputs.npz")
-    if hashlib.sha256(network.DEFAULT_WEIGHTS.read_bytes()).hexdigest() != str(ref["bundled_sha256"]):
-        pytest.skip("the bundled weights are no longer the K = 1 network the fixture was made with")
-    net = PlannerNet.default()
-    batch = make_packed(4, seed=5).batch(torch.arange(4))
-    with torch.no_grad():
-        np.testing.assert_array_equal(net(batch).numpy(), ref["bundled_phi"])
-    for i in range(4):
-        path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
-        np.testing.assert_array_equal(path.control_points, ref["bundled_plan_local"][i])
 
 
 def test_bad_hypotheses_settings_raise_typed_errors(data):

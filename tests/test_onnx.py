@@ -51,7 +51,8 @@ def test_metadata_records_opset_and_dynamic_batch(model):
     assert meta["nnwarmstart.depth"] == 3 and meta["nnwarmstart.use_sdf"] is False
     assert [i.name for i in m.graph.input] == ["occupied", "goal", "kappa0"]
     assert [o.name for o in m.graph.output] == ["control_points", "phi", "hypotheses", "scores"]
-    assert meta["nnwarmstart.hypotheses"] == 1 and meta["nnwarmstart.vehicle"]["width"] == Vehicle().width
+    assert meta["nnwarmstart.hypotheses"] == PlannerNet.default().hypotheses  # the exported (bundled) network's K
+    assert meta["nnwarmstart.vehicle"]["width"] == Vehicle().width
     for value in [*m.graph.input, *m.graph.output]:
         assert value.type.tensor_type.shape.dim[0].dim_param  # symbolic, not a fixed batch size
     net = OnnxNetwork(model)
