@@ -141,7 +141,8 @@ class RefineResult:
 
     @property
     def solved(self) -> bool:
-        """IPOPT converged and the path meets every NLP constraint."""
+        """The path passed the exact verification on the caller's grid (:attr:`verified`): a solver that
+        met the NLP's own constraints, or whose last iterate passed the verification anyway."""
         return self.status == "solved"
 
     @property
@@ -151,7 +152,7 @@ class RefineResult:
         ``kappa_max`` and it never turns back. Every ``solved`` result is verified; an iterate cut by the
         time or iteration limit may be too (the exact rule does not need IPOPT's convergence, only the
         NLP's stricter disc margins do)."""
-        return self.clearance_violation == 0.0 and self.curvature_violation <= 1e-4
+        return self.clearance_violation == 0.0 and self.curvature_violation <= 1e-4 and self.status != "error"
 
     @property
     def max_violation(self) -> float:
@@ -197,13 +198,6 @@ class _Solve:
     iterations: int
     status: str
     solve_ms: float
-
-
-def verified(result: RefineResult) -> bool:
-    """Whether ``result``'s path passed the exact verification (no footprint overlap, curvature within
-    1e-4 of ``kappa_max``, no reversal), whether or not its solver met the NLP's own constraints, which are
-    stricter (margins) than feasibility: such a path is ``solved`` too."""
-    return result.clearance_violation == 0.0 and result.curvature_violation <= 1e-4 and result.status != "error"
 
 
 class _Deadline(ca.Callback):
@@ -724,7 +718,7 @@ class Refiner:
             solve_ms += (time.perf_counter() - t_solve) * 1e3
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", iterations, out.status, solve_ms)
             done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
-            if verified(done):
+            if done.verified:
                 return done if done.solved else dataclasses.replace(done, status="solved")
             if out.status == "time_limit":
                 return done
@@ -768,7 +762,7 @@ class Refiner:
             solve_ms += first.solve_ms
         done = self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
                              near)
-        return dataclasses.replace(done, status="solved") if verified(done) else done
+        return dataclasses.replace(done, status="solved") if done.verified else done
 
     def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
                  t_start: float, cover: SplineField | None = None) -> RefineResult:
