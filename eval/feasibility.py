@@ -33,7 +33,7 @@ from nnwarmstart.bspline import DEFAULT_SAMPLES, BSplinePath, curvature
 from nnwarmstart.collision import footprints_collide, polygons_collide, polygons_inside, sweep_allowance, sweep_polygons
 from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
-from nnwarmstart.geometry import Pose, wrap_angle
+from nnwarmstart.geometry import Pose, arc_curvature, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
 
 from .collision import world_for
@@ -142,15 +142,6 @@ def refine_kappa_maxima(path: BSplinePath, t: np.ndarray, kappa: np.ndarray, thr
     return best_t, best_k
 
 
-def _segment_kappa(dtheta: np.ndarray, chord: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean curvature |dtheta| / arc of each segment and its arc length, taking each segment as a circular arc."""
-    half = 0.5 * np.abs(dtheta)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        arc = np.where(half > 1e-9, chord * half / np.sin(np.minimum(half, math.pi / 2)), chord)
-        k = np.where(arc > _ZERO_CHORD, np.abs(dtheta) / arc, np.where(np.abs(dtheta) > 1e-9, np.inf, 0.0))
-    return k, arc
-
-
 def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Trace:
     """Sample a B-spline for judging: at least the 1024 curvature samples, denser where needed."""
     basis = path.basis(DEFAULT_SAMPLES)
@@ -162,7 +153,7 @@ def trace_spline(path: BSplinePath, max_spacing: float, kappa_max: float) -> Tra
     disp = np.diff(smp.xy, axis=0)
     rev = (np.einsum("ij,ij->i", disp, d1[:-1]) <= 0) | (np.einsum("ij,ij->i", disp, d1[1:]) <= 0) \
         | (np.einsum("ij,ij->i", d1[:-1], d1[1:]) <= 0)
-    seg_k, arc = _segment_kappa(wrap_angle(np.diff(smp.heading)), np.hypot(*disp.T))
+    seg_k, arc = arc_curvature(wrap_angle(np.diff(smp.heading)), np.hypot(*disp.T), _ZERO_CHORD)
     ref_t, ref_k = refine_kappa_maxima(path, smp.t, smp.kappa, 0.25 * kappa_max)
     ref_s = np.interp(ref_t, smp.t, smp.s)
     seg_s = 0.5 * (smp.s[:-1] + smp.s[1:])
@@ -204,7 +195,7 @@ def trace_poses(poses: np.ndarray, max_spacing: float, motion_tol: float) -> Tra
     turn = np.where(moving & ~rev, depart + arrive, wrap_angle(np.diff(th)))
     slip = 0.5 * np.abs(depart - arrive)
     side = moving & ~rev & (slip > motion_tol)
-    seg_k, arc = _segment_kappa(turn, chord)
+    seg_k, arc = arc_curvature(turn, chord, _ZERO_CHORD)
     arc = np.where(moving & ~rev, arc, chord)
     s_nodes = np.concatenate([[0.0], np.cumsum(arc)])
     n_sub = np.maximum(np.ceil(arc / max_spacing).astype(np.int64), 1)

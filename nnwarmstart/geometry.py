@@ -69,6 +69,17 @@ class Pose:
         return math.hypot(other.x - self.x, other.y - self.y)
 
 
+def arc_curvature(turn: np.ndarray, chord: np.ndarray, zero_chord: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Mean curvature ``|turn| / arc`` [1/m] and arc length [m] of segments taken as circular arcs that turn
+    by ``turn`` [rad] over chords ``chord`` [m] (the exact checker's rule between two poses; a segment
+    shorter than ``zero_chord`` that turns has infinite curvature)."""
+    half = 0.5 * np.abs(turn)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arc = np.where(half > 1e-9, chord * half / np.sin(np.minimum(half, math.pi / 2)), chord)
+        k = np.where(arc > zero_chord, np.abs(turn) / arc, np.where(np.abs(turn) > 1e-9, np.inf, 0.0))
+    return k, arc
+
+
 def as_pose(value: Any, name: str) -> Pose:
     """``value`` as a :class:`Pose`: a Pose as is, or ``(x, y, theta[, kappa])``; a typed error naming ``name`` otherwise."""
     if isinstance(value, Pose):

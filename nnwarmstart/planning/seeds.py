@@ -32,7 +32,7 @@ import numpy as np
 from ..bspline import BSplinePath
 from ..errors import InputError, PoseError
 from ..footprint import Vehicle
-from ..geometry import Pose, wrap_angle
+from ..geometry import Pose, arc_curvature, wrap_angle
 from ..search import SearchConfig, SearchResult, search_path
 from .problem import Problem
 
@@ -117,10 +117,8 @@ def search_path_reasons(poses: np.ndarray, start: Pose, goal: Pose, vehicle: Veh
         reasons.append("a step does not go forward")
     if np.any(np.abs(depart - arrive) > MOTION_TOLERANCE):
         reasons.append("headings do not fit the arcs between consecutive poses")
-    half = 0.5 * np.abs(depart + arrive)
-    sin_half = np.sin(np.minimum(half, math.pi / 2))
-    arc = chord * np.divide(half, sin_half, out=np.ones_like(half), where=half > 1e-12)
     kmax = vehicle.kappa_max
-    if np.any(2.0 * half > kmax * arc * (1.0 + 1e-9) + 1e-12) or np.any(np.abs(p[:, 3]) > kmax * (1.0 + 1e-9)):
+    arc_k, _ = arc_curvature(depart + arrive, chord)  # the exact checker's arc rule between poses
+    if np.any(arc_k > kmax * (1.0 + 1e-9)) or np.any(np.abs(p[:, 3]) > kmax * (1.0 + 1e-9)):
         reasons.append(f"curvature exceeds kappa_max = {kmax} 1/m")
     return tuple(reasons)
