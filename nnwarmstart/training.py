@@ -71,7 +71,9 @@ class OptimConfig:
     mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` (None = unlimited), torch
     CPU ``threads`` (None = torch's default), ``init_from``: a checkpoint whose weights start the run
     (fine-tuning, see :func:`init_from_checkpoint`; None = random initialisation) and ``init_noise``: the
-    relative size of the perturbation that makes the copied hypothesis heads diverge."""
+    relative size of the perturbation that makes the copied hypothesis heads diverge, ``lr_schedule``:
+    ``"constant"`` (the paper's) or ``"cosine"`` (the step size falls from ``lr`` to ``lr_min`` along a half
+    cosine over all ``epochs``; a function of the global step, so a resumed run takes the same steps)."""
 
     seed: int = 0
     epochs: int = 20
@@ -83,6 +85,15 @@ class OptimConfig:
     threads: int | None = None
     init_from: str | None = None
     init_noise: float = 0.1
+    lr_schedule: str = "constant"
+    lr_min: float = 0.0
+
+    def lr_at(self, step: int, total_steps: int) -> float:
+        """The step size of optimiser step ``step`` (0-based) of a run of ``total_steps`` steps."""
+        if self.lr_schedule == "constant" or total_steps <= 1:
+            return self.lr
+        frac = min(max(step / (total_steps - 1), 0.0), 1.0)
+        return self.lr_min + (self.lr - self.lr_min) * 0.5 * (1.0 + math.cos(math.pi * frac))
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
@@ -93,6 +104,10 @@ class OptimConfig:
             raise InputError(f"max_minutes must be positive, got {self.max_minutes}")
         if not (math.isfinite(self.init_noise) and self.init_noise >= 0):
             raise InputError(f"init_noise must be finite and >= 0, got {self.init_noise}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise InputError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
+        if not (math.isfinite(self.lr_min) and 0 <= self.lr_min <= self.lr):
+            raise InputError(f"lr_min must be in [0, lr], got {self.lr_min}")
         if self.init_from is not None and not isinstance(self.init_from, str):
             raise InputError(f"init_from must be a checkpoint path or null, got {self.init_from!r}")
 
@@ -744,6 +759,8 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
             # every rank takes the same decisions (a step all ranks skip together; rank 0's clock)
             finite, mean_loss, stop = group.agree(loss.detach(), time.perf_counter() - t_start > budget)
             if finite:
+                for param_group in optimizer.param_groups:
+                    param_group["lr"] = opt_cfg.lr_at(state["global_step"], opt_cfg.epochs * len(batches))
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), opt_cfg.grad_clip)
                 optimizer.step()

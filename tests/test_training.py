@@ -90,6 +90,28 @@ def test_resume_after_a_stop_mid_epoch_gives_the_same_weights(tiny, tmp_path):
         assert torch.allclose(wa[k], wb[k], atol=1e-6), k
 
 
+def test_cosine_schedule_falls_from_lr_to_lr_min_and_resumes_exactly(tiny, tmp_path):
+    cfg = OptimConfig(lr=1e-3, lr_min=1e-5, lr_schedule="cosine")
+    assert cfg.lr_at(0, 101) == pytest.approx(1e-3) and cfg.lr_at(100, 101) == pytest.approx(1e-5)
+    assert cfg.lr_at(50, 101) == pytest.approx(0.5 * (1e-3 + 1e-5))
+    assert OptimConfig(lr=1e-3).lr_at(70, 101) == 1e-3
+    with pytest.raises(InputError, match="lr_schedule"):
+        OptimConfig(lr_schedule="step")
+    with pytest.raises(InputError, match="lr_min"):
+        OptimConfig(lr=1e-4, lr_min=1e-3)
+    data, val = tiny
+    opts = dict(lr_schedule="cosine", lr_min=1e-5)
+    whole = train(tiny_config(**opts), tmp_path / "whole", train_data=data, val_data=val, progress=False)
+    const = train(tiny_config(), tmp_path / "const", train_data=data, val_data=val, progress=False)
+    part = train(tiny_config(max_minutes=1e-6, **opts), tmp_path / "part", train_data=data, val_data=val, progress=False)
+    done = train(tiny_config(**opts), tmp_path / "part", resume=True, train_data=data, val_data=val, progress=False)
+    assert not part.finished and done.finished
+    wa, wb = load_model(whole.last_path).state_dict(), load_model(done.last_path).state_dict()
+    wc = load_model(const.last_path).state_dict()
+    assert all(torch.allclose(wa[k], wb[k], atol=1e-6) for k in wa)
+    assert not all(torch.allclose(wa[k], wc[k], atol=1e-6) for k in wa)
+
+
 def test_resume_with_changed_settings_is_refused(tiny, tmp_path):
     data, val = tiny
     train(tiny_config(epochs=1), tmp_path / "r", train_data=data, val_data=val, progress=False)
