@@ -17,7 +17,7 @@ from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.losses import LOCAL_ORIGIN, LossConfig, hypothesis_loss, planner_loss
 from nnwarmstart.network import NetConfig, PlannerNet
-from nnwarmstart.training import DataConfig, OptimConfig, TrainConfig, init_from_checkpoint, train
+from nnwarmstart.training import INIT_SCORE_LEAD, DataConfig, OptimConfig, TrainConfig, init_from_checkpoint, train
 
 FIXTURES = Path(__file__).resolve().parent / "data"
 TINY = dict(width=8, hidden=32, use_sdf=False)
@@ -228,6 +228,24 @@ def test_init_from_a_k1_checkpoint(tmp_path):
     save_checkpoint(tmp_path / "k4.pt", new)
     with pytest.raises(CheckpointError, match="hypotheses"):
         init_from_checkpoint(PlannerNet(**TINY, hypotheses=2), tmp_path / "k4.pt")
+    with pytest.raises(CheckpointError, match="multiple"):
+        init_from_checkpoint(PlannerNet(**TINY, hypotheses=6), tmp_path / "k4.pt")
+
+
+def test_init_k8_from_a_k4_checkpoint_keeps_its_hypotheses_and_ranking(tmp_path):
+    torch.manual_seed(9)
+    k4 = PlannerNet(**TINY, hypotheses=4)
+    save_checkpoint(tmp_path / "k4.pt", k4)
+    k8 = init_from_checkpoint(PlannerNet(**TINY, hypotheses=8), tmp_path / "k4.pt", seed=3, noise=0.1)
+    w4, w8 = k4.head[-1].weight, k8.head[-1].weight
+    assert torch.equal(w8[:56], w4) and not torch.equal(w8[56:], w4)
+    batch = make_packed(6, seed=43).batch(torch.arange(6))
+    with torch.no_grad():
+        phi4, s4 = k4.eval()(batch, hypotheses=True)
+        phi8, s8 = k8.eval()(batch, hypotheses=True)
+    assert torch.equal(phi8[:, :4], phi4) and torch.allclose(s8[:, :4], s4)
+    assert torch.allclose(s8[:, 4:], s4 - INIT_SCORE_LEAD)  # each copy ranks below its original
+    assert torch.equal(k8(batch), k4(batch))
 
 
 def test_checkpoint_round_trip_keeps_vehicle_and_hypotheses(data, tmp_path):
