@@ -424,7 +424,7 @@ class OccupancyGrid:
 def _distance_to_squares(target: np.ndarray) -> np.ndarray:
     """In cells: for each cell not in ``target``, the distance from its centre to the square of the
     ``target`` cell with the nearest centre (0 for cells in ``target``)."""
-    _, (ii, jj) = distance_transform_edt(~target, return_indices=True)
+    ii, jj = distance_transform_edt(~target, return_distances=False, return_indices=True)
     rows, cols = np.indices(target.shape)
     di = np.maximum(np.abs(ii - rows) - 0.5, 0.0)
     dj = np.maximum(np.abs(jj - cols) - 0.5, 0.0)

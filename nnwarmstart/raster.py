@@ -82,10 +82,16 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
                 # a source square whose bounding box lies inside one window cell (beyond the rounding band)
                 # overlaps that cell alone, with positive area: set it without the separating-axis test
                 lu, lv = np.floor(fu - ext + _ROUNDING), np.floor(fv - ext + _ROUNDING)
-                inner = ((lu == np.floor(fu + ext - _ROUNDING)) & (lv == np.floor(fv + ext - _ROUNDING))
-                         & (lu >= 0) & (lu < nx) & (lv >= 0) & (lv < ny))
+                hu, hv = np.floor(fu + ext - _ROUNDING), np.floor(fv + ext - _ROUNDING)
+                inner = (lu == hu) & (lv == hv) & (lu >= 0) & (lu < nx) & (lv >= 0) & (lv < ny)
                 occ[lv[inner].astype(np.int64), lu[inner].astype(np.int64)] = True
-                fu, fv = fu[~inner], fv[~inner]
+                rest = ~inner
+                # the rest meet 2 or 4 window cells: [lu, hu] x [lv, hv] are exactly the candidates that pass
+                # the window-axes test below (|du|, |dv| < side); the source-axes test decides, with the same
+                # arithmetic as below on flat arrays (the (P, n, n) broadcast dominated the window at 0.05 m)
+                _sat_two_by_two(occ, fu[rest], fv[rest], lu[rest], lv[rest], hu[rest] > lu[rest],
+                                hv[rest] > lv[rest], reach, c, s)
+                continue
             bu = np.floor(fu - ext).astype(np.int64)[:, None, None] + off[None, None, :]   # (P, 1, n) columns
             bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
             du = fu[:, None, None] - (bu + 0.5)
@@ -107,6 +113,24 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
         occ |= off_map[:-1, :-1] | off_map[1:, :-1] | off_map[:-1, 1:] | off_map[1:, 1:]
     return occ
 
+
+def _sat_two_by_two(occ: np.ndarray, fu: np.ndarray, fv: np.ndarray, lu: np.ndarray, lv: np.ndarray,
+                    wide: np.ndarray, tall: np.ndarray, reach: float, c: float, s: float) -> None:
+    """Mark in ``occ`` (ny, nx) the window cells that the source squares centred at ``(fu, fv)`` [window
+    cells] overlap, for squares whose bounding box meets window columns ``lu`` (and ``lu + 1`` where
+    ``wide``) and rows ``lv`` (and ``lv + 1`` where ``tall``): the source-axes half of the separating-axis
+    test of :func:`window_occupancy` (within ``reach``), candidate by candidate, on the window."""
+    ny, nx = occ.shape
+    for da in (0, 1):
+        for db in (0, 1):
+            sel = np.ones(fu.size, dtype=bool) if da + db == 0 else (wide if da == 0 else tall) if da + db == 1 \
+                else wide & tall
+            bu, bv = lu[sel].astype(np.int64) + db, lv[sel].astype(np.int64) + da
+            du = fu[sel] - (bu + 0.5)
+            dv = fv[sel] - (bv + 0.5)
+            hit = (np.abs(du * c - dv * s) < reach) & (np.abs(du * s + dv * c) < reach)
+            hit &= (bu >= 0) & (bu < nx) & (bv >= 0) & (bv < ny)
+            occ[bv[hit], bu[hit]] = True
 
 def window_bounds(start: Pose, size: int, resolution: float, origin: tuple[float, float]) -> tuple[float, float, float, float]:
     """``(xmin, xmax, ymin, ymax)`` [m], in the map's frame, of the bounding box of the window of ``size``

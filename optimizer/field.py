@@ -24,7 +24,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.ndimage import map_coordinates, spline_filter
+from scipy.ndimage import distance_transform_edt, map_coordinates, spline_filter
 
 from nnwarmstart.errors import ShapeError, as_float_array
 from nnwarmstart.grid import OccupancyGrid
@@ -224,5 +224,52 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     occ = np.ones((rows * k, cols * k), dtype=bool)
     occ[:i1 - i0, :j1 - j0] = grid.occupied[i0:i1, j0:j1]
     if k > 1:
-        occ = occ.reshape(rows, k, cols, k).any(axis=(1, 3))
+        # OR of the k x k strided views (what ``reshape(rows, k, cols, k).any(axis=(1, 3))`` gives, in a tenth
+        # of its time: numpy's reduction over the two inner axes is slow)
+        band = occ[0::k].copy()
+        for a in range(1, k):
+            band |= occ[a::k]
+        occ = band[:, 0::k].copy()
+        for b in range(1, k):
+            occ |= band[:, b::k]
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
+
+
+def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """A signed distance field [m] (h, w) of the occupancy ``occupied`` (h, w) of cells of ``resolution``
+    [m], beyond which everything counts as occupied, from one Euclidean feature transform instead of the two
+    of ``OccupancyGrid.sdf`` (the refiner's field on a pooled region of a fine map, where those two were
+    the largest cost of a world-frame call after the network).
+
+    The transform's targets are the *boundary* cells: occupied cells with a free 4-neighbour. A free cell's
+    nearest occupied cell by centre is always a boundary cell (an interior one has a neighbour one step
+    closer), so in free space this is ``OccupancyGrid.sdf``'s rule: the distance from the cell centre to the
+    square of the nearest occupied cell by centre (the same value, up to which of several equally near
+    centres the transform picks); it is what the certified-clear pre-test of the verification relies on.
+    Inside obstacles it is ``-(d + 1/2)`` cells, ``d`` the centre distance to the nearest boundary cell:
+    ``-1/2`` cell on the boundary as in ``OccupancyGrid.sdf``, and for deeper cells the depth to within a
+    cell (it only steers the optimizer out of obstacles; nothing certifies with negative values). So the
+    field is 1-Lipschitz in cells across the boundary, as the two-transform field is."""
+    h, w = occupied.shape
+    occ = np.pad(occupied, 2, constant_values=True)
+    # boundary cells of the map padded by one ring of obstacle (the outer ring here only supplies neighbours)
+    edge = occ[1:-1, 1:-1].copy()
+    full = occ[:-2, 1:-1] & occ[2:, 1:-1]
+    full &= occ[1:-1, :-2]
+    full &= occ[1:-1, 2:]
+    edge &= ~full
+    if not edge.any():  # no free cell: everything is deep inside
+        return np.full((h, w), -float(max(h, w) + 2) * resolution)
+    ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
+    di = np.abs(ii[1:-1, 1:-1] - np.arange(1, h + 1)[:, None]).astype(np.float64)
+    dj = np.abs(jj[1:-1, 1:-1] - np.arange(1, w + 1)[None, :]).astype(np.float64)
+    inside = np.hypot(di, dj)
+    inside += 0.5
+    np.subtract(di, 0.5, out=di)
+    np.maximum(di, 0.0, out=di)
+    np.subtract(dj, 0.5, out=dj)
+    np.maximum(dj, 0.0, out=dj)
+    outside = np.hypot(di, dj, out=dj)
+    field = np.where(occupied, -inside, outside)
+    field *= resolution
+    return field

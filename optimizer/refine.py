@@ -79,7 +79,7 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_ove
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
+from .field import SplineField, gather, padded_values, patch_values, pooled_grid, region_sdf, spline_field
 from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
@@ -686,7 +686,7 @@ class Refiner:
             if not (region[0] < region[1] and region[2] < region[3]):
                 raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
         pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
-        near = self._near_field(grid, pooled)
+        near, own_sdf = self._near_field(grid, pooled)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
@@ -723,7 +723,12 @@ class Refiner:
             if out.status == "time_limit":
                 return done
             start_x = out.x if np.all(np.isfinite(out.x)) else x0
-        field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        if own_sdf is None:
+            field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        else:  # IPOPT's field from the region's SDF the SQP used, not a second one
+            coeffs, corner = padded_values(own_sdf, pooled.origin, res, cfg.grid_shape, cfg.pad_cells)
+            coeffs.setflags(write=False)
+            field = SplineField(coeffs, corner, res)
         ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
@@ -784,14 +789,17 @@ class Refiner:
         return RefineResult(path, status, run.iterations, run.solve_ms, total_ms, clearance_violation,
                             curvature_violation, run.objective, run.solver_status, seed, first_collision)
 
-    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> SplineField:
+    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> tuple[SplineField, np.ndarray | None]:
         """The SQP's field: the region's SDF in its own nodes plus ``_SQP_PAD``, as spline coefficients that
-        are the SDF values themselves (``spline_field``'s quasi-interpolant). When the region keeps the
-        grid's cells and the grid's SDF is already computed (the network's input needs it when the grid is
-        the local window), its cells are taken from there: the distances to the whole grid's obstacles and
-        edges, never below the region's own; else the pooled region's SDF."""
+        are the SDF values themselves (``spline_field``'s quasi-interpolant), and the region's own SDF when
+        it was computed here (None otherwise). When the region keeps the grid's cells and the grid's SDF is
+        already computed (the network's input needs it when the grid is the local window), its cells are
+        taken from there: the distances to the whole grid's obstacles and edges, never below the region's
+        own. Else (a user's map: a crop, often pooled) the pooled region's field by one feature transform
+        (:func:`optimizer.field.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a
+        depth within a cell inside obstacles), in half the time of the two transforms of ``pooled.sdf``."""
         res = pooled.resolution
-        sdf = None
+        sdf = own = None
         if res == grid.resolution and "sdf" in grid.__dict__:
             j0 = int(round((pooled.origin[0] - grid.origin[0]) / res))
             i0 = int(round((pooled.origin[1] - grid.origin[1]) / res))
@@ -799,10 +807,10 @@ class Refiner:
             if i0 >= 0 and j0 >= 0 and i0 + rows <= grid.height and j0 + cols <= grid.width:
                 sdf = grid.sdf[i0:i0 + rows, j0:j0 + cols]
         if sdf is None:
-            sdf = pooled.sdf
+            sdf = own = region_sdf(pooled.occupied, res)
         values, origin = padded_values(sdf, pooled.origin, res, sdf.shape, _SQP_PAD)
         values.setflags(write=False)
-        return SplineField(values, origin, res)
+        return SplineField(values, origin, res), own
 
     def _allowance(self, xy: np.ndarray, start: Pose, goal: Pose, end_clear: np.ndarray,
                    growth: np.ndarray) -> np.ndarray:

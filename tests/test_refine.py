@@ -233,7 +233,7 @@ def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolut
             if sigma:
                 seed = perturb(seed, sigma, rng)
             pooled = pooled_grid(grid, refiner.region(grid, seed), refiner.config.grid_shape, refiner.config.field_spacing)
-            cover = refiner._near_field(grid, pooled)
+            cover, _ = refiner._near_field(grid, pooled)
             exact = refiner._verify(seed.control_points, grid)
             assert refiner._verify(seed.control_points, grid, cover) == exact
             colliding += exact[0] > 0
