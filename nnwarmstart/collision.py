@@ -314,6 +314,26 @@ def crop_ranges(grid, u0: float, u1: float, v0: float, v1: float, margin: int = 
     return i0, i1, j0, j1
 
 
+def block_any(occ: np.ndarray, k: int, fill: bool = False) -> np.ndarray:
+    """Boolean (ceil(H / k), ceil(W / k)): block ``(a, b)`` is True when any of the cells
+    ``occ[a k:(a + 1) k, b k:(b + 1) k]`` of ``occ`` (H, W) is; cells beyond ``occ`` in the last blocks count
+    as ``fill``. The OR of the k x k strided views: what ``reshape(rows, k, cols, k).any(axis=(1, 3))``
+    gives, in about a tenth of its time (numpy's reduction over two inner axes is slow)."""
+    h, w = occ.shape
+    rows, cols = -(-h // k), -(-w // k)
+    if rows * k != h or cols * k != w:
+        padded = np.full((rows * k, cols * k), bool(fill))
+        padded[:h, :w] = occ
+        occ = padded
+    band = occ[0::k].copy()
+    for a in range(1, k):
+        band |= occ[a::k]
+    out = band[:, 0::k].copy()
+    for b in range(1, k):
+        out |= band[:, b::k]
+    return out
+
+
 def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     """Boolean (K,): whether each convex polygon ``polygons`` (K, V, 2) [m, vertices in order] overlaps
     the interior of an occupied cell of ``grid`` with positive area, or (``outside``) leaves the map.
@@ -345,11 +365,7 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     block = int(round(_BLOCK / r))
     todo = np.arange(k)
     if block > 1 and k > 8:
-        rows, cols = -(-crop.shape[0] // block), -(-crop.shape[1] // block)
-        coarse = np.zeros((rows * block, cols * block), dtype=bool)
-        coarse[:crop.shape[0], :crop.shape[1]] = crop
-        coarse = coarse.reshape(rows, block, cols, block).any(axis=(1, 3))
-        todo = np.flatnonzero(_scan(coarse, u / block, v / block))
+        todo = np.flatnonzero(_scan(block_any(crop, block), u / block, v / block))
         if todo.size == 0:
             return out
     if k == 1 and v[0].max() - v[0].min() <= _ONE_ROWS:

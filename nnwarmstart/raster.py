@@ -48,9 +48,14 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
     my = mx - wx0 + wy0 if ny == nx else wy0 + (np.arange(ny) + 0.5) * resolution
     gu = np.floor(((start.x - gox + c * mx) / r)[None, :] - (s * my / r)[:, None]).astype(np.int64)
     gv = np.floor(((start.y - goy + s * mx) / r)[None, :] + (c * my / r)[:, None]).astype(np.int64)
-    inside = (gu >= 0) & (gu < w) & (gv >= 0) & (gv < h)
-    occ = np.full((ny, nx), bool(outside_occupied))
-    occ[inside] = grid.occupied[gv[inside], gu[inside]]
+    if 0 <= gu.min() and gu.max() < w and 0 <= gv.min() and gv.max() < h:  # every centre on the map
+        gv *= w
+        gv += gu
+        occ = grid.occupied.ravel().take(gv)
+    else:
+        inside = (gu >= 0) & (gu < w) & (gv >= 0) & (gv < h)
+        occ = np.full((ny, nx), bool(outside_occupied))
+        occ[inside] = grid.occupied[gv[inside], gu[inside]]
     # boundary cells of the crop against the window cells their bounding boxes meet
     i0, i1, j0, j1 = crop_ranges(grid, cu.min(), cu.max(), cv.min(), cv.max())
     if i1 > i0 and j1 > j0:
@@ -78,6 +83,10 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
             dy = goy + (ii + i0 + 0.5) * r - start.y
             fu = (c * dx + s * dy - wx0) / resolution
             fv = (-s * dx + c * dy - wy0) / resolution
+            # the crop is the window's bounding box: at a slant about half its cells lie beyond the window,
+            # where every candidate fails the bounds test below; drop them first
+            near = (fu > -ext - 1) & (fu < nx + ext + 1) & (fv > -ext - 1) & (fv < ny + ext + 1)
+            fu, fv = fu[near], fv[near]
             if 2 * ext < 1 - 2 * _ROUNDING:
                 # a source square whose bounding box lies inside one window cell (beyond the rounding band)
                 # overlaps that cell alone, with positive area: set it without the separating-axis test

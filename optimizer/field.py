@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 from scipy.ndimage import distance_transform_edt, map_coordinates, spline_filter
 
+from nnwarmstart.collision import block_any
 from nnwarmstart.errors import ShapeError, as_float_array
 from nnwarmstart.grid import OccupancyGrid
 
@@ -224,14 +225,7 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     occ = np.ones((rows * k, cols * k), dtype=bool)
     occ[:i1 - i0, :j1 - j0] = grid.occupied[i0:i1, j0:j1]
     if k > 1:
-        # OR of the k x k strided views (what ``reshape(rows, k, cols, k).any(axis=(1, 3))`` gives, in a tenth
-        # of its time: numpy's reduction over the two inner axes is slow)
-        band = occ[0::k].copy()
-        for a in range(1, k):
-            band |= occ[a::k]
-        occ = band[:, 0::k].copy()
-        for b in range(1, k):
-            occ |= band[:, b::k]
+        occ = block_any(occ, k)
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
 
 
@@ -261,15 +255,24 @@ def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
     if not edge.any():  # no free cell: everything is deep inside
         return np.full((h, w), -float(max(h, w) + 2) * resolution)
     ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
-    di = np.abs(ii[1:-1, 1:-1] - np.arange(1, h + 1)[:, None]).astype(np.float64)
-    dj = np.abs(jj[1:-1, 1:-1] - np.arange(1, w + 1)[None, :]).astype(np.float64)
-    inside = np.hypot(di, dj)
-    inside += 0.5
-    np.subtract(di, 0.5, out=di)
-    np.maximum(di, 0.0, out=di)
-    np.subtract(dj, 0.5, out=dj)
-    np.maximum(dj, 0.0, out=dj)
-    outside = np.hypot(di, dj, out=dj)
-    field = np.where(occupied, -inside, outside)
+    di = np.abs(ii[1:-1, 1:-1] - np.arange(1, h + 1, dtype=ii.dtype)[:, None])   # [cells], integers
+    dj = np.abs(jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :])
+    # in integers: the centre distance squared (inside) and twice the distance to the square, squared (outside:
+    # max(d - 1/2, 0) = max(2 d - 1, 0) / 2), so only the square roots are in floats
+    np.multiply(di, di, out=ii[1:-1, 1:-1])
+    ii[1:-1, 1:-1] += dj * dj
+    np.multiply(di, 2, out=di)
+    di -= 1
+    np.maximum(di, 0, out=di)
+    np.multiply(dj, 2, out=dj)
+    dj -= 1
+    np.maximum(dj, 0, out=dj)
+    di *= di
+    dj *= dj
+    di += dj
+    field = np.sqrt(np.where(occupied, ii[1:-1, 1:-1], di), dtype=np.float64)
+    np.multiply(field, 0.5, out=field, where=~occupied)
+    field[occupied] += 0.5
+    np.negative(field, out=field, where=occupied)
     field *= resolution
     return field
