@@ -76,6 +76,8 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
         # do not overlap by float rounding
         reach = hs + 0.5 * (ac + as_) - _ROUNDING
         side = 0.5 + ext - _ROUNDING
+        framed = np.zeros((ny + 4, nx + 4), dtype=bool)  # occ with a frame of 2 cells, for the 2 x 2 paths
+        flat_framed = framed.ravel()
         for k in range(0, flat.size, _CHUNK):  # one pass for a window; whole maps in chunks, within memory
             ii, jj = np.divmod(flat[k:k + _CHUNK], crop.shape[1])
             # source cell centres in the window's cell units; source axes are rotated by -theta there
@@ -88,18 +90,27 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
             near = (fu > -ext - 1) & (fu < nx + ext + 1) & (fv > -ext - 1) & (fv < ny + ext + 1)
             fu, fv = fu[near], fv[near]
             if 2 * ext < 1 - 2 * _ROUNDING:
-                # a source square whose bounding box lies inside one window cell (beyond the rounding band)
-                # overlaps that cell alone, with positive area: set it without the separating-axis test
+                # the source square's bounding box, beyond the rounding band, meets window columns lu..hu and
+                # rows lv..hv (hu <= lu + 1, hv <= lv + 1: exactly the candidates that pass the window-axes test
+                # below). Within one row (or column) it overlaps every cell it meets with positive area: the
+                # square's extreme vertices along u lie in the first and the last, and a neighbourhood of a
+                # vertex inside the square has area; so those are set without the separating-axis test
                 lu, lv = np.floor(fu - ext + _ROUNDING), np.floor(fv - ext + _ROUNDING)
                 hu, hv = np.floor(fu + ext - _ROUNDING), np.floor(fv + ext - _ROUNDING)
-                inner = (lu == hu) & (lv == hv) & (lu >= 0) & (lu < nx) & (lv >= 0) & (lv < ny)
-                occ[lv[inner].astype(np.int64), lu[inner].astype(np.int64)] = True
-                rest = ~inner
-                # the rest meet 2 or 4 window cells: [lu, hu] x [lv, hv] are exactly the candidates that pass
-                # the window-axes test below (|du|, |dv| < side); the source-axes test decides, with the same
-                # arithmetic as below on flat arrays (the (P, n, n) broadcast dominated the window at 0.05 m)
-                _sat_two_by_two(occ, fu[rest], fv[rest], lu[rest], lv[rest], hu[rest] > lu[rest],
-                                hv[rest] > lv[rest], reach, c, s)
+                corner = (hu > lu) & (hv > lv)
+                line = ~corner
+                # (near keeps lu, lv >= -2 and hu, hv <= n + 1: the 2-cell frame of ``framed`` takes what falls
+                # beyond the window, so no bounds tests; flat indices, converted once)
+                stride = nx + 4
+                for bu, bv in ((lu[line], lv[line]), (hu[line], hv[line])):
+                    bv += 2
+                    bv *= stride
+                    bv += bu
+                    bv += 2
+                    flat_framed[bv.astype(np.int64)] = True
+                # a box around a window-cell corner may miss one of its four cells: the source-axes test
+                # decides there (the (P, n, n) broadcast below dominated the window at 0.05 m)
+                _sat_two_by_two(flat_framed, stride, fu[corner], fv[corner], lu[corner], lv[corner], reach, c, s)
                 continue
             bu = np.floor(fu - ext).astype(np.int64)[:, None, None] + off[None, None, :]   # (P, 1, n) columns
             bv = np.floor(fv - ext).astype(np.int64)[:, None, None] + off[None, :, None]   # (P, n, 1) rows
@@ -112,6 +123,7 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
             p_idx, rest = np.divmod(np.flatnonzero(hit), n * n)
             a_idx, b_idx = np.divmod(rest, n)
             occ[bv[p_idx, a_idx, 0], bu[p_idx, 0, b_idx]] = True
+        occ |= framed[2:-2, 2:-2]
     if outside_occupied and (cu.min() < 0 or cu.max() > w or cv.min() < 0 or cv.max() > h):
         lat = wx0 + np.arange(nx + 1) * resolution, wy0 + np.arange(ny + 1) * resolution
         px, py = np.meshgrid(lat[0], lat[1], indexing="xy")
@@ -123,23 +135,21 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
     return occ
 
 
-def _sat_two_by_two(occ: np.ndarray, fu: np.ndarray, fv: np.ndarray, lu: np.ndarray, lv: np.ndarray,
-                    wide: np.ndarray, tall: np.ndarray, reach: float, c: float, s: float) -> None:
-    """Mark in ``occ`` (ny, nx) the window cells that the source squares centred at ``(fu, fv)`` [window
-    cells] overlap, for squares whose bounding box meets window columns ``lu`` (and ``lu + 1`` where
-    ``wide``) and rows ``lv`` (and ``lv + 1`` where ``tall``): the source-axes half of the separating-axis
-    test of :func:`window_occupancy` (within ``reach``), candidate by candidate, on the window."""
-    ny, nx = occ.shape
+def _sat_two_by_two(flat_framed: np.ndarray, stride: int, fu: np.ndarray, fv: np.ndarray, lu: np.ndarray,
+                    lv: np.ndarray, reach: float, c: float, s: float) -> None:
+    """Mark the window cells that the source squares centred at ``(fu, fv)`` [window cells] overlap, for
+    squares whose bounding box meets window columns ``lu``, ``lu + 1`` and rows ``lv``, ``lv + 1`` (all
+    within 2 cells of the window): the source-axes half of the separating-axis test of
+    :func:`window_occupancy` (within ``reach``; the window-axes half holds for these four), candidate by
+    candidate. ``flat_framed``: the flattened window with a frame of 2 cells, ``stride`` = its row length."""
     for da in (0, 1):
+        dv = fv - (lv + (da + 0.5))
+        dvs, dvc = dv * s, dv * c
         for db in (0, 1):
-            sel = np.ones(fu.size, dtype=bool) if da + db == 0 else (wide if da == 0 else tall) if da + db == 1 \
-                else wide & tall
-            bu, bv = lu[sel].astype(np.int64) + db, lv[sel].astype(np.int64) + da
-            du = fu[sel] - (bu + 0.5)
-            dv = fv[sel] - (bv + 0.5)
-            hit = (np.abs(du * c - dv * s) < reach) & (np.abs(du * s + dv * c) < reach)
-            hit &= (bu >= 0) & (bu < nx) & (bv >= 0) & (bv < ny)
-            occ[bv[hit], bu[hit]] = True
+            du = fu - (lu + (db + 0.5))
+            hit = np.abs(du * c - dvs) < reach
+            hit &= np.abs(du * s + dvc) < reach
+            flat_framed[((lv[hit] + (da + 2)) * stride + (lu[hit] + (db + 2))).astype(np.int64)] = True
 
 def window_bounds(start: Pose, size: int, resolution: float, origin: tuple[float, float]) -> tuple[float, float, float, float]:
     """``(xmin, xmax, ymin, ymax)`` [m], in the map's frame, of the bounding box of the window of ``size``
