@@ -74,7 +74,7 @@ from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature,
 from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
-from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.grid import OccupancyGrid, is_local_window
 from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
 from .compiled import compile_functions
@@ -795,9 +795,10 @@ class Refiner:
         it was computed here (None otherwise). When the region keeps the grid's cells and the grid's SDF is
         already computed (the network's input needs it when the grid is the local window), its cells are
         taken from there: the distances to the whole grid's obstacles and edges, never below the region's
-        own. Else (a user's map: a crop, often pooled) the pooled region's field by one feature transform
-        (:func:`optimizer.field.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a
-        depth within a cell inside obstacles), in half the time of the two transforms of ``pooled.sdf``."""
+        own. Else, on the network's own window (the paper's frame), the region's ``OccupancyGrid.sdf``; on
+        any other grid (a user's map: a crop, often pooled) the region's field by one feature transform
+        (:func:`optimizer.field.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a depth within
+        a cell inside obstacles), in half the time of the two transforms of ``pooled.sdf``."""
         res = pooled.resolution
         sdf = own = None
         if res == grid.resolution and "sdf" in grid.__dict__:
@@ -806,7 +807,9 @@ class Refiner:
             rows, cols = pooled.shape
             if i0 >= 0 and j0 >= 0 and i0 + rows <= grid.height and j0 + cols <= grid.width:
                 sdf = grid.sdf[i0:i0 + rows, j0:j0 + cols]
-        if sdf is None:
+        if sdf is None and is_local_window(grid):
+            sdf = pooled.sdf  # the network's own window: the two-transform field its results were measured with
+        elif sdf is None:
             sdf = own = region_sdf(pooled.occupied, res)
         values, origin = padded_values(sdf, pooled.origin, res, sdf.shape, _SQP_PAD)
         values.setflags(write=False)
