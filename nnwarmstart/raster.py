@@ -59,14 +59,19 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
     # boundary cells of the crop against the window cells their bounding boxes meet
     i0, i1, j0, j1 = crop_ranges(grid, cu.min(), cu.max(), cv.min(), cv.max())
     if i1 > i0 and j1 > j0:
-        crop = np.ascontiguousarray(grid.occupied[i0:i1, j0:j1])
-        edge = crop.copy()
+        crop = grid.occupied[i0:i1, j0:j1]
+        edge = np.array(crop)
         if crop.shape[0] > 2 and crop.shape[1] > 2:
             full = crop[:-2, 1:-1] & crop[2:, 1:-1]
             full &= crop[1:-1, :-2]
             full &= crop[1:-1, 2:]
             np.greater(crop[1:-1, 1:-1], full, out=edge[1:-1, 1:-1])
         flat = np.flatnonzero(edge)
+        # the offsets of the crop's columns and rows from the start, turned into the window's axes once
+        # (the same products as per cell: the same floats)
+        dx_col = gox + (np.arange(j0, j1) + 0.5) * r - start.x
+        dy_row = goy + (np.arange(i0, i1) + 0.5) * r - start.y
+        cdx, msdx, sdy, cdy = c * dx_col, -s * dx_col, s * dy_row, c * dy_row
         hs = 0.5 * r / resolution
         ac, as_ = abs(c), abs(s)
         ext = hs * (ac + as_)
@@ -80,11 +85,9 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
         flat_framed = framed.ravel()
         for k in range(0, flat.size, _CHUNK):  # one pass for a window; whole maps in chunks, within memory
             ii, jj = np.divmod(flat[k:k + _CHUNK], crop.shape[1])
-            # source cell centres in the window's cell units; source axes are rotated by -theta there
-            dx = gox + (jj + j0 + 0.5) * r - start.x
-            dy = goy + (ii + i0 + 0.5) * r - start.y
-            fu = (c * dx + s * dy - wx0) / resolution
-            fv = (-s * dx + c * dy - wy0) / resolution
+            # source cell centres in the window's cell units (source axes are rotated by -theta there)
+            fu = (cdx[jj] + sdy[ii] - wx0) / resolution
+            fv = (msdx[jj] + cdy[ii] - wy0) / resolution
             # the crop is the window's bounding box: at a slant about half its cells lie beyond the window,
             # where every candidate fails the bounds test below; drop them first
             near = (fu > -ext - 1) & (fu < nx + ext + 1) & (fv > -ext - 1) & (fv < ny + ext + 1)

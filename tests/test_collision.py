@@ -137,3 +137,15 @@ def test_single_polygon_scan_matches_the_batched_scanline():
         assert _scan_one(occ, pts[:, 0].tolist(), pts[:, 1].tolist()) == batched
         hits += batched
     assert 300 < hits < 2700
+
+
+@pytest.mark.parametrize("shape, k, fill", [((10, 10), 2, False), ((11, 7), 3, False), ((11, 7), 3, True),
+                                            ((5, 9), 5, True), ((4, 4), 1, False), ((3, 2), 4, True)])
+def test_block_any_is_the_any_of_each_block(shape, k, fill):
+    from nnwarmstart.collision import block_any
+
+    occ = np.random.default_rng(sum(shape) + k).random(shape) < 0.1
+    rows, cols = -(-shape[0] // k), -(-shape[1] // k)
+    big = np.full((rows * k, cols * k), fill)
+    big[:shape[0], :shape[1]] = occ
+    np.testing.assert_array_equal(block_any(occ, k, fill), big.reshape(rows, k, cols, k).any(axis=(1, 3)))

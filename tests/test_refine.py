@@ -317,3 +317,68 @@ def test_numpy_field_equals_the_nlp_field_and_its_gradient():
     assert np.allclose(grad[0], np.diag(jac[:, 0::2]), atol=1e-12)
     assert np.allclose(grad[1], np.diag(jac[:, 1::2]), atol=1e-12)
     assert np.array_equal(patch_numpy(coeffs, cells, 0.2, gradient=False)[0], got)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 40), st.integers(2, 40), st.floats(0.0, 1.0), st.integers(0, 2**31 - 1),
+       st.sampled_from([0.05, 0.1, 0.2]))
+def test_region_sdf_is_the_grid_sdf_in_free_space_and_a_depth_inside(h, w, density, seed, res):
+    # the one-transform field of a user's region: in free space the grid SDF's own rule (what the
+    # verification's pre-test reads as a lower bound), inside obstacles negative, at least half a cell deep,
+    # and within a cell of the two-transform depth
+    from optimizer.field import region_sdf
+
+    occ = np.random.default_rng(seed).random((h, w)) < density
+    exact = OccupancyGrid(occ, res).sdf
+    got = region_sdf(occ, res)
+    assert got.shape == exact.shape
+    np.testing.assert_allclose(got[~occ], exact[~occ], rtol=0, atol=1e-12)
+    assert np.all(got[occ] <= -0.5 * res + 1e-12)
+    assert np.all(np.abs(got[occ] - exact[occ]) <= res + 1e-12)
+    # 1-Lipschitz between 4-neighbours, across the boundary too (the optimizer's field has no jumps)
+    assert np.all(np.abs(np.diff(got, axis=0)) <= res + 1e-12)
+    assert np.all(np.abs(np.diff(got, axis=1)) <= res + 1e-12)
+
+
+def test_region_sdf_of_a_full_region_is_deep_inside():
+    from optimizer.field import region_sdf
+
+    assert np.all(region_sdf(np.ones((5, 7), dtype=bool), 0.1) <= -0.5)
+
+
+def test_near_field_of_a_user_grid_is_one_transform_and_of_the_window_the_grid_sdf(refiner):
+    # the network's own window keeps the two-transform field (window-frame results unchanged); any other
+    # grid (a user's map, pooled or not) gets optimizer.field.region_sdf, which IPOPT's field then reuses
+    from optimizer.field import pooled_grid, region_sdf
+
+    window = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
+    seed = naive()
+    cfg = refiner.config
+    pooled = pooled_grid(window, refiner.region(window, seed), cfg.grid_shape, cfg.field_spacing)
+    near, own = refiner._near_field(window, pooled)
+    assert own is None
+    np.testing.assert_array_equal(near.coeffs[4:-4, 4:-4], pooled.sdf)
+    user = OccupancyGrid(np.kron(window.occupied, np.ones((4, 4), dtype=bool)), 0.05, window.origin)
+    pooled = pooled_grid(user, refiner.region(user, seed), cfg.grid_shape, cfg.field_spacing)
+    assert pooled.resolution == pytest.approx(0.1)
+    near, own = refiner._near_field(user, pooled)
+    np.testing.assert_array_equal(own, region_sdf(pooled.occupied, pooled.resolution))
+    np.testing.assert_array_equal(near.coeffs[4:-4, 4:-4], own)
+    res = refiner.refine(user, START, GOAL, seed)
+    assert res.solved and check_feasible(res.path, user, refiner.vehicle, START, GOAL).ok
+
+
+def test_pooled_grid_blocks_are_the_any_of_their_cells():
+    from optimizer.field import pooled_grid
+
+    rng = np.random.default_rng(5)
+    grid = OccupancyGrid(rng.random((83, 61)) < 0.05, 0.03, (-1.0, 2.0))
+    pooled = pooled_grid(grid, (-0.5, 0.6, 2.2, 4.1), (256, 256), 0.1)
+    k = int(round(pooled.resolution / grid.resolution))
+    j0 = int(round((pooled.origin[0] - grid.origin[0]) / grid.resolution))
+    i0 = int(round((pooled.origin[1] - grid.origin[1]) / grid.resolution))
+    rows, cols = pooled.shape
+    big = np.ones((rows * k, cols * k), dtype=bool)
+    part = grid.occupied[i0:i0 + rows * k, j0:j0 + cols * k]
+    big[:part.shape[0], :part.shape[1]] = part
+    np.testing.assert_array_equal(pooled.occupied, big.reshape(rows, k, cols, k).any(axis=(1, 3)))

@@ -67,6 +67,35 @@ def test_window_cell_occupied_exactly_when_its_square_overlaps_an_occupied_cell(
                 assert touches, f"cell {a, b} is marked but is {sq.distance(occupied):.3g} m from any obstacle"
 
 
+@st.composite
+def fine_maps(draw):
+    # source cells at most half a window cell: the window's 2 x 2 paths (one row or column of window cells
+    # without the separating-axis test, the separating-axis test only around window-cell corners)
+    res = draw(st.sampled_from([0.02, 0.05, 0.07, 0.1]))
+    n = draw(st.integers(10, 40))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    occ = rng.random((n, n)) < draw(st.floats(0.01, 0.3))
+    return OccupancyGrid(occ, res, (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0))))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid=fine_maps(), fx=st.floats(0.2, 0.8), fy=st.floats(0.2, 0.8), theta=st.floats(-math.pi, math.pi))
+def test_window_on_fine_cells_equals_exact_overlap(grid, fx, fy, theta):
+    x0, x1, y0, y1 = grid.extent
+    start = Pose(x0 + fx * (x1 - x0), y0 + fy * (y1 - y0), theta)
+    size, resolution = 12, 0.2
+    win = grid.local(start, size=size, resolution=resolution, rear=1.0, outside_occupied=False)
+    occupied = _cells(grid)
+    ox, oy = win.origin
+    for a in range(size):
+        for b in range(size):
+            sq = box(ox + b * resolution, oy + a * resolution, ox + (b + 1) * resolution, oy + (a + 1) * resolution)
+            sq = affinity.translate(affinity.rotate(sq, theta, origin=(0, 0), use_radians=True), start.x, start.y)
+            area = sq.intersection(occupied).area
+            assert bool(win.occupied[a, b]) == (area > EPS) or (area <= EPS and sq.distance(occupied) < EPS), \
+                f"cell {a, b}: marked {win.occupied[a, b]}, overlap {area:.3g} m^2"
+
+
 @settings(max_examples=40, deadline=None)
 @given(grid=maps(), data=st.data())
 def test_polygons_overlap_equals_exact_polygon_overlap(grid, data):
