@@ -6,7 +6,11 @@
   cell, or it crosses the boundary of U and so overlaps a *boundary* cell (an occupied cell with a free
   4-neighbour). So: a point test at the window centres, plus a separating-axis test of every boundary
   cell of the crop against the few window cells its bounding box meets. Boundary cells are a small
-  fraction of the crop, which keeps this fast at 0.05 m. The one conservative resampler: the network's
+  fraction of the crop, which keeps this fast at 0.05 m. Source cells of at most half a window cell
+  (user maps at 0.05 and 0.1 m) meet at most 2 x 2 window cells: one cell, or two in a row or column,
+  are set without a separating-axis test (such a square overlaps each with positive area), and the test
+  runs only for squares around a window-cell corner, on flat arrays (about 1.2 ms for a 0.05 m map's
+  window at a slant, where the general (P, n, n) test took 3.5). The one conservative resampler: the network's
   window (``OccupancyGrid.local``) and rotated ROS maps into axis-aligned cells (``from_rotated``).
 * :func:`window_bounds`, :func:`crop_grid` and :func:`window_crop`: the user's own cells under the window (same frame and
   cells), on which refinement and verification work (docs/design.md §11).

@@ -32,7 +32,11 @@ class RefinerConfig:
         the pooled field's conservatism (at most (k - 1) cells of the map, 0.07 m on a 0.05 m map) is
         already under the NLP's ``margin``; 256 x 256 nodes at 0.1 m cover a 25.6 m region, at 0.2 m
         51.2 m (a 0.05 m map then pools 2 x 2 cells, a 0.2 m map keeps its cells), and the
-        result is verified on the native cells anyway.
+        result is verified on the native cells anyway. The field's values come from one Euclidean
+        feature transform on a user's grid (``optimizer.field.region_sdf``: the grid SDF's distances in
+        free space, a depth within a cell inside obstacles; about 1.5 ms for the typical 170 x 170 nodes
+        of a 0.05 m map, where ``OccupancyGrid.sdf``'s two transforms took 3), and from the two of
+        ``OccupancyGrid.sdf`` on the network's own window, whose results are kept as they were.
     Constraints
         ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
         speed are constrained; ``n_kappa_samples``: interior samples of the curvature constraint

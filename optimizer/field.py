@@ -4,7 +4,8 @@ The map enters the compiled problem as parameter data, never as structure: per c
 caller's grid the path can reach is taken in the grid's own frame and axes and its cells merged into
 blocks that fit the compiled node count (:func:`pooled_grid`; nothing is rotated or resampled, and the
 pooled obstacles contain the grid's, so the field never overstates a clearance); its signed distance
-field (``OccupancyGrid.sdf``, + free, - occupied, outside = obstacle) is placed in
+field (+ free, - occupied, outside = obstacle: :func:`region_sdf`, one feature transform, on a user's grid;
+``OccupancyGrid.sdf`` on the network's own window) is placed in
 a fixed-size array padded with the distance outside the map, turned into interpolating cubic
 B-spline coefficients (the values themselves, see :func:`spline_field`), and passed to the solver as a parameter
 vector. Inside the NLP each query point gathers its 4 x 4 coefficients by parametric indexing

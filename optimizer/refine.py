@@ -24,7 +24,9 @@ Constraints
 The map
     the caller's own grid, in its own frame, axes and resolution: nothing is rotated or resampled.
     The field the NLP reads is built per call from the part of the grid under ``region`` (by default
-    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`.
+    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`;
+    its distances by one feature transform (:func:`optimizer.field.region_sdf`), except on the network's
+    own window, see :meth:`Refiner._near_field`.
 Verification (exact, on the grid itself)
     a solution is ``solved`` only if the exact footprint rectangle overlaps no occupied cell of the
     grid and stays on it, at poses at most ``RefinerConfig.verify_spacing`` metres of arc length apart
@@ -98,6 +100,9 @@ _IPOPT_STATUS = {
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
 _VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
+#: [cells] how far the distance to the square of the nearest-centre occupied cell (``OccupancyGrid.sdf``,
+#: ``optimizer.field.region_sdf``) can exceed the distance to the nearest occupied square: (sqrt 2 - 1) / 2
+_SQUARE_SLACK = (math.sqrt(2.0) - 1.0) / 2.0 + 1e-9
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -875,8 +880,11 @@ class Refiner:
         the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
         region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
         in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
-        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz), so
-        a certified pose is one the exact test clears too: this only skips work."""
+        ``d`` keeps at least ``d - half diagonal - _SQUARE_SLACK`` from every obstacle square (the SDF is
+        1-Lipschitz; the slack because a node's value is the distance to the square of the occupied cell with
+        the nearest *centre*, which can exceed the distance to the nearest square by up to (sqrt 2 - 1) / 2
+        cells, as for offsets (0, 7) and (5, 5)), so a certified pose is one the exact test clears too: this
+        only skips work."""
         veh, n = self.vehicle, _VERIFY_DISCS
         length = veh.front + veh.rear + 2.0 * grow
         half = length / (2 * n)
@@ -889,7 +897,7 @@ class Refiner:
         h, w = cover.coeffs.shape
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
         d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
-        return np.all(inside & (d - r * math.sqrt(0.5) > radius + 1e-9), axis=1)
+        return np.all(inside & (d - r * (math.sqrt(0.5) + _SQUARE_SLACK) > radius + 1e-9), axis=1)
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
                 cover: SplineField | None = None) -> tuple[float, float | None, float]:

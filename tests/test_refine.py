@@ -364,7 +364,8 @@ def test_near_field_of_a_user_grid_is_one_transform_and_of_the_window_the_grid_s
     near, own = refiner._near_field(user, pooled)
     np.testing.assert_array_equal(own, region_sdf(pooled.occupied, pooled.resolution))
     np.testing.assert_array_equal(near.coeffs[4:-4, 4:-4], own)
-    res = refiner.refine(user, START, GOAL, seed)
+    # the straight seed runs through the box: the whole grid as the region, as on the window above
+    res = refiner.refine(user, START, GOAL, seed, region=user.extent)
     assert res.solved and check_feasible(res.path, user, refiner.vehicle, START, GOAL).ok
 
 
@@ -382,3 +383,28 @@ def test_pooled_grid_blocks_are_the_any_of_their_cells():
     part = grid.occupied[i0:i0 + rows * k, j0:j0 + cols * k]
     big[:part.shape[0], :part.shape[1]] = part
     np.testing.assert_array_equal(pooled.occupied, big.reshape(rows, k, cols, k).any(axis=(1, 3)))
+
+
+def test_pretest_slack_covers_the_nearest_centre_rule():
+    # the field's free-space value is the distance to the square of the nearest-*centre* occupied cell, which
+    # can exceed the distance to the nearest square (offsets (0, 7): 6.5 cells, (5, 5): 6.36 cells); the
+    # verification's pre-test subtracts optimizer.refine._SQUARE_SLACK for it, a bound checked here by brute force
+    from optimizer.field import region_sdf
+    from optimizer.refine import _SQUARE_SLACK
+
+    occ = np.zeros((40, 40), dtype=bool)
+    occ[20, 27] = occ[25, 25] = True
+    assert region_sdf(occ, 1.0)[20, 20] == pytest.approx(6.5)
+    assert 6.5 - math.hypot(4.5, 4.5) <= _SQUARE_SLACK
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(40):
+        occ = rng.random((20, 20)) < rng.uniform(0.005, 0.05)
+        field = region_sdf(occ, 1.0)
+        pad = np.pad(occ, 1, constant_values=True)
+        ii, jj = np.nonzero(pad)
+        for i, j in zip(*np.nonzero(~occ)):
+            dx = np.maximum(np.maximum(jj - (j + 1.5), (j + 1.5) - (jj + 1)), 0.0)
+            dy = np.maximum(np.maximum(ii - (i + 1.5), (i + 1.5) - (ii + 1)), 0.0)
+            worst = max(worst, field[i, j] - float(np.min(np.hypot(dx, dy))))
+    assert 0.0 < worst <= _SQUARE_SLACK
