@@ -364,7 +364,9 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     u, v = u - j0, v - i0
     block = int(round(_BLOCK / r))
     todo = np.arange(k)
-    if block > 1 and k > 8:
+    if block > 1 and (k > 8 or v.max() - v.min() > _ONE_ROWS):
+        # (also one large footprint on a fine grid, as a planner's end pose on a 0.05 m map: the cells only
+        # where a block is occupied)
         todo = np.flatnonzero(_scan(block_any(crop, block), u / block, v / block))
         if todo.size == 0:
             return out

@@ -86,6 +86,16 @@ class OccupancyGrid:
         object.__setattr__(self, "origin", (float(origin[0]), float(origin[1])))
 
     # ----------------------------------------------------------------- constructors
+    def cells(self, i0: int, i1: int, j0: int, j1: int) -> "OccupancyGrid":
+        """Rows ``i0:i1`` and columns ``j0:j1`` (in range, at least 2 x 2) as a grid in the same frame, sharing
+        this grid's read-only array instead of copying it (a crop of a 0.05 m map under the planner's window
+        is about 0.5 M cells, copied on every plan otherwise); nothing is validated again."""
+        crop = object.__new__(type(self))
+        object.__setattr__(crop, "occupied", self.occupied[i0:i1, j0:j1])
+        object.__setattr__(crop, "resolution", self.resolution)
+        object.__setattr__(crop, "origin", (self.origin[0] + j0 * self.resolution, self.origin[1] + i0 * self.resolution))
+        return crop
+
     @classmethod
     def empty(cls, shape: tuple[int, int] = (LOCAL_SIZE, LOCAL_SIZE), resolution: float = LOCAL_RESOLUTION,
               origin: tuple[float, float] = LOCAL_ORIGIN) -> "OccupancyGrid":

@@ -50,13 +50,15 @@ def window_occupancy(grid, start: Pose, size: int | tuple[int, int], resolution:
     # centres: point test
     mx = wx0 + (np.arange(nx) + 0.5) * resolution
     my = mx - wx0 + wy0 if ny == nx else wy0 + (np.arange(ny) + 0.5) * resolution
-    gu = np.floor(((start.x - gox + c * mx) / r)[None, :] - (s * my / r)[:, None]).astype(np.int64)
-    gv = np.floor(((start.y - goy + s * mx) / r)[None, :] + (c * my / r)[:, None]).astype(np.int64)
-    if 0 <= gu.min() and gu.max() < w and 0 <= gv.min() and gv.max() < h:  # every centre on the map
-        gv *= w
-        gv += gu
-        occ = grid.occupied.ravel().take(gv)
+    col = np.floor(((start.x - gox + c * mx) / r)[None, :] - (s * my / r)[:, None])  # the centres' cells
+    row = np.floor(((start.y - goy + s * mx) / r)[None, :] + (c * my / r)[:, None])
+    if cu.min() >= 0 and cu.max() <= w and cv.min() >= 0 and cv.max() <= h and grid.occupied.flags.c_contiguous:
+        # the window on the map: every centre (half a window cell inside it) in a cell; one flat gather
+        row *= w
+        row += col
+        occ = grid.occupied.ravel().take(row.astype(np.int64))
     else:
+        gu, gv = col.astype(np.int64), row.astype(np.int64)
         inside = (gu >= 0) & (gu < w) & (gv >= 0) & (gv < h)
         occ = np.full((ny, nx), bool(outside_occupied))
         occ[inside] = grid.occupied[gv[inside], gu[inside]]
@@ -183,7 +185,7 @@ def crop_grid(grid, bounds: tuple[float, float, float, float]):
         return grid
     i1, j1 = min(max(i1, i0 + 2), h), min(max(j1, j0 + 2), w)
     i0, j0 = max(min(i0, i1 - 2), 0), max(min(j0, j1 - 2), 0)
-    return type(grid)(grid.occupied[i0:i1, j0:j1], r, (grid.origin[0] + j0 * r, grid.origin[1] + i0 * r))
+    return grid.cells(i0, i1, j0, j1)
 
 
 def window_crop(grid, start: Pose):

@@ -208,3 +208,18 @@ def test_rectangle_collides_is_exact_against_cells():
     assert g.rectangle_collides(rect(5.2 + off, 0.2 + off, 0.3, 0.3, math.pi / 4))
     assert g.rectangle_collides(rect(5.25, 0.25, 0.1, 0.1, math.pi / 4))
     assert g.rectangle_collides(rect(-1.3, 0.0, 0.5, 0.5))  # leaves the map
+
+
+def test_cells_share_the_read_only_array_in_the_same_frame():
+    rng = np.random.default_rng(2)
+    g = OccupancyGrid(rng.random((30, 40)) < 0.3, 0.05, (1.0, -2.0))
+    sub = g.cells(3, 17, 5, 29)
+    assert sub.shape == (14, 24) and sub.resolution == g.resolution
+    assert sub.origin == pytest.approx((1.0 + 5 * 0.05, -2.0 + 3 * 0.05))
+    assert np.shares_memory(sub.occupied, g.occupied) and not sub.occupied.flags.writeable
+    np.testing.assert_array_equal(sub.occupied, g.occupied[3:17, 5:29])
+    pts = sub.cell_centres(*np.nonzero(np.ones(sub.shape, dtype=bool)))
+    np.testing.assert_array_equal(sub.occupied_at(pts), g.occupied_at(pts))
+    np.testing.assert_allclose(sub.sdf, OccupancyGrid(np.array(sub.occupied), 0.05, sub.origin).sdf)
+    with pytest.raises(ValueError):
+        sub.occupied[0, 0] = True
