@@ -234,3 +234,36 @@ def test_goal_before_a_wall_beside_a_parked_car_never_succeeds_with_a_corner_in_
         assert check_feasible(refined.path, grid, vehicle, start, goal).ok
         assert not _corners_inside(refined.path.sample_dense(0.02).poses, vehicle, *car)
     assert any(r.ok for r in results) or refined.solved  # the problem is feasible: something must solve it
+
+
+def test_end_pose_checks_certified_by_the_window_agree_with_the_exact_test(planner):
+    # prepare() clears an end footprint by the conservative window where it can and tests the user's cells
+    # only for the rest: the verdict (PoseError or not) is the exact test's on every pose, near boxes too
+    from nnwarmstart.errors import GoalError, PoseError
+    from nnwarmstart.planning import prepare
+    from nnwarmstart.raster import window_crop
+
+    rng = np.random.default_rng(4)
+    grid = OccupancyGrid.empty((800, 800), 0.05, (0.0, 0.0))
+    for _ in range(40):
+        x, y = rng.uniform(2.0, 38.0, 2)
+        grid = grid.with_box(x, x + rng.uniform(0.05, 2.0), y, y + rng.uniform(0.05, 2.0))
+    start = Pose(20.0, 20.0, float(rng.uniform(-math.pi, math.pi)))
+    while grid.rectangle_collides(planner.vehicle.corners(start.as_array())):
+        start = Pose(float(rng.uniform(12.0, 28.0)), float(rng.uniform(12.0, 28.0)), start.theta)
+    crop = window_crop(grid, start)
+    verdicts = set()
+    for _ in range(150):
+        d, a, th = rng.uniform(4.0, 20.0), rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 1.0)
+        goal = Pose(start.x + d * math.cos(start.theta + a), start.y + d * math.sin(start.theta + a), start.theta + th)
+        exact = crop.rectangle_collides(planner.vehicle.corners(goal.as_array()))
+        try:
+            prepare(grid, start, goal, planner.vehicle, planner.options)
+            raised = False
+        except GoalError:
+            continue
+        except PoseError:
+            raised = True
+        assert raised == exact
+        verdicts.add(exact)
+    assert verdicts == {True, False}

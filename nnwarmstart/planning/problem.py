@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..bspline import local_goal
+from ..collision import CONTACT_TOLERANCE, rectangle_collides
 from ..errors import GoalError, InputError, PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, as_pose
@@ -74,12 +75,19 @@ def prepare(grid: Any, start: Any, goal: Any, vehicle: Vehicle, options: Planner
     # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
     # on ``grid``, and nothing here scans the whole map
     crop = window_crop(grid, start)
+    at_origin = start.x == 0.0 and start.y == 0.0 and start.theta == 0.0
+    local = grid if at_origin and is_local_window(grid) else grid.local(start)
     if options.check_endpoints:
-        for name, pose in (("start", start), ("goal", goal)):
+        for name, pose, here in (("start", start, (0.0, 0.0, 0.0)), ("goal", goal, (g.x, g.y, g.theta))):
+            # the window is conservative (its occupied cells cover the user's, off-map included): a footprint
+            # clear of them, grown by a further CONTACT_TOLERANCE (far beyond the window's 1e-9-cell rounding
+            # band), is clear on the user's cells; the exact test on the crop only for the others (on a
+            # 0.05 m map it costs about 0.4 ms a footprint, and about 19 in 20 end poses are certified here)
+            if local is not crop and not rectangle_collides(local, vehicle.corners(np.array(here)),
+                                                             2.0 * CONTACT_TOLERANCE):
+                continue
             corners = vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
             if crop.rectangle_collides(corners):
                 where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                 raise PoseError(f"{name} footprint {where}")
-    at_origin = start.x == 0.0 and start.y == 0.0 and start.theta == 0.0
-    local = grid if at_origin and is_local_window(grid) else grid.local(start)
     return Problem(grid, start, goal, local, g, crop, (time.thread_time() - t0) * 1e3)
