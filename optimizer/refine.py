@@ -604,9 +604,21 @@ class Refiner:
     def field(self, grid: OccupancyGrid, region: tuple[float, float, float, float]) -> SplineField:
         """The smooth SDF the NLP sees: of ``grid`` under ``region`` ``(xmin, xmax, ymin, ymax)`` [m], in the
         grid's frame and axes, its nodes ``RefinerConfig.field_spacing`` or more apart (see
-        :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``."""
+        :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``; its distances by
+        :func:`optimizer.field.region_sdf`, or ``OccupancyGrid.sdf`` on the network's own window."""
         cfg = self.config
-        return spline_field(pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing), cfg.grid_shape, cfg.pad_cells)
+        pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
+        return self._ipopt_field(pooled, None if is_local_window(grid) else region_sdf(pooled.occupied, pooled.resolution))
+
+    def _ipopt_field(self, pooled: OccupancyGrid, own_sdf: np.ndarray | None) -> SplineField:
+        """IPOPT's field on the compiled ``grid_shape``: of ``pooled.sdf`` (the network's own window), or of
+        the region's SDF ``own_sdf`` that the SQP's field was built from (:meth:`_near_field`)."""
+        cfg = self.config
+        if own_sdf is None:
+            return spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        coeffs, corner = padded_values(own_sdf, pooled.origin, pooled.resolution, cfg.grid_shape, cfg.pad_cells)
+        coeffs.setflags(write=False)
+        return SplineField(coeffs, corner, pooled.resolution)
 
     def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
         """The default field region: the bounding box of ``seed``'s disc cover widened by
@@ -728,12 +740,7 @@ class Refiner:
             if out.status == "time_limit":
                 return done
             start_x = out.x if np.all(np.isfinite(out.x)) else x0
-        if own_sdf is None:
-            field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
-        else:  # IPOPT's field from the region's SDF the SQP used, not a second one
-            coeffs, corner = padded_values(own_sdf, pooled.origin, res, cfg.grid_shape, cfg.pad_cells)
-            coeffs.setflags(write=False)
-            field = SplineField(coeffs, corner, res)
+        field = self._ipopt_field(pooled, own_sdf)  # from the region's SDF the SQP used, not a second one
         ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])

@@ -364,6 +364,9 @@ def test_near_field_of_a_user_grid_is_one_transform_and_of_the_window_the_grid_s
     near, own = refiner._near_field(user, pooled)
     np.testing.assert_array_equal(own, region_sdf(pooled.occupied, pooled.resolution))
     np.testing.assert_array_equal(near.coeffs[4:-4, 4:-4], own)
+    ipopt = refiner.field(user, refiner.region(user, seed))  # the public field: IPOPT's, from the same values
+    pad, (h, w) = cfg.pad_cells, own.shape
+    np.testing.assert_array_equal(ipopt.coeffs[pad:pad + h, pad:pad + w], own)
     # the straight seed runs through the box: the whole grid as the region, as on the window above
     res = refiner.refine(user, START, GOAL, seed, region=user.extent)
     assert res.solved and check_feasible(res.path, user, refiner.vehicle, START, GOAL).ok
