@@ -4,7 +4,8 @@ The map enters the compiled problem as parameter data, never as structure: per c
 caller's grid the path can reach is taken in the grid's own frame and axes and its cells merged into
 blocks that fit the compiled node count (:func:`pooled_grid`; nothing is rotated or resampled, and the
 pooled obstacles contain the grid's, so the field never overstates a clearance); its signed distance
-field (``OccupancyGrid.sdf``, + free, - occupied, outside = obstacle) is placed in
+field (+ free, - occupied, outside = obstacle: :func:`region_sdf`, one feature transform, on a user's grid;
+``OccupancyGrid.sdf`` on the network's own window) is placed in
 a fixed-size array padded with the distance outside the map, turned into interpolating cubic
 B-spline coefficients (the values themselves, see :func:`spline_field`), and passed to the solver as a parameter
 vector. Inside the NLP each query point gathers its 4 x 4 coefficients by parametric indexing
@@ -24,8 +25,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.ndimage import map_coordinates, spline_filter
+from scipy.ndimage import distance_transform_edt, map_coordinates, spline_filter
 
+from nnwarmstart.collision import block_any
 from nnwarmstart.errors import ShapeError, as_float_array
 from nnwarmstart.grid import OccupancyGrid
 
@@ -224,5 +226,54 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     occ = np.ones((rows * k, cols * k), dtype=bool)
     occ[:i1 - i0, :j1 - j0] = grid.occupied[i0:i1, j0:j1]
     if k > 1:
-        occ = occ.reshape(rows, k, cols, k).any(axis=(1, 3))
+        occ = block_any(occ, k)
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
+
+
+def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """A signed distance field [m] (h, w) of the occupancy ``occupied`` (h, w) of cells of ``resolution``
+    [m], beyond which everything counts as occupied, from one Euclidean feature transform instead of the two
+    of ``OccupancyGrid.sdf`` (the refiner's field on a pooled region of a fine map, where those two were
+    the largest cost of a world-frame call after the network).
+
+    The transform's targets are the *boundary* cells: occupied cells with a free 4-neighbour. A free cell's
+    nearest occupied cell by centre is always a boundary cell (an interior one has a neighbour one step
+    closer), so in free space this is ``OccupancyGrid.sdf``'s rule: the distance from the cell centre to the
+    square of the nearest occupied cell by centre (the same value, up to which of several equally near
+    centres the transform picks); it is what the certified-clear pre-test of the verification relies on.
+    Inside obstacles it is ``-(d + 1/2)`` cells, ``d`` the centre distance to the nearest boundary cell:
+    ``-1/2`` cell on the boundary as in ``OccupancyGrid.sdf``, and for deeper cells the depth to within a
+    cell (it only steers the optimizer out of obstacles; nothing certifies with negative values). So the
+    field is 1-Lipschitz in cells across the boundary, as the two-transform field is."""
+    h, w = occupied.shape
+    occ = np.pad(occupied, 2, constant_values=True)
+    # boundary cells of the map padded by one ring of obstacle (the outer ring here only supplies neighbours)
+    edge = occ[1:-1, 1:-1].copy()
+    full = occ[:-2, 1:-1] & occ[2:, 1:-1]
+    full &= occ[1:-1, :-2]
+    full &= occ[1:-1, 2:]
+    edge &= ~full
+    if not edge.any():  # no free cell: everything is deep inside
+        return np.full((h, w), -float(max(h, w) + 2) * resolution)
+    ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
+    di = np.abs(ii[1:-1, 1:-1] - np.arange(1, h + 1, dtype=ii.dtype)[:, None])   # [cells], integers
+    dj = np.abs(jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :])
+    # in integers: the centre distance squared (inside) and twice the distance to the square, squared (outside:
+    # max(d - 1/2, 0) = max(2 d - 1, 0) / 2), so only the square roots are in floats
+    np.multiply(di, di, out=ii[1:-1, 1:-1])
+    ii[1:-1, 1:-1] += dj * dj
+    np.multiply(di, 2, out=di)
+    di -= 1
+    np.maximum(di, 0, out=di)
+    np.multiply(dj, 2, out=dj)
+    dj -= 1
+    np.maximum(dj, 0, out=dj)
+    di *= di
+    dj *= dj
+    di += dj
+    field = np.sqrt(np.where(occupied, ii[1:-1, 1:-1], di), dtype=np.float64)
+    np.multiply(field, 0.5, out=field, where=~occupied)
+    field[occupied] += 0.5
+    np.negative(field, out=field, where=occupied)
+    field *= resolution
+    return field

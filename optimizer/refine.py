@@ -24,7 +24,9 @@ Constraints
 The map
     the caller's own grid, in its own frame, axes and resolution: nothing is rotated or resampled.
     The field the NLP reads is built per call from the part of the grid under ``region`` (by default
-    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`.
+    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`;
+    its distances by one feature transform (:func:`optimizer.field.region_sdf`), except on the network's
+    own window, see :meth:`Refiner._near_field`.
 Verification (exact, on the grid itself)
     a solution is ``solved`` only if the exact footprint rectangle overlaps no occupied cell of the
     grid and stays on it, at poses at most ``RefinerConfig.verify_spacing`` metres of arc length apart
@@ -74,12 +76,12 @@ from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature,
 from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
-from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.grid import OccupancyGrid, is_local_window
 from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
+from .field import SplineField, gather, padded_values, patch_values, pooled_grid, region_sdf, spline_field
 from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
@@ -98,6 +100,9 @@ _IPOPT_STATUS = {
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
 _VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
+#: [cells] how far the distance to the square of the nearest-centre occupied cell (``OccupancyGrid.sdf``,
+#: ``optimizer.field.region_sdf``) can exceed the distance to the nearest occupied square: (sqrt 2 - 1) / 2
+_SQUARE_SLACK = (math.sqrt(2.0) - 1.0) / 2.0 + 1e-9
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -599,9 +604,21 @@ class Refiner:
     def field(self, grid: OccupancyGrid, region: tuple[float, float, float, float]) -> SplineField:
         """The smooth SDF the NLP sees: of ``grid`` under ``region`` ``(xmin, xmax, ymin, ymax)`` [m], in the
         grid's frame and axes, its nodes ``RefinerConfig.field_spacing`` or more apart (see
-        :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``."""
+        :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``; its distances by
+        :func:`optimizer.field.region_sdf`, or ``OccupancyGrid.sdf`` on the network's own window."""
         cfg = self.config
-        return spline_field(pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing), cfg.grid_shape, cfg.pad_cells)
+        pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
+        return self._ipopt_field(pooled, None if is_local_window(grid) else region_sdf(pooled.occupied, pooled.resolution))
+
+    def _ipopt_field(self, pooled: OccupancyGrid, own_sdf: np.ndarray | None) -> SplineField:
+        """IPOPT's field on the compiled ``grid_shape``: of ``pooled.sdf`` (the network's own window), or of
+        the region's SDF ``own_sdf`` that the SQP's field was built from (:meth:`_near_field`)."""
+        cfg = self.config
+        if own_sdf is None:
+            return spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        coeffs, corner = padded_values(own_sdf, pooled.origin, pooled.resolution, cfg.grid_shape, cfg.pad_cells)
+        coeffs.setflags(write=False)
+        return SplineField(coeffs, corner, pooled.resolution)
 
     def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
         """The default field region: the bounding box of ``seed``'s disc cover widened by
@@ -686,7 +703,7 @@ class Refiner:
             if not (region[0] < region[1] and region[2] < region[3]):
                 raise InputError(f"region must be (xmin, xmax, ymin, ymax) with xmin < xmax and ymin < ymax, got {region}")
         pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
-        near = self._near_field(grid, pooled)
+        near, own_sdf = self._near_field(grid, pooled)
         cp_seed = seed.insert_knots(cfg.extra_knots).control_points
         x0 = self._initial(cp_seed, start, goal)
         l0 = max(self.seed_length(cp_seed), 1e-3)
@@ -723,7 +740,7 @@ class Refiner:
             if out.status == "time_limit":
                 return done
             start_x = out.x if np.all(np.isfinite(out.x)) else x0
-        field = spline_field(pooled, cfg.grid_shape, cfg.pad_cells)
+        field = self._ipopt_field(pooled, own_sdf)  # from the region's SDF the SQP used, not a second one
         ps = np.concatenate([small, x0, np.zeros(cfg.n_discs * cfg.n_samples)])
         nk = self.n_w - nx - 4 * cfg.n_samples
         z_lo = np.concatenate([np.tile([ox, oy, -np.inf, -np.inf], cfg.n_samples), np.full(nk, -np.inf)])
@@ -784,25 +801,31 @@ class Refiner:
         return RefineResult(path, status, run.iterations, run.solve_ms, total_ms, clearance_violation,
                             curvature_violation, run.objective, run.solver_status, seed, first_collision)
 
-    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> SplineField:
+    def _near_field(self, grid: OccupancyGrid, pooled: OccupancyGrid) -> tuple[SplineField, np.ndarray | None]:
         """The SQP's field: the region's SDF in its own nodes plus ``_SQP_PAD``, as spline coefficients that
-        are the SDF values themselves (``spline_field``'s quasi-interpolant). When the region keeps the
-        grid's cells and the grid's SDF is already computed (the network's input needs it when the grid is
-        the local window), its cells are taken from there: the distances to the whole grid's obstacles and
-        edges, never below the region's own; else the pooled region's SDF."""
+        are the SDF values themselves (``spline_field``'s quasi-interpolant), and the region's own SDF when
+        it was computed here (None otherwise). When the region keeps the grid's cells and the grid's SDF is
+        already computed (the network's input needs it when the grid is the local window), its cells are
+        taken from there: the distances to the whole grid's obstacles and edges, never below the region's
+        own. Else, on the network's own window (the paper's frame), the region's ``OccupancyGrid.sdf``; on
+        any other grid (a user's map: a crop, often pooled) the region's field by one feature transform
+        (:func:`optimizer.field.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a depth within
+        a cell inside obstacles), in half the time of the two transforms of ``pooled.sdf``."""
         res = pooled.resolution
-        sdf = None
+        sdf = own = None
         if res == grid.resolution and "sdf" in grid.__dict__:
             j0 = int(round((pooled.origin[0] - grid.origin[0]) / res))
             i0 = int(round((pooled.origin[1] - grid.origin[1]) / res))
             rows, cols = pooled.shape
             if i0 >= 0 and j0 >= 0 and i0 + rows <= grid.height and j0 + cols <= grid.width:
                 sdf = grid.sdf[i0:i0 + rows, j0:j0 + cols]
-        if sdf is None:
-            sdf = pooled.sdf
+        if sdf is None and is_local_window(grid):
+            sdf = pooled.sdf  # the network's own window: the two-transform field its results were measured with
+        elif sdf is None:
+            sdf = own = region_sdf(pooled.occupied, res)
         values, origin = padded_values(sdf, pooled.origin, res, sdf.shape, _SQP_PAD)
         values.setflags(write=False)
-        return SplineField(values, origin, res)
+        return SplineField(values, origin, res), own
 
     def _allowance(self, xy: np.ndarray, start: Pose, goal: Pose, end_clear: np.ndarray,
                    growth: np.ndarray) -> np.ndarray:
@@ -864,8 +887,11 @@ class Refiner:
         the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
         region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
         in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
-        ``d`` keeps at least ``d - half diagonal`` from every obstacle square (the SDF is 1-Lipschitz), so
-        a certified pose is one the exact test clears too: this only skips work."""
+        ``d`` keeps at least ``d - half diagonal - _SQUARE_SLACK`` from every obstacle square (the SDF is
+        1-Lipschitz; the slack because a node's value is the distance to the square of the occupied cell with
+        the nearest *centre*, which can exceed the distance to the nearest square by up to (sqrt 2 - 1) / 2
+        cells, as for offsets (0, 7) and (5, 5)), so a certified pose is one the exact test clears too: this
+        only skips work."""
         veh, n = self.vehicle, _VERIFY_DISCS
         length = veh.front + veh.rear + 2.0 * grow
         half = length / (2 * n)
@@ -878,7 +904,7 @@ class Refiner:
         h, w = cover.coeffs.shape
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
         d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
-        return np.all(inside & (d - r * math.sqrt(0.5) > radius + 1e-9), axis=1)
+        return np.all(inside & (d - r * (math.sqrt(0.5) + _SQUARE_SLACK) > radius + 1e-9), axis=1)
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
                 cover: SplineField | None = None) -> tuple[float, float | None, float]:

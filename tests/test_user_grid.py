@@ -67,6 +67,35 @@ def test_window_cell_occupied_exactly_when_its_square_overlaps_an_occupied_cell(
                 assert touches, f"cell {a, b} is marked but is {sq.distance(occupied):.3g} m from any obstacle"
 
 
+@st.composite
+def fine_maps(draw):
+    # source cells at most half a window cell: the window's 2 x 2 paths (one row or column of window cells
+    # without the separating-axis test, the separating-axis test only around window-cell corners)
+    res = draw(st.sampled_from([0.02, 0.05, 0.07, 0.1]))
+    n = draw(st.integers(10, 40))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    occ = rng.random((n, n)) < draw(st.floats(0.01, 0.3))
+    return OccupancyGrid(occ, res, (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0))))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid=fine_maps(), fx=st.floats(0.2, 0.8), fy=st.floats(0.2, 0.8), theta=st.floats(-math.pi, math.pi))
+def test_window_on_fine_cells_equals_exact_overlap(grid, fx, fy, theta):
+    x0, x1, y0, y1 = grid.extent
+    start = Pose(x0 + fx * (x1 - x0), y0 + fy * (y1 - y0), theta)
+    size, resolution = 12, 0.2
+    win = grid.local(start, size=size, resolution=resolution, rear=1.0, outside_occupied=False)
+    occupied = _cells(grid)
+    ox, oy = win.origin
+    for a in range(size):
+        for b in range(size):
+            sq = box(ox + b * resolution, oy + a * resolution, ox + (b + 1) * resolution, oy + (a + 1) * resolution)
+            sq = affinity.translate(affinity.rotate(sq, theta, origin=(0, 0), use_radians=True), start.x, start.y)
+            area = sq.intersection(occupied).area
+            assert bool(win.occupied[a, b]) == (area > EPS) or (area <= EPS and sq.distance(occupied) < EPS), \
+                f"cell {a, b}: marked {win.occupied[a, b]}, overlap {area:.3g} m^2"
+
+
 @settings(max_examples=40, deadline=None)
 @given(grid=maps(), data=st.data())
 def test_polygons_overlap_equals_exact_polygon_overlap(grid, data):
@@ -205,3 +234,36 @@ def test_goal_before_a_wall_beside_a_parked_car_never_succeeds_with_a_corner_in_
         assert check_feasible(refined.path, grid, vehicle, start, goal).ok
         assert not _corners_inside(refined.path.sample_dense(0.02).poses, vehicle, *car)
     assert any(r.ok for r in results) or refined.solved  # the problem is feasible: something must solve it
+
+
+def test_end_pose_checks_certified_by_the_window_agree_with_the_exact_test(planner):
+    # prepare() clears an end footprint by the conservative window where it can and tests the user's cells
+    # only for the rest: the verdict (PoseError or not) is the exact test's on every pose, near boxes too
+    from nnwarmstart.errors import GoalError, PoseError
+    from nnwarmstart.planning import prepare
+    from nnwarmstart.raster import window_crop
+
+    rng = np.random.default_rng(4)
+    grid = OccupancyGrid.empty((800, 800), 0.05, (0.0, 0.0))
+    for _ in range(40):
+        x, y = rng.uniform(2.0, 38.0, 2)
+        grid = grid.with_box(x, x + rng.uniform(0.05, 2.0), y, y + rng.uniform(0.05, 2.0))
+    start = Pose(20.0, 20.0, float(rng.uniform(-math.pi, math.pi)))
+    while grid.rectangle_collides(planner.vehicle.corners(start.as_array())):
+        start = Pose(float(rng.uniform(12.0, 28.0)), float(rng.uniform(12.0, 28.0)), start.theta)
+    crop = window_crop(grid, start)
+    verdicts = set()
+    for _ in range(150):
+        d, a, th = rng.uniform(4.0, 20.0), rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 1.0)
+        goal = Pose(start.x + d * math.cos(start.theta + a), start.y + d * math.sin(start.theta + a), start.theta + th)
+        exact = crop.rectangle_collides(planner.vehicle.corners(goal.as_array()))
+        try:
+            prepare(grid, start, goal, planner.vehicle, planner.options)
+            raised = False
+        except GoalError:
+            continue
+        except PoseError:
+            raised = True
+        assert raised == exact
+        verdicts.add(exact)
+    assert verdicts == {True, False}
