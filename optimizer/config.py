@@ -24,8 +24,22 @@ class RefinerConfig:
         ``grid_shape``: (rows, columns) of nodes of the NLP's distance field (compiled; the map is
         parameter data); ``pad_cells``: nodes of outside-the-field distance around it.
     The field (see ``optimizer.field.pooled_grid``)
-        is built per call from the caller's own grid, in its frame and axes, over the region the seed can
-        reach: the seed's disc cover widened by ``field_slack`` [m]. Its nodes are whole blocks of the
+        is built per call from the caller's own grid, in its frame and axes, over the band the path can
+        reach: the bounding box of the seed's disc cover widened by ``user_field_slack`` [m] on a user's grid
+        and by ``field_slack`` [m] on the network's own window (there the field is a slice of the SDF the
+        network's input already has, so a smaller band saves nothing, and the window-frame results stay as
+        measured). Beyond the band the field is obstacle (``region_sdf`` and the padding count everything
+        outside as occupied), so it pushes the optimizer back: a disc can move ``slack - margin`` outward
+        before that wall binds, and whatever the optimizer does, ``solved`` needs the exact verification on
+        the user's cells. Why 1 m on a user's grid: on network seeds (the first two hypotheses, solved
+        results) refined paths stayed within 0.56 m of their seed on the 0.05 m world test split (n = 100;
+        p99 0.49 m) and within 0.72 m on the ``hard`` split (n = 150; p99 0.27 m), and the disc cover's
+        bounding box grew by at most 0.45 m; slacks of 2, 1.5, 1 and 0.75 m gave the same verdict on every
+        problem of the 0.05 m world split, 1 and 2 m on the 0.1 m one and on the hard split, and 1 m cuts
+        the region's median area from 260 to 201 m^2 (the refinement's median by about 15 % at 0.05 m).
+        Why a box and not the band's own shape: the field's cost is the feature transform, linear in the
+        array's cells whatever is masked, and tiles along the path would overlap (the band's width, about
+        5 m, dominates a 10-15 m path), so a mask saves nothing and tiles cost more. Its nodes are whole blocks of the
         grid's cells, the smallest block at least ``field_spacing`` [m] wide that fits the region into
         ``grid_shape``. Why these numbers: IPOPT's cost per field lookup does not depend on the node
         count, but the distance transform does (about 2 ms per 128 x 128 nodes here), and below 0.1 m
@@ -34,8 +48,8 @@ class RefinerConfig:
         51.2 m (a 0.05 m map then pools 2 x 2 cells, a 0.2 m map keeps its cells), and the
         result is verified on the native cells anyway. The field's values come from one Euclidean
         feature transform on a user's grid (``optimizer.field.region_sdf``: the grid SDF's distances in
-        free space, a depth within a cell inside obstacles; about 1.5 ms for the typical 170 x 170 nodes
-        of a 0.05 m map, where ``OccupancyGrid.sdf``'s two transforms took 3), and from the two of
+        free space, a depth within a cell inside obstacles; about 1.1 ms for 170 x 170 nodes under load,
+        where ``OccupancyGrid.sdf``'s two transforms took 3), and from the two of
         ``OccupancyGrid.sdf`` on the network's own window, whose results are kept as they were.
     Constraints
         ``n_samples``: interior parameter samples (uniform in t) at which the footprint discs and the
@@ -115,6 +129,7 @@ class RefinerConfig:
     pad_cells: int = 16
     field_spacing: float = 0.1
     field_slack: float = 2.0
+    user_field_slack: float = 1.0
     n_samples: int = 24
     n_kappa_samples: int = 48
     lift_curvature: bool = False
@@ -174,7 +189,7 @@ class RefinerConfig:
             if f.type == "float":
                 v = check_finite_scalar(getattr(self, f.name), f"RefinerConfig.{f.name}")
                 object.__setattr__(self, f.name, v)
-        for name in ("margin", "field_slack", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth",
+        for name in ("margin", "field_slack", "user_field_slack", "end_relax_length", "softmin_beta", "w_jerk", "w_smooth",
                      "w_curvature", "w_length", "w_seed"):
             if getattr(self, name) < 0:
                 raise InputError(f"RefinerConfig.{name} must be >= 0, got {getattr(self, name)}")

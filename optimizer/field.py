@@ -19,6 +19,7 @@ clamped point: the SDF is 1-Lipschitz, so this extension never overstates the cl
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -83,7 +84,14 @@ def padded_values(sdf: np.ndarray, origin: tuple[float, float], resolution: floa
     x0, x1, y0, y1 = origin[0], origin[0] + w * res, origin[1], origin[1] + h * res
     dx = np.maximum(np.maximum(x0 - xs, xs - x1), 0.0)
     dy = np.maximum(np.maximum(y0 - ys, ys - y1), 0.0)
-    values = -np.hypot(dy[:, None], dx[None, :])
+    # only the frame around the SDF is computed: beside it one of dx, dy is 0 (centres of its rows and
+    # columns lie inside the rectangle), and hypot(d, 0) = d exactly
+    values = np.empty((hp, wp))
+    values[:pad] = np.hypot(dy[:pad, None], dx[None, :])
+    values[pad + h:] = np.hypot(dy[pad + h:, None], dx[None, :])
+    values[pad:pad + h, :pad] = dx[:pad]
+    values[pad:pad + h, pad + w:] = dx[pad + w:]
+    np.negative(values, out=values)
     values[pad:pad + h, pad:pad + w] = sdf
     return values, (ox, oy)
 
@@ -230,6 +238,28 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
 
 
+@functools.lru_cache(maxsize=8)
+def _offset_table(size: int, resolution: float) -> np.ndarray:
+    """:func:`region_sdf`'s values [m] for every offset ``(di, dj)`` [cells] in ``[0, size)^2`` from a cell to the
+    transform's target, flattened: entry ``di * size + dj`` for a free cell (the distance to the target's square,
+    ``sqrt(max(2 di - 1, 0)^2 + max(2 dj - 1, 0)^2) / 2`` cells), entry ``size^2 + di * size + dj`` for an
+    occupied one (``-(sqrt(di^2 + dj^2) + 1/2)`` cells). Computed once per size and resolution (read-only):
+    one gather per call instead of a dozen passes over the region."""
+    d = np.arange(size, dtype=np.int64)
+    centre = d[:, None] * d[:, None] + d[None, :] * d[None, :]
+    half = np.maximum(2 * d - 1, 0)
+    square = half[:, None] * half[:, None] + half[None, :] * half[None, :]
+    free = np.sqrt(square, dtype=np.float64)
+    free *= 0.5
+    inside = np.sqrt(centre, dtype=np.float64)
+    inside += 0.5
+    np.negative(inside, out=inside)
+    table = np.concatenate([free.ravel(), inside.ravel()])
+    table *= resolution
+    table.setflags(write=False)
+    return table
+
+
 def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
     """A signed distance field [m] (h, w) of the occupancy ``occupied`` (h, w) of cells of ``resolution``
     [m], beyond which everything counts as occupied, from one Euclidean feature transform instead of the two
@@ -244,9 +274,11 @@ def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
     Inside obstacles it is ``-(d + 1/2)`` cells, ``d`` the centre distance to the nearest boundary cell:
     ``-1/2`` cell on the boundary as in ``OccupancyGrid.sdf``, and for deeper cells the depth to within a
     cell (it only steers the optimizer out of obstacles; nothing certifies with negative values). So the
-    field is 1-Lipschitz in cells across the boundary, as the two-transform field is."""
+    field is 1-Lipschitz in cells across the boundary, as the two-transform field is. The values for each
+    integer offset to the target come from a table (:func:`_offset_table`, one gather)."""
     h, w = occupied.shape
-    occ = np.pad(occupied, 2, constant_values=True)
+    occ = np.ones((h + 4, w + 4), dtype=bool)
+    occ[2:-2, 2:-2] = occupied
     # boundary cells of the map padded by one ring of obstacle (the outer ring here only supplies neighbours)
     edge = occ[1:-1, 1:-1].copy()
     full = occ[:-2, 1:-1] & occ[2:, 1:-1]
@@ -256,24 +288,12 @@ def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
     if not edge.any():  # no free cell: everything is deep inside
         return np.full((h, w), -float(max(h, w) + 2) * resolution)
     ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
-    di = np.abs(ii[1:-1, 1:-1] - np.arange(1, h + 1, dtype=ii.dtype)[:, None])   # [cells], integers
-    dj = np.abs(jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :])
-    # in integers: the centre distance squared (inside) and twice the distance to the square, squared (outside:
-    # max(d - 1/2, 0) = max(2 d - 1, 0) / 2), so only the square roots are in floats
-    np.multiply(di, di, out=ii[1:-1, 1:-1])
-    ii[1:-1, 1:-1] += dj * dj
-    np.multiply(di, 2, out=di)
-    di -= 1
-    np.maximum(di, 0, out=di)
-    np.multiply(dj, 2, out=dj)
-    dj -= 1
-    np.maximum(dj, 0, out=dj)
-    di *= di
-    dj *= dj
+    size = -(-(max(h, w) + 1) // 64) * 64  # offsets are at most max(h, w); sizes shared in steps of 64
+    di = ii[1:-1, 1:-1] - np.arange(1, h + 1, dtype=ii.dtype)[:, None]   # [cells], integers
+    np.abs(di, out=di)
+    dj = jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :]
+    np.abs(dj, out=dj)
+    di *= size
     di += dj
-    field = np.sqrt(np.where(occupied, ii[1:-1, 1:-1], di), dtype=np.float64)
-    np.multiply(field, 0.5, out=field, where=~occupied)
-    field[occupied] += 0.5
-    np.negative(field, out=field, where=occupied)
-    field *= resolution
-    return field
+    di += occupied * (size * size)
+    return _offset_table(size, float(resolution)).take(di)

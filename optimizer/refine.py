@@ -24,7 +24,9 @@ Constraints
 The map
     the caller's own grid, in its own frame, axes and resolution: nothing is rotated or resampled.
     The field the NLP reads is built per call from the part of the grid under ``region`` (by default
-    the seed's disc cover plus ``RefinerConfig.field_slack``), see :func:`optimizer.field.pooled_grid`;
+    the seed's band: its disc cover plus ``RefinerConfig.user_field_slack`` on a user's grid,
+    ``field_slack`` on the network's window; beyond it the field is obstacle), see
+    :func:`optimizer.field.pooled_grid`;
     its distances by one feature transform (:func:`optimizer.field.region_sdf`), except on the network's
     own window, see :meth:`Refiner._near_field`.
 Verification (exact, on the grid itself)
@@ -620,16 +622,20 @@ class Refiner:
         coeffs.setflags(write=False)
         return SplineField(coeffs, corner, pooled.resolution)
 
-    def region(self, grid: OccupancyGrid, seed: BSplinePath) -> tuple[float, float, float, float]:
-        """The default field region: the bounding box of ``seed``'s disc cover widened by
-        ``RefinerConfig.field_slack`` [m] on every side, within the grid."""
+    def region(self, grid: OccupancyGrid, seed: BSplinePath,
+               slack: float | None = None) -> tuple[float, float, float, float]:
+        """The default field region: the bounding box of ``seed``'s disc cover widened by ``slack`` [m] on
+        every side, within the grid. By default ``slack`` is ``RefinerConfig.field_slack`` on the network's
+        own window and ``RefinerConfig.user_field_slack`` on any other grid (see there for why)."""
         b = seed.basis(64)  # the 64 uniform parameters of seed.sample(64), positions and headings only
         xy, d1 = b.b0 @ seed.control_points, b.b1 @ seed.control_points
         theta = np.arctan2(d1[:, 1], d1[:, 0])[:, None]
         c, s = np.cos(theta), np.sin(theta)
         bx, by = self._disc_body[:, 0], self._disc_body[:, 1]
         px, py = xy[:, :1] + c * bx - s * by, xy[:, 1:] + s * bx + c * by
-        reach = self.disc_radius + self.config.field_slack
+        if slack is None:
+            slack = self.config.field_slack if is_local_window(grid) else self.config.user_field_slack
+        reach = self.disc_radius + float(slack)
         xmin, xmax, ymin, ymax = grid.extent
         return (max(xmin, float(px.min()) - reach), min(xmax, float(px.max()) + reach),
                 max(ymin, float(py.min()) - reach), min(ymax, float(py.max()) + reach))

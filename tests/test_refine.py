@@ -411,3 +411,52 @@ def test_pretest_slack_covers_the_nearest_centre_rule():
             dy = np.maximum(np.maximum(ii - (i + 1.5), (i + 1.5) - (ii + 1)), 0.0)
             worst = max(worst, field[i, j] - float(np.min(np.hypot(dx, dy))))
     assert 0.0 < worst <= _SQUARE_SLACK
+
+
+def test_band_field_on_user_grids_gives_the_whole_windows_verdicts(refiner):
+    # on a user's grid the field covers the seed's band (disc cover + RefinerConfig.user_field_slack), not the
+    # whole window: on world-frame problems at 0.2 m (the same nodes either way) and seeds near and farther
+    # from the reference, the verdicts agree with the field over the whole crop, and solved paths pass the checker
+    from nnwarmstart.raster import window_crop
+    from nnwarmstart.scenarios import SPLITS, generate
+
+    rng = np.random.default_rng(11)
+    solved = 0
+    for sc in generate(10, SPLITS["test"][0], frame="world", resolution=0.2):
+        crop = window_crop(sc.grid, sc.start)
+        for sigma in (0.0, 0.3):
+            seed = fit_reference(sc.start, sc.goal, sc.reference, 12)
+            if sigma:
+                seed = perturb(seed, sigma, rng)
+            band = refiner.region(crop, seed)
+            assert (band[1] - band[0]) * (band[3] - band[2]) < 0.8 * (crop.extent[1] - crop.extent[0]) ** 2
+            a = refiner.refine(crop, sc.start, sc.goal, seed)
+            b = refiner.refine(crop, sc.start, sc.goal, seed, region=crop.extent)
+            assert (a.solved, a.verified) == (b.solved, b.verified), (sc.category, sigma, a.status, b.status)
+            if a.solved:
+                assert check_feasible(a.path, crop, refiner.vehicle, sc.start, sc.goal).ok
+            solved += a.solved
+    assert solved >= 15
+
+
+@pytest.mark.parametrize("boxed", [False, True])
+def test_a_path_beyond_the_field_region_is_judged_on_the_user_grid(refiner, boxed):
+    # the field counts everything beyond its region as obstacle (it pushes the optimizer back); a region that
+    # misses most of the path leaves the NLP unable to meet its margins, and the exact verification on the
+    # user's own cells decides: on an empty map the seed's straight line is solved, through a box never
+    window = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0) if boxed else OccupancyGrid.empty()
+    user = OccupancyGrid(np.kron(window.occupied, np.ones((4, 4), dtype=bool)), 0.05, window.origin)
+    seed = naive()
+    res = refiner.refine(user, START, GOAL, seed, region=(-2.0, 3.0, -2.0, 2.0))
+    assert res.status in REFINE_STATUSES
+    assert res.solved == res.verified
+    ok = check_feasible(res.path, user, refiner.vehicle, START, GOAL).ok
+    if res.solved:
+        assert ok
+    assert res.solved == (not boxed)
+    # the default band (seed's disc cover + user_field_slack) is too narrow for this detour around the box:
+    # whatever the optimizer does, a solved result is one the checker accepts
+    res = refiner.refine(user, START, GOAL, seed)
+    assert res.solved == res.verified
+    if res.solved:
+        assert check_feasible(res.path, user, refiner.vehicle, START, GOAL).ok
