@@ -26,9 +26,9 @@ class RefinerConfig:
     The field (see ``optimizer.field.pooled_grid``)
         is built per call from the caller's own grid, in its frame and axes, over the band the path can
         reach: the bounding box of the seed's disc cover widened by ``user_field_slack`` [m] on a user's grid
-        and by ``field_slack`` [m] on the network's own window (there the field is a slice of the SDF the
-        network's input already has, so a smaller band saves nothing, and the window-frame results stay as
-        measured). Beyond the band the field is obstacle (``region_sdf`` and the padding count everything
+        and by ``field_slack`` [m] on the network's own window (kept at 2 m so the window-frame results stay
+        as measured: its field has 0.2 m nodes, a quarter of a 0.05 m map's, and 1 m there gave the same
+        verdicts on the hard split, n = 150, and about 2 % of the refinement's time). Beyond the band the field is obstacle (``region_sdf`` and the padding count everything
         outside as occupied), so it pushes the optimizer back: a disc can move ``slack - margin`` outward
         before that wall binds, and whatever the optimizer does, ``solved`` needs the exact verification on
         the user's cells. Why 1 m on a user's grid: on network seeds (the first two hypotheses, solved
