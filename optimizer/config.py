@@ -28,14 +28,15 @@ class RefinerConfig:
         reach: the bounding box of the seed's disc cover widened by ``user_field_slack`` [m] on a user's grid
         and by ``field_slack`` [m] on the network's own window (kept at 2 m so the window-frame results stay
         as measured: its field has 0.2 m nodes, a quarter of a 0.05 m map's, and 1 m there gave the same
-        verdicts on the hard split, n = 150, and about 2 % of the refinement's time). Beyond the band the field is obstacle (``region_sdf`` and the padding count everything
+        verdicts on the hard split, n = 150, for a few per cent of the refinement's time). Beyond the band the field is obstacle (``region_sdf`` and the padding count everything
         outside as occupied), so it pushes the optimizer back: a disc can move ``slack - margin`` outward
         before that wall binds, and whatever the optimizer does, ``solved`` needs the exact verification on
         the user's cells. Why 1 m on a user's grid: on network seeds (the first two hypotheses, solved
         results) refined paths stayed within 0.56 m of their seed on the 0.05 m world test split (n = 100;
-        p99 0.49 m) and within 0.72 m on the ``hard`` split (n = 150; p99 0.27 m), and the disc cover's
-        bounding box grew by at most 0.45 m; slacks of 2, 1.5, 1 and 0.75 m gave the same verdict on every
-        problem of the 0.05 m world split, 1 and 2 m on the 0.1 m one and on the hard split, and 1 m cuts
+        p99 0.49 m) and on the ``hard`` split (window frame, n = 150; p99 0.47 m), and the disc cover's
+        bounding box grew by at most 0.45 and 0.68 m there (a disc can move 0.9 m before the band's edge
+        binds); slacks of 2, 1.5, 1 and 0.75 m gave the same verdict on every problem of the 0.05 m world
+        split, 1 and 2 m on the 0.1 m one and on the hard split (147 / 150 solved either way), and 1 m cuts
         the region's median area from 260 to 201 m^2 (the refinement's median by about 15 % at 0.05 m).
         Why a box and not the band's own shape: the field's cost is the feature transform, linear in the
         array's cells whatever is masked, and tiles along the path would overlap (the band's width, about
