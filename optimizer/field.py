@@ -238,20 +238,23 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
 
 
+#: tables of :func:`_offset_table` up to this many offsets are kept (the refiner's regions, at most
+#: ``RefinerConfig.grid_shape``: 320 x 320 for the default); larger ones are built per call
+_TABLE_CACHE_MAX = 512 * 512
+
+
 @functools.lru_cache(maxsize=8)
-def _offset_table(size: int, resolution: float) -> np.ndarray:
-    """:func:`region_sdf`'s values [m] for every offset ``(di, dj)`` [cells] in ``[0, size)^2`` from a cell to the
-    transform's target, flattened: entry ``di * size + dj`` for a free cell (the distance to the target's square,
-    ``sqrt(max(2 di - 1, 0)^2 + max(2 dj - 1, 0)^2) / 2`` cells), entry ``size^2 + di * size + dj`` for an
-    occupied one (``-(sqrt(di^2 + dj^2) + 1/2)`` cells). Computed once per size and resolution (read-only):
-    one gather per call instead of a dozen passes over the region."""
-    d = np.arange(size, dtype=np.int64)
-    centre = d[:, None] * d[:, None] + d[None, :] * d[None, :]
-    half = np.maximum(2 * d - 1, 0)
-    square = half[:, None] * half[:, None] + half[None, :] * half[None, :]
-    free = np.sqrt(square, dtype=np.float64)
+def _offset_table(rows: int, cols: int, resolution: float) -> np.ndarray:
+    """:func:`region_sdf`'s values [m] for every offset ``(di, dj)`` [cells] in ``[0, rows) x [0, cols)`` from a
+    cell to the transform's target, flattened: entry ``di * cols + dj`` for a free cell (the distance to the
+    target's square, ``sqrt(max(2 di - 1, 0)^2 + max(2 dj - 1, 0)^2) / 2`` cells), entry ``rows * cols + di *
+    cols + dj`` for an occupied one (``-(sqrt(di^2 + dj^2) + 1/2)`` cells), read-only: one gather per call
+    instead of a dozen passes over the region. The squares are integers, so only the square roots are floats."""
+    di, dj = np.arange(rows, dtype=np.int64)[:, None], np.arange(cols, dtype=np.int64)[None, :]
+    hi, hj = np.maximum(2 * di - 1, 0), np.maximum(2 * dj - 1, 0)
+    free = np.sqrt(hi * hi + hj * hj, dtype=np.float64)
     free *= 0.5
-    inside = np.sqrt(centre, dtype=np.float64)
+    inside = np.sqrt(di * di + dj * dj, dtype=np.float64)
     inside += 0.5
     np.negative(inside, out=inside)
     table = np.concatenate([free.ravel(), inside.ravel()])
@@ -288,12 +291,15 @@ def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
     if not edge.any():  # no free cell: everything is deep inside
         return np.full((h, w), -float(max(h, w) + 2) * resolution)
     ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
-    size = -(-(max(h, w) + 1) // 64) * 64  # offsets are at most max(h, w); sizes shared in steps of 64
-    di = ii[1:-1, 1:-1] - np.arange(1, h + 1, dtype=ii.dtype)[:, None]   # [cells], integers
+    # offsets are at most h rows and w columns; table sizes in steps of 64, so regions share tables
+    rows, cols = -(-(h + 1) // 64) * 64, -(-(w + 1) // 64) * 64
+    di = ii[1:-1, 1:-1].astype(np.int64)
+    di -= np.arange(1, h + 1)[:, None]  # [cells], integers
     np.abs(di, out=di)
     dj = jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :]
     np.abs(dj, out=dj)
-    di *= size
+    di *= cols
     di += dj
-    di += occupied * (size * size)
-    return _offset_table(size, float(resolution)).take(di)
+    di += occupied * (rows * cols)
+    table = _offset_table if rows * cols <= _TABLE_CACHE_MAX else _offset_table.__wrapped__
+    return table(rows, cols, float(resolution)).take(di)

@@ -340,6 +340,20 @@ def test_region_sdf_is_the_grid_sdf_in_free_space_and_a_depth_inside(h, w, densi
     assert np.all(np.abs(np.diff(got, axis=1)) <= res + 1e-12)
 
 
+def test_region_sdf_of_a_large_region_builds_its_table_per_call():
+    # regions beyond the cached tables' size (optimizer.field._TABLE_CACHE_MAX) take the same values
+    from optimizer.field import _TABLE_CACHE_MAX, _offset_table, region_sdf
+
+    occ = np.random.default_rng(4).random((700, 420)) < 0.02
+    assert 704 * 448 > _TABLE_CACHE_MAX
+    before = _offset_table.cache_info().currsize
+    got = region_sdf(occ, 0.1)
+    assert _offset_table.cache_info().currsize == before
+    exact = OccupancyGrid(occ, 0.1).sdf
+    np.testing.assert_allclose(got[~occ], exact[~occ], rtol=0, atol=1e-12)
+    assert np.all(np.abs(got[occ] - exact[occ]) <= 0.1 + 1e-12)
+
+
 def test_region_sdf_of_a_full_region_is_deep_inside():
     from optimizer.field import region_sdf
 
