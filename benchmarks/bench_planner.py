@@ -6,7 +6,7 @@ shared machine disturbs less), the CPU time of ``plan(refine=False)``, and probl
 with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE]
-        [--backend torch|onnxruntime] [--json OUT]
+        [--backend torch|onnxruntime|auto] [--json OUT]
 
 ``--backend onnxruntime`` exports the network (``nnwarmstart.onnx_backend.export_onnx``) to a temporary
 file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration.
@@ -32,8 +32,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
     ap.add_argument("--workers", type=int, default=2, help="processes for plan_batch (default 2)")
     ap.add_argument("--weights", default=None, help="network checkpoint (default: bundled)")
-    ap.add_argument("--backend", default="torch", choices=["torch", "onnxruntime"],
-                    help="the network's runtime (default torch; onnxruntime exports the network first)")
+    ap.add_argument("--backend", default="torch", choices=["torch", "onnxruntime", "auto"],
+                    help="the network's runtime (default torch; onnxruntime exports the network first; auto: "
+                         "Planner's default, onnxruntime on the cached export when installed)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     from nnwarmstart.network import PlannerNet
@@ -53,7 +54,7 @@ def main() -> None:
         model = export_onnx(network, Path(tempfile.mkdtemp()) / "planner.onnx")
         planner = Planner(backend="onnxruntime", model=model)
     else:
-        planner = Planner(network=network)
+        planner = Planner(network=network, backend=args.backend)
     scenarios = generate(args.n, SPLITS["test"][0])
     problems = [(s.grid, s.start, s.goal) for s in scenarios]
     planner.plan(*problems[0])  # warm up torch and the solver
@@ -75,7 +76,7 @@ def main() -> None:
     batch_s = time.perf_counter() - t0
     total = np.array([r.total_ms for r in singles])
     out = {
-        "n": args.n, "workers": args.workers, "backend": args.backend, "load": os.getloadavg()[0],
+        "n": args.n, "workers": args.workers, "backend": f"{args.backend} ({planner.backend})", "load": os.getloadavg()[0],
         "plan_total_ms_median": float(np.median(total)), "plan_total_ms_p95": float(np.percentile(total, 95)),
         "plan_network_ms_median": float(np.median([r.network_ms for r in singles])),
         "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),

@@ -33,7 +33,7 @@ from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
 
 def compare(n: int, model: Path, weights: str | None = None) -> dict:
     """The figures for the first ``n`` test scenarios (see the module docstring)."""
-    torch_planner = Planner(model=weights)
+    torch_planner = Planner(model=weights, backend="torch")
     onnx_planner = Planner(backend="onnxruntime", model=model)
     seed, size = SPLITS["test"]
     diffs, score_diffs, agree, status_agree, feasible = [], [0.0], 0, 0, [0, 0]

@@ -41,10 +41,38 @@ def tree_degree(depth: int, degree: int = DEFAULT_DEGREE) -> int:
 
 def clamped_knots(n_ctrl: int, degree: int = DEFAULT_DEGREE) -> np.ndarray:
     """Clamped uniform knot vector on [0, 1]: ``degree+1`` zeros, evenly spaced interior knots, ``degree+1`` ones."""
+    return _clamped(n_ctrl, degree).copy()
+
+
+@lru_cache(maxsize=64)
+def _clamped(n_ctrl: int, degree: int) -> np.ndarray:
+    """:func:`clamped_knots`, built once per ``(n_ctrl, degree)`` and shared read-only: a path with these
+    knots holds this very array, so its basis lookup needs no knot check and no key from the values."""
     if degree < 1 or n_ctrl < degree + 1:
         raise InputError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_ctrl}")
     interior = np.linspace(0.0, 1.0, n_ctrl - degree + 1)[1:-1]
-    return np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
+    k = np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
+    k.setflags(write=False)
+    return k
+
+
+@lru_cache(maxsize=64)
+def _clamped_key(n_ctrl: int, degree: int) -> tuple[float, ...]:
+    """The basis cache's key of :func:`_clamped` ``(n_ctrl, degree)``."""
+    return tuple(float(v) for v in _clamped(n_ctrl, degree))
+
+
+def _path_knots(knots: Any, n_ctrl: int, degree: int) -> np.ndarray:
+    """The read-only knot vector a path of ``n_ctrl`` points of ``degree`` keeps: the shared clamped uniform
+    one when ``knots`` is None or equals it (no check needed), else a checked read-only copy of ``knots``."""
+    default = _clamped(n_ctrl, degree)
+    if knots is None or knots is default:
+        return default
+    if isinstance(knots, np.ndarray) and knots.shape == default.shape and np.array_equal(knots, default):
+        return default
+    k = np.array(_check_knots(knots, n_ctrl, degree), copy=True)
+    k.setflags(write=False)
+    return k
 
 
 def _check_knots(knots: Any, n_ctrl: int, degree: int) -> np.ndarray:
@@ -131,8 +159,11 @@ def basis_matrices(degree: int = DEFAULT_DEGREE, n_ctrl: int = 12, m: int = DEFA
     """Cached basis matrices at ``m`` uniform parameters (numpy, or torch matching tensor ``like``)."""
     if m < 2:
         raise InputError(f"need at least 2 samples, got {m}")
-    k = clamped_knots(n_ctrl, degree) if knots is None else _check_knots(knots, n_ctrl, degree)
-    key = tuple(float(v) for v in k)
+    n_ctrl, degree = int(n_ctrl), int(degree)
+    if knots is None or knots is _clamped(n_ctrl, degree):
+        key = _clamped_key(n_ctrl, degree)
+    else:
+        key = tuple(float(v) for v in _check_knots(knots, n_ctrl, degree))
     if like is not None and is_torch(like):
         return _basis_cached_torch(int(degree), key, int(m), like.dtype, like.device)
     return _basis_cached(int(degree), key, int(m))
@@ -189,10 +220,8 @@ class BSplinePath:
         cp = np.array(as_float_array(cp, "control_points", shape=(None, 2)), copy=True)
         if cp.shape[0] < self.degree + 1:
             raise ShapeError(f"a degree-{self.degree} B-spline needs at least {self.degree + 1} control points, got {cp.shape[0]}")
-        k = clamped_knots(cp.shape[0], self.degree) if self.knots is None else _check_knots(self.knots, cp.shape[0], self.degree)
-        k = np.array(k, copy=True)
+        k = _path_knots(self.knots, cp.shape[0], int(self.degree))
         cp.setflags(write=False)
-        k.setflags(write=False)
         object.__setattr__(self, "control_points", cp)
         object.__setattr__(self, "degree", int(self.degree))
         object.__setattr__(self, "knots", k)
@@ -254,7 +283,10 @@ class BSplinePath:
         return Pose(*self.sample_at([self.knots[-1]]).poses[0])
 
     def transformed(self, frame: Pose) -> "BSplinePath":
-        """This path, given in ``frame``'s local coordinates, in world coordinates (B-splines are affine invariant)."""
+        """This path, given in ``frame``'s local coordinates, in world coordinates (B-splines are affine invariant);
+        the path itself (it is immutable) for the identity frame."""
+        if frame.x == 0.0 and frame.y == 0.0 and frame.theta == 0.0:
+            return self
         return BSplinePath(to_world(self.control_points, frame), self.degree, self.knots)
 
     def insert_knot(self, u: float) -> "BSplinePath":
@@ -331,10 +363,12 @@ def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree
     degree = tree_degree(depth, degree)
     if phi.shape[-1] != n_outputs(depth):
         raise ShapeError(f"depth {depth} needs {n_outputs(depth)} outputs in phi, got {phi.shape[-1]}")
-    knots = clamped_knots(n_ctrl, degree)
+    knots = _clamped(n_ctrl, degree)
     chord = xp.sqrt(goal[..., 0] ** 2 + goal[..., 1] ** 2)
     a = default_tangent_length(chord, n_ctrl) if tangent_scale is None else tangent_scale * chord
     p0, p1, p2, pn2, pn1 = boundary_points(goal, kappa0, a, a, knots, degree)
+    if xp is np:
+        return _tree_levels_numpy(p0, p1, p2, pn2, pn1, np.asarray(phi), depth)
     nodes = [p2, pn2]
     k = 0
     for _ in range(depth):
@@ -347,6 +381,29 @@ def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree
             k += 1
         nodes = grown
     return xp.stack([p0, p1, *nodes, pn1], -2)
+
+
+def _tree_levels_numpy(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, pn2: np.ndarray, pn1: np.ndarray,
+                       phi: np.ndarray, depth: int) -> np.ndarray:
+    """The tree levels of :func:`tree_control_points` on numpy arrays, one level at a time instead of one
+    node at a time: the same float operations on the same values (so the same control points, bit for
+    bit), a few array operations per level rather than a dozen per inner point."""
+    nodes = np.stack([p2, pn2], -2)
+    k = 0
+    for _ in range(depth):
+        left, right = nodes[..., :-1, :], nodes[..., 1:, :]
+        diff = np.abs(left - right)
+        half = 0.5 * np.maximum(diff[..., 0], diff[..., 1])
+        m = left.shape[-2]
+        step = phi[..., 2 * k:2 * (k + m)].reshape(phi.shape[:-1] + (m, 2))
+        mid = 0.5 * (left + right) + half[..., None] * step
+        k += m
+        grown = np.empty(np.broadcast_shapes(nodes.shape[:-2], mid.shape[:-2]) + (2 * m + 1, 2), dtype=mid.dtype)
+        grown[..., 0::2, :] = nodes
+        grown[..., 1::2, :] = mid
+        nodes = grown
+    ends = [np.broadcast_to(p, nodes.shape[:-2] + (2,))[..., None, :] for p in (p0, p1, pn1)]
+    return np.concatenate([ends[0], ends[1], nodes, ends[2]], -2)
 
 
 def local_goal(start: Pose, goal: Pose) -> Pose:

@@ -287,10 +287,20 @@ def rectangle_collides(grid: "OccupancyGrid", corners: Any, tolerance: float = C
     (:func:`polygons_overlap`) on the rectangle grown by ``tolerance`` rather than building the grid's
     merged boxes: a rectangle within ``tolerance`` of a cell overlaps it once grown."""
     c = as_float_array(corners, "corners", shape=(4, 2))
-    lo, hi = c.min(axis=0), c.max(axis=0)
+    xs, ys = c[:, 0].tolist(), c[:, 1].tolist()
+    lo_x, hi_x, lo_y, hi_y = min(xs), max(xs), min(ys), max(ys)
     xmin, xmax, ymin, ymax = grid.extent
-    if lo[0] < xmin or hi[0] > xmax or lo[1] < ymin or hi[1] > ymax:
+    if lo_x < xmin or hi_x > xmax or lo_y < ymin or hi_y > ymax:
         return True
+    # no occupied cell under the box grown by twice the tolerance (the grown rectangle's corners move by
+    # tolerance * sqrt(2)) and one more cell: the scanline test below, which looks only at cells under the
+    # grown rectangle, finds none either (most start and goal footprints are far from obstacles)
+    r, (ox, oy) = grid.resolution, grid.origin
+    pad = 2.0 * tolerance
+    i0, i1, j0, j1 = crop_ranges(grid, (lo_x - pad - ox) / r, (hi_x + pad - ox) / r, (lo_y - pad - oy) / r,
+                                 (hi_y + pad - oy) / r, margin=1)
+    if not grid.occupied[i0:i1, j0:j1].any():
+        return False
     u, v = c[1] - c[0], c[3] - c[0]
     u = u / max(math.hypot(u[0], u[1]), 1e-12) * tolerance
     v = v / max(math.hypot(v[0], v[1]), 1e-12) * tolerance

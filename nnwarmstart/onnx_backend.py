@@ -29,6 +29,8 @@ import copy
 import dataclasses
 import hashlib
 import json
+import os
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .bspline import BSplinePath, tree_degree
+from .bspline import BSplinePath, boundary_points, clamped_knots, default_tangent_length, tree_degree
 from .errors import CheckpointError, InputError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
@@ -141,10 +143,7 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
         raise CheckpointError(f"ONNX export failed ({'dynamo' if dynamo else 'torchscript'} exporter): "
                               f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from exc
     model = onnx.load(str(path))
-    digest = hashlib.sha256()
-    for key, value in net.state_dict().items():
-        digest.update(key.encode())
-        digest.update(value.detach().cpu().numpy().tobytes())
+    digest = weights_digest(net)
     written = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), opset)
     from . import __version__
 
@@ -165,6 +164,52 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
     except onnx.checker.ValidationError as exc:
         raise CheckpointError(f"exported model does not pass onnx.checker: {exc}") from exc
     onnx.save(model, str(path))
+    return path
+
+
+def weights_digest(network: Any) -> "hashlib._Hash":
+    """SHA-256 over a network's ``state_dict`` (names and bytes), as recorded in an export's metadata."""
+    digest = hashlib.sha256()
+    for key, value in network.state_dict().items():
+        digest.update(key.encode())
+        digest.update(value.detach().cpu().numpy().tobytes())
+    return digest
+
+
+def cache_directory() -> Path:
+    """Where :func:`cached_export` keeps its models: ``$NNWARMSTART_CACHE`` or ``~/.cache/nnwarmstart``,
+    subfolder ``onnx`` (as the optimizer's compiled functions keep theirs under ``casadi``)."""
+    root = os.environ.get("NNWARMSTART_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "nnwarmstart") / "onnx"
+
+
+def cached_export(network: Any, directory: str | Path | None = None) -> Path:
+    """The ONNX export (:func:`export_onnx`, default opset and exporter) of ``network``, written once and
+    found again by every later call, in this process or another.
+
+    The file name is a digest of everything the graph depends on: the weights (:func:`weights_digest`), the
+    architecture, the vehicle, the opset, the torch and nnwarmstart versions and the source of the modules
+    that define the graph (network, tree construction, this exporter); so changed weights, changed code
+    or an upgrade export anew and a stale file is never read. The file is written to a temporary name and
+    renamed, so concurrent processes never read a half-written model. Raises what :func:`export_onnx`
+    raises, and :class:`OSError` when the directory cannot be written.
+    """
+    import torch
+
+    from . import __version__
+
+    key = hashlib.sha256(weights_digest(network).digest())
+    for module in ("network.py", "bspline.py", "onnx_backend.py"):
+        key.update((Path(__file__).resolve().parent / module).read_bytes())
+    key.update(json.dumps([dataclasses.asdict(network.config), dataclasses.asdict(network.vehicle), DEFAULT_OPSET,
+                           torch.__version__, __version__], sort_keys=True).encode())
+    folder = cache_directory() if directory is None else Path(directory)
+    path = folder / f"planner_{key.hexdigest()[:24]}.onnx"
+    if not path.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            os.replace(export_onnx(network, Path(tmp) / path.name, weights_source="nnwarmstart.onnx_backend.cached_export"),
+                       path)
     return path
 
 
@@ -251,7 +296,8 @@ class OnnxNetwork:
         """Control points (B, 2**D + 4, 2) float64 [m] of the best-scored hypothesis for numpy inputs
         ``occupied`` (B, 128, 128), ``goal`` (B, 3), ``kappa0`` (B,) and ``sdf`` (B, 128, 128) when the
         model uses it."""
-        return self.session.run(["control_points"], self._feeds(occupied, goal, kappa0, sdf))[0].astype(np.float64)
+        ctrl = self.session.run(["control_points"], self._feeds(occupied, goal, kappa0, sdf))[0].astype(np.float64)
+        return self._exact_ends(ctrl, goal, kappa0)
 
     def hypothesis_control_points(self, occupied: Any, goal: Any, kappa0: Any,
                                   sdf: Any = None) -> tuple[np.ndarray, np.ndarray]:
@@ -260,9 +306,25 @@ class OnnxNetwork:
         feeds = self._feeds(occupied, goal, kappa0, sdf)
         if self.output_names == OUTPUTS[:2]:
             ctrl = self.session.run(["control_points"], feeds)[0].astype(np.float64)[:, None]
-            return ctrl, np.zeros(ctrl.shape[:2])
+            return self._exact_ends(ctrl, goal, kappa0), np.zeros(ctrl.shape[:2])
         ctrl, logits = self.session.run(["hypotheses", "scores"], feeds)
-        return ctrl.astype(np.float64), logits.astype(np.float64)
+        return self._exact_ends(ctrl.astype(np.float64), goal, kappa0), logits.astype(np.float64)
+
+    def _exact_ends(self, ctrl: np.ndarray, goal: Any, kappa0: Any) -> np.ndarray:
+        """``ctrl`` (B, [K,] N, 2) with the five fixed control points (start, start tangent and curvature,
+        goal tangent, goal; :func:`~nnwarmstart.bspline.boundary_points`) recomputed in float64 from the
+        caller's ``goal`` and ``kappa0``, as the torch network's float64 tree construction has them: every
+        path then starts and ends exactly at its poses (the graph's float32 gives them to about 1e-6 m),
+        the inner points keep the graph's float32 values."""
+        g = np.asarray(goal, dtype=np.float64)
+        k0 = np.asarray(kappa0, dtype=np.float64)
+        n, degree = ctrl.shape[-2], self.info.degree
+        chord = np.sqrt(g[:, 0] ** 2 + g[:, 1] ** 2)
+        a = default_tangent_length(chord, n)
+        ends = boundary_points(g, k0, a, a, clamped_knots(n, degree), degree)
+        for index, point in zip((0, 1, 2, n - 2, n - 1), ends):
+            ctrl[..., index, :] = point if ctrl.ndim == 3 else point[:, None]
+        return ctrl
 
     def _feeds(self, occupied: Any, goal: Any, kappa0: Any, sdf: Any) -> dict[str, np.ndarray]:
         occ = np.asarray(occupied, dtype=np.float32)

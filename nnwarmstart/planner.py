@@ -132,16 +132,25 @@ class Planner:
 
     def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
                  refiner: "Refiner | None" = None, options: PlannerOptions | None = None,
-                 backend: str = "torch", model: "str | os.PathLike[str] | None" = None) -> None:
+                 backend: str = "auto", model: "str | os.PathLike[str] | None" = None) -> None:
         """``backend="torch"`` runs a :class:`PlannerNet` (``network``, else the checkpoint ``model``, else
         the bundled weights); ``backend="onnxruntime"`` runs the graph ``nnws export`` wrote to ``model``
-        (or an :class:`~nnwarmstart.onnx_backend.OnnxNetwork` given as ``network``) and imports no torch."""
+        (or an :class:`~nnwarmstart.onnx_backend.OnnxNetwork` given as ``network``) and imports no torch;
+        ``backend="auto"`` (the default) runs an ONNX model or OnnxNetwork under onnxruntime, and a
+        PlannerNet (given, a checkpoint or the bundled one) under onnxruntime too where onnx and
+        onnxruntime are installed: its export is written once per weights to the cache
+        (:func:`~nnwarmstart.onnx_backend.cached_export`) and must give the PlannerNet's hypotheses (to
+        float32 rounding) on a probe input, else the PlannerNet runs under torch. The network's weights are
+        then those of construction time (a PlannerNet trained further needs a new planner).
+        :attr:`backend` says which runtime was chosen, :attr:`network` is the object that runs."""
         from optimizer import Refiner
 
         self.vehicle = Vehicle() if vehicle is None else vehicle
         if not isinstance(self.vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(self.vehicle).__name__}")
-        self.network = _network_backend(backend, network, model, self.vehicle)
+        if backend not in BACKENDS:
+            raise InputError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+        self.network, self.backend = _network_backend(backend, network, model, self.vehicle)
         self.network.eval()
         self.refiner = Refiner(self.vehicle) if refiner is None else refiner
         if not isinstance(self.refiner, Refiner):
@@ -150,7 +159,7 @@ class Planner:
         # exact checker of check=True is always called with self.vehicle)
         require_same_vehicle(self.vehicle, self.refiner.vehicle, "the refiner")
         self.options = PlannerOptions() if options is None else options
-        if self.options.torch_threads is not None and backend == "torch":
+        if self.options.torch_threads is not None and self.backend == "torch":
             import torch
 
             torch.set_num_threads(int(self.options.torch_threads))
@@ -224,15 +233,23 @@ class Planner:
         if not problems:
             return []
         budget, limit = self._budget(budget_ms), self._limit(time_limit_ms)
-        fronts = [self._front(*prob) for prob in problems]
-        outcomes: list[Outcome | None] = [None] * len(fronts)
-        if refine:
-            n = max(1, min(int(self.options.workers if workers is None else workers), os.cpu_count() or 1))
-            jobs = [(p, s, cpu) for p, s, cpu, _ in fronts]
-            if n == 1 or len(jobs) == 1:
-                outcomes = [self.pipeline.run(p, s, cpu, budget, limit) for p, s, cpu in jobs]
-            else:
-                outcomes = self._pools.run(jobs, budget, limit, n)
+        n = max(1, min(int(self.options.workers if workers is None else workers), os.cpu_count() or 1))
+        fronts: list[tuple[Problem, tuple[Seed, ...], float, float]] = []
+        if not refine or n == 1 or len(problems) == 1:
+            fronts = [self._front(*prob) for prob in problems]
+            outcomes: list[Outcome | None] = [None] * len(fronts)
+            if refine:
+                outcomes = [self.pipeline.run(p, s, cpu, budget, limit) for p, s, cpu, _ in fronts]
+        else:
+            def jobs() -> Any:  # the network runs here while the workers refine the chunks already sent
+                for prob in problems:
+                    front = self._front(*prob)
+                    fronts.append(front)
+                    yield front[:3]
+
+            # small chunks start the workers early and balance them; each task costs about 0.1 ms to send
+            chunk = max(1, min(BATCH_CHUNK, len(problems) // (4 * n)))
+            outcomes = list(self._pools.run(jobs(), budget, limit, n, chunk))
         return [self._finish(p, s, o, cpu, ms, budget, check, None) for (p, s, cpu, ms), o in zip(fronts, outcomes)]
 
     def _budget(self, budget_ms: float | None) -> float:
@@ -293,9 +310,26 @@ class Planner:
                           tuple(s.score for s in seeds), attempts, search_status, stage, budget)
 
 
-def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> Any:
-    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``; one
-    trained for another vehicle than ``vehicle`` raises :class:`~nnwarmstart.errors.VehicleMismatchError`."""
+#: Most problems :meth:`Planner.plan_batch` sends to a worker at once.
+BATCH_CHUNK = 8
+
+#: The backends :class:`Planner` accepts.
+BACKENDS = ("auto", "torch", "onnxruntime")
+
+
+def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -> tuple[Any, str]:
+    """The network object the planner calls (``plan_local``, ``paths``, ``config``) for ``backend``, and
+    the backend it runs on (``torch`` or ``onnxruntime``); one trained for another vehicle than ``vehicle``
+    raises :class:`~nnwarmstart.errors.VehicleMismatchError`."""
+    if backend == "auto":
+        from .onnx_backend import OnnxNetwork
+
+        if isinstance(network, OnnxNetwork) or (network is None and model is not None
+                                                and str(model).lower().endswith(".onnx")):
+            return _network_backend("onnxruntime", network, model, vehicle)
+        net, _ = _network_backend("torch", network, model, vehicle)
+        fast = _onnx_twin(net)
+        return (net, "torch") if fast is None else (fast, "onnxruntime")
     if backend == "onnxruntime":
         from .onnx_backend import OnnxNetwork
 
@@ -305,9 +339,9 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
         if not isinstance(net, OnnxNetwork):
             raise InputError(f"network must be an OnnxNetwork for the onnxruntime backend, got {type(net).__name__}")
         require_same_vehicle(vehicle, net.vehicle, f"the ONNX model {net.path}")
-        return net
+        return net, "onnxruntime"
     if backend != "torch":
-        raise InputError(f'backend must be "torch" or "onnxruntime", got {backend!r}')
+        raise InputError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
     from .network import PlannerNet
 
     if network is not None and model is not None:
@@ -317,11 +351,43 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
 
         net = load_model(model)
         require_same_vehicle(vehicle, net.vehicle, f"the network of {model}")
-        return net
+        return net, "torch"
     net = PlannerNet.default() if network is None else network
     if not isinstance(net, PlannerNet):
         raise InputError(f"network must be a PlannerNet, got {type(net).__name__}")
     require_same_vehicle(vehicle, net.vehicle, "the bundled network" if network is None else "the network")
-    return net
+    return net, "torch"
+
+
+#: Largest difference [m] between the control points of a PlannerNet and of its ONNX twin on the probe
+#: input that ``backend="auto"`` accepts (float32 rounding gives about 1e-6).
+TWIN_TOLERANCE = 1e-4
+
+
+def _onnx_twin(net: "PlannerNet") -> "OnnxNetwork | None":
+    """``net`` under onnxruntime (:func:`~nnwarmstart.onnx_backend.cached_export`: exported once per weights
+    and kept on disk), or None where that is not possible (onnx or onnxruntime missing, the cache not
+    writable, the export failing) or the twin's hypotheses differ from ``net``'s on a probe input by more
+    than :data:`TWIN_TOLERANCE`: then the planner runs ``net`` under torch."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return None
+    from .errors import CheckpointError
+    from .onnx_backend import OnnxNetwork, cached_export
+
+    try:
+        twin = OnnxNetwork(cached_export(net))
+    except (CheckpointError, OSError):
+        return None
+    probe = OccupancyGrid.empty().with_box(6.0, 8.0, -4.0, -1.0)
+    goal = Pose(14.0, 2.5, 0.3)
+    mine = net.plan_hypotheses(probe, goal, 0.05)
+    theirs = twin.plan_hypotheses(probe, goal, 0.05)
+    if len(mine) != len(theirs) or any(np.max(np.abs(a.control_points - b.control_points)) > TWIN_TOLERANCE
+                                       for (a, _), (b, _) in zip(mine, theirs)):
+        return None
+    return twin
 
 

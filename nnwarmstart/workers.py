@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
-from concurrent.futures import ProcessPoolExecutor
-from typing import TYPE_CHECKING, Any, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import TYPE_CHECKING, Any, Iterable
 
 if TYPE_CHECKING:
     from optimizer import RefinerConfig
@@ -43,10 +43,11 @@ def _init(vehicle: "Vehicle", config: "RefinerConfig", options: "PlannerOptions"
     _WORKER["pipeline"] = Pipeline(Refiner(vehicle, config), vehicle, options)
 
 
-def _job(job: tuple[Any, ...]) -> "Outcome":
-    """Run the pipeline for one problem in a worker: ``(problem, seeds, spent_ms, budget_ms, time_limit_ms)``."""
-    problem, seeds, spent, budget, limit = job
-    return _WORKER["pipeline"].run(problem, seeds, spent, budget, limit)
+def _jobs(jobs: list[tuple[Any, ...]], budget: float, limit: float | None) -> list["Outcome"]:
+    """Run the pipeline in a worker for a chunk of ``(problem, seeds, spent_ms)`` under ``budget`` [ms] and
+    the refinement cap ``limit`` [ms]."""
+    pipeline = _WORKER["pipeline"]
+    return [pipeline.run(problem, seeds, spent, budget, limit) for problem, seeds, spent in jobs]
 
 
 class RefinePools:
@@ -71,14 +72,28 @@ class RefinePools:
                 self._pools[workers] = pool
             return pool
 
-    def run(self, jobs: Sequence[tuple["Problem", tuple["Seed", ...], float]], budget_ms: float,
-            time_limit_ms: float | None, workers: int) -> list["Outcome"]:
-        """Run the pipeline for every ``(problem, seeds, spent_ms)`` on ``workers`` processes; results in
-        job order."""
+    def run(self, jobs: Iterable[tuple["Problem", tuple["Seed", ...], float]], budget_ms: float,
+            time_limit_ms: float | None, workers: int, chunk: int = 1) -> list["Outcome"]:
+        """Run the pipeline for every ``(problem, seeds, spent_ms)`` on ``workers`` processes, ``chunk`` jobs
+        per task; results in job order. ``jobs`` may be a generator: each chunk goes to the workers as
+        soon as it is complete, so they refine while the caller still runs the network on later problems."""
         pool = self.pool(workers)
-        chunk = max(1, len(jobs) // (4 * workers))
-        return list(pool.map(_job, [(p.for_worker(), s, spent, budget_ms, time_limit_ms) for p, s, spent in jobs],
-                             chunksize=chunk))
+        chunk = max(1, int(chunk))
+        futures: list[Future[list[Outcome]]] = []
+        pending: list[tuple[Any, ...]] = []
+        try:
+            for problem, seeds, spent in jobs:
+                pending.append((problem.for_worker(), seeds, spent))
+                if len(pending) == chunk:
+                    futures.append(pool.submit(_jobs, pending, budget_ms, time_limit_ms))
+                    pending = []
+        except BaseException:  # a bad problem further on (a typed error): drop the chunks not started yet
+            for f in futures:
+                f.cancel()
+            raise
+        if pending:
+            futures.append(pool.submit(_jobs, pending, budget_ms, time_limit_ms))
+        return [outcome for f in futures for outcome in f.result()]
 
     def close(self) -> None:
         """Stop every worker (waits for running jobs); later use raises :class:`~nnwarmstart.errors.InputError`."""

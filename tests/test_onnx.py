@@ -161,7 +161,7 @@ def test_bad_models_and_backends_raise_typed_errors(model, tmp_path):
         Planner(backend="onnxruntime", network=PlannerNet())
     from nnwarmstart.network import DEFAULT_WEIGHTS
 
-    assert isinstance(Planner(model=DEFAULT_WEIGHTS).network, PlannerNet)  # torch backend, a checkpoint file
+    assert isinstance(Planner(model=DEFAULT_WEIGHTS, backend="torch").network, PlannerNet)  # torch backend, a checkpoint file
     with pytest.raises(InputError):
         Planner(network=PlannerNet(), model=DEFAULT_WEIGHTS)
     with pytest.raises(InputError):

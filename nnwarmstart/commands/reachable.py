@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         from ..checkpoint import load_model
 
         network = load_model(args.weights)
-    planner = Planner(network=network, options=PlannerOptions(torch_threads=None))  # batches use every thread
+    planner = Planner(network=network, options=PlannerOptions(torch_threads=None), backend="torch")  # batches use every thread
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.ray:
         from ..distributed import ray_session
