@@ -88,6 +88,11 @@ class Vehicle:
 
 def place_body_points(body: np.ndarray, poses: Any) -> Any:
     """Body-frame points ``(K, 2)`` placed at poses ``(..., >=3)`` -> ``(..., K, 2)`` (numpy or torch)."""
+    if isinstance(poses, np.ndarray) and poses.ndim == 1 and poses.dtype == np.float64:
+        # one pose (a planner's start and goal checks): the same float operations on Python floats
+        px, py, th = float(poses[0]), float(poses[1]), float(poses[2])
+        c, s = math.cos(th), math.sin(th)
+        return np.array([[px + c * bx - s * by, py + s * bx + c * by] for bx, by in np.asarray(body, dtype=np.float64).tolist()])
     xp = array_module(poses)
     b = like(body, poses)
     c = xp.cos(poses[..., 2])[..., None]

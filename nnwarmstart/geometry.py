@@ -56,8 +56,10 @@ class Pose:
 
     def relative_to(self, frame: "Pose") -> "Pose":
         """This pose expressed in the local frame of ``frame`` (``frame`` becomes the origin, heading +x)."""
-        x, y, th = to_local(np.array([[self.x, self.y, self.theta]]), frame)[0]
-        return Pose(float(x), float(y), float(th), self.kappa)
+        # to_local's float operations, in the same order, on Python floats (no array overhead for one pose)
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        dx, dy = self.x - frame.x, self.y - frame.y
+        return Pose(c * dx + s * dy, -s * dx + c * dy, wrap_angle(self.theta - frame.theta), self.kappa)
 
     def to_world(self, frame: "Pose") -> "Pose":
         """Inverse of :meth:`relative_to`: this pose, given in ``frame``'s local frame, in world coordinates."""

@@ -203,6 +203,12 @@ class OccupancyGrid:
         i, j = self.world_to_cell(points)
         return (i >= 0) & (i < self.height) & (j >= 0) & (j < self.width)
 
+    def contains_point(self, x: float, y: float) -> bool:
+        """:meth:`contains` for one point ``(x, y)`` [m], on Python floats (the same cell arithmetic)."""
+        j = math.floor((float(x) - self.origin[0]) / self.resolution)
+        i = math.floor((float(y) - self.origin[1]) / self.resolution)
+        return 0 <= i < self.height and 0 <= j < self.width
+
     def occupied_at(self, points: Any, outside: bool = True) -> np.ndarray:
         """Boolean ``(...)``: occupancy of the cells holding world points; ``outside`` for points off the grid."""
         i, j = self.world_to_cell(points)

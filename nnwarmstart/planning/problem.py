@@ -58,7 +58,7 @@ def prepare(grid: Any, start: Any, goal: Any, vehicle: Vehicle, options: Planner
     start = as_pose(start, "start")
     goal = as_pose(goal, "goal")
     for name, pose in (("start", start), ("goal", goal)):
-        if not grid.contains([pose.xy])[0]:
+        if not grid.contains_point(pose.x, pose.y):
             xmin, xmax, ymin, ymax = grid.extent
             raise PoseError(f"{name} ({pose.x:.2f}, {pose.y:.2f}) is off the map "
                             f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}]")
