@@ -387,23 +387,24 @@ def _tree_levels_numpy(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, pn2: np.n
                        phi: np.ndarray, depth: int) -> np.ndarray:
     """The tree levels of :func:`tree_control_points` on numpy arrays, one level at a time instead of one
     node at a time: the same float operations on the same values (so the same control points, bit for
-    bit), a few array operations per level rather than a dozen per inner point."""
-    nodes = np.stack([p2, pn2], -2)
+    bit), a few array operations per level rather than a dozen per inner point. The nodes are written
+    straight into the output, where the nodes of level ``l`` sit ``2**(depth - l)`` rows apart."""
+    span = 2 ** depth  # rows 2 .. 2 + span hold P2, the inner points and P_{N-2}
+    batch = np.broadcast_shapes(p0.shape[:-1], phi.shape[:-1])
+    out = np.empty(batch + (span + 4, 2), dtype=np.result_type(p2, pn2, phi))
+    out[..., 0, :], out[..., 1, :], out[..., 2, :] = p0, p1, p2
+    out[..., 2 + span, :], out[..., 3 + span, :] = pn2, pn1
     k = 0
-    for _ in range(depth):
-        left, right = nodes[..., :-1, :], nodes[..., 1:, :]
+    for level in range(depth):
+        gap = span >> level  # rows between the nodes already placed
+        m = 1 << level  # new points on this level, one per neighbouring pair
+        left, right = out[..., 2:2 + span:gap, :], out[..., 2 + gap:3 + span:gap, :]
         diff = np.abs(left - right)
         half = 0.5 * np.maximum(diff[..., 0], diff[..., 1])
-        m = left.shape[-2]
         step = phi[..., 2 * k:2 * (k + m)].reshape(phi.shape[:-1] + (m, 2))
-        mid = 0.5 * (left + right) + half[..., None] * step
+        out[..., 2 + gap // 2:2 + span:gap, :] = 0.5 * (left + right) + half[..., None] * step
         k += m
-        grown = np.empty(np.broadcast_shapes(nodes.shape[:-2], mid.shape[:-2]) + (2 * m + 1, 2), dtype=mid.dtype)
-        grown[..., 0::2, :] = nodes
-        grown[..., 1::2, :] = mid
-        nodes = grown
-    ends = [np.broadcast_to(p, nodes.shape[:-2] + (2,))[..., None, :] for p in (p0, p1, pn1)]
-    return np.concatenate([ends[0], ends[1], nodes, ends[2]], -2)
+    return out
 
 
 def local_goal(start: Pose, goal: Pose) -> Pose:

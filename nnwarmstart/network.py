@@ -26,6 +26,7 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from .bspline import BSplinePath, n_outputs, tree_control_points
@@ -179,10 +180,26 @@ class PlannerNet(nn.Module):
             sdf = _as_map(batch["sdf"], "sdf", b).to(ref.device, ref.dtype)
             channels.append(torch.tanh(sdf / SDF_SCALE))
         maps = torch.stack(channels, 1)
-        goal = goal.to(ref.device, ref.dtype)
-        pose = torch.stack([goal[:, 0] / GOAL_SCALE[0], goal[:, 1] / GOAL_SCALE[1], torch.sin(goal[:, 2]),
-                            torch.cos(goal[:, 2]), kappa0.to(ref.device, ref.dtype) / self.vehicle.kappa_max], 1)
-        return maps, pose
+        return maps, self._pose_features(goal.to(ref.device, ref.dtype), kappa0.to(ref.device, ref.dtype))
+
+    def _pose_features(self, goal: torch.Tensor, kappa0: torch.Tensor) -> torch.Tensor:
+        """Pose features (B, 5) of ``goal`` (B, 3) and ``kappa0`` (B,), in the network's dtype."""
+        return torch.stack([goal[:, 0] / GOAL_SCALE[0], goal[:, 1] / GOAL_SCALE[1], torch.sin(goal[:, 2]),
+                            torch.cos(goal[:, 2]), kappa0 / self.vehicle.kappa_max], 1)
+
+    def _infer(self, maps: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``forward(..., hypotheses=True)`` on encoded inputs for inference (under ``torch.inference_mode``):
+        the same layers and kernels, called as functions rather than through the modules (one scenario's
+        forward is small enough that module dispatch is a tenth of it), so the same outputs bit for bit."""
+        features = torch.cat([_run_layers(self.map_encoder, maps), _run_layers(self.pose_encoder, pose)], 1)
+        if self.score_head is None:
+            phi = torch.tanh(_run_layers(self.head, features))
+            return phi[:, None], phi.new_zeros(phi.shape[0], 1)
+        trunk = _run_layers(self.head[:-1], features)
+        last = self.head[-1]
+        phi = torch.tanh(F.linear(trunk, last.weight, last.bias)).reshape(trunk.shape[0], self.hypotheses,
+                                                                          n_outputs(self.depth))
+        return phi, F.linear(trunk, self.score_head.weight, self.score_head.bias)
 
     def forward(self, batch: Mapping[str, Any], hypotheses: bool = False) -> Any:
         """Tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1) of the best-scored hypothesis (the only one
@@ -220,14 +237,20 @@ class PlannerNet(nn.Module):
         and ``kappa0`` (B,) in float64 replace the batch's float32 copies in that construction, so every
         path ends exactly at the goal (the network still reads the float32 inputs)."""
         with torch.inference_mode():
-            phi, logits = self(batch, hypotheses=True)
-        phi = phi.double().cpu().numpy()
-        logits = logits.double().cpu().numpy()
+            phi, logits = self._infer(*self.encode_inputs(batch))
         goal = batch["goal"].double().cpu().numpy() if goal is None else np.asarray(goal, dtype=np.float64)
         kappa0 = batch["kappa0"].double().cpu().numpy() if kappa0 is None else np.asarray(kappa0, dtype=np.float64)
-        ctrl = tree_control_points(np.repeat(goal[:, None], phi.shape[1], 1),
-                                   np.repeat(kappa0[:, None], phi.shape[1], 1), phi, self.depth)
-        return [_ranked(c, s) for c, s in zip(ctrl, logits)]
+        return self._rank(phi, logits, goal, kappa0)
+
+    def _rank(self, phi: torch.Tensor, logits: torch.Tensor, goal: np.ndarray,
+              kappa0: np.ndarray) -> list[list[tuple[BSplinePath, float]]]:
+        """Per scenario, its hypotheses ``phi`` (B, K, n) built in float64 from ``goal`` (B, 3) and ``kappa0``
+        (B,) and ranked by ``logits`` (B, K)."""
+        phi_np = phi.double().cpu().numpy()
+        logits_np = logits.double().cpu().numpy()
+        k = phi_np.shape[1]
+        ctrl = tree_control_points(np.repeat(goal[:, None], k, 1), np.repeat(kappa0[:, None], k, 1), phi_np, self.depth)
+        return [_ranked(c, s) for c, s in zip(ctrl, logits_np)]
 
     def control_points(self, batch: Mapping[str, Any], phi: torch.Tensor | None = None) -> torch.Tensor:
         """Control points (B, 2**D + 4, 2) in the start frame; differentiable in the weights (or ``phi``)."""
@@ -247,11 +270,11 @@ class PlannerNet(nn.Module):
         several threads at once; it runs on torch's process-wide intra-op threads (one scenario is too
         small to split: one thread takes 1.5 ms where two take 2.9 ms on the 2-core machine, see
         ``benchmarks/bench_network.py``), which :class:`nnwarmstart.Planner` sets once at construction."""
-        batch = self._single_batch(grid, goal, kappa0)
         # thread-safe: no state changes here (torch's thread count is the process's; Planner sets it once,
         # see PlannerOptions.torch_threads), so one network may serve several threads at once
         with torch.inference_mode():
-            phi = self(batch)[0].double().cpu().numpy()
+            phi_all, logits = self._infer(*self._single_inputs(grid, goal, kappa0))
+            phi = phi_all[0, int(logits[0].argmax())].double().cpu().numpy()
         ctrl = tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0), phi, self.depth)
         return BSplinePath(ctrl)
 
@@ -259,8 +282,26 @@ class PlannerNet(nn.Module):
         """Single inference of all K hypotheses for one local window (as :meth:`plan_local`): ``(path,
         score)`` pairs, best score first; score = sigmoid probability that the path is feasible (0.5, no
         information, for a K = 1 network). The first path is the one :meth:`plan_local` returns."""
-        return self.hypotheses_of(self._single_batch(grid, goal, kappa0), np.array([[goal.x, goal.y, goal.theta]]),
-                                  np.array([float(kappa0)]))[0]
+        with torch.inference_mode():
+            phi, logits = self._infer(*self._single_inputs(grid, goal, kappa0))
+        return self._rank(phi, logits, np.array([[goal.x, goal.y, goal.theta]]), np.array([float(kappa0)]))[0]
+
+    def _single_inputs(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`encode_inputs` of :meth:`_single_batch` without the batch dict: the same values, built
+        straight from the window's arrays."""
+        require_local_window(grid)
+        if not isinstance(goal, Pose):
+            raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
+        ref = next(self.parameters())
+        occ = torch.from_numpy(grid.occupied.astype(np.float32)).to(ref.device, ref.dtype)
+        if self.config.use_sdf:
+            sdf = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32)).to(ref.device, ref.dtype)
+            maps = torch.stack([occ, torch.tanh(sdf / SDF_SCALE)], 0)[None]
+        else:
+            maps = occ[None, None]
+        g = torch.tensor([[goal.x, goal.y, goal.theta]], dtype=torch.float32).to(ref.device, ref.dtype)
+        k0 = torch.tensor([float(kappa0)], dtype=torch.float32).to(ref.device, ref.dtype)
+        return maps, self._pose_features(g, k0)
 
     def _single_batch(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> dict[str, torch.Tensor]:
         require_local_window(grid)
@@ -274,6 +315,23 @@ class PlannerNet(nn.Module):
         if self.config.use_sdf:
             batch["sdf"] = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32))[None]
         return batch
+
+
+def _run_layers(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``layers(x)`` for inference: each Conv2d, Linear, ReLU and Flatten as the function its module calls
+    (ReLU in place on the fresh output), any other module through its own call."""
+    for m in layers:
+        if isinstance(m, nn.Conv2d) and m.padding_mode == "zeros":
+            x = F.conv2d(x, m.weight, m.bias, m.stride, m.padding, m.dilation, m.groups)
+        elif isinstance(m, nn.Linear):
+            x = F.linear(x, m.weight, m.bias)
+        elif isinstance(m, nn.ReLU):
+            x = torch.relu_(x)
+        elif isinstance(m, nn.Flatten):
+            x = x.flatten(m.start_dim, m.end_dim)
+        else:
+            x = m(x)
+    return x
 
 
 def _ranked(ctrl: np.ndarray, logits: np.ndarray) -> list[tuple[BSplinePath, float]]:
