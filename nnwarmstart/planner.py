@@ -125,8 +125,8 @@ class Planner:
     """Neural warm start + refinement + fallback search for one vehicle. Build once, call :meth:`plan` often.
 
     Thread-safe: :meth:`plan` and :meth:`plan_batch` may run on several threads at once (the network
-    is shared under ``torch.inference_mode``; the refiner checks out one IPOPT instance per call; the
-    search holds no shared state). :meth:`plan_batch` starts persistent worker processes on first use:
+    is shared: a PlannerNet under ``torch.inference_mode``, or one onnxruntime session, whose ``run`` is
+    thread-safe; the refiner checks out one IPOPT instance per call; the search holds no shared state). :meth:`plan_batch` starts persistent worker processes on first use:
     :meth:`close` them, or use the planner as a context manager (``with Planner.default() as planner: ...``).
     """
 
@@ -218,7 +218,8 @@ class Planner:
                    workers: int | None = None, budget_ms: float | None = None) -> list[PlanResult]:
         """Plan many ``(grid, start, goal)`` problems: input checks and the network in this process, the rest
         of the pipeline on ``workers`` persistent processes (default ``PlannerOptions.workers``; 1 runs it
-        here).
+        here). The problems go to the workers in chunks of up to :data:`BATCH_CHUNK` as soon as their
+        network has run, so the workers refine while this process runs the network on the next ones.
 
         Results have the statuses of :meth:`plan` called one by one, each under its own budget (its
         input checks and network as measured here, the rest in the worker). The workers start on the
