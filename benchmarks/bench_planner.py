@@ -6,10 +6,12 @@ shared machine disturbs less), the CPU time of ``plan(refine=False)``, and probl
 with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE]
-        [--backend torch|onnxruntime|auto] [--json OUT]
+        [--backend auto|torch|onnxruntime] [--json OUT]
 
 ``--backend onnxruntime`` exports the network (``nnwarmstart.onnx_backend.export_onnx``) to a temporary
-file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration.
+file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration;
+``--backend auto`` (the default) is ``Planner``'s default (onnxruntime on the cached export where it is
+installed, else torch; the output's ``backend`` says which ran); ``--backend torch`` forces torch.
 """
 
 from __future__ import annotations
@@ -32,9 +34,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
     ap.add_argument("--workers", type=int, default=2, help="processes for plan_batch (default 2)")
     ap.add_argument("--weights", default=None, help="network checkpoint (default: bundled)")
-    ap.add_argument("--backend", default="torch", choices=["torch", "onnxruntime", "auto"],
-                    help="the network's runtime (default torch; onnxruntime exports the network first; auto: "
-                         "Planner's default, onnxruntime on the cached export when installed)")
+    ap.add_argument("--backend", default="auto", choices=["auto", "torch", "onnxruntime"],
+                    help="the network's runtime (default auto, Planner's default: onnxruntime on the cached "
+                         "export where installed, else torch; onnxruntime exports the network first)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     from nnwarmstart.network import PlannerNet

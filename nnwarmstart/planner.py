@@ -329,6 +329,7 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
                                                 and str(model).lower().endswith(".onnx")):
             return _network_backend("onnxruntime", network, model, vehicle)
         net, _ = _network_backend("torch", network, model, vehicle)
+        net.eval()  # as the torch backend leaves it
         fast = _onnx_twin(net)
         return (net, "torch") if fast is None else (fast, "onnxruntime")
     if backend == "onnxruntime":
