@@ -189,9 +189,11 @@ class PlannerNet(nn.Module):
 
     def _infer(self, maps: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``forward(..., hypotheses=True)`` on encoded inputs for inference (under ``torch.inference_mode``):
-        the same layers and kernels, called as functions rather than through the modules (one scenario's
-        forward is small enough that module dispatch is a tenth of it), so the same outputs bit for bit."""
-        features = torch.cat([_run_layers(self.map_encoder, maps), _run_layers(self.pose_encoder, pose)], 1)
+        the same layers called as functions rather than through the modules (one scenario's forward is
+        small enough that module dispatch is a tenth of it); on the CPU the map encoder runs as
+        :meth:`_encode_map_fast`, which gives the same values to float32 rounding (about 1e-7)."""
+        encoded = self._encode_map_fast(maps) if self._fast_map_ok(maps) else _run_layers(self.map_encoder, maps)
+        features = torch.cat([encoded, _run_layers(self.pose_encoder, pose)], 1)
         if self.score_head is None:
             phi = torch.tanh(_run_layers(self.head, features))
             return phi[:, None], phi.new_zeros(phi.shape[0], 1)
@@ -285,6 +287,39 @@ class PlannerNet(nn.Module):
         with torch.inference_mode():
             phi, logits = self._infer(*self._single_inputs(grid, goal, kappa0))
         return self._rank(phi, logits, np.array([[goal.x, goal.y, goal.theta]]), np.array([float(kappa0)]))[0]
+
+    def _fast_map_ok(self, maps: torch.Tensor) -> bool:
+        """Whether :meth:`_encode_map_fast` serves ``maps``: float32 on the CPU, in inference mode, with the
+        encoder :meth:`__init__` builds."""
+        return (maps.device.type == "cpu" and maps.dtype == torch.float32 and torch.is_inference_mode_enabled()
+                and len(self.map_encoder) == 11 and maps.shape[-1] % self.config.patch == 0)
+
+    def _encode_map_fast(self, maps: torch.Tensor) -> torch.Tensor:
+        """The map encoder for CPU inference: the patchify convolution (kernel = stride) as one matrix
+        product over the patches, the next convolutions in channels-last memory (oneDNN's fast layout for
+        these small maps; the weights converted once per weights version). Same layers, other kernels:
+        the values of the module forward to float32 rounding."""
+        enc, p = self.map_encoder, self.config.patch
+        first = enc[0]
+        b, c, h, w = maps.shape
+        rows, cols, width = h // p, w // p, first.out_channels
+        patches = maps.reshape(b, c, rows, p, cols, p).permute(0, 2, 4, 1, 3, 5).reshape(b * rows * cols, c * p * p)
+        x = torch.addmm(first.bias, patches, first.weight.reshape(width, c * p * p).t())
+        x = torch.relu_(x).reshape(b, rows, cols, width).permute(0, 3, 1, 2)  # NCHW, channels-last memory
+        for conv, weight in zip((enc[2], enc[4], enc[6]), self._channels_last_weights()):
+            x = torch.relu_(F.conv2d(x, weight, conv.bias, conv.stride, conv.padding))
+        return torch.relu_(F.linear(x.flatten(1), enc[9].weight, enc[9].bias))
+
+    def _channels_last_weights(self) -> tuple[torch.Tensor, ...]:
+        """Channels-last copies of the 2nd-4th convolutions' weights, rebuilt when a weight changes (another
+        tensor, or an in-place update: an optimizer step or ``load_state_dict``, which bump its version)."""
+        convs = (self.map_encoder[2], self.map_encoder[4], self.map_encoder[6])
+        key = tuple((c.weight.data_ptr(), c.weight._version) for c in convs)
+        cached = self.__dict__.get("_cl_weights")
+        if cached is None or cached[0] != key:
+            cached = (key, tuple(c.weight.detach().contiguous(memory_format=torch.channels_last) for c in convs))
+            self.__dict__["_cl_weights"] = cached
+        return cached[1]
 
     def _single_inputs(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`encode_inputs` of :meth:`_single_batch` without the batch dict: the same values, built

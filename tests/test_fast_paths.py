@@ -1,9 +1,10 @@
 """The planner front's fast paths (issue 13) give what the general code gives.
 
 Bit for bit where the fast path runs the same float operations (the level-wise tree construction, the
-one-pose transforms and footprints, the one-point map test, the functional torch forward, the start/goal
-pre-filter); to float32 rounding where the runtime differs (``backend="auto"`` on onnxruntime), with the
-ends of every path exact in both. Also the cached ONNX export (one file per weights, a new one for new
+one-pose transforms and footprints, the one-point map test, the functional torch layers, the start/goal
+pre-filter); to float32 rounding where the kernels differ (the torch CPU map encoder: patches as one
+matrix product, channels-last convolutions) or the runtime does (``backend="auto"`` on onnxruntime),
+with the ends of every path exact in all. Also the cached ONNX export (one file per weights, a new one for new
 weights), the auto backend's fallbacks to torch, and ``plan_batch`` sending chunks while the network runs
 (its results are ``plan``'s; a bad problem further on still raises the typed error).
 """
@@ -114,7 +115,7 @@ def test_rectangle_prefilter_keeps_the_verdicts():
 
 
 @pytest.mark.parametrize("config", [dict(hypotheses=1), dict(hypotheses=3, use_sdf=True), dict(hypotheses=4)])
-def test_functional_inference_is_the_module_forward(config):
+def test_functional_inference_is_the_module_forward(config, monkeypatch):
     torch.manual_seed(0)
     net = PlannerNet(width=8, hidden=32, **config).eval()
     grid = OccupancyGrid.empty().with_box(6.0, 8.0, -4.0, -1.0)
@@ -123,14 +124,45 @@ def test_functional_inference_is_the_module_forward(config):
         ref_phi, ref_logits = net(net._single_batch(grid, goal, kappa0), hypotheses=True)
     with torch.inference_mode():
         phi, logits = net._infer(*net._single_inputs(grid, goal, kappa0))
-    assert torch.equal(ref_phi, phi) and torch.equal(ref_logits, logits)
+        assert net._fast_map_ok(net._single_inputs(grid, goal, kappa0)[0])
+    # the fast map encoder: other kernels, the same values to float32 rounding
+    torch.testing.assert_close(phi, ref_phi, atol=1e-6, rtol=0)
+    torch.testing.assert_close(logits, ref_logits, atol=1e-6, rtol=0)
     best = net.plan_local(grid, goal, kappa0)
     ranked = net.plan_hypotheses(grid, goal, kappa0)
     np.testing.assert_array_equal(best.control_points, ranked[0][0].control_points)
+    # without it, the functional layers are the modules bit for bit
+    monkeypatch.setattr(PlannerNet, "_fast_map_ok", lambda self, maps: False)
+    with torch.inference_mode():
+        phi, logits = net._infer(*net._single_inputs(grid, goal, kappa0))
+    assert torch.equal(ref_phi, phi) and torch.equal(ref_logits, logits)
     ref_best = ref_phi[0, int(ref_logits[0].argmax())].double().numpy()
-    np.testing.assert_array_equal(best.control_points,
+    np.testing.assert_array_equal(net.plan_local(grid, goal, kappa0).control_points,
                                   B.tree_control_points(np.array([goal.x, goal.y, goal.theta]), np.float64(kappa0),
                                                         ref_best, net.depth))
+
+
+def test_fast_map_encoder_follows_weight_updates():
+    torch.manual_seed(2)
+    net = PlannerNet(width=8, hidden=32, hypotheses=2).eval()
+    grid = OccupancyGrid.empty().with_box(6.0, 8.0, -4.0, -1.0)
+    goal = Pose(14.0, 2.5, 0.3)
+    before = net.plan_hypotheses(grid, goal)
+    with torch.no_grad():  # an in-place update of a channels-last-cached weight, as an optimizer step makes
+        net.map_encoder[4].weight.mul_(-1.5)
+    after = net.plan_hypotheses(grid, goal)
+    with torch.no_grad():
+        phi, logits = net(net._single_batch(grid, goal, 0.0), hypotheses=True)
+    expected = net._rank(phi, logits, np.array([[goal.x, goal.y, goal.theta]]), np.array([0.0]))[0]
+    assert not np.allclose(before[0][0].control_points, after[0][0].control_points)
+    for (pa, _), (pb, _) in zip(after, expected):
+        np.testing.assert_allclose(pa.control_points, pb.control_points, atol=1e-5, rtol=0)
+    net.load_state_dict(PlannerNet(width=8, hidden=32, hypotheses=2).state_dict())  # copy_ into the same tensors
+    with torch.no_grad():
+        phi, logits = net(net._single_batch(grid, goal, 0.0), hypotheses=True)
+    expected = net._rank(phi, logits, np.array([[goal.x, goal.y, goal.theta]]), np.array([0.0]))[0]
+    for (pa, _), (pb, _) in zip(net.plan_hypotheses(grid, goal), expected):
+        np.testing.assert_allclose(pa.control_points, pb.control_points, atol=1e-5, rtol=0)
 
 
 def test_cached_export_is_written_once_per_weights(tmp_path):

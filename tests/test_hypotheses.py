@@ -103,11 +103,11 @@ def test_k1_network_is_the_network_of_before():
     assert net.hypotheses == 1 and net.score_head is None and net.vehicle == Vehicle()
     with torch.no_grad():
         np.testing.assert_array_equal(net(batch).numpy(), ref["tiny_phi"])
-    for i in range(4):
+    for i in range(4):  # single-scenario inference runs other CPU kernels (issue 13): float32 rounding apart
         path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
-        np.testing.assert_array_equal(path.control_points, ref["tiny_plan_local"][i])
+        np.testing.assert_allclose(path.control_points, ref["tiny_plan_local"][i], atol=1e-6, rtol=0)
         (only, score), = net.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
-        np.testing.assert_array_equal(only.control_points, ref["tiny_plan_local"][i])
+        np.testing.assert_array_equal(only.control_points, path.control_points)
         assert score == 0.5  # no score head: uninformative
 
 
