@@ -17,7 +17,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import numpy as np
 
@@ -126,8 +126,9 @@ class Planner:
 
     Thread-safe: :meth:`plan` and :meth:`plan_batch` may run on several threads at once (the network
     is shared: a PlannerNet under ``torch.inference_mode``, or one onnxruntime session, whose ``run`` is
-    thread-safe; the refiner checks out one IPOPT instance per call; the search holds no shared state). :meth:`plan_batch` starts persistent worker processes on first use:
-    :meth:`close` them, or use the planner as a context manager (``with Planner.default() as planner: ...``).
+    thread-safe; the refiner checks out one IPOPT instance per call; the search holds no shared state).
+    :meth:`plan_batch` starts persistent worker processes on first use: :meth:`close` them, or use the
+    planner as a context manager (``with Planner.default() as planner: ...``).
     """
 
     def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
@@ -242,7 +243,7 @@ class Planner:
             if refine:
                 outcomes = [self.pipeline.run(p, s, cpu, budget, limit) for p, s, cpu, _ in fronts]
         else:
-            def jobs() -> Any:  # the network runs here while the workers refine the chunks already sent
+            def jobs() -> Iterator[tuple[Problem, tuple[Seed, ...], float]]:  # the network runs here meanwhile
                 for prob in problems:
                     front = self._front(*prob)
                     fronts.append(front)
