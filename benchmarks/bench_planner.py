@@ -88,6 +88,7 @@ def main() -> None:
         "refined_share": float(np.mean([r.status == "refined" for r in singles])),
         "batch_status_equal": float(np.mean([a.status == b.status for a, b in zip(singles, batch)])),
     }
+    planner.close()  # stop the workers before the interpreter exits
     for k, v in out.items():
         print(f"{k:>24}: {v:.3f}" if isinstance(v, float) else f"{k:>24}: {v}")
     if args.json:
