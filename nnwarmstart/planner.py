@@ -251,7 +251,13 @@ class Planner:
 
             # small chunks start the workers early and balance them; each task costs about 0.1 ms to send
             chunk = max(1, min(BATCH_CHUNK, len(problems) // (4 * n)))
-            outcomes = list(self._pools.run(jobs(), budget, limit, n, chunk))
+            # the first next() runs every front and sends every chunk; each result is finished here as soon
+            # as it is back, while the workers refine the later ones
+            results = []
+            for k, outcome in enumerate(self._pools.run(jobs(), budget, limit, n, chunk)):
+                p, s, cpu, ms = fronts[k]
+                results.append(self._finish(p, s, outcome, cpu, ms, budget, check, None))
+            return results
         return [self._finish(p, s, o, cpu, ms, budget, check, None) for (p, s, cpu, ms), o in zip(fronts, outcomes)]
 
     def _budget(self, budget_ms: float | None) -> float:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import multiprocessing
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
 if TYPE_CHECKING:
     from optimizer import RefinerConfig
@@ -73,10 +73,12 @@ class RefinePools:
             return pool
 
     def run(self, jobs: Iterable[tuple["Problem", tuple["Seed", ...], float]], budget_ms: float,
-            time_limit_ms: float | None, workers: int, chunk: int = 1) -> list["Outcome"]:
+            time_limit_ms: float | None, workers: int, chunk: int = 1) -> Iterator["Outcome"]:
         """Run the pipeline for every ``(problem, seeds, spent_ms)`` on ``workers`` processes, ``chunk`` jobs
-        per task; results in job order. ``jobs`` may be a generator: each chunk goes to the workers as
-        soon as it is complete, so they refine while the caller still runs the network on later problems."""
+        per task: the outcomes in job order, each as soon as its chunk is done (a generator: the work
+        starts at the first ``next``). ``jobs`` may be a generator too: each chunk goes to the workers as
+        soon as it is complete, so they refine while the caller still runs the network on later problems,
+        and the caller may finish the first results while they refine the last."""
         pool = self.pool(workers)
         chunk = max(1, int(chunk))
         futures: list[Future[list[Outcome]]] = []
@@ -93,7 +95,12 @@ class RefinePools:
             raise
         if pending:
             futures.append(pool.submit(_jobs, pending, budget_ms, time_limit_ms))
-        return [outcome for f in futures for outcome in f.result()]
+        try:
+            for f in futures:
+                yield from f.result()
+        finally:  # a failed chunk or a caller that stops early: drop what has not started
+            for f in futures:
+                f.cancel()
 
     def close(self) -> None:
         """Stop every worker (waits for running jobs); later use raises :class:`~nnwarmstart.errors.InputError`."""
