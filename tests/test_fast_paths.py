@@ -206,6 +206,13 @@ def test_auto_backend_runs_onnxruntime_with_torch_hypotheses(tmp_path, monkeypat
 def test_auto_backend_falls_back_to_torch(tmp_path, monkeypatch):
     import nnwarmstart.planner as planner_module
 
+    import nnwarmstart.onnx_backend as onnx_module
+
+    blocked = tmp_path / "not_a_folder"
+    blocked.write_text("")
+    with monkeypatch.context() as m:  # the ONNX cache cannot be written
+        m.setattr(onnx_module, "cache_directory", lambda: blocked / "onnx")
+        assert Planner().backend == "torch"
     monkeypatch.setenv("NNWARMSTART_CACHE", str(tmp_path))
     monkeypatch.setattr(planner_module, "TWIN_TOLERANCE", -1.0)  # no twin can pass the probe
     assert Planner().backend == "torch"
