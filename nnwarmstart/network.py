@@ -354,18 +354,20 @@ class PlannerNet(nn.Module):
 
 def _run_layers(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     """``layers(x)`` for inference: each Conv2d, Linear, ReLU and Flatten as the function its module calls
-    (ReLU in place on the fresh output), any other module through its own call."""
+    (a ReLU in place on the output of the layer before it, never on the caller's ``x``), any other module
+    through its own call."""
+    fresh = False
     for m in layers:
         if isinstance(m, nn.Conv2d) and m.padding_mode == "zeros":
-            x = F.conv2d(x, m.weight, m.bias, m.stride, m.padding, m.dilation, m.groups)
+            x, fresh = F.conv2d(x, m.weight, m.bias, m.stride, m.padding, m.dilation, m.groups), True
         elif isinstance(m, nn.Linear):
-            x = F.linear(x, m.weight, m.bias)
+            x, fresh = F.linear(x, m.weight, m.bias), True
         elif isinstance(m, nn.ReLU):
-            x = torch.relu_(x)
+            x = torch.relu_(x) if fresh else torch.relu(x)
         elif isinstance(m, nn.Flatten):
             x = x.flatten(m.start_dim, m.end_dim)
         else:
-            x = m(x)
+            x, fresh = m(x), False
     return x
 
 
