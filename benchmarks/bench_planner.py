@@ -6,10 +6,12 @@ shared machine disturbs less), the CPU time of ``plan(refine=False)``, and probl
 with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE]
-        [--backend torch|onnxruntime] [--json OUT]
+        [--backend auto|torch|onnxruntime] [--json OUT]
 
 ``--backend onnxruntime`` exports the network (``nnwarmstart.onnx_backend.export_onnx``) to a temporary
-file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration.
+file first and plans with ``Planner(backend="onnxruntime", model=...)``, the deployment configuration;
+``--backend auto`` (the default) is ``Planner``'s default (onnxruntime on the cached export where it is
+installed, else torch; the output's ``backend`` says which ran); ``--backend torch`` forces torch.
 """
 
 from __future__ import annotations
@@ -32,8 +34,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="test scenarios (default 200)")
     ap.add_argument("--workers", type=int, default=2, help="processes for plan_batch (default 2)")
     ap.add_argument("--weights", default=None, help="network checkpoint (default: bundled)")
-    ap.add_argument("--backend", default="torch", choices=["torch", "onnxruntime"],
-                    help="the network's runtime (default torch; onnxruntime exports the network first)")
+    ap.add_argument("--backend", default="auto", choices=["auto", "torch", "onnxruntime"],
+                    help="the network's runtime (default auto, Planner's default: onnxruntime on the cached "
+                         "export where installed, else torch; onnxruntime exports the network first)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     from nnwarmstart.network import PlannerNet
@@ -53,7 +56,7 @@ def main() -> None:
         model = export_onnx(network, Path(tempfile.mkdtemp()) / "planner.onnx")
         planner = Planner(backend="onnxruntime", model=model)
     else:
-        planner = Planner(network=network)
+        planner = Planner(network=network, backend=args.backend)
     scenarios = generate(args.n, SPLITS["test"][0])
     problems = [(s.grid, s.start, s.goal) for s in scenarios]
     planner.plan(*problems[0])  # warm up torch and the solver
@@ -75,7 +78,7 @@ def main() -> None:
     batch_s = time.perf_counter() - t0
     total = np.array([r.total_ms for r in singles])
     out = {
-        "n": args.n, "workers": args.workers, "backend": args.backend, "load": os.getloadavg()[0],
+        "n": args.n, "workers": args.workers, "backend": f"{args.backend} ({planner.backend})", "load": os.getloadavg()[0],
         "plan_total_ms_median": float(np.median(total)), "plan_total_ms_p95": float(np.percentile(total, 95)),
         "plan_network_ms_median": float(np.median([r.network_ms for r in singles])),
         "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),
@@ -85,6 +88,7 @@ def main() -> None:
         "refined_share": float(np.mean([r.status == "refined" for r in singles])),
         "batch_status_equal": float(np.mean([a.status == b.status for a, b in zip(singles, batch)])),
     }
+    planner.close()  # stop the workers before the interpreter exits
     for k, v in out.items():
         print(f"{k:>24}: {v:.3f}" if isinstance(v, float) else f"{k:>24}: {v}")
     if args.json:
