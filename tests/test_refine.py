@@ -335,9 +335,12 @@ def test_region_sdf_is_the_grid_sdf_in_free_space_and_a_depth_inside(h, w, densi
     np.testing.assert_allclose(got[~occ], exact[~occ], rtol=0, atol=1e-12)
     assert np.all(got[occ] <= -0.5 * res + 1e-12)
     assert np.all(np.abs(got[occ] - exact[occ]) <= res + 1e-12)
-    # 1-Lipschitz between 4-neighbours, across the boundary too (the optimizer's field has no jumps)
-    assert np.all(np.abs(np.diff(got, axis=0)) <= res + 1e-12)
-    assert np.all(np.abs(np.diff(got, axis=1)) <= res + 1e-12)
+    # no jumps between 4-neighbours, across the boundary too: 1-Lipschitz up to the nearest-centre rule,
+    # which overstates a cell's clearance by up to (sqrt 2 - 1) / 2 cell (OccupancyGrid.sdf shares it: a
+    # 2-cell map at 0.05 m steps 0.0538 m between neighbours), so at most sqrt 2 cells a step
+    bound = np.sqrt(2.0) * res + 1e-12
+    assert np.all(np.abs(np.diff(got, axis=0)) <= bound)
+    assert np.all(np.abs(np.diff(got, axis=1)) <= bound)
 
 
 def test_region_sdf_of_a_large_region_builds_its_table_per_call():
