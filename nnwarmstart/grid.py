@@ -11,6 +11,7 @@ A planner that treats unknown space as free may plan through a wall it has not s
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -445,6 +446,79 @@ def _distance_to_squares(target: np.ndarray) -> np.ndarray:
     di = np.maximum(np.abs(ii - rows) - 0.5, 0.0)
     dj = np.maximum(np.abs(jj - cols) - 0.5, 0.0)
     return np.where(target, 0.0, np.hypot(di, dj))
+
+
+#: [cells] how far :attr:`OccupancyGrid.sdf`'s free-space value (and :func:`region_sdf`'s), the distance to
+#: the square of the occupied cell with the nearest *centre*, can exceed the distance to the nearest
+#: occupied square: (sqrt 2 - 1) / 2, as for offsets (0, 7) and (5, 5) (plus rounding)
+SQUARE_SLACK = (math.sqrt(2.0) - 1.0) / 2.0 + 1e-9
+
+
+#: tables of :func:`_offset_table` up to this many offsets are kept (the refiner's regions, at most its
+#: compiled field shape: 320 x 320 for the default); larger ones are built per call
+_TABLE_CACHE_MAX = 512 * 512
+
+
+@functools.lru_cache(maxsize=8)
+def _offset_table(rows: int, cols: int, resolution: float) -> np.ndarray:
+    """:func:`region_sdf`'s values [m] for every offset ``(di, dj)`` [cells] in ``[0, rows) x [0, cols)`` from a
+    cell to the transform's target, flattened: entry ``di * cols + dj`` for a free cell (the distance to the
+    target's square, ``sqrt(max(2 di - 1, 0)^2 + max(2 dj - 1, 0)^2) / 2`` cells), entry ``rows * cols + di *
+    cols + dj`` for an occupied one (``-(sqrt(di^2 + dj^2) + 1/2)`` cells), read-only: one gather per call
+    instead of a dozen passes over the region. The squares are integers, so only the square roots are floats."""
+    di, dj = np.arange(rows, dtype=np.int64)[:, None], np.arange(cols, dtype=np.int64)[None, :]
+    hi, hj = np.maximum(2 * di - 1, 0), np.maximum(2 * dj - 1, 0)
+    free = np.sqrt(hi * hi + hj * hj, dtype=np.float64)
+    free *= 0.5
+    inside = np.sqrt(di * di + dj * dj, dtype=np.float64)
+    inside += 0.5
+    np.negative(inside, out=inside)
+    table = np.concatenate([free.ravel(), inside.ravel()])
+    table *= resolution
+    table.setflags(write=False)
+    return table
+
+
+def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """A signed distance field [m] (h, w) of the occupancy ``occupied`` (h, w) of cells of ``resolution``
+    [m], beyond which everything counts as occupied, from one Euclidean feature transform instead of the two
+    of ``OccupancyGrid.sdf`` (``optimizer``'s field on a pooled region of a user's map, where those two were
+    the largest cost of a world-frame call after the network).
+
+    The transform's targets are the *boundary* cells: occupied cells with a free 4-neighbour. A free cell's
+    nearest occupied cell by centre is always a boundary cell (an interior one has a neighbour one step
+    closer), so in free space this is ``OccupancyGrid.sdf``'s rule: the distance from the cell centre to the
+    square of the nearest occupied cell by centre (the same value, up to which of several equally near
+    centres the transform picks); it is what the certified-clear pre-test of the verification relies on.
+    Inside obstacles it is ``-(d + 1/2)`` cells, ``d`` the centre distance to the nearest boundary cell:
+    ``-1/2`` cell on the boundary as in ``OccupancyGrid.sdf``, and for deeper cells the depth to within a
+    cell (it only steers the optimizer out of obstacles; nothing certifies with negative values). So the
+    field is 1-Lipschitz in cells across the boundary, as the two-transform field is. The values for each
+    integer offset to the target come from a table (:func:`_offset_table`, one gather)."""
+    h, w = occupied.shape
+    occ = np.ones((h + 4, w + 4), dtype=bool)
+    occ[2:-2, 2:-2] = occupied
+    # boundary cells of the map padded by one ring of obstacle (the outer ring here only supplies neighbours)
+    edge = occ[1:-1, 1:-1].copy()
+    full = occ[:-2, 1:-1] & occ[2:, 1:-1]
+    full &= occ[1:-1, :-2]
+    full &= occ[1:-1, 2:]
+    edge &= ~full
+    if not edge.any():  # no free cell: everything is deep inside
+        return np.full((h, w), -float(max(h, w) + 2) * resolution)
+    ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
+    # offsets are at most h rows and w columns; table sizes in steps of 64, so regions share tables
+    rows, cols = -(-(h + 1) // 64) * 64, -(-(w + 1) // 64) * 64
+    di = ii[1:-1, 1:-1].astype(np.int64)
+    di -= np.arange(1, h + 1)[:, None]  # [cells], integers
+    np.abs(di, out=di)
+    dj = jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :]
+    np.abs(dj, out=dj)
+    di *= cols
+    di += dj
+    di += occupied * (rows * cols)
+    table = _offset_table if rows * cols <= _TABLE_CACHE_MAX else _offset_table.__wrapped__
+    return table(rows, cols, float(resolution)).take(di)
 
 
 def bilinear(values: Any, points: Any, resolution: float, origin: tuple[float, float]) -> Any:

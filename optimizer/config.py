@@ -48,7 +48,7 @@ class RefinerConfig:
         already under the NLP's ``margin``; 256 x 256 nodes at 0.1 m cover a 25.6 m region, at 0.2 m
         51.2 m (a 0.05 m map then pools 2 x 2 cells, a 0.2 m map keeps its cells), and the
         result is verified on the native cells anyway. The field's values come from one Euclidean
-        feature transform on a user's grid (``optimizer.field.region_sdf``: the grid SDF's distances in
+        feature transform on a user's grid (``nnwarmstart.grid.region_sdf``: the grid SDF's distances in
         free space, a depth within a cell inside obstacles; about 1.1 ms for 170 x 170 nodes under load,
         where ``OccupancyGrid.sdf``'s two transforms took 3), and from the two of
         ``OccupancyGrid.sdf`` on the network's own window, whose results are kept as they were.

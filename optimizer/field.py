@@ -4,7 +4,7 @@ The map enters the compiled problem as parameter data, never as structure: per c
 caller's grid the path can reach is taken in the grid's own frame and axes and its cells merged into
 blocks that fit the compiled node count (:func:`pooled_grid`; nothing is rotated or resampled, and the
 pooled obstacles contain the grid's, so the field never overstates a clearance); its signed distance
-field (+ free, - occupied, outside = obstacle: :func:`region_sdf`, one feature transform, on a user's grid;
+field (+ free, - occupied, outside = obstacle: :func:`nnwarmstart.grid.region_sdf`, one feature transform, on a user's grid;
 ``OccupancyGrid.sdf`` on the network's own window) is placed in
 a fixed-size array padded with the distance outside the map, turned into interpolating cubic
 B-spline coefficients (the values themselves, see :func:`spline_field`), and passed to the solver as a parameter
@@ -19,14 +19,13 @@ clamped point: the SDF is 1-Lipschitz, so this extension never overstates the cl
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.ndimage import distance_transform_edt, map_coordinates, spline_filter
+from scipy.ndimage import map_coordinates, spline_filter
 
 from nnwarmstart.collision import block_any
 from nnwarmstart.errors import ShapeError, as_float_array
@@ -236,70 +235,3 @@ def pooled_grid(grid: OccupancyGrid, region: tuple[float, float, float, float], 
     if k > 1:
         occ = block_any(occ, k)
     return OccupancyGrid(occ, k * r, (ox + j0 * r, oy + i0 * r))
-
-
-#: tables of :func:`_offset_table` up to this many offsets are kept (the refiner's regions, at most
-#: ``RefinerConfig.grid_shape``: 320 x 320 for the default); larger ones are built per call
-_TABLE_CACHE_MAX = 512 * 512
-
-
-@functools.lru_cache(maxsize=8)
-def _offset_table(rows: int, cols: int, resolution: float) -> np.ndarray:
-    """:func:`region_sdf`'s values [m] for every offset ``(di, dj)`` [cells] in ``[0, rows) x [0, cols)`` from a
-    cell to the transform's target, flattened: entry ``di * cols + dj`` for a free cell (the distance to the
-    target's square, ``sqrt(max(2 di - 1, 0)^2 + max(2 dj - 1, 0)^2) / 2`` cells), entry ``rows * cols + di *
-    cols + dj`` for an occupied one (``-(sqrt(di^2 + dj^2) + 1/2)`` cells), read-only: one gather per call
-    instead of a dozen passes over the region. The squares are integers, so only the square roots are floats."""
-    di, dj = np.arange(rows, dtype=np.int64)[:, None], np.arange(cols, dtype=np.int64)[None, :]
-    hi, hj = np.maximum(2 * di - 1, 0), np.maximum(2 * dj - 1, 0)
-    free = np.sqrt(hi * hi + hj * hj, dtype=np.float64)
-    free *= 0.5
-    inside = np.sqrt(di * di + dj * dj, dtype=np.float64)
-    inside += 0.5
-    np.negative(inside, out=inside)
-    table = np.concatenate([free.ravel(), inside.ravel()])
-    table *= resolution
-    table.setflags(write=False)
-    return table
-
-
-def region_sdf(occupied: np.ndarray, resolution: float) -> np.ndarray:
-    """A signed distance field [m] (h, w) of the occupancy ``occupied`` (h, w) of cells of ``resolution``
-    [m], beyond which everything counts as occupied, from one Euclidean feature transform instead of the two
-    of ``OccupancyGrid.sdf`` (the refiner's field on a pooled region of a fine map, where those two were
-    the largest cost of a world-frame call after the network).
-
-    The transform's targets are the *boundary* cells: occupied cells with a free 4-neighbour. A free cell's
-    nearest occupied cell by centre is always a boundary cell (an interior one has a neighbour one step
-    closer), so in free space this is ``OccupancyGrid.sdf``'s rule: the distance from the cell centre to the
-    square of the nearest occupied cell by centre (the same value, up to which of several equally near
-    centres the transform picks); it is what the certified-clear pre-test of the verification relies on.
-    Inside obstacles it is ``-(d + 1/2)`` cells, ``d`` the centre distance to the nearest boundary cell:
-    ``-1/2`` cell on the boundary as in ``OccupancyGrid.sdf``, and for deeper cells the depth to within a
-    cell (it only steers the optimizer out of obstacles; nothing certifies with negative values). So the
-    field is 1-Lipschitz in cells across the boundary, as the two-transform field is. The values for each
-    integer offset to the target come from a table (:func:`_offset_table`, one gather)."""
-    h, w = occupied.shape
-    occ = np.ones((h + 4, w + 4), dtype=bool)
-    occ[2:-2, 2:-2] = occupied
-    # boundary cells of the map padded by one ring of obstacle (the outer ring here only supplies neighbours)
-    edge = occ[1:-1, 1:-1].copy()
-    full = occ[:-2, 1:-1] & occ[2:, 1:-1]
-    full &= occ[1:-1, :-2]
-    full &= occ[1:-1, 2:]
-    edge &= ~full
-    if not edge.any():  # no free cell: everything is deep inside
-        return np.full((h, w), -float(max(h, w) + 2) * resolution)
-    ii, jj = distance_transform_edt(~edge, return_distances=False, return_indices=True)
-    # offsets are at most h rows and w columns; table sizes in steps of 64, so regions share tables
-    rows, cols = -(-(h + 1) // 64) * 64, -(-(w + 1) // 64) * 64
-    di = ii[1:-1, 1:-1].astype(np.int64)
-    di -= np.arange(1, h + 1)[:, None]  # [cells], integers
-    np.abs(di, out=di)
-    dj = jj[1:-1, 1:-1] - np.arange(1, w + 1, dtype=jj.dtype)[None, :]
-    np.abs(dj, out=dj)
-    di *= cols
-    di += dj
-    di += occupied * (rows * cols)
-    table = _offset_table if rows * cols <= _TABLE_CACHE_MAX else _offset_table.__wrapped__
-    return table(rows, cols, float(resolution)).take(di)

@@ -27,7 +27,7 @@ The map
     the seed's band: its disc cover plus ``RefinerConfig.user_field_slack`` on a user's grid,
     ``field_slack`` on the network's window; beyond it the field is obstacle), see
     :func:`optimizer.field.pooled_grid`;
-    its distances by one feature transform (:func:`optimizer.field.region_sdf`), except on the network's
+    its distances by one feature transform (:func:`nnwarmstart.grid.region_sdf`), except on the network's
     own window, see :meth:`Refiner._near_field`.
 Verification (exact, on the grid itself)
     a solution is ``solved`` only if the exact footprint rectangle overlaps no occupied cell of the
@@ -78,12 +78,12 @@ from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature,
 from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
-from nnwarmstart.grid import OccupancyGrid, is_local_window
+from nnwarmstart.grid import SQUARE_SLACK, OccupancyGrid, is_local_window, region_sdf
 from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
 from .compiled import compile_functions
 from .config import RefinerConfig
-from .field import SplineField, gather, padded_values, patch_values, pooled_grid, region_sdf, spline_field
+from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
 from .sqp import DenseSQP
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
@@ -102,9 +102,6 @@ _IPOPT_STATUS = {
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
 _VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
-#: [cells] how far the distance to the square of the nearest-centre occupied cell (``OccupancyGrid.sdf``,
-#: ``optimizer.field.region_sdf``) can exceed the distance to the nearest occupied square: (sqrt 2 - 1) / 2
-_SQUARE_SLACK = (math.sqrt(2.0) - 1.0) / 2.0 + 1e-9
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 _N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
 #                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
@@ -607,7 +604,7 @@ class Refiner:
         """The smooth SDF the NLP sees: of ``grid`` under ``region`` ``(xmin, xmax, ymin, ymax)`` [m], in the
         grid's frame and axes, its nodes ``RefinerConfig.field_spacing`` or more apart (see
         :func:`optimizer.field.pooled_grid`) in the compiled ``RefinerConfig.grid_shape``; its distances by
-        :func:`optimizer.field.region_sdf`, or ``OccupancyGrid.sdf`` on the network's own window."""
+        :func:`nnwarmstart.grid.region_sdf`, or ``OccupancyGrid.sdf`` on the network's own window."""
         cfg = self.config
         pooled = pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing)
         return self._ipopt_field(pooled, None if is_local_window(grid) else region_sdf(pooled.occupied, pooled.resolution))
@@ -815,7 +812,7 @@ class Refiner:
         taken from there: the distances to the whole grid's obstacles and edges, never below the region's
         own. Else, on the network's own window (the paper's frame), the region's ``OccupancyGrid.sdf``; on
         any other grid (a user's map: a crop, often pooled) the region's field by one feature transform
-        (:func:`optimizer.field.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a depth within
+        (:func:`nnwarmstart.grid.region_sdf`: ``OccupancyGrid.sdf``'s distances in free space, a depth within
         a cell inside obstacles), in half the time of the two transforms of ``pooled.sdf``."""
         res = pooled.resolution
         sdf = own = None
@@ -893,7 +890,7 @@ class Refiner:
         the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
         region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
         in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
-        ``d`` keeps at least ``d - half diagonal - _SQUARE_SLACK`` from every obstacle square (the SDF is
+        ``d`` keeps at least ``d - half diagonal - SQUARE_SLACK`` from every obstacle square (the SDF is
         1-Lipschitz; the slack because a node's value is the distance to the square of the occupied cell with
         the nearest *centre*, which can exceed the distance to the nearest square by up to (sqrt 2 - 1) / 2
         cells, as for offsets (0, 7) and (5, 5)), so a certified pose is one the exact test clears too: this
@@ -910,7 +907,7 @@ class Refiner:
         h, w = cover.coeffs.shape
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
         d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
-        return np.all(inside & (d - r * (math.sqrt(0.5) + _SQUARE_SLACK) > radius + 1e-9), axis=1)
+        return np.all(inside & (d - r * (math.sqrt(0.5) + SQUARE_SLACK) > radius + 1e-9), axis=1)
 
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
                 cover: SplineField | None = None) -> tuple[float, float | None, float]:

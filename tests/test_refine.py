@@ -326,7 +326,7 @@ def test_region_sdf_is_the_grid_sdf_in_free_space_and_a_depth_inside(h, w, densi
     # the one-transform field of a user's region: in free space the grid SDF's own rule (what the
     # verification's pre-test reads as a lower bound), inside obstacles negative, at least half a cell deep,
     # and within a cell of the two-transform depth
-    from optimizer.field import region_sdf
+    from nnwarmstart.grid import region_sdf
 
     occ = np.random.default_rng(seed).random((h, w)) < density
     exact = OccupancyGrid(occ, res).sdf
@@ -344,8 +344,8 @@ def test_region_sdf_is_the_grid_sdf_in_free_space_and_a_depth_inside(h, w, densi
 
 
 def test_region_sdf_of_a_large_region_builds_its_table_per_call():
-    # regions beyond the cached tables' size (optimizer.field._TABLE_CACHE_MAX) take the same values
-    from optimizer.field import _TABLE_CACHE_MAX, _offset_table, region_sdf
+    # regions beyond the cached tables' size (nnwarmstart.grid._TABLE_CACHE_MAX) take the same values
+    from nnwarmstart.grid import _TABLE_CACHE_MAX, _offset_table, region_sdf
 
     occ = np.random.default_rng(4).random((700, 420)) < 0.02
     assert 704 * 448 > _TABLE_CACHE_MAX
@@ -358,15 +358,17 @@ def test_region_sdf_of_a_large_region_builds_its_table_per_call():
 
 
 def test_region_sdf_of_a_full_region_is_deep_inside():
-    from optimizer.field import region_sdf
+    from nnwarmstart.grid import region_sdf
 
     assert np.all(region_sdf(np.ones((5, 7), dtype=bool), 0.1) <= -0.5)
 
 
 def test_near_field_of_a_user_grid_is_one_transform_and_of_the_window_the_grid_sdf(refiner):
     # the network's own window keeps the two-transform field (window-frame results unchanged); any other
-    # grid (a user's map, pooled or not) gets optimizer.field.region_sdf, which IPOPT's field then reuses
-    from optimizer.field import pooled_grid, region_sdf
+    # grid (a user's map, pooled or not) gets nnwarmstart.grid.region_sdf, which IPOPT's field then reuses
+    from optimizer.field import pooled_grid
+
+    from nnwarmstart.grid import region_sdf
 
     window = OccupancyGrid.empty().with_box(8.0, 10.0, -1.5, 1.0)
     seed = naive()
@@ -408,14 +410,13 @@ def test_pooled_grid_blocks_are_the_any_of_their_cells():
 def test_pretest_slack_covers_the_nearest_centre_rule():
     # the field's free-space value is the distance to the square of the nearest-*centre* occupied cell, which
     # can exceed the distance to the nearest square (offsets (0, 7): 6.5 cells, (5, 5): 6.36 cells); the
-    # verification's pre-test subtracts optimizer.refine._SQUARE_SLACK for it, a bound checked here by brute force
-    from optimizer.field import region_sdf
-    from optimizer.refine import _SQUARE_SLACK
+    # verification's pre-test subtracts nnwarmstart.grid.SQUARE_SLACK for it, a bound checked here by brute force
+    from nnwarmstart.grid import SQUARE_SLACK, region_sdf
 
     occ = np.zeros((40, 40), dtype=bool)
     occ[20, 27] = occ[25, 25] = True
     assert region_sdf(occ, 1.0)[20, 20] == pytest.approx(6.5)
-    assert 6.5 - math.hypot(4.5, 4.5) <= _SQUARE_SLACK
+    assert 6.5 - math.hypot(4.5, 4.5) <= SQUARE_SLACK
     rng = np.random.default_rng(11)
     worst = 0.0
     for _ in range(40):
@@ -427,7 +428,7 @@ def test_pretest_slack_covers_the_nearest_centre_rule():
             dx = np.maximum(np.maximum(jj - (j + 1.5), (j + 1.5) - (jj + 1)), 0.0)
             dy = np.maximum(np.maximum(ii - (i + 1.5), (i + 1.5) - (ii + 1)), 0.0)
             worst = max(worst, field[i, j] - float(np.min(np.hypot(dx, dy))))
-    assert 0.0 < worst <= _SQUARE_SLACK
+    assert 0.0 < worst <= SQUARE_SLACK
 
 
 def test_band_field_on_user_grids_gives_the_whole_windows_verdicts(refiner):
