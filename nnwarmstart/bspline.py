@@ -347,6 +347,17 @@ def boundary_points(goal: Any, kappa0: Any, a: Any, d: Any, knots: np.ndarray, d
     return p0, p1, p2, pn2, pn1
 
 
+def end_control_points(goal: Any, kappa0: Any, n_ctrl: int, degree: int, tangent_scale: float | None = None) -> Any:
+    """The five fixed control points ``(P0, P1, P2, P_{N-2}, P_{N-1})`` of the tree construction of ``n_ctrl``
+    points of ``degree`` (clamped uniform knots) for ``goal`` (..., 3) in the start's frame and ``kappa0``
+    (...), numpy or torch: :func:`boundary_points` with tangent lengths ``a = d =`` ``tangent_scale * chord``
+    (default :func:`default_tangent_length`)."""
+    xp = array_module(goal, kappa0)
+    chord = xp.sqrt(goal[..., 0] ** 2 + goal[..., 1] ** 2)
+    a = default_tangent_length(chord, n_ctrl) if tangent_scale is None else tangent_scale * chord
+    return boundary_points(goal, kappa0, a, a, _clamped(n_ctrl, degree), degree)
+
+
 def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree: int = DEFAULT_DEGREE,
                         tangent_scale: float | None = None) -> Any:
     """The paper's binary-tree construction (docs/design.md §4), batched, numpy or differentiable torch.
@@ -363,10 +374,7 @@ def tree_control_points(goal: Any, kappa0: Any, phi: Any, depth: int = 3, degree
     degree = tree_degree(depth, degree)
     if phi.shape[-1] != n_outputs(depth):
         raise ShapeError(f"depth {depth} needs {n_outputs(depth)} outputs in phi, got {phi.shape[-1]}")
-    knots = _clamped(n_ctrl, degree)
-    chord = xp.sqrt(goal[..., 0] ** 2 + goal[..., 1] ** 2)
-    a = default_tangent_length(chord, n_ctrl) if tangent_scale is None else tangent_scale * chord
-    p0, p1, p2, pn2, pn1 = boundary_points(goal, kappa0, a, a, knots, degree)
+    p0, p1, p2, pn2, pn1 = end_control_points(goal, kappa0, n_ctrl, degree, tangent_scale)
     if xp is np:
         return _tree_levels_numpy(p0, p1, p2, pn2, pn1, np.asarray(phi), depth)
     nodes = [p2, pn2]

@@ -38,7 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .bspline import BSplinePath, boundary_points, clamped_knots, default_tangent_length, tree_degree
+from .bspline import BSplinePath, end_control_points, tree_degree
 from .errors import CheckpointError, InputError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
@@ -312,16 +312,13 @@ class OnnxNetwork:
 
     def _exact_ends(self, ctrl: np.ndarray, goal: Any, kappa0: Any) -> np.ndarray:
         """``ctrl`` (B, [K,] N, 2) with the five fixed control points (start, start tangent and curvature,
-        goal tangent, goal; :func:`~nnwarmstart.bspline.boundary_points`) recomputed in float64 from the
+        goal tangent, goal; :func:`~nnwarmstart.bspline.end_control_points`) recomputed in float64 from the
         caller's ``goal`` and ``kappa0``, as the torch network's float64 tree construction has them: every
         path then starts and ends exactly at its poses (the graph's float32 gives them to about 1e-6 m),
         the inner points keep the graph's float32 values."""
-        g = np.asarray(goal, dtype=np.float64)
-        k0 = np.asarray(kappa0, dtype=np.float64)
-        n, degree = ctrl.shape[-2], self.info.degree
-        chord = np.sqrt(g[:, 0] ** 2 + g[:, 1] ** 2)
-        a = default_tangent_length(chord, n)
-        ends = boundary_points(g, k0, a, a, clamped_knots(n, degree), degree)
+        n = ctrl.shape[-2]
+        ends = end_control_points(np.asarray(goal, dtype=np.float64), np.asarray(kappa0, dtype=np.float64), n,
+                                  self.info.degree)
         for index, point in zip((0, 1, 2, n - 2, n - 1), ends):
             ctrl[..., index, :] = point if ctrl.ndim == 3 else point[:, None]
         return ctrl
