@@ -179,6 +179,9 @@ def test_training_mix_fractions() -> None:
     assert sum(counts[c] for c in TIGHT_CATEGORIES) / len(cycle) == pytest.approx(0.25)
     assert split_categories("val-mix") == split_categories("train-mix")
     assert SPLITS["train-mix"][0] != SPLITS["val-mix"][0]
+    hard_counts = Counter(split_categories("train-hard"))  # stage 4's data: the tight variants weigh more
+    assert all(hard_counts[c] == 16 for c in CATEGORIES) and all(hard_counts[c] == 11 for c in FAMILIES)
+    assert all(hard_counts[c] == 10 for c in TIGHT_CATEGORIES) and sum(hard_counts.values()) == 240
     custom = parse_mix("u_turn=1,chicane_tight=3")
     assert custom == {"u_turn": 0.25, "chicane_tight": 0.75}
     assert Counter(mix_cycle(custom)) == {"u_turn": 60, "chicane_tight": 180}

@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from eval.methods import ALL_METHODS, DEFAULT_METHODS
 
     from ..distributed import add_ray_arguments
+    from ..scenarios.storage import SPLITS
 
     p = sub.add_parser(
         "eval", help="compare network, refined, the whole planner and classical planners on the same scenarios",
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "checker (docs/design.md §7), print a table like the paper's Table I with a per-category "
                     "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
-    p.add_argument("--split", choices=["train", "val", "test", "hard", "train-mix", "val-mix"], default="test",
+    p.add_argument("--split", choices=list(SPLITS), default="test",
                    help="fixed scenario split to evaluate (regenerated from its recorded seed and category mix; "
                         "default test; hard: the families at the vehicle's limits and the tight variants)")
     p.add_argument("--data", type=Path, default=None,

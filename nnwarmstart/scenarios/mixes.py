@@ -10,7 +10,11 @@ Named mixes (:data:`MIXES`), used by the fixed splits of the same name (``storag
 - ``hard``: the four families at 12.5 % each (50 %) and the ten tight variants at 5 % each (50 %);
 - ``train-mix`` and ``val-mix``: the six original categories at 1/12 each (50 %), the four families at
   6.25 % each (25 %) and the ten tight variants at 2.5 % each (25 %): a broader training world that keeps
-  today's categories at half of the data.
+  today's categories at half of the data;
+- ``train-hard``: the six original categories at 1/15 each (40 %), the four families at 11/240 each
+  (18.3 %) and the ten tight variants at 1/24 each (41.7 %): the data of stage 4 of the bundled network,
+  which weights the tight variants (half of ``hard``, where the network was weakest) higher while keeping
+  40 % of today's categories.
 """
 
 from __future__ import annotations
@@ -27,8 +31,11 @@ CYCLE = 240
 HARD_MIX: dict[str, float] = {**{c: 0.125 for c in FAMILIES}, **{c: 0.05 for c in TIGHT_CATEGORIES}}
 TRAIN_MIX: dict[str, float] = {**{c: 0.5 / len(CATEGORIES) for c in CATEGORIES}, **{c: 0.0625 for c in FAMILIES},
                                **{c: 0.025 for c in TIGHT_CATEGORIES}}
+TRAIN_HARD_MIX: dict[str, float] = {**{c: 16 / CYCLE for c in CATEGORIES}, **{c: 11 / CYCLE for c in FAMILIES},
+                                    **{c: 10 / CYCLE for c in TIGHT_CATEGORIES}}
 #: Named mixes: name -> category -> fraction (sums to 1).
-MIXES: dict[str, dict[str, float]] = {"hard": HARD_MIX, "train-mix": TRAIN_MIX, "val-mix": TRAIN_MIX}
+MIXES: dict[str, dict[str, float]] = {"hard": HARD_MIX, "train-mix": TRAIN_MIX, "val-mix": TRAIN_MIX,
+                                      "train-hard": TRAIN_HARD_MIX}
 
 
 def check_weights(weights: Mapping[str, float]) -> dict[str, float]:

@@ -7,8 +7,8 @@ kappa), ``reference`` (K, R, 4) float32, ``category`` (K,) int16 (index into ``C
 when made, so a stored dataset reproduces them exactly.
 
 The fixed splits (:data:`SPLITS`) let everyone regenerate identical data: ``nnws generate --split test``.
-``train``, ``val`` and ``test`` mix the six original categories evenly; ``hard``, ``train-mix`` and
-``val-mix`` follow the named mixes of :mod:`.mixes` (:func:`split_categories`).
+``train``, ``val`` and ``test`` mix the six original categories evenly; ``hard``, ``train-mix``,
+``val-mix`` and ``train-hard`` follow the named mixes of :mod:`.mixes` (:func:`split_categories`).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ SPLITS: dict[str, tuple[int, int]] = {
     "hard": (4004, 600),
     "train-mix": (5005, 100_000),
     "val-mix": (6006, 2_000),
+    "train-hard": (7007, 100_000),
 }
 DEFAULT_SHARD_SIZE = 1000
 MANIFEST = "manifest.json"
