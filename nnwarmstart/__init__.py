@@ -8,6 +8,7 @@ from .bspline import BSplinePath, PathSamples, basis_matrices, clamped_knots, tr
 from .errors import (
     CheckpointError,
     GoalError,
+    GoalOutOfReachError,
     InputError,
     MapFileError,
     NNWarmstartError,
@@ -34,7 +35,7 @@ def __getattr__(name: str):
 
 __all__ = [
     "BSplinePath", "PathSamples", "basis_matrices", "clamped_knots", "tree_control_points", "tree_path",
-    "CheckpointError", "GoalError", "InputError", "MapFileError", "NNWarmstartError", "NonFiniteError",
+    "CheckpointError", "GoalError", "GoalOutOfReachError", "InputError", "MapFileError", "NNWarmstartError", "NonFiniteError",
     "PoseError", "ShapeError", "Vehicle", "Pose", "to_local", "to_world", "wrap_angle",
     "LOCAL_RESOLUTION", "LOCAL_REAR", "LOCAL_SIZE", "OccupancyGrid", "__version__",
     "Planner", "PlanResult", "PlannerOptions",

@@ -35,6 +35,11 @@ class GoalError(PoseError):
     """The goal cannot be planned to: behind the start, too close, or out of reach."""
 
 
+class GoalOutOfReachError(GoalError):
+    """The goal pose lies outside the network's local window around the start: the network cannot plan to it
+    (a goal whose pose is inside but whose footprint leaves the window is planned on the caller's cells)."""
+
+
 class VehicleMismatchError(InputError):
     """A network, refiner or checker was built for another vehicle than the one it is used with."""
 

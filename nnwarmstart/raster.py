@@ -188,10 +188,19 @@ def crop_grid(grid, bounds: tuple[float, float, float, float]):
     return grid.cells(i0, i1, j0, j1)
 
 
-def window_crop(grid, start: Pose):
+def window_crop(grid, start: Pose, reach: np.ndarray | None = None, margin: float = 0.0):
     """The cells of ``grid`` under ``start``'s local window (``nnwarmstart.grid.LOCAL_*``): the bounding box
     of the window in the grid's axes, same frame and cells (:func:`crop_grid`). Refinement, verification,
-    the checker's view of a plan and the baselines all work on it (docs/design.md §11)."""
+    the checker's view of a plan and the baselines all work on it (docs/design.md §11).
+
+    ``reach`` (K, 2): points [m, the grid's frame] the crop must also cover with ``margin`` [m] around their
+    bounding box, such as the corners of a goal footprint that sticks out of the window: the user's cells
+    are not limited to the network's window, so the crop grows past it (clipped to the map)."""
     from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
 
-    return crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))
+    xmin, xmax, ymin, ymax = window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN)
+    if reach is not None:
+        pts = np.asarray(reach, dtype=np.float64).reshape(-1, 2)
+        xmin, xmax = min(xmin, float(pts[:, 0].min()) - margin), max(xmax, float(pts[:, 0].max()) + margin)
+        ymin, ymax = min(ymin, float(pts[:, 1].min()) - margin), max(ymax, float(pts[:, 1].max()) + margin)
+    return crop_grid(grid, (xmin, xmax, ymin, ymax))

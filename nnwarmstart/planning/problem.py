@@ -3,7 +3,8 @@
 Two frames of work (docs/design.md §11): the network sees the start's 25.6 m window, resampled
 conservatively (``local``); everything that decides feasibility (refinement, its verification, the
 search, ``check=True``) works on the caller's own cells under that window (``crop``: same frame, same
-resolution, nothing rotated), so nothing downstream scans the caller's whole map.
+resolution, nothing rotated; grown past the window where the goal's footprint sticks out of it), so
+nothing downstream scans the caller's whole map.
 """
 
 from __future__ import annotations
@@ -18,12 +19,18 @@ import numpy as np
 
 from ..bspline import local_goal
 from ..collision import CONTACT_TOLERANCE, rectangle_collides
-from ..errors import GoalError, InputError, PoseError
+from ..errors import GoalError, GoalOutOfReachError, InputError, PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, as_pose
 from ..grid import LOCAL_EXTENT, OccupancyGrid, footprint_in_window, is_local_window
 from ..raster import window_crop
 from .options import PlannerOptions
+
+
+#: How far [m] the crop of the user's cells reaches beyond a goal footprint that leaves the network's window:
+#: a minimum turning radius of the paper's car (1 / kappa_max = 4.4 m), room for the path's final turn into
+#: the goal and for the refiner's field around it.
+GOAL_CROP_MARGIN = 4.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,7 +40,7 @@ class Problem:
     ``grid``: the caller's map (``None`` in a worker process, which needs only the crop); ``start``,
     ``goal``: the poses; ``local``: the network's window around the start (start frame; ``None`` in a
     worker); ``goal_local``: the goal in the start's frame; ``crop``: the caller's cells under the
-    window; ``prepare_ms``: CPU time [ms] of the checks and the window (the budget's clock).
+    window, grown past it to cover a goal footprint that sticks out; ``prepare_ms``: CPU time [ms] of the checks and the window (the budget's clock).
     """
 
     grid: OccupancyGrid | None
@@ -51,8 +58,10 @@ class Problem:
 
 def prepare(grid: Any, start: Any, goal: Any, vehicle: Vehicle, options: PlannerOptions) -> Problem:
     """Check ``(grid, start, goal)`` and build the window and the crop; bad input raises a typed
-    :mod:`nnwarmstart.errors` error (off the map, too close, outside the window, end footprints in
-    collision when ``options.check_endpoints``)."""
+    :mod:`nnwarmstart.errors` error (off the map, too close, end footprints in collision when
+    ``options.check_endpoints``; a goal pose outside the network's window raises
+    :class:`~nnwarmstart.errors.GoalOutOfReachError`). A goal whose pose is inside the window but whose
+    footprint leaves it is planned: the crop then grows past the window to cover it."""
     t0 = time.thread_time()
     if not isinstance(grid, OccupancyGrid):
         raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
@@ -67,14 +76,20 @@ def prepare(grid: Any, start: Any, goal: Any, vehicle: Vehicle, options: Planner
     dist = math.hypot(g.x, g.y)
     if dist < options.min_goal_distance:
         raise GoalError(f"goal is {dist:.2f} m from the start; at least {options.min_goal_distance} m is needed")
-    if not footprint_in_window(vehicle.corners(np.array([g.x, g.y, g.theta]))):
-        x0, x1, y0, y1 = LOCAL_EXTENT
-        raise GoalError(f"goal footprint leaves the local window (x in [{x0}, {x1}] m, y in [{y0}, {y1}] m "
-                        f"in the start's frame); goal is at ({g.x:.2f}, {g.y:.2f})")
-    # the user's cells under the window: both end footprints lie inside it (the goal's was checked above,
-    # the start's lies within 1.4 m behind and 12.8 m beside the start), so checks on the crop are checks
-    # on ``grid``, and nothing here scans the whole map
-    crop = window_crop(grid, start)
+    x0, x1, y0, y1 = LOCAL_EXTENT
+    if not (x0 <= g.x <= x1 and y0 <= g.y <= y1):
+        raise GoalOutOfReachError(f"goal pose ({g.x:.2f}, {g.y:.2f}) in the start's frame lies outside the network's "
+                                  f"local window (x in [{x0}, {x1}] m, y in [{y0}, {y1}] m): the network cannot "
+                                  f"plan to it; give a goal within the window (an intermediate goal on the way)")
+    # the user's cells under the window, grown past it (by GOAL_CROP_MARGIN) where the goal's footprint sticks
+    # out: the refinement, its verification and the search work on these cells, the network on its window.
+    # Both end footprints lie inside the crop (the start's within 1.4 m behind and 12.8 m beside the start),
+    # so checks on the crop are checks on ``grid``, and nothing here scans the whole map
+    goal_corners = vehicle.corners(np.array([goal.x, goal.y, goal.theta]))
+    if footprint_in_window(vehicle.corners(np.array([g.x, g.y, g.theta]))):
+        crop = window_crop(grid, start)
+    else:
+        crop = window_crop(grid, start, goal_corners, GOAL_CROP_MARGIN)
     at_origin = start.x == 0.0 and start.y == 0.0 and start.theta == 0.0
     local = grid if at_origin and is_local_window(grid) else grid.local(start)
     if options.check_endpoints:
@@ -86,7 +101,7 @@ def prepare(grid: Any, start: Any, goal: Any, vehicle: Vehicle, options: Planner
             if local is not crop and not rectangle_collides(local, vehicle.corners(np.array(here)),
                                                              2.0 * CONTACT_TOLERANCE):
                 continue
-            corners = vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
+            corners = goal_corners if name == "goal" else vehicle.corners(np.array([pose.x, pose.y, pose.theta]))
             if crop.rectangle_collides(corners):
                 where = "leaves the map" if not grid.contains(corners).all() else "is in collision with an obstacle"
                 raise PoseError(f"{name} footprint {where}")
