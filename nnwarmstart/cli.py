@@ -22,6 +22,7 @@ from .errors import NNWarmstartError
 
 COMMANDS = [
     "nnwarmstart.commands.plan",
+    "nnwarmstart.commands.drive",
     "nnwarmstart.commands.evaluate",
     "nnwarmstart.commands.reachable",
     "nnwarmstart.commands.ablate",

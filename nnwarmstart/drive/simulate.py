@@ -1,0 +1,343 @@
+"""The closed loop: route -> local goal inside the window -> plan -> track -> replan (docs/design.md §17).
+
+It sits above the facade and uses :class:`nnwarmstart.Planner` as any user would (``plan(grid, start,
+goal)`` on the whole map; the planner crops it).
+
+One control period (``DriveConfig.dt``) of simulated time
+    The car (:mod:`nnwarmstart.drive.controller`: a kinematic bicycle with steering angle and rate limits)
+    follows the current plan with the tracker at the speed profile's speed.
+At the replanning rate (``DriveConfig.replan_hz``, of simulated time)
+    The remaining plan is checked against the map (its footprints, exactly, every 0.25 m) and the car's
+    lateral error against it. A plan that is still valid and reaches at least ``keep_horizon`` metres ahead
+    (or ends at the goal) is kept: fewer jumps, fewer calls. Otherwise the car replans from the predicted
+    pose: the pose the current plan reaches after ``latency`` seconds at the current speed (with its
+    curvature as the start curvature, so the steering stays continuous), and the new plan is joined to
+    the current one there. Without a valid plan it replans from where the car is. Local goals
+    (:func:`local_goal_candidates`): the route's point ``lookahead`` metres of arc ahead, heading along the
+    route, inside the network's window and with its footprint clear of the map by ``goal_clearance``;
+    where it is not, nearby points beside the route and then points further back along it. The final goal
+    itself once it is within the lookahead. The planner is forward-only: the car cannot reverse.
+Blocked
+    When no plan is found the car keeps the valid rest of its plan (the speed profile stops it at its end)
+    and tries again at every replanning tick; after ``blocked_timeout`` seconds standing still it gives up.
+The end
+    ``reached`` when the car stands within ``goal_tolerance`` (1 m, 0.3 rad) of the goal.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable, Iterator
+
+import numpy as np
+
+from ..collision import footprints_collide, grown_corners
+from ..errors import GoalError, InputError, PoseError
+from ..footprint import Vehicle
+from ..geometry import Pose, as_pose, wrap_angle
+from ..grid import LOCAL_EXTENT, OccupancyGrid
+from .controller import CarLimits, CarState, TrackedPath, Tracker, speed_profile, step
+from .route import Route, RouteConfig, plan_route
+
+if TYPE_CHECKING:
+    from ..planner import Planner
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The loop's settings: ``dt`` [s] control period; ``replan_hz`` [1/s of simulated time];
+    ``lookahead`` [m of route arc] to the local goal and ``min_lookahead`` the closest it backs off to;
+    ``keep_horizon`` [m]: a valid plan reaching at least this far ahead is kept; ``latency`` [s]: how far
+    ahead the replanning pose is predicted; ``goal_clearance`` [m] a local goal's footprint keeps from
+    obstacles; ``max_deviation`` [m] of lateral error after which a plan is dropped; ``goal_tolerance``
+    (m, rad); ``blocked_timeout`` [s]; ``max_time`` [s] of simulated time (None: 3 s per metre of route at
+    ``v_max``, plus 60 s); ``budget_ms``: the planner's CPU budget per plan (None: its default);
+    ``tries`` local goals tried per replanning tick; ``limits`` and ``tracker``: the car and its controller;
+    ``route``: the global route's settings."""
+
+    dt: float = 0.04
+    replan_hz: float = 5.0
+    lookahead: float = 18.0
+    min_lookahead: float = 5.0
+    keep_horizon: float = 11.0
+    latency: float = 0.2
+    goal_clearance: float = 0.2
+    max_deviation: float = 0.5
+    goal_tolerance: tuple[float, float] = (1.0, 0.3)
+    blocked_timeout: float = 12.0
+    max_time: float | None = None
+    budget_ms: float | None = None
+    tries: int = 3
+    limits: CarLimits = field(default_factory=CarLimits)
+    tracker: Tracker = field(default_factory=Tracker)
+    route: RouteConfig = field(default_factory=RouteConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "replan_hz", "lookahead", "min_lookahead", "keep_horizon", "blocked_timeout"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"DriveConfig.{name} must be a positive number, got {v!r}")
+        if self.min_lookahead > self.lookahead:
+            raise InputError("DriveConfig.min_lookahead must not exceed lookahead")
+
+
+@dataclass(frozen=True)
+class PlanEvent:
+    """One call of the planner: simulated time ``t`` [s], CPU time ``cpu_ms`` of the call, the plan's
+    ``status``, the local ``goal`` asked for, whether it was ``accepted``."""
+
+    t: float
+    cpu_ms: float
+    status: str
+    goal: Pose
+    accepted: bool
+
+
+@dataclass(frozen=True, eq=False)
+class DriveResult:
+    """A simulated drive.
+
+    ``trajectory`` (T, 6): t [s], x [m], y [m], theta [rad], v [m/s], steer [rad] every ``dt``;
+    ``lateral_error`` (T,) [m] against the plan being tracked (NaN while there is none); ``route``;
+    ``events``: every planner call; ``plans``: ``(t, poses (M, 4))`` each time the tracked plan changed;
+    ``reached``; ``reason``: why the drive ended (``reached``, ``blocked``, ``time_limit``); ``wall_s`` and
+    ``cpu_s``: the loop's wall and CPU time (planner included), ``sim_s``: simulated time."""
+
+    trajectory: np.ndarray
+    lateral_error: np.ndarray
+    route: Route
+    events: tuple[PlanEvent, ...]
+    plans: tuple[tuple[float, np.ndarray], ...]
+    reached: bool
+    reason: str
+    start: Pose
+    goal: Pose
+    wall_s: float
+    cpu_s: float
+
+    @property
+    def sim_s(self) -> float:
+        """Simulated time [s]."""
+        return float(self.trajectory[-1, 0])
+
+    def summary(self, grid: OccupancyGrid, vehicle: Vehicle) -> dict[str, Any]:
+        """What users judge, as plain numbers: completion, collisions and minimum clearance of the driven
+        footprints by the exact checker (``eval.collision``, python-fcl boxes) on ``grid`` at poses at most
+        0.05 m apart, lateral tracking error, replanning count and CPU latency, route length, timing."""
+        from eval.collision import CollisionWorld
+
+        from ..raster import crop_grid
+
+        traj = self.trajectory
+        dense = _densify(traj[:, 1:4], 0.05)
+        reach = vehicle.length + 2.0
+        around = crop_grid(grid, (dense[:, 0].min() - reach, dense[:, 0].max() + reach,
+                                  dense[:, 1].min() - reach, dense[:, 1].max() + reach))
+        world = CollisionWorld(around)
+        hits = world.collides(dense, vehicle) | ~world.inside_map(dense, vehicle)
+        clearance, _ = world.min_clearance(dense, vehicle)
+        lat = np.abs(self.lateral_error[np.isfinite(self.lateral_error)])
+        ms = np.array([e.cpu_ms for e in self.events]) if self.events else np.zeros(1)
+        end = traj[-1]
+        driven = float(np.sum(np.hypot(*np.diff(traj[:, 1:3], axis=0).T)))
+        return {
+            "reached": bool(self.reached),
+            "reason": self.reason,
+            "collisions": int(hits.sum()),
+            "checked_poses": int(len(dense)),
+            "min_clearance_m": float(clearance),
+            "lateral_error_mean_m": float(lat.mean()) if lat.size else math.nan,
+            "lateral_error_max_m": float(lat.max()) if lat.size else math.nan,
+            "replans": int(len(self.events)),
+            "plans_accepted": int(sum(e.accepted for e in self.events)),
+            "plan_ms_p50": float(np.percentile(ms, 50)),
+            "plan_ms_p99": float(np.percentile(ms, 99)),
+            "plan_ms_max": float(ms.max()),
+            "route_length_m": float(self.route.length),
+            "driven_m": driven,
+            "goal_error_m": float(math.hypot(end[1] - self.goal.x, end[2] - self.goal.y)),
+            "goal_heading_error_rad": float(abs(wrap_angle(end[3] - self.goal.theta))),
+            "sim_s": self.sim_s,
+            "wall_s": float(self.wall_s),
+            "cpu_s": float(self.cpu_s),
+            "realtime_factor_wall": self.sim_s / max(self.wall_s, 1e-9),
+            "realtime_factor_cpu": self.sim_s / max(self.cpu_s, 1e-9),
+        }
+
+
+def _densify(poses: np.ndarray, spacing: float) -> np.ndarray:
+    """Poses (M, 3) with linear in-between poses so that consecutive ones are at most ``spacing`` apart."""
+    out = [poses[:1]]
+    for a, b in zip(poses[:-1], poses[1:]):
+        n = int(math.ceil(math.hypot(*(b[:2] - a[:2])) / spacing))
+        if n > 1:
+            t = (np.arange(1, n) / n)[:, None]
+            mid = a + t * (b - a)
+            mid[:, 2] = wrap_angle(a[2] + t[:, 0] * wrap_angle(b[2] - a[2]))
+            out.append(mid)
+        out.append(b[None])
+    return np.concatenate(out)
+
+
+def in_window(frame: Pose, pose: Pose, min_distance: float) -> bool:
+    """Whether ``pose`` lies inside the network's window around ``frame`` and at least ``min_distance``
+    [m] from it (the planner's refusals, checked before asking it)."""
+    g = pose.relative_to(frame)
+    x0, x1, y0, y1 = LOCAL_EXTENT
+    return g.x > 0.5 and x0 <= g.x <= x1 and y0 <= g.y <= y1 and math.hypot(g.x, g.y) >= min_distance
+
+
+def local_goal_candidates(route: Route, s_route: float, frame: Pose, goal: Pose, grid: OccupancyGrid,
+                          vehicle: Vehicle, cfg: DriveConfig, min_distance: float) -> Iterator[tuple[Pose, bool]]:
+    """Local goals to plan to from ``frame``, best first, each with whether it is the final ``goal``."""
+    if route.length - s_route <= cfg.lookahead + 1.0 and in_window(frame, goal, min_distance):
+        yield goal, True
+    s_far = min(s_route + cfg.lookahead, route.length - 1.0)
+    s = s_far
+    while s >= s_route + cfg.min_lookahead - 1e-9:
+        base = route.pose_at(s)
+        for off in (0.0, 0.5, -0.5, 1.0, -1.0):
+            p = Pose(base.x - math.sin(base.theta) * off, base.y + math.cos(base.theta) * off, base.theta)
+            if not in_window(frame, p, min_distance):
+                continue
+            corners = grown_corners(vehicle, np.array([[p.x, p.y, p.theta]]), cfg.goal_clearance)[0]
+            if not grid.contains(corners).all() or grid.rectangle_collides(corners):
+                continue
+            yield p, False
+            break
+        s -= 2.0
+
+
+def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config: DriveConfig | None = None,
+          progress: Callable[[float, float], None] | None = None) -> DriveResult:
+    """Drive the car from ``start`` to ``goal`` (map frame) on ``grid`` with ``planner``; ``progress(s, L)``
+    is called with the route arc length reached and the route's length. Bad input (poses off the map, a
+    goal no route reaches) raises a typed error; a drive that does not arrive is a result that says why."""
+    cfg = DriveConfig() if config is None else config
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    start, goal = as_pose(start, "start"), as_pose(goal, "goal")
+    vehicle = planner.vehicle
+    for name, pose in (("start", start), ("goal", goal)):
+        if not grid.contains_point(pose.x, pose.y):
+            raise PoseError(f"{name} ({pose.x:.2f}, {pose.y:.2f}) is off the map")
+        if grid.rectangle_collides(vehicle.corners(np.array([pose.x, pose.y, pose.theta]))):
+            raise PoseError(f"{name} footprint is in collision or leaves the map")
+    w0, c0 = time.perf_counter(), time.process_time()
+    route = plan_route(grid, start, goal, vehicle, cfg.route)
+    limits, tracker = cfg.limits, cfg.tracker
+    min_distance = planner.options.min_goal_distance + 0.5
+    max_time = cfg.max_time if cfg.max_time is not None else 3.0 * route.length / limits.v_max + 60.0
+    period = 1.0 / cfg.replan_hz
+    state = CarState(start.x, start.y, start.theta, 0.0, 0.0)
+    path: TrackedPath | None = None
+    prof_s = prof_v = np.zeros(1)
+    ends_at_goal = False
+    s_path = s_route = 0.0
+    rows: list[tuple[float, ...]] = []
+    lateral: list[float] = []
+    events: list[PlanEvent] = []
+    plans: list[tuple[float, np.ndarray]] = []
+    t, next_tick, still_since = 0.0, 0.0, None
+    reason = "time_limit"
+    tol_d, tol_th = cfg.goal_tolerance
+    heading = start.theta
+    while True:
+        lat = math.nan
+        if path is not None:
+            s_path, lat, heading = path.project(state.x, state.y, near=s_path)
+        s_route = route.project(state.x, state.y, near=s_route)
+        if progress is not None:
+            progress(s_route, route.length)
+        rows.append((t, state.x, state.y, state.theta, state.v, state.steer))
+        lateral.append(lat)
+        close = math.hypot(state.x - goal.x, state.y - goal.y) <= tol_d and abs(wrap_angle(state.theta - goal.theta)) <= tol_th
+        if close and state.v < 0.05:
+            reason = "reached"
+            break
+        if t >= max_time:
+            break
+        if t >= next_tick - 1e-9:
+            next_tick += period
+            valid = path is not None and abs(lat) <= cfg.max_deviation and not _blocked(grid, vehicle, path, s_path)
+            if not valid or (not ends_at_goal and path.length - s_path < cfg.keep_horizon):
+                if valid:
+                    s_join = min(s_path + max(state.v, 0.0) * cfg.latency, path.length)
+                    here = path.at(s_join)
+                    frame = Pose(float(here[0]), float(here[1]), float(here[2]), float(here[3]))
+                else:
+                    k0 = math.tan(state.steer) / vehicle.wheelbase
+                    frame = Pose(state.x, state.y, state.theta, float(np.clip(k0, -vehicle.kappa_max, vehicle.kappa_max)))
+                found = _replan(planner, grid, route, s_route, frame, goal, vehicle, cfg, min_distance, t, events)
+                if found is not None:
+                    new, final = found
+                    path = path.joined(s_join, new) if valid else new
+                    ends_at_goal = final
+                    plans.append((t, new.poses))
+                    s_path, lat, heading = path.project(state.x, state.y, near=s_path)
+                    prof_s = path.s
+                    prof_v = _profile_from(path, s_path, state.v, vehicle, limits)
+                elif not valid:
+                    path, ends_at_goal = None, False
+        if path is None:
+            v_cmd, steer_cmd = 0.0, state.steer
+        else:
+            v_cmd = float(np.interp(s_path + state.v * cfg.dt, prof_s, prof_v))
+            steer_cmd = tracker.steer(state, path, s_path, lat, heading, vehicle)
+            if ends_at_goal and s_path >= path.length - 0.05:
+                v_cmd = 0.0
+        if state.v < 0.05 and v_cmd < 0.05:
+            still_since = t if still_since is None else still_since
+            if t - still_since > cfg.blocked_timeout:
+                reason = "blocked"
+                break
+        else:
+            still_since = None
+        state = step(state, v_cmd, steer_cmd, cfg.dt, vehicle, limits)
+        t = round(t + cfg.dt, 9)
+    close = reason == "reached"
+    return DriveResult(np.array(rows), np.array(lateral), route, tuple(events), tuple(plans), close, reason, start, goal,
+                       time.perf_counter() - w0, time.process_time() - c0)
+
+
+def _profile_from(path: TrackedPath, s_now: float, v_now: float, vehicle: Vehicle, limits: CarLimits) -> np.ndarray:
+    """Speeds along the whole ``path``: the curvature profile from ``s_now`` on (starting at ``v_now``), and
+    ``v_now`` before it (already driven)."""
+    k = int(np.searchsorted(path.s, s_now))
+    v = np.full(len(path.s), v_now)
+    if k < len(path.s) - 1:
+        v[k:] = speed_profile(path.s[k:], path.poses[k:, 3], max(v_now, 0.8), vehicle, limits)
+    else:
+        v[:] = 0.0
+    return v
+
+
+def _blocked(grid: OccupancyGrid, vehicle: Vehicle, path: TrackedPath, s_now: float) -> bool:
+    """Whether the rest of ``path`` from ``s_now`` on touches an occupied cell (exact footprints every 0.25 m)."""
+    rest = path.after(s_now)[::3, :3]
+    return bool(footprints_collide(grid, vehicle, rest).any())
+
+
+def _replan(planner: "Planner", grid: OccupancyGrid, route: Route, s_route: float, frame: Pose, goal: Pose,
+            vehicle: Vehicle, cfg: DriveConfig, min_distance: float, t: float, events: list[PlanEvent]
+            ) -> tuple[TrackedPath, bool] | None:
+    """Plan from ``frame`` to the best local goal that the planner solves (at most ``cfg.tries`` calls)."""
+    tried = 0
+    for local, final in local_goal_candidates(route, route.project(frame.x, frame.y, near=s_route), frame, goal,
+                                              grid, vehicle, cfg, min_distance):
+        if tried >= cfg.tries:
+            break
+        tried += 1
+        c = time.thread_time()
+        try:
+            result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms)
+        except (GoalError, PoseError):
+            events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, "refused", local, False))
+            continue
+        ok = result.ok
+        events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, result.status, local, ok))
+        if ok:
+            return TrackedPath.from_poses(result.poses), final
+    return None
