@@ -30,8 +30,8 @@ class RouteConfig:
     route point needs; ``preferred`` [m] clearance below which a step costs more, by ``weight`` per metre
     missing; ``spacing`` [m] between the route's points; ``smoothing`` passes of neighbour averaging; ``stub`` [m]:
     the route leaves the start and reaches the goal along their headings over this length, and the cells
-    within ``closed_radius`` [m] behind the start and beyond the goal are closed to it (the car drives
-    forward only)."""
+    within ``closed_radius`` [m] behind the start and beyond the goal, and inside the circles of the tightest
+    turn beside them, are closed to it (the car drives forward only)."""
 
     cell: float = 0.5
     margin: float = 0.45
@@ -129,15 +129,21 @@ def plan_route(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | 
 
     # a forward-only car leaves the start along its heading and arrives along the goal's: the route starts
     # at a point ``stub`` ahead of the start and ends at one ``stub`` behind the goal, with the half discs
-    # behind the start and beyond the goal closed (so it cannot turn on the spot)
+    # behind the start and beyond the goal closed, and the discs of the tightest turns beside them (so it
+    # cannot turn on the spot: a U-turn swings out as wide as the car must)
     ahead = Pose(start.x + cfg.stub * math.cos(start.theta), start.y + cfg.stub * math.sin(start.theta), start.theta)
     behind = Pose(goal.x - cfg.stub * math.cos(goal.theta), goal.y - cfg.stub * math.sin(goal.theta), goal.theta)
     ci, cj = np.mgrid[0:rows, 0:cols]
     cx, cy = ox + (cj + 0.5) * size, oy + (ci + 0.5) * size
+    radius = 1.0 / vehicle.kappa_max
     for pose, sign in ((start, -1.0), (goal, 1.0)):
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
         dx, dy = cx - pose.x, cy - pose.y
-        along = dx * math.cos(pose.theta) + dy * math.sin(pose.theta)
-        open_ &= ~((np.hypot(dx, dy) <= cfg.closed_radius) & (sign * along > 0.5 * size))
+        along = dx * c + dy * s
+        shut = (np.hypot(dx, dy) <= cfg.closed_radius) & (sign * along > 0.5 * size)
+        for side in (-1.0, 1.0):  # the two circles of the tightest turn: a forward car cannot reach into them
+            shut |= np.hypot(dx + side * radius * s, dy - side * radius * c) < radius - size
+        open_ &= ~shut
     a, b = cell_of(ahead), cell_of(behind)
     cost = 1.0 + cfg.weight * np.maximum(cfg.preferred - dist, 0.0)
     src, dst, w = [], [], []
@@ -168,7 +174,7 @@ def plan_route(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | 
     pts = np.concatenate([[start.xy], [ahead.xy], pts[1:-1] if len(pts) > 2 else np.zeros((0, 2)), [behind.xy],
                           [goal.xy]])
     pts = _resample(pts, cfg.spacing)
-    pts = _smooth(pts, dist, size, (ox, oy), need, cfg.smoothing)
+    pts = _smooth(pts, np.where(open_, dist, 0.0), size, (ox, oy), need, cfg.smoothing)
     pts = _resample(pts, cfg.spacing)
     seg = np.hypot(*np.diff(pts, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
