@@ -129,3 +129,26 @@ def test_cli_drive_writes_its_outputs(tmp_path, short_drive):
         rows = list(csv.reader(fh))
     assert rows[0] == ["t", "x", "y", "theta", "v", "steer"] and len(rows) > 50
     assert (out / "drive.gif").stat().st_size > 1000 and (out / "route.png").stat().st_size > 1000
+
+
+def test_an_obstacle_that_appears_on_the_plan_stops_the_car_before_it(planner, short_drive):
+    cm, start, goal = short_drive
+    route = plan_route(cm.grid, start, goal, planner.vehicle)
+    p = route.pose_at(24.0)
+    box = (p.x - 4.0, p.x + 4.0, p.y - 4.0, p.y + 4.0)  # closes the street at 24 m of route
+    cfg = DriveConfig(appear=((2.0, box),), blocked_timeout=1.0, budget_ms=40.0)
+    result = drive(planner, cm.grid, start, goal, cfg)
+    summary = result.summary(cm.grid, planner.vehicle)
+    assert not result.reached and result.reason == "blocked"
+    assert summary["collisions"] == 0 and summary["min_clearance_m"] > 0
+    from eval.collision import CollisionWorld
+
+    only_box = OccupancyGrid(np.zeros(cm.grid.shape, bool), cm.grid.resolution, cm.grid.origin).with_box(*box)
+    gap, _ = CollisionWorld(only_box).min_clearance(result.trajectory[:, 1:4], planner.vehicle)
+    # it drove up to the box (local goals keep their footprint cfg.goal_clearance from obstacles) and stopped
+    assert cfg.goal_clearance - 0.1 < gap < 4.0
+    assert result.trajectory[-1, 4] < 0.05 and summary["driven_m"] > 5.0
+    late = [e for e in result.events if e.t >= 2.0]
+    # it replanned up to the box and then kept trying: no local goal beyond the box was planned to
+    assert any(not e.accepted for e in late)
+    assert all(route.project(e.goal.x, e.goal.y) < 24.0 for e in late if e.accepted)

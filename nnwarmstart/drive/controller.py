@@ -168,6 +168,11 @@ class TrackedPath:
         k = int(np.searchsorted(self.s, s, side="right"))
         return np.concatenate([self.at(s)[None], self.poses[k:]])
 
+    def truncated(self, s: float) -> "TrackedPath":
+        """This path up to arc length ``s`` [m]."""
+        k = max(int(np.searchsorted(self.s, s, side="right")), 2)
+        return TrackedPath(self.poses[:k], self.s[:k])
+
     def joined(self, s: float, other: "TrackedPath") -> "TrackedPath":
         """This path up to arc length ``s`` [m], then ``other`` (which starts where this one is at ``s``)."""
         k = int(np.searchsorted(self.s, s, side="left"))

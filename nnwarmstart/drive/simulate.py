@@ -18,6 +18,8 @@ At the replanning rate (``DriveConfig.replan_hz``, of simulated time)
     where it is not, nearby points beside the route and then points further back along it. The final goal
     itself once it is within the lookahead. The planner is forward-only: the car cannot reverse.
 Blocked
+    A plan whose rest runs into an obstacle (one of ``DriveConfig.appear``, say) is replaced at the next tick;
+    when no new plan is found the car follows it to ``stop_margin`` before the obstacle and stops there.
     When no plan is found the car keeps the valid rest of its plan (the speed profile stops it at its end)
     and tries again at every replanning tick; after ``blocked_timeout`` seconds standing still it gives up.
 The end
@@ -54,7 +56,9 @@ class DriveConfig:
     obstacles; ``max_deviation`` [m] of lateral error after which a plan is dropped; ``goal_tolerance``
     (m, rad); ``blocked_timeout`` [s]; ``max_time`` [s] of simulated time (None: 3 s per metre of route at
     ``v_max``, plus 60 s); ``budget_ms``: the planner's CPU budget per plan (None: its default);
-    ``tries`` local goals tried per replanning tick; ``limits`` and ``tracker``: the car and its controller;
+    ``tries`` local goals tried per replanning tick; ``stop_margin`` [m]: how far before an obstacle on
+    its plan the car stops when no new plan is found; ``appear``: ``(t, (xmin, xmax, ymin, ymax))`` boxes [s, m] that
+    appear on the map at simulated time ``t`` (a car pulling out), seen by the loop from then on; ``limits`` and ``tracker``: the car and its controller;
     ``route``: the global route's settings."""
 
     dt: float = 0.04
@@ -70,6 +74,8 @@ class DriveConfig:
     max_time: float | None = None
     budget_ms: float | None = None
     tries: int = 3
+    stop_margin: float = 1.5
+    appear: tuple[tuple[float, tuple[float, float, float, float]], ...] = ()
     limits: CarLimits = field(default_factory=CarLimits)
     tracker: Tracker = field(default_factory=Tracker)
     route: RouteConfig = field(default_factory=RouteConfig)
@@ -116,6 +122,7 @@ class DriveResult:
     goal: Pose
     wall_s: float
     cpu_s: float
+    appear: tuple[tuple[float, tuple[float, float, float, float]], ...] = ()
 
     @property
     def sim_s(self) -> float:
@@ -138,6 +145,13 @@ class DriveResult:
         world = CollisionWorld(around)
         hits = world.collides(dense, vehicle) | ~world.inside_map(dense, vehicle)
         clearance, _ = world.min_clearance(dense, vehicle)
+        t_dense = np.interp(np.arange(len(dense)), np.linspace(0, len(dense) - 1, len(traj)), traj[:, 0])
+        for t_box, box in self.appear:  # an obstacle counts from the moment it appeared
+            after = t_dense >= t_box
+            if after.any():
+                late = CollisionWorld(around.with_box(*box))
+                hits[after] |= late.collides(dense[after], vehicle)
+                clearance = min(clearance, late.min_clearance(dense[after], vehicle)[0])
         lat = np.abs(self.lateral_error[np.isfinite(self.lateral_error)])
         ms = np.array([e.cpu_ms for e in self.events]) if self.events else np.zeros(1)
         end = traj[-1]
@@ -243,6 +257,7 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
     t, next_tick, still_since = 0.0, 0.0, None
     reason = "time_limit"
     tol_d, tol_th = cfg.goal_tolerance
+    pending = sorted(cfg.appear)
     heading = start.theta
     while True:
         lat = math.nan
@@ -259,28 +274,37 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
             break
         if t >= max_time:
             break
+        while pending and pending[0][0] <= t:
+            grid = grid.with_box(*pending.pop(0)[1])
         if t >= next_tick - 1e-9:
             next_tick += period
-            valid = path is not None and abs(lat) <= cfg.max_deviation and not _blocked(grid, vehicle, path, s_path)
-            if not valid or (not ends_at_goal and path.length - s_path < cfg.keep_horizon):
-                if valid:
-                    s_join = min(s_path + max(state.v, 0.0) * cfg.latency, path.length)
+            tracking = path is not None and abs(lat) <= cfg.max_deviation
+            s_hit = _first_hit(grid, vehicle, path, s_path) if tracking else None
+            if not tracking or s_hit is not None or (not ends_at_goal and path.length - s_path < cfg.keep_horizon):
+                s_join = min(s_path + max(state.v, 0.0) * cfg.latency, path.length) if tracking else 0.0
+                join = tracking and (s_hit is None or s_hit > s_join + 1.0)
+                if join:
                     here = path.at(s_join)
                     frame = Pose(float(here[0]), float(here[1]), float(here[2]), float(here[3]))
                 else:
                     k0 = math.tan(state.steer) / vehicle.wheelbase
                     frame = Pose(state.x, state.y, state.theta, float(np.clip(k0, -vehicle.kappa_max, vehicle.kappa_max)))
                 found = _replan(planner, grid, route, s_route, frame, goal, vehicle, cfg, min_distance, t, events)
+                changed = True
                 if found is not None:
-                    new, final = found
-                    path = path.joined(s_join, new) if valid else new
-                    ends_at_goal = final
+                    new, ends_at_goal = found
+                    path = path.joined(s_join, new) if join else new
                     plans.append((t, new.poses))
+                elif s_hit is not None and s_hit - cfg.stop_margin > s_path:
+                    path, ends_at_goal = path.truncated(s_hit - cfg.stop_margin), False  # stop short of the obstacle
+                elif not tracking or s_hit is not None:
+                    path, ends_at_goal = None, False
+                else:
+                    changed = False
+                if changed and path is not None:
                     s_path, lat, heading = path.project(state.x, state.y, near=s_path)
                     prof_s = path.s
                     prof_v = _profile_from(path, s_path, state.v, vehicle, limits)
-                elif not valid:
-                    path, ends_at_goal = None, False
         if path is None:
             v_cmd, steer_cmd = 0.0, state.steer
         else:
@@ -299,7 +323,7 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         t = round(t + cfg.dt, 9)
     close = reason == "reached"
     return DriveResult(np.array(rows), np.array(lateral), route, tuple(events), tuple(plans), close, reason, start, goal,
-                       time.perf_counter() - w0, time.process_time() - c0)
+                       time.perf_counter() - w0, time.process_time() - c0, tuple(sorted(cfg.appear)))
 
 
 def _profile_from(path: TrackedPath, s_now: float, v_now: float, vehicle: Vehicle, limits: CarLimits) -> np.ndarray:
@@ -314,10 +338,13 @@ def _profile_from(path: TrackedPath, s_now: float, v_now: float, vehicle: Vehicl
     return v
 
 
-def _blocked(grid: OccupancyGrid, vehicle: Vehicle, path: TrackedPath, s_now: float) -> bool:
-    """Whether the rest of ``path`` from ``s_now`` on touches an occupied cell (exact footprints every 0.25 m)."""
-    rest = path.after(s_now)[::3, :3]
-    return bool(footprints_collide(grid, vehicle, rest).any())
+def _first_hit(grid: OccupancyGrid, vehicle: Vehicle, path: TrackedPath, s_now: float) -> float | None:
+    """Arc length [m] of the first pose of ``path`` from ``s_now`` on whose footprint touches an occupied cell
+    (exact footprints every 0.3 m), or None when the rest of the path is clear."""
+    k = int(np.searchsorted(path.s, s_now, side="right"))
+    s = np.concatenate([[s_now], path.s[k:]])[::3]
+    hits = footprints_collide(grid, vehicle, path.after(s_now)[::3, :3])
+    return float(s[int(np.argmax(hits))]) if hits.any() else None
 
 
 def _replan(planner: "Planner", grid: OccupancyGrid, route: Route, s_route: float, frame: Pose, goal: Pose,
