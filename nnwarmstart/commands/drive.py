@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--v-max", type=float, default=6.0, help="top speed in m/s (default 6)")
     p.add_argument("--budget-ms", type=float, default=None,
                    help="the planner's CPU budget per plan in ms (default: PlannerOptions.budget_ms, 100)")
+    p.add_argument("--obstacle", action="append", default=[], metavar="T,XMIN,XMAX,YMIN,YMAX",
+                   help="a box (m) that appears on the map at simulated time T (s), e.g. a car pulling out; "
+                        "repeatable")
     p.add_argument("--frames", type=int, default=80, help="frames of drive.gif (default 80; 0: no animation)")
     p.add_argument("--view", type=float, default=40.0,
                    help="side in metres of the animation's window that follows the car (default 40; 0: the whole drive)")
@@ -65,8 +68,17 @@ def run(args: argparse.Namespace) -> int:
 
         network = load_model(args.weights)
     planner = Planner(network=network)
+    appear = []
+    for text in args.obstacle:
+        try:
+            t, *box = (float(v) for v in text.split(","))
+        except ValueError as exc:
+            raise InputError(f"--obstacle must be T,XMIN,XMAX,YMIN,YMAX, got {text!r}") from exc
+        if len(box) != 4 or not (box[0] < box[1] and box[2] < box[3]):
+            raise InputError(f"--obstacle must be T,XMIN,XMAX,YMIN,YMAX with XMIN < XMAX and YMIN < YMAX, got {text!r}")
+        appear.append((t, tuple(box)))
     cfg = DriveConfig(replan_hz=args.replan_hz, lookahead=args.lookahead, budget_ms=args.budget_ms,
-                      limits=dataclasses.replace(CarLimits(), v_max=args.v_max))
+                      appear=tuple(appear), limits=dataclasses.replace(CarLimits(), v_max=args.v_max))
     with tqdm(total=100, desc="drive", unit="%", leave=False) as bar:
         def progress(s: float, length: float) -> None:
             done = int(100 * s / max(length, 1e-9))

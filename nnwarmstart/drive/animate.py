@@ -59,6 +59,11 @@ def drive_gif(result: DriveResult, grid: OccupancyGrid, path: str | Path, vehicl
     _map_axes(ax, grid, result)
     ax.plot(*traj[:, 1:3].T, color="tab:red", lw=0.8, alpha=0.4)
     plan_line, = ax.plot([], [], color="tab:blue", lw=1.6, label="plan")
+    boxes = []
+    for t_box, (x0, x1, y0, y1) in result.appear:  # obstacles that appear during the drive
+        patch = ax.fill([x0, x1, x1, x0], [y0, y0, y1, y1], color="tab:purple", alpha=0.8)[0]
+        patch.set_visible(False)
+        boxes.append((t_box, patch))
     car = ax.fill([0, 0, 0, 0], [0, 0, 0, 0], color="tab:red", alpha=0.85)[0]
     ax.legend(loc="upper right", fontsize=7)
     title = ax.set_title("t = 000.0 s   v = 0.0 m/s", fontsize=9)
@@ -75,6 +80,8 @@ def drive_gif(result: DriveResult, grid: OccupancyGrid, path: str | Path, vehicl
         if view is not None:
             ax.set_xlim(row[1] - view / 2, row[1] + view / 2)
             ax.set_ylim(row[2] - view / 2, row[2] + view / 2)
+        for t_box, patch in boxes:
+            patch.set_visible(row[0] >= t_box)
         title.set_text(f"t = {row[0]:5.1f} s   v = {row[4]:.1f} m/s")
         return car, plan_line, title
 
