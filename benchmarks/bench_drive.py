@@ -144,14 +144,29 @@ def run_drives(planner: Planner, n_routes: int, seed: int) -> list[dict]:
     return rows
 
 
+def _former_refusal(start: Pose, goal: Pose, vehicle: Vehicle, min_distance: float) -> str | None:
+    """Why the former input checks refused a goal (behind the start, too close, or its footprint leaving the
+    network's window), or None."""
+    g = goal.relative_to(start)
+    if g.x <= 0.0:
+        return "behind"
+    if math.hypot(g.x, g.y) < min_distance:
+        return "too_close"
+    if not footprint_in_window(vehicle.corners(np.array([g.x, g.y, g.theta]))):
+        return "footprint_leaves_window"
+    return None
+
+
 def run_reach(planner: Planner, n: int, seed: int) -> dict:
-    vehicle = planner.vehicle
-    rng = np.random.default_rng(seed + 99)
-    counts = {"problems": 0, "refused_before": 0, "refused_after": 0, "out_of_reach": 0, "other_refusals": 0,
-              "planned": 0, "solved": 0, "solved_checked": 0, "formerly_refused_planned": 0,
-              "formerly_refused_solved_checked": 0}
+    """Goals 6-20 m ahead along routes on city maps at 0.25 m: refusals before and after, and plans solved."""
     from eval.feasibility import check_feasible
 
+    vehicle = planner.vehicle
+    rng = np.random.default_rng(seed + 99)
+    before: dict[str, int] = {}
+    after: dict[str, int] = {}
+    counts = {"problems": 0, "planned": 0, "solved_checked": 0, "formerly_refused_planned": 0,
+              "formerly_refused_solved_checked": 0, "claimed_ok_rejected_by_checker": 0}
     k = 0
     while counts["problems"] < n:
         cm = city(seed + 1000 + k, 160.0, 0.25)
@@ -174,26 +189,28 @@ def run_reach(planner: Planner, n: int, seed: int) -> dict:
                 continue
             start = poses[a]
             counts["problems"] += 1
-            g = goal.relative_to(start)
-            before = g.x <= 0 or not footprint_in_window(vehicle.corners(np.array([g.x, g.y, g.theta])))
-            counts["refused_before"] += int(before)
+            why = _former_refusal(start, goal, vehicle, planner.options.min_goal_distance)
+            before[why or "accepted"] = before.get(why or "accepted", 0) + 1
             try:
                 result = planner.plan(cm.grid, start, goal)
             except GoalOutOfReachError:
-                counts["refused_after"] += 1
-                counts["out_of_reach"] += 1
+                after["goal_pose_outside_window"] = after.get("goal_pose_outside_window", 0) + 1
                 continue
-            except (GoalError, PoseError):
-                counts["refused_after"] += 1
-                counts["other_refusals"] += 1
+            except (GoalError, PoseError) as exc:
+                key = "behind" if "behind" in str(exc) else "too_close" if "at least" in str(exc) else "other"
+                after[key] = after.get(key, 0) + 1
                 continue
+            after["accepted"] = after.get("accepted", 0) + 1
             counts["planned"] += 1
-            counts["formerly_refused_planned"] += int(before)
+            counts["formerly_refused_planned"] += int(why is not None)
             if result.ok:
-                counts["solved"] += 1
                 ok = check_feasible(result.plan, cm.grid, vehicle, start, goal).ok
                 counts["solved_checked"] += int(ok)
-                counts["formerly_refused_solved_checked"] += int(ok and before)
+                counts["claimed_ok_rejected_by_checker"] += int(not ok)
+                counts["formerly_refused_solved_checked"] += int(ok and why is not None)
+    counts["refused_before"] = counts["problems"] - before.get("accepted", 0)
+    counts["refused_after"] = counts["problems"] - after.get("accepted", 0)
+    counts["before"], counts["after"] = before, after
     return counts
 
 
