@@ -77,7 +77,10 @@ def run(args: argparse.Namespace) -> int:
         if len(box) != 4 or not (box[0] < box[1] and box[2] < box[3]):
             raise InputError(f"--obstacle must be T,XMIN,XMAX,YMIN,YMAX with XMIN < XMAX and YMIN < YMAX, got {text!r}")
         appear.append((t, tuple(box)))
-    cfg = DriveConfig(replan_hz=args.replan_hz, lookahead=args.lookahead, budget_ms=args.budget_ms,
+    if not args.v_max > 0:
+        raise InputError("--v-max must be positive")
+    # the trajectory is written every control period: at most 0.24 m apart at top speed
+    cfg = DriveConfig(dt=min(0.04, 0.24 / args.v_max), replan_hz=args.replan_hz, lookahead=args.lookahead, budget_ms=args.budget_ms,
                       appear=tuple(appear), limits=dataclasses.replace(CarLimits(), v_max=args.v_max))
     with tqdm(total=100, desc="drive", unit="%", leave=False) as bar:
         def progress(s: float, length: float) -> None:

@@ -6,6 +6,10 @@ goal)`` on the whole map; the planner crops it).
 One control period (``DriveConfig.dt``) of simulated time
     The car (:mod:`nnwarmstart.drive.controller`: a kinematic bicycle with steering angle and rate limits)
     follows the current plan with the tracker at the speed profile's speed.
+The map the planner sees
+    Its obstacles grown by ``DriveConfig.inflate`` (0.15 m): the planner's plans may pass within
+    millimetres of an obstacle, and the tracker follows them within a few centimetres, so a margin keeps
+    the driven footprint clear. Everything that judges (validity, collisions, clearance) uses the real map.
 At the replanning rate (``DriveConfig.replan_hz``, of simulated time)
     The remaining plan is checked against the map (its footprints, exactly, every 0.25 m) and the car's
     lateral error against it. A plan that is still valid and reaches at least ``keep_horizon`` metres ahead
@@ -56,7 +60,9 @@ class DriveConfig:
     obstacles; ``max_deviation`` [m] of lateral error after which a plan is dropped; ``goal_tolerance``
     (m, rad); ``blocked_timeout`` [s]; ``max_time`` [s] of simulated time (None: 3 s per metre of route at
     ``v_max``, plus 60 s); ``budget_ms``: the planner's CPU budget per plan (None: its default);
-    ``tries`` local goals tried per replanning tick; ``stop_margin`` [m]: how far before an obstacle on
+    ``tries`` local goals tried per replanning tick; ``inflate`` [m]: the planner sees the map's obstacles
+    grown by this much (a safety margin the planner itself does not offer; 0: none), while validity and the
+    summary judge the real map; ``stop_margin`` [m]: how far before an obstacle on
     its plan the car stops when no new plan is found; ``appear``: ``(t, (xmin, xmax, ymin, ymax))`` boxes [s, m] that
     appear on the map at simulated time ``t`` (a car pulling out), seen by the loop from then on; ``limits`` and ``tracker``: the car and its controller;
     ``route``: the global route's settings."""
@@ -74,6 +80,7 @@ class DriveConfig:
     max_time: float | None = None
     budget_ms: float | None = None
     tries: int = 3
+    inflate: float = 0.15
     stop_margin: float = 1.5
     appear: tuple[tuple[float, tuple[float, float, float, float]], ...] = ()
     limits: CarLimits = field(default_factory=CarLimits)
@@ -241,6 +248,7 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
             raise PoseError(f"{name} footprint is in collision or leaves the map")
     w0, c0 = time.perf_counter(), time.process_time()
     route = plan_route(grid, start, goal, vehicle, cfg.route)
+    seen = inflated(grid, cfg.inflate)
     limits, tracker = cfg.limits, cfg.tracker
     min_distance = planner.options.min_goal_distance + 0.5
     max_time = cfg.max_time if cfg.max_time is not None else 3.0 * route.length / limits.v_max + 60.0
@@ -275,7 +283,10 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         if t >= max_time:
             break
         while pending and pending[0][0] <= t:
-            grid = grid.with_box(*pending.pop(0)[1])
+            x0, x1, y0, y1 = pending.pop(0)[1]
+            grid = grid.with_box(x0, x1, y0, y1)
+            m = cfg.inflate
+            seen = seen.with_box(x0 - m, x1 + m, y0 - m, y1 + m)
         if t >= next_tick - 1e-9:
             next_tick += period
             tracking = path is not None and abs(lat) <= cfg.max_deviation
@@ -289,7 +300,7 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
                 else:
                     k0 = math.tan(state.steer) / vehicle.wheelbase
                     frame = Pose(state.x, state.y, state.theta, float(np.clip(k0, -vehicle.kappa_max, vehicle.kappa_max)))
-                found = _replan(planner, grid, route, s_route, frame, goal, vehicle, cfg, min_distance, t, events)
+                found = _replan(planner, grid, seen, route, s_route, frame, goal, vehicle, cfg, min_distance, t, events)
                 changed = True
                 if found is not None:
                     new, ends_at_goal = found
@@ -347,10 +358,23 @@ def _first_hit(grid: OccupancyGrid, vehicle: Vehicle, path: TrackedPath, s_now: 
     return float(s[int(np.argmax(hits))]) if hits.any() else None
 
 
-def _replan(planner: "Planner", grid: OccupancyGrid, route: Route, s_route: float, frame: Pose, goal: Pose,
-            vehicle: Vehicle, cfg: DriveConfig, min_distance: float, t: float, events: list[PlanEvent]
+def inflated(grid: OccupancyGrid, margin: float) -> OccupancyGrid:
+    """``grid`` with every cell whose centre lies within ``margin`` [m] + half a cell diagonal of an occupied
+    cell's centre occupied: its obstacles grown by at least ``margin`` (``grid`` itself for ``margin <= 0``)."""
+    if margin <= 0:
+        return grid
+    from scipy.ndimage import distance_transform_edt
+
+    dist = distance_transform_edt(~np.asarray(grid.occupied)) * grid.resolution
+    return OccupancyGrid(dist <= margin + grid.resolution * math.sqrt(0.5), grid.resolution, grid.origin)
+
+
+def _replan(planner: "Planner", grid: OccupancyGrid, seen: OccupancyGrid, route: Route, s_route: float, frame: Pose,
+            goal: Pose, vehicle: Vehicle, cfg: DriveConfig, min_distance: float, t: float, events: list[PlanEvent]
             ) -> tuple[TrackedPath, bool] | None:
-    """Plan from ``frame`` to the best local goal that the planner solves (at most ``cfg.tries`` calls)."""
+    """Plan from ``frame`` to the best local goal that the planner solves (at most ``cfg.tries`` calls), on
+    the inflated map ``seen``; where the inflated map refuses the start or goal (a footprint inside the
+    margin), on the real ``grid``."""
     tried = 0
     for local, final in local_goal_candidates(route, route.project(frame.x, frame.y, near=s_route), frame, goal,
                                               grid, vehicle, cfg, min_distance):
@@ -359,7 +383,12 @@ def _replan(planner: "Planner", grid: OccupancyGrid, route: Route, s_route: floa
         tried += 1
         c = time.thread_time()
         try:
-            result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms)
+            try:
+                result = planner.plan(seen, frame, local, budget_ms=cfg.budget_ms)
+            except PoseError as exc:
+                if seen is grid or isinstance(exc, GoalError):
+                    raise
+                result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms)
         except (GoalError, PoseError):
             events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, "refused", local, False))
             continue
