@@ -25,6 +25,7 @@ from eval.metrics import max_abs_kappa, summarize
 from nnwarmstart.bspline import n_outputs, tree_path
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import generate
+from _record import Recorder
 
 
 def bench_checker(n: int, seed: int, vehicle: Vehicle) -> dict:
@@ -78,6 +79,7 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", default=list(BASELINES), choices=list(BASELINES))
     ap.add_argument("--json", help="write the results here")
     args = ap.parse_args()
+    rec = Recorder("bench_baselines", args.json)
     vehicle = Vehicle()
     result = {"load_average": os.getloadavg()}
     if args.references:
@@ -101,9 +103,7 @@ def main() -> None:
             print(f"| {name} | {s['n']} | {100 * s['accuracy']:.1f} % | {t['mean']:.1f} +- {t['std']:.1f} | "
                   f"{t['median']:.1f} | {t['p95']:.1f} | {s['mean_max_kappa']:.3f} | {st} |")
     print(f"\nload average at the end: {os.getloadavg()}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(result, fh, indent=2, default=float)
+    rec.finish(result)
 
 
 if __name__ == "__main__":

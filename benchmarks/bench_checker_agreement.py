@@ -38,6 +38,7 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, sweep_allowance, sweep_poly
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
+from _record import Recorder
 
 V = Vehicle()
 
@@ -186,12 +187,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the cases")
     ap.add_argument("--band", type=float, default=0.002, help="[m] near-contact band excluded from the truth agreement")
     ap.add_argument("--amplitude", type=float, default=0.3, help="(sdf) largest a; phi uniform in [-a, a]")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_checker_agreement", args.json)
     if args.against == "shapely":
         run_shapely(args.n, args.seed, args.band)
     else:
         run_sdf(args.n, args.seed, args.amplitude)
     print(f"load average: {os.getloadavg()}")
+    rec.finish()
 
 
 if __name__ == "__main__":

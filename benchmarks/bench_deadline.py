@@ -29,6 +29,7 @@ from nnwarmstart.network import PlannerNet
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner
 from optimizer.refine import _Deadline
+from _record import Recorder
 
 
 def callback_us(refiner: Refiner, n: int = 20000) -> float:
@@ -61,6 +62,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="test scenarios (default 100)")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_deadline", args.json)
     import torch
 
     torch.set_num_threads(1)
@@ -118,9 +120,7 @@ def main() -> None:
         builds.append(ms)
     report["instance_build_ms_median"] = float(np.median(builds))
     print(f"[build] one more IPOPT instance: {np.median(builds):.1f} ms (median of 5)")
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
+    rec.finish(report)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 from nnwarmstart import OccupancyGrid, Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS  # noqa: E402
 from nnwarmstart.scenarios.generator import generate_one  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def embedded(grid: OccupancyGrid, size_m: float) -> OccupancyGrid:
@@ -41,7 +42,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="test scenarios (default 100)")
     ap.add_argument("--resolution", type=float, default=0.05, help="cell size [m] (default 0.05)")
     ap.add_argument("--big", type=float, default=200.0, help="side of the large map [m] (default 200)")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_map_size", args.json)
     seed, _ = SPLITS["test"]
     planner = Planner.default()
     times: dict[tuple[str, bool], list[float]] = {}
@@ -70,6 +73,7 @@ def main() -> None:
               f"{np.percentile(ref, 95):.2f} ms |")
     print(f"same refined status on both maps: {same} / {args.n}; poses differ by at most "
           f"{max(diffs):.2e} m (median {np.median(diffs):.1e} m: the crops' origins round differently)")
+    rec.finish()
 
 
 if __name__ == "__main__":

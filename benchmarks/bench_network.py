@@ -47,6 +47,7 @@ from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.losses import LOCAL_ORIGIN  # noqa: E402
 from nnwarmstart.network import PlannerNet  # noqa: E402
 from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def _model(weights: str | None) -> tuple[PlannerNet, str]:
@@ -187,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--hypotheses", default="1,2,4,8", help="K values of the hypotheses rows (empty: none)")
     args = ap.parse_args(argv)
+    rec = Recorder("bench_network", args.json)
     ks = [int(v) for v in args.hypotheses.split(",") if v.strip()]
     model, source = _model(args.weights)
     model.eval()
@@ -223,8 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {backend} | 1 (plan_local) | {h[f'{backend}_k1_plan_local_ms']:.3f} | 1.00 |")
             for k in ks:
                 print(f"| {backend} | {k} | {h[f'{backend}_k{k}_plan_hypotheses_ms']:.3f} | {h[f'{backend}_k{k}_ratio']:.2f} |")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    rec.finish(result)
     return 0
 
 

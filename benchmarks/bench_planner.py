@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def main() -> None:
@@ -39,6 +40,7 @@ def main() -> None:
                          "export where installed, else torch; onnxruntime exports the network first)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_planner", args.json)
     from nnwarmstart.network import PlannerNet
 
     if args.weights:
@@ -91,9 +93,7 @@ def main() -> None:
     planner.close()  # stop the workers before the interpreter exits
     for k, v in out.items():
         print(f"{k:>24}: {v:.3f}" if isinstance(v, float) else f"{k:>24}: {v}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
+    rec.finish(out)
 
 
 if __name__ == "__main__":

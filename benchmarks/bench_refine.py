@@ -32,6 +32,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner, RefinerConfig
 from optimizer.fit import fit_reference, perturb
+from _record import Recorder
 
 
 class StepTimer:
@@ -212,6 +213,7 @@ def main() -> None:
                     help="network checkpoint for the 'network' seed kind (default: the bundled weights)")
     ap.add_argument("--json", type=Path, default=None, help="write all figures (and per-call rows) to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_refine", args.json)
     changes: dict = {"compile": not args.interpreted}
     if args.time_limit is not None:
         changes["time_limit"] = args.time_limit
@@ -227,10 +229,7 @@ def main() -> None:
     result = run(args.n, [k.strip() for k in args.kinds.split(",") if k.strip()], cfg, args.seed, split=args.split,
                  weights=args.weights)
     print(report(result))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1, default=str))
-        print(f"wrote {args.json}")
+    rec.finish(result)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import time
 
 from nnwarmstart.scenarios import CATEGORIES, generate, split_categories
 from nnwarmstart.scenarios.generator import _check_categories
+from _record import Recorder
 
 
 def _rate(n: int, seed: int, cats: tuple[str, ...]) -> float:
@@ -28,7 +29,9 @@ def main() -> None:
     ap.add_argument("--split", default=None, help="use this fixed split's category mix (e.g. hard, train-mix)")
     ap.add_argument("--categories", default=None, help="comma-separated categories (default: the six originals)")
     ap.add_argument("--per-category", action="store_true", help="also time each category alone (n / 4 each)")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_scenarios", args.json)
     if args.split:
         cats = split_categories(args.split)
     elif args.categories:
@@ -45,6 +48,7 @@ def main() -> None:
     if args.per_category:
         for c in dict.fromkeys(cats):
             print(f"  {c}: {_rate(max(args.n // 4, 1), args.seed, (c,)):.1f} scenarios/s")
+    rec.finish()
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from nnwarmstart.geometry import Pose, wrap_angle  # noqa: E402
 from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
 from nnwarmstart.search import FootprintChecker, SearchConfig, search_path  # noqa: E402
+from _record import Recorder  # noqa: E402
 from search_problems import narrow_opening, rotated_world, walled_off  # noqa: E402
 
 
@@ -131,6 +132,7 @@ def main() -> None:
     ap.add_argument("--refine", action="store_true", help="also refine the search's seeds with the default Refiner")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_search", args.json)
     vehicle, config = Vehicle(), SearchConfig()
     seed, _ = SPLITS["test"]
     scenarios = generate(args.n, seed)
@@ -209,9 +211,7 @@ def main() -> None:
                             "refine_ms": stats(ms)}
         print(f"[refine] search seeds {len(found_paths)}: solved {solved}, solved and exact-feasible {feasible}; "
               f"refine wall ms median {np.median(ms):.1f} p95 {np.percentile(ms, 95):.1f}", flush=True)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2))
+    rec.finish(report)
 
 
 if __name__ == "__main__":

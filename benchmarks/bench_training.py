@@ -24,7 +24,6 @@ import os
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as `nnws` does, before torch loads
 
@@ -33,6 +32,7 @@ import torch  # noqa: E402
 from nnwarmstart.losses import LossConfig, hypothesis_loss, planner_loss  # noqa: E402
 from nnwarmstart.network import DEFAULT_WEIGHTS, PlannerNet  # noqa: E402
 from nnwarmstart.training import PackedScenarios, evaluate_model, init_from_checkpoint, load_split  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def steps_per_second(net: PlannerNet, data: PackedScenarios, cfg: LossConfig, steps: int, batch: int) -> dict[str, float]:
@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--val", type=int, default=200, help="validation scenarios for the exact-judge pass (0: skip)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
+    rec = Recorder("bench_training", args.json)
     from nnwarmstart.commands.train import exact_judge
 
     data = load_split(args.data, progress=False, workers=1, cache_dir=None)
@@ -102,8 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{row.get('val_s_per_100', float('nan')):.2f} |", flush=True)
     result["load_after"] = os.getloadavg()
     print(f"load average after {result['load_after'][0]:.2f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    rec.finish(result)
     return 0
 
 

@@ -27,6 +27,7 @@ from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.planning import network_seeds, prepare  # noqa: E402
 from nnwarmstart.scenarios import SPLITS  # noqa: E402
 from nnwarmstart.scenarios.generator import generate_one  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def main() -> None:
@@ -34,7 +35,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="test scenarios (default 100)")
     ap.add_argument("--resolutions", default="0.05", help="world cell sizes [m], comma-separated (default 0.05)")
     ap.add_argument("--repeats", type=int, default=2, help="timed passes over the scenarios (default 2)")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_world_ratio", args.json)
     seed, _ = SPLITS["test"]
     frames: list[float | None] = [None] + [float(r) for r in args.resolutions.split(",")]
     scenarios = {f: [generate_one(seed, k) if f is None else generate_one(seed, k, frame="world", resolution=f)
@@ -75,6 +78,7 @@ def main() -> None:
         name = "window, 0.2 m" if f is None else f"world, {f} m"
         print(f"| {name} | {good[f]} / {args.n} | {rejected[f]} | {np.median(wall[f]):.2f} ms | "
               f"{np.median(cpu[f]):.2f} ms | {np.median(wall[f]) / base_w:.2f} | {np.median(cpu[f]) / base_c:.2f} |")
+    rec.finish()
 
 
 if __name__ == "__main__":

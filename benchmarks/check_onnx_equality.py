@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def compare(n: int, model: Path, weights: str | None = None) -> dict:
@@ -75,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tol", type=float, default=1e-4, help="largest allowed control point difference [m]")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
+    rec = Recorder("check_onnx_equality", args.json)
     with tempfile.TemporaryDirectory() as tmp:
         model = args.model
         if model is None:
@@ -90,8 +92,7 @@ def main(argv: list[str] | None = None) -> int:
           f"feasibility agrees on {result['feasibility_agree']}/{result['n']} (feasible: torch "
           f"{result['feasible_torch']}, onnxruntime {result['feasible_onnxruntime']}); status agrees on "
           f"{result['status_agree']}/{result['n']}; {result['seconds']:.0f} s; load {os.getloadavg()[0]:.2f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    rec.finish(result)
     if result["hypotheses"] > 1:
         print(f"K = {result['hypotheses']} hypotheses compared; max score difference {result['max_score_diff']:.2e}")
     ok = (result["max_control_point_diff_m"] <= args.tol and result["feasibility_agree"] == result["n"]

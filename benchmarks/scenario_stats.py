@@ -20,6 +20,7 @@ from tqdm import tqdm
 from nnwarmstart import Vehicle
 from nnwarmstart.scenarios import ALL_CATEGORIES, SPLITS, generate, load_split, split_categories
 from nnwarmstart.scenarios.checks import dense_reference, footprint_clearance
+from _record import Recorder
 
 
 def _fmt(values: np.ndarray, digits: int = 1) -> str:
@@ -33,7 +34,9 @@ def main() -> None:
     ap.add_argument("--data", help="read scenarios from this dataset directory instead")
     ap.add_argument("--n", type=int, help="only the first N scenarios")
     ap.add_argument("--feasible", action="store_true", help="also judge every reference with eval.feasibility")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("scenario_stats", args.json)
     if args.data:
         scenarios = load_split(args.data, limit=args.n)
     else:
@@ -77,6 +80,7 @@ def main() -> None:
           f"{max(max(r['kappa0']) for r in rows.values()):.3f} 1/m")
     if judge is not None:
         print(f"exact judge: {len(scenarios) - infeasible} of {len(scenarios)} references feasible")
+    rec.finish()
 
 
 if __name__ == "__main__":

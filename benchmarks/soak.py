@@ -23,6 +23,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as `nnws` does, before to
 
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
+from _record import Recorder  # noqa: E402
 
 
 def rss_mb() -> float:
@@ -59,6 +60,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=SPLITS["test"][0], help="scenario seed (default: the test split's)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("soak", args.json)
     if args.n < max(args.warmup, 100) or args.scenarios < 1 or args.every < 1:
         ap.error("--n must be at least --warmup and 100; --scenarios and --every positive")
     scenarios = generate(args.scenarios, args.seed)
@@ -99,9 +101,7 @@ def main() -> int:
               "first_100_repeat", "statuses", "load", "ok"):
         v = out[k]
         print(f"{k:>20}: {v:.2f}" if isinstance(v, float) else f"{k:>20}: {v}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
+    rec.finish(out)
     return 0 if out["ok"] else 1
 
 

@@ -1,4 +1,4 @@
-"""The README's world-frame table (issue 10) from the per-scenario rows of four `nnws eval` runs.
+"""The world-frame table from the per-scenario rows of four `nnws eval` runs.
 
 Run first, from the repository root:
     nnws eval --n 1000 --methods network,refined,reference --workers 2 --out results/eval
@@ -9,8 +9,11 @@ claim `solved` while the exact checker rejects them.
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import statistics
+
+from _record import Recorder
 
 RUNS = (("window 0.2 m", "results/eval"), ("world 0.2 m", "results/eval_world_0.2"),
         ("world 0.1 m", "results/eval_world_0.1"), ("world 0.05 m", "results/eval_world_0.05"))
@@ -31,6 +34,10 @@ def accuracy(rows: list[dict[str, str]], method: str, subset: set[str] | None = 
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", default=None, help="also write the table, the command and the machine to this JSON file")
+    args = ap.parse_args()
+    rec = Recorder("world_frame_table", args.json)
     base = rows_of(RUNS[0][1])
     tight = {r["scenario"] for r in base if r["method"] == "reference" and float(r["min_clearance"]) <= TIGHT_CLEARANCE}
     print(f"tight subset: {len(tight)} problems (window-frame reference clearance <= {TIGHT_CLEARANCE} m)")
@@ -49,6 +56,7 @@ def main() -> None:
         cells.append(str(sum(r["method"] == "refined" and r["status"] == "solved" and r["feasible"] != "True"
                              for r in rows)))
         print(f"| {label} | " + " | ".join(cells) + " |")
+    rec.finish()
 
 
 if __name__ == "__main__":

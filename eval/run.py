@@ -24,6 +24,7 @@ from typing import Any, Iterable, Sequence
 
 from nnwarmstart.errors import InputError, NNWarmstartError
 from nnwarmstart.footprint import Vehicle
+from nnwarmstart.machine import run_record
 from nnwarmstart.scenarios import Scenario, ScenarioSource
 from nnwarmstart.scenarios.checks import problem_issues
 
@@ -203,8 +204,10 @@ def category_table(summary: dict[str, Any]) -> str:
 
 
 def write_results(out: str | Path, rows: list[dict[str, Any]], summary: dict[str, Any], meta: dict[str, Any]) -> Path:
-    """Write ``summary.json``, ``per_scenario.csv`` and ``table.md`` into ``out``."""
+    """Write ``summary.json``, ``per_scenario.csv`` and ``table.md`` into ``out``. ``meta`` gains the command
+    line and the machine (:func:`nnwarmstart.machine.run_record`) where it does not name them."""
     out = Path(out)
+    meta = {**run_record(meta.get("command")), **meta}
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps({**summary, "meta": meta}, indent=1, default=float))
     with open(out / "per_scenario.csv", "w", newline="") as fh:

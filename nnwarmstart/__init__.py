@@ -18,8 +18,7 @@ from .errors import (
 from .footprint import Vehicle
 from .geometry import Pose, to_local, to_world, wrap_angle
 from .grid import LOCAL_RESOLUTION, LOCAL_REAR, LOCAL_SIZE, OccupancyGrid
-
-__version__ = "0.1.0"
+from ._version import __version__
 
 _FACADE = {"Planner": "planner", "PlanResult": "planner", "PlannerOptions": "planner"}
 

@@ -6,133 +6,24 @@ epoch, metrics, software versions), "state_dict", and optionally "optimizer" and
 it needs pickle's arbitrary code execution; anything else (a corrupt file, another format, weights that
 do not fit the stated architecture) raises :class:`CheckpointError`.
 
-Vehicle: checkpoints written before issue 11 have no "vehicle" entry; they were all trained for the
-paper's car, so they load as ``Vehicle()`` (the default). :func:`require_same_vehicle` is the one check
+The names live in two layers, read bottom-up: the file format (:mod:`nnwarmstart.checkpoint_format`:
+save, load, validate) and the network it describes (:mod:`nnwarmstart.network`: ``load_model``,
+``model_from_checkpoint``). This module gathers both. :func:`require_same_vehicle` is the one check
 :class:`nnwarmstart.Planner` applies to its network, refiner and checker.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import platform
-from dataclasses import asdict, fields
-from pathlib import Path
-from typing import Any, Mapping
-
-import torch
-
-from .errors import CheckpointError, InputError
+from .checkpoint_format import (  # noqa: F401 (re-exported)
+    FORMAT,
+    FORMAT_VERSION,
+    load_checkpoint,
+    save_checkpoint,
+    software_versions,
+    vehicle_from_dict,
+)
 from .footprint import Vehicle, require_same_vehicle, same_vehicle  # noqa: F401 (re-exported)
+from .network import load_model, model_from_checkpoint  # noqa: F401 (re-exported)
 
-FORMAT = "nnwarmstart-planner"
-FORMAT_VERSION = 1
-
-
-def software_versions() -> dict[str, str]:
-    """Versions of Python, torch, numpy and nnwarmstart (stored in every checkpoint)."""
-    import numpy
-
-    from . import __version__
-
-    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": numpy.__version__,
-            "nnwarmstart": __version__}
-
-
-def save_checkpoint(path: str | Path, model: Any, meta: Mapping[str, Any] | None = None,
-                    optimizer: torch.optim.Optimizer | None = None, rng: Mapping[str, torch.Tensor] | None = None) -> Path:
-    """Write ``model`` (a :class:`PlannerNet`, with its ``vehicle``) and JSON-able ``meta`` atomically
-    (temp file + rename)."""
-    path = Path(path)
-    info = dict(meta or {})
-    info.setdefault("versions", software_versions())
-    try:
-        meta_json = json.dumps(info, sort_keys=True)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"checkpoint metadata must be JSON-serialisable: {exc}") from exc
-    payload: dict[str, Any] = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "network": json.dumps(asdict(model.config)),
-        "vehicle": json.dumps(asdict(model.vehicle)),
-        "meta": meta_json,
-        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-    }
-    if optimizer is not None:
-        payload["optimizer"] = optimizer.state_dict()
-    if rng is not None:
-        payload["rng"] = dict(rng)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-def vehicle_from_dict(values: Mapping[str, Any]) -> Vehicle:
-    """A :class:`Vehicle` from the mapping ``asdict(vehicle)`` wrote; unknown or missing keys raise
-    :class:`InputError`."""
-    known = {f.name for f in fields(Vehicle)}
-    if not isinstance(values, Mapping) or set(values) != known:
-        raise InputError(f"a stored vehicle needs exactly the keys {sorted(known)}, got "
-                         f"{sorted(values) if isinstance(values, Mapping) else type(values).__name__}")
-    return Vehicle(**dict(values))
-
-
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read and validate a checkpoint; ``network`` and ``meta`` come back as dicts, ``vehicle`` as a
-    :class:`Vehicle` (``Vehicle()`` for checkpoints older than the entry)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist")
-    try:
-        data = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged or unsafe file
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a plain-tensor file: {type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else ''}") from exc
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not an nnwarmstart planner checkpoint")
-    if data.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has checkpoint format version {data.get('format_version')}, "
-                              f"this nnwarmstart reads version {FORMAT_VERSION}")
-    try:
-        data["network"] = json.loads(data["network"])
-        data["meta"] = json.loads(data["meta"])
-        data["vehicle"] = vehicle_from_dict(json.loads(data["vehicle"])) if "vehicle" in data else Vehicle()
-    except (KeyError, TypeError, ValueError) as exc:  # InputError is a ValueError: a bad stored vehicle
-        raise CheckpointError(f"checkpoint {path} has unreadable network, vehicle or metadata: {exc}") from exc
-    if not isinstance(data.get("state_dict"), dict):
-        raise CheckpointError(f"checkpoint {path} holds no state_dict")
-    return data
-
-
-def load_model(path: str | Path, device: str | torch.device = "cpu", expect: Mapping[str, Any] | None = None) -> Any:
-    """A :class:`PlannerNet` from a checkpoint, in eval mode. ``expect`` (a network config) must match
-    the stored architecture, else :class:`CheckpointError`."""
-    data = load_checkpoint(path)
-    return model_from_checkpoint(data, path, device, expect)
-
-
-def model_from_checkpoint(data: Mapping[str, Any], path: str | Path, device: str | torch.device = "cpu",
-                          expect: Mapping[str, Any] | None = None) -> Any:
-    """Build the network a loaded checkpoint describes (for its recorded vehicle) and fill in its weights."""
-    from .network import NetConfig, PlannerNet
-
-    try:
-        cfg = NetConfig.from_dict(data["network"])
-    except (InputError, TypeError) as exc:
-        raise CheckpointError(f"checkpoint {path} describes an unknown network: {exc}") from exc
-    if expect is not None:
-        want = asdict(NetConfig.from_dict(expect))
-        diff = {k: (v, want[k]) for k, v in asdict(cfg).items() if want[k] != v}
-        if diff:
-            raise CheckpointError(f"checkpoint {path} does not match the configured network "
-                                  + ", ".join(f"{k}: stored {a!r}, configured {b!r}" for k, (a, b) in diff.items()))
-    vehicle = data.get("vehicle", Vehicle())
-    model = PlannerNet.from_config(cfg, vehicle=vehicle if isinstance(vehicle, Vehicle) else Vehicle())
-    try:
-        model.load_state_dict(data["state_dict"], strict=True)
-    except (RuntimeError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"weights in {path} do not fit the stored network {asdict(cfg)}: "
-                              f"{str(exc).splitlines()[0]}") from exc
-    return model.to(device).eval()
+__all__ = ["FORMAT", "FORMAT_VERSION", "Vehicle", "load_checkpoint", "load_model", "model_from_checkpoint",
+           "require_same_vehicle", "same_vehicle", "save_checkpoint", "software_versions", "vehicle_from_dict"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shlex
 import sys
 from typing import Sequence
 
@@ -18,6 +19,7 @@ from typing import Sequence
 # It must be set before torch is first imported.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+from ._version import __version__
 from .errors import NNWarmstartError
 
 COMMANDS = [
@@ -39,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="nnws",
         description="Plan local car maneuvers with a neural B-spline warm start refined by CasADi/IPOPT.",
     )
+    parser.add_argument("--version", action="version", version=f"nnws {__version__}",
+                        help="print the version of nnwarmstart and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
@@ -48,7 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``nnws``; errors the library raises on purpose print one line and exit with status 2."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.command_line = shlex.join(["nnws", *argv])  # recorded in the results files a command writes
     if not getattr(args, "func", None):
         parser.print_help()
         return 1

@@ -111,6 +111,14 @@ class CellBoxes:
         return (s[i1, j1] - s[i0, j1] - s[i1, j0] + s[i0, j0]) > 0
 
 
+def is_grid(grid: Any) -> bool:
+    """Whether ``grid`` is an :class:`~nnwarmstart.grid.OccupancyGrid`, told by its fields (a 2-D boolean
+    ``occupied`` array, ``resolution``, ``origin``): this module lies below the grid and imports none of it."""
+    occupied = getattr(grid, "occupied", None)
+    return (isinstance(occupied, np.ndarray) and occupied.ndim == 2 and occupied.dtype == np.bool_
+            and hasattr(grid, "resolution") and hasattr(grid, "origin"))
+
+
 class PerGridCache:
     """One object derived from each grid by ``build(grid)``, built on first use and dropped with the grid
     (grids are immutable, so it never goes stale). Thread-safe: the lock is not held while building, and
@@ -123,9 +131,7 @@ class PerGridCache:
 
     def get(self, grid: "OccupancyGrid") -> Any:
         """The object of ``grid``; a typed error for anything but an :class:`~nnwarmstart.grid.OccupancyGrid`."""
-        from .grid import OccupancyGrid
-
-        if not isinstance(grid, OccupancyGrid):
+        if not is_grid(grid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
         with self._lock:
             item = self._items.get(grid)

@@ -23,18 +23,12 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from ._array import array_module, is_torch
+from .collision import rectangle_collides
 from .errors import InputError, MapFileError, ShapeError, as_float_array, check_finite_scalar
 from .geometry import Pose, to_world
-
-#: The paper's local window: 128 x 128 cells of 0.2 m, the car 1.4 m from the rear edge (docs/design.md §2).
-LOCAL_SIZE = 128
-LOCAL_RESOLUTION = 0.2
-LOCAL_REAR = 1.4
-#: Origin (x, y) [m] of the local window in the start's frame: its lower-left corner.
-LOCAL_ORIGIN = (-LOCAL_REAR, -LOCAL_SIZE * LOCAL_RESOLUTION / 2)
-#: ``(xmin, xmax, ymin, ymax)`` [m] of the local window in the start's frame.
-LOCAL_EXTENT = (LOCAL_ORIGIN[0], LOCAL_ORIGIN[0] + LOCAL_SIZE * LOCAL_RESOLUTION,
-                LOCAL_ORIGIN[1], LOCAL_ORIGIN[1] + LOCAL_SIZE * LOCAL_RESOLUTION)
+from .local_window import LOCAL_EXTENT, LOCAL_ORIGIN, LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE  # noqa: F401 (re-exported)
+from .raster import window_occupancy
+from .ros_pose import grid_frame, message_field
 
 
 class MapAssumptionWarning(UserWarning):
@@ -143,8 +137,6 @@ class OccupancyGrid:
         (obstacles grow by up to about one cell), by :func:`nnwarmstart.raster.window_occupancy`. With a zero
         yaw the cells are copied unchanged.
         """
-        from .raster import window_occupancy
-
         if not isinstance(frame, Pose):
             raise InputError(f"frame must be a Pose, got {type(frame).__name__}")
         src = cls(occupied, resolution, (0.0, 0.0))
@@ -169,8 +161,6 @@ class OccupancyGrid:
                  rotated: str = "resample") -> "OccupancyGrid":
         """From an object shaped like ``nav_msgs/msg/OccupancyGrid`` (no rclpy needed); see
         :func:`nnwarmstart.ros.grid_from_ros` for the unknown policy, the threshold and rotated origins."""
-        from .ros import grid_from_ros
-
         return grid_from_ros(msg, unknown_occupied, occupied_threshold, rotated)
 
     # ----------------------------------------------------------------- geometry
@@ -232,8 +222,6 @@ class OccupancyGrid:
         """Whether the rectangle with ``corners`` (4, 2) [m], in order around it, collides with an occupied
         cell (overlap or touch, the one contact rule of :mod:`nnwarmstart.collision`) or leaves the grid.
         Exact, for a few footprints such as a planner's start and goal."""
-        from .collision import rectangle_collides
-
         return rectangle_collides(self, corners)
 
     # ----------------------------------------------------------------- distance field
@@ -286,8 +274,6 @@ class OccupancyGrid:
         by an exact area test on a crop of the map (:func:`nnwarmstart.raster.window_occupancy`).
         So it inflates obstacles by up to a window cell: an input for the network, never the judge.
         """
-        from .raster import window_occupancy
-
         if not isinstance(start, Pose):
             raise InputError(f"start must be a Pose, got {type(start).__name__}")
         if int(size) < 2:
@@ -604,3 +590,58 @@ def footprint_in_window(corners: Any) -> bool:
     c = np.asarray(corners, dtype=np.float64)
     x0, x1, y0, y1 = LOCAL_EXTENT
     return bool(c[:, 0].min() >= x0 and c[:, 0].max() <= x1 and c[:, 1].min() >= y0 and c[:, 1].max() <= y1)
+
+
+# ---------------------------------------------------------------------- ROS messages
+#: ``rotated`` choices of :func:`grid_from_ros`.
+ROTATED = ("resample", "grid")
+
+
+def grid_from_ros(msg: Any, unknown_occupied: bool = True, occupied_threshold: float = 50.0,
+                  rotated: str = "resample") -> OccupancyGrid:
+    """An :class:`OccupancyGrid` from a ``nav_msgs/msg/OccupancyGrid``-shaped object.
+
+    Reads ``info.resolution`` [m], ``info.width``, ``info.height``, ``info.origin`` (a Pose) and
+    ``data`` (``width * height`` values, row-major from cell (0, 0) at the origin, ``-1`` unknown).
+    A cell is occupied when its value exceeds ``occupied_threshold`` (in 0..100) or, with
+    ``unknown_occupied`` (default), when it is unknown. ``rotated`` (:mod:`nnwarmstart.ros`): ``"resample"``
+    (default) returns a grid in the message's frame, ``"grid"`` the exact cells in :func:`grid_frame`.
+    Malformed messages raise :class:`MapFileError` (a bad field value :class:`InputError`).
+    """
+    if rotated not in ROTATED:
+        raise InputError(f"rotated must be one of {ROTATED}, got {rotated!r}")
+    threshold = check_finite_scalar(occupied_threshold, "occupied_threshold")
+    if not 0.0 <= threshold < 100.0:
+        raise InputError(f"occupied_threshold must lie in [0, 100), got {threshold}")
+    info = message_field(msg, "info", "map")
+    res = check_finite_scalar(message_field(info, "resolution", "map.info"), "map.info.resolution")
+    try:
+        width, height = int(message_field(info, "width", "map.info")), int(message_field(info, "height", "map.info"))
+    except (TypeError, ValueError) as exc:
+        raise MapFileError(f"map.info.width and height must be integers ({exc})") from exc
+    frame = grid_frame(msg)
+    data = message_field(msg, "data", "map")
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        values = np.frombuffer(bytes(data), dtype=np.int8)
+    else:
+        try:
+            values = np.asarray(data)
+        except (TypeError, ValueError) as exc:
+            raise MapFileError(f"map.data is not numeric ({exc})") from exc
+        if values.dtype == object or not np.issubdtype(values.dtype, np.number):
+            raise MapFileError(f"map.data must hold integers, got dtype {values.dtype}")
+    if values.ndim != 1 or values.size != width * height or width < 2 or height < 2:
+        raise MapFileError(f"map.data holds {values.size} values; info says {width} x {height} (at least 2 x 2)")
+    if not np.issubdtype(values.dtype, np.integer):
+        if not np.all(np.isfinite(values)) or np.any(values != np.round(values)):
+            raise MapFileError("map.data must hold integers (-1 unknown, 0..100)")
+    values = values.astype(np.int16)
+    if values.min() < -1 or values.max() > 100:
+        raise MapFileError(f"map.data values must be -1 (unknown) or 0..100, found {values.min()}..{values.max()}")
+    cells = values.reshape(height, width)
+    occupied = cells > threshold
+    if unknown_occupied:
+        occupied |= cells < 0
+    if rotated == "grid":
+        return OccupancyGrid(occupied, res, (0.0, 0.0))
+    return OccupancyGrid.from_rotated(occupied, res, frame)

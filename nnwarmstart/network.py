@@ -30,6 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .bspline import BSplinePath, n_outputs, tree_control_points
+from .checkpoint_format import load_checkpoint
 from .errors import CheckpointError, InputError, ShapeError
 from .footprint import Vehicle
 from .geometry import Pose
@@ -138,8 +139,6 @@ class PlannerNet(nn.Module):
     @classmethod
     def default(cls, device: str | torch.device = "cpu") -> "PlannerNet":
         """The bundled trained network (``nnwarmstart/data/planner_default.pt``), in eval mode."""
-        from .checkpoint import load_model
-
         if not DEFAULT_WEIGHTS.is_file():
             raise CheckpointError(
                 f"bundled weights {DEFAULT_WEIGHTS} are missing; produce them with "
@@ -379,3 +378,33 @@ def _ranked(ctrl: np.ndarray, logits: np.ndarray) -> list[tuple[BSplinePath, flo
     prob = 1.0 / (1.0 + np.exp(-logits))
     return [(BSplinePath(ctrl[k]), float(prob[k])) for k in order]
 
+
+# ---------------------------------------------------------------------- checkpoints
+def load_model(path: str | Path, device: str | torch.device = "cpu", expect: Mapping[str, Any] | None = None) -> Any:
+    """A :class:`PlannerNet` from a checkpoint, in eval mode. ``expect`` (a network config) must match
+    the stored architecture, else :class:`CheckpointError`."""
+    data = load_checkpoint(path)
+    return model_from_checkpoint(data, path, device, expect)
+
+
+def model_from_checkpoint(data: Mapping[str, Any], path: str | Path, device: str | torch.device = "cpu",
+                          expect: Mapping[str, Any] | None = None) -> Any:
+    """Build the network a loaded checkpoint describes (for its recorded vehicle) and fill in its weights."""
+    try:
+        cfg = NetConfig.from_dict(data["network"])
+    except (InputError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {path} describes an unknown network: {exc}") from exc
+    if expect is not None:
+        want = asdict(NetConfig.from_dict(expect))
+        diff = {k: (v, want[k]) for k, v in asdict(cfg).items() if want[k] != v}
+        if diff:
+            raise CheckpointError(f"checkpoint {path} does not match the configured network "
+                                  + ", ".join(f"{k}: stored {a!r}, configured {b!r}" for k, (a, b) in diff.items()))
+    vehicle = data.get("vehicle", Vehicle())
+    model = PlannerNet.from_config(cfg, vehicle=vehicle if isinstance(vehicle, Vehicle) else Vehicle())
+    try:
+        model.load_state_dict(data["state_dict"], strict=True)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"weights in {path} do not fit the stored network {asdict(cfg)}: "
+                              f"{str(exc).splitlines()[0]}") from exc
+    return model.to(device).eval()

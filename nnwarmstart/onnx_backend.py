@@ -145,7 +145,7 @@ def export_onnx(network: Any, path: str | Path, opset: int = DEFAULT_OPSET, dyna
     model = onnx.load(str(path))
     digest = weights_digest(net)
     written = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), opset)
-    from . import __version__
+    from ._version import __version__
 
     meta = {"depth": net.depth, "degree": tree_degree(net.depth), "use_sdf": use_sdf,
             "kappa_max": float(net.vehicle.kappa_max), "hypotheses": int(net.hypotheses),
@@ -196,7 +196,7 @@ def cached_export(network: Any, directory: str | Path | None = None) -> Path:
     """
     import torch
 
-    from . import __version__
+    from ._version import __version__
 
     key = hashlib.sha256(weights_digest(network).digest())
     for module in ("network.py", "bspline.py", "onnx_backend.py"):

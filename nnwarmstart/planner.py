@@ -38,9 +38,9 @@ if TYPE_CHECKING:
 __all__ = ["PLAN_STATUSES", "PlanResult", "Planner", "PlannerOptions"]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class PlanResult:
-    """One plan, in the caller's frame.
+    """One plan, in the caller's frame (built by keyword: its fields are many).
 
     Status (``status``, one of :data:`PLAN_STATUSES`)
         ``refined``: a refined spline verified on the caller's cells (``seed_source``: ``network[k]``, the
@@ -312,10 +312,13 @@ class Planner:
             verdict = check_feasible(plan, around, self.vehicle, problem.start, problem.goal)
             # a failed plan keeps the pipeline's reasons after the checker's
             feasible, reasons = verdict.ok, tuple(verdict.reasons) + (tuple(reasons) if status == "failed" else ())
-        return PlanResult(path, poses, first, status, None if chosen is None else chosen.status,
-                          sum(a.iterations for a in attempts), feasible, tuple(reasons), front_ms, rest_ms, total_ms,
-                          None if chosen is None else chosen.path, source, g1, tuple(s.path for s in seeds),
-                          tuple(s.score for s in seeds), attempts, search_status, stage, budget)
+        return PlanResult(path=path, poses=poses, network_path=first, status=status,
+                          refine_status=None if chosen is None else chosen.status,
+                          iterations=sum(a.iterations for a in attempts), feasible=feasible, reasons=tuple(reasons),
+                          network_ms=front_ms, refine_ms=rest_ms, total_ms=total_ms,
+                          refined_path=None if chosen is None else chosen.path, seed_source=source, g1=g1,
+                          hypotheses=tuple(s.path for s in seeds), scores=tuple(s.score for s in seeds),
+                          attempts=attempts, search_status=search_status, stage_ms=stage, budget_ms=budget)
 
 
 #: Most problems :meth:`Planner.plan_batch` sends to a worker at once.

@@ -24,6 +24,7 @@ import numpy as np
 
 from .collision import crop_ranges
 from .geometry import Pose
+from .local_window import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
 
 _ROUNDING = 1e-9  # [window cells] overlap depth below which two squares count as touching, not overlapping
 _CHUNK = 1 << 16  # boundary cells tested at once
@@ -192,6 +193,4 @@ def window_crop(grid, start: Pose):
     """The cells of ``grid`` under ``start``'s local window (``nnwarmstart.grid.LOCAL_*``): the bounding box
     of the window in the grid's axes, same frame and cells (:func:`crop_grid`). Refinement, verification,
     the checker's view of a plan and the baselines all work on it (docs/design.md §11)."""
-    from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
-
     return crop_grid(grid, window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN))

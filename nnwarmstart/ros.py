@@ -31,14 +31,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import InputError, MapFileError, PoseError, check_finite_scalar
+from .errors import InputError, check_finite_scalar
 from .geometry import Pose, to_world
-from .grid import OccupancyGrid
-
-#: ``rotated`` choices of :func:`grid_from_ros`.
-ROTATED = ("resample", "grid")
-#: Largest |x|, |y| of a unit quaternion still read as a rotation about z alone (roll, pitch about 2e-6 rad).
-PLANAR_TOLERANCE = 1e-6
+from .grid import ROTATED, OccupancyGrid, grid_from_ros  # noqa: F401 (re-exported)
+from .ros_pose import PLANAR_TOLERANCE, from_ros_pose, grid_frame, yaw_from_quaternion  # noqa: F401 (re-exported)
 
 
 # ---------------------------------------------------------------------- message-shaped structures
@@ -102,101 +98,9 @@ class PathMsg:
 
 
 # ---------------------------------------------------------------------- conversions
-def _field(obj: Any, name: str, where: str) -> Any:
-    try:
-        return getattr(obj, name)
-    except AttributeError:
-        raise InputError(f"{where} has no field '{name}' (expected a ROS-shaped message)") from None
-
-
-def yaw_from_quaternion(q: Any, where: str = "orientation") -> float:
-    """Heading [rad] of a quaternion (fields ``x, y, z, w``) that rotates about z only.
-
-    Normalises it first; raises :class:`PoseError` for a zero quaternion or one with roll or pitch."""
-    vals = np.array([check_finite_scalar(_field(q, k, where), f"{where}.{k}") for k in "xyzw"])
-    norm = float(np.linalg.norm(vals))
-    if norm < 1e-9:
-        raise PoseError(f"{where} is a zero quaternion")
-    x, y, z, w = vals / norm
-    if abs(x) > PLANAR_TOLERANCE or abs(y) > PLANAR_TOLERANCE:
-        raise PoseError(f"{where} ({x:.3g}, {y:.3g}, {z:.3g}, {w:.3g}) tilts out of the plane; a planar "
-                        "pose rotates about z only")
-    return math.atan2(2.0 * w * z, 1.0 - 2.0 * z * z)
-
-
 def quaternion_from_yaw(theta: float) -> Quaternion:
     """The unit quaternion of a rotation by ``theta`` [rad] about z."""
     return Quaternion(0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta))
-
-
-def from_ros_pose(msg: Any, kappa: float = 0.0, frame: Pose | None = None) -> Pose:
-    """A :class:`Pose` from a ``geometry_msgs/msg/Pose``-shaped object (``PoseStamped`` and
-    ``PoseWithCovariance`` too: their ``pose`` field is read). ``kappa`` [1/m]: the path curvature at the
-    pose (a Pose message has none; a car's steering angle ``b`` gives ``tan(b) / wheelbase``).
-    ``frame``: express the pose in that frame (e.g. :func:`grid_frame` for ``rotated="grid"``)."""
-    if not hasattr(msg, "position") and hasattr(msg, "pose"):
-        return from_ros_pose(msg.pose, kappa, frame)
-    position = _field(msg, "position", "pose")
-    pose = Pose(check_finite_scalar(_field(position, "x", "pose.position"), "pose.position.x"),
-                check_finite_scalar(_field(position, "y", "pose.position"), "pose.position.y"),
-                yaw_from_quaternion(_field(msg, "orientation", "pose"), "pose.orientation"), kappa)
-    return pose if frame is None else pose.relative_to(frame)
-
-
-def grid_frame(msg: Any) -> Pose:
-    """The pose (x, y [m], yaw [rad]) of the grid's cell (0, 0) corner and axes in the message's frame."""
-    origin = _field(_field(msg, "info", "map"), "origin", "map.info")
-    return from_ros_pose(origin)
-
-
-def grid_from_ros(msg: Any, unknown_occupied: bool = True, occupied_threshold: float = 50.0,
-                  rotated: str = "resample") -> OccupancyGrid:
-    """An :class:`OccupancyGrid` from a ``nav_msgs/msg/OccupancyGrid``-shaped object.
-
-    Reads ``info.resolution`` [m], ``info.width``, ``info.height``, ``info.origin`` (a Pose) and
-    ``data`` (``width * height`` values, row-major from cell (0, 0) at the origin, ``-1`` unknown).
-    A cell is occupied when its value exceeds ``occupied_threshold`` (in 0..100) or, with
-    ``unknown_occupied`` (default), when it is unknown. ``rotated`` (module docstring): ``"resample"``
-    (default) returns a grid in the message's frame, ``"grid"`` the exact cells in :func:`grid_frame`.
-    Malformed messages raise :class:`MapFileError` (a bad field value :class:`InputError`).
-    """
-    if rotated not in ROTATED:
-        raise InputError(f"rotated must be one of {ROTATED}, got {rotated!r}")
-    threshold = check_finite_scalar(occupied_threshold, "occupied_threshold")
-    if not 0.0 <= threshold < 100.0:
-        raise InputError(f"occupied_threshold must lie in [0, 100), got {threshold}")
-    info = _field(msg, "info", "map")
-    res = check_finite_scalar(_field(info, "resolution", "map.info"), "map.info.resolution")
-    try:
-        width, height = int(_field(info, "width", "map.info")), int(_field(info, "height", "map.info"))
-    except (TypeError, ValueError) as exc:
-        raise MapFileError(f"map.info.width and height must be integers ({exc})") from exc
-    frame = grid_frame(msg)
-    data = _field(msg, "data", "map")
-    if isinstance(data, (bytes, bytearray, memoryview)):
-        values = np.frombuffer(bytes(data), dtype=np.int8)
-    else:
-        try:
-            values = np.asarray(data)
-        except (TypeError, ValueError) as exc:
-            raise MapFileError(f"map.data is not numeric ({exc})") from exc
-        if values.dtype == object or not np.issubdtype(values.dtype, np.number):
-            raise MapFileError(f"map.data must hold integers, got dtype {values.dtype}")
-    if values.ndim != 1 or values.size != width * height or width < 2 or height < 2:
-        raise MapFileError(f"map.data holds {values.size} values; info says {width} x {height} (at least 2 x 2)")
-    if not np.issubdtype(values.dtype, np.integer):
-        if not np.all(np.isfinite(values)) or np.any(values != np.round(values)):
-            raise MapFileError("map.data must hold integers (-1 unknown, 0..100)")
-    values = values.astype(np.int16)
-    if values.min() < -1 or values.max() > 100:
-        raise MapFileError(f"map.data values must be -1 (unknown) or 0..100, found {values.min()}..{values.max()}")
-    cells = values.reshape(height, width)
-    occupied = cells > threshold
-    if unknown_occupied:
-        occupied |= cells < 0
-    if rotated == "grid":
-        return OccupancyGrid(occupied, res, (0.0, 0.0))
-    return OccupancyGrid.from_rotated(occupied, res, frame)
 
 
 def _stamp(stamp: Any) -> Any:

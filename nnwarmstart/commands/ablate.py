@@ -151,11 +151,14 @@ def run(args: argparse.Namespace) -> int:
 
         planner = Planner(vehicle, network, refiner)
         results["(6) pipeline stages"] = pipeline_stages(planner, scenarios, vehicle, progress, args.budget_ms)
+    from ..machine import run_record
+
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
                                              "split": None if args.data else args.split,
                                              "data": None if args.data is None else str(args.data),
                                              "weights": str(args.weights or "bundled"),
-                                             "wall_s": time.perf_counter() - t0})
+                                             "wall_s": time.perf_counter() - t0,
+                                             **run_record(getattr(args, "command_line", None))})
     print((out / "ablation.md").read_text())
     print(f"wrote {out}/ablation.md, ablation.json and one PNG per study")
     return 0

@@ -93,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     from eval.run import INVALID, category_table, evaluate, invalid_table, judge, markdown_table, summarize_rows, write_results
 
     from ..footprint import Vehicle
+    from ..machine import run_record
 
     names = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not names:
@@ -115,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
             "frame": "own" if args.scenarios else args.frame,
             "resolution": args.resolution if args.frame == "world" else None,
             "invalid": len(summary["invalid"]),
-            "workers": args.workers, "ray": args.ray, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
+            "workers": args.workers, "ray": args.ray, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0,
+            **run_record(getattr(args, "command_line", None))}
     out = write_results(args.out, rows, summary, meta)
     accuracy_vs_time(summary, out / "accuracy_vs_time.png")
     time_histograms(rows, names, out / "time_histograms.png")

@@ -14,7 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import Vehicle, __version__
+    from .._version import __version__
+    from ..footprint import Vehicle
 
     print(f"nnwarmstart {__version__}")
     for mod in ("numpy", "scipy", "torch", "casadi", "fcl", "ompl"):

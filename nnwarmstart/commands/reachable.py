@@ -70,9 +70,12 @@ def run(args: argparse.Namespace) -> int:
     plot_reachable(rs, out / "reachable.png")
     np.savez_compressed(out / "reachable.npz", xs=rs.xs, ys=rs.ys, thetas=rs.thetas, valid=rs.valid,
                         **{f"feasible_{m}": f for m, f in rs.feasible.items()})
-    summary = {"admissible_goals": int(rs.valid.sum()), "positions": [len(rs.ys), len(rs.xs)],
+    from ..machine import run_record
+
+    summary = {"kind": "reachable", "admissible_goals": int(rs.valid.sum()), "positions": [len(rs.ys), len(rs.xs)],
                "headings": len(rs.thetas), "seconds": rs.seconds,
-               "reached": {m: float(f.sum() / max(rs.valid.sum(), 1)) for m, f in rs.feasible.items()}}
+               "reached": {m: float(f.sum() / max(rs.valid.sum(), 1)) for m, f in rs.feasible.items()},
+               **run_record(getattr(args, "command_line", None))}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     for m, share in summary["reached"].items():
         print(f"{m}: {100 * share:.1f}% of {summary['admissible_goals']} admissible goals reached")

@@ -1,0 +1,119 @@
+"""What measured a figure: the machine, the software versions and the command line.
+
+Every results file that the evaluation and the benchmarks write carries :func:`run_record` under
+``"machine"`` and ``"command"``, so that ``nnws report`` can print each figure beside the command that
+produced it and the machine that measured it. Versions are read from the installed distributions'
+metadata (nothing heavy is imported).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shlex
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ._version import __version__
+
+#: Distributions whose versions a record names (the numerical stack the figures depend on).
+DISTRIBUTIONS = ("numpy", "scipy", "torch", "casadi", "onnxruntime", "python-fcl", "ompl")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _memory_gb() -> float | None:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return round(int(line.split()[1]) / 1024**2, 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def machine_info() -> dict[str, Any]:
+    """The machine and software: ``cpu`` (model name), ``cores`` (logical CPUs), ``usable_cores`` (this
+    process's affinity), ``memory_gb``, ``os``, ``python``, ``nnwarmstart`` and the versions of
+    :data:`DISTRIBUTIONS` (None where one is not installed)."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = os.cpu_count()
+    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "usable_cores": usable, "memory_gb": _memory_gb(),
+            "os": platform.platform(), "python": platform.python_version(), "nnwarmstart": __version__,
+            "versions": {d: _version(d) for d in DISTRIBUTIONS}}
+
+
+def command_line(argv: Sequence[str] | None = None) -> str:
+    """The command that is running, as a user would type it: ``nnws ...`` for the command line (also when
+    started as ``python -m nnwarmstart``), ``python SCRIPT ...`` for a script."""
+    args = list(sys.argv if argv is None else argv)
+    if not args:
+        return ""
+    head = Path(args[0]).name
+    if head in ("nnws", "__main__.py", "cli.py") or head.startswith("nnwarmstart"):
+        return shlex.join(["nnws", *args[1:]])
+    return shlex.join(["python", _relative(args[0]), *args[1:]])
+
+
+def _relative(path: str) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return path
+
+
+def run_record(command: str | None = None) -> dict[str, Any]:
+    """``{"command": ..., "machine": machine_info()}``: what every results file carries."""
+    return {"command": command_line() if command is None else command, "machine": machine_info()}
+
+
+def describe(machine: Mapping[str, Any]) -> str:
+    """One line for a reader: ``CPU, N cores (M usable), G GB; Python x, torch y, casadi z, onnxruntime w``."""
+    v = machine.get("versions", {})
+    parts = [f"{machine.get('cpu', 'unknown CPU')}, {machine.get('cores', '?')} cores"
+             + (f" ({machine['usable_cores']} usable)" if machine.get("usable_cores") not in (None, machine.get("cores")) else "")
+             + (f", {machine['memory_gb']:g} GB" if machine.get("memory_gb") else "")]
+    soft = [f"Python {machine.get('python', '?')}"] + [f"{d} {v[d]}" for d in ("torch", "casadi", "onnxruntime") if v.get(d)]
+    if machine.get("nnwarmstart"):
+        soft.append(f"nnwarmstart {machine['nnwarmstart']}")
+    return "; ".join(parts + [", ".join(soft)])
+
+
+def write_json(path: str | Path, result: Mapping[str, Any], benchmark: str, command: str | None = None) -> Path:
+    """Write a benchmark's ``result`` to ``path`` with ``benchmark`` (its name), the command line and the
+    machine (:func:`run_record`), as ``nnws report`` reads it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"benchmark": benchmark, **run_record(command), "result": dict(result)}
+    path.write_text(json.dumps(payload, indent=1, default=_plain))
+    return path
+
+
+def _plain(value: Any) -> Any:
+    """JSON for numpy scalars and arrays, paths and anything else printable."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)

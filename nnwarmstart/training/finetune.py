@@ -1,0 +1,76 @@
+"""Fine-tuning: a network's weights started from a checkpoint, also one with fewer hypotheses."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from ..bspline import n_outputs
+from ..checkpoint_format import load_checkpoint
+from ..errors import CheckpointError
+from ..network import PlannerNet, model_from_checkpoint
+
+#: Head start of hypothesis 0's score logit when a K-network starts from a K = 1 checkpoint.
+INIT_SCORE_LEAD = 3.0
+
+
+def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noise: float = 0.1) -> PlannerNet:
+    """``model`` with its weights started from the checkpoint ``path`` (loaded with ``weights_only``).
+
+    The stored network must have ``model``'s architecture except for the number of hypotheses. Same K:
+    every weight is copied. A K = 1 checkpoint into a K-network: the encoders and the head's hidden
+    layers are copied; the head's last layer is the stored one repeated K times, hypothesis 0 exactly
+    (so the best of K starts at least as good as the stored network) and hypotheses 1..K-1 with seeded
+    Gaussian perturbations (weights: ``noise`` times the stored layer's weight standard deviation;
+    biases: ``noise`` in pre-tanh units) so that they diverge under the winner-takes-all loss; the score
+    head keeps its fresh initialisation except that hypothesis 0's logit starts ``INIT_SCORE_LEAD``
+    higher, so the best-scored hypothesis is the stored network's path until the scores have learned
+    otherwise (measured on 200 validation scenarios: without the lead, the untrained score picked a
+    perturbed head and the best-scored accuracy fell from the stored network's ~94 % to 70 % in the first
+    epoch). A K_src-hypothesis checkpoint into a K-network where K is a multiple of K_src (4 into 8, for
+    the K ablation): the head's last layer and the score head are the stored ones repeated K / K_src
+    times, the first K_src exactly and the copies perturbed as above, with the copies' score logits
+    ``INIT_SCORE_LEAD`` lower, so the stored ranking holds until the scores have learned otherwise.
+    Anything else raises :class:`CheckpointError`. The returned network plans for the checkpoint's vehicle."""
+    data = load_checkpoint(path)
+    source = model_from_checkpoint(data, path)
+    mine, theirs = asdict(model.config), asdict(source.config)
+    diff = {k: (theirs[k], v) for k, v in mine.items() if k != "hypotheses" and theirs[k] != v}
+    if diff:
+        raise CheckpointError(f"init_from {path}: its network differs from the configured one in "
+                              + ", ".join(f"{k} (stored {a!r}, configured {b!r})" for k, (a, b) in diff.items()))
+    k_src, k = source.hypotheses, model.hypotheses
+    if k % k_src:
+        raise CheckpointError(f"init_from {path}: a network with {k_src} hypotheses can start one with a multiple "
+                              f"of {k_src} hypotheses (or any K from one hypothesis), not {k}")
+    model.vehicle = source.vehicle
+    if k_src == k:
+        model.load_state_dict(source.state_dict(), strict=True)
+        return model
+    last = f"head.{len(model.head) - 1}."
+    copied = {name: value for name, value in source.state_dict().items()
+              if not (name.startswith(last) or name.startswith("score_head."))}
+    missing = model.load_state_dict(copied, strict=False)
+    unexpected_missing = [m for m in missing.missing_keys if not (m.startswith(last) or m.startswith("score_head."))]
+    if missing.unexpected_keys or unexpected_missing:
+        raise CheckpointError(f"init_from {path}: weights do not fit ({missing.unexpected_keys + unexpected_missing})")
+    gen = torch.Generator().manual_seed(int(seed) * 7919 + 17)
+    w, b = source.head[-1].weight.detach(), source.head[-1].bias.detach()
+    n = n_outputs(model.depth) * k_src  # outputs of the stored hypotheses, kept exactly
+    reps = k // k_src
+    with torch.no_grad():
+        weight = w.repeat(reps, 1)
+        bias = b.repeat(reps)
+        weight[n:] += noise * float(w.std()) * torch.randn(weight[n:].shape, generator=gen)
+        bias[n:] += noise * torch.randn(bias[n:].shape, generator=gen)
+        model.head[-1].weight.copy_(weight)
+        model.head[-1].bias.copy_(bias)
+        if source.score_head is None:
+            model.score_head.bias[0] += INIT_SCORE_LEAD
+        else:
+            model.score_head.weight.copy_(source.score_head.weight.detach().repeat(reps, 1))
+            model.score_head.bias.copy_(source.score_head.bias.detach().repeat(reps))
+            model.score_head.bias[k_src:] -= INIT_SCORE_LEAD
+    return model
