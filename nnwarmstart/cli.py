@@ -31,6 +31,7 @@ COMMANDS = [
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",
     "nnwarmstart.commands.export",
+    "nnwarmstart.commands.report",
     "nnwarmstart.commands.info",
 ]
 

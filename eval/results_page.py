@@ -1,0 +1,278 @@
+"""``docs/results.md`` from the results files: every figure with the command that produced it and the
+machine that measured it.
+
+It reads what the commands write under one folder (``results/`` by default):
+- ``nnws eval``: ``summary.json`` (per-method figures, and under ``meta`` the run's split, frame,
+  command and machine);
+- ``nnws ablate``: ``ablation.json``; ``nnws reachable``: ``summary.json`` with ``kind: reachable``;
+- the scripts under ``benchmarks/`` run with ``--json PATH``: a file naming its ``benchmark``, with the
+  command, the machine, what the script printed (``result.output``) and its figures.
+
+The headline table puts the test, ``hard`` and world-frame runs side by side with the OMPL rows; it also
+replaces the block between :data:`README_START` and :data:`README_END` in a README when asked.
+:data:`RUNS` lists the commands behind the page, so that a missing run is named with the command to run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from nnwarmstart.errors import InputError
+from nnwarmstart.machine import describe
+
+from .ablate import table as ablation_table
+from .run import category_table, markdown_table
+
+#: Markers of the README block the headline table replaces.
+README_START = "<!-- headline-results:start -->"
+README_END = "<!-- headline-results:end -->"
+
+_EVAL = ("nnws eval --n 1000 --methods network,network-any,refined,hypotheses,planner,reference,refined-naive,"
+         "bitstar-dubins,rrtstar-dubins,rrtconnect-dubins --workers 2 --out results/eval")
+_HARD = ("nnws eval --split hard --n 600 --methods network,network-any,refined,hypotheses,planner,bitstar-dubins,"
+         "rrtstar-dubins --workers 2 --out results/eval_hard")
+
+
+def _world(r: str) -> str:
+    return (f"nnws eval --frame world --resolution {r} --n 1000 --methods network,refined,planner --workers 2 "
+            f"--out results/eval_world_{r}")
+
+
+#: The runs behind the page: (path under the results folder, the command that writes it).
+RUNS: tuple[tuple[str, str], ...] = (
+    ("eval/summary.json", _EVAL),
+    ("eval_hard/summary.json", _HARD),
+    ("eval_world_0.2/summary.json", _world("0.2")),
+    ("eval_world_0.1/summary.json", _world("0.1")),
+    ("eval_world_0.05/summary.json", _world("0.05")),
+    ("ablate/ablation.json", "nnws ablate --n 200 --out results/ablate"),
+    ("ablate_hard/ablation.json", "nnws ablate --studies hypotheses,pipeline --split hard --n 200 --out results/ablate_hard"),
+    ("reachable/summary.json", "nnws reachable --map examples/intersection.npy --out results/reachable"),
+    ("bench/planner.json", "python benchmarks/bench_planner.py --n 1000 --json results/bench/planner.json"),
+    ("bench/network.json", "python benchmarks/bench_network.py --repeats 1000 --hypotheses 1,4,8 --json results/bench/network.json"),
+    ("bench/refine.json", "python benchmarks/bench_refine.py --n 1000 --kinds network --json results/bench/refine.json"),
+    ("bench/search.json", "python benchmarks/bench_search.py --n 200 --methods hybrid-astar bitstar bitstar-fcl --refine --json results/bench/search.json"),
+    ("bench/map_size.json", "python benchmarks/bench_map_size.py --n 60 --resolution 0.05 --big 200 --json results/bench/map_size.json"),
+    ("bench/world_ratio.json", "python benchmarks/bench_world_ratio.py --n 100 --resolutions 0.05,0.1,0.2 --json results/bench/world_ratio.json"),
+    ("bench/world_frame_table.json", "python benchmarks/world_frame_table.py --json results/bench/world_frame_table.json"),
+    ("bench/onnx_equality.json", "python benchmarks/check_onnx_equality.py --n 1000 --json results/bench/onnx_equality.json"),
+    ("bench/checker_agreement.json", "python benchmarks/bench_checker_agreement.py --n 5000 --json results/bench/checker_agreement.json"),
+    ("bench/deadline.json", "python benchmarks/bench_deadline.py --n 100 --json results/bench/deadline.json"),
+    ("bench/scenarios.json", "python benchmarks/bench_scenarios.py --n 1200 --json results/bench/scenarios.json"),
+    ("bench/scenario_stats_hard.json", "python benchmarks/scenario_stats.py --split hard --feasible --json results/bench/scenario_stats_hard.json"),
+)
+
+#: Methods of the headline table, in order, with the label a reader sees.
+HEADLINE_METHODS = (
+    ("network", "network (best-scored of 4)"),
+    ("refined", "refined (best-scored + SQP/IPOPT)"),
+    ("planner", "planner (`Planner.plan`)"),
+    ("bitstar-dubins", "OMPL BIT* + Dubins, 100 ms"),
+    ("rrtstar-dubins", "OMPL RRT* + Dubins, 100 ms"),
+    ("rrtconnect-dubins", "OMPL RRT-Connect + Dubins"),
+)
+
+
+@dataclass
+class Record:
+    """One results file: its ``kind`` (``eval``, ``ablation``, ``reachable``, ``benchmark``), where it is
+    (relative to the results folder), its content, the command and the machine it names."""
+
+    kind: str
+    path: str
+    data: dict[str, Any]
+    command: str = ""
+    machine: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def title(self) -> str:
+        if self.kind == "eval":
+            return run_label(self.data.get("meta", {}))
+        if self.kind == "benchmark":
+            return str(self.data.get("benchmark"))
+        return self.path
+
+
+def run_label(meta: dict[str, Any]) -> str:
+    """``test``, ``hard``, ``world 0.05 m``, ``own files`` ... for an eval run's ``meta``."""
+    if meta.get("frame") == "world":
+        return f"{meta.get('split') or 'test'}, world {meta.get('resolution')} m"
+    if meta.get("frame") == "own":
+        return "scenario files"
+    return str(meta.get("split") or "scenario shards")
+
+
+def _read(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def collect(results: str | Path) -> list[Record]:
+    """Every results file under ``results`` that a command or benchmark of the project wrote, in path order."""
+    root = Path(results)
+    if not root.is_dir():
+        raise InputError(f"no results folder {root}")
+    out = []
+    for path in sorted(root.rglob("*.json")):
+        data = _read(path)
+        if not isinstance(data, dict):
+            continue
+        rel = path.relative_to(root).as_posix()
+        if isinstance(data.get("methods"), dict) and isinstance(data.get("meta"), dict):
+            meta = data["meta"]
+            out.append(Record("eval", rel, data, meta.get("command", ""), meta.get("machine", {})))
+        elif isinstance(data.get("studies"), dict):
+            meta = data.get("meta", {})
+            out.append(Record("ablation", rel, data, meta.get("command", ""), meta.get("machine", {})))
+        elif data.get("kind") == "reachable":
+            out.append(Record("reachable", rel, data, data.get("command", ""), data.get("machine", {})))
+        elif "benchmark" in data:
+            out.append(Record("benchmark", rel, data, data.get("command", ""), data.get("machine", {})))
+    return out
+
+
+def _cell(block: dict[str, Any] | None) -> str:
+    if block is None:
+        return "–"
+    median = block.get("time_ms", {}).get("median")
+    t = "" if median is None or (isinstance(median, float) and math.isnan(median)) else f" ({median:.1f} ms)"
+    return f"{100 * block['accuracy']:.1f} %{t}"
+
+
+def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
+    """The headline table (accuracy and median time of each method in each eval run: test, hard, then the
+    world frames from coarse to fine, then any other) and the runs it came from."""
+    runs = [r for r in records if r.kind == "eval"]
+
+    def order(r: Record) -> tuple:
+        m = r.data["meta"]
+        world = m.get("frame") == "world"
+        return ({"test": 0, "hard": 1}.get(m.get("split"), 2) if not world else 3, -(m.get("resolution") or 0), r.path)
+
+    runs.sort(key=order)
+    if not runs:
+        return "", []
+    head = "| method | " + " | ".join(f"{r.title} (n = {_n(r)})" for r in runs) + " |"
+    lines = [head, "|---|" + "---|" * len(runs)]
+    for name, label in HEADLINE_METHODS:
+        cells = [_cell(r.data["methods"].get(name)) for r in runs]
+        if any(c != "–" for c in cells):
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines), runs
+
+
+def _n(r: Record) -> Any:
+    return r.data.get("meta", {}).get("n", "?")
+
+
+def _origin(r: Record) -> list[str]:
+    command = f"`{r.command}`" if r.command else "command not recorded"
+    machine = describe(r.machine) if r.machine else "machine not recorded"
+    return [f"- command: {command}", f"- machine: {machine}", f"- file: `{r.path}`"]
+
+
+def _output(text: str) -> list[str]:
+    """Printed text as markdown: table rows as they are, the other lines in text blocks."""
+    out: list[str] = []
+    block: list[str] = []
+
+    def flush() -> None:
+        if block:
+            out.extend(["```text", *block, "```", ""])
+            block.clear()
+
+    rows = text.rstrip("\n").splitlines()
+    for i, line in enumerate(rows):
+        if line.lstrip().startswith("|"):
+            flush()
+            out.append(line.strip())
+            if i + 1 == len(rows) or not rows[i + 1].lstrip().startswith("|"):
+                out.append("")
+        elif line.strip() or block:
+            block.append(line)
+    flush()
+    return out
+
+
+def page(records: Sequence[Record], command: str = "nnws report") -> str:
+    """The markdown of ``docs/results.md``."""
+    lines = ["# Results", "",
+             f"Generated by `{command}` from the results files the commands below wrote; rerun the commands, then "
+             "this one, rather than editing the page. Accuracy is the share of plans the exact checker accepts "
+             "(docs/design.md §7); times are wall time of the whole call in milliseconds unless a table says "
+             "otherwise. Compare times only within one machine.", ""]
+    table, runs = headline(records)
+    if table:
+        lines += ["## Headline: accuracy (median time)", "", table, ""]
+        lines += [f"- {r.title}: `{r.command or 'command not recorded'}`" for r in runs]
+        machines = {describe(r.machine) for r in runs if r.machine}
+        lines += [f"- machine: {m}" for m in sorted(machines)] + [""]
+    evals = [r for r in records if r.kind == "eval"]
+    if evals:
+        lines += ["## Evaluation runs", ""]
+        for r in runs:
+            meta = r.data["meta"]
+            lines += [f"### {r.title}, {_n(r)} scenarios", "", *_origin(r)]
+            if meta.get("wall_s") is not None:
+                lines.append(f"- wall time of the run: {meta['wall_s']:.0f} s, {meta.get('workers', 1)} worker(s)")
+            lines += ["", markdown_table(r.data), "", "Accuracy (median time) per category:", "",
+                      category_table(r.data), ""]
+    for r in (r for r in records if r.kind == "ablation"):
+        lines += [f"## Ablation: `{r.path}`", "", *_origin(r), ""]
+        for name, rows in r.data["studies"].items():
+            if rows:
+                lines += [f"### {name}", "", ablation_table(rows), ""]
+    for r in (r for r in records if r.kind == "reachable"):
+        d = r.data
+        lines += [f"## Reachable sets: `{r.path}`", "", *_origin(r), "",
+                  f"{d.get('admissible_goals')} admissible goals ({d.get('positions')} positions x "
+                  f"{d.get('headings')} headings); reached: "
+                  + ", ".join(f"{m} {100 * s:.1f} %" for m, s in d.get("reached", {}).items()), ""]
+    benches = [r for r in records if r.kind == "benchmark"]
+    if benches:
+        lines += ["## Benchmarks", ""]
+        for r in benches:
+            lines += [f"### {r.title}", "", *_origin(r), ""]
+            lines += _output(str(r.data.get("result", {}).get("output", "")))
+    have = {r.path for r in records}
+    missing = [(p, c) for p, c in RUNS if p not in have]
+    if missing:
+        lines += ["## Runs not found", "", "The page covers these when their files exist:", ""]
+        lines += [f"- `{c}`" for _, c in missing] + [""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def update_readme(readme: str | Path, records: Sequence[Record]) -> bool:
+    """Replace the headline block of ``readme`` (between the markers) with the table and its commands;
+    False when the README has no such block or no eval run was found."""
+    path = Path(readme)
+    text = path.read_text()
+    table, runs = headline(records)
+    if README_START not in text or README_END not in text or not table:
+        return False
+    head, rest = text.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    machines = sorted({describe(r.machine) for r in runs if r.machine})
+    body = [table, ""] + [f"- {r.title}: `{r.command or 'command not recorded'}`" for r in runs]
+    body += [f"- measured on: {m}" for m in machines]
+    path.write_text(head + README_START + "\n" + "\n".join(body) + "\n" + README_END + tail)
+    return True
+
+
+def write_page(results: str | Path, out: str | Path, readme: str | Path | None = None,
+               command: str = "nnws report") -> Path:
+    """Collect ``results``, write ``out/results.md`` (and the README's headline block); the page's path."""
+    records = collect(results)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / "results.md"
+    target.write_text(page(records, command))
+    if readme is not None:
+        update_readme(readme, records)
+    return target
