@@ -146,25 +146,27 @@ def _cell(block: dict[str, Any] | None) -> str:
 
 
 def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
-    """The headline table (accuracy and median time of each method in each eval run: test, hard, then the
-    world frames from coarse to fine, then any other) and the runs it came from."""
-    runs = [r for r in records if r.kind == "eval"]
-
-    def order(r: Record) -> tuple:
-        m = r.data["meta"]
-        world = m.get("frame") == "world"
-        return ({"test": 0, "hard": 1}.get(m.get("split"), 2) if not world else 3, -(m.get("resolution") or 0), r.path)
-
-    runs.sort(key=order)
-    if not runs:
+    """The headline table: accuracy and median time of each method of :data:`HEADLINE_METHODS` in the
+    test run, the ``hard`` run, any other split's window-frame run, and the finest world-frame run (the
+    first file of each, in path order), and the runs it came from."""
+    runs = [r for r in records if r.kind == "eval" and r.data["meta"].get("frame") in ("window", "world", None)]
+    window = [r for r in runs if r.data["meta"].get("frame") != "world"]
+    world = sorted((r for r in runs if r.data["meta"].get("frame") == "world"),
+                   key=lambda r: r.data["meta"].get("resolution") or math.inf)
+    chosen: dict[str, Record] = {}
+    for r in window:
+        chosen.setdefault(str(r.data["meta"].get("split")), r)
+    picked = sorted(chosen.values(), key=lambda r: ({"test": 0, "hard": 1}.get(r.data["meta"].get("split"), 2), r.path))
+    picked += world[:1]
+    if not picked:
         return "", []
-    head = "| method | " + " | ".join(f"{r.title} (n = {_n(r)})" for r in runs) + " |"
-    lines = [head, "|---|" + "---|" * len(runs)]
+    lines = ["| method | " + " | ".join(f"{r.title} (n = {_n(r)})" for r in picked) + " |",
+             "|---|" + "---|" * len(picked)]
     for name, label in HEADLINE_METHODS:
-        cells = [_cell(r.data["methods"].get(name)) for r in runs]
+        cells = [_cell(r.data["methods"].get(name)) for r in picked]
         if any(c != "–" for c in cells):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines), runs
+    return "\n".join(lines), picked
 
 
 def _n(r: Record) -> Any:
@@ -216,7 +218,7 @@ def page(records: Sequence[Record], command: str = "nnws report") -> str:
     evals = [r for r in records if r.kind == "eval"]
     if evals:
         lines += ["## Evaluation runs", ""]
-        for r in runs:
+        for r in evals:
             meta = r.data["meta"]
             lines += [f"### {r.title}, {_n(r)} scenarios", "", *_origin(r)]
             if meta.get("wall_s") is not None:
