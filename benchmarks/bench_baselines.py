@@ -25,7 +25,7 @@ from eval.metrics import max_abs_kappa, summarize
 from nnwarmstart.bspline import n_outputs, tree_path
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import generate
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 
 def bench_checker(n: int, seed: int, vehicle: Vehicle) -> dict:

@@ -38,7 +38,7 @@ from nnwarmstart.collision import CONTACT_TOLERANCE, sweep_allowance, sweep_poly
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 V = Vehicle()
 

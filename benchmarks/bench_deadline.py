@@ -29,7 +29,7 @@ from nnwarmstart.network import PlannerNet
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner
 from optimizer.refine import _Deadline
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 
 def callback_us(refiner: Refiner, n: int = 20000) -> float:

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from nnwarmstart import OccupancyGrid, Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS  # noqa: E402
 from nnwarmstart.scenarios.generator import generate_one  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def embedded(grid: OccupancyGrid, size_m: float) -> OccupancyGrid:

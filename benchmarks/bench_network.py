@@ -47,7 +47,7 @@ from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.losses import LOCAL_ORIGIN  # noqa: E402
 from nnwarmstart.network import PlannerNet  # noqa: E402
 from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def _model(weights: str | None) -> tuple[PlannerNet, str]:

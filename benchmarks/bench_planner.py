@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def main() -> None:

@@ -32,7 +32,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner, RefinerConfig
 from optimizer.fit import fit_reference, perturb
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 
 class StepTimer:

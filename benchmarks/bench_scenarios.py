@@ -13,7 +13,7 @@ import time
 
 from nnwarmstart.scenarios import CATEGORIES, generate, split_categories
 from nnwarmstart.scenarios.generator import _check_categories
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 
 def _rate(n: int, seed: int, cats: tuple[str, ...]) -> float:

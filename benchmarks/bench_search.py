@@ -42,7 +42,7 @@ from nnwarmstart.geometry import Pose, wrap_angle  # noqa: E402
 from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
 from nnwarmstart.search import FootprintChecker, SearchConfig, search_path  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 from search_problems import narrow_opening, rotated_world, walled_off  # noqa: E402
 
 

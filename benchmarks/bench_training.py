@@ -32,7 +32,7 @@ import torch  # noqa: E402
 from nnwarmstart.losses import LossConfig, hypothesis_loss, planner_loss  # noqa: E402
 from nnwarmstart.network import DEFAULT_WEIGHTS, PlannerNet  # noqa: E402
 from nnwarmstart.training import PackedScenarios, evaluate_model, init_from_checkpoint, load_split  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def steps_per_second(net: PlannerNet, data: PackedScenarios, cfg: LossConfig, steps: int, batch: int) -> dict[str, float]:

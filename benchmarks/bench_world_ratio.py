@@ -27,7 +27,7 @@ from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.planning import network_seeds, prepare  # noqa: E402
 from nnwarmstart.scenarios import SPLITS  # noqa: E402
 from nnwarmstart.scenarios.generator import generate_one  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def main() -> None:

@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def compare(n: int, model: Path, weights: str | None = None) -> dict:

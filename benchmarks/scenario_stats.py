@@ -20,7 +20,7 @@ from tqdm import tqdm
 from nnwarmstart import Vehicle
 from nnwarmstart.scenarios import ALL_CATEGORIES, SPLITS, generate, load_split, split_categories
 from nnwarmstart.scenarios.checks import dense_reference, footprint_clearance
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 
 def _fmt(values: np.ndarray, digits: int = 1) -> str:

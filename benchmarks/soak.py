@@ -23,7 +23,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as `nnws` does, before to
 
 from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
-from _record import Recorder  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def rss_mb() -> float:

@@ -13,7 +13,7 @@ import argparse
 import csv
 import statistics
 
-from _record import Recorder
+from nnwarmstart.machine import Recorder
 
 RUNS = (("window 0.2 m", "results/eval"), ("world 0.2 m", "results/eval_world_0.2"),
         ("world 0.1 m", "results/eval_world_0.1"), ("world 0.05 m", "results/eval_world_0.05"))

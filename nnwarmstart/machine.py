@@ -2,12 +2,15 @@
 
 Every results file that the evaluation and the benchmarks write carries :func:`run_record` under
 ``"machine"`` and ``"command"``, so that ``nnws report`` can print each figure beside the command that
-produced it and the machine that measured it. Versions are read from the installed distributions'
+produced it and the machine that measured it. A benchmark script starts a :class:`Recorder` after parsing
+its arguments (it prints the machine and keeps what the script prints) and calls ``finish(result)`` at the
+end, which writes its ``--json`` file. Versions are read from the installed distributions'
 metadata (nothing heavy is imported).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import platform
@@ -117,3 +120,37 @@ def _plain(value: Any) -> Any:
         return float(value)
     except (TypeError, ValueError):
         return str(value)
+
+
+class _Tee(io.TextIOBase):
+    def __init__(self, stream: Any) -> None:
+        self.stream, self.kept = stream, io.StringIO()
+
+    def write(self, text: str) -> int:
+        self.kept.write(text)
+        return self.stream.write(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
+class Recorder:
+    """Prints ``machine: ...`` and keeps what the benchmark prints until :meth:`finish`."""
+
+    def __init__(self, name: str, json_path: str | Path | None) -> None:
+        self.name, self.path = name, None if json_path is None else Path(json_path)
+        print(f"machine: {describe(machine_info())}", flush=True)
+        self._tee = _Tee(sys.stdout)
+        sys.stdout = self._tee
+
+    def finish(self, result: Mapping[str, Any] | None = None) -> Path | None:
+        """Stop keeping stdout; write the JSON file (``result`` under "result", the printed text under
+        "output") when a path was given, and return it."""
+        if sys.stdout is self._tee:
+            sys.stdout = self._tee.stream
+        if self.path is None:
+            return None
+        payload = {"output": self._tee.kept.getvalue(), **dict(result or {})}
+        write_json(self.path, payload, self.name)
+        print(f"wrote {self.path}")
+        return self.path

@@ -104,3 +104,37 @@ def test_nnws_report_writes_the_page_and_the_readme_block(results, tmp_path, cap
     new = readme.read_text()
     assert "old table" not in new and new.endswith("\n\nrest\n") and "| planner (`Planner.plan`) | 100.0 % (8.5 ms)" in new
     assert "measured on: Test CPU 9000" in new
+
+
+def test_headline_takes_the_finest_world_run_and_every_split(results):
+    eval_run(results, "eval_world_0.2", {"split": "test", "n": 2, "frame": "world", "resolution": 0.2},
+             {"planner": [True, True]}, {"planner": 5.0})
+    eval_run(results, "eval_city", {"split": "city", "n": 1, "frame": "window"}, {"planner": [True]}, {"planner": 4.0})
+    from eval.results_page import headline
+
+    table, runs = headline(collect(results))
+    assert [r.title for r in runs] == ["test", "hard", "city", "test, world 0.05 m"]
+    assert "| method | test (n = 4) | hard (n = 2) | city (n = 1) | test, world 0.05 m (n = 2) |" in table
+    text = page(collect(results))
+    assert "### test, world 0.2 m, 2 scenarios" in text  # every run keeps its own section
+
+
+def test_a_benchmark_records_its_command_machine_and_output(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    target = tmp_path / "results" / "bench" / "scenarios.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    run = subprocess.run([sys.executable, "benchmarks/bench_scenarios.py", "--n", "5", "--json", str(target)],
+                         cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("machine: ")
+    doc = json.loads(target.read_text())
+    assert doc["benchmark"] == "bench_scenarios" and doc["machine"]["cores"] >= 1
+    assert doc["command"] == f"python benchmarks/bench_scenarios.py --n 5 --json {target}"
+    assert "5 scenarios in" in doc["result"]["output"] and "machine:" not in doc["result"]["output"]
+    text = page(collect(tmp_path / "results"))
+    assert "### bench_scenarios" in text and "5 scenarios in" in text
