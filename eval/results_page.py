@@ -147,14 +147,14 @@ def _cell(block: dict[str, Any] | None) -> str:
 
 def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
     """The headline table: accuracy and median time of each method of :data:`HEADLINE_METHODS` in the
-    test run, the ``hard`` run, any other split's window-frame run, and the finest world-frame run (the
-    first file of each, in path order), and the runs it came from."""
+    test run, the ``hard`` run, any other split's window-frame run, and the finest world-frame run (of
+    several, the one with the most scenarios), and the runs it came from."""
     runs = [r for r in records if r.kind == "eval" and r.data["meta"].get("frame") in ("window", "world", None)]
     window = [r for r in runs if r.data["meta"].get("frame") != "world"]
     world = sorted((r for r in runs if r.data["meta"].get("frame") == "world"),
-                   key=lambda r: r.data["meta"].get("resolution") or math.inf)
+                   key=lambda r: (r.data["meta"].get("resolution") or math.inf, -_size(r), r.path))
     chosen: dict[str, Record] = {}
-    for r in window:
+    for r in sorted(window, key=lambda r: (-_size(r), r.path)):  # the largest run of each split
         chosen.setdefault(str(r.data["meta"].get("split")), r)
     picked = sorted(chosen.values(), key=lambda r: ({"test": 0, "hard": 1}.get(r.data["meta"].get("split"), 2), r.path))
     picked += world[:1]
@@ -167,6 +167,11 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
         if any(c != "–" for c in cells):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines), picked
+
+
+def _size(r: Record) -> int:
+    n = r.data.get("meta", {}).get("n")
+    return n if isinstance(n, int) else 0
 
 
 def _n(r: Record) -> Any:
@@ -213,7 +218,7 @@ def page(records: Sequence[Record], command: str = "nnws report") -> str:
     if table:
         lines += ["## Headline: accuracy (median time)", "", table, ""]
         lines += [f"- {r.title}: `{r.command or 'command not recorded'}`" for r in runs]
-        machines = {describe(r.machine) for r in runs if r.machine}
+        machines = {describe(r.machine, load=False) for r in runs if r.machine}
         lines += [f"- machine: {m}" for m in sorted(machines)] + [""]
     evals = [r for r in records if r.kind == "eval"]
     if evals:
@@ -260,7 +265,7 @@ def update_readme(readme: str | Path, records: Sequence[Record]) -> bool:
         return False
     head, rest = text.split(README_START, 1)
     _, tail = rest.split(README_END, 1)
-    machines = sorted({describe(r.machine) for r in runs if r.machine})
+    machines = sorted({describe(r.machine, load=False) for r in runs if r.machine})
     body = [table, ""] + [f"- {r.title}: `{r.command or 'command not recorded'}`" for r in runs]
     body += [f"- measured on: {m}" for m in machines]
     path.write_text(head + README_START + "\n" + "\n".join(body) + "\n" + README_END + tail)

@@ -55,13 +55,19 @@ def _version(dist: str) -> str | None:
 
 def machine_info() -> dict[str, Any]:
     """The machine and software: ``cpu`` (model name), ``cores`` (logical CPUs), ``usable_cores`` (this
-    process's affinity), ``memory_gb``, ``os``, ``python``, ``nnwarmstart`` and the versions of
-    :data:`DISTRIBUTIONS` (None where one is not installed)."""
+    process's affinity), ``memory_gb``, ``load_average`` (1-minute, when the record was made: a busy
+    machine slows timings), ``os``, ``python``, ``nnwarmstart`` and the versions of :data:`DISTRIBUTIONS`
+    (None where one is not installed)."""
     try:
         usable = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         usable = os.cpu_count()
+    try:
+        load = round(os.getloadavg()[0], 2)
+    except (AttributeError, OSError):
+        load = None
     return {"cpu": _cpu_model(), "cores": os.cpu_count(), "usable_cores": usable, "memory_gb": _memory_gb(),
+            "load_average": load,
             "os": platform.platform(), "python": platform.python_version(), "nnwarmstart": __version__,
             "versions": {d: _version(d) for d in DISTRIBUTIONS}}
 
@@ -90,12 +96,15 @@ def run_record(command: str | None = None) -> dict[str, Any]:
     return {"command": command_line() if command is None else command, "machine": machine_info()}
 
 
-def describe(machine: Mapping[str, Any]) -> str:
-    """One line for a reader: ``CPU, N cores (M usable), G GB; Python x, torch y, casadi z, onnxruntime w``."""
+def describe(machine: Mapping[str, Any], load: bool = True) -> str:
+    """One line for a reader: ``CPU, N cores (M usable), G GB; Python x, torch y, casadi z, onnxruntime w``
+    (and, with ``load``, the load average when the record has one)."""
     v = machine.get("versions", {})
     parts = [f"{machine.get('cpu', 'unknown CPU')}, {machine.get('cores', '?')} cores"
              + (f" ({machine['usable_cores']} usable)" if machine.get("usable_cores") not in (None, machine.get("cores")) else "")
              + (f", {machine['memory_gb']:g} GB" if machine.get("memory_gb") else "")]
+    if load and machine.get("load_average") is not None:
+        parts.append(f"load average {machine['load_average']:g}")
     soft = [f"Python {machine.get('python', '?')}"] + [f"{d} {v[d]}" for d in ("torch", "casadi", "onnxruntime") if v.get(d)]
     if machine.get("nnwarmstart"):
         soft.append(f"nnwarmstart {machine['nnwarmstart']}")

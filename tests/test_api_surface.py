@@ -19,13 +19,13 @@ ROOT = Path(__file__).parents[1]
 
 
 def test_version_single_source():
-    from setuptools.config.expand import read_attr
+    from setuptools.config.pyprojecttoml import read_configuration
 
     text = (ROOT / "pyproject.toml").read_text()
     assert re.search(r'^dynamic = \["version"\]', text, flags=re.M)
     assert 'version = { attr = "nnwarmstart._version.__version__" }' in text
     assert not re.search(r'^version = "', text, flags=re.M)  # no second copy in [project]
-    assert read_attr("nnwarmstart._version.__version__", root_dir=ROOT) == nnwarmstart.__version__
+    assert read_configuration(ROOT / "pyproject.toml")["project"]["version"] == nnwarmstart.__version__  # as pip sees it
     assert re.fullmatch(r"\d+\.\d+\.\d+", nnwarmstart.__version__)
 
 

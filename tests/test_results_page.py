@@ -138,3 +138,11 @@ def test_a_benchmark_records_its_command_machine_and_output(tmp_path):
     assert "5 scenarios in" in doc["result"]["output"] and "machine:" not in doc["result"]["output"]
     text = page(collect(tmp_path / "results"))
     assert "### bench_scenarios" in text and "5 scenarios in" in text
+
+
+def test_headline_prefers_the_largest_run_of_a_split(results):
+    eval_run(results, "a_small_test", {"split": "test", "n": 1, "frame": "window"}, {"planner": [False]}, {"planner": 1.0})
+    from eval.results_page import headline
+
+    _, runs = headline(collect(results))
+    assert runs[0].path == "eval/summary.json"
