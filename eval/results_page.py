@@ -6,7 +6,7 @@ It reads what the commands write under one folder (``results/`` by default):
   command and machine);
 - ``nnws ablate``: ``ablation.json``; ``nnws reachable``: ``summary.json`` with ``kind: reachable``;
 - the scripts under ``benchmarks/`` run with ``--json PATH``: a file naming its ``benchmark``, with the
-  command, the machine, what the script printed (``result.output``) and its figures.
+  command, the machine, what the script printed (``output``) and its figures.
 
 The headline table puts the test, ``hard`` and world-frame runs side by side with the OMPL rows; it also
 replaces the block between :data:`README_START` and :data:`README_END` in a README when asked.
@@ -246,7 +246,7 @@ def page(records: Sequence[Record], command: str = "nnws report") -> str:
         lines += ["## Benchmarks", ""]
         for r in benches:
             lines += [f"### {r.title}", "", *_origin(r), ""]
-            lines += _output(str(r.data.get("result", {}).get("output", "")))
+            lines += _output(str(r.data.get("output", "")))
     have = {r.path for r in records}
     missing = [(p, c) for p, c in RUNS if p not in have]
     if missing:

@@ -112,11 +112,11 @@ def describe(machine: Mapping[str, Any], load: bool = True) -> str:
 
 
 def write_json(path: str | Path, result: Mapping[str, Any], benchmark: str, command: str | None = None) -> Path:
-    """Write a benchmark's ``result`` to ``path`` with ``benchmark`` (its name), the command line and the
-    machine (:func:`run_record`), as ``nnws report`` reads it."""
+    """Write a benchmark's figures ``result`` to ``path``, beside ``benchmark`` (its name), ``command`` and
+    ``machine`` (:func:`run_record`), as ``nnws report`` reads it; the figures keep their own keys."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"benchmark": benchmark, **run_record(command), "result": dict(result)}
+    payload = {**dict(result), "benchmark": benchmark, **run_record(command)}
     path.write_text(json.dumps(payload, indent=1, default=_plain))
     return path
 
@@ -153,7 +153,7 @@ class Recorder:
         sys.stdout = self._tee
 
     def finish(self, result: Mapping[str, Any] | None = None) -> Path | None:
-        """Stop keeping stdout; write the JSON file (``result`` under "result", the printed text under
+        """Stop keeping stdout; write the JSON file (the figures of ``result`` and the printed text under
         "output") when a path was given, and return it."""
         if sys.stdout is self._tee:
             sys.stdout = self._tee.stream

@@ -177,12 +177,11 @@ def test_bad_models_and_backends_raise_typed_errors(model, tmp_path):
         net.control_points(np.zeros((1, 128, 128)), np.full((1, 3), np.nan), np.zeros(1))
 
 
-def test_readme_deployment_example_runs(capsys):
+def test_deployment_doc_example_runs(capsys):
     import re
 
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Deployment: ONNX Runtime and ROS 2"):]
-    block = re.findall(r"```python\n(.*?)```", section, flags=re.S)[0]
-    exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
+    text = (ROOT / "docs" / "deployment.md").read_text()
+    block = re.findall(r"```python\n(.*?)```", text, flags=re.S)[0]
+    exec(compile(block, "docs/deployment.md", "exec"), {"__name__": "__docs__"})
     out = capsys.readouterr().out
     assert "refined True 256" in out

@@ -135,7 +135,7 @@ def test_a_benchmark_records_its_command_machine_and_output(tmp_path):
     doc = json.loads(target.read_text())
     assert doc["benchmark"] == "bench_scenarios" and doc["machine"]["cores"] >= 1
     assert doc["command"] == f"python benchmarks/bench_scenarios.py --n 5 --json {target}"
-    assert "5 scenarios in" in doc["result"]["output"] and "machine:" not in doc["result"]["output"]
+    assert "5 scenarios in" in doc["output"] and "machine:" not in doc["output"]
     text = page(collect(tmp_path / "results"))
     assert "### bench_scenarios" in text and "5 scenarios in" in text
 
