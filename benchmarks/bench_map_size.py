@@ -1,4 +1,4 @@
-"""Plan time against map size (issue 10): nothing in a plan may scan the whole map.
+"""Plan time against map size: nothing in a plan may scan the whole map.
 
 Each test-split problem is drawn into a 64 m world map (``frame="world"``, the car at a seeded random
 pose, cells of ``--resolution``) and the same map is embedded in a larger free map (``--big`` metres

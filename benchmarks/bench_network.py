@@ -6,12 +6,12 @@ sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and
 threads; onnxruntime intra-op threads). Batch = network + control points for 256 scenarios: scenarios
 per second. The onnxruntime model is the same network exported by :func:`export_onnx` (tree included).
 
-Hypotheses (issue 11): for each K of ``--hypotheses`` (default 1,2,4,8), a network of the timed
+Hypotheses: for each K of ``--hypotheses`` (default 1,2,4,8), a network of the timed
 architecture with K hypotheses (the timed weights where their K matches, else a seeded initialisation:
 the time does not depend on the weights) runs ``plan_hypotheses`` (all K paths and scores, best first)
 plus sampling the best path at 1024 parameters, one thread, torch and onnxruntime; the K values are
 timed in interleaved rounds so machine load hits them alike. The ratio is to the K = 1 ``plan_local``
-time of the same rounds (target of issue 11: <= 1.3).
+time of the same rounds (target: <= 1.3).
 
     .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500]
                      [--hypotheses 1,2,4,8] [--json OUT]

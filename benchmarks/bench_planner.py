@@ -1,4 +1,4 @@
-"""Throughput of the public planning API (issue 7): ``Planner.plan`` one by one against ``plan_batch``.
+"""Throughput of the public planning API: ``Planner.plan`` one by one against ``plan_batch``.
 
 Both refine every problem; ``plan_batch`` runs the network here, then refines on ``--workers``
 persistent processes (started by a warm-up call before the clock starts). Prints per-call times of ``plan`` (median, p95 of ``total_ms``; and of this thread's CPU time, which a

@@ -1,4 +1,4 @@
-"""Training throughput (issue 11): samples per second of full training steps (forward, loss, backward, Adam)
+"""Training throughput: samples per second of full training steps (forward, loss, backward, Adam)
 for K hypotheses, and the time of one validation pass with the exact judge.
 
 For each K of ``--ks`` and each thread count of ``--threads``: a network of the bundled architecture with K

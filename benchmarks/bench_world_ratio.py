@@ -1,11 +1,11 @@
-"""World-frame overhead of the `refined` method (issue 10): its median time on world maps over the window frame's.
+"""World-frame overhead of the `refined` method: its median time on world maps over the window frame's.
 
 The same test-split problems in the window frame and drawn into 64 m world maps (``frame="world"``, the
 car at a seeded random pose, cells of each ``--resolutions``) are planned as `nnws eval`'s `refined`
 method does (input checks and window, the network's first hypothesis, one refinement on the user's cells),
 interleaved problem by problem in one process so that machine load hits every frame alike. Prints, per
 frame, refined-and-feasible counts (the exact checker on the user's cells), results that claim success but
-the checker rejects, wall and CPU-time medians and their ratios to the window frame (issue 10 asks at most
+the checker rejects, wall and CPU-time medians and their ratios to the window frame (the target is at most
 1.5 at 0.05 m). Drawing a 0.05 m world map takes about a second, so ``--n 100`` takes a few minutes.
 
     python benchmarks/bench_world_ratio.py --n 100 --resolutions 0.05,0.1,0.2 --repeats 2

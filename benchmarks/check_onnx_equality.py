@@ -1,4 +1,4 @@
-"""Equality of the onnxruntime backend with torch (issue 15) on the fixed test scenarios.
+"""Equality of the onnxruntime backend with torch on the fixed test scenarios.
 
 For each scenario: the network's control points in the start's local window from the torch network
 (``PlannerNet.plan_local``) and from the exported graph under onnxruntime (``OnnxNetwork.plan_local``),

@@ -1,4 +1,4 @@
-"""Soak test (issue 14): many plans in one process, no memory growth, repeatable results.
+"""Soak test: many plans in one process, no memory growth, repeatable results.
 
 Plans ``--n`` problems (default 10,000) with one ``Planner`` in one process, cycling through
 ``--scenarios`` generated test scenarios, and samples the resident set size (``VmRSS``) every

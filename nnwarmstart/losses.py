@@ -26,7 +26,7 @@ from the discs (conservative).
 
 * ``s = 1`` only for scenarios with ``L_curv + L_coll == 0`` (detached gate), ``gamma = 0.1``.
 
-Hypotheses (issue 11, :func:`hypothesis_loss`): a network with K hypotheses is trained winner-takes-all.
+Hypotheses (:func:`hypothesis_loss`): a network with K hypotheses is trained winner-takes-all.
 Per scenario, the hypothesis with the smallest loss (the winner) gets the loss above; every other one gets
 ``wta_epsilon`` times its loss (averaged over them), so a head that never wins still feels a gradient
 towards a good path instead of dying, while being too small to pull the heads together. A score head

@@ -7,7 +7,7 @@ fused features give ``2 * (2**D - 1)`` tanh outputs that :func:`nnwarmstart.bspl
 turns into control points (docs/design.md §4). Everything downstream of the encoder is the shared, differentiable
 core geometry, so training backpropagates the path loss straight into the weights.
 
-Hypotheses (issue 11): with ``NetConfig.hypotheses = K > 1`` one forward pass gives K sets of tree outputs
+Hypotheses: with ``NetConfig.hypotheses = K > 1`` one forward pass gives K sets of tree outputs
 and K score logits. Everything up to the head's last hidden layer is shared; the head's last layer is one
 ``Linear(hidden // 2, K * 2(2**D - 1))`` (hypothesis ``k`` owns rows ``k * n .. (k + 1) * n - 1``) and the
 score head one ``Linear(hidden // 2, K)``, so K hypotheses cost two slightly wider matrix products, not K

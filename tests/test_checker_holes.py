@@ -1,7 +1,6 @@
-"""Adversarial cases for the exact checker (issue 16): each one was accepted by the checker before the fix.
+"""Adversarial cases for the exact checker: each one is accepted by a checker that only samples footprints.
 
-They use only the public API that existed before (``check_feasible``, ``world_for``,
-``OccupancyGrid.rectangle_collides``), so they can be run against the old code to show that they fail there.
+They use only the public API (``check_feasible``, ``world_for``, ``OccupancyGrid.rectangle_collides``).
 """
 
 from __future__ import annotations
@@ -47,7 +46,7 @@ def _ends(poses: np.ndarray) -> tuple[Pose, Pose]:
 
 # --------------------------------------------------------------------------- sparse pose arrays
 def test_sparse_pose_array_with_an_obstacle_on_its_arc_is_rejected() -> None:
-    # The issue's example: two poses whose implied arc (kappa 0.197) dips about 4.2 m below the chord.
+    # Two poses whose implied arc (kappa 0.197) dips about 4.2 m below the chord.
     poses = np.array([[0.0, 0.0, -1.4], [10.0, 0.0, 1.4]])
     grid = OccupancyGrid.empty().with_box(4.5, 5.5, -4.6, -3.8)
     f = check_feasible(poses, grid, V, Pose(0, 0, -1.4), Pose(10, 0, 1.4))

@@ -1,4 +1,4 @@
-"""The planner front's fast paths (issue 13) give what the general code gives.
+"""The planner front's fast paths give what the general code gives.
 
 Bit for bit where the fast path runs the same float operations (the level-wise tree construction, the
 one-pose transforms and footprints, the one-point map test, the functional torch layers, the start/goal

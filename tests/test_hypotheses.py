@@ -1,4 +1,4 @@
-"""K hypotheses per inference (issue 11): network, loss, fine-tuning, checkpoints with their vehicle,
+"""K hypotheses per inference: network, loss, fine-tuning, checkpoints with their vehicle,
 the Planner's vehicle checks and the ONNX export of all K."""
 
 from dataclasses import replace
@@ -92,7 +92,7 @@ def test_hypotheses_of_a_batch_equal_single_calls(data):
 
 
 def test_k1_network_is_the_network_of_before():
-    """A checkpoint written before issue 11 (no vehicle, no hypotheses; tests/data/legacy_k1.pt, made by
+    """An old-format checkpoint (no vehicle, no hypotheses; tests/data/legacy_k1.pt, made by
     commit 96e554e's code) loads as K = 1 for the default car and gives the same outputs as then."""
     ref = np.load(FIXTURES / "legacy_k1_outputs.npz")
     data = make_packed(4, seed=5)
@@ -103,7 +103,7 @@ def test_k1_network_is_the_network_of_before():
     assert net.hypotheses == 1 and net.score_head is None and net.vehicle == Vehicle()
     with torch.no_grad():
         np.testing.assert_array_equal(net(batch).numpy(), ref["tiny_phi"])
-    for i in range(4):  # single-scenario inference runs other CPU kernels (issue 13): float32 rounding apart
+    for i in range(4):  # single-scenario inference runs other CPU kernels: float32 rounding apart
         path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
         np.testing.assert_allclose(path.control_points, ref["tiny_plan_local"][i], atol=1e-6, rtol=0)
         (only, score), = net.plan_hypotheses(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))

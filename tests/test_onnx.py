@@ -1,4 +1,4 @@
-"""ONNX export and the onnxruntime backend (issue 15): graph contents, metadata, equality with torch,
+"""ONNX export and the onnxruntime backend: graph contents, metadata, equality with torch,
 planning without importing torch, and the error paths."""
 
 import json

@@ -1,4 +1,4 @@
-"""ROS 2 adapters without rclpy (issue 15): messages as plain namespaces, the unknown-cell policy, the
+"""ROS 2 adapters without rclpy: messages as plain namespaces, the unknown-cell policy, the
 occupancy threshold, rotated map origins (conservative resampling checked against exact polygon
 geometry) and Path messages; plus the same unknown policy for arrays and files."""
 

@@ -1,4 +1,4 @@
-"""The families at the vehicle's limits, the tight variants, the mixes and the hard split (issue 11)."""
+"""The families at the vehicle's limits, the tight variants, the mixes and the hard split."""
 
 from __future__ import annotations
 

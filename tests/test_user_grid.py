@@ -1,4 +1,4 @@
-"""Planning on the user's own grid (issue 10): a truly conservative window for the network, refinement and
+"""Planning on the user's own grid: a truly conservative window for the network, refinement and
 verification on the user's cells.
 
 The geometry tests compare against exact polygon overlap (shapely). The planning tests build 0.05 m maps

@@ -1,6 +1,6 @@
 """Maneuvers at the vehicle's limits: four more path-first families and a ``tight`` variant of every category.
 
-The families (issue 11) follow the six of :mod:`.categories`: a path builder
+The families follow the six of :mod:`.categories`: a path builder
 ``path(rng, kappa0, rate, limit) -> (CurvatureProfile, params)`` (``limit`` is
 ``CURVATURE_FRACTION * kappa_max``) and a world builder ``furnish(world, params)``:
 

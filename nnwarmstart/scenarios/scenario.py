@@ -13,7 +13,7 @@ from ..grid import OccupancyGrid
 #: The six original maneuver categories (the default mix of the generator and of the train/val/test splits),
 #: in the order that defines their indices.
 CATEGORIES: tuple[str, ...] = ("curved_road", "intersection", "narrow_passage", "parking", "lane_change", "open_area")
-#: The families of maneuvers at the vehicle's limits (issue 11; :mod:`nnwarmstart.scenarios.families`).
+#: The families of maneuvers at the vehicle's limits (:mod:`nnwarmstart.scenarios.families`).
 FAMILIES: tuple[str, ...] = ("u_turn", "side_street", "bay_entry", "chicane")
 #: Suffix of a category's tight variant (``u_turn_tight``): same path, obstacles hugging it all along.
 TIGHT_SUFFIX = "_tight"
