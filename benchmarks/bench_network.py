@@ -6,12 +6,12 @@ sampling the spline at 1024 parameters: median and p95 over many calls, on 1 and
 threads; onnxruntime intra-op threads). Batch = network + control points for 256 scenarios: scenarios
 per second. The onnxruntime model is the same network exported by :func:`export_onnx` (tree included).
 
-Hypotheses (issue 11): for each K of ``--hypotheses`` (default 1,2,4,8), a network of the timed
+Hypotheses: for each K of ``--hypotheses`` (default 1,2,4,8), a network of the timed
 architecture with K hypotheses (the timed weights where their K matches, else a seeded initialisation:
 the time does not depend on the weights) runs ``plan_hypotheses`` (all K paths and scores, best first)
 plus sampling the best path at 1024 parameters, one thread, torch and onnxruntime; the K values are
 timed in interleaved rounds so machine load hits them alike. The ratio is to the K = 1 ``plan_local``
-time of the same rounds (target of issue 11: <= 1.3).
+time of the same rounds (target: <= 1.3).
 
     .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500]
                      [--hypotheses 1,2,4,8] [--json OUT]
@@ -47,6 +47,7 @@ from nnwarmstart.grid import OccupancyGrid  # noqa: E402
 from nnwarmstart.losses import LOCAL_ORIGIN  # noqa: E402
 from nnwarmstart.network import PlannerNet  # noqa: E402
 from nnwarmstart.onnx_backend import OnnxNetwork, export_onnx  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def _model(weights: str | None) -> tuple[PlannerNet, str]:
@@ -187,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--hypotheses", default="1,2,4,8", help="K values of the hypotheses rows (empty: none)")
     args = ap.parse_args(argv)
+    rec = Recorder("bench_network", args.json)
     ks = [int(v) for v in args.hypotheses.split(",") if v.strip()]
     model, source = _model(args.weights)
     model.eval()
@@ -223,8 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {backend} | 1 (plan_local) | {h[f'{backend}_k1_plan_local_ms']:.3f} | 1.00 |")
             for k in ks:
                 print(f"| {backend} | {k} | {h[f'{backend}_k{k}_plan_hypotheses_ms']:.3f} | {h[f'{backend}_k{k}_ratio']:.2f} |")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    rec.finish(result)
     return 0
 
 

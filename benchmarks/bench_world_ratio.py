@@ -1,11 +1,11 @@
-"""World-frame overhead of the `refined` method (issue 10): its median time on world maps over the window frame's.
+"""World-frame overhead of the `refined` method: its median time on world maps over the window frame's.
 
 The same test-split problems in the window frame and drawn into 64 m world maps (``frame="world"``, the
 car at a seeded random pose, cells of each ``--resolutions``) are planned as `nnws eval`'s `refined`
 method does (input checks and window, the network's first hypothesis, one refinement on the user's cells),
 interleaved problem by problem in one process so that machine load hits every frame alike. Prints, per
 frame, refined-and-feasible counts (the exact checker on the user's cells), results that claim success but
-the checker rejects, wall and CPU-time medians and their ratios to the window frame (issue 10 asks at most
+the checker rejects, wall and CPU-time medians and their ratios to the window frame (the target is at most
 1.5 at 0.05 m). Drawing a 0.05 m world map takes about a second, so ``--n 100`` takes a few minutes.
 
     python benchmarks/bench_world_ratio.py --n 100 --resolutions 0.05,0.1,0.2 --repeats 2
@@ -27,6 +27,7 @@ from nnwarmstart import Planner  # noqa: E402
 from nnwarmstart.planning import network_seeds, prepare  # noqa: E402
 from nnwarmstart.scenarios import SPLITS  # noqa: E402
 from nnwarmstart.scenarios.generator import generate_one  # noqa: E402
+from nnwarmstart.machine import Recorder  # noqa: E402
 
 
 def main() -> None:
@@ -34,7 +35,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="test scenarios (default 100)")
     ap.add_argument("--resolutions", default="0.05", help="world cell sizes [m], comma-separated (default 0.05)")
     ap.add_argument("--repeats", type=int, default=2, help="timed passes over the scenarios (default 2)")
+    ap.add_argument("--json", default=None, help="also write what it prints, the command and the machine to this JSON file")
     args = ap.parse_args()
+    rec = Recorder("bench_world_ratio", args.json)
     seed, _ = SPLITS["test"]
     frames: list[float | None] = [None] + [float(r) for r in args.resolutions.split(",")]
     scenarios = {f: [generate_one(seed, k) if f is None else generate_one(seed, k, frame="world", resolution=f)
@@ -75,6 +78,7 @@ def main() -> None:
         name = "window, 0.2 m" if f is None else f"world, {f} m"
         print(f"| {name} | {good[f]} / {args.n} | {rejected[f]} | {np.median(wall[f]):.2f} ms | "
               f"{np.median(cpu[f]):.2f} ms | {np.median(wall[f]) / base_w:.2f} | {np.median(cpu[f]) / base_c:.2f} |")
+    rec.finish()
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import numpy as np
 
 from .collision import crop_ranges
 from .geometry import Pose
+from .local_window import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
 
 _ROUNDING = 1e-9  # [window cells] overlap depth below which two squares count as touching, not overlapping
 _CHUNK = 1 << 16  # boundary cells tested at once
@@ -196,8 +197,6 @@ def window_crop(grid, start: Pose, reach: np.ndarray | None = None, margin: floa
     ``reach`` (K, 2): points [m, the grid's frame] the crop must also cover with ``margin`` [m] around their
     bounding box, such as the corners of a goal footprint that sticks out of the window: the user's cells
     are not limited to the network's window, so the crop grows past it (clipped to the map)."""
-    from .grid import LOCAL_ORIGIN, LOCAL_RESOLUTION, LOCAL_SIZE
-
     xmin, xmax, ymin, ymax = window_bounds(start, LOCAL_SIZE, LOCAL_RESOLUTION, LOCAL_ORIGIN)
     if reach is not None:
         pts = np.asarray(reach, dtype=np.float64).reshape(-1, 2)
