@@ -30,6 +30,7 @@ COMMANDS = [
     "nnwarmstart.commands.train",
     "nnwarmstart.commands.export",
     "nnwarmstart.commands.info",
+    "nnwarmstart.commands.ros_node",
 ]
 
 

@@ -1,0 +1,254 @@
+"""The rclpy planner node: subscriptions, publishers, parameters and status around :mod:`nnwarmstart.ros2.core`.
+
+Callbacks run on a single-threaded executor and only read messages and hand work over: maps and goals
+go to a :class:`~nnwarmstart.ros2.core.LatestWorker`, which converts maps and runs
+:meth:`nnwarmstart.Planner.plan` on its own thread, so a slow plan blocks no callback. Paths are
+published as serialized CDR (:mod:`nnwarmstart.ros2.cdr`). Every event (ready, map, plan, superseded
+goal, rejected message) is one ``diagnostic_msgs/DiagnosticArray`` on the status topic and one log line;
+nothing a message holds stops the node.
+
+Import this module only in a process prepared by :func:`nnwarmstart.ros2.dds.prepare_process` (the
+launcher does it): rclpy's libraries must be on the library path when the process starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import sys
+import threading
+import time
+import traceback
+from typing import Any, Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..errors import NNWarmstartError
+from .cdr import path_cdr
+from .core import GoalJob, LatestWorker, NodeSettings, plan_goal, read_goal, read_map, read_pose
+
+#: Parameters that pick topics or the network: fixed once the node runs.
+READ_ONLY = ("map_topic", "goal_topic", "pose_topic", "pose_type", "plan_topic", "status_topic", "weights")
+#: QoS of the map (as nav2's map_server publishes it) and of the plan (late subscribers get the last one).
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: Odometry arrives fast and often best-effort: keep the newest (a best-effort reader matches both kinds).
+LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
+#: Python's thread switch interval [s] in the node's process (the default is 0.005).
+SWITCH_INTERVAL_S = 2e-4
+_POSE_MESSAGES = {"initialpose": PoseWithCovarianceStamped, "odometry": Odometry, "pose": PoseStamped}
+_LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+
+
+def _guarded(what: str, method: Callable[..., None]) -> Callable[..., None]:
+    """``method`` that reports, instead of raising, whatever escapes it (an exception leaving a callback
+    would end ``executor.spin``)."""
+    @functools.wraps(method)
+    def call(self: "PlannerNode", *args: Any) -> None:
+        try:
+            method(self, *args)
+        except Exception as exc:  # noqa: BLE001
+            self._reject(what, exc)
+    return call
+
+
+def _as_setting(name: str, value: Any) -> Any:
+    """A ROS parameter value in the type :class:`NodeSettings` holds (integers given for floats and back)."""
+    kind = {f.name: f.type for f in dataclasses.fields(NodeSettings)}[name]
+    if kind in ("float", float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind in ("int", int) and isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+class PlannerNode(Node):
+    """The planner node (module docstring). ``overrides``: parameter values (:class:`NodeSettings` names)
+    that win over the defaults and over ``--ros-args -p``; ``planner``: a built :class:`nnwarmstart.Planner`
+    (default: built from the ``weights`` parameter)."""
+
+    def __init__(self, overrides: dict[str, Any] | None = None, name: str = "nnws_planner", namespace: str = "",
+                 planner: Any = None) -> None:
+        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        super().__init__(name, namespace=namespace, parameter_overrides=params)
+        defaults = NodeSettings()
+        for f in dataclasses.fields(NodeSettings):
+            self.declare_parameter(f.name, getattr(defaults, f.name),
+                                   ParameterDescriptor(read_only=f.name in READ_ONLY, dynamic_typing=True))
+        self.settings = NodeSettings(**{f.name: _as_setting(f.name, self.get_parameter(f.name).value)
+                                        for f in dataclasses.fields(NodeSettings)})
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if planner is None:
+            from ..planner import Planner
+
+            planner = Planner(model=self.settings.weights) if self.settings.weights else Planner.default()
+        self.planner = planner
+        self.counts = {"maps": 0, "goals": 0, "plans": 0, "failed": 0, "rejected": 0, "superseded": 0}
+        self.last_status = "waiting for a map"
+        self._map_state: Any = None
+        self._start: Any = None
+        self._status_lock = threading.Lock()
+        s = self.settings
+        self._status_pub = self.create_publisher(DiagnosticArray, s.status_topic, RELIABLE)
+        self._plan_pub = self.create_publisher(Path, s.plan_topic, LATCHED)
+        self.worker = LatestWorker(self._convert_map, self._plan, self._worker_error)
+        self.create_subscription(OccupancyGrid, s.map_topic, self._on_map, LATCHED)
+        pose_qos = LATEST if s.pose_type == "odometry" else RELIABLE
+        self.create_subscription(_POSE_MESSAGES[s.pose_type], s.pose_topic, self._on_pose, pose_qos)
+        self.create_subscription(PoseStamped, s.goal_topic, self._on_goal, RELIABLE)
+        if s.status_period_s > 0:
+            self.create_timer(s.status_period_s, self._summary)
+        self.report("ok", "ready", "ready", backend=str(getattr(planner, "backend", "")),
+                    map_topic=self.resolve_topic_name(s.map_topic), goal_topic=self.resolve_topic_name(s.goal_topic),
+                    pose_topic=self.resolve_topic_name(s.pose_topic), plan_topic=self.resolve_topic_name(s.plan_topic))
+
+    # ------------------------------------------------------------------ status
+    def report(self, level: str, event: str, message: str, **values: Any) -> None:
+        """One status (``event`` and ``values`` as key/value pairs) on the status topic and the log; never raises."""
+        try:
+            status = DiagnosticStatus(level=_LEVELS[level], name=self.get_fully_qualified_name(),
+                                      message=message[:1000], hardware_id="nnwarmstart")
+            status.values = [KeyValue(key="event", value=event)] + [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+            array = DiagnosticArray(status=[status])
+            array.header.stamp = self.get_clock().now().to_msg()
+            with self._status_lock:
+                self._status_pub.publish(array)
+            if event == "summary":
+                return
+            # rclpy's logger binds one severity to each calling line: one line per severity
+            logger, text = self.get_logger(), f"{event}: {message}"
+            if level == "ok":
+                logger.info(text)
+            elif level == "warn":
+                logger.warning(text)
+            else:
+                logger.error(text)
+        except Exception as exc:  # noqa: BLE001 - reporting must not take the node down
+            print(f"nnws ros node: could not report {event!r}: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+    def _reject(self, what: str, exc: BaseException) -> None:
+        self.counts["rejected"] += 1
+        typed = isinstance(exc, NNWarmstartError)
+        text = f"{type(exc).__name__}: {exc}"
+        if not typed:  # a bug, not a bad message: keep the traceback in the log
+            self.get_logger().error("".join(traceback.format_exception(exc)).rstrip())
+        self.report("error", "rejected", f"bad {what}: {text}", input=what, error_type=type(exc).__name__,
+                    error=str(exc)[:500], typed=str(typed).lower())
+
+    @functools.partial(_guarded, "summary")
+    def _summary(self) -> None:
+        self.report("ok", "summary", self.last_status, **self.counts)
+
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        try:
+            changes = {p.name: _as_setting(p.name, p.value) for p in params if p.name in self.settings.__dataclass_fields__}
+            self.settings = dataclasses.replace(self.settings, **changes)
+        except (NNWarmstartError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ callbacks (executor thread)
+    @functools.partial(_guarded, "map")
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        if self.worker.put_map(msg) is not None:
+            self.report("warn", "superseded", "a newer map replaced one still waiting", input="map")
+
+    @functools.partial(_guarded, "start pose")
+    def _on_pose(self, msg: Any) -> None:
+        try:
+            self._start = read_pose(msg, self.settings.pose_type, self.planner.vehicle.kappa_max)
+        except Exception as exc:  # noqa: BLE001 - a bad message is logged, never fatal
+            self._reject("start pose", exc)
+
+    @functools.partial(_guarded, "goal")
+    def _on_goal(self, msg: PoseStamped) -> None:
+        received, cpu = time.perf_counter(), time.thread_time()
+        self.counts["goals"] += 1
+        try:
+            goal = read_goal(msg)
+        except Exception as exc:  # noqa: BLE001
+            self._reject("goal", exc)
+            return
+        job = GoalJob(goal, self._start, received, self.counts["goals"], (time.thread_time() - cpu) * 1e3)
+        old = self.worker.put_goal(job)
+        if old is not None:
+            self.counts["superseded"] += 1
+            self.report("warn", "superseded", f"goal {old.seq} replaced by goal {job.seq} before it was planned",
+                        input="goal", goal=old.seq, by=job.seq)
+
+    # ------------------------------------------------------------------ worker thread
+    def _worker_error(self, kind: str, exc: BaseException) -> None:
+        self._reject(kind, exc)
+
+    def _convert_map(self, msg: OccupancyGrid) -> None:
+        state = read_map(msg, self.settings, self.counts["maps"])
+        self._map_state = state
+        self.counts["maps"] += 1
+        g = state.grid
+        self.last_status = "map ready"
+        self.report("ok", "map", f"map {g.width} x {g.height} at {g.resolution:g} m in '{state.frame_id}'",
+                    width=g.width, height=g.height, resolution=g.resolution, frame_id=state.frame_id,
+                    read_ms=f"{state.read_ms:.3f}", seq=state.seq)
+
+    def _plan(self, job: GoalJob) -> None:
+        picked, cpu = time.perf_counter(), time.thread_time()
+        out = plan_goal(self.planner, self._map_state, job, self.settings)
+        published = None
+        planned = time.perf_counter()
+        if out.xyt is not None:
+            sec, nanosec = self.get_clock().now().seconds_nanoseconds()
+            self._plan_pub.publish(path_cdr(out.xyt, out.frame_id, sec, nanosec))
+            published = time.perf_counter()
+        worker_cpu = (time.thread_time() - cpu) * 1e3
+        ok = out.xyt is not None
+        self.counts["plans" if ok else ("failed" if out.status == "failed" else "rejected")] += 1
+        self.last_status = f"goal {job.seq}: {out.status}"
+        timing = {"queue_ms": f"{(picked - job.received) * 1e3:.3f}", "plan_ms": f"{out.plan_ms:.3f}"}
+        if published is not None:
+            timing["latency_ms"] = f"{(published - job.received) * 1e3:.3f}"
+            timing["overhead_ms"] = f"{(published - job.received) * 1e3 - out.plan_ms:.3f}"
+            timing["publish_ms"] = f"{(published - planned) * 1e3:.3f}"
+            # CPU time the node spent on the goal outside Planner.plan: the callback and the worker's share
+            timing["overhead_cpu_ms"] = f"{job.callback_cpu_ms + worker_cpu - out.plan_cpu_ms:.3f}"
+            timing["plan_cpu_ms"] = f"{out.plan_cpu_ms:.3f}"
+            timing["poses"] = str(len(out.xyt))
+        text = f"goal {job.seq}: {out.status}" + (f" ({out.error})" if out.error else "")
+        self.report("ok" if ok else ("warn" if out.status == "failed" else "error"), "plan", text, goal=job.seq,
+                    status=out.status, error=out.error, **timing, **out.details)
+
+    def destroy_node(self) -> None:
+        self.worker.stop()
+        super().destroy_node()
+
+
+def run_node(overrides: dict[str, Any], name: str, namespace: str, ros_args: Sequence[str]) -> int:
+    """Start rclpy, run one :class:`PlannerNode` until shutdown (SIGINT/SIGTERM), clean up; exit status."""
+    # the executor thread holds the GIL for its Python bookkeeping after each callback; a short switch
+    # interval lets the worker take a goal within about 0.5 ms instead of up to 5 ms (measured, docs/ros.md)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    rclpy.init(args=["nnws-ros-node", "--ros-args", *ros_args] if ros_args else None)
+    node = None
+    try:
+        node = PlannerNode(overrides, name, namespace)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
