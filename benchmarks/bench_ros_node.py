@@ -201,6 +201,7 @@ def main() -> int:
     from eval.feasibility import check_feasible
     from nnwarmstart import Planner, Vehicle
     from nnwarmstart.ros2.client import PlanClient, grid_message, path_poses, pose_stamped
+    from nnwarmstart.ros2.core import disable_onnxruntime_telemetry
 
     log = open(args.out / "node.log", "w")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
@@ -208,6 +209,7 @@ def main() -> int:
                              "--budget-ms", str(args.budget_ms), "--status-period", "0"],
                             env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     vehicle = Vehicle()
+    disable_onnxruntime_telemetry()
     planner = Planner.default()
     probs = problems(args.goals, args.seed, args.per_map)
     client = PlanClient()

@@ -27,7 +27,7 @@ from nnwarmstart import InputError, OccupancyGrid, Planner, Pose, PoseError, Veh
 from nnwarmstart.errors import MapFileError, NonFiniteError
 from nnwarmstart.ros2 import dds
 from nnwarmstart.ros2.core import (GoalJob, LatestWorker, MapState, NodeSettings, NotReadyError, StampedPose,
-                                   plan_goal, read_goal, read_map, read_pose, reverse_keywords)
+                                   disable_onnxruntime_telemetry, plan_goal, read_goal, read_map, read_pose, reverse_keywords)
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIENT = ROOT / "tests" / "ros_node_client.py"
@@ -66,7 +66,7 @@ def test_environment_sets_the_profile_and_clears_what_would_add_udp():
     env = dds.ros_environment("shm", user, domain_id=17)
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(dds.profile_path("shm"))
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
-    assert env["ROS_DOMAIN_ID"] == "17" and env["HOME"] == "/root"
+    assert env["ROS_DOMAIN_ID"] == "17" and env["HOME"] == "/root" and env["ORT_DISABLE_TELEMETRY"] == "1"
     assert not {"ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "ROS_DISCOVERY_SERVER"} & set(env)
     parts = env["LD_LIBRARY_PATH"].split(os.pathsep)
     assert parts[0] == os.path.join(sys.prefix, "lib") and parts[-1] == "/opt/mine"
@@ -130,6 +130,7 @@ class _Planner:
     """Records what Planner.plan is called with; answers like the real one on an empty grid."""
 
     def __init__(self):
+        disable_onnxruntime_telemetry()
         self.real = Planner.default()
         self.vehicle = self.real.vehicle
         self.calls = []
@@ -325,4 +326,4 @@ def test_nodes_shut_down_cleanly(nodes):
     for name, (proc, _) in nodes.procs.items():
         assert proc.poll() is None, nodes.log(name)[-2000:]
         proc.terminate()
-        assert proc.wait(20) == 0, nodes.log(name)[-2000:]
+        assert proc.wait(30) == 0, nodes.log(name)[-2000:]

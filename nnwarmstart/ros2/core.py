@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -254,6 +255,20 @@ def plan_goal(planner: Any, state: MapState | None, job: GoalJob, settings: Node
     if state.frame is not None:
         xyt = to_world(xyt, state.frame)
     return PlanOutcome(np.ascontiguousarray(xyt), state.frame_id, result.status, "", plan_ms, details, plan_cpu)
+
+
+def disable_onnxruntime_telemetry() -> None:
+    """Keep onnxruntime from reporting home: onnxruntime 1.32's Linux build looks up
+    ``mobile.events.data.microsoft.com`` about 9 s after import and every few seconds after (DNS queries
+    that leave the machine; seen with strace). ``ORT_DISABLE_TELEMETRY=1`` (set here unless the caller set
+    it; read when onnxruntime is imported) stops it; ``disable_telemetry_events()`` is its run-time switch.
+    No-op without onnxruntime."""
+    os.environ.setdefault("ORT_DISABLE_TELEMETRY", "1")
+    try:
+        import onnxruntime
+    except ImportError:
+        return
+    onnxruntime.disable_telemetry_events()
 
 
 class LatestWorker:

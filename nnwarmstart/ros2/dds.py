@@ -76,7 +76,8 @@ def ros_environment(mode: str = "shm", env: Mapping[str, str] | None = None,
                     domain_id: int | None = None) -> dict[str, str]:
     """``env`` (default ``os.environ``) with what a node in DDS ``mode`` needs (module docstring):
     the library folders on ``LD_LIBRARY_PATH``, and for ``shm``/``localhost`` the RMW, its profile and the
-    discovery range; ``domain_id`` sets ``ROS_DOMAIN_ID``. Returns a new dict; changes nothing."""
+    discovery range; ``domain_id`` sets ``ROS_DOMAIN_ID``; ``ORT_DISABLE_TELEMETRY=1`` unless set. Returns a
+    new dict; changes nothing."""
     if mode not in DDS_MODES:
         raise InputError(f"dds mode must be one of {', '.join(DDS_MODES)}, got {mode!r}")
     out = dict(os.environ if env is None else env)
@@ -97,6 +98,8 @@ def ros_environment(mode: str = "shm", env: Mapping[str, str] | None = None,
         if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not DOMAIN_RANGE[0] <= domain_id <= DOMAIN_RANGE[1]:
             raise InputError(f"domain_id must be an integer in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]}, got {domain_id!r}")
         out["ROS_DOMAIN_ID"] = str(domain_id)
+    # onnxruntime's telemetry sends DNS queries off the machine unless told not to (core.disable_onnxruntime_telemetry)
+    out.setdefault("ORT_DISABLE_TELEMETRY", "1")
     out[MODE_VARIABLE] = mode
     return out
 

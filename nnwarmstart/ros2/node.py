@@ -33,7 +33,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import NNWarmstartError
 from .cdr import path_cdr
-from .core import GoalJob, LatestWorker, NodeSettings, plan_goal, read_goal, read_map, read_pose
+from .core import (GoalJob, LatestWorker, NodeSettings, disable_onnxruntime_telemetry, plan_goal, read_goal, read_map,
+                   read_pose)
 
 #: Parameters that pick topics or the network: fixed once the node runs.
 READ_ONLY = ("map_topic", "goal_topic", "pose_topic", "pose_type", "plan_topic", "status_topic", "weights")
@@ -92,6 +93,7 @@ class PlannerNode(Node):
         if planner is None:
             from ..planner import Planner
 
+            disable_onnxruntime_telemetry()
             planner = Planner(model=self.settings.weights) if self.settings.weights else Planner.default()
         self.planner = planner
         self.counts = {"maps": 0, "goals": 0, "plans": 0, "failed": 0, "rejected": 0, "superseded": 0}
