@@ -82,8 +82,9 @@ def problems(n_goals: int, seed: int, per_map: int):
         k += 1
         ref = s.reference
         d = np.hypot(ref[:, 0] - s.start.x, ref[:, 1] - s.start.y)
-        idx = [i for i in np.linspace(0, len(ref) - 1, 4 * per_map).astype(int) if d[i] > 6.0]
-        picks = [Pose(*map(float, ref[i, :3])) for i in idx[-(per_map - 1):]] if per_map > 1 else []
+        far = np.flatnonzero(d > 5.5)[:-1]  # poses of the reference more than 5.5 m from the start, goal excluded
+        idx = far[np.linspace(0, len(far) - 1, per_map - 1).astype(int)] if per_map > 1 and len(far) else []
+        picks = [Pose(*map(float, ref[i, :3])) for i in sorted(set(int(i) for i in idx))]
         goals = (picks + [s.goal])[: min(per_map, n_goals - total)]
         out.append((s.grid, s.start, goals))
         total += len(goals)
@@ -180,6 +181,31 @@ def fuzz_messages(rng: np.random.Generator, n: int, start, goal):
             yield "start", (x, y, t, frame), f"start_{['nan', 'wrong_frame', 'inf_theta'][c]}"
 
 
+def draw(problem, paths: list[np.ndarray], vehicle, target: Path) -> None:
+    """A map with the paths the node published for its goals (as received over DDS)."""
+    from nnwarmstart.plotting import draw_footprint, draw_grid, draw_path, save_figure, use_agg
+
+    plt = use_agg()
+    grid, start, goals = problem
+    fig, ax = plt.subplots(figsize=(7, 6))
+    draw_grid(ax, grid)
+    for k, xyt in enumerate(paths):
+        draw_path(ax, xyt, vehicle, plt.cm.viridis(k / max(len(paths) - 1, 1)), footprint_every=None)
+    if paths:
+        draw_path(ax, paths[-1], vehicle, "tab:red", label="/plan (last goal)", footprint_every=2.0)
+    draw_footprint(ax, start, vehicle, "black", lw=1.2)
+    for g in goals:
+        ax.plot(g.x, g.y, "x", color="tab:orange", ms=6)
+    pts = np.concatenate(paths)[:, :2] if paths else np.array([[start.x, start.y]])
+    ax.set_xlim(pts[:, 0].min() - 6, pts[:, 0].max() + 6)
+    ax.set_ylim(pts[:, 1].min() - 6, pts[:, 1].max() + 6)
+    ax.set_title(f"nnws ros-node: {len(paths)} goals on a {grid.resolution:g} m map, paths as received on /plan")
+    ax.set_xlabel("x [m] (map frame)")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper right")
+    save_figure(fig, target)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--goals", type=int, default=200, help="goals of the latency measurement (default 200)")
@@ -259,8 +285,9 @@ def main() -> int:
         print("fuzz:", json.dumps(results["fuzz"]))
         # ---------------------------------------------------------------- latency
         rows = []
+        received: dict[int, list[np.ndarray]] = {}
         bar = tqdm(total=args.goals, desc="latency")
-        for grid, start, goals in probs:
+        for m_index, (grid, start, goals) in enumerate(probs):
             n = client.publish_map(grid_message(grid))
             if client.wait_event("map", 30, since=n) is None:
                 raise SystemExit("the node did not take a map")
@@ -273,7 +300,9 @@ def main() -> int:
                 status, path, round_trip = client.plan(pose_stamped(goal), timeout=30)
                 feasible = None
                 if path is not None:
-                    feasible = bool(check_feasible(path_poses(path), grid, vehicle, start, goal).ok)
+                    xyt = path_poses(path)
+                    feasible = bool(check_feasible(xyt, grid, vehicle, start, goal).ok)
+                    received.setdefault(m_index, []).append(xyt)
                 rows.append({"direct_ms": direct_ms, "direct_status": direct.status,
                              "node_status": status.get("status") if status else None,
                              "latency_ms": float(status.get("latency_ms", "nan")) if status else math.nan,
@@ -302,6 +331,9 @@ def main() -> int:
         summary["node_paths"] = sum(r["feasible"] is not None for r in rows)
         results["latency"] = summary
         results["rows"] = rows
+        if received:  # the map whose paths cover the most ground
+            best = max(received, key=lambda k: sum(float(np.ptp(p[:, 0]) + np.ptp(p[:, 1])) for p in received[k]))
+            draw(probs[best], received[best], vehicle, args.out / "ros_paths.png")
         print("latency:", json.dumps(summary, indent=1))
     finally:
         client.close()
