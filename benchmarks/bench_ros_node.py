@@ -97,15 +97,14 @@ def fuzz_messages(rng: np.random.Generator, n: int, start, goal):
     from nnwarmstart.ros2.client import grid_message, pose_stamped
 
     small = np.zeros((40, 50), np.int8)
-    nan, inf = float("nan"), float("inf")
 
     def bad_map(case: int):
         if case == 0:
             return grid_message(cells=small, resolution=0.05), "size"  # then break the size below
         if case == 1:
-            return grid_message(cells=small, resolution=nan), "nan_resolution"
+            return grid_message(cells=small, resolution=NAN), "nan_resolution"
         if case == 2:
-            return grid_message(cells=small, resolution=float(rng.choice([0.0, -0.05, inf]))), "bad_resolution"
+            return grid_message(cells=small, resolution=float(rng.choice([0.0, -0.05, INF]))), "bad_resolution"
         if case == 3:
             m = grid_message(cells=small, resolution=0.05)
             m.info.width = 2**32 - int(rng.integers(1, 100))  # a negative int32 as the uint32 on the wire
@@ -120,7 +119,7 @@ def fuzz_messages(rng: np.random.Generator, n: int, start, goal):
             return m, "huge_claimed"
         if case == 6:
             m = grid_message(cells=small, resolution=0.05)
-            m.info.origin.position.x = nan
+            m.info.origin.position.x = NAN
             return m, "nan_origin"
         if case == 7:
             m = grid_message(cells=small, resolution=0.05)
@@ -149,36 +148,34 @@ def fuzz_messages(rng: np.random.Generator, n: int, start, goal):
                 m.data = m.data[: int(rng.integers(0, len(m.data)))]
             yield "map", m, label
         elif r < 0.8:
-            c = int(rng.integers(0, 7))
-            x, y, t = goal.x, goal.y, goal.theta
-            frame = "map"
-            if c == 0:
-                x = nan
-            elif c == 1:
-                y = float(rng.choice([inf, -inf]))
-            elif c == 2:
-                t = nan
-            elif c == 3:
-                frame = "odom"
-            elif c == 4:
-                x, y = x + 1e4, y - 1e4  # off the map
-            elif c == 5:
-                x, y, t = start.x - 3.0 * math.cos(start.theta), start.y - 3.0 * math.sin(start.theta), start.theta
+            label = str(rng.choice(list(GOAL_CASES)))
+            x, y, t, frame = GOAL_CASES[label](goal, start)
             msg = pose_stamped((x, y, t), frame)
-            if c == 6:
-                msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = 0, 0, 0, 0
-            yield "goal", msg, f"goal_{['nan_x', 'inf_y', 'nan_theta', 'wrong_frame', 'off_map', 'behind', 'zero_quat'][c]}"
+            if label == "zero_quat":
+                msg.pose.orientation.z, msg.pose.orientation.w = 0.0, 0.0
+            yield "goal", msg, f"goal_{label}"
         else:
-            c = int(rng.integers(0, 3))
-            x, y, t = start.x, start.y, start.theta
-            frame = "map"
-            if c == 0:
-                x = nan
-            elif c == 1:
-                frame = "base_link"
-            else:
-                t = inf
-            yield "start", (x, y, t, frame), f"start_{['nan', 'wrong_frame', 'inf_theta'][c]}"
+            label = str(rng.choice(list(START_CASES)))
+            yield "start", START_CASES[label](start), f"start_{label}"
+
+
+NAN, INF = float("nan"), float("inf")
+#: Bad goals: (x, y, theta, frame) from the good goal and the start.
+GOAL_CASES = {
+    "nan_x": lambda g, s: (NAN, g.y, g.theta, "map"),
+    "inf_y": lambda g, s: (g.x, INF, g.theta, "map"),
+    "nan_theta": lambda g, s: (g.x, g.y, NAN, "map"),
+    "wrong_frame": lambda g, s: (g.x, g.y, g.theta, "odom"),
+    "off_map": lambda g, s: (g.x + 1e4, g.y - 1e4, g.theta, "map"),
+    "behind": lambda g, s: (s.x - 3.0 * math.cos(s.theta), s.y - 3.0 * math.sin(s.theta), s.theta, "map"),
+    "zero_quat": lambda g, s: (g.x, g.y, g.theta, "map"),
+}
+#: Bad start poses: (x, y, theta, frame) from the good start.
+START_CASES = {
+    "nan": lambda s: (NAN, s.y, s.theta, "map"),
+    "wrong_frame": lambda s: (s.x, s.y, s.theta, "base_link"),
+    "inf_theta": lambda s: (s.x, s.y, INF, "map"),
+}
 
 
 def draw(problem, paths: list[np.ndarray], vehicle, target: Path) -> None:
@@ -323,6 +320,13 @@ def main() -> int:
         d, lat = summary["direct_ms"], summary["latency_ms"]
         summary["median_above_direct_ms"] = lat["median"] - d["median"]
         summary["p99_above_direct_ms"] = lat["p99"] - d["p99"]
+        # the same comparison in CPU time (the machine may be shared): the node's CPU per goal is its
+        # Planner.plan's thread CPU plus the callback's and the worker's CPU outside it
+        node_cpu = stats([r["node_plan_cpu_ms"] + r["overhead_cpu_ms"] for r in both])
+        summary["node_cpu_ms"] = node_cpu
+        summary["cpu_median_above_direct_ms"] = node_cpu["median"] - summary["direct_cpu_ms"]["median"]
+        summary["cpu_p99_above_direct_ms"] = node_cpu["p99"] - summary["direct_cpu_ms"]["p99"]
+        summary["load_average"] = list(os.getloadavg())
         summary["goals"] = len(rows)
         summary["both_solved"] = len(both)
         summary["node_solved"] = sum(r["node_status"] in ("refined", "search_only") for r in rows)

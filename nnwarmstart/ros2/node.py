@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import signal
 import sys
 import threading
 import time
@@ -30,6 +31,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ..errors import NNWarmstartError
 from .cdr import path_cdr
@@ -234,23 +236,35 @@ class PlannerNode(Node):
         super().destroy_node()
 
 
+#: Longest wait [s] of the executor between checks for SIGINT / SIGTERM.
+SIGNAL_POLL_S = 0.2
+
+
 def run_node(overrides: dict[str, Any], name: str, namespace: str, ros_args: Sequence[str]) -> int:
-    """Start rclpy, run one :class:`PlannerNode` until shutdown (SIGINT/SIGTERM), clean up; exit status."""
+    """Start rclpy, run one :class:`PlannerNode` until SIGINT or SIGTERM, clean up; exit status 0.
+
+    The signals are handled in Python (a flag the executor loop checks at least every
+    :data:`SIGNAL_POLL_S`) rather than by rclpy's own handler, which was seen to miss a SIGTERM."""
     # the executor thread holds the GIL for its Python bookkeeping after each callback; a short switch
     # interval lets the worker take a goal within about 0.5 ms instead of up to 5 ms (measured, docs/ros.md)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    rclpy.init(args=["nnws-ros-node", "--ros-args", *ros_args] if ros_args else None)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=["nnws-ros-node", "--ros-args", *ros_args] if ros_args else None,
+               signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = PlannerNode(overrides, name, namespace)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
