@@ -93,6 +93,24 @@ def test_settings_are_checked():
             NodeSettings(**bad)
 
 
+def test_command_line_options_become_parameters_and_survive_the_re_exec():
+    from nnwarmstart.cli import build_parser
+    from nnwarmstart.ros2.launch import build_parser as module_parser
+    from nnwarmstart.ros2.launch import parameter_overrides, to_argv
+
+    args = build_parser().parse_args(["ros-node", "--budget-ms", "50", "--reverse", "auto", "--unknown-free",
+                                      "--map-topic", "local_map", "--dds", "localhost", "--domain-id", "3",
+                                      "--ros-args", "-p", "occupied_threshold:=60"])
+    assert parameter_overrides(args) == {"budget_ms": 50.0, "reverse": "auto", "map_topic": "local_map",
+                                         "unknown_occupied": False}
+    again = module_parser().parse_args(to_argv(args))  # what the re-executed `python -m` process parses
+    assert parameter_overrides(again) == parameter_overrides(args)
+    assert (again.dds, again.domain_id, again.ros_args) == ("localhost", 3, ["-p", "occupied_threshold:=60"])
+    help_text = build_parser()._subparsers._group_actions[0].choices["ros-node"].format_help()
+    for flag in ("--map-topic", "--goal-topic", "--pose-topic", "--plan-topic", "--budget-ms", "--reverse", "--dds"):
+        assert flag in help_text
+
+
 def test_readers_rotated_map_frames_and_odometry():
     cells = np.zeros((30, 40), np.int8)
     cells[5, 7], cells[6, 8] = 100, -1
