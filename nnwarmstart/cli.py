@@ -34,6 +34,7 @@ COMMANDS = [
     "nnwarmstart.commands.export",
     "nnwarmstart.commands.report",
     "nnwarmstart.commands.info",
+    "nnwarmstart.commands.ros_node",
 ]
 
 
