@@ -4,6 +4,16 @@ The core (geometry, footprint, grid, bspline, scenarios, network, losses) depend
 ``optimizer`` nor ``eval``; only the planning facade and the ``nnws`` command line join them.
 """
 
+import os as _os
+
+# Nothing the project runs may send packets beyond this machine. onnxruntime's Linux build looks up a
+# telemetry host some seconds after import (a DNS query off the machine, seen with strace and tcpdump)
+# unless ORT_DISABLE_TELEMETRY is set before it is imported; a local Ray cluster reports usage statistics
+# unless RAY_USAGE_STATS_ENABLED=0. Both are imported only through this package, so set them here; a
+# caller's own setting wins.
+_os.environ.setdefault("ORT_DISABLE_TELEMETRY", "1")
+_os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+
 from .bspline import BSplinePath, PathSamples, basis_matrices, clamped_knots, tree_control_points, tree_path
 from .errors import (
     CheckpointError,
