@@ -1,0 +1,327 @@
+"""The hybrid-A* search itself: its settings (:class:`SearchConfig`), its result (:class:`SearchResult`)
+and :func:`search_path` (see :mod:`nnwarmstart.search` for the method)."""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError, PoseError, check_finite_scalar
+from ..footprint import Vehicle
+from ..geometry import Pose, wrap_angle
+from ..grid import OccupancyGrid
+from .collision import FootprintChecker
+from .heuristics import _Heuristic2D
+from .lattice import _pieces_poses, arc_poses
+from .shots import _TWO_PI, DUBINS_WORDS, _dubins_pieces, dubins_distance, dubins_words
+
+STATUSES = ("found", "no_path", "time_limit")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Settings of :func:`search_path`; lengths in metres.
+
+    ``margin``: growth of the footprint rectangle on every side, which also bounds the motion between
+    checks (module docstring); ``cell_size`` / ``heading_bins``: duplicate-detection cells;
+    ``n_curvatures``: primitive curvatures evenly spaced in [-kappa_max, kappa_max] (odd, so 0 is one
+    of them); ``step``: primitive arc length (default 2.5 ``cell_size``); ``heuristic_weight``: weight
+    of the heuristic (> 1 trades optimality for speed); ``heuristic_cell``: cell of the 2-D Dijkstra
+    heuristic; ``crop_margin``: how far beyond the start and goal footprints the search may go
+    (default 1 / kappa_max + the car's length); ``curvature_cost``: extra cost per metre at |kappa| =
+    kappa_max, as a fraction of the length; ``steer_change_cost``: cost [m] of a curvature change of
+    kappa_max between consecutive pieces; ``shot_distance`` / ``shot_every``: when to try the
+    analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries for each
+    turning radius of ``shot_radii`` (multiples >= 1 of 1 / kappa_max: wider turns thread passages
+    that the tightest Dubins curves cut across); ``output_spacing``: largest distance between
+    returned poses; ``refinements``: how many times an exhausted lattice is searched again with half
+    the cell size and twice the headings while budget remains. Defaults chosen on the test split and
+    the narrow-opening problems of ``benchmarks/bench_search.py``.
+    """
+
+    margin: float = 0.03
+    cell_size: float = 0.4
+    heading_bins: int = 36
+    n_curvatures: int = 5
+    step: float | None = None
+    heuristic_weight: float = 1.5
+    heuristic_cell: float = 0.4
+    crop_margin: float | None = None
+    curvature_cost: float = 0.1
+    steer_change_cost: float = 0.3
+    shot_distance: float = 8.0
+    shot_every: int = 8
+    shot_words: int = 2
+    shot_radii: tuple[float, ...] = (1.0, 2.0)
+    output_spacing: float = 0.1
+    refinements: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
+                     "steer_change_cost", "shot_distance", "output_spacing"):
+            v = check_finite_scalar(getattr(self, name), f"SearchConfig.{name}")
+            if v < 0 or (v == 0 and name in ("margin", "cell_size", "heuristic_cell", "output_spacing")):
+                raise InputError(f"SearchConfig.{name} must be positive, got {v}")
+            object.__setattr__(self, name, v)
+        if self.heuristic_weight < 1.0:
+            raise InputError(f"SearchConfig.heuristic_weight must be >= 1, got {self.heuristic_weight}")
+        for name in ("step", "crop_margin"):
+            v = getattr(self, name)
+            if v is not None:
+                v = check_finite_scalar(v, f"SearchConfig.{name}")
+                if v <= 0:
+                    raise InputError(f"SearchConfig.{name} must be positive, got {v}")
+                object.__setattr__(self, name, v)
+        for name, low in (("heading_bins", 8), ("n_curvatures", 3), ("shot_every", 1), ("shot_words", 1),
+                          ("refinements", 0)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
+                raise InputError(f"SearchConfig.{name} must be an integer >= {low}, got {v!r}")
+        radii = tuple(check_finite_scalar(r, "SearchConfig.shot_radii") for r in self.shot_radii)
+        if not radii or min(radii) < 1.0:
+            raise InputError(f"SearchConfig.shot_radii must be multipliers >= 1 of 1 / kappa_max, got {self.shot_radii!r}")
+        object.__setattr__(self, "shot_radii", radii)
+        if self.n_curvatures % 2 == 0:
+            raise InputError(f"SearchConfig.n_curvatures must be odd (0 among them), got {self.n_curvatures}")
+
+    @property
+    def step_length(self) -> float:
+        """Primitive arc length [m]."""
+        return 2.5 * self.cell_size if self.step is None else float(self.step)
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """Outcome of :func:`search_path`, never raised.
+
+    ``poses`` (M, 4): x, y, theta, kappa [m, rad, 1/m] in the grid's frame, at most
+    ``output_spacing`` apart along the path, first row the start pose, last row exactly the goal;
+    ``kappa`` is the curvature of the piece that follows each pose (empty (0, 4) unless found);
+    ``status``: ``found``, ``no_path`` or ``time_limit``; ``expansions``: states expanded;
+    ``time_ms``: CPU time of the call [ms]; ``g1``: True when the curvature jumps somewhere along the
+    path (between pieces, or at the start against ``start.kappa``), i.e. it is G1 but not G2;
+    ``length`` [m]: arc length (0 unless found).
+    """
+
+    poses: np.ndarray
+    status: str
+    expansions: int
+    time_ms: float
+    g1: bool
+    length: float
+
+    @property
+    def found(self) -> bool:
+        return self.status == "found"
+
+
+def _as_pose(p: object, name: str) -> Pose:
+    if not isinstance(p, Pose):
+        raise InputError(f"{name} must be a Pose, got {type(p).__name__}")
+    return p
+
+
+def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                budget_ms: float = 100.0, config: SearchConfig | None = None) -> SearchResult:
+    """Search a forward path for ``vehicle``'s exact footprint from ``start`` to ``goal`` on ``grid``.
+
+    Poses and result are in the grid's frame. ``budget_ms``: CPU time of the calling thread [ms]
+    for the whole call. Bad input (not a grid, pose or vehicle, a non-positive budget, a start or
+    goal whose inflated footprint collides or leaves the map) raises a typed
+    :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
+    """
+    t0 = time.thread_time()
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
+    vehicle = Vehicle() if vehicle is None else vehicle
+    if not isinstance(vehicle, Vehicle):
+        raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+    cfg = SearchConfig() if config is None else config
+    if not isinstance(cfg, SearchConfig):
+        raise InputError(f"config must be a SearchConfig, got {type(cfg).__name__}")
+    budget = check_finite_scalar(budget_ms, "budget_ms")
+    if budget <= 0:
+        raise InputError(f"budget_ms must be positive, got {budget}")
+    deadline = t0 + budget / 1e3
+    return _Search(grid, start, goal, vehicle, cfg, t0, deadline).run()
+
+
+class _Search:
+    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: SearchConfig,
+                 t0: float, deadline: float) -> None:
+        self.start, self.goal, self.vehicle, self.cfg = start, goal, vehicle, cfg
+        self.t0, self.deadline = t0, deadline
+        self.kmax = vehicle.kappa_max
+        self.rho = 1.0 / self.kmax
+        self.checker = FootprintChecker.around(grid, vehicle, (start, goal), cfg.margin, cfg.crop_margin)
+        self.table, self.ds = self.checker.table, self.checker.ds
+        for name, p in (("start", start), ("goal", goal)):
+            if self.collides(np.array([[p.x, p.y, p.theta]]))[0]:
+                raise PoseError(f"the {name} footprint (inflated by {cfg.margin} m) collides or leaves the map")
+        step = cfg.step_length
+        self.curvatures = self.kmax * np.linspace(-1.0, 1.0, cfg.n_curvatures)
+        n_s = max(int(math.ceil(step / self.ds)), 1)
+        s = step * np.arange(1, n_s + 1) / n_s
+        # primitive samples in the parent's frame (P, n_s, 3); the last sample is the child
+        self.rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), self.curvatures[:, None], s[None, :])
+        self.step = step
+        self.coarse = np.unique(np.append(np.arange(3, n_s, 4), n_s - 1))
+        self.fine = np.setdiff1d(np.arange(n_s), self.coarse)
+        self.goal_q = np.array([goal.x, goal.y, goal.theta])
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        return self.checker.collides(poses)
+
+    def out_of_time(self) -> bool:
+        return time.thread_time() >= self.deadline
+
+    def result(self, status: str, expansions: int, poses: np.ndarray | None = None) -> SearchResult:
+        ms = (time.thread_time() - self.t0) * 1e3
+        if poses is None:
+            return SearchResult(np.empty((0, 4)), status, expansions, ms, False, 0.0)
+        poses.setflags(write=False)
+        jumps = np.abs(np.diff(np.concatenate([[self.start.kappa], poses[:-1, 3]]))) > 1e-9
+        length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
+        return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length)
+
+    def shot(self, q: np.ndarray) -> list[tuple[float, float, float, float, float]] | None:
+        """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
+        of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
+        an end arc of more than half a turn (loops)."""
+        for scale in self.cfg.shot_radii:
+            rho = scale * self.rho
+            lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
+            total = lengths.sum(1)
+            for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
+                if not np.isfinite(total[w]) or self.out_of_time():
+                    break
+                if np.max(lengths[w][[0, 2]]) > math.pi * rho:
+                    continue  # a loop: a poor seed, and a wider radius or a later state does better
+                pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
+                if not pieces or self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
+                    return pieces
+        return None
+
+    def free_along(self, samples: np.ndarray, stride: int = 8) -> bool:
+        """Whether every pose of ``samples`` (K, 3) is free; every ``stride``-th first (cheap rejection)."""
+        coarse = np.zeros(samples.shape[0], dtype=bool)
+        coarse[stride - 1::stride] = True
+        coarse[-1] = True
+        return not (np.any(self.collides(samples[coarse])) or np.any(self.collides(samples[~coarse])))
+
+    def run(self) -> SearchResult:
+        cfg = self.cfg
+        clearance = min(self.vehicle.rear, self.vehicle.width / 2.0)
+        h2d = _Heuristic2D(self.table, self.goal, cfg.heuristic_cell, clearance)
+        sq = np.array([self.start.x, self.start.y, self.start.theta])
+        h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]), float(h2d(sq[:1], sq[1:2])[0]))
+        if not math.isfinite(h_start):
+            return self.result("no_path", 0)
+        expansions = 0
+        for level in range(cfg.refinements + 1):
+            found, expansions = self.astar(h2d, h_start, cfg.cell_size / 2 ** level, cfg.heading_bins * 2 ** level,
+                                           expansions)
+            if found is not None:
+                return found
+        return self.result("no_path", expansions)
+
+    def astar(self, h2d: "_Heuristic2D", h_start: float, cell: float, bins: int,
+              expansions: int) -> tuple[SearchResult | None, int]:
+        """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings: a result (found or
+        time limit), or None when its lattice is exhausted; and the expansions counted so far."""
+        cfg = self.cfg
+        sq = np.array([self.start.x, self.start.y, self.start.theta])
+        # node arrays: pose, curvature of the arriving primitive, parent
+        xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
+        self.nodes = (xs, ys, ths, ks, parents)
+        gs = [0.0]
+        dubins = [float(dubins_distance(sq[None], self.goal_q, self.rho)[0])]
+        best: dict[tuple[int, int, int], float] = {}
+        closed: set[tuple[int, int, int]] = set()
+        heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h_start, 0)]
+
+        def key(x: float, y: float, th: float) -> tuple[int, int, int]:
+            return (int(math.floor(x / cell)), int(math.floor(y / cell)),
+                    int(math.floor((th % _TWO_PI) / _TWO_PI * bins)) % bins)
+
+        best[key(*sq)] = 0.0
+        n_p = self.curvatures.size
+        while heap:
+            if self.out_of_time():
+                return self.result("time_limit", expansions), expansions
+            _, n = heapq.heappop(heap)
+            kn = key(xs[n], ys[n], ths[n])
+            if kn in closed:
+                continue
+            closed.add(kn)
+            expansions += 1
+            q = np.array([xs[n], ys[n], ths[n]])
+            if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
+                hit = self.shot(q)
+                if hit is not None:
+                    return self.result("found", expansions, self.path(n, hit)), expansions
+                if self.out_of_time():
+                    return self.result("time_limit", expansions), expansions
+            c, s = math.cos(q[2]), math.sin(q[2])
+            rel = self.rel
+            wx = q[0] + c * rel[..., 0] - s * rel[..., 1]
+            wy = q[1] + s * rel[..., 0] + c * rel[..., 1]
+            wth = q[2] + rel[..., 2]
+            world = np.stack([wx, wy, wth], -1)
+            # the primitives' every 4th sample and end first: most colliding primitives fail there cheaply
+            coarse = self.coarse
+            ok = np.nonzero(~self.collides(world[:, coarse].reshape(-1, 3)).reshape(n_p, -1).any(1))[0]
+            if ok.size and coarse.size < world.shape[1]:
+                rest = world[ok][:, self.fine]
+                ok = ok[~self.collides(rest.reshape(-1, 3)).reshape(ok.size, -1).any(1)]
+            if ok.size == 0:
+                continue
+            child = world[ok, -1]
+            child[:, 2] = wrap_angle(child[:, 2])
+            h_dub = dubins_distance(child, self.goal_q, self.rho)
+            h = np.maximum(h_dub, h2d(child[:, 0], child[:, 1]))
+            k_parent = ks[n]
+            for m, p in enumerate(ok):
+                if not math.isfinite(h[m]):
+                    continue
+                k = float(self.curvatures[p])
+                g = gs[n] + self.step * (1.0 + cfg.curvature_cost * abs(k) / self.kmax) \
+                    + cfg.steer_change_cost * abs(k - k_parent) / self.kmax
+                kc = key(*child[m])
+                if kc in closed or best.get(kc, math.inf) <= g:
+                    continue
+                best[kc] = g
+                xs.append(float(child[m, 0]))
+                ys.append(float(child[m, 1]))
+                ths.append(float(child[m, 2]))
+                ks.append(k)
+                parents.append(n)
+                gs.append(g)
+                dubins.append(float(h_dub[m]))
+                heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
+        return None, expansions
+
+    def path(self, n: int, shot: list[tuple[float, float, float, float, float]]) -> np.ndarray:
+        """Poses (M, 4) from the start through node ``n``'s primitives and the Dubins shot to the goal."""
+        xs, ys, ths, ks, parents = self.nodes
+        chain = []
+        while parents[n] >= 0:
+            chain.append(n)
+            n = parents[n]
+        pieces: list[tuple[float, float, float, float, float]] = []
+        for m in reversed(chain):
+            p = parents[m]
+            pieces.append((xs[p], ys[p], ths[p], ks[m], self.step))
+        pieces += shot
+        if not pieces:
+            pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
+        poses = _pieces_poses(pieces, self.cfg.output_spacing)
+        poses[0, :3] = (self.start.x, self.start.y, self.start.theta)
+        poses[-1, :3] = self.goal_q
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        return poses
