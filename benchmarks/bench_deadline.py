@@ -1,4 +1,4 @@
-"""The refiner's per-call deadline (``optimizer.refine._Deadline``): what it costs and how closely it holds.
+"""The refiner's per-call deadline (``optimizer.build._Deadline``): what it costs and how closely it holds.
 
 Usage: ``python benchmarks/bench_deadline.py [--n 100] [--json OUT.json]``
 
@@ -28,7 +28,7 @@ from nnwarmstart.bspline import tree_path
 from nnwarmstart.network import PlannerNet
 from nnwarmstart.scenarios import SPLITS, generate
 from optimizer import Refiner
-from optimizer.refine import _Deadline
+from optimizer.build import _Deadline
 
 
 def callback_us(refiner: Refiner, n: int = 20000) -> float:

@@ -67,24 +67,21 @@ import dataclasses
 import math
 import threading
 import time
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from nnwarmstart.bspline import BSplinePath, basis_at, clamped_knots, curvature, local_goal, start_offset_for_curvature
-from nnwarmstart.errors import CompileError, InputError, ShapeError, as_float_array, check_finite_scalar
+from nnwarmstart.bspline import BSplinePath, local_goal
+from nnwarmstart.errors import InputError, ShapeError, as_float_array, check_finite_scalar
 from nnwarmstart.footprint import Vehicle, place_body_points
 from nnwarmstart.geometry import Pose, as_pose
-from nnwarmstart.grid import SQUARE_SLACK, OccupancyGrid, is_local_window, region_sdf
-from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
+from nnwarmstart.grid import OccupancyGrid, is_local_window, region_sdf
 
-from .compiled import compile_functions
+from .build import _N_SMALL, CompilerWarning, _Build
 from .config import RefinerConfig
-from .field import SplineField, gather, padded_values, patch_values, pooled_grid, spline_field
-from .sqp import DenseSQP
+from .field import SplineField, padded_values, pooled_grid, spline_field
+from .verify import _Verify
 
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
 REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
@@ -101,10 +98,7 @@ _IPOPT_STATUS = {
 }
 
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
-_VERIFY_DISCS = 8  # discs along the car in the verification's distance-field pre-test
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
-_N_SMALL = 12  # start (4), goal (3), seed length, field origin (2), resolution, seed jerk; then the seed's
-#                 spline variables (nx) and the discs' clearance allowances (n_discs * n_samples)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,33 +158,6 @@ class RefineResult:
         return max(self.clearance_violation, self.curvature_violation)
 
 
-def _compiled_or_not(functions: list[ca.Function], name: str) -> list[ca.Function]:
-    """``functions`` compiled to C (``optimizer.compiled``, cached on disk), or as they are, with a
-    :class:`CompilerWarning`, when there is no C compiler or it fails: CasADi's virtual machine evaluates
-    the same functions, more slowly."""
-    try:
-        return compile_functions(functions, name)
-    except CompileError as exc:
-        warnings.warn(f"RefinerConfig.compile: {exc}; evaluating {name} interpreted", CompilerWarning, stacklevel=3)
-        return functions
-
-
-class CompilerWarning(UserWarning):
-    """The refiner's functions could not be compiled and run interpreted (slower, same results)."""
-
-
-def _derivative_gram(knots: np.ndarray, degree: int, deriv: int) -> np.ndarray:
-    """``Q = int_0^1 B^(k)(t)^T B^(k)(t) dt`` (N, N), exact by Gauss-Legendre quadrature on every knot span,
-    so ``int |r^(k)|^2 dt = x^T Q x + y^T Q y`` for control points ``(x, y)``."""
-    gx, gw = np.polynomial.legendre.leggauss(degree + 1)
-    breaks = np.unique(knots)
-    lo, hi = breaks[:-1, None], breaks[1:, None]
-    t = (0.5 * (hi - lo) * gx + 0.5 * (hi + lo)).ravel()
-    w = (0.5 * (hi - lo) * gw).ravel()
-    b = basis_at(knots, degree, t, deriv)
-    return b.T @ (w[:, None] * b)
-
-
 @dataclass(frozen=True)
 class _Solve:
     """What one solver call left: variables ``w``, objective, the solver's own status text, iterations,
@@ -204,67 +171,7 @@ class _Solve:
     solve_ms: float
 
 
-class _Deadline(ca.Callback):
-    """IPOPT's iteration callback: asks IPOPT to stop once ``clock()`` has passed ``deadline`` [s].
-
-    One per IPOPT instance (set ``deadline`` before each solve, while the instance is checked out).
-    IPOPT calls it after every iteration, restoration iterations included, in the calling thread, so
-    ``time.thread_time`` measures the calling thread's CPU time; ``time.perf_counter`` is the wall
-    clock. Why a callback, its cost and its precision: the module docstring ("Time limit").
-    """
-
-    def __init__(self, n_w: int, n_g: int, n_p: int, clock: Any) -> None:
-        ca.Callback.__init__(self)
-        self._dims = {"x": n_w, "lam_x": n_w, "f": 1, "g": n_g, "lam_g": n_g, "lam_p": n_p}
-        self.clock = clock
-        self.deadline = math.inf
-        self.construct("deadline", {})
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "stop"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self._dims[ca.nlpsol_out(i)], 1)
-
-    def has_eval_buffer(self) -> bool:
-        return True
-
-    def eval_buffer(self, arg: Any, res: Any) -> int:
-        # the raw-buffer interface: CasADi hands over memoryviews instead of building a DM per input
-        # (the field's 74k parameter multipliers made that about 0.2 ms per iteration)
-        res[0].cast("d")[0] = 1.0 if self.clock() >= self.deadline else 0.0
-        return 0
-
-
-class _Solver:
-    """An IPOPT solver with caller-owned numpy buffers for every input and for x, f, g, and its deadline
-    callback (set :attr:`_Deadline.deadline` before each solve)."""
-
-    def __init__(self, solver: ca.Function, lbg: np.ndarray, ubg: np.ndarray, n_w: int, deadline: _Deadline) -> None:
-        self.solver = solver
-        self.deadline = deadline
-        self.buffer, self.evaluate = solver.buffer()
-        self.inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
-        self.inputs["lbg"][:] = lbg
-        self.inputs["ubg"][:] = ubg
-        for i, name in enumerate(solver.name_in()):
-            self.buffer.set_arg(i, memoryview(self.inputs[name]))
-        self.outputs = {"x": np.zeros(n_w), "f": np.zeros(1), "g": np.zeros(lbg.size)}
-        for i, name in enumerate(solver.name_out()):
-            if name in self.outputs:
-                self.buffer.set_res(i, memoryview(self.outputs[name]))
-
-
-class Refiner:
+class Refiner(_Build, _Verify):
     """Compiles the refinement NLP for ``vehicle`` and ``config`` once; :meth:`refine` solves it per call."""
 
     def __init__(self, vehicle: Vehicle | None = None, config: RefinerConfig | None = None) -> None:
@@ -285,319 +192,6 @@ class Refiner:
         t0 = time.perf_counter()
         self._build()
         self.build_s = time.perf_counter() - t0
-
-    # ------------------------------------------------------------------ construction
-    @property
-    def n_variables(self) -> int:
-        return 3 + 2 * (self.n_ctrl - 5)
-
-    def _control_points(self, x: Any, ps: Any) -> Any:
-        """Symbolic (N, 2) control points from variables ``x`` and small parameters ``ps``."""
-        cfg = self.config
-        a, b, d = x[0], x[1], x[2]
-        sx, sy, sth, sk = ps[0], ps[1], ps[2], ps[3]
-        gx, gy, gth = ps[4], ps[5], ps[6]
-        ch, sh = ca.cos(sth), ca.sin(sth)
-        c = start_offset_for_curvature(sk, a, self.knots, cfg.degree)
-        rows = [ca.horzcat(sx, sy), ca.horzcat(sx + a * ch, sy + a * sh),
-                ca.horzcat(sx + b * ch - c * sh, sy + b * sh + c * ch)]
-        for k in range(self.n_ctrl - 5):
-            rows.append(ca.horzcat(x[3 + 2 * k], x[4 + 2 * k]))
-        rows += [ca.horzcat(gx - d * ca.cos(gth), gy - d * ca.sin(gth)), ca.horzcat(gx, gy)]
-        return ca.vertcat(*rows)
-
-    def _expressions(self, x: Any, ps: Any, m: int, lifted: bool, shape: Any = None) -> dict[str, Any]:
-        """SX expressions of one NLP with ``m`` disc samples: its variables ``w``, objective, constraints
-        (equalities first when ``lifted``) and the field's node coordinates of every disc (``cells``).
-        Lifted (IPOPT), the field is the spline on an array of ``shape`` (Hp, Wp) nodes, from the gathered
-        floors ``fl`` (2, K) and stencils ``c16`` (16, K); unlifted (SQP), its first-order model at node
-        coordinates ``fl`` (2, K) with values and gradients ``c16`` (3, K)."""
-        cfg, veh = self.config, self.vehicle
-        nx, n_d, mk = self.n_variables, cfg.n_discs, cfg.n_kappa_samples
-        ctrl = self._control_points(x, ps)
-        kmax = veh.kappa_max
-        l0, ox, oy, res, jerk0 = ps[7], ps[8], ps[9], ps[10], ps[11]
-        seed_x = ps[_N_SMALL:_N_SMALL + nx]
-        allow = ca.reshape(ps[_N_SMALL + nx:_N_SMALL + nx + n_d * m], n_d, m)
-        bd0, bd1 = (ca.DM(b_) for b_ in self._sample_basis(m))
-        bk1, bk2 = (ca.DM(b_) for b_ in self._kappa_np)
-        tied_d = ca.vertcat(ca.mtimes(bd0, ctrl).T, ca.mtimes(bd1, ctrl).T / l0)
-        tied_k = ca.vertcat(ca.mtimes(bk1, ctrl).T / l0, ca.mtimes(bk2, ctrl).T / l0)
-        # Lifting (IPOPT): zd[:, k] = (x, y, x'/L0, y'/L0) at disc sample k and zk[:, k] = (x'/L0, y'/L0,
-        # x''/L0, y''/L0) at curvature sample k are variables tied to the control points by linear
-        # equalities, so every nonlinear constraint depends on 4 variables and the Hessian of the
-        # Lagrangian is sparse and cheap (instead of dense through the whole spline). Unlifted (SQP), the
-        # samples are symbols ``z`` that the caller replaces by their expressions ``z_of_x`` after
-        # differentiating (the chain rule through 4 values per sample keeps the generated code small).
-        if lifted:
-            zd = ca.SX.sym("zd", 4, m)
-            if cfg.lift_curvature:
-                zk = ca.SX.sym("zk", 4, mk + 1)
-                eq = ca.vertcat(ca.vec(zd - tied_d), ca.vec(zk - tied_k))
-            else:
-                zk = ca.SX.sym("zk", 4, 0)
-                eq = ca.vec(zd - tied_d)
-            w = ca.vertcat(x, ca.vec(zd), ca.vec(zk))
-            kz = zk if cfg.lift_curvature else tied_k
-        else:
-            zd, zk, eq, w = ca.SX.sym("zd", 4, m), ca.SX.sym("zk", 4, mk + 1), ca.SX(0, 1), x
-            kz = zk
-        xy, d1 = zd[0:2, :], zd[2:4, :]
-        k1, k2 = kz[0:2, :], kz[2:4, :]
-        speed2 = (d1[0, :] ** 2 + d1[1, :] ** 2).T
-        kspeed2 = k1[0, :] ** 2 + k1[1, :] ** 2
-        kappa = ((k1[0, :] * k2[1, :] - k1[1, :] * k2[0, :]) / kspeed2 ** 1.5 / l0).T
-
-        speed = ca.sqrt(speed2.T)
-        hx, hy = d1[0, :] / speed, d1[1, :] / speed
-        # field node coordinates of every disc, sample-major: slot k = sample k // n_d, disc k % n_d
-        px = ca.vertcat(*[xy[0, :] + cx * hx - cy * hy for cx, cy in self._disc_body])
-        py = ca.vertcat(*[xy[1, :] + cx * hy + cy * hx for cx, cy in self._disc_body])
-        cells = ca.vertcat(ca.vec(px).T / res - ox / res - 0.5, ca.vec(py).T / res - oy / res - 0.5)
-
-        kap_all = ca.vertcat(ps[3], kappa)
-        dk = (kap_all[1:] - kap_all[:-1]) / kmax
-        j_smooth = (mk + 1) * ca.sumsqr(dk)
-        j_curv = ca.sumsqr(kappa / kmax) / (mk + 1)
-        pts = ca.horzcat(ps[0:2], xy)
-        seg = pts[:, 1:] - pts[:, :-1]
-        length = ca.sum2(ca.sqrt(seg[0, :] ** 2 + seg[1, :] ** 2 + 1e-8))
-        j_seed = ca.sumsqr(x - seed_x) / nx
-        jerk_q = ca.DM(self._jerk_q)
-        j_jerk = sum(ca.dot(ctrl[:, i], ca.mtimes(jerk_q, ctrl[:, i])) for i in range(2)) / jerk0
-        obj = (cfg.w_jerk * j_jerk + cfg.w_smooth * j_smooth + cfg.w_curvature * j_curv
-               + cfg.w_length * length / l0 + cfg.w_seed * j_seed)
-
-        k = m * n_d
-        if lifted:
-            fl = ca.SX.sym("fl", 2, k)
-            c16 = ca.SX.sym("c16", 16, k)
-            values = patch_values(cells, fl, c16, shape, res)
-        else:
-            # the field's first-order model at the current iterate, whose node coordinates are ``c0``: value
-            # ``v0`` and gradient ``dv`` there (computed in numpy from the field, optimizer.field.patch_numpy),
-            # so the value and the first derivatives at that iterate are the field's own
-            fl = ca.SX.sym("c0", 2, k)
-            c16 = ca.vertcat(ca.SX.sym("v0", 1, k), ca.SX.sym("dv", 2, k))
-            values = (c16[0, :] + c16[1, :] * (cells[0, :] - fl[0, :]) + c16[2, :] * (cells[1, :] - fl[1, :])).T
-        clearance = ca.reshape(values - (self.disc_radius + cfg.margin), n_d, m)
-        clearance = clearance + allow
-        if cfg.softmin_beta > 0:
-            # one constraint per sample: a smooth minimum over its discs, never above the true minimum
-            mean = ca.sum1(clearance) / n_d
-            spread = clearance - ca.repmat(mean, n_d, 1)
-            clearance = mean - ca.log(ca.sum1(ca.exp(-cfg.softmin_beta * spread))) / cfg.softmin_beta
-        clearance = ca.vec(clearance)
-        g = ca.vertcat(eq, clearance, kappa / kmax, speed2)
-        lim = 1.0 - cfg.kappa_margin
-        n_c = clearance.shape[0]
-        lbg = np.concatenate([np.zeros(eq.shape[0]), np.zeros(n_c), np.full(mk + 1, -lim), np.full(m, cfg.min_speed ** 2)])
-        ubg = np.concatenate([np.zeros(eq.shape[0]), np.full(n_c, np.inf), np.full(mk + 1, lim), np.full(m, np.inf)])
-        return {"w": w, "obj": obj, "g": g, "cells": cells, "fl": fl, "c16": c16, "n_eq": eq.shape[0],
-                "lbg": lbg, "ubg": ubg, "z": ca.vertcat(ca.vec(zd), ca.vec(zk)),
-                "z_of_x": ca.vertcat(ca.vec(tied_d), ca.vec(tied_k))}
-
-    def _sample_basis(self, m: int) -> list[np.ndarray]:
-        """Basis matrices (value, first derivative) at ``m`` interior disc samples, uniform in t."""
-        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
-        return [basis_at(self.knots, self.config.degree, t, 0), basis_at(self.knots, self.config.degree, t, 1)]
-
-    def _mx_functions(self, functions: dict[str, ca.Function], n_w: int, n_params: int) -> dict[str, Any]:
-        """MX wrappers ``(w, p)`` of the SX functions ``functions`` (``cells`` and the others taking
-        ``(w, ps, fl, c16, ...)``): ``p = (ps, coefficients)``, the field gathered by :func:`gather`."""
-        W = ca.MX.sym("w", n_w)
-        PS = ca.MX.sym("ps", n_params)
-        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
-        fl_mx, c16_mx = gather(functions["cells"](W, PS), C, self.field_shape)
-        return {"W": W, "P": ca.vertcat(PS, C), "mx_in": [W, PS, fl_mx, c16_mx]}
-
-    def _build(self) -> None:
-        cfg, veh = self.config, self.vehicle
-        nx, m = self.n_variables, cfg.n_samples
-        n_d = cfg.n_discs
-        self.n_params = _N_SMALL + nx + n_d * m
-        x = ca.SX.sym("x", nx)
-        ps = ca.SX.sym("ps", self.n_params)
-        mk = cfg.n_kappa_samples
-        t = np.linspace(0.0, 1.0, m + 2)[1:-1]
-        # half uniform, half cosine spacing: denser near the ends, where short end tangents make the
-        # curvature change fastest
-        uk = np.linspace(0.0, 1.0, mk + 2)[1:-1]
-        tk = np.concatenate([0.5 * uk + 0.25 - 0.25 * np.cos(np.pi * uk), [1.0]])
-        self.sample_t, self.kappa_t = t, tk
-        self._kappa_np = [basis_at(self.knots, cfg.degree, tk, 1), basis_at(self.knots, cfg.degree, tk, 2)]
-        self._lift_np = [*self._sample_basis(m), *self._kappa_np]
-        t_dense = np.linspace(0.0, 1.0, cfg.verify_samples)
-        self._dense_np = [basis_at(self.knots, cfg.degree, t_dense, k) for k in range(3)]
-        self._dense_stack = np.vstack(self._dense_np)  # value, first, second derivative: one product
-        t_fine = np.linspace(0.0, 1.0, 4 * cfg.verify_samples)
-        self._fine_np = [basis_at(self.knots, cfg.degree, t_fine, k) for k in range(2)]
-        centres, radius = veh.disc_cover(cfg.n_discs)
-        self.disc_radius = float(radius)
-        self._disc_body = np.array(centres)
-        self._jerk_q = _derivative_gram(self.knots, cfg.degree, 3)
-        gx_, gw_ = np.polynomial.legendre.leggauss(16)
-        breaks = np.unique(self.knots)
-        lo, hi = breaks[:-1, None], breaks[1:, None]
-        self._gl_w = (0.5 * (hi - lo) * gw_).ravel()
-        self._gl_b1 = basis_at(self.knots, cfg.degree, (0.5 * (hi - lo) * gx_ + 0.5 * (hi + lo)).ravel(), 1)
-        self._clamped = clamped_knots(cfg.n_control, cfg.degree)
-        # the SQP, then (after a failure or a failed verification) the same with denser disc samples
-        # (the retry runs on few calls: compiled only with compile_fallback, like IPOPT's functions)
-        self._sqps = []
-        if cfg.solver == "sqp":
-            for k, m in enumerate(cfg.sqp_sample_counts):
-                self._sqps.append(self._build_sqp(x, m, cfg.compile and (k == 0 or cfg.compile_fallback)))
-        self._build_ipopt(x, ps)
-
-    def _build_ipopt(self, x: ca.SX, ps: ca.SX) -> None:
-        """The lifted NLP, solved by IPOPT with its exact sparse Hessian (the fallback of the SQP)."""
-        cfg, m = self.config, self.config.n_samples
-        e = self._expressions(x, ps, m, lifted=True, shape=self.field_shape)
-        w, obj, g_all = e["w"], e["obj"], e["g"]
-        self._n_eq = e["n_eq"]
-        self.n_w = w.shape[0]
-        lam_f = ca.SX.sym("lam_f")
-        lam_g = ca.SX.sym("lam_g", g_all.shape[0])
-        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g_all), w)[0])
-        sx_in = [w, ps, e["fl"], e["c16"]]
-        f_cells = ca.Function("cells", [w, ps], [e["cells"]])
-        f_nlp = ca.Function("nlp_sx", sx_in, [obj, g_all])
-        f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
-        f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
-        f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
-        if cfg.compile and cfg.compile_fallback:
-            # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
-            # differentiates it for its own bookkeeping
-            f_grad, f_jac, f_hess = _compiled_or_not([f_grad, f_jac, f_hess], "refiner")
-        mx = self._mx_functions({"cells": f_cells}, self.n_w, self.n_params)
-        W, P, mx_in = mx["W"], mx["P"], mx["mx_in"]
-        LF = ca.MX.sym("lam_f")
-        LG = ca.MX.sym("lam_g", g_all.shape[0])
-        obj_mx, g = f_nlp(*mx_in)
-        custom = {
-            "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [W, P], f_jac(*mx_in), ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        }
-        self._lbg, self._ubg = e["lbg"], e["ubg"]
-        self._custom = custom
-        self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
-        # idle solver instances; a call checks one out (or builds one) and returns it
-        self._solvers: list[_Solver] = []
-        self._release(self._checkout())
-
-    def _build_sqp(self, x: ca.SX, m: int, compile: bool) -> tuple[DenseSQP, np.ndarray]:
-        """The unlifted NLP with ``m`` disc samples (``nx`` variables, dense) for :class:`optimizer.sqp.DenseSQP`
-        and the samples' basis matrix (m, N): functions of the
-        discs' node coordinates, of the objective, its gradient, the constraints and their dense Jacobian
-        (given the field's values and gradients at those coordinates, so the map is not part of them and
-        the generated code stays small), of the objective's Hessian, and of the objective and constraints
-        alone (for the feasibility test and the line search)."""
-        cfg = self.config
-        ps = ca.SX.sym("ps", _N_SMALL + self.n_variables + cfg.n_discs * m)
-        e = self._expressions(x, ps, m, lifted=False)
-        z, z_of_x = e["z"], e["z_of_x"]
-        zx = ca.jacobian(z_of_x, x)                      # sparse, linear but for P2's offset
-        obj_z, g_z = e["obj"], e["g"]
-        grad = ca.gradient(obj_z, x) + ca.mtimes(zx.T, ca.gradient(obj_z, z))
-        jac = ca.jacobian(g_z, x) + ca.mtimes(ca.jacobian(g_z, z), zx)
-        chain = ca.Function("chain", [x, z, ps, e["fl"], e["c16"]], [obj_z, grad, g_z, ca.densify(jac), e["cells"]])
-        obj, grad, g_all, jac, cells = chain(x, z_of_x, ps, e["fl"], e["c16"])
-        f_cells = ca.Function("sqp_cells", [x, ps], [cells])
-        f_jac = ca.Function("sqp_jac", [x, ps, e["fl"], e["c16"]], [obj, grad, g_all, jac])
-        f_val = ca.Function("sqp_val", [x, ps, e["fl"], e["c16"]], [obj, g_all])
-        f_hess = ca.Function("sqp_hess", [x, ps], [ca.densify(ca.hessian(obj, x)[0])])
-        if compile:
-            f_cells, f_jac, f_hess, f_val = _compiled_or_not([f_cells, f_jac, f_hess, f_val], f"refiner_sqp{m}")
-        sqp = DenseSQP(f_cells, f_jac, f_hess, f_val, e["lbg"], e["ubg"], cfg.sqp_qpsol, cfg.sqp_max_iter,
-                       cfg.constr_viol_tol)
-        return sqp, self._sample_basis(m)[0]
-
-    def _checkout(self) -> "_Solver":
-        """An IPOPT solver that this call alone uses until :meth:`_release`.
-
-        A CasADi ``nlpsol`` with caller-owned buffers is not re-entrant (two threads in one instance
-        crash the process), so concurrent calls each get their own instance: an idle one, or a new one
-        (about 5 ms) built from the same derivative functions. Every instance serves every time limit
-        (:class:`_Deadline`)."""
-        with self._lock:
-            if self._solvers:
-                return self._solvers.pop()
-            return self._new_solver()
-
-    def _release(self, solver: "_Solver") -> None:
-        """Return ``solver`` to the idle instances (at most 16 are kept)."""
-        with self._lock:
-            if len(self._solvers) < 16:
-                self._solvers.append(solver)
-
-    def _new_solver(self) -> "_Solver":
-        """A fresh IPOPT instance with its own deadline callback (called under ``self._lock``: building
-        CasADi functions is not thread-safe). IPOPT's own time limits stay at their defaults: the
-        callback enforces each call's limit."""
-        cfg = self.config
-        clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
-        deadline = _Deadline(self.n_w, self._lbg.size, self.n_params + self.field_shape[0] * self.field_shape[1], clock)
-        opts = {
-            "print_time": False,
-            "error_on_fail": False,
-            # the parameters' multipliers are never read; computing them (through the field's 74k
-            # coefficients) cost about 1.2 ms at the end of every solve
-            "calc_lam_p": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": cfg.max_iter,
-            "iteration_callback": deadline,
-            "ipopt.tol": cfg.tol,
-            "ipopt.constr_viol_tol": cfg.constr_viol_tol,
-            "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
-            "ipopt.compl_inf_tol": cfg.compl_inf_tol,
-            "ipopt.acceptable_iter": cfg.acceptable_iter,
-            "ipopt.acceptable_tol": cfg.acceptable_tol,
-            "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
-            "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
-            "ipopt.hessian_approximation": cfg.hessian,
-            "ipopt.mu_strategy": cfg.mu_strategy,
-            "ipopt.mu_init": cfg.mu_init,
-            "ipopt.bound_push": cfg.bound_push,
-            "ipopt.bound_frac": cfg.bound_push,
-            "ipopt.nlp_scaling_method": cfg.scaling,
-            "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
-            "grad_f": self._custom["grad_f"],
-            "jac_g": self._custom["jac_g"],
-            **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
-        }
-        if cfg.hessian == "exact":
-            opts["hess_lag"] = self._custom["hess_lag"]
-        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w, deadline)
-
-    def _ctrl_np(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
-        """Control points (N, 2) of spline variables ``x`` (numpy; :meth:`_control_points` in numbers)."""
-        a, b, d = float(x[0]), float(x[1]), float(x[2])
-        sx, sy, sth, sk, gx, gy, gth = (float(v) for v in ps[:7])
-        ch, sh = math.cos(sth), math.sin(sth)
-        c = start_offset_for_curvature(sk, a, self.knots, self.config.degree)
-        out = np.empty((self.n_ctrl, 2))
-        out[0] = sx, sy
-        out[1] = sx + a * ch, sy + a * sh
-        out[2] = sx + b * ch - c * sh, sy + b * sh + c * ch
-        out[3:-2] = np.reshape(x[3:self.n_variables], (-1, 2))
-        out[-2] = gx - d * math.cos(gth), gy - d * math.sin(gth)
-        out[-1] = gx, gy
-        return out
-
-    def _lifted(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
-        """The lifted sample variables (vec(zd), vec(zk)) that belong to spline variables ``x``."""
-        ctrl = self._ctrl_np(x, ps)
-        l0 = ps[7]
-        b0, b1, k1, k2 = self._lift_np
-        zd = np.vstack([(b0 @ ctrl).T, (b1 @ ctrl).T / l0])
-        if not self.config.lift_curvature:
-            return zd.ravel(order="F")
-        zk = np.vstack([(k1 @ ctrl).T / l0, (k2 @ ctrl).T / l0])
-        return np.concatenate([zd.ravel(order="F"), zk.ravel(order="F")])
 
     # ------------------------------------------------------------------ per call
     def field(self, grid: OccupancyGrid, region: tuple[float, float, float, float]) -> SplineField:
@@ -871,86 +465,5 @@ class Refiner:
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         return np.stack([s[1:-1], s[-1] - s[1:-1]])
 
-    def verify_grow(self, spacing: float) -> float:
-        """How much [m] the verification grows each footprint when poses are ``spacing`` [m] of arc apart.
 
-        Between two poses the footprint sweeps area outside both rectangles only at the rear corner on
-        the outside of the turn, which moves outward at ``kappa * rear`` per metre (the front corners move
-        inward, and the front and rear edges sweep inside the next and the previous rectangle): so at
-        ``|kappa| <= kappa_max`` the sweep lies within the two rectangles grown by
-        ``kappa_max * rear * spacing``. Adding 2 mm covers the exact checker's own allowance on swept
-        hulls (``eval.feasibility``) and :data:`~nnwarmstart.collision.CONTACT_TOLERANCE` (touching
-        collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
-        return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
-
-    def _certified_clear(self, poses: np.ndarray, cover: SplineField, grow: float) -> np.ndarray:
-        """Boolean (K,): poses whose footprint rectangle grown by ``grow`` [m] is certainly clear of every
-        occupied cell and inside the map, by a signed distance array alone: ``cover.coeffs`` holds, at each
-        node, a lower bound on the distance from that node's cell centre to the nearest occupied square or
-        the outside of the map (the SQP's field: its coefficients are SDF values, of the grid or of a pooled
-        region whose obstacles contain the grid's, and minus the distance outside it). The rectangle lies
-        in ``_VERIFY_DISCS`` discs along the car, and a disc whose centre lies in a node's cell with value
-        ``d`` keeps at least ``d - half diagonal - SQUARE_SLACK`` from every obstacle square (the SDF is
-        1-Lipschitz; the slack because a node's value is the distance to the square of the occupied cell with
-        the nearest *centre*, which can exceed the distance to the nearest square by up to (sqrt 2 - 1) / 2
-        cells, as for offsets (0, 7) and (5, 5)), so a certified pose is one the exact test clears too: this
-        only skips work."""
-        veh, n = self.vehicle, _VERIFY_DISCS
-        length = veh.front + veh.rear + 2.0 * grow
-        half = length / (2 * n)
-        body = np.column_stack([-veh.rear - grow + half * (2 * np.arange(n) + 1), np.zeros(n)])  # on the axis
-        radius = math.hypot(half, veh.width / 2.0 + grow)
-        r = cover.resolution
-        ct, st = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        j = np.floor((poses[:, 0:1] + ct * body[:, 0] - cover.origin[0]) / r).astype(np.int64)     # (K, n)
-        i = np.floor((poses[:, 1:2] + st * body[:, 0] - cover.origin[1]) / r).astype(np.int64)
-        h, w = cover.coeffs.shape
-        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
-        return np.all(inside & (d - r * (math.sqrt(0.5) + SQUARE_SLACK) > radius + 1e-9), axis=1)
-
-    def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
-                cover: SplineField | None = None) -> tuple[float, float | None, float]:
-        """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
-        pose or None, largest excess of ``|kappa|`` over ``kappa_max`` [1/m], infinite where the direction of
-        travel flips between dense samples). Footprint rectangles at poses
-        at most ``verify_spacing`` of arc length apart (start and goal included) against the grid's own
-        cells (:func:`nnwarmstart.collision.polygons_overlap`, off-map counts as collision), curvature at
-        the dense parameters. ``cover``: the SQP's field (:meth:`_near_field`); poses its distances clear
-        (:meth:`_certified_clear`) skip the exact test, which gives the same verdicts in less time."""
-        xy, d1, d2 = np.split(self._dense_stack @ ctrl, 3)
-        kappa = curvature(d1, d2)
-        curv = float(max(0.0, np.abs(kappa).max() - self.vehicle.kappa_max))
-        disp = np.diff(xy, axis=0)
-        # the direction of travel flips (a cusp: unbounded curvature), as the exact checker tests it
-        dx, dy, ux, uy = disp[:, 0], disp[:, 1], d1[:, 0], d1[:, 1]
-        if (np.any(dx * ux[:-1] + dy * uy[:-1] <= 0) or np.any(dx * ux[1:] + dy * uy[1:] <= 0)
-                or np.any(ux[:-1] * ux[1:] + uy[:-1] * uy[1:] <= 0)):
-            curv = math.inf
-        chord = np.hypot(*disp.T)
-        step = self.config.verify_spacing
-        if chord.max() > 0.5 * step:
-            xy, d1 = self._fine_np[0] @ ctrl, self._fine_np[1] @ ctrl
-            chord = np.hypot(*np.diff(xy, axis=0).T)
-            if chord.max() > 0.5 * step:
-                smp = BSplinePath(ctrl, self.config.degree, self.knots).sample_dense(0.5 * step)
-                xy, d1 = smp.xy, np.column_stack([np.cos(smp.heading), np.sin(smp.heading)])
-                chord = np.hypot(*np.diff(xy, axis=0).T)
-        s = np.concatenate([[0.0], np.cumsum(chord)])
-        # targets h apart: the first sample at or after each target is at most h + max(chord) <= step
-        # after the previous one (the indices come sorted: repeats are neighbours)
-        h = step - chord.max()
-        keep = np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], h)), [s.size - 1]])
-        keep = keep[np.concatenate([[True], keep[1:] != keep[:-1]])]
-        keep = keep[keep < s.size]
-        poses = np.column_stack([xy[keep], np.arctan2(d1[keep, 1], d1[keep, 0])])
-        grow = self.verify_grow(step)
-        hit = np.zeros(poses.shape[0], dtype=bool)
-        todo = np.arange(poses.shape[0]) if cover is None else np.flatnonzero(~self._certified_clear(poses, cover, grow))
-        if todo.size:
-            hit[todo] = polygons_overlap(grid, grown_corners(self.vehicle, poses[todo], grow), outside=True)
-        if not hit.any():
-            return 0.0, None, curv
-        sk = s[keep]
-        width = np.diff(np.concatenate([[sk[0]], 0.5 * (sk[1:] + sk[:-1]), [sk[-1]]]))
-        return float(max(np.sum(width[hit]), 1e-9)), float(sk[np.argmax(hit)]), curv
+__all__ = ["REFINE_STATUSES", "CompilerWarning", "RefineResult", "Refiner"]

@@ -241,7 +241,7 @@ def test_distance_field_pretest_keeps_the_exact_verdicts(refiner, frame, resolut
 
 
 def test_no_compiler_falls_back_to_interpreted_functions(monkeypatch):
-    import optimizer.refine as refine_module
+    import optimizer.build as refine_module
     from nnwarmstart.errors import CompileError
 
     def no_compiler(functions, name, **kwargs):
