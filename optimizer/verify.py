@@ -6,8 +6,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.interpolate import BSpline
 
-from nnwarmstart.bspline import BSplinePath, curvature
+from nnwarmstart.bspline import curvature
 from nnwarmstart.grid import SQUARE_SLACK, OccupancyGrid
 from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
@@ -57,6 +58,27 @@ class _Verify:
         d = cover.coeffs[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
         return np.all(inside & (d - r * (math.sqrt(0.5) + SQUARE_SLACK) > radius + 1e-9), axis=1)
 
+    def _arc_samples(self, ctrl: np.ndarray, xy: np.ndarray, chord: np.ndarray,
+                     spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, first derivatives and chords of samples at most ``spacing`` [m] apart, from the fine
+        uniform samples ``xy`` and their ``chord`` s: parameters placed evenly in arc length (the fine
+        samples' chords inverted), then every interval still too long halved until none is. A path whose
+        speed varies by orders of magnitude (an iterate near a cusp) costs a few hundred samples more,
+        where uniform parameters would need tens of thousands."""
+        t_fine = np.linspace(0.0, 1.0, xy.shape[0])
+        s = np.concatenate([[0.0], np.cumsum(chord)])
+        n = int(math.ceil(s[-1] / (0.8 * spacing))) + 1
+        t = np.unique(np.interp(np.linspace(0.0, s[-1], n), s, t_fine))
+        spline = BSpline(self.knots, ctrl, self.config.degree)
+        for _ in range(40):
+            xy = spline(t)
+            chord = np.hypot(*np.diff(xy, axis=0).T)
+            long = np.flatnonzero(chord > spacing)
+            if long.size == 0:
+                break
+            t = np.sort(np.concatenate([t, 0.5 * (t[long] + t[long + 1])]))
+        return xy, spline.derivative()(t), chord
+
     def _verify(self, ctrl: np.ndarray, grid: OccupancyGrid,
                 cover: SplineField | None = None) -> tuple[float, float | None, float]:
         """Exact verification on ``grid``: (arc length [m] in collision, arc length of the first colliding
@@ -81,9 +103,7 @@ class _Verify:
             xy, d1 = self._fine_np[0] @ ctrl, self._fine_np[1] @ ctrl
             chord = np.hypot(*np.diff(xy, axis=0).T)
             if chord.max() > 0.5 * step:
-                smp = BSplinePath(ctrl, self.config.degree, self.knots).sample_dense(0.5 * step)
-                xy, d1 = smp.xy, np.column_stack([np.cos(smp.heading), np.sin(smp.heading)])
-                chord = np.hypot(*np.diff(xy, axis=0).T)
+                xy, d1, chord = self._arc_samples(ctrl, xy, chord, 0.5 * step)
         s = np.concatenate([[0.0], np.cumsum(chord)])
         # targets h apart: the first sample at or after each target is at most h + max(chord) <= step
         # after the previous one (the indices come sorted: repeats are neighbours)
