@@ -9,6 +9,7 @@ under that window (:func:`user_cells`), a crop that keeps a large map from being
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -46,19 +47,26 @@ class Outcome:
     time_ms: float
     iterations: int = 0
     seed: BSplinePath | None = None
+    cpu_ms: float = math.nan
+    seed_source: str | None = None
+    search_status: str | None = None
 
 
 Method = Callable[[Scenario, int], Outcome]
 
 
 def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: Vehicle | None = None,
-                  refiner_config: Any = None) -> dict[str, Method]:
-    """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared."""
+                  refiner_config: Any = None, planner: dict[str, Any] | None = None) -> dict[str, Method]:
+    """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared.
+    ``planner``: ``{"options": {...}}`` (``PlannerOptions`` fields, e.g. ``budget_ms``, ``schedule``) and
+    ``{"seeds": "network" | "naive" | "shuffled"}`` (:func:`nnwarmstart.planning.seeds.seed_network`) for the
+    planner behind the learned methods."""
     unknown = [n for n in names if n not in ALL_METHODS]
     if unknown:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
     vehicle = Vehicle() if vehicle is None else vehicle
     methods: dict[str, Method] = {}
+    spec = planner or {}
     planner = refiner = None
     if any(n in ("network", "network-any", "refined", "hypotheses", "planner") for n in names):
         from nnwarmstart.network import PlannerNet
@@ -71,8 +79,12 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             from nnwarmstart.checkpoint import load_model
 
             network = load_model(weights)
+        from nnwarmstart.planning import PlannerOptions
+        from nnwarmstart.planning.seeds import seed_network
+
         refiner = Refiner(vehicle, refiner_config)
-        planner = Planner(vehicle, network, refiner)
+        planner = Planner(vehicle, network, refiner, PlannerOptions(**spec.get("options", {})))
+        planner.network = seed_network(planner.network, spec.get("seeds", "network"))
     if "refined-naive" in names and refiner is None:
         from optimizer import Refiner
 
@@ -160,7 +172,8 @@ def _pipeline_method(planner: Any) -> Method:
             r.path.sample()
         ms = (time.perf_counter() - t0) * 1e3
         # a plan that says failed gives the caller nothing to drive: no path is judged, whatever its best attempt
-        return Outcome(None if r.status == "failed" else r.plan, r.status, ms, r.iterations, r.network_path)
+        return Outcome(None if r.status == "failed" else r.plan, r.status, ms, r.iterations, r.network_path,
+                       r.stage_ms.get("total", math.nan), r.seed_source, r.search_status)
     return run
 
 

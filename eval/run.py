@@ -29,10 +29,11 @@ from nnwarmstart.scenarios.checks import problem_issues
 
 from .feasibility import check_feasible
 from .methods import build_methods
-from .metrics import path_metrics, summarize
+from .metrics import path_metrics, summarize, time_stats
 
 ROW_FIELDS = ("scenario", "category", "method", "status", "feasible", "reason", "time_ms", "iterations",
-              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "source")
+              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "source",
+              "cpu_ms", "seed_source", "search_status")
 #: Status of the rows of a problem that cannot be planned (left out of the accuracy), and of a method
 #: that raised a typed error on a valid problem (counted as not feasible).
 INVALID = "invalid"
@@ -44,7 +45,9 @@ _WORKER: dict[str, Any] = {}
 def judge(scenario: Scenario, index: int, method: str, outcome: Any, vehicle: Vehicle) -> dict[str, Any]:
     """One result row: the exact verdict and the metrics of ``outcome.path`` for ``scenario``."""
     row: dict[str, Any] = {"scenario": index, "category": scenario.category, "method": method,
-                           "status": outcome.status, "time_ms": outcome.time_ms, "iterations": outcome.iterations}
+                           "status": outcome.status, "time_ms": outcome.time_ms, "iterations": outcome.iterations,
+                           "cpu_ms": outcome.cpu_ms, "seed_source": outcome.seed_source,
+                           "search_status": outcome.search_status}
     if outcome.path is None:
         row.update(feasible=False, reason="no path")
         return row
@@ -54,11 +57,11 @@ def judge(scenario: Scenario, index: int, method: str, outcome: Any, vehicle: Ve
     return row
 
 
-def _init_worker(names: tuple[str, ...], weights: str | None, threads: int) -> None:
+def _init_worker(names: tuple[str, ...], weights: str | None, threads: int, planner: dict[str, Any] | None = None) -> None:
     import torch
 
     torch.set_num_threads(threads)
-    _WORKER["methods"] = build_methods(names, weights)
+    _WORKER["methods"] = build_methods(names, weights, planner=planner)
     _WORKER["vehicle"] = Vehicle()
 
 
@@ -92,13 +95,15 @@ def _run_one(job: tuple[int, Scenario | ScenarioSource]) -> list[dict[str, Any]]
 
 
 def evaluate(scenarios: Iterable[Scenario | ScenarioSource], names: Sequence[str], weights: str | None = None,
-             workers: int = 1, progress: bool = True, ray_actors: int | None = None) -> list[dict[str, Any]]:
+             workers: int = 1, progress: bool = True, ray_actors: int | None = None,
+             planner: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Run every method in ``names`` on every scenario (in ``workers`` processes) and judge each plan.
 
     ``scenarios`` may be sources (:data:`~nnwarmstart.scenarios.ScenarioSource`), loaded one at a time
     by the process that plans them; it is consumed lazily. ``ray_actors``: run on that many Ray actors
     instead (needs a session, :func:`nnwarmstart.distributed.ray_session`), each holding its own methods
-    (network, compiled refiner); the rows come back in the same order as in process."""
+    (network, compiled refiner); the rows come back in the same order as in process. ``planner``: how the
+    learned methods' planner is built (:func:`eval.methods.build_methods`)."""
     from tqdm import tqdm
 
     if workers < 1:
@@ -111,17 +116,17 @@ def evaluate(scenarios: Iterable[Scenario | ScenarioSource], names: Sequence[str
     if ray_actors is not None:
         from nnwarmstart.distributed import actor_map
 
-        for got in actor_map(_run_one, list(jobs), ray_actors, _init_worker, (names, weights, 1), chunk=1,
+        for got in actor_map(_run_one, list(jobs), ray_actors, _init_worker, (names, weights, 1, planner), chunk=1,
                              progress=lambda part: bar.update(len(part))):
             rows.extend(got)
     elif workers == 1:
-        _init_worker(names, weights, 2)
+        _init_worker(names, weights, 2, planner)
         for job in jobs:
             rows.extend(_run_one(job))
             bar.update()
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(names, weights, 1)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(names, weights, 1, planner)) as pool:
             for got in pool.imap(_run_one, jobs, chunksize=1 if total is None or total < 64 else 4):
                 rows.extend(got)
                 bar.update()
@@ -154,6 +159,11 @@ def summarize_rows(rows: Iterable[dict[str, Any]], names: Sequence[str]) -> dict
         conts = sorted({r["continuity"] for r in mine if r.get("continuity")})
         block["continuity"] = "/".join(conts) if conts else ""
         block["invalid"] = len(everything) - len(mine)
+        cpu = [float(r["cpu_ms"]) for r in mine if r.get("cpu_ms") is not None and math.isfinite(float(r["cpu_ms"]))]
+        if cpu:  # the planner's own clock (CPU time of its thread): fair under load, unlike the wall times
+            block["cpu_ms"] = {**time_stats(cpu), "max": max(cpu)}
+            block["statuses"] = {st: sum(r["status"] == st for r in mine) for st in sorted({r["status"] for r in mine})}
+            block["false_successes"] = sum(r["status"] in ("refined", "search_only") and not r["feasible"] for r in mine)
         out["methods"][name] = block
     return out
 
@@ -172,6 +182,15 @@ def markdown_table(summary: dict[str, Any]) -> str:
                      f"{_fmt(t['mean'], '.1f')} +- {_fmt(t['std'], '.1f')} | {_fmt(t['median'], '.1f')} | "
                      f"{_fmt(t['p95'], '.1f')} | {_fmt(m['mean_max_kappa'], '.3f')} | {m.get('continuity', '')} | "
                      f"{_fmt(m.get('mean_length'), '.2f')} |")
+    cpu = {name: m for name, m in summary["methods"].items() if "cpu_ms" in m}
+    if cpu:
+        lines += ["", "| method | CPU ms median | p95 | max | statuses | claimed success, checker rejects |",
+                  "|---|---|---|---|---|---|"]
+        for name, m in cpu.items():
+            c = m["cpu_ms"]
+            st = ", ".join(f"{k} {v}" for k, v in m["statuses"].items())
+            lines.append(f"| {name} | {_fmt(c['median'], '.1f')} | {_fmt(c['p95'], '.1f')} | {_fmt(c['max'], '.1f')} | "
+                         f"{st} | {m['false_successes']} |")
     return "\n".join(lines)
 
 

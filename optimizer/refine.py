@@ -68,7 +68,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -267,7 +267,8 @@ class Refiner(_Build, _Verify):
 
     def refine(self, grid: OccupancyGrid, start: Pose, goal: Pose, seed: BSplinePath,
                time_limit_ms: float | None = None,
-               region: tuple[float, float, float, float] | None = None) -> RefineResult:
+               region: tuple[float, float, float, float] | None = None,
+               clock: Callable[[], float] | None = None) -> RefineResult:
         """Refine ``seed`` (from ``start`` to ``goal``) on ``grid``; all four in the same frame.
 
         ``grid`` is the caller's own map at any size and resolution; ``region`` ``(xmin, xmax, ymin,
@@ -282,9 +283,14 @@ class Refiner(_Build, _Verify):
         built, once, per concurrent call), and the compiled problem is shared. Bad input (non-finite poses, a goal behind the start, a seed of the wrong
         size or ends, a non-positive time limit) raises a typed :mod:`nnwarmstart.errors` error; a
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
+        ``clock``: the clock [s] the time limit is measured on instead of ``RefinerConfig.time_limit_clock``
+        (read once at the start and after every solver iteration; a work counter that advances per call
+        makes the limit an iteration budget, so results repeat: ``nnwarmstart.planning.schedule.WorkClock``).
         """
         t_start = time.perf_counter()
-        t_clock = time.thread_time() if self.config.time_limit_clock == "cpu" else t_start
+        if clock is None:
+            clock = time.thread_time if self.config.time_limit_clock == "cpu" else time.perf_counter
+        t_clock = clock()
         grid, start, goal, seed = self._check(grid, start, goal, seed)
         cfg = self.config
         if time_limit_ms is None:
@@ -319,7 +325,6 @@ class Refiner(_Build, _Verify):
         first = None
         # the SQP; after a failure or a failed verification, the denser SQP from its last point (or the
         # seed); a time limit ends the call
-        clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
         # the SQPs run in this thread: its CPU clock (the process's is slow to read), from the call's start
         deadline = t_clock + limit
         start_x, iterations, solve_ms = x0, 0, 0.0
@@ -348,6 +353,7 @@ class Refiner(_Build, _Verify):
         # this call's own IPOPT instance, from here until the solve returns (released in ``finally``)
         solver = self._checkout()
         solver.deadline.deadline = t_clock + limit
+        solver.deadline.clock = clock
         buf = solver.inputs
         buf["x0"][:nx] = x0
         buf["x0"][nx:] = z0

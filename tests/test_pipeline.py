@@ -1,6 +1,7 @@
 """The planning pipeline behind ``Planner.plan``: every status, the CPU-time budget, hypotheses in score order,
 ``plan_batch`` = ``plan``, and no result but ``failed`` that the independent checker rejects (bundled network)."""
 
+import dataclasses
 import math
 import time
 
@@ -116,11 +117,14 @@ def test_later_hypotheses_in_score_order_and_near_copies_skipped(planner):
     seeds = network_seeds(Hypotheses([(bad, 0.7), (copy, 0.2), (good, 0.1)]), problem)
     assert [s.source for s in seeds] == ["network[0]", "network[1]", "network[2]"]
     assert [s.score for s in seeds] == [0.7, 0.2, 0.1]
-    # 300 ms: the first hypothesis may use its whole cap (40 ms) and leave enough for the third
-    out = planner.pipeline.run(problem, seeds, problem.prepare_ms, budget_ms=300.0)
-    assert out.status == "refined" and out.seed_source == "network[2]"
-    assert [a.source for a in out.attempts] == ["network[0]", "network[2]"]
-    assert out.search_status == "not_run" and out.stage_ms["search"] == 0.0
+    # 300 ms: the first hypothesis may use its whole cap (40 ms) and leave enough for the third; the
+    # anytime schedule without the search takes the same turns (with it, the search's slice comes second)
+    for options in (dataclasses.replace(planner.options, schedule="sequential"),
+                    dataclasses.replace(planner.options, schedule="anytime", search=False)):
+        out = Pipeline(planner.refiner, VEHICLE, options).run(problem, seeds, problem.prepare_ms, budget_ms=300.0)
+        assert out.status == "refined" and out.seed_source == "network[2]", options.schedule
+        assert [a.source for a in out.attempts] == ["network[0]", "network[2]"]
+        assert out.search_status in ("not_run", "disabled") and out.stage_ms["search"] == 0.0
     # a network without hypotheses gives its one path, score NaN
     one = network_seeds(type("One", (), {"plan_local": lambda self, g, p, k: good})(), problem)
     assert len(one) == 1 and one[0].source == "network[0]" and math.isnan(one[0].score)
@@ -165,7 +169,10 @@ def test_walled_off_goal_fails_within_the_budget(planner, door):
     assert ms <= r.budget_ms + BUDGET_SLACK_MS, ms
     assert r.stage_ms["total"] <= r.budget_ms + BUDGET_SLACK_MS
     assert r.search_status == ("no_path" if door == 0.0 else "time_limit")
-    assert isinstance(r.path, BSplinePath) and r.refined_path is r.path and r.seed_source == "network[0]"
+    # the path is the least violating attempt's (the anytime schedule gives every hypothesis a turn)
+    best = min(r.attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
+    assert isinstance(r.path, BSplinePath) and r.refined_path is r.path and r.path is best.path
+    assert r.seed_source == best.source and r.attempts[0].source == "network[0]"
     assert any(line.startswith("network[0]: refinement") for line in r.reasons)
     assert r.reasons[-1].startswith("search: ")
     checked = planner.plan(grid, start, goal, check=True)

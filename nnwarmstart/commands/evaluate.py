@@ -15,6 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     from eval.methods import ALL_METHODS, DEFAULT_METHODS
 
     from ..distributed import add_ray_arguments
+    from ..planning.schedule import BUDGET_CLOCKS, SCHEDULES
+    from ..planning.seeds import SEED_KINDS
     from ..scenarios.storage import SPLITS
 
     p = sub.add_parser(
@@ -48,6 +50,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help=f"a smoke run of under a minute: the first {QUICK_N} test scenarios, default methods")
     p.add_argument("--examples", type=int, default=6, help="scenarios drawn in examples.png (default 6)")
+    p.add_argument("--budget-ms", type=float, default=None,
+                   help="the planner's budget per plan [ms] (default PlannerOptions.budget_ms, 100)")
+    p.add_argument("--schedule", choices=list(SCHEDULES), default=None,
+                   help="how the planner shares its budget: anytime (default: every hypothesis a slice, the search "
+                        "interleaved) or sequential (hypotheses to their cap, then the search)")
+    p.add_argument("--budget-clock", choices=list(BUDGET_CLOCKS), default=None,
+                   help="what the budget counts: cpu (default: CPU time of the planning thread) or work (solver "
+                        "iterations and search expansions: results repeat exactly on any machine)")
+    p.add_argument("--seeds", choices=list(SEED_KINDS), default="network",
+                   help="where the planner's seeds come from: network (default), naive (the phi = 0 tree alone: "
+                        "the pipeline without the network's help) or shuffled (the network's hypotheses in random "
+                        "order)")
     add_ray_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -87,6 +101,18 @@ def load_scenarios(args: argparse.Namespace) -> list:
     return [GeneratedScenario(seed, k, frame, resolution, cats) for k in range(min(n or size, size))]
 
 
+def planner_spec(args: argparse.Namespace) -> dict:
+    """The planner behind the learned methods, from ``--budget-ms``, ``--schedule``, ``--budget-clock`` and
+    ``--seeds`` (checked here, so a bad value fails before any worker starts)."""
+    from ..planning import PlannerOptions
+
+    options = {k: v for k, v in (("budget_ms", getattr(args, "budget_ms", None)),
+                                 ("schedule", getattr(args, "schedule", None)),
+                                 ("budget_clock", getattr(args, "budget_clock", None))) if v is not None}
+    PlannerOptions(**options)
+    return {"options": options, "seeds": getattr(args, "seeds", "network")}
+
+
 def run(args: argparse.Namespace) -> int:
     from eval.methods import ALL_METHODS, build_methods
     from eval.report import accuracy_vs_time, example_sheet, time_histograms
@@ -102,20 +128,21 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
     scenarios = load_scenarios(args)
+    planner = planner_spec(args)
     t0 = time.perf_counter()
     if args.ray:
         from ..distributed import ray_session
 
         with ray_session(args.ray, args.ray_cpus) as cpus:
-            rows = evaluate(scenarios, names, weights, progress=not args.quiet, ray_actors=cpus)
+            rows = evaluate(scenarios, names, weights, progress=not args.quiet, ray_actors=cpus, planner=planner)
     else:
-        rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
+        rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet, planner=planner)
     summary = summarize_rows(rows, names)
     meta = {"split": None if args.scenarios or args.data else args.split, "n": len(scenarios), "methods": list(names),
             "frame": "own" if args.scenarios else args.frame,
             "resolution": args.resolution if args.frame == "world" else None,
             "invalid": len(summary["invalid"]),
-            "workers": args.workers, "ray": args.ray, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
+            "workers": args.workers, "ray": args.ray, "planner": planner, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0}
     out = write_results(args.out, rows, summary, meta)
     accuracy_vs_time(summary, out / "accuracy_vs_time.png")
     time_histograms(rows, names, out / "time_histograms.png")
@@ -127,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         chosen = list(picks.values())[: args.examples]
         loaded = {k: scenarios[k] if hasattr(scenarios[k], "grid") else scenarios[k].load() for k in chosen}
         drawn = [n for n in ("network", "planner", "refined", "bitstar-dubins", "refined-naive") if n in names][:3]
-        methods = build_methods(tuple(drawn), weights) if drawn else {}
+        methods = build_methods(tuple(drawn), weights, planner=planner) if drawn else {}
         vehicle = Vehicle()
         plans = []
         for k in chosen:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import InputError, check_finite_scalar
+from .schedule import BUDGET_CLOCKS, SCHEDULES
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,14 @@ class PlannerOptions:
         ``hypotheses``). The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
+    The schedule (:mod:`nnwarmstart.planning.schedule`)
+        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, taking turns with
+        slices of ``search_slice_ms`` of the search, a second slice at once for one whose footprint
+        ends in collision over at most ``promising_m`` [m] of arc, then the failed refinements go on from
+        their iterates) or ``"sequential"`` (hypotheses to ``refine_ms`` each within ``1 - search_share`` of
+        the budget, then the search; ``search_share`` applies to it alone); ``budget_clock``: ``"cpu"``
+        (the calling thread's CPU time) or ``"work"`` (deterministic: ``work_ms_per_iteration`` per
+        solver iteration, ``work_ms_per_expansion`` per search expansion, so plans repeat exactly).
     """
 
     min_goal_distance: float = 2.0
@@ -50,13 +59,25 @@ class PlannerOptions:
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
     search: bool = True
+    schedule: str = "anytime"
+    slice_ms: float = 25.0
+    search_slice_ms: float = 20.0
+    promising_m: float = 0.3
+    budget_clock: str = "cpu"
+    work_ms_per_iteration: float = 3.0
+    work_ms_per_expansion: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("budget_ms", "refine_ms", "stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance"):
+        positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
+                    "work_ms_per_expansion")
+        for name in ("stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance", "promising_m") + positive:
             v = check_finite_scalar(getattr(self, name), f"PlannerOptions.{name}")
-            if v < 0 or (v == 0 and name in ("budget_ms", "refine_ms")):
-                raise InputError(f"PlannerOptions.{name} must be {'positive' if name in ('budget_ms', 'refine_ms') else '>= 0'}, got {v}")
+            if v < 0 or (v == 0 and name in positive):
+                raise InputError(f"PlannerOptions.{name} must be {'positive' if name in positive else '>= 0'}, got {v}")
             object.__setattr__(self, name, v)
+        for name, allowed in (("schedule", SCHEDULES), ("budget_clock", BUDGET_CLOCKS)):
+            if getattr(self, name) not in allowed:
+                raise InputError(f"PlannerOptions.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         share = check_finite_scalar(self.search_share, "PlannerOptions.search_share")
         if not 0.0 <= share < 1.0:
             raise InputError(f"PlannerOptions.search_share must lie in [0, 1), got {share}")

@@ -43,10 +43,11 @@ import numpy as np
 
 from ..bspline import BSplinePath
 from ..footprint import Vehicle
-from ..search import SearchConfig, SearchResult
+from ..search import SearchConfig, SearchResult, SearchSession
 from .options import PlannerOptions
 from .problem import Problem
-from .seeds import Seed, fit_search_seed, search_path_reasons, search_stage
+from .schedule import Budget, anytime, sequential
+from .seeds import Seed, fit_search_seed, search_path_reasons, search_session
 
 if TYPE_CHECKING:
     from optimizer import RefineResult, Refiner
@@ -133,89 +134,140 @@ class Pipeline:
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None) -> Outcome:
-        """Refine ``seeds`` in order, then the search seed, within ``budget_ms`` (default
-        ``PlannerOptions.budget_ms``) of CPU time of which ``spent_ms`` is already gone (input checks,
-        network); ``time_limit_ms`` caps each refinement (default ``PlannerOptions.refine_ms``)."""
+        """Refine ``seeds`` and run the search on ``PlannerOptions.schedule`` within ``budget_ms`` (default
+        ``PlannerOptions.budget_ms``) on ``PlannerOptions.budget_clock``, of which ``spent_ms`` of CPU time
+        is already gone (input checks, network); ``time_limit_ms`` caps each refinement of the
+        ``sequential`` schedule (default ``PlannerOptions.refine_ms``) and every slice of the ``anytime``
+        one."""
         opt = self.options
-        budget = opt.budget_ms if budget_ms is None else float(budget_ms)
+        budget = Budget(opt.budget_ms if budget_ms is None else float(budget_ms), spent_ms, opt.budget_clock,
+                        opt.work_ms_per_iteration, opt.work_ms_per_expansion)
         cap = opt.refine_ms if time_limit_ms is None else float(time_limit_ms)
-        least = min(opt.min_refine_ms, cap)  # a smaller cap, asked for, is a smaller minimum too
-        t0, w0 = time.thread_time(), time.perf_counter()
+        run = Run(self, problem, budget, cap, time_limit_ms is not None)
+        return (sequential if opt.schedule == "sequential" else anytime)(run, seeds)
 
-        def elapsed() -> float:
-            return spent_ms + (time.thread_time() - t0) * 1e3
+    def _refine(self, problem: Problem, seed: Seed, limit_ms: float, budget: Budget) -> Attempt:
+        """Refine one seed on the problem's crop with a time limit [ms] on the budget's clock."""
+        t = time.thread_time()
+        r: RefineResult = self.refiner.refine(problem.crop, problem.start, problem.goal, seed.path,
+                                              time_limit_ms=limit_ms, clock=budget.refine_clock)
+        return Attempt(seed.source, r.status, int(r.iterations), (time.thread_time() - t) * 1e3, float(limit_ms),
+                       float(r.clearance_violation), float(r.curvature_violation), bool(r.verified), r.path)
 
-        stage = {"refine_network": 0.0, "search": 0.0, "refine_search": 0.0}
-        attempts: list[Attempt] = []
-        tried: list[np.ndarray] = []
-        hyp_end = (1.0 - opt.search_share) * budget if opt.search else budget
-        for seed in seeds:
-            limit = min(cap, hyp_end - elapsed() - opt.stop_margin_ms)
-            if limit < least:
-                break
-            cp = seed.path.control_points
-            if any(c.shape == cp.shape and np.max(np.abs(c - cp)) <= opt.distinct_m for c in tried):
-                continue
-            tried.append(cp)
-            a = self._refine(problem, seed, limit)
-            attempts.append(a)
-            stage["refine_network"] += a.cpu_ms
-            if a.solved:
-                return self._outcome(w0, "refined", a.path, None, False, a.source, attempts, "not_run", (), stage, elapsed())
+
+
+class Run:
+    """One call of :meth:`Pipeline.run`: the problem, its budget and what the stages have done so far
+    (attempts, stage times, the search), with the steps a schedule (:mod:`.schedule`) combines."""
+
+    def __init__(self, pipeline: Pipeline, problem: Problem, budget: Budget, cap_ms: float, capped: bool) -> None:
+        self.pipeline, self.problem, self.budget, self.cap = pipeline, problem, budget, float(cap_ms)
+        self.capped = capped  # the caller gave a time limit per refinement: no refinement runs longer
+        self.options = pipeline.options
+        self.least = min(self.options.min_refine_ms, self.cap)  # a smaller cap, asked for, is a smaller minimum
+        self.margin = self.options.stop_margin_ms
+        self.w0 = time.perf_counter()
+        self.stage = {"refine_network": 0.0, "search": 0.0, "refine_search": 0.0}
+        self.attempts: list[Attempt] = []
+        self.tried: list[np.ndarray] = []
+        self.session: SearchSession | None = None
+        self.search_status, self.search_reason = "not_run", "no budget left for the search"
+        if not self.options.search:
+            self.search_status, self.search_reason = "disabled", "the search stage is off (PlannerOptions.search=False)"
+        self.found: SearchResult | None = None
+
+    # ------------------------------------------------------------------ steps
+    def room(self, end_ms: float | None = None) -> float:
+        """The longest refinement limit [ms] that still ends by ``end_ms`` (default the budget's end)."""
+        end = self.budget.budget_ms if end_ms is None else end_ms
+        return end - self.budget.elapsed() - self.margin
+
+    def is_new(self, seed: Seed) -> bool:
+        """Whether ``seed`` is not within ``distinct_m`` of a seed already refined (and remember it)."""
+        cp = seed.path.control_points
+        if any(c.shape == cp.shape and np.max(np.abs(c - cp)) <= self.options.distinct_m for c in self.tried):
+            return False
+        self.tried.append(cp)
+        return True
+
+    def refine(self, seed: Seed, limit_ms: float) -> Attempt:
+        """Refine ``seed`` with ``limit_ms``; the attempt is recorded and its time booked to its stage."""
+        a = self.pipeline._refine(self.problem, seed, limit_ms, self.budget)
+        self.attempts.append(a)
+        self.stage["refine_search" if seed.source == "search" else "refine_network"] += a.cpu_ms
+        return a
+
+    @property
+    def search_open(self) -> bool:
+        """The search may still be advanced: enabled, not blocked, not finished."""
+        if not self.options.search or self.found is not None:
+            return False
+        return self.search_status in ("not_run", "time_limit") and (self.session is None or self.session.result is None)
+
+    def search(self, slice_ms: float) -> bool:
+        """Advance the search by ``slice_ms`` (started on first use); True once it is finished (found,
+        proven impossible, exhausted, blocked or rejected)."""
         ts = time.thread_time()
-        search_budget = budget - elapsed() - 1.0
-        found: SearchResult | None = None
-        search_status, search_reason = "not_run", "no budget left for the search"
-        if not opt.search:
-            search_status, search_reason = "disabled", "the search stage is off (PlannerOptions.search=False)"
-        elif search_budget > 0:
-            result, why = search_stage(problem, self.vehicle, search_budget, self.search_config)
-            if result is None:
-                search_status, search_reason = "blocked", why
+        try:
+            if self.session is None:
+                cfg = self.pipeline.search_config
+                self.session, why = search_session(self.problem, self.pipeline.vehicle, cfg, self.budget.search_clock)
+                if self.session is None:
+                    self.search_status, self.search_reason = "blocked", why
+                    return True
+            result = self.session.advance(max(slice_ms, 1e-3))
+        finally:
+            self.stage["search"] += (time.thread_time() - ts) * 1e3
+        if result is None:
+            self.search_status = "time_limit"
+            self.search_reason = f"out of budget after {self.session.expansions} expansions"
+            return False
+        self.search_status = result.status
+        self.search_reason = {"no_path": "no path exists: the goal is unreachable even for the disc the footprint "
+                                         "contains",
+                              "exhausted": f"every lattice was exhausted ({result.levels} tried): no proof that no "
+                                           "path exists"}.get(result.status, "")
+        if result.found:
+            problems = search_path_reasons(result.poses, self.problem.start, self.problem.goal, self.pipeline.vehicle)
+            if problems:
+                self.search_status, self.search_reason = "rejected", "; ".join(problems)
             else:
-                search_status = result.status
-                search_reason = {"no_path": "no path exists in the search region (or the lattice was exhausted)",
-                                 "time_limit": f"out of budget after {result.expansions} expansions"}.get(result.status, "")
-                if result.found:
-                    problems = search_path_reasons(result.poses, problem.start, problem.goal, self.vehicle)
-                    if problems:
-                        search_status, search_reason = "rejected", "; ".join(problems)
-                    else:
-                        found = result
-        stage["search"] = (time.thread_time() - ts) * 1e3
-        if found is not None:
-            limit = min(cap, budget - elapsed() - opt.stop_margin_ms)
-            if limit >= least:
-                seed = Seed("search", fit_search_seed(found, problem, self.refiner.config), math.nan)
-                a = self._refine(problem, seed, limit)
-                attempts.append(a)
-                stage["refine_search"] = a.cpu_ms
-                if a.solved:
-                    return self._outcome(w0, "refined", a.path, found.poses, False, "search", attempts, search_status,
-                                         (), stage, elapsed())
-            return self._outcome(w0, "search_only", None, found.poses, found.g1, "search", attempts, search_status, (),
-                                 stage, elapsed())
-        reasons = tuple(_describe(a) for a in attempts) + (f"search: {search_status}: {search_reason}",)
-        if attempts:
-            best = min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
+                self.found = result
+        return True
+
+    # ------------------------------------------------------------------ endings
+    def refined(self, a: Attempt) -> Outcome:
+        poses = self.found.poses if a.source == "search" and self.found is not None else None
+        return self.outcome("refined", a.path, poses, False, a.source)
+
+    def finish_found(self, limit_ms: float) -> Outcome:
+        """The search found a path: its seed refined with ``limit_ms`` (if there is room), else the search
+        path itself (``search_only``)."""
+        found = self.found
+        assert found is not None
+        if limit_ms >= self.least:
+            seed = Seed("search", fit_search_seed(found, self.problem, self.pipeline.refiner.config), math.nan)
+            a = self.refine(seed, limit_ms)
+            if a.solved:
+                return self.refined(a)
+        return self.outcome("search_only", None, found.poses, found.g1, "search")
+
+    def failed(self, seeds: Sequence[Seed]) -> Outcome:
+        """Nothing feasible: the best attempt, with the reasons."""
+        if self.session is not None and self.session.result is None:
+            self.session.stop()
+        reasons = tuple(_describe(a) for a in self.attempts) + (f"search: {self.search_status}: {self.search_reason}",)
+        if self.attempts:
+            best = min(self.attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
             path, source = best.path, best.source
         elif seeds:
             path, source = seeds[0].path, seeds[0].source
         else:
             path, source = None, None
-        return self._outcome(w0, "failed", path, None, False, source, attempts, search_status, reasons, stage, elapsed())
+        return self.outcome("failed", path, None, False, source, reasons)
 
-    def _refine(self, problem: Problem, seed: Seed, limit_ms: float) -> Attempt:
-        """Refine one seed on the problem's crop with a time limit [ms] (the refiner's deadline)."""
-        t = time.thread_time()
-        r: RefineResult = self.refiner.refine(problem.crop, problem.start, problem.goal, seed.path,
-                                              time_limit_ms=limit_ms)
-        return Attempt(seed.source, r.status, int(r.iterations), (time.thread_time() - t) * 1e3, float(limit_ms),
-                       float(r.clearance_violation), float(r.curvature_violation), bool(r.verified), r.path)
-
-    @staticmethod
-    def _outcome(w0: float, status: str, path: BSplinePath | None, poses: np.ndarray | None, g1: bool, source: str | None,
-                 attempts: list[Attempt], search_status: str, reasons: tuple[str, ...], stage: dict[str, float],
-                 cpu_ms: float) -> Outcome:
-        return Outcome(status, path, poses, bool(g1), source, tuple(attempts), search_status, reasons, dict(stage),
-                       float(cpu_ms), (time.perf_counter() - w0) * 1e3)
+    def outcome(self, status: str, path: BSplinePath | None, poses: np.ndarray | None, g1: bool, source: str | None,
+                reasons: tuple[str, ...] = ()) -> Outcome:
+        cpu = self.budget.cpu_ms()
+        return Outcome(status, path, poses, bool(g1), source, tuple(self.attempts), self.search_status, reasons,
+                       dict(self.stage), float(cpu), (time.perf_counter() - self.w0) * 1e3)

@@ -25,15 +25,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from ..bspline import BSplinePath
+from ..bspline import BSplinePath, n_outputs, tree_path
 from ..errors import InputError, PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, arc_curvature, wrap_angle
-from ..search import SearchConfig, SearchResult, search_path
+from ..search import SearchConfig, SearchResult, SearchSession, search_path
 from .problem import Problem
 
 if TYPE_CHECKING:
@@ -76,12 +76,79 @@ def network_seeds(network: Any, problem: Problem) -> tuple[Seed, ...]:
     return tuple(seeds)
 
 
+#: Where :func:`seed_network` takes the seeds from.
+SEED_KINDS = ("network", "naive", "shuffled")
+
+
+class _SeedSource:
+    """A network stand-in that changes only where the seeds come from; everything else (``depth``,
+    ``vehicle``, ...) is the wrapped network's."""
+
+    def __init__(self, network: Any) -> None:
+        self.network = network
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.network, name)
+
+    def plan_local(self, grid: Any, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
+        return self.plan_hypotheses(grid, goal, kappa0)[0][0]
+
+
+class NaiveSeeds(_SeedSource):
+    """One hypothesis, the naive ``phi = 0`` tree from the origin to the goal (start frame): the pipeline
+    without the network's help (score NaN)."""
+
+    def plan_hypotheses(self, grid: Any, goal: Pose, kappa0: float = 0.0) -> list[tuple[BSplinePath, float]]:
+        depth = int(self.network.depth)
+        return [(tree_path(Pose(0.0, 0.0, 0.0, float(kappa0)), goal, np.zeros(n_outputs(depth)), depth), math.nan)]
+
+
+class ShuffledSeeds(_SeedSource):
+    """The network's hypotheses in a random order, scores and all: a network whose scores carry no
+    information. The order depends only on ``seed`` and the goal (start frame), so it repeats."""
+
+    def __init__(self, network: Any, seed: int = 0) -> None:
+        super().__init__(network)
+        self.seed = int(seed)
+
+    def plan_hypotheses(self, grid: Any, goal: Pose, kappa0: float = 0.0) -> list[tuple[BSplinePath, float]]:
+        make = getattr(self.network, "plan_hypotheses", None)
+        pairs = [(self.network.plan_local(grid, goal, kappa0), math.nan)] if make is None else list(make(grid, goal, kappa0))
+        key = [self.seed, *np.round(np.array([goal.x, goal.y, goal.theta]) * 1e4).astype(np.int64).tolist()]
+        order = np.random.default_rng([abs(k) for k in key]).permutation(len(pairs))
+        return [pairs[i] for i in order]
+
+
+def seed_network(network: Any, kind: str = "network", seed: int = 0) -> Any:
+    """``network`` itself (``"network"``), or a stand-in that gives the naive ``phi = 0`` seed alone
+    (``"naive"``, :class:`NaiveSeeds`) or the network's hypotheses shuffled (``"shuffled"``,
+    :class:`ShuffledSeeds`, ``seed``): set it as ``Planner.network`` to test the pipeline with bad seeds."""
+    if kind not in SEED_KINDS:
+        raise InputError(f"seed kind must be one of {', '.join(SEED_KINDS)}, got {kind!r}")
+    if kind == "naive":
+        return NaiveSeeds(network)
+    if kind == "shuffled":
+        return ShuffledSeeds(network, seed)
+    return network
+
+
 def search_stage(problem: Problem, vehicle: Vehicle, budget_ms: float, config: SearchConfig | None = None
                  ) -> tuple[SearchResult | None, str]:
     """The fallback search on the problem's crop within ``budget_ms`` of CPU time: (its result, "") or
-    (None, why it could not run: an end footprint within ``SearchConfig.margin`` of an obstacle)."""
+    (None, why it could not run: an end footprint that collides or lies within
+    ``nnwarmstart.search.MIN_END_MARGIN`` of an obstacle)."""
     try:
         return search_path(problem.crop, problem.start, problem.goal, vehicle, budget_ms, config), ""
+    except PoseError as exc:
+        return None, str(exc)
+
+
+def search_session(problem: Problem, vehicle: Vehicle, config: SearchConfig | None = None,
+                   clock: Callable[[], float] | None = None) -> tuple[SearchSession | None, str]:
+    """The fallback search on the problem's crop as a :class:`~nnwarmstart.search.SearchSession` that a
+    schedule advances in slices (``clock``: the clock of its slices), or (None, why it cannot run)."""
+    try:
+        return SearchSession(problem.crop, problem.start, problem.goal, vehicle, config, clock), ""
     except PoseError as exc:
         return None, str(exc)
 

@@ -3,10 +3,12 @@
 What it does
     :func:`search_path` finds a forward path for the car's rectangle from ``start`` to ``goal`` on the
     user's grid, in the grid's own frame and resolution, within a CPU-time budget. It returns a
-    :class:`SearchResult` with status ``found``, ``no_path`` or ``time_limit``. ``no_path`` means
-    that within the search region (the crop below) either the 2-D reachability proves the goal
-    unreachable, or the lattice was exhausted at every resolution tried (``refinements``): the
-    latter is not a proof, as hybrid A* is only resolution-complete. A found path is a chain of
+    :class:`SearchResult` with status ``found``, ``no_path``, ``exhausted`` or ``time_limit``.
+    ``no_path`` is a proof: the goal is unreachable on the whole grid given for the disc that the
+    footprint contains around the rear axle (the 2-D reachability below; when it fails only on the
+    search's crop, the search goes on over the whole grid). ``exhausted``: every lattice tried
+    (``refinements``) was exhausted before the budget ran out, which proves nothing, as hybrid A*
+    is only resolution-complete. A found path is a chain of
     circular arcs and straights sampled at most ``output_spacing`` (0.1 m) apart, first row the
     start, last row exactly the goal; its curvature jumps where pieces meet, so it is G1 and
     ``g1`` says so. :func:`optimizer.search_seed.search_seed` turns it into a B-spline seed for
@@ -26,7 +28,16 @@ Search
     is reached by an analytic Dubins shot, tried from every expanded state within ``shot_distance``
     of the goal and from every ``shot_every``-th other: the ``shot_words`` shortest Dubins words for
     each turning radius of ``shot_radii``, skipping loops, checked like primitives. An exhausted
-    lattice is searched again with half the cell and twice the headings (``refinements`` times).
+    lattice is searched again finer while budget remains (``refinements`` times): half the cell,
+    twice the headings, more curvatures, and every second time half the arc length.
+
+Tight ends
+    The start and goal are checked with the exact footprint. Where an end lies closer than ``margin``
+    to an occupied cell, the margin is halved until that end's grown rectangle is free (down to
+    ``MIN_END_MARGIN``, 2 mm), and within ``end_zone`` of the ends (rear axle to rear axle) poses are
+    tested with that smaller margin, and motions sampled at its denser spacing (below), so the whole
+    motion stays free; away from the ends the full margin holds. A tight but legal goal is searched,
+    not ``blocked``.
 
 Collision test (exact rectangle, not a disc cover)
     The car's rectangle grown by ``margin`` on every side is tested exactly against the cells
@@ -83,9 +94,10 @@ figures are under load; CPU-time budgets)
 
 from .collision import CellTable, FootprintChecker, check_spacing, inflated_body, motion_factor
 from .heuristics import _Heuristic2D
-from .hybrid_astar import STATUSES, SearchConfig, SearchResult, search_path
+from .hybrid_astar import MIN_END_MARGIN, STATUSES, SearchConfig, SearchResult, SearchSession, search_path
 from .lattice import _pieces_poses, arc_poses
 from .shots import DUBINS_WORDS, _dubins_pieces, dubins_distance, dubins_words
 
-__all__ = ["CellTable", "DUBINS_WORDS", "FootprintChecker", "STATUSES", "SearchConfig", "SearchResult", "arc_poses",
+__all__ = ["CellTable", "DUBINS_WORDS", "FootprintChecker", "MIN_END_MARGIN", "STATUSES", "SearchConfig", "SearchResult",
+           "SearchSession", "arc_poses",
            "check_spacing", "dubins_distance", "dubins_words", "inflated_body", "motion_factor", "search_path"]

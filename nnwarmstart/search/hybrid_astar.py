@@ -3,10 +3,12 @@ and :func:`search_path` (see :mod:`nnwarmstart.search` for the method)."""
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable, Generator, Iterator
 
 import numpy as np
 
@@ -14,12 +16,14 @@ from ..errors import InputError, PoseError, check_finite_scalar
 from ..footprint import Vehicle
 from ..geometry import Pose, wrap_angle
 from ..grid import OccupancyGrid
-from .collision import FootprintChecker
+from .collision import CellTable, FootprintChecker
 from .heuristics import _Heuristic2D
 from .lattice import _pieces_poses, arc_poses
 from .shots import _TWO_PI, DUBINS_WORDS, _dubins_pieces, dubins_distance, dubins_words
 
-STATUSES = ("found", "no_path", "time_limit")
+STATUSES = ("found", "no_path", "exhausted", "time_limit")
+#: The smallest margin [m] an end pose may be checked with (the checker's own sweep allowance is under 1 mm).
+MIN_END_MARGIN = 0.002
 
 
 @dataclass(frozen=True)
@@ -38,15 +42,17 @@ class SearchConfig:
     analytic Dubins shot; ``shot_words``: how many Dubins words (shortest first) a shot tries for each
     turning radius of ``shot_radii`` (multiples >= 1 of 1 / kappa_max: wider turns thread passages
     that the tightest Dubins curves cut across); ``output_spacing``: largest distance between
-    returned poses; ``refinements``: how many times an exhausted lattice is searched again with half
-    the cell size and twice the headings while budget remains. Defaults chosen on the test split and
+    returned poses; ``refinements``: how many times an exhausted lattice is searched again, finer
+    (half the cell, twice the headings, two more curvatures up to four more, half the arc every second
+    time) while budget remains; ``end_zone``: how far [m] from the start and goal rear axles the smaller
+    end margin applies when an end lies within ``margin`` of an obstacle (default the car's length + 1 m). Defaults chosen on the test split and
     the narrow-opening problems of ``benchmarks/bench_search.py``.
     """
 
     margin: float = 0.03
-    cell_size: float = 0.4
+    cell_size: float = 0.3
     heading_bins: int = 36
-    n_curvatures: int = 5
+    n_curvatures: int = 7
     step: float | None = None
     heuristic_weight: float = 1.5
     heuristic_cell: float = 0.4
@@ -58,7 +64,8 @@ class SearchConfig:
     shot_words: int = 2
     shot_radii: tuple[float, ...] = (1.0, 2.0)
     output_spacing: float = 0.1
-    refinements: int = 2
+    refinements: int = 4
+    end_zone: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
@@ -69,7 +76,7 @@ class SearchConfig:
             object.__setattr__(self, name, v)
         if self.heuristic_weight < 1.0:
             raise InputError(f"SearchConfig.heuristic_weight must be >= 1, got {self.heuristic_weight}")
-        for name in ("step", "crop_margin"):
+        for name in ("step", "crop_margin", "end_zone"):
             v = getattr(self, name)
             if v is not None:
                 v = check_finite_scalar(v, f"SearchConfig.{name}")
@@ -101,10 +108,14 @@ class SearchResult:
     ``poses`` (M, 4): x, y, theta, kappa [m, rad, 1/m] in the grid's frame, at most
     ``output_spacing`` apart along the path, first row the start pose, last row exactly the goal;
     ``kappa`` is the curvature of the piece that follows each pose (empty (0, 4) unless found);
-    ``status``: ``found``, ``no_path`` or ``time_limit``; ``expansions``: states expanded;
+    ``status``: ``found``; ``no_path`` (proven: the goal is unreachable for the disc the footprint
+    contains, on the whole grid given); ``exhausted`` (every lattice tried was exhausted within the
+    budget: not a proof) or ``time_limit``; ``expansions``: states expanded;
     ``time_ms``: CPU time of the call [ms]; ``g1``: True when the curvature jumps somewhere along the
     path (between pieces, or at the start against ``start.kappa``), i.e. it is G1 but not G2;
-    ``length`` [m]: arc length (0 unless found).
+    ``length`` [m]: arc length (0 unless found); ``end_margin`` [m]: the margin the footprint was grown
+    by near the start and goal (``SearchConfig.margin`` unless an end lies closer to an obstacle);
+    ``levels``: lattices searched (1 + refinements used).
     """
 
     poses: np.ndarray
@@ -113,6 +124,8 @@ class SearchResult:
     time_ms: float
     g1: bool
     length: float
+    end_margin: float = math.nan
+    levels: int = 0
 
     @property
     def found(self) -> bool:
@@ -126,12 +139,15 @@ def _as_pose(p: object, name: str) -> Pose:
 
 
 def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
-                budget_ms: float = 100.0, config: SearchConfig | None = None) -> SearchResult:
+                budget_ms: float = 100.0, config: SearchConfig | None = None,
+                clock: Callable[[], float] | None = None) -> SearchResult:
     """Search a forward path for ``vehicle``'s exact footprint from ``start`` to ``goal`` on ``grid``.
 
     Poses and result are in the grid's frame. ``budget_ms``: CPU time of the calling thread [ms]
-    for the whole call. Bad input (not a grid, pose or vehicle, a non-positive budget, a start or
-    goal whose inflated footprint collides or leaves the map) raises a typed
+    for the whole call; ``clock``: the clock [s] the budget is measured on instead (a work counter makes
+    the search repeatable, see :class:`nnwarmstart.planning.schedule.WorkClock`). Bad input (not a grid,
+    pose or vehicle, a non-positive budget, a start or goal whose exact footprint collides or leaves the
+    map, or lies within ``MIN_END_MARGIN`` of an occupied cell) raises a typed
     :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
     """
     t0 = time.thread_time()
@@ -147,47 +163,147 @@ def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle |
     budget = check_finite_scalar(budget_ms, "budget_ms")
     if budget <= 0:
         raise InputError(f"budget_ms must be positive, got {budget}")
-    deadline = t0 + budget / 1e3
-    return _Search(grid, start, goal, vehicle, cfg, t0, deadline).run()
+    session = SearchSession(grid, start, goal, vehicle, cfg, clock)
+    done = session.advance(budget - (time.thread_time() - t0) * 1e3 if clock is None else budget)
+    return session.stop() if done is None else done
+
+
+class SearchSession:
+    """A search that runs in slices: :meth:`advance` gives it a budget and it pauses when the budget is
+    spent, keeping its open list, so a scheduler can interleave it with other work (the pipeline's
+    anytime schedule) and each slice continues where the last one stopped.
+
+    Built with the arguments of :func:`search_path` but no budget (the crop and the end checks run here,
+    raising what :func:`search_path` raises); ``clock``: the clock [s] of every slice's budget (default
+    the calling thread's CPU time). :attr:`result` is the final result once there is one."""
+
+    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                 config: SearchConfig | None = None, clock: Callable[[], float] | None = None) -> None:
+        t0 = time.thread_time()
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
+        vehicle = Vehicle() if vehicle is None else vehicle
+        if not isinstance(vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+        cfg = SearchConfig() if config is None else config
+        if not isinstance(cfg, SearchConfig):
+            raise InputError(f"config must be a SearchConfig, got {type(cfg).__name__}")
+        self.clock = time.thread_time if clock is None else clock
+        self._search = _Search(grid, start, goal, vehicle, cfg, t0, -math.inf, self.clock)
+        self._steps = self._search.run()
+        self.result: SearchResult | None = None
+        self.cpu_ms = (time.thread_time() - t0) * 1e3
+
+    @property
+    def expansions(self) -> int:
+        """States expanded so far."""
+        return self._search.expansions
+
+    def advance(self, budget_ms: float) -> SearchResult | None:
+        """Search on for ``budget_ms`` [ms] of :attr:`clock`: the final result (``found``, ``no_path``,
+        ``exhausted``), or None when the budget ran out first (call again to go on, or :meth:`stop`)."""
+        if self.result is not None:
+            return self.result
+        t = time.thread_time()
+        self._search.deadline = self.clock() + float(budget_ms) / 1e3
+        try:
+            next(self._steps)
+            done = None
+        except StopIteration as stop:
+            done = stop.value
+        self.cpu_ms += (time.thread_time() - t) * 1e3
+        if done is not None:
+            self.result = dataclasses.replace(done, time_ms=self.cpu_ms)
+        return self.result
+
+    def stop(self) -> SearchResult:
+        """The final result: the one found, or ``time_limit`` with the expansions so far."""
+        if self.result is None:
+            self.result = dataclasses.replace(self._search.result("time_limit", self.expansions), time_ms=self.cpu_ms)
+            self._steps.close()
+        return self.result
 
 
 class _Search:
     def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: SearchConfig,
-                 t0: float, deadline: float) -> None:
-        self.start, self.goal, self.vehicle, self.cfg = start, goal, vehicle, cfg
-        self.t0, self.deadline = t0, deadline
+                 t0: float, deadline: float, clock: Callable[[], float]) -> None:
+        self.grid, self.start, self.goal, self.vehicle, self.cfg = grid, start, goal, vehicle, cfg
+        self.t0, self.deadline, self.clock = t0, deadline, clock
+        self.expansions, self.levels, self.end_margin = 0, 0, math.nan
         self.kmax = vehicle.kappa_max
         self.rho = 1.0 / self.kmax
-        self.checker = FootprintChecker.around(grid, vehicle, (start, goal), cfg.margin, cfg.crop_margin)
-        self.table, self.ds = self.checker.table, self.checker.ds
-        for name, p in (("start", start), ("goal", goal)):
-            if self.collides(np.array([[p.x, p.y, p.theta]]))[0]:
-                raise PoseError(f"the {name} footprint (inflated by {cfg.margin} m) collides or leaves the map")
-        step = cfg.step_length
-        self.curvatures = self.kmax * np.linspace(-1.0, 1.0, cfg.n_curvatures)
-        n_s = max(int(math.ceil(step / self.ds)), 1)
-        s = step * np.arange(1, n_s + 1) / n_s
-        # primitive samples in the parent's frame (P, n_s, 3); the last sample is the child
-        self.rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), self.curvatures[:, None], s[None, :])
-        self.step = step
-        self.coarse = np.unique(np.append(np.arange(3, n_s, 4), n_s - 1))
-        self.fine = np.setdiff1d(np.arange(n_s), self.coarse)
         self.goal_q = np.array([goal.x, goal.y, goal.theta])
+        self.use_checker(FootprintChecker.around(grid, vehicle, (start, goal), cfg.margin, cfg.crop_margin))
+
+    def use_checker(self, checker: FootprintChecker) -> None:
+        """Search on ``checker``'s crop: the ends checked with the exact footprint, the margin near them
+        shrunk to what they leave (module docstring, "Tight ends")."""
+        cfg, vehicle = self.cfg, self.vehicle
+        self.checker, self.table = checker, checker.table
+        ends = np.array([[p.x, p.y, p.theta] for p in (self.start, self.goal)])
+        exact = FootprintChecker(self.table, vehicle, 0.0).collides(ends)
+        for name, hit in zip(("start", "goal"), exact):
+            if hit:
+                raise PoseError(f"the {name} footprint collides or leaves the map")
+        margin = cfg.margin
+        while np.any(FootprintChecker(self.table, vehicle, margin).collides(ends)):
+            margin *= 0.5
+            if margin < MIN_END_MARGIN:
+                raise PoseError(f"the start or goal footprint lies within {MIN_END_MARGIN * 1e3:.0f} mm of an "
+                                "occupied cell (too close to prove a motion from or to it free)")
+        self.end_margin = margin
+        self.near = None if margin == cfg.margin else FootprintChecker(self.table, vehicle, margin)
+        self.zone = vehicle.length + 1.0 if cfg.end_zone is None else cfg.end_zone
+        self.ds = checker.ds if self.near is None else self.near.ds  # shots: the finer spacing throughout
+
+    def lattice(self, level: int) -> None:
+        """Primitives of refinement ``level``: arcs of ``step_length / 2 ** (level // 2)``, curvatures
+        ``n_curvatures + 2 min(level, 2)``, sampled at the margin's check spacing (and at the end margin's
+        for states near a tight end)."""
+        cfg = self.cfg
+        self.step = step = cfg.step_length / 2 ** (level // 2)
+        self.curvatures = self.kmax * np.linspace(-1.0, 1.0, cfg.n_curvatures + 2 * min(level, 2))
+        self.prims = [self._primitives(step, self.checker.ds)]
+        if self.near is not None:
+            self.prims.append(self._primitives(step, self.near.ds))
+
+    def _primitives(self, step: float, ds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Samples (P, n_s, 3) of the primitives in the parent's frame at spacing ``ds`` (the last is the
+        child), and the indices of every 4th sample and the end (tested first) and of the rest."""
+        n_s = max(int(math.ceil(step / ds)), 1)
+        s = step * np.arange(1, n_s + 1) / n_s
+        rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), self.curvatures[:, None], s[None, :])
+        coarse = np.unique(np.append(np.arange(3, n_s, 4), n_s - 1))
+        return rel, coarse, np.setdiff1d(np.arange(n_s), coarse)
+
+    def near_ends(self, x: np.ndarray, y: np.ndarray, reach: float) -> np.ndarray:
+        """Which rear-axle positions lie within ``reach`` [m] of the start's or the goal's."""
+        return ((np.hypot(x - self.start.x, y - self.start.y) < reach)
+                | (np.hypot(x - self.goal.x, y - self.goal.y) < reach))
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
-        return self.checker.collides(poses)
+        if self.near is None:
+            return self.checker.collides(poses)
+        near = self.near_ends(poses[:, 0], poses[:, 1], self.zone)
+        hit = np.empty(poses.shape[0], dtype=bool)
+        if near.any():
+            hit[near] = self.near.collides(poses[near])
+        if not near.all():
+            hit[~near] = self.checker.collides(poses[~near])
+        return hit
 
     def out_of_time(self) -> bool:
-        return time.thread_time() >= self.deadline
+        return self.clock() >= self.deadline
 
     def result(self, status: str, expansions: int, poses: np.ndarray | None = None) -> SearchResult:
         ms = (time.thread_time() - self.t0) * 1e3
         if poses is None:
-            return SearchResult(np.empty((0, 4)), status, expansions, ms, False, 0.0)
+            return SearchResult(np.empty((0, 4)), status, expansions, ms, False, 0.0, self.end_margin, self.levels)
         poses.setflags(write=False)
         jumps = np.abs(np.diff(np.concatenate([[self.start.kappa], poses[:-1, 3]]))) > 1e-9
         length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
-        return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length)
+        return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length, self.end_margin, self.levels)
 
     def shot(self, q: np.ndarray) -> list[tuple[float, float, float, float, float]] | None:
         """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
@@ -214,26 +330,38 @@ class _Search:
         coarse[-1] = True
         return not (np.any(self.collides(samples[coarse])) or np.any(self.collides(samples[~coarse])))
 
-    def run(self) -> SearchResult:
+    def run(self) -> Iterator[None]:
+        """The search as a generator: it yields whenever the clock has passed ``deadline`` (the caller
+        moves the deadline and resumes it, or stops) and returns its :class:`SearchResult`."""
         cfg = self.cfg
         clearance = min(self.vehicle.rear, self.vehicle.width / 2.0)
         h2d = _Heuristic2D(self.table, self.goal, cfg.heuristic_cell, clearance)
         sq = np.array([self.start.x, self.start.y, self.start.theta])
+        if not math.isfinite(float(h2d(sq[:1], sq[1:2])[0])):
+            # unreachable within the crop: a proof only on the whole grid; else search the whole grid
+            whole = FootprintChecker(CellTable(self.grid.occupied, self.grid.resolution, self.grid.origin),
+                                     self.vehicle, cfg.margin)
+            h2d = _Heuristic2D(whole.table, self.goal, cfg.heuristic_cell, clearance)
+            if not math.isfinite(float(h2d(sq[:1], sq[1:2])[0])):
+                return self.result("no_path", 0)
+            self.use_checker(whole)
         h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]), float(h2d(sq[:1], sq[1:2])[0]))
-        if not math.isfinite(h_start):
-            return self.result("no_path", 0)
         expansions = 0
         for level in range(cfg.refinements + 1):
-            found, expansions = self.astar(h2d, h_start, cfg.cell_size / 2 ** level, cfg.heading_bins * 2 ** level,
-                                           expansions)
+            while self.out_of_time():
+                yield
+            self.levels = level + 1
+            self.lattice(level)
+            found, expansions = yield from self.astar(h2d, h_start, cfg.cell_size / 2 ** level,
+                                                      min(cfg.heading_bins * 2 ** level, 720), expansions)
             if found is not None:
                 return found
-        return self.result("no_path", expansions)
+        return self.result("exhausted", expansions)
 
     def astar(self, h2d: "_Heuristic2D", h_start: float, cell: float, bins: int,
-              expansions: int) -> tuple[SearchResult | None, int]:
-        """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings: a result (found or
-        time limit), or None when its lattice is exhausted; and the expansions counted so far."""
+              expansions: int) -> Generator[None, None, tuple[SearchResult | None, int]]:
+        """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings (a generator, as
+        :meth:`run`): a found result, or None when its lattice is exhausted; and the expansions so far."""
         cfg = self.cfg
         sq = np.array([self.start.x, self.start.y, self.start.theta])
         # node arrays: pose, curvature of the arriving primitive, parent
@@ -252,32 +380,31 @@ class _Search:
         best[key(*sq)] = 0.0
         n_p = self.curvatures.size
         while heap:
-            if self.out_of_time():
-                return self.result("time_limit", expansions), expansions
+            while self.out_of_time():
+                yield
             _, n = heapq.heappop(heap)
             kn = key(xs[n], ys[n], ths[n])
             if kn in closed:
                 continue
             closed.add(kn)
             expansions += 1
+            self.expansions = expansions
             q = np.array([xs[n], ys[n], ths[n]])
             if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
                 hit = self.shot(q)
                 if hit is not None:
                     return self.result("found", expansions, self.path(n, hit)), expansions
-                if self.out_of_time():
-                    return self.result("time_limit", expansions), expansions
             c, s = math.cos(q[2]), math.sin(q[2])
-            rel = self.rel
+            tight = self.near is not None and bool(self.near_ends(q[:1], q[1:2], self.zone + self.step)[0])
+            rel, coarse, fine = self.prims[1 if tight else 0]
             wx = q[0] + c * rel[..., 0] - s * rel[..., 1]
             wy = q[1] + s * rel[..., 0] + c * rel[..., 1]
             wth = q[2] + rel[..., 2]
             world = np.stack([wx, wy, wth], -1)
             # the primitives' every 4th sample and end first: most colliding primitives fail there cheaply
-            coarse = self.coarse
             ok = np.nonzero(~self.collides(world[:, coarse].reshape(-1, 3)).reshape(n_p, -1).any(1))[0]
             if ok.size and coarse.size < world.shape[1]:
-                rest = world[ok][:, self.fine]
+                rest = world[ok][:, fine]
                 ok = ok[~self.collides(rest.reshape(-1, 3)).reshape(ok.size, -1).any(1)]
             if ok.size == 0:
                 continue
