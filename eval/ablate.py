@@ -1,5 +1,5 @@
 """Ablations: what the warm start, the tree depth, the optimizer's sample count, knot insertion, the
-number of hypotheses per inference and each stage of the planning pipeline buy.
+number of hypotheses per inference, each stage of the planning pipeline and its schedule buy.
 
 Each study returns rows (one per setting) with the same columns: success and accuracy (exact
 checker), time and iterations; :func:`write_ablation` writes every table and a plot per study.
@@ -196,6 +196,66 @@ def pipeline_stages(planner: Any, scenarios: Sequence[Scenario], vehicle: Vehicl
     return rows
 
 
+#: The rows of :func:`pipeline_schedules`: (label, ``PlannerOptions`` fields changed, seed source).
+SCHEDULE_ROWS: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("sequential (hypotheses to 40 ms each, then the search)", {"schedule": "sequential"}, "network"),
+    ("anytime (25 ms slices, search slices 40 ms)", {"schedule": "anytime"}, "network"),
+    ("anytime, search slices 20 ms", {"schedule": "anytime", "search_slice_ms": 20.0}, "network"),
+    ("anytime, 15 ms slices, search slices 60 ms", {"schedule": "anytime", "slice_ms": 15.0, "search_slice_ms": 60.0},
+     "network"),
+    ("anytime, 40 ms slices", {"schedule": "anytime", "slice_ms": 40.0}, "network"),
+    ("anytime, a second slice at once when nearly feasible", {"schedule": "anytime", "promising_m": 0.3}, "network"),
+    ("anytime, hypotheses shuffled", {"schedule": "anytime"}, "shuffled"),
+    ("anytime, naive phi = 0 seed only", {"schedule": "anytime"}, "naive"),
+    ("sequential, naive phi = 0 seed only", {"schedule": "sequential"}, "naive"),
+)
+
+
+def pipeline_schedules(planner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle,
+                       progress: Callable[[Any], Any] = iter, budget_ms: float | None = None,
+                       settings: Sequence[tuple[str, dict[str, Any], str]] = SCHEDULE_ROWS) -> list[dict[str, Any]]:
+    """(7) how the budget is spent: ``Planner.plan`` on every scenario for each schedule and seed source of
+    ``settings`` (:data:`SCHEDULE_ROWS`: the sequential schedule beside the anytime one and its slice
+    lengths, and the pipeline with bad seeds: the network's hypotheses shuffled, the naive ``phi = 0``
+    seed alone). Per row: accuracy (exact checker), how the plans ended, results that claim success and
+    fail the checker, the plans' CPU time (median, p95, max) and the largest overrun of the budget [ms],
+    how often the search ended ``no_path`` (a proof; every generated problem has a feasible path) and
+    the share of plans with a found search path whose refinement succeeded."""
+    from nnwarmstart.planning import Pipeline
+    from nnwarmstart.planning.seeds import seed_network
+
+    base_options, base_pipeline, base_network = planner.options, planner.pipeline, planner.network
+    budget = base_options.budget_ms if budget_ms is None else float(budget_ms)
+    rows = []
+    try:
+        for label, changes, kind in settings:
+            options = dataclasses.replace(base_options, **changes)
+            planner.options, planner.network = options, seed_network(base_network, kind)
+            planner.pipeline = Pipeline(planner.refiner, planner.vehicle, options)
+            plans = []
+            for sc in progress(list(scenarios)):
+                r = planner.plan(sc.grid, sc.start, sc.goal, budget_ms=budget)
+                ok = r.status != "failed" and check_feasible(r.plan, sc.grid, vehicle, sc.start, sc.goal).ok
+                plans.append((r, ok))
+            cpu = [r.stage_ms["total"] for r, _ in plans]
+            found = [r for r, _ in plans if r.search_status == "found"]
+            rows.append({"setting": label, "seeds": kind, "n": len(plans),
+                         "accuracy": float(np.mean([ok for _, ok in plans])),
+                         "refined": sum(r.status == "refined" for r, _ in plans),
+                         "search_only": sum(r.status == "search_only" for r, _ in plans),
+                         "failed": sum(r.status == "failed" for r, _ in plans),
+                         "false_successes": sum(r.status != "failed" and not ok for r, ok in plans),
+                         "cpu_ms_median": float(np.median(cpu)), "cpu_ms_p95": float(np.percentile(cpu, 95)),
+                         "cpu_ms_max": float(np.max(cpu)), "max_overrun_ms": float(np.max(cpu) - budget),
+                         "no_path": sum(r.search_status == "no_path" for r, _ in plans),
+                         "search_found": len(found),
+                         "search_refined": (float(np.mean([r.status == "refined" for r in found])) if found
+                                            else float("nan"))})
+    finally:
+        planner.options, planner.pipeline, planner.network = base_options, base_pipeline, base_network
+    return rows
+
+
 def table(rows: Sequence[dict[str, Any]]) -> str:
     """Markdown table of ``rows`` (floats to 3 significant decimals, shares as %)."""
     cols = list(rows[0])
@@ -204,7 +264,7 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
         if isinstance(v, float):
             if v != v:
                 return "-"
-            if k in ("solved", "accuracy", "share") or k.endswith("_accuracy") or k.endswith("_solved"):
+            if k in ("solved", "accuracy", "share", "search_refined") or k.endswith("_accuracy") or k.endswith("_solved"):
                 return f"{100 * v:.1f} %"
             return f"{v:.2f}"
         return str(v)
@@ -221,7 +281,7 @@ def plot_study(rows: Sequence[dict[str, Any]], title: str, path: str | Path) -> 
     plt = use_agg()
     labels = [r["setting"] for r in rows]
     acc_key = "accuracy" if "accuracy" in rows[0] else "network_accuracy"
-    t_key = "time_ms_median" if "time_ms_median" in rows[0] else "inference_ms_median"
+    t_key = next(k for k in ("time_ms_median", "cpu_ms_median", "inference_ms_median") if k in rows[0])
     fig, ax = plt.subplots(figsize=(1.6 * len(rows) + 2, 3.2))
     x = np.arange(len(rows))
     ax.bar(x, [100 * r[acc_key] for r in rows], color="tab:blue", alpha=0.7, label=acc_key)

@@ -196,10 +196,11 @@ def test_plan_batch_gives_the_statuses_of_plan(planner, scenarios):
     here = planner.plan_batch(problems, workers=1, budget_ms=300.0)
     for a, b, c in zip(single, batch, here):
         assert a.status == b.status == c.status and a.search_status == b.search_status == c.search_status
-        if a.status != "failed":  # a failed plan reports its best attempt: which one depends on where
-            # each time-limited refinement stopped (CPU time), not on the worker it ran in
+        if a.status != "failed":  # a failed plan reports its best attempt, and goes on from the least
+            # violating iterates: which ones depends on where each time-limited refinement stopped (CPU
+            # time), not on the worker it ran in
             assert a.seed_source == b.seed_source == c.seed_source
-        assert [x.source for x in a.attempts] == [x.source for x in b.attempts]
+            assert [x.source for x in a.attempts] == [x.source for x in b.attempts]
         assert b.stage_ms["total"] <= 300.0 + BUDGET_SLACK_MS and b.budget_ms == 300.0
     assert {r.status for r in single} >= {"refined", "failed"}
     assert any(r.search_status == "no_path" for r in batch)  # the workers ran the search stage too

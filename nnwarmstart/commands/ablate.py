@@ -34,7 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "refined accuracy (hypotheses refined in score order), inference time of a k-hypothesis network; "
                     "(6) pipeline: Planner.plan on every scenario, grouped by the stage that "
                     "ended the plan (hypothesis 1, a later hypothesis, the search seed, the search path alone, "
-                    "failed): the share of problems each ends, their accuracy and what every stage cost them.")
+                    "failed): the share of problems each ends, their accuracy and what every stage cost them; and "
+                    "(7) the same plans under each budget schedule (sequential, anytime and its slice lengths) and "
+                    "with bad seeds (the network's hypotheses shuffled, the naive phi = 0 seed alone): accuracy, "
+                    "statuses, false successes, CPU time, the largest overrun of the budget, no_path proofs.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results")
     p.add_argument("--studies", default=",".join(STUDIES), help=f"comma-separated subset of {', '.join(STUDIES)}")
     p.add_argument("--n", type=int, default=200, help="scenarios per study (default 200)")
@@ -45,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--k-values", type=_ints, default=[1, 2, 4, 8],
                    help="hypotheses per inference for study 5 (default 1,2,4,8; those above the network's K are skipped)")
     p.add_argument("--budget-ms", type=float, default=None,
-                   help="CPU-time budget per plan for study 6 (default: PlannerOptions.budget_ms)")
+                   help="CPU-time budget per plan for studies 6 and 7 (default: PlannerOptions.budget_ms)")
     p.add_argument("--samples-values", type=_ints, default=[12, 20, 40, 80],
                    help="optimizer sample counts to compare (default 12,20,40,80)")
     p.add_argument("--knots-values", type=_ints, default=[0, 2, 4], help="extra knots to compare (default 0,2,4)")
@@ -87,7 +90,8 @@ def depth_models(args: argparse.Namespace) -> dict[int, object]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from eval.ablate import depth_study, hypotheses_study, pipeline_stages, refiner_variants, warm_start, write_ablation
+    from eval.ablate import (depth_study, hypotheses_study, pipeline_schedules, pipeline_stages, refiner_variants,
+                             warm_start, write_ablation)
     from optimizer import Refiner, RefinerConfig
 
     from ..footprint import Vehicle
@@ -151,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
 
         planner = Planner(vehicle, network, refiner)
         results["(6) pipeline stages"] = pipeline_stages(planner, scenarios, vehicle, progress, args.budget_ms)
+        results["(7) pipeline schedules and bad seeds"] = pipeline_schedules(planner, scenarios, vehicle, progress,
+                                                                             args.budget_ms)
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
                                              "split": None if args.data else args.split,
                                              "data": None if args.data is None else str(args.data),

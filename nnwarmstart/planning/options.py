@@ -55,14 +55,14 @@ class PlannerOptions:
     budget_ms: float = 100.0
     refine_ms: float = 40.0
     search_share: float = 0.4
-    stop_margin_ms: float = 10.0
+    stop_margin_ms: float = 12.0
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
     search: bool = True
     schedule: str = "anytime"
     slice_ms: float = 25.0
-    search_slice_ms: float = 20.0
-    promising_m: float = 0.3
+    search_slice_ms: float = 40.0
+    promising_m: float = 0.0
     budget_clock: str = "cpu"
     work_ms_per_iteration: float = 3.0
     work_ms_per_expansion: float = 1.0

@@ -8,8 +8,9 @@ Two schedules (``PlannerOptions.schedule``)
     ``anytime`` (the default): every seed gets a short turn early and the search runs interleaved:
         1. the hypotheses in score order, ``slice_ms`` each, taking turns with slices of
            ``search_slice_ms`` of the search (:class:`~nnwarmstart.search.SearchSession` keeps its
-           open list between slices, so no slice is wasted); a hypothesis whose slice ends close to
-           feasible (``promising_m``) gets a second slice at once, from its last iterate;
+           open list between slices, so no slice is wasted); with ``promising_m`` > 0 a hypothesis whose
+           slice ends close to feasible gets a second slice at once, from its last iterate (off by default:
+           measured, an iterate restarted as a seed mostly stalls where it stopped);
         2. when the search finds a path, its seed is refined with what is left (``search_only`` if that
            refinement does not succeed);
         3. when the hypotheses have had their turn and the search is finished or stopped, the failed

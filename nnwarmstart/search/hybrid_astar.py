@@ -319,16 +319,14 @@ class _Search:
                 if np.max(lengths[w][[0, 2]]) > math.pi * rho:
                     continue  # a loop: a poor seed, and a wider radius or a later state does better
                 pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
-                if not pieces or self.free_along(_pieces_poses(pieces, self.ds)[1:, :3]):
+                if not pieces:
+                    return pieces
+                # most shots collide: a sparse sampling (8 check spacings) rejects them at an eighth of the cost
+                if np.any(self.collides(_pieces_poses(pieces, 8.0 * self.ds)[1:, :3])):
+                    continue
+                if not np.any(self.collides(_pieces_poses(pieces, self.ds)[1:, :3])):
                     return pieces
         return None
-
-    def free_along(self, samples: np.ndarray, stride: int = 8) -> bool:
-        """Whether every pose of ``samples`` (K, 3) is free; every ``stride``-th first (cheap rejection)."""
-        coarse = np.zeros(samples.shape[0], dtype=bool)
-        coarse[stride - 1::stride] = True
-        coarse[-1] = True
-        return not (np.any(self.collides(samples[coarse])) or np.any(self.collides(samples[~coarse])))
 
     def run(self) -> Iterator[None]:
         """The search as a generator: it yields whenever the clock has passed ``deadline`` (the caller
