@@ -145,11 +145,10 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
         else:
             while pending and not run.is_new(pending[0]):
                 pending.popleft()
+            if pending and min(slice_ms, run.room()) < run.least:
+                pending.clear()  # no room for another refinement: the search gets what is left
             if pending:
-                limit = min(slice_ms, run.room())
-                if limit < run.least:
-                    break
-                a = run.refine(pending.popleft(), limit)
+                a = run.refine(pending.popleft(), min(slice_ms, run.room()))
                 if not a.solved and _promising(a, opt.promising_m) and min(slice_ms, run.room()) >= run.least:
                     a = run.refine(Seed(a.source, a.path, math.nan), min(slice_ms, run.room()))  # nearly there
                 if a.solved:
@@ -157,6 +156,7 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
             elif not run.search_open:
                 break
         search_turn = not search_turn
+
     def rest() -> float:  # the budget's rest, or the caller's limit per refinement
         return min(run.cap, run.room()) if run.capped else run.room()
 

@@ -305,17 +305,20 @@ class _Search:
         length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
         return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length, self.end_margin, self.levels)
 
-    def shot(self, q: np.ndarray) -> list[tuple[float, float, float, float, float]] | None:
+    def shot(self, q: np.ndarray) -> Generator[None, None, list[tuple[float, float, float, float, float]] | None]:
         """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
         of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
-        an end arc of more than half a turn (loops)."""
+        an end arc of more than half a turn (loops). A generator, as :meth:`run`: it pauses before a word
+        when the clock has passed the deadline, so slices change nothing but where the search pauses."""
         for scale in self.cfg.shot_radii:
             rho = scale * self.rho
             lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
             total = lengths.sum(1)
             for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
-                if not np.isfinite(total[w]) or self.out_of_time():
+                if not np.isfinite(total[w]):
                     break
+                while self.out_of_time():
+                    yield
                 if np.max(lengths[w][[0, 2]]) > math.pi * rho:
                     continue  # a loop: a poor seed, and a wider radius or a later state does better
                 pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
@@ -389,7 +392,7 @@ class _Search:
             self.expansions = expansions
             q = np.array([xs[n], ys[n], ths[n]])
             if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
-                hit = self.shot(q)
+                hit = yield from self.shot(q)
                 if hit is not None:
                     return self.result("found", expansions, self.path(n, hit)), expansions
             c, s = math.cos(q[2]), math.sin(q[2])
