@@ -132,7 +132,8 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     what is left; then the failed refinements continued from their iterates (module docstring)."""
     opt, budget = run.options, run.budget
     pending = deque(seeds)
-    slice_ms, search_ms = min(opt.slice_ms, run.cap), min(opt.search_slice_ms, run.cap)
+    # a time limit per refinement given by the caller is every refinement's slice
+    slice_ms, search_ms = (run.cap if run.capped else opt.slice_ms), opt.search_slice_ms
     from .seeds import Seed  # here: options imports this module, and seeds needs options
 
     search_turn = False
