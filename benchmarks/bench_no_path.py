@@ -1,7 +1,7 @@
 """``no_path`` is a proof: the fallback search never says it on a problem that has a feasible path.
 
 Usage: ``python benchmarks/bench_no_path.py [--splits hard test] [--budget-ms 100] [--search-only]
-[--workers 2] [--json OUT.json]``
+[--n N] [--workers 2] [--json OUT.json]``
 
 Every generated problem of the fixed splits has a feasible reference path (the generator draws the path
 first), so a ``no_path`` on any of them would be a false proof. For every problem of each split (all 600
@@ -68,6 +68,7 @@ def main() -> int:
     ap.add_argument("--splits", nargs="+", default=["hard", "test"])
     ap.add_argument("--budget-ms", type=float, default=100.0)
     ap.add_argument("--search-only", action="store_true", help="the search alone, not the naive-seed planner too")
+    ap.add_argument("--n", type=int, default=None, help="the first N problems of each split (default: all)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
@@ -75,7 +76,7 @@ def main() -> int:
 
     from nnwarmstart.scenarios import SPLITS
 
-    jobs = [(s, k) for s in args.splits for k in range(SPLITS[s][1])]
+    jobs = [(s, k) for s in args.splits for k in range(min(SPLITS[s][1], args.n or SPLITS[s][1]))]
     rows = []
     with multiprocessing.get_context("spawn").Pool(args.workers, _init, (args.budget_ms, not args.search_only)) as pool:
         for row in tqdm(pool.imap_unordered(_one, jobs, chunksize=8), total=len(jobs)):
