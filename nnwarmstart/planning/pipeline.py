@@ -240,16 +240,21 @@ class Run:
         poses = self.found.poses if a.source == "search" and self.found is not None else None
         return self.outcome("refined", a.path, poses, False, a.source)
 
-    def finish_found(self, limit_ms: float) -> Outcome:
-        """The search found a path: its seed refined with ``limit_ms`` (if there is room), else the search
-        path itself (``search_only``)."""
+    def finish_found(self, capped: bool) -> Outcome:
+        """The search found a path: its seed refined with what is left of the budget (at most the cap when
+        ``capped``) if there is room, else the search path itself (``search_only``)."""
         found = self.found
         assert found is not None
-        if limit_ms >= self.least:
+
+        def limit() -> float:
+            return min(self.cap, self.room()) if capped else self.room()
+
+        if limit() >= self.least:
             seed = Seed("search", fit_search_seed(found, self.problem, self.pipeline.refiner.config), math.nan)
-            a = self.refine(seed, limit_ms)
-            if a.solved:
-                return self.refined(a)
+            if limit() >= self.least:  # the fit took its share
+                a = self.refine(seed, limit())
+                if a.solved:
+                    return self.refined(a)
         return self.outcome("search_only", None, found.poses, found.g1, "search")
 
     def failed(self, seeds: Sequence[Seed]) -> Outcome:

@@ -123,7 +123,7 @@ def sequential(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
         if not run.search(budget.left() - 1.0):
             run.session.stop()  # type: ignore[union-attr]
     if run.found is not None:
-        return run.finish_found(min(run.cap, run.room()))
+        return run.finish_found(capped=True)
     return run.failed(seeds)
 
 
@@ -162,7 +162,7 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
         return min(run.cap, run.room()) if run.capped else run.room()
 
     if run.found is not None:
-        return run.finish_found(rest())
+        return run.finish_found(run.capped)
     if run.session is not None and run.session.result is None:
         run.session.stop()
     # the hypotheses had their turn and the search is over: go on from the failed iterates, best first
