@@ -151,19 +151,10 @@ def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle |
     :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
     """
     t0 = time.thread_time()
-    if not isinstance(grid, OccupancyGrid):
-        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
-    vehicle = Vehicle() if vehicle is None else vehicle
-    if not isinstance(vehicle, Vehicle):
-        raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
-    cfg = SearchConfig() if config is None else config
-    if not isinstance(cfg, SearchConfig):
-        raise InputError(f"config must be a SearchConfig, got {type(cfg).__name__}")
     budget = check_finite_scalar(budget_ms, "budget_ms")
     if budget <= 0:
         raise InputError(f"budget_ms must be positive, got {budget}")
-    session = SearchSession(grid, start, goal, vehicle, cfg, clock)
+    session = SearchSession(grid, start, goal, vehicle, config, clock)  # checks the rest
     done = session.advance(budget - (time.thread_time() - t0) * 1e3 if clock is None else budget)
     return session.stop() if done is None else done
 
