@@ -206,6 +206,7 @@ SCHEDULE_ROWS: tuple[tuple[str, dict[str, Any], str], ...] = (
     ("anytime, 40 ms slices", {"schedule": "anytime", "slice_ms": 40.0}, "network"),
     ("anytime, a second slice at once when nearly feasible", {"schedule": "anytime", "promising_m": 0.3}, "network"),
     ("anytime, hypotheses shuffled", {"schedule": "anytime"}, "shuffled"),
+    ("sequential, hypotheses shuffled", {"schedule": "sequential"}, "shuffled"),
     ("anytime, naive phi = 0 seed only", {"schedule": "anytime"}, "naive"),
     ("sequential, naive phi = 0 seed only", {"schedule": "sequential"}, "naive"),
 )
