@@ -138,7 +138,7 @@ class Pipeline:
         ``PlannerOptions.budget_ms``) on ``PlannerOptions.budget_clock``, of which ``spent_ms`` of CPU time
         is already gone (input checks, network); ``time_limit_ms`` caps each refinement of the
         ``sequential`` schedule (default ``PlannerOptions.refine_ms``) and, given, is every refinement's
-        slice in the ``anytime`` one (default ``PlannerOptions.slice_ms``)."""
+        slice in the ``anytime`` one (default ``PlannerOptions.slice_ms``) and the least of its search slices."""
         opt = self.options
         budget = Budget(opt.budget_ms if budget_ms is None else float(budget_ms), spent_ms, opt.budget_clock,
                         opt.work_ms_per_iteration, opt.work_ms_per_expansion)

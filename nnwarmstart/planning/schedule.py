@@ -132,8 +132,10 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     what is left; then the failed refinements continued from their iterates (module docstring)."""
     opt, budget = run.options, run.budget
     pending = deque(seeds)
-    # a time limit per refinement given by the caller is every refinement's slice
-    slice_ms, search_ms = (run.cap if run.capped else opt.slice_ms), opt.search_slice_ms
+    # a time limit per refinement given by the caller is every refinement's slice, and the search's
+    # slices are at least as long (with a long limit, the order of turns then depends on no clock)
+    slice_ms = run.cap if run.capped else opt.slice_ms
+    search_ms = max(opt.search_slice_ms, run.cap) if run.capped else opt.search_slice_ms
     from .seeds import Seed  # here: options imports this module, and seeds needs options
 
     search_turn = False
