@@ -47,7 +47,8 @@ class Scenario:
     the window frame);
     ``goal``: the goal pose [m, rad] (its ``kappa`` is the reference's end curvature, unconstrained);
     ``reference``: (R, 4) poses x, y, theta, kappa along a feasible forward path from start to goal
-    (evenly spaced in arc length), or ``None`` for a user problem without one;
+    (evenly spaced in arc length), or (R, 5) with a direction column (+1 forward, -1 reverse) for a
+    maneuver with reversing (the ``parking`` split), or ``None`` for a user problem without one;
     ``category``: a non-empty name, one of :data:`CATEGORY_NAMES` for generated data, free-form in
     user files (only :attr:`category_index`, which dataset shards need, requires a known name).
     """
@@ -64,9 +65,9 @@ class Scenario:
         if not isinstance(self.start, Pose) or not isinstance(self.goal, Pose):
             raise InputError("start and goal must be Pose objects")
         if self.reference is not None:
-            ref = as_float_array(self.reference, "reference", shape=(None, 4))
-            if ref.shape[0] < 2:
-                raise ShapeError(f"reference must hold at least 2 poses, got {ref.shape[0]}")
+            ref = as_float_array(self.reference, "reference", shape=None)
+            if ref.ndim != 2 or ref.shape[1] not in (4, 5) or ref.shape[0] < 2:
+                raise ShapeError(f"reference must have shape (R >= 2, 4 or 5), got {ref.shape}")
             ref = np.array(ref, copy=True)
             ref.setflags(write=False)
             object.__setattr__(self, "reference", ref)
