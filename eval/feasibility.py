@@ -11,6 +11,13 @@ of both, each grown by :func:`nnwarmstart.collision.sweep_allowance` (the most a
 its chord for the curvature, and for splines the curvature rate, between them: under 1 mm at 0.1 m
 spacing for the paper's car), which contains the true swept area.
 
+A maneuver with reversing (a :class:`~nnwarmstart.maneuver.Maneuver`, or poses ``(M, 5)`` whose fifth column
+is the direction, +1 forward and -1 reverse) is judged segment by segment, each in its own direction: a reverse
+segment driven backwards in time is a forward path with the same headings, so it gets every check above
+(swept collision, curvature, no reversal inside it, headings that fit the motion); consecutive segments must
+meet at their cusp in position and heading (``pos_tol``, ``heading_tol``), the first start at the start and
+the last end at the goal. Forward plans are judged as before.
+
 A plan is either a :class:`~nnwarmstart.bspline.BSplinePath` or a pose array ``(M, 3|4)`` of
 ``x, y, theta[, kappa]`` rows (as the scenario generator's reference paths and the OMPL baselines
 give). Between two poses of an array the car is taken to drive the circular arc through both
@@ -35,6 +42,7 @@ from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, arc_curvature, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.maneuver import Maneuver
 
 from .collision import world_for
 
@@ -292,6 +300,15 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     _check_inputs(grid, vehicle, start, goal, {"max_spacing": max_spacing, "kappa_tol": kappa_tol,
                                                "pos_tol": pos_tol, "heading_tol": heading_tol,
                                                "motion_tol": motion_tol})
+    tols = dict(max_spacing=max_spacing, kappa_tol=kappa_tol, pos_tol=pos_tol, heading_tol=heading_tol,
+                motion_tol=motion_tol, clearance=clearance)
+    if isinstance(path, Maneuver):
+        return check_maneuver(path, grid, vehicle, start, goal, **tols)
+    if not isinstance(path, BSplinePath):
+        arr = np.asarray(path)
+        if arr.ndim == 2 and arr.shape[1] == 5 and arr.shape[0] >= 2:
+            return check_maneuver(Maneuver.from_poses(as_float_array(arr, "path", shape=None), max_spacing),
+                                  grid, vehicle, start, goal, **tols)
     tr = trace(path, max_spacing, vehicle.kappa_max, motion_tol)
     reasons: list[str] = []
     fail_s: list[float] = []
@@ -350,3 +367,50 @@ def check_feasible(path: Any, grid: OccupancyGrid, vehicle: Vehicle, start: Pose
     min_clear = world_for(grid).min_clearance(tr.foot, vehicle)[0] if clearance else None
     return Feasibility(not reasons, tuple(reasons), min(fail_s) if fail_s else None, tr.length, max_k,
                        int(tr.foot.shape[0]), start_err, end_err, min_clear)
+
+
+def check_maneuver(maneuver: Maneuver, grid: OccupancyGrid, vehicle: Vehicle, start: Pose, goal: Pose, *,
+                   max_spacing: float = 0.1, kappa_tol: float = 1e-3, pos_tol: float = 1e-3,
+                   heading_tol: float = 1e-3, motion_tol: float = 0.05, clearance: bool = False) -> Feasibility:
+    """Judge a maneuver segment by segment, each in its own direction (module docstring); the verdict's
+    figures cover the whole maneuver (``first_failure_s`` along it, in driving order)."""
+    _check_inputs(grid, vehicle, start, goal, {"max_spacing": max_spacing, "kappa_tol": kappa_tol,
+                                               "pos_tol": pos_tol, "heading_tol": heading_tol,
+                                               "motion_tol": motion_tol})
+    if not isinstance(maneuver, Maneuver):
+        raise InputError(f"maneuver must be a Maneuver, got {type(maneuver).__name__}")
+    reasons: list[str] = []
+    fail_s: list[float] = []
+    offset, max_k, n_foot, clear = 0.0, 0.0, 0, math.inf
+    segs = maneuver.segments
+    for i, seg in enumerate(segs):
+        first, last = Pose(*(float(v) for v in seg.first)), Pose(*(float(v) for v in seg.last))
+        a, b = (first, last) if seg.direction > 0 else (last, first)
+        f = check_feasible(seg.forward_path(), grid, vehicle, a, b, max_spacing=max_spacing, kappa_tol=kappa_tol,
+                           pos_tol=pos_tol, heading_tol=heading_tol, motion_tol=motion_tol, clearance=clearance)
+        name = f"segment {i} ({'forward' if seg.direction > 0 else 'reverse'})"
+        reasons.extend(f"{name}: {r}" for r in f.reasons)
+        if f.first_failure_s is not None:
+            fail_s.append(offset + (f.first_failure_s if seg.direction > 0 else f.length - f.first_failure_s))
+        elif not f.ok:
+            fail_s.append(offset)
+        if i + 1 < len(segs):
+            nxt = segs[i + 1].first
+            gap = (math.hypot(seg.last[0] - nxt[0], seg.last[1] - nxt[1]), abs(float(wrap_angle(float(seg.last[2] - nxt[2])))))
+            if gap[0] > pos_tol or gap[1] > heading_tol:
+                reasons.append(f"cusp {i}: segments {i} and {i + 1} do not meet ({gap[0]:.3f} m / {gap[1]:.3f} rad apart)")
+                fail_s.append(offset + f.length)
+        offset += f.length
+        max_k = max(max_k, f.max_abs_kappa)
+        n_foot += f.n_footprints
+        if f.min_clearance is not None:
+            clear = min(clear, f.min_clearance)
+    start_err = _pose_error(segs[0].first, start)
+    if start_err[0] > pos_tol or start_err[1] > heading_tol:
+        reasons.append(f"start pose misses the start by {start_err[0]:.3f} m / {start_err[1]:.3f} rad")
+        fail_s.append(0.0)
+    end_err = _pose_error(segs[-1].last, goal)
+    if end_err[0] > pos_tol or end_err[1] > heading_tol:
+        reasons.append(f"end pose misses the goal by {end_err[0]:.3f} m / {end_err[1]:.3f} rad")
+    return Feasibility(not reasons, tuple(reasons), min(fail_s) if fail_s else None, offset, max_k, n_foot,
+                       start_err, end_err, clear if clearance else None)

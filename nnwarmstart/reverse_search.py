@@ -49,7 +49,9 @@ class ReverseSearchConfig:
     ``heuristic_cell``, ``crop_margin``, ``curvature_cost``, ``steer_change_cost``, ``output_spacing``,
     ``refinements``: as :class:`nnwarmstart.search.SearchConfig`. ``reverse_cost``: cost of a reverse metre
     in forward metres (>= 1); ``cusp_cost``: cost [m] of a change of direction; ``shot_distance`` /
-    ``shot_every`` / ``shot_words``: when a Reeds-Shepp shot is tried and how many of its cheapest words.
+    ``shot_every`` / ``shot_words``: when a Reeds-Shepp shot is tried and how many of its cheapest words;
+    ``max_expansions``: a budget that counts work instead of time (None: the CPU-time budget alone), so
+    that a result can be repeated exactly on any machine (status ``time_limit`` when it runs out).
     """
 
     margin: float = 0.03
@@ -69,8 +71,13 @@ class ReverseSearchConfig:
     shot_words: int = 4
     output_spacing: float = 0.1
     refinements: int = 2
+    max_expansions: int | None = None
 
     def __post_init__(self) -> None:
+        if self.max_expansions is not None and (not isinstance(self.max_expansions, (int, np.integer))
+                                                or isinstance(self.max_expansions, bool) or self.max_expansions < 1):
+            raise InputError(f"ReverseSearchConfig.max_expansions must be a positive integer or None, "
+                             f"got {self.max_expansions!r}")
         for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
                      "steer_change_cost", "reverse_cost", "cusp_cost", "shot_distance", "output_spacing"):
             v = check_finite_scalar(getattr(self, name), f"ReverseSearchConfig.{name}")
@@ -246,8 +253,9 @@ class _ReverseSearch:
 
         best[key(*sq, 0.0)] = 0.0
         n_p = self.prim_k.size
+        cap = math.inf if cfg.max_expansions is None else cfg.max_expansions
         while heap:
-            if self.out_of_time():
+            if self.out_of_time() or expansions >= cap:
                 return self.result("time_limit", expansions), expansions
             _, n = heapq.heappop(heap)
             kn = key(xs[n], ys[n], ths[n], ds_[n])

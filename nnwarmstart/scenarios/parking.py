@@ -10,12 +10,13 @@ frame (start at the origin heading +x, the map centred on it so the car can reve
   or nosed in.
 - ``angled_backward`` / ``angled_forward``: the same with bays at 45-60 degrees.
 - ``three_point``: a two-lane street narrower than a U-turn needs (7-9.5 m between walls); the goal faces the
-  other way in the other lane. ``five_point``: the same at 5.8-7 m.
+  other way in the other lane. ``five_point``: the same at 6.4-7 m.
 - ``dead_end``: the car faces the end wall of an alley 2.8-3.6 m wide; the goal is in the cross street it
   came from, facing along it.
 
-A scenario is kept only when the project's reversing search (:func:`nnwarmstart.reverse_search.search_maneuver`,
-``REFERENCE_BUDGET_MS`` of CPU time) finds a maneuver; that maneuver is the reference (poses (R, 5) with a
+A scenario is kept only when the project's reversing search (:func:`nnwarmstart.reverse_search.search_maneuver`
+with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work and not time, so the split is the
+same on every machine) finds a maneuver; that maneuver is the reference (poses (R, 5) with a
 direction column). Otherwise the draw is repeated with the next sub-seed, so every scenario is solvable.
 """
 
@@ -36,11 +37,12 @@ PARKING_FAMILIES: tuple[str, ...] = ("parallel_right", "bay_backward", "three_po
                                      "parallel_left", "bay_forward", "dead_end", "angled_forward", "five_point")
 PARKING_SEED = 8008
 PARKING_SIZE = 1000
-REFERENCE_BUDGET_MS = 4000.0
+REFERENCE_EXPANSIONS = 1000
+_REFERENCE_CPU_MS = 600_000.0  # a safety cap far above what the expansion budget takes
 _RES = 0.1
 _HALF = 12.8
 _CELLS = int(round(2 * _HALF / _RES))
-_MAX_TRIES = 12
+_MAX_TRIES = 8
 
 
 class _Map:
@@ -174,7 +176,7 @@ def draw(rng: np.random.Generator, family: str, vehicle: Vehicle) -> tuple[Occup
     elif family == "three_point":
         m, goal = _turn(rng, vehicle, (7.0, 9.5))
     elif family == "five_point":
-        m, goal = _turn(rng, vehicle, (5.8, 7.0))
+        m, goal = _turn(rng, vehicle, (6.4, 7.0))
     elif family == "dead_end":
         m, goal = _dead_end(rng, vehicle)
     else:
@@ -182,19 +184,19 @@ def draw(rng: np.random.Generator, family: str, vehicle: Vehicle) -> tuple[Occup
     return m.grid(), Pose(0.0, 0.0, 0.0), goal
 
 
-def parking_scenario(seed: int, index: int, vehicle: Vehicle | None = None,
-                     budget_ms: float = REFERENCE_BUDGET_MS) -> Scenario:
-    """Scenario ``index`` of the parking split drawn from ``seed`` (deterministic up to the reference search's
-    CPU-time budget): family ``PARKING_FAMILIES[index % 9]``, redrawn until the reversing search solves it."""
-    from ..reverse_search import search_maneuver
+def parking_scenario(seed: int, index: int, vehicle: Vehicle | None = None) -> Scenario:
+    """Scenario ``index`` of the parking split drawn from ``seed`` (deterministic): family
+    ``PARKING_FAMILIES[index % 9]``, redrawn until the reversing search solves it."""
+    from ..reverse_search import ReverseSearchConfig, search_maneuver
 
+    cfg = ReverseSearchConfig(max_expansions=REFERENCE_EXPANSIONS)
     vehicle = Vehicle() if vehicle is None else vehicle
     family = PARKING_FAMILIES[index % len(PARKING_FAMILIES)]
     for attempt in range(_MAX_TRIES):
         rng = np.random.default_rng([seed, index, attempt])
         grid, start, goal = draw(rng, family, vehicle)
         try:
-            res = search_maneuver(grid, start, goal, vehicle, budget_ms)
+            res = search_maneuver(grid, start, goal, vehicle, _REFERENCE_CPU_MS, cfg)
         except PoseError:
             continue
         if res.found:
