@@ -1,5 +1,11 @@
 """Classical baselines: OMPL sampling planners on a Dubins state space with the exact footprint check.
 
+The ``-rs`` baselines plan on OMPL's ``ReedsSheppStateSpace`` instead (the car may reverse); their poses
+carry a fifth column, the direction of travel (+1 forward, -1 reverse), and ``kappa`` is the steering
+curvature (the heading changes by kappa times the signed distance); they are sampled on the shortest
+Reeds-Shepp curves between OMPL's states, so the cusps are exact. They get 1 s: on the parking split at 100 ms they rarely find anything.
+:func:`plan_reeds_shepp` is the obstacle-blind shortest Reeds-Shepp path, a sanity row.
+
 The state space is OMPL's ``DubinsStateSpace`` with turning radius ``1 / kappa_max`` and the map's
 extent as bounds. A state is valid when it lies in the bounds and the footprint rectangle lies inside
 the map and touches no occupied cell (the same python-fcl world as the feasibility checker). Motions
@@ -40,6 +46,7 @@ class PlannerSpec:
     time_limit_s: float
     stop_on_first: bool
     full_range: bool = False
+    space: str = "dubins"
 
 
 #: The baselines of the evaluation. BIT* has the 100 ms budget of the paper's comparison (Bench-MR);
@@ -51,6 +58,8 @@ BASELINES: dict[str, PlannerSpec] = {
     "bitstar-dubins": PlannerSpec("BITstar", 0.1, True),
     "rrtstar-dubins": PlannerSpec("RRTstar", 0.1, False),
     "rrtconnect-dubins": PlannerSpec("RRTConnect", 0.1, True, full_range=True),
+    "bitstar-rs": PlannerSpec("BITstar", 1.0, True, space="reeds-shepp"),
+    "rrtstar-rs": PlannerSpec("RRTstar", 1.0, False, space="reeds-shepp"),
 }
 
 
@@ -76,6 +85,24 @@ def _ompl() -> tuple[Any, Any, Any]:
     from ompl import base as ob, geometric as og, util as ou
 
     return ob, og, ou
+
+
+def _interpolate_rs(states: list[Any], rho: float, max_spacing: float) -> np.ndarray:
+    """Poses (M, 5) x, y, theta, kappa, direction along the shortest Reeds-Shepp curves between consecutive
+    states (the curves OMPL's motion checks followed, equal in length: ``tests/test_reeds_shepp.py``), at most
+    ``max_spacing`` apart, with exact cusps."""
+    from nnwarmstart.reeds_shepp import rs_shortest, sample_pieces
+
+    pieces = []
+    for a, b in zip(states[:-1], states[1:]):
+        qa, qb = (a.getX(), a.getY(), a.getYaw()), (b.getX(), b.getY(), b.getYaw())
+        pieces += [p for p in rs_shortest(qa, qb, rho).pieces(qa) if abs(p[4]) > 1e-9]
+    last = states[-1]
+    if not pieces:
+        pieces = [(last.getX(), last.getY(), last.getYaw(), 0.0, 0.0)]
+    poses = sample_pieces(pieces, max_spacing)
+    poses[-1, :3] = (last.getX(), last.getY(), last.getYaw())
+    return poses
 
 
 def _interpolate(space: Any, si: Any, states: list[Any], kappa_max: float, max_spacing: float) -> np.ndarray:
@@ -138,7 +165,8 @@ def plan_ompl(name: str, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: 
     ou.setLogLevel(ou.LOG_NONE)
     try:
         ou.RNG.setSeed(int(seed) + 1)  # OMPL rejects seed 0; re-seeding warns but is deterministic for new RNGs
-        space = ob.DubinsStateSpace(vehicle.min_turning_radius)
+        reversing = spec.space == "reeds-shepp"
+        space = (ob.ReedsSheppStateSpace if reversing else ob.DubinsStateSpace)(vehicle.min_turning_radius)
         bounds = ob.RealVectorBounds(2)
         xmin, xmax, ymin, ymax = grid.extent
         bounds.setLow(0, xmin)
@@ -178,7 +206,22 @@ def plan_ompl(name: str, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: 
             path = setup.getSolutionPath()
             states = [path.getState(i) for i in range(path.getStateCount())]
             if len(states) >= 2:
-                poses = _interpolate(space, si, states, vehicle.kappa_max, max_spacing)
+                poses = (_interpolate_rs(states, vehicle.min_turning_radius, max_spacing) if reversing
+                         else _interpolate(space, si, states, vehicle.kappa_max, max_spacing))
     finally:
         ou.setLogLevel(previous_level)
     return BaselineResult(poses, text, (time.perf_counter() - t0) * 1e3, name)
+
+
+def plan_reeds_shepp(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                     max_spacing: float = 0.1) -> BaselineResult:
+    """The shortest Reeds-Shepp path from ``start`` to ``goal``, blind to obstacles (a sanity row: the
+    judge decides whether it happens to be free): poses (M, 5) x, y, theta, kappa, direction."""
+    from nnwarmstart.reeds_shepp import rs_shortest, sample_pieces
+
+    t0 = time.perf_counter()
+    vehicle = Vehicle() if vehicle is None else vehicle
+    path = rs_shortest((start.x, start.y, start.theta), (goal.x, goal.y, goal.theta), vehicle.min_turning_radius)
+    poses = sample_pieces(path.pieces((start.x, start.y, start.theta)), max_spacing)
+    poses[-1, :3] = (goal.x, goal.y, goal.theta)
+    return BaselineResult(poses, "exact solution", (time.perf_counter() - t0) * 1e3, "reeds-shepp")

@@ -31,7 +31,10 @@ from .baselines import BASELINES, plan_ompl
 #: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
 #: order, that the exact checker accepts (else the best-scored), timed as one inference.
 LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
-ALL_METHODS = LEARNED + tuple(BASELINES)
+#: The reversing search alone (:func:`nnwarmstart.reverse_search.search_maneuver`, 200 ms) and the plain,
+#: obstacle-blind shortest Reeds-Shepp path (a sanity row).
+REVERSING = ("reverse-search", "reeds-shepp")
+ALL_METHODS = LEARNED + REVERSING + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
 
@@ -99,6 +102,10 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _naive_method(refiner)
         elif name == "reference":
             methods[name] = _reference
+        elif name == "reverse-search":
+            methods[name] = _reverse_search_method(vehicle)
+        elif name == "reeds-shepp":
+            methods[name] = _reeds_shepp_method(vehicle)
         else:
             methods[name] = _ompl_method(name, vehicle)
     return methods
@@ -189,7 +196,33 @@ def _reference(scenario: Scenario, index: int) -> Outcome:
 
 
 def _ompl_method(name: str, vehicle: Vehicle) -> Method:
+    # a reversing planner may need room behind the start, outside the network's window: the whole grid
+    cells = (lambda s: s.grid) if BASELINES[name].space == "reeds-shepp" else user_cells
+
     def run(scenario: Scenario, index: int) -> Outcome:
-        r = plan_ompl(name, user_cells(scenario), scenario.start, scenario.goal, vehicle, seed=index)
+        r = plan_ompl(name, cells(scenario), scenario.start, scenario.goal, vehicle, seed=index)
+        return Outcome(r.poses, r.status, r.time_ms)
+    return run
+
+
+def _reverse_search_method(vehicle: Vehicle, budget_ms: float = 200.0) -> Method:
+    from nnwarmstart.errors import PoseError
+    from nnwarmstart.reverse_search import search_maneuver
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        try:
+            r = search_maneuver(scenario.grid, scenario.start, scenario.goal, vehicle, budget_ms)
+        except PoseError:
+            return Outcome(None, "invalid", (time.perf_counter() - t0) * 1e3)
+        return Outcome(r.poses if r.found else None, r.status, (time.perf_counter() - t0) * 1e3, r.expansions)
+    return run
+
+
+def _reeds_shepp_method(vehicle: Vehicle) -> Method:
+    from .baselines import plan_reeds_shepp
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        r = plan_reeds_shepp(scenario.grid, scenario.start, scenario.goal, vehicle)
         return Outcome(r.poses, r.status, r.time_ms)
     return run

@@ -17,6 +17,7 @@ from nnwarmstart.errors import InputError, ShapeError, as_float_array
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import wrap_angle
 from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.maneuver import Maneuver, pose_metrics
 
 from .collision import world_for
 from .feasibility import refine_kappa_maxima, trace
@@ -35,6 +36,16 @@ def _poses(path: Any) -> np.ndarray:
 
 def _check_path(path: Any) -> BSplinePath | np.ndarray:
     return path if isinstance(path, BSplinePath) else _poses(path)
+
+
+def reversing_metrics(path: Any) -> tuple[int, float]:
+    """Cusps and reverse length [m] of a plan: a Maneuver, poses (M, 5) with a direction column, or a forward
+    plan (0 cusps, 0 m)."""
+    if isinstance(path, Maneuver):
+        return path.cusps, path.reverse_length
+    if isinstance(path, BSplinePath):
+        return 0, 0.0
+    return pose_metrics(as_float_array(path, "path", shape=None))
 
 
 def _segments(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +165,8 @@ def continuity(path: Any, kappa_jump: float = _KAPPA_JUMP) -> str:
 class PathMetrics:
     """Quality of one plan: ``length`` [m], ``max_abs_kappa`` [1/m], ``kappa_sq_integral`` (integral of
     kappa^2 ds) [1/m], ``aol`` (Bench-MR angle over length) [rad/m], ``min_clearance`` [m] (None without
-    a grid), ``continuity`` ("G6", "G1", ...)."""
+    a grid), ``continuity`` ("G6", "G1", ...), ``cusps`` and ``reverse_length`` [m] (0 for forward plans;
+    the other figures of a maneuver are those of its poses in driving order)."""
 
     length: float
     max_abs_kappa: float
@@ -162,21 +174,30 @@ class PathMetrics:
     aol: float
     min_clearance: float | None
     continuity: str
+    cusps: int = 0
+    reverse_length: float = 0.0
 
     def as_dict(self) -> dict[str, float | str | None]:
         return {"length": self.length, "max_abs_kappa": self.max_abs_kappa,
                 "kappa_sq_integral": self.kappa_sq_integral, "aol": self.aol,
-                "min_clearance": self.min_clearance, "continuity": self.continuity}
+                "min_clearance": self.min_clearance, "continuity": self.continuity,
+                "cusps": self.cusps, "reverse_length": self.reverse_length}
 
 
 def path_metrics(path: Any, grid: OccupancyGrid | None = None, vehicle: Vehicle | None = None) -> PathMetrics:
     """All per-plan metrics of ``path``; the clearance needs ``grid`` (vehicle defaults to the paper's car)."""
+    cusps, reverse = reversing_metrics(path)
+    if isinstance(path, Maneuver):
+        path = path.poses
+    if not isinstance(path, BSplinePath):
+        arr = as_float_array(path, "path", shape=None)
+        path = arr[:, :4] if arr.ndim == 2 and arr.shape[1] == 5 else arr
     path = _check_path(path)
     clearance = None
     if grid is not None:
         clearance = min_clearance(path, grid, Vehicle() if vehicle is None else vehicle)
     return PathMetrics(path_length(path), max_abs_kappa(path), kappa_squared_integral(path),
-                       angle_over_length(path), clearance, continuity(path))
+                       angle_over_length(path), clearance, continuity(path), cusps, reverse)
 
 
 # ---------------------------------------------------------------------- aggregation over a method

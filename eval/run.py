@@ -22,6 +22,8 @@ import multiprocessing
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+import numpy as np
+
 from nnwarmstart.errors import InputError, NNWarmstartError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.machine import run_record
@@ -33,7 +35,8 @@ from .methods import build_methods
 from .metrics import path_metrics, summarize
 
 ROW_FIELDS = ("scenario", "category", "method", "status", "feasible", "reason", "time_ms", "iterations",
-              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "source")
+              "length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity", "cusps",
+              "reverse_length", "source")
 #: Status of the rows of a problem that cannot be planned (left out of the accuracy), and of a method
 #: that raised a typed error on a valid problem (counted as not feasible).
 INVALID = "invalid"
@@ -151,7 +154,11 @@ def summarize_rows(rows: Iterable[dict[str, Any]], names: Sequence[str]) -> dict
                           [r.get("max_abs_kappa") for r in mine], [r["category"] for r in mine],
                           length=[r.get("length") for r in mine],
                           min_clearance=[r.get("min_clearance") for r in mine],
-                          iterations=[r.get("iterations") for r in mine])
+                          iterations=[r.get("iterations") for r in mine],
+                          cusps=[r.get("cusps") for r in mine],
+                          reverse_length=[r.get("reverse_length") for r in mine])
+        feasible_cusps = [r["cusps"] for r in mine if r["feasible"] and r.get("cusps") is not None]
+        block["median_cusps"] = float(np.median(feasible_cusps)) if feasible_cusps else math.nan
         conts = sorted({r["continuity"] for r in mine if r.get("continuity")})
         block["continuity"] = "/".join(conts) if conts else ""
         block["invalid"] = len(everything) - len(mine)
@@ -165,14 +172,15 @@ def _fmt(v: Any, spec: str) -> str:
 
 def markdown_table(summary: dict[str, Any]) -> str:
     """The paper's Table I layout: one row per method."""
-    lines = ["| method | n | invalid | accuracy | time [ms] mean +- std | median | p95 | mean max kappa [1/m] | continuity | mean length [m] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | n | invalid | accuracy | time [ms] mean +- std | median | p95 | mean max kappa [1/m] | continuity | mean length [m] | median cusps | mean reverse [m] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in summary["methods"].items():
         t = m["time_ms"]
         lines.append(f"| {name} | {m['n']} | {m.get('invalid', 0)} | {_fmt(100 * m['accuracy'], '.1f')} % | "
                      f"{_fmt(t['mean'], '.1f')} +- {_fmt(t['std'], '.1f')} | {_fmt(t['median'], '.1f')} | "
                      f"{_fmt(t['p95'], '.1f')} | {_fmt(m['mean_max_kappa'], '.3f')} | {m.get('continuity', '')} | "
-                     f"{_fmt(m.get('mean_length'), '.2f')} |")
+                     f"{_fmt(m.get('mean_length'), '.2f')} | {_fmt(m.get('median_cusps'), '.1f')} | "
+                     f"{_fmt(m.get('mean_reverse_length'), '.2f')} |")
     return "\n".join(lines)
 
 

@@ -23,9 +23,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "checker (docs/design.md §7), print a table like the paper's Table I with a per-category "
                     "breakdown, and write summary.json, per_scenario.csv, table.md and PNG plots to --out.")
     p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
-    p.add_argument("--split", choices=list(SPLITS), default="test",
+    p.add_argument("--split", choices=list(SPLITS) + ["parking"], default="test",
                    help="fixed scenario split to evaluate (regenerated from its recorded seed and category mix; "
-                        "default test; hard: the families at the vehicle's limits and the tight variants)")
+                        "default test; hard: the families at the vehicle's limits and the tight variants; parking: "
+                        "maneuvers that need reversing, on 25.6 m maps at 0.1 m centred on the start, see "
+                        "docs/reversing.md)")
     p.add_argument("--data", type=Path, default=None,
                    help="read the split from this dataset folder (written by `nnws generate`) instead of regenerating it")
     p.add_argument("--scenarios", type=Path, default=None,
@@ -81,6 +83,12 @@ def load_scenarios(args: argparse.Namespace) -> list:
         return out[:n] if n is not None else out
     if args.data is not None:
         return load_split(args.data, limit=n)
+    if args.split == "parking":
+        from ..scenarios.parking import PARKING_SEED, PARKING_SIZE, ParkingScenario
+
+        if frame != "window":
+            raise InputError("--split parking has its own maps (0.1 m, centred on the start); leave out --frame")
+        return [ParkingScenario(PARKING_SEED, k) for k in range(min(n or PARKING_SIZE, PARKING_SIZE))]
     seed, size = SPLITS[args.split]
     cats = split_categories(args.split)
     cats = None if cats == CATEGORIES else cats
