@@ -26,6 +26,7 @@ from .errors import InputError, check_finite_scalar
 from .footprint import Vehicle, require_same_vehicle
 from .geometry import Pose
 from .grid import OccupancyGrid
+from .maneuver import Maneuver, Segment
 from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, network_seeds, prepare
 from .raster import crop_grid
 
@@ -94,6 +95,11 @@ class PlanResult:
     search_status: str = "not_run"
     stage_ms: dict[str, float] = field(default_factory=dict)
     budget_ms: float = math.nan
+    maneuver: Maneuver | None = field(default=None, repr=False)
+    segments: tuple[Segment, ...] = field(default=(), repr=False)
+    directions: tuple[int, ...] = (1,)
+    cusps: int = 0
+    pose_directions: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -104,7 +110,9 @@ class PlanResult:
 
     @property
     def plan(self) -> BSplinePath | np.ndarray:
-        """The plan in the form the exact checker judges: ``path``, or the search's poses (``search_only``)."""
+        """The plan in the form the exact checker judges: ``path``, the maneuver, or the search's poses."""
+        if self.maneuver is not None:
+            return self.maneuver
         return self.poses if self.path is None else self.path
 
     @property
@@ -292,8 +300,16 @@ class Planner:
             attempts, search_status, reasons = outcome.attempts, outcome.search_status, outcome.reasons
             stage.update(outcome.stage_ms)
             stage["total"] = outcome.cpu_ms
+        if path is None and poses is None:
+            path = first  # a failed reversing-only plan: the network's first hypothesis, as the forward stages do
         if path is not None:
             poses = path.sample(self.options.samples).poses
+        maneuver = None if outcome is None else outcome.maneuver
+        if maneuver is not None:
+            rev = dict(maneuver=maneuver, segments=maneuver.segments, directions=maneuver.directions,
+                       cusps=maneuver.cusps, pose_directions=np.array(maneuver.poses[:, 4]))
+        else:
+            rev = dict(pose_directions=np.ones(poses.shape[0]))
         # the attempt the status comes from: the solved one, else the closest to feasible
         solved = [a for a in attempts if a.solved]
         chosen = solved[0] if solved else min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation),
@@ -308,7 +324,7 @@ class Planner:
             reach = self.vehicle.length + 1.0  # every footprint lies within this of its pose
             around = crop_grid(problem.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
                                               xy[:, 1].min() - reach, xy[:, 1].max() + reach))
-            plan = poses if path is None else path
+            plan = maneuver if maneuver is not None else (poses if path is None else path)
             verdict = check_feasible(plan, around, self.vehicle, problem.start, problem.goal)
             # a failed plan keeps the pipeline's reasons after the checker's
             feasible, reasons = verdict.ok, tuple(verdict.reasons) + (tuple(reasons) if status == "failed" else ())
@@ -318,7 +334,7 @@ class Planner:
                           network_ms=front_ms, refine_ms=rest_ms, total_ms=total_ms,
                           refined_path=None if chosen is None else chosen.path, seed_source=source, g1=g1,
                           hypotheses=tuple(s.path for s in seeds), scores=tuple(s.score for s in seeds),
-                          attempts=attempts, search_status=search_status, stage_ms=stage, budget_ms=budget)
+                          attempts=attempts, search_status=search_status, stage_ms=stage, budget_ms=budget, **rev)
 
 
 #: Most problems :meth:`Planner.plan_batch` sends to a worker at once.

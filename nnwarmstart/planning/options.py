@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from ..errors import InputError, check_finite_scalar
 
 
+#: The values of ``PlannerOptions.reverse``.
+REVERSE_MODES = ("auto", "never", "prefer")
+
+
 @dataclass(frozen=True)
 class PlannerOptions:
     """Checks and behaviour of :class:`~nnwarmstart.Planner`.
@@ -33,7 +37,14 @@ class PlannerOptions:
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
         hypotheses alone, refined in score order within the whole budget; what ``nnws eval`` calls
-        ``hypotheses``). The defaults: on the test split every refinement of a
+        ``hypotheses``).
+    Reversing (docs/reversing.md)
+        ``reverse``: ``"auto"`` (forward first, as above, within ``budget_ms``; only when that plan fails,
+        the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time
+        has passed since the plan began), ``"never"`` (forward only), ``"prefer"`` (the reversing search
+        alone, within ``reverse_budget_ms``: for maneuvers known to need a cusp); ``reverse_budget_ms``:
+        the whole budget of a plan that reaches the reversing stage (>= ``budget_ms`` under ``auto``).
+        The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
     """
@@ -50,6 +61,8 @@ class PlannerOptions:
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
     search: bool = True
+    reverse: str = "auto"
+    reverse_budget_ms: float = 300.0
 
     def __post_init__(self) -> None:
         for name in ("budget_ms", "refine_ms", "stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance"):
@@ -65,6 +78,12 @@ class PlannerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "samples" else 1):
                 raise InputError(f"PlannerOptions.{name} must be an integer >= {2 if name == 'samples' else 1}, got {v!r}")
+        if self.reverse not in REVERSE_MODES:
+            raise InputError(f"PlannerOptions.reverse must be one of {', '.join(REVERSE_MODES)}, got {self.reverse!r}")
+        rb = check_finite_scalar(self.reverse_budget_ms, "PlannerOptions.reverse_budget_ms")
+        if rb <= 0:
+            raise InputError(f"PlannerOptions.reverse_budget_ms must be positive, got {rb}")
+        object.__setattr__(self, "reverse_budget_ms", rb)
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads

@@ -34,6 +34,7 @@ Why nothing but ``failed`` can be infeasible
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ import numpy as np
 
 from ..bspline import BSplinePath
 from ..footprint import Vehicle
+from ..maneuver import Maneuver
 from ..search import SearchConfig, SearchResult
 from .options import PlannerOptions
 from .problem import Problem
@@ -94,7 +96,9 @@ class Outcome:
     ``no_path``, ``time_limit``), ``not_run`` or ``blocked`` (an end within the search's margin of an
     obstacle); ``reasons``: why a ``failed`` plan failed (empty otherwise); ``stage_ms``: CPU time [ms]
     of each stage run here (``refine_network``, ``search``, ``refine_search``); ``cpu_ms``: CPU time of
-    the whole plan, ``spent_ms`` included; ``wall_ms``: wall time of :meth:`Pipeline.run` alone.
+    the whole plan, ``spent_ms`` included; ``wall_ms``: wall time of :meth:`Pipeline.run` alone;
+    ``maneuver``: the plan when the reversing stage made it (``search_only``; ``search_poses`` are then its
+    poses without the direction column), else None.
     """
 
     status: str
@@ -108,6 +112,7 @@ class Outcome:
     stage_ms: dict[str, float]
     cpu_ms: float
     wall_ms: float
+    maneuver: Maneuver | None = None
 
 
 def _describe(a: Attempt) -> str:
@@ -133,6 +138,19 @@ class Pipeline:
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None) -> Outcome:
+        """The forward stages (:meth:`forward`), then under ``PlannerOptions.reverse`` the reversing stage
+        (:func:`reverse_after`): after a failed forward plan (``auto``) or alone (``prefer``)."""
+        mode = self.options.reverse
+        if mode == "prefer":
+            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)
+        out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
+        if mode == "auto" and out.status == "failed":
+            total = max(self.options.reverse_budget_ms, self.options.budget_ms if budget_ms is None else float(budget_ms))
+            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms)
+        return out
+
+    def forward(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
+                time_limit_ms: float | None = None) -> Outcome:
         """Refine ``seeds`` in order, then the search seed, within ``budget_ms`` (default
         ``PlannerOptions.budget_ms``) of CPU time of which ``spent_ms`` is already gone (input checks,
         network); ``time_limit_ms`` caps each refinement (default ``PlannerOptions.refine_ms``)."""
@@ -219,3 +237,26 @@ class Pipeline:
                  cpu_ms: float) -> Outcome:
         return Outcome(status, path, poses, bool(g1), source, tuple(attempts), search_status, reasons, dict(stage),
                        float(cpu_ms), (time.perf_counter() - w0) * 1e3)
+
+
+def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
+                  spent_ms: float) -> Outcome:
+    """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
+    ``total_ms`` after ``spent_ms``: a ``search_only`` outcome with the maneuver, or ``forward`` (failed)
+    with the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
+    from .reverse import reverse_stage
+
+    w0 = time.perf_counter()
+    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0)
+    attempts = () if forward is None else forward.attempts
+    stage = {} if forward is None else dict(forward.stage_ms)
+    stage["reverse"] = rev.cpu_ms
+    wall = (0.0 if forward is None else forward.wall_ms) + (time.perf_counter() - w0) * 1e3
+    cpu = spent_ms + rev.cpu_ms
+    if rev.maneuver is not None:
+        m = rev.maneuver
+        return Outcome("search_only", None, np.array(m.poses[:, :4]), True, "reverse_search", tuple(attempts),
+                       rev.search_status, (), stage, cpu, wall, m)
+    if forward is None:
+        return Outcome("failed", None, None, False, None, (), rev.search_status, rev.reasons, stage, cpu, wall)
+    return dataclasses.replace(forward, reasons=forward.reasons + rev.reasons, stage_ms=stage, cpu_ms=cpu, wall_ms=wall)

@@ -11,8 +11,8 @@ frame (start at the origin heading +x, the map centred on it so the car can reve
 - ``angled_backward`` / ``angled_forward``: the same with bays at 45-60 degrees.
 - ``three_point``: a two-lane street narrower than a U-turn needs (7-9.5 m between walls); the goal faces the
   other way in the other lane. ``five_point``: the same at 6.4-7 m.
-- ``dead_end``: the car faces the end wall of an alley 2.8-3.6 m wide; the goal is in the cross street it
-  came from, facing along it.
+- ``dead_end``: a dead-end street 6.5-8.5 m wide whose end wall is 3-5 m ahead of the car's front; the goal
+  faces the way out in the other lane.
 
 A scenario is kept only when the project's reversing search (:func:`nnwarmstart.reverse_search.search_maneuver`
 with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work and not time, so the split is the
@@ -146,17 +146,13 @@ def _turn(rng: np.random.Generator, v: Vehicle, widths: tuple[float, float]) -> 
 
 def _dead_end(rng: np.random.Generator, v: Vehicle) -> tuple[_Map, Pose]:
     m = _Map()
-    w = rng.uniform(2.8, 3.6)
-    off = rng.uniform(-0.2, 0.2)
-    end = v.front + rng.uniform(0.4, 1.2)
-    mouth = -rng.uniform(6.0, 9.0)  # the alley opens into the cross street at this x
-    street = rng.uniform(6.0, 7.5)
+    w = rng.uniform(6.5, 8.5)
+    right = -w / 4 - rng.uniform(-0.2, 0.2)
+    end = v.front + rng.uniform(3.0, 5.0)
+    m.box(-_HALF, _HALF, right, -_HALF)
+    m.box(-_HALF, _HALF, right + w, _HALF)
     m.box(end, _HALF, -_HALF, _HALF)  # the end wall and beyond
-    m.box(mouth, end, off + w / 2, _HALF)
-    m.box(mouth, end, off - w / 2, -_HALF)
-    m.box(-_HALF, mouth - street, -_HALF, _HALF)  # far side of the cross street
-    turn = 1 if rng.random() < 0.5 else -1
-    return m, Pose(mouth - street / 2, turn * rng.uniform(5.0, 8.0), turn * math.pi / 2)
+    return m, Pose(rng.uniform(0.5, 2.5), right + 0.75 * w, math.pi - 1e-9)
 
 
 def draw(rng: np.random.Generator, family: str, vehicle: Vehicle) -> tuple[OccupancyGrid, Pose, Pose]:

@@ -1,0 +1,86 @@
+"""The reversing stage: a maneuver with cusps when no forward plan will do (docs/reversing.md).
+
+:func:`reverse_stage` runs the reversing hybrid A* (:func:`nnwarmstart.reverse_search.search_maneuver`) on the
+caller's cells (the whole grid when the process has it: a maneuver may need room behind the start, outside the
+network's window; the crop in a worker) and checks what it found the way the forward pipeline checks its
+search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment by segment, each driven
+backwards in time when it is a reverse segment, plus the cusps' continuity. The maneuver is returned as the
+search found it (circular arcs and straights, G1 within a segment): status ``search_only``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PoseError
+from ..footprint import Vehicle
+from ..geometry import Pose, wrap_angle
+from ..maneuver import Maneuver
+from ..reverse_search import ReverseSearchConfig, search_maneuver
+from .problem import Problem
+from .seeds import END_TOLERANCE, search_path_reasons
+
+
+@dataclass(frozen=True, eq=False)
+class ReverseOutcome:
+    """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
+    (``found``, ``no_path``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
+    found none; ``cpu_ms``: CPU time of the stage."""
+
+    maneuver: Maneuver | None
+    search_status: str
+    reasons: tuple[str, ...]
+    cpu_ms: float
+
+
+def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehicle) -> tuple[str, ...]:
+    """Why ``maneuver`` is not a valid plan from ``start`` to ``goal`` apart from collisions: empty when it is."""
+    reasons: list[str] = []
+    segs = maneuver.segments
+    for i, seg in enumerate(segs):
+        p = np.asarray(seg.poses(), dtype=float)
+        if seg.direction < 0:
+            # backwards in time: a forward path; each row's kappa is that of the step after it
+            k = np.append(p[-2::-1, 3], p[0, 3])
+            p = np.column_stack([p[::-1, :3], k])
+        a = Pose(*(float(v) for v in p[0, :3]))
+        b = Pose(*(float(v) for v in p[-1, :3]))
+        reasons.extend(f"segment {i}: {r}" for r in search_path_reasons(p, a, b, vehicle))
+        if i + 1 < len(segs):
+            e, f = seg.last, segs[i + 1].first
+            if math.hypot(e[0] - f[0], e[1] - f[1]) > END_TOLERANCE or abs(wrap_angle(float(e[2] - f[2]))) > END_TOLERANCE:
+                reasons.append(f"cusp {i}: the segments do not meet")
+    for name, pose, row in (("start", start, segs[0].first), ("goal", goal, segs[-1].last)):
+        if math.hypot(row[0] - pose.x, row[1] - pose.y) > END_TOLERANCE or abs(wrap_angle(float(row[2] - pose.theta))) > END_TOLERANCE:
+            reasons.append(f"the maneuver does not {'start' if name == 'start' else 'end'} at the {name} pose")
+    return tuple(reasons)
+
+
+def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
+                  config: ReverseSearchConfig | None = None) -> ReverseOutcome:
+    """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks."""
+    t0 = time.thread_time()
+
+    def spent() -> float:
+        return (time.thread_time() - t0) * 1e3
+
+    if budget_ms <= 0:
+        return ReverseOutcome(None, "not_run", ("reverse: no budget left for the reversing search",), 0.0)
+    grid = problem.crop if problem.grid is None else problem.grid
+    try:
+        res = search_maneuver(grid, problem.start, problem.goal, vehicle, budget_ms, config)
+    except PoseError as exc:
+        return ReverseOutcome(None, "blocked", (f"reverse: {exc}",), spent())
+    if not res.found:
+        why = {"no_path": "no maneuver exists in the search region (or the lattice was exhausted)",
+               "time_limit": f"out of budget after {res.expansions} expansions"}.get(res.status, res.status)
+        return ReverseOutcome(None, res.status, (f"reverse: {res.status}: {why}",), spent())
+    maneuver = res.maneuver()
+    problems = maneuver_reasons(maneuver, problem.start, problem.goal, vehicle)
+    if problems:
+        return ReverseOutcome(None, "rejected", tuple(f"reverse: {r}" for r in problems), spent())
+    return ReverseOutcome(maneuver, "found", (), spent())
