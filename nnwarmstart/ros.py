@@ -91,10 +91,14 @@ class PoseStamped:
 
 @dataclass(frozen=True)
 class PathMsg:
-    """``nav_msgs/msg/Path``: a header and the poses along the path."""
+    """``nav_msgs/msg/Path``: a header and the poses along the path; ``directions``: the direction of travel
+    leaving each pose (+1 forward, -1 reverse) for a maneuver with reversing (``()`` when not given).
+    ``nav_msgs/Path`` has no such field, so a ROS message built from this one drops it; the headings stay
+    the car's, so controllers that infer cusps from heading against motion (Nav2's) still see them."""
 
     header: Header = Header()
     poses: tuple[PoseStamped, ...] = ()
+    directions: tuple[int, ...] = ()
 
 
 # ---------------------------------------------------------------------- conversions
@@ -141,4 +145,8 @@ def to_ros_path(result: Any, frame_id: str, stamp: Any = 0.0, frame: Pose | None
     poses = getattr(result, "poses", None)
     if poses is None:
         raise InputError(f"result must be a PlanResult, got {type(result).__name__}")
-    return path_message(poses, frame_id, stamp, frame)
+    msg = path_message(poses, frame_id, stamp, frame)
+    d = getattr(result, "pose_directions", None)
+    if d is None or np.all(np.asarray(d) > 0):
+        return msg
+    return PathMsg(msg.header, msg.poses, tuple(int(v) for v in np.where(np.asarray(d) >= 0, 1, -1)))

@@ -145,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
             for name, method in methods.items():
                 o = method(loaded[k], k)
                 poses = None if o.path is None else (o.path if not hasattr(o.path, "sample") else o.path.sample(256).poses)
+                poses = poses.poses if hasattr(poses, "segments") else poses  # a maneuver: its poses
                 entry[name] = (poses, judge(loaded[k], k, name, o, vehicle)["feasible"])
             plans.append(entry)
         example_sheet([loaded[k] for k in chosen], plans, out / "examples.png")

@@ -61,6 +61,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="poses written to path.csv for a spline plan (default 256; a search plan keeps its own poses)")
     p.add_argument("--budget-ms", type=float, default=None,
                    help="CPU-time budget of the whole plan in ms (default: PlannerOptions.budget_ms, 100)")
+    p.add_argument("--reverse", choices=["auto", "never", "prefer"], default="auto",
+                   help="reversing maneuvers (cusps): auto (default) tries forward first and searches a maneuver "
+                        "with reversing only when that fails; never: forward only; prefer: the reversing search "
+                        "alone. path.csv/path.json then carry each pose's direction (+1 forward, -1 reverse)")
     p.set_defaults(func=run)
 
 
@@ -78,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         from ..checkpoint import load_model
 
         network = load_model(args.weights)
-    planner = Planner(network=network, options=PlannerOptions(samples=args.samples))
+    planner = Planner(network=network, options=PlannerOptions(samples=args.samples, reverse=args.reverse))
     result = planner.plan(grid, start, goal, refine=not args.no_refine, check=True, budget_ms=args.budget_ms)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,23 +94,29 @@ def run(args: argparse.Namespace) -> int:
     stages = ", ".join(f"{k} {v:.1f}" for k, v in result.stage_ms.items() if k != "total" and v > 0)
     print(f"time: total {result.total_ms:.1f} ms wall; CPU {result.stage_ms['total']:.1f} of {result.budget_ms:.0f} ms "
           f"budget ({stages})")
+    if result.cusps:
+        print(f"maneuver: {len(result.directions)} segments ({', '.join('forward' if d > 0 else 'reverse' for d in result.directions)}), "
+              f"{result.cusps} cusps")
     print(f"length {result.length:.2f} m; wrote {out / 'plan.png'}, {out / 'path.csv'}, {out / 'path.json'}")
     return 0 if result.feasible else 1
 
 
 def write_plan(result, grid, vehicle, start, goal, out: Path) -> None:  # noqa: ANN001
     """Write ``plan.png`` (map, network and refined paths with footprints), ``path.csv`` and ``path.json``."""
+    import numpy as np
+
     from ..plotting import draw_footprint, draw_grid, draw_path, save_figure, use_agg
 
     poses = result.poses
+    direction = result.pose_directions if result.pose_directions is not None else np.ones(poses.shape[0])
     s = [0.0]
     for a, b in zip(poses[:-1], poses[1:]):
         s.append(s[-1] + float(((b[:2] - a[:2]) ** 2).sum() ** 0.5))
     with open(out / "path.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["s_m", "x_m", "y_m", "theta_rad", "kappa_per_m"])
-        for si, row in zip(s, poses):
-            w.writerow([f"{si:.6f}"] + [f"{v:.6f}" for v in row])
+        w.writerow(["s_m", "x_m", "y_m", "theta_rad", "kappa_per_m", "direction"])
+        for si, row, d in zip(s, poses, direction):
+            w.writerow([f"{si:.6f}"] + [f"{v:.6f}" for v in row] + [str(int(d))])
 
     def spline(path):  # noqa: ANN001, ANN202
         return None if path is None else {"degree": path.degree, "knots": path.knots.tolist(),
@@ -124,7 +134,9 @@ def write_plan(result, grid, vehicle, start, goal, out: Path) -> None:  # noqa: 
         "length_m": result.length, "path": spline(result.path),
         "network_path": spline(result.network_path), "refined_path": spline(result.refined_path),
         "hypotheses": [spline(h) for h in result.hypotheses], "scores": [None if v != v else v for v in result.scores],
-        "poses": {"columns": ["x", "y", "theta", "kappa"], "rows": poses.tolist()},
+        "cusps": result.cusps, "directions": list(result.directions),
+        "poses": {"columns": ["x", "y", "theta", "kappa", "direction"],
+                  "rows": [list(r) + [int(d)] for r, d in zip(poses.tolist(), direction)]},
     }
     (out / "path.json").write_text(json.dumps(doc, indent=1))
 
