@@ -1,0 +1,83 @@
+"""The planner's reversing stage: PlannerOptions.reverse, the PlanResult fields, outputs with directions."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from eval.feasibility import check_feasible
+from nnwarmstart import Planner
+from nnwarmstart.errors import InputError
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose
+from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.planning import PlannerOptions
+from nnwarmstart.scenarios.parking import draw
+
+V = Vehicle()
+
+
+@pytest.fixture(scope="module")
+def planners():
+    return {m: Planner(options=PlannerOptions(reverse=m)) for m in ("auto", "never", "prefer")}
+
+
+@pytest.fixture(scope="module")
+def parallel():
+    return draw(np.random.default_rng([1, 2, 0]), "parallel_right", V)
+
+
+def test_auto_reverses_into_a_parallel_gap_and_the_plan_passes_the_checker(planners, parallel):
+    grid, start, goal = parallel
+    r = planners["auto"].plan(grid, start, goal, check=True)
+    assert r.status == "search_only" and r.seed_source == "reverse_search" and r.ok and r.feasible
+    assert r.cusps >= 1 and len(r.directions) == r.cusps + 1 and -1 in r.directions
+    assert r.maneuver is not None and r.plan is r.maneuver and len(r.segments) == len(r.directions)
+    assert r.poses.shape[1] == 4 and r.pose_directions.shape == (r.poses.shape[0],)
+    assert set(np.unique(r.pose_directions)) == {-1.0, 1.0}
+    assert "reverse" in r.stage_ms and r.stage_ms["total"] <= PlannerOptions().reverse_budget_ms + 15.0
+    assert check_feasible(r.plan, grid, V, start, goal).ok
+    msg = r.to_ros_path("map")
+    assert len(msg.directions) == len(msg.poses) == r.poses.shape[0] and -1 in msg.directions
+
+
+def test_never_fails_and_prefer_reverses_alone(planners, parallel):
+    grid, start, goal = parallel
+    never = planners["never"].plan(grid, start, goal)
+    assert never.status == "failed" and never.cusps == 0 and "reverse" not in never.stage_ms
+    prefer = planners["prefer"].plan(grid, start, goal, check=True)
+    assert prefer.status == "search_only" and prefer.feasible and prefer.cusps >= 1
+    assert prefer.attempts == ()  # no forward refinement ran
+
+
+def test_forward_plans_do_not_change_under_auto(planners):
+    grid = OccupancyGrid(np.zeros((128, 128), dtype=bool), 0.2, (-1.4, -12.8))
+    start, goal = Pose(0.0, 0.0, 0.0), Pose(14.0, 3.0, 0.3)
+    a = planners["auto"].plan(grid, start, goal)
+    b = planners["never"].plan(grid, start, goal)
+    assert a.status == b.status == "refined" and "reverse" not in a.stage_ms
+    np.testing.assert_allclose(a.poses, b.poses)
+    assert a.cusps == 0 and a.directions == (1,) and np.all(a.pose_directions == 1.0)
+    assert a.maneuver is None and a.plan is a.path
+    assert a.to_ros_path("map").directions == ()
+
+
+def test_bad_reverse_option_raises():
+    with pytest.raises(InputError):
+        PlannerOptions(reverse="sideways")
+    with pytest.raises(InputError):
+        PlannerOptions(reverse_budget_ms=0.0)
+
+
+def test_plan_files_carry_the_direction(planners, parallel, tmp_path):
+    from nnwarmstart.commands.plan import write_plan
+
+    grid, start, goal = parallel
+    r = planners["auto"].plan(grid, start, goal, check=True)
+    write_plan(r, grid, V, start, goal, tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "path.csv")))
+    assert len(rows) == r.poses.shape[0] and {row["direction"] for row in rows} == {"1", "-1"}
+    doc = json.loads((tmp_path / "path.json").read_text())
+    assert doc["cusps"] == r.cusps and doc["poses"]["columns"][-1] == "direction"
+    assert [row[-1] for row in doc["poses"]["rows"]] == [int(d) for d in r.pose_directions]
