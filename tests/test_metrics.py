@@ -113,9 +113,21 @@ def test_path_metrics_bundle() -> None:
     m = path_metrics(p, OccupancyGrid.empty())
     assert m.continuity == "G6" and m.min_clearance == math.inf and m.length == pytest.approx(p.length)
     assert path_metrics(p).min_clearance is None
-    assert set(m.as_dict()) == {"length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity"}
+    assert set(m.as_dict()) == {"length", "max_abs_kappa", "kappa_sq_integral", "aol", "min_clearance", "continuity",
+                                "cusps", "reverse_length"}
+    assert m.cusps == 0 and m.reverse_length == 0.0
     with pytest.raises(ShapeError):
         path_metrics(np.zeros((4, 2)))
+
+
+def test_path_metrics_of_a_maneuver_count_cusps_and_reverse_length() -> None:
+    # 2 m forward along x, then 1.5 m straight back: one cusp, 1.5 m in reverse
+    x = np.concatenate([np.linspace(0, 2, 21), np.linspace(2, 0.5, 16)[1:]])
+    d = np.concatenate([np.ones(20), -np.ones(16)])
+    poses = np.column_stack([x, np.zeros_like(x), np.zeros_like(x), np.zeros_like(x), d])
+    m = path_metrics(poses, OccupancyGrid.empty())
+    assert m.cusps == 1 and m.reverse_length == pytest.approx(1.5)
+    assert m.length == pytest.approx(3.5)
 
 
 def test_aggregation() -> None:
