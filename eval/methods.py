@@ -31,9 +31,10 @@ from .baselines import BASELINES, plan_ompl
 #: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
 #: order, that the exact checker accepts (else the best-scored), timed as one inference.
 LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
-#: The reversing search alone (:func:`nnwarmstart.reverse_search.search_maneuver`, 200 ms) and the plain,
-#: obstacle-blind shortest Reeds-Shepp path (a sanity row).
-REVERSING = ("reverse-search", "reeds-shepp")
+#: The reversing search alone (:func:`nnwarmstart.reverse_search.search_maneuver`, 200 ms), the plain,
+#: obstacle-blind shortest Reeds-Shepp path (a sanity row), and the planner with its reversing stage off
+#: (``PlannerOptions.reverse="never"``) beside ``planner`` (``"auto"``) for a same-run comparison.
+REVERSING = ("reverse-search", "reeds-shepp", "planner-forward")
 ALL_METHODS = LEARNED + REVERSING + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
@@ -63,7 +64,7 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     vehicle = Vehicle() if vehicle is None else vehicle
     methods: dict[str, Method] = {}
     planner = refiner = None
-    if any(n in ("network", "network-any", "refined", "hypotheses", "planner") for n in names):
+    if any(n in ("network", "network-any", "refined", "hypotheses", "planner", "planner-forward") for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -98,6 +99,14 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _pipeline_method(alone)
         elif name == "planner":
             methods[name] = _pipeline_method(planner)
+        elif name == "planner-forward":
+            import dataclasses
+
+            from nnwarmstart.planner import Planner
+
+            forward = Planner(vehicle, planner.network, planner.refiner,
+                              dataclasses.replace(planner.options, reverse="never"))
+            methods[name] = _pipeline_method(forward)
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":
