@@ -35,78 +35,47 @@ from .geometry import Pose, wrap_angle
 from .grid import OccupancyGrid
 from .maneuver import Maneuver
 from .reeds_shepp import rs_distance, rs_paths, sample_pieces
-from .search import FootprintChecker, _Heuristic2D, arc_poses
+from .search import FootprintChecker, SearchConfig, _Heuristic2D, arc_poses
 
 STATUSES = ("found", "no_path", "time_limit")
 _TWO_PI = 2.0 * math.pi
+
+
+#: The lattice settings of the reversing search: the forward search's, greedier, with more frequent shots.
+REVERSE_LATTICE = SearchConfig(heuristic_weight=2.5, shot_distance=10.0, shot_every=6, shot_words=4)
 
 
 @dataclass(frozen=True)
 class ReverseSearchConfig:
     """Settings of :func:`search_maneuver`; lengths in metres.
 
-    ``margin``, ``cell_size``, ``heading_bins``, ``n_curvatures``, ``step``, ``heuristic_weight``,
-    ``heuristic_cell``, ``crop_margin``, ``curvature_cost``, ``steer_change_cost``, ``output_spacing``,
-    ``refinements``: as :class:`nnwarmstart.search.SearchConfig`. ``reverse_cost``: cost of a reverse metre
-    in forward metres (>= 1); ``cusp_cost``: cost [m] of a change of direction; ``shot_distance`` /
-    ``shot_every`` / ``shot_words``: when a Reeds-Shepp shot is tried and how many of its cheapest words;
-    ``max_expansions``: a budget that counts work instead of time (None: the CPU-time budget alone), so
-    that a result can be repeated exactly on any machine (status ``time_limit`` when it runs out).
-    Defaults: weight 2.5 and cusp cost 1 m solved 21 of 27 draws of the parking families within 300 ms
-    against 17 of 27 with the forward search's weight 1.5 and a 3 m cusp cost (median 48 against 77 ms,
-    2-core machine shared with other jobs).
+    ``lattice``: the settings shared with the forward search (:class:`nnwarmstart.search.SearchConfig`:
+    margin, cells, headings, primitives, heuristic, costs, crop, output spacing, refinements; its
+    ``shot_*`` settings say when a Reeds-Shepp shot is tried and how many of its cheapest words, and
+    ``shot_radii`` is not used). ``reverse_cost``: cost of a reverse metre in forward metres (>= 1);
+    ``cusp_cost``: cost [m] of a change of direction; ``max_expansions``: a budget that counts work instead
+    of time (None: the CPU-time budget alone), so that a result can be repeated exactly on any machine
+    (status ``time_limit`` when it runs out). Defaults: heuristic weight 2.5 and cusp cost 1 m solved 21 of
+    27 draws of the parking families within 300 ms against 17 of 27 with the forward search's weight 1.5
+    and a 3 m cusp cost (median 48 against 77 ms, 2-core machine shared with other jobs).
     """
 
-    margin: float = 0.03
-    cell_size: float = 0.4
-    heading_bins: int = 36
-    n_curvatures: int = 5
-    step: float | None = None
-    heuristic_weight: float = 2.5
-    heuristic_cell: float = 0.4
-    crop_margin: float | None = None
-    curvature_cost: float = 0.1
-    steer_change_cost: float = 0.3
+    lattice: SearchConfig = REVERSE_LATTICE
     reverse_cost: float = 1.5
     cusp_cost: float = 1.0
-    shot_distance: float = 10.0
-    shot_every: int = 6
-    shot_words: int = 4
-    output_spacing: float = 0.1
-    refinements: int = 2
     max_expansions: int | None = None
 
     def __post_init__(self) -> None:
-        if self.max_expansions is not None and (not isinstance(self.max_expansions, (int, np.integer))
-                                                or isinstance(self.max_expansions, bool) or self.max_expansions < 1):
-            raise InputError(f"ReverseSearchConfig.max_expansions must be a positive integer or None, "
-                             f"got {self.max_expansions!r}")
-        for name in ("margin", "cell_size", "heuristic_weight", "heuristic_cell", "curvature_cost",
-                     "steer_change_cost", "reverse_cost", "cusp_cost", "shot_distance", "output_spacing"):
+        if not isinstance(self.lattice, SearchConfig):
+            raise InputError(f"ReverseSearchConfig.lattice must be a SearchConfig, got {type(self.lattice).__name__}")
+        for name in ("reverse_cost", "cusp_cost"):
             v = check_finite_scalar(getattr(self, name), f"ReverseSearchConfig.{name}")
-            if v < 0 or (v == 0 and name in ("margin", "cell_size", "heuristic_cell", "output_spacing")):
-                raise InputError(f"ReverseSearchConfig.{name} must be positive, got {v}")
+            if v < (1.0 if name == "reverse_cost" else 0.0):
+                raise InputError(f"ReverseSearchConfig.{name} must be >= {1 if name == 'reverse_cost' else 0}, got {v}")
             object.__setattr__(self, name, v)
-        if self.heuristic_weight < 1.0 or self.reverse_cost < 1.0:
-            raise InputError("ReverseSearchConfig.heuristic_weight and reverse_cost must be >= 1")
-        for name in ("step", "crop_margin"):
-            v = getattr(self, name)
-            if v is not None:
-                v = check_finite_scalar(v, f"ReverseSearchConfig.{name}")
-                if v <= 0:
-                    raise InputError(f"ReverseSearchConfig.{name} must be positive, got {v}")
-                object.__setattr__(self, name, v)
-        for name, low in (("heading_bins", 8), ("n_curvatures", 3), ("shot_every", 1), ("shot_words", 1),
-                          ("refinements", 0)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
-                raise InputError(f"ReverseSearchConfig.{name} must be an integer >= {low}, got {v!r}")
-        if self.n_curvatures % 2 == 0:
-            raise InputError(f"ReverseSearchConfig.n_curvatures must be odd, got {self.n_curvatures}")
-
-    @property
-    def step_length(self) -> float:
-        return 2.5 * self.cell_size if self.step is None else float(self.step)
+        m = self.max_expansions
+        if m is not None and (not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m < 1):
+            raise InputError(f"ReverseSearchConfig.max_expansions must be a positive integer or None, got {m!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,17 +137,18 @@ Piece = tuple[float, float, float, float, float]
 class _ReverseSearch:
     def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: ReverseSearchConfig,
                  t0: float, deadline: float) -> None:
-        self.start, self.goal, self.vehicle, self.cfg = start, goal, vehicle, cfg
+        self.start, self.goal, self.vehicle, self.cfg, self.lat = start, goal, vehicle, cfg, cfg.lattice
+        lat = self.lat
         self.t0, self.deadline = t0, deadline
         self.kmax = vehicle.kappa_max
         self.rho = 1.0 / self.kmax
-        self.checker = FootprintChecker.around(grid, vehicle, (start, goal), cfg.margin, cfg.crop_margin)
+        self.checker = FootprintChecker.around(grid, vehicle, (start, goal), lat.margin, lat.crop_margin)
         self.ds = self.checker.ds
         for name, p in (("start", start), ("goal", goal)):
             if self.checker.collides(np.array([[p.x, p.y, p.theta]]))[0]:
-                raise PoseError(f"the {name} footprint (inflated by {cfg.margin} m) collides or leaves the map")
-        step = cfg.step_length
-        curv = self.kmax * np.linspace(-1.0, 1.0, cfg.n_curvatures)
+                raise PoseError(f"the {name} footprint (inflated by {lat.margin} m) collides or leaves the map")
+        step = lat.step_length
+        curv = self.kmax * np.linspace(-1.0, 1.0, lat.n_curvatures)
         self.prim_k = np.concatenate([curv, curv])
         self.prim_d = np.concatenate([np.ones(curv.size), -np.ones(curv.size)])
         n_s = max(int(math.ceil(step / self.ds)), 1)
@@ -208,8 +178,8 @@ class _ReverseSearch:
         return rs_distance(q, self.goal_q, self.rho)
 
     def shot(self, q: np.ndarray) -> list[Piece] | None:
-        cfg = self.cfg
-        for path in rs_paths(q, self.goal_q, self.rho, cfg.reverse_cost - 1.0, cfg.cusp_cost)[:cfg.shot_words]:
+        cfg, lat = self.cfg, self.lat
+        for path in rs_paths(q, self.goal_q, self.rho, cfg.reverse_cost - 1.0, cfg.cusp_cost)[:lat.shot_words]:
             if self.out_of_time():
                 return None
             pieces = path.pieces(tuple(q))
@@ -226,21 +196,21 @@ class _ReverseSearch:
         return not (np.any(col(samples[coarse])) or np.any(col(samples[~coarse])))
 
     def run(self) -> ManeuverSearchResult:
-        cfg = self.cfg
+        cfg, lat = self.cfg, self.lat
         clearance = min(self.vehicle.rear, self.vehicle.width / 2.0)
-        h2d = _Heuristic2D(self.checker.table, self.goal, cfg.heuristic_cell, clearance)
+        h2d = _Heuristic2D(self.checker.table, self.goal, lat.heuristic_cell, clearance)
         sq = np.array([[self.start.x, self.start.y, self.start.theta]])
         if not math.isfinite(float(h2d(sq[:, 0], sq[:, 1])[0])):
             return self.result("no_path", 0)
         expansions = 0
-        for level in range(cfg.refinements + 1):
-            found, expansions = self.astar(h2d, cfg.cell_size / 2 ** level, cfg.heading_bins * 2 ** level, expansions)
+        for level in range(lat.refinements + 1):
+            found, expansions = self.astar(h2d, lat.cell_size / 2 ** level, lat.heading_bins * 2 ** level, expansions)
             if found is not None:
                 return found
         return self.result("no_path", expansions)
 
     def astar(self, h2d: _Heuristic2D, cell: float, bins: int, expansions: int) -> tuple[ManeuverSearchResult | None, int]:
-        cfg = self.cfg
+        cfg, lat = self.cfg, self.lat
         sq = np.array([self.start.x, self.start.y, self.start.theta])
         xs, ys, ths, ks, ds_, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [0.0], [-1]
         self.nodes = (xs, ys, ths, ks, ds_, parents)
@@ -248,7 +218,7 @@ class _ReverseSearch:
         best: dict[tuple[int, int, int, int], float] = {}
         closed: set[tuple[int, int, int, int]] = set()
         h0 = max(float(self.h_local(sq[None])[0]), float(h2d(sq[None, 0], sq[None, 1])[0]))
-        heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h0, 0)]
+        heap: list[tuple[float, int]] = [(lat.heuristic_weight * h0, 0)]
 
         def key(x: float, y: float, th: float, d: float) -> tuple[int, int, int, int]:
             return (int(math.floor(x / cell)), int(math.floor(y / cell)),
@@ -267,8 +237,8 @@ class _ReverseSearch:
             closed.add(kn)
             expansions += 1
             q = np.array([xs[n], ys[n], ths[n]])
-            near = math.hypot(q[0] - self.goal_q[0], q[1] - self.goal_q[1]) <= cfg.shot_distance
-            if near or expansions % cfg.shot_every == 1:
+            near = math.hypot(q[0] - self.goal_q[0], q[1] - self.goal_q[1]) <= lat.shot_distance
+            if near or expansions % lat.shot_every == 1:
                 hit = self.shot(q)
                 if hit is not None:
                     return self.result("found", expansions, self.path(n, hit)), expansions
@@ -293,8 +263,8 @@ class _ReverseSearch:
                 if not math.isfinite(h[m]):
                     continue
                 k, d = float(self.prim_k[p]), float(self.prim_d[p])
-                g = gs[n] + self.step * (1.0 + cfg.curvature_cost * abs(k) / self.kmax) \
-                    * (cfg.reverse_cost if d < 0 else 1.0) + cfg.steer_change_cost * abs(k - k_parent) / self.kmax
+                g = gs[n] + self.step * (1.0 + lat.curvature_cost * abs(k) / self.kmax) \
+                    * (cfg.reverse_cost if d < 0 else 1.0) + lat.steer_change_cost * abs(k - k_parent) / self.kmax
                 if d_parent != 0.0 and d != d_parent:
                     g += cfg.cusp_cost
                 kc = key(*child[m], d)
@@ -308,7 +278,7 @@ class _ReverseSearch:
                 ds_.append(d)
                 parents.append(n)
                 gs.append(g)
-                heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
+                heapq.heappush(heap, (g + lat.heuristic_weight * float(h[m]), len(xs) - 1))
         return None, expansions
 
     def path(self, n: int, shot: list[Piece]) -> np.ndarray:
@@ -325,7 +295,7 @@ class _ReverseSearch:
         pieces += [pc for pc in shot if abs(pc[4]) > 1e-9]
         if not pieces:
             pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
-        poses = sample_pieces(pieces, self.cfg.output_spacing)
+        poses = sample_pieces(pieces, self.lat.output_spacing)
         poses[0, :3] = (self.start.x, self.start.y, self.start.theta)
         poses[-1, :3] = self.goal_q
         poses[:, 2] = wrap_angle(poses[:, 2])

@@ -81,6 +81,8 @@ def test_a_closed_goal_is_no_path_and_bad_input_raises():
         search_maneuver(grid, start, goal, V, -1.0)
     with pytest.raises(InputError):
         ReverseSearchConfig(reverse_cost=0.5)
+    with pytest.raises(InputError):
+        ReverseSearchConfig(max_expansions=0)
     with pytest.raises(ShapeError):
         Maneuver.from_poses(np.zeros((3, 4)))
     with pytest.raises(InputError):
