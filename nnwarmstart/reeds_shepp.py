@@ -200,9 +200,10 @@ _SWAP = str.maketrans("LR", "RL")
 _KAPPA = {"L": 1.0, "R": -1.0, "S": 0.0}
 
 
-def _words(x: float, y: float, phi: float) -> list[tuple[str, Lengths]]:
+def _words(x: float, y: float, phi: float, verify: bool = True) -> list[tuple[str, Lengths]]:
     """Every candidate word for the goal (x, y, phi) in the start frame scaled by 1 / rho, verified by
-    driving it: (types, signed lengths in units of rho)."""
+    driving it unless ``verify`` is False (lengths only, as the tests check them against OMPL): (types,
+    signed lengths in units of rho)."""
     out = []
     cp, sp = math.cos(phi), math.sin(phi)
     xb, yb = x * cp + y * sp, x * sp - y * cp
@@ -217,6 +218,9 @@ def _words(x: float, y: float, phi: float) -> list[tuple[str, Lengths]]:
                 word = types.translate(_SWAP) if refl else types
                 if back:
                     word, lengths = word[::-1], lengths[::-1]
+                if not verify:
+                    out.append((word, lengths))
+                    continue
                 ex, ey, eth = 0.0, 0.0, 0.0
                 for t, v in zip(word, lengths):
                     ex, ey, eth = _drive(ex, ey, eth, _KAPPA[t], v)
@@ -247,9 +251,10 @@ def _rho(rho: float) -> float:
 
 
 def rs_distance(q0: object, q1: object, rho: float) -> np.ndarray:
-    """Length (N,) [m] of the shortest Reeds-Shepp path from each pose of ``q0`` (N, 3) to ``q1`` (3,)."""
+    """Length (N,) [m] of the shortest Reeds-Shepp path from each pose of ``q0`` (N, 3) to ``q1`` (3,) (the
+    search's heuristic: the words are not driven to verify them, which :func:`rs_paths` does)."""
     a, b, r = _pose_rows(q0, "q0"), tuple(_pose_rows(q1, "q1")[0].tolist()), _rho(rho)
-    return np.array([r * min(sum(abs(v) for v in w[1]) for w in _words(*_normalised(tuple(p), b, r)))
+    return np.array([r * min(sum(abs(v) for v in w[1]) for w in _words(*_normalised(tuple(p), b, r), verify=False))
                      for p in a.tolist()])
 
 

@@ -12,9 +12,10 @@ Search
     same check spacing that makes the continuous motion collision-free, same obstacle-aware 2-D heuristic
     and lattice refinement), with these differences: the primitives are arcs of ``n_curvatures``
     curvatures driven forward and in reverse; a reverse metre costs ``reverse_cost`` forward metres, a
-    change of direction ``cusp_cost`` metres; states are told apart by cell, heading bin and direction.
-    The non-holonomic part of the heuristic is the larger of the straight-line distance and ``rho`` times
-    the heading error (both lower bounds of the Reeds-Shepp distance, and cheap). The goal is reached by an
+    change of direction ``cusp_cost`` metres; states are told apart by cell and heading bin (as in the forward
+    search; keeping the direction apart too doubled the states and solved no more draws).
+    The heuristic is the larger of the obstacle-free Reeds-Shepp distance to the goal
+    (:func:`~nnwarmstart.reeds_shepp.rs_distance`) and the obstacle-aware 2-D distance. The goal is reached by an
     analytic Reeds-Shepp shot (:mod:`nnwarmstart.reeds_shepp`), tried from states within ``shot_distance``
     of the goal and from every ``shot_every``-th other: its ``shot_words`` cheapest words (by the same
     costs), checked like the primitives.
@@ -215,23 +216,23 @@ class _ReverseSearch:
         xs, ys, ths, ks, ds_, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [0.0], [-1]
         self.nodes = (xs, ys, ths, ks, ds_, parents)
         gs = [0.0]
-        best: dict[tuple[int, int, int, int], float] = {}
-        closed: set[tuple[int, int, int, int]] = set()
+        best: dict[tuple[int, int, int], float] = {}
+        closed: set[tuple[int, int, int]] = set()
         h0 = max(float(self.h_local(sq[None])[0]), float(h2d(sq[None, 0], sq[None, 1])[0]))
         heap: list[tuple[float, int]] = [(lat.heuristic_weight * h0, 0)]
 
-        def key(x: float, y: float, th: float, d: float) -> tuple[int, int, int, int]:
+        def key(x: float, y: float, th: float) -> tuple[int, int, int]:
             return (int(math.floor(x / cell)), int(math.floor(y / cell)),
-                    int(math.floor((th % _TWO_PI) / _TWO_PI * bins)) % bins, int(d))
+                    int(math.floor((th % _TWO_PI) / _TWO_PI * bins)) % bins)
 
-        best[key(*sq, 0.0)] = 0.0
+        best[key(*sq)] = 0.0
         n_p = self.prim_k.size
         cap = math.inf if cfg.max_expansions is None else cfg.max_expansions
         while heap:
             if self.out_of_time() or expansions >= cap:
                 return self.result("time_limit", expansions), expansions
             _, n = heapq.heappop(heap)
-            kn = key(xs[n], ys[n], ths[n], ds_[n])
+            kn = key(xs[n], ys[n], ths[n])
             if kn in closed:
                 continue
             closed.add(kn)
@@ -267,7 +268,7 @@ class _ReverseSearch:
                     * (cfg.reverse_cost if d < 0 else 1.0) + lat.steer_change_cost * abs(k - k_parent) / self.kmax
                 if d_parent != 0.0 and d != d_parent:
                     g += cfg.cusp_cost
-                kc = key(*child[m], d)
+                kc = key(*child[m])
                 if kc in closed or best.get(kc, math.inf) <= g:
                     continue
                 best[kc] = g

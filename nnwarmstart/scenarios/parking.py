@@ -141,7 +141,8 @@ def _turn(rng: np.random.Generator, v: Vehicle, widths: tuple[float, float]) -> 
     m.box(-_HALF, _HALF, right, -_HALF)
     m.box(-_HALF, _HALF, right + w, _HALF)
     goal_y = right + 0.75 * w
-    return m, Pose(rng.uniform(0.0, 6.0), goal_y, math.pi - 1e-9)
+    # ahead of the start, so that the goal's footprint (its front towards -x) stays in the network's window
+    return m, Pose(rng.uniform(4.0, 8.0), goal_y, math.pi - 1e-9)
 
 
 def _dead_end(rng: np.random.Generator, v: Vehicle) -> tuple[_Map, Pose]:
@@ -152,7 +153,7 @@ def _dead_end(rng: np.random.Generator, v: Vehicle) -> tuple[_Map, Pose]:
     m.box(-_HALF, _HALF, right, -_HALF)
     m.box(-_HALF, _HALF, right + w, _HALF)
     m.box(end, _HALF, -_HALF, _HALF)  # the end wall and beyond
-    return m, Pose(rng.uniform(0.5, 2.5), right + 0.75 * w, math.pi - 1e-9)
+    return m, Pose(rng.uniform(2.5, end - v.rear - 0.5), right + 0.75 * w, math.pi - 1e-9)
 
 
 def draw(rng: np.random.Generator, family: str, vehicle: Vehicle) -> tuple[OccupancyGrid, Pose, Pose]:
