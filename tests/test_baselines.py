@@ -75,7 +75,24 @@ def test_bad_arguments() -> None:
         plan_ompl("bitstar-dubins", grid, START, GOAL, seed=-1)
     with pytest.raises(InputError):
         plan_ompl("bitstar-dubins", grid, (0, 0, 0), GOAL)
-    assert set(BASELINES) == {"bitstar-dubins", "rrtstar-dubins", "rrtconnect-dubins"}
+    assert set(BASELINES) == {"bitstar-dubins", "rrtstar-dubins", "rrtconnect-dubins", "bitstar-rs", "rrtstar-rs"}
+
+
+def test_reeds_shepp_baselines_reverse_into_a_parallel_gap() -> None:
+    import numpy as np
+
+    from eval.baselines import plan_reeds_shepp
+    from eval.feasibility import check_feasible
+    from nnwarmstart.scenarios.parking import draw
+
+    grid, start, goal = draw(np.random.default_rng([1, 2, 0]), "parallel_right", V)
+    r = plan_ompl("bitstar-rs", grid, start, goal, V, time_limit_s=3.0, seed=1)
+    assert r.poses is not None and r.poses.shape[1] == 5 and -1.0 in r.poses[:, 4]
+    assert check_feasible(r.poses, grid, V, start, goal).ok
+    blind = plan_reeds_shepp(grid, start, goal, V)
+    assert blind.poses.shape[1] == 5
+    np.testing.assert_allclose(blind.poses[-1, :3], [goal.x, goal.y, goal.theta], atol=1e-9)
+    assert not check_feasible(blind.poses, grid, V, start, goal).ok  # it drives through the parked car
 
 
 def test_invalid_goal_is_reported() -> None:
