@@ -28,6 +28,7 @@ from .geometry import Pose
 from .grid import OccupancyGrid
 from .maneuver import Maneuver, Segment
 from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, network_seeds, prepare
+from .planning.options import REVERSE_MODES
 from .raster import crop_grid
 
 if TYPE_CHECKING:
@@ -203,23 +204,26 @@ class Planner:
 
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
              time_limit_ms: float | None = None, check: bool = False,
-             budget_ms: float | None = None) -> PlanResult:
+             budget_ms: float | None = None, reverse: str | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
 
         ``budget_ms``: CPU time of the calling thread for the whole plan (default
         ``PlannerOptions.budget_ms``); ``time_limit_ms`` caps each refinement (default
         ``PlannerOptions.refine_ms``); ``refine=False`` returns the network's first hypothesis alone
         (status ``network``); ``check=True`` also judges the plan with the independent exact checker
-        (``eval``) on ``grid``'s own cells around it (outside the budget). The network sees the start's
+        (``eval``) on ``grid``'s own cells around it (outside the budget); ``reverse`` (``auto``, ``never``,
+        ``prefer``) overrides ``PlannerOptions.reverse`` for this call. The network sees the start's
         conservative window; refinement, its verification and the search use ``grid``'s own cells under
         the window, in its frame. Bad input raises a typed error; a plan that fails does not.
         """
         t0 = time.perf_counter()
         budget = self._budget(budget_ms)
+        if reverse is not None and reverse not in REVERSE_MODES:
+            raise InputError(f"reverse must be one of {', '.join(REVERSE_MODES)}, got {reverse!r}")
         problem, seeds, front_cpu, front_ms = self._front(grid, start, goal)
         outcome = None
         if refine:
-            outcome = self.pipeline.run(problem, seeds, front_cpu, budget, self._limit(time_limit_ms))
+            outcome = self.pipeline.run(problem, seeds, front_cpu, budget, self._limit(time_limit_ms), reverse)
         return self._finish(problem, seeds, outcome, front_cpu, front_ms, budget, check, t0)
 
     def plan_batch(self, problems: Sequence[tuple[OccupancyGrid, Pose, Pose]], refine: bool = True,

@@ -63,6 +63,14 @@ def test_forward_plans_do_not_change_under_auto(planners):
     assert a.to_ros_path("map").directions == ()
 
 
+def test_reverse_per_call_overrides_the_option(planners, parallel):
+    grid, start, goal = parallel
+    assert planners["never"].plan(grid, start, goal, reverse="auto").cusps >= 1
+    assert planners["auto"].plan(grid, start, goal, reverse="never").status == "failed"
+    with pytest.raises(InputError):
+        planners["auto"].plan(grid, start, goal, reverse="backwards")
+
+
 def test_bad_reverse_option_raises():
     with pytest.raises(InputError):
         PlannerOptions(reverse="sideways")

@@ -137,10 +137,11 @@ class Pipeline:
         self.search_config = SearchConfig() if search_config is None else search_config
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
-            time_limit_ms: float | None = None) -> Outcome:
-        """The forward stages (:meth:`forward`), then under ``PlannerOptions.reverse`` the reversing stage
-        (:func:`reverse_after`): after a failed forward plan (``auto``) or alone (``prefer``)."""
-        mode = self.options.reverse
+            time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
+        """The forward stages (:meth:`forward`), then under ``reverse`` (default ``PlannerOptions.reverse``)
+        the reversing stage (:func:`reverse_after`): after a failed forward plan (``auto``) or alone
+        (``prefer``)."""
+        mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
             return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
