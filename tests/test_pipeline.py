@@ -23,7 +23,8 @@ BUDGET_SLACK_MS = 10.0  # a plan ends within this of its budget (CPU time of the
 
 @pytest.fixture(scope="module")
 def planner():
-    with Planner.default() as p:
+    # the forward stages under budget_ms; the reversing stage after them has its tests in test_reverse_planner.py
+    with Planner.default(PlannerOptions(reverse="never")) as p:
         yield p
 
 

@@ -71,6 +71,20 @@ def test_reverse_per_call_overrides_the_option(planners, parallel):
         planners["auto"].plan(grid, start, goal, reverse="backwards")
 
 
+def test_a_walled_off_goal_fails_within_the_reversing_budget(planners):
+    import time
+
+    occ = np.zeros((256, 256), dtype=bool)
+    grid = OccupancyGrid(occ, 0.1, (-12.8, -12.8)).with_box(5.0, 12.0, -3.0, -2.8).with_box(5.0, 12.0, 2.8, 3.0) \
+        .with_box(5.0, 5.2, -3.0, 3.0).with_box(11.8, 12.0, -3.0, 3.0)  # a closed room around the goal
+    t = time.thread_time()
+    r = planners["auto"].plan(grid, Pose(0.0, 0.0, 0.0), Pose(8.5, 0.0, 0.0))
+    ms = (time.thread_time() - t) * 1e3
+    assert r.status == "failed" and r.feasible is False and r.cusps == 0 and r.maneuver is None
+    assert r.reasons[-1].startswith("reverse: ") and "reverse" in r.stage_ms
+    assert ms <= PlannerOptions().reverse_budget_ms + 15.0 and r.stage_ms["total"] <= ms + 1.0
+
+
 def test_bad_reverse_option_raises():
     with pytest.raises(InputError):
         PlannerOptions(reverse="sideways")
