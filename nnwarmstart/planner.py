@@ -26,7 +26,9 @@ from .errors import InputError, check_finite_scalar
 from .footprint import Vehicle, require_same_vehicle
 from .geometry import Pose
 from .grid import OccupancyGrid
+from .maneuver import Maneuver, Segment
 from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, network_seeds, prepare
+from .planning.options import REVERSE_MODES
 from .raster import crop_grid
 
 if TYPE_CHECKING:
@@ -94,6 +96,11 @@ class PlanResult:
     search_status: str = "not_run"
     stage_ms: dict[str, float] = field(default_factory=dict)
     budget_ms: float = math.nan
+    maneuver: Maneuver | None = field(default=None, repr=False)
+    segments: tuple[Segment, ...] = field(default=(), repr=False)
+    directions: tuple[int, ...] = (1,)
+    cusps: int = 0
+    pose_directions: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -104,7 +111,9 @@ class PlanResult:
 
     @property
     def plan(self) -> BSplinePath | np.ndarray:
-        """The plan in the form the exact checker judges: ``path``, or the search's poses (``search_only``)."""
+        """The plan in the form the exact checker judges: ``path``, the maneuver, or the search's poses."""
+        if self.maneuver is not None:
+            return self.maneuver
         return self.poses if self.path is None else self.path
 
     @property
@@ -195,23 +204,26 @@ class Planner:
 
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,
              time_limit_ms: float | None = None, check: bool = False,
-             budget_ms: float | None = None) -> PlanResult:
+             budget_ms: float | None = None, reverse: str | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal`` on ``grid`` (all in the same frame).
 
         ``budget_ms``: CPU time of the calling thread for the whole plan (default
         ``PlannerOptions.budget_ms``); ``time_limit_ms`` caps each refinement (default
         ``PlannerOptions.refine_ms``); ``refine=False`` returns the network's first hypothesis alone
         (status ``network``); ``check=True`` also judges the plan with the independent exact checker
-        (``eval``) on ``grid``'s own cells around it (outside the budget). The network sees the start's
+        (``eval``) on ``grid``'s own cells around it (outside the budget); ``reverse`` (``auto``, ``never``,
+        ``prefer``) overrides ``PlannerOptions.reverse`` for this call. The network sees the start's
         conservative window; refinement, its verification and the search use ``grid``'s own cells under
         the window, in its frame. Bad input raises a typed error; a plan that fails does not.
         """
         t0 = time.perf_counter()
         budget = self._budget(budget_ms)
+        if reverse is not None and reverse not in REVERSE_MODES:
+            raise InputError(f"reverse must be one of {', '.join(REVERSE_MODES)}, got {reverse!r}")
         problem, seeds, front_cpu, front_ms = self._front(grid, start, goal)
         outcome = None
         if refine:
-            outcome = self.pipeline.run(problem, seeds, front_cpu, budget, self._limit(time_limit_ms))
+            outcome = self.pipeline.run(problem, seeds, front_cpu, budget, self._limit(time_limit_ms), reverse)
         return self._finish(problem, seeds, outcome, front_cpu, front_ms, budget, check, t0)
 
     def plan_batch(self, problems: Sequence[tuple[OccupancyGrid, Pose, Pose]], refine: bool = True,
@@ -292,8 +304,16 @@ class Planner:
             attempts, search_status, reasons = outcome.attempts, outcome.search_status, outcome.reasons
             stage.update(outcome.stage_ms)
             stage["total"] = outcome.cpu_ms
+        if path is None and poses is None:
+            path = first  # a failed reversing-only plan: the network's first hypothesis, as the forward stages do
         if path is not None:
             poses = path.sample(self.options.samples).poses
+        maneuver = None if outcome is None else outcome.maneuver
+        if maneuver is not None:
+            rev = dict(maneuver=maneuver, segments=maneuver.segments, directions=maneuver.directions,
+                       cusps=maneuver.cusps, pose_directions=np.array(maneuver.poses[:, 4]))
+        else:
+            rev = dict(pose_directions=np.ones(poses.shape[0]))
         # the attempt the status comes from: the solved one, else the closest to feasible
         solved = [a for a in attempts if a.solved]
         chosen = solved[0] if solved else min(attempts, key=lambda a: (a.clearance_violation, a.curvature_violation),
@@ -308,7 +328,7 @@ class Planner:
             reach = self.vehicle.length + 1.0  # every footprint lies within this of its pose
             around = crop_grid(problem.grid, (xy[:, 0].min() - reach, xy[:, 0].max() + reach,
                                               xy[:, 1].min() - reach, xy[:, 1].max() + reach))
-            plan = poses if path is None else path
+            plan = maneuver if maneuver is not None else (poses if path is None else path)
             verdict = check_feasible(plan, around, self.vehicle, problem.start, problem.goal)
             # a failed plan keeps the pipeline's reasons after the checker's
             feasible, reasons = verdict.ok, tuple(verdict.reasons) + (tuple(reasons) if status == "failed" else ())
@@ -318,7 +338,7 @@ class Planner:
                           network_ms=front_ms, refine_ms=rest_ms, total_ms=total_ms,
                           refined_path=None if chosen is None else chosen.path, seed_source=source, g1=g1,
                           hypotheses=tuple(s.path for s in seeds), scores=tuple(s.score for s in seeds),
-                          attempts=attempts, search_status=search_status, stage_ms=stage, budget_ms=budget)
+                          attempts=attempts, search_status=search_status, stage_ms=stage, budget_ms=budget, **rev)
 
 
 #: Most problems :meth:`Planner.plan_batch` sends to a worker at once.

@@ -8,6 +8,10 @@ from ..errors import InputError, check_finite_scalar
 from .schedule import BUDGET_CLOCKS, SCHEDULES
 
 
+#: The values of ``PlannerOptions.reverse``.
+REVERSE_MODES = ("auto", "never", "prefer")
+
+
 @dataclass(frozen=True)
 class PlannerOptions:
     """Checks and behaviour of :class:`~nnwarmstart.Planner`.
@@ -34,7 +38,14 @@ class PlannerOptions:
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
         hypotheses alone, refined in score order within the whole budget; what ``nnws eval`` calls
-        ``hypotheses``). The defaults: on the test split every refinement of a
+        ``hypotheses``).
+    Reversing (docs/reversing.md)
+        ``reverse``: ``"auto"`` (forward first, as above, within ``budget_ms``; only when that plan fails,
+        the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time
+        has passed since the plan began), ``"never"`` (forward only), ``"prefer"`` (the reversing search
+        alone, within ``reverse_budget_ms``: for maneuvers known to need a cusp); ``reverse_budget_ms``:
+        the whole budget of a plan that reaches the reversing stage (>= ``budget_ms`` under ``auto``).
+        The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
     The schedule (:mod:`nnwarmstart.planning.schedule`)
@@ -66,6 +77,8 @@ class PlannerOptions:
     budget_clock: str = "cpu"
     work_ms_per_iteration: float = 3.0
     work_ms_per_expansion: float = 1.0
+    reverse: str = "auto"
+    reverse_budget_ms: float = 300.0
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
@@ -86,6 +99,12 @@ class PlannerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "samples" else 1):
                 raise InputError(f"PlannerOptions.{name} must be an integer >= {2 if name == 'samples' else 1}, got {v!r}")
+        if self.reverse not in REVERSE_MODES:
+            raise InputError(f"PlannerOptions.reverse must be one of {', '.join(REVERSE_MODES)}, got {self.reverse!r}")
+        rb = check_finite_scalar(self.reverse_budget_ms, "PlannerOptions.reverse_budget_ms")
+        if rb <= 0:
+            raise InputError(f"PlannerOptions.reverse_budget_ms must be positive, got {rb}")
+        object.__setattr__(self, "reverse_budget_ms", rb)
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads
