@@ -78,7 +78,7 @@ def test_a_walled_off_goal_fails_within_the_reversing_budget(planners):
     grid = OccupancyGrid(occ, 0.1, (-12.8, -12.8)).with_box(5.0, 12.0, -3.0, -2.8).with_box(5.0, 12.0, 2.8, 3.0) \
         .with_box(5.0, 5.2, -3.0, 3.0).with_box(11.8, 12.0, -3.0, 3.0)  # a closed room around the goal
     t = time.thread_time()
-    r = planners["auto"].plan(grid, Pose(0.0, 0.0, 0.0), Pose(8.5, 0.0, 0.0))
+    r = planners["auto"].plan(grid, Pose(0.0, 0.0, 0.0), Pose(7.5, 0.0, 0.0))
     ms = (time.thread_time() - t) * 1e3
     assert r.status == "failed" and r.feasible is False and r.cusps == 0 and r.maneuver is None
     assert r.reasons[-1].startswith("reverse: ") and "reverse" in r.stage_ms

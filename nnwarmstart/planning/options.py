@@ -5,8 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import InputError, check_finite_scalar
-from .schedule import BUDGET_CLOCKS, SCHEDULES
 
+
+#: The values of ``PlannerOptions.schedule`` and ``PlannerOptions.budget_clock`` (:mod:`.schedule`).
+SCHEDULES = ("anytime", "sequential")
+BUDGET_CLOCKS = ("cpu", "work")
 
 #: The values of ``PlannerOptions.reverse``.
 REVERSE_MODES = ("auto", "never", "prefer")

@@ -33,13 +33,11 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Callable, Sequence
 
+from .options import BUDGET_CLOCKS, SCHEDULES  # noqa: F401  (the schedules' and clocks' names, re-exported)
+from .seeds import Seed
+
 if TYPE_CHECKING:
     from .pipeline import Attempt, Outcome, Run
-    from .seeds import Seed
-
-#: The budget's schedules and clocks (``PlannerOptions.schedule`` / ``budget_clock``).
-SCHEDULES = ("anytime", "sequential")
-BUDGET_CLOCKS = ("cpu", "work")
 
 
 class WorkClock:
@@ -136,7 +134,6 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     # slices are at least as long (with a long limit, the order of turns then depends on no clock)
     slice_ms = run.cap if run.capped else opt.slice_ms
     search_ms = max(opt.search_slice_ms, run.cap) if run.capped else opt.search_slice_ms
-    from .seeds import Seed  # here: options imports this module, and seeds needs options
 
     search_turn = False
     while run.found is None:
