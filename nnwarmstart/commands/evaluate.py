@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="folder for the results (created if missing)")
     p.add_argument("--split", choices=list(SPLITS), default="test",
                    help="fixed scenario split to evaluate (regenerated from its recorded seed and category mix; "
-                        "default test; hard: the families at the vehicle's limits and the tight variants)")
+                        "default test; hard: the families at the vehicle's limits and the tight variants; city: problems on city "
+                        "street maps, each on its own map at 0.05-0.2 m cells, --frame ignored)")
     p.add_argument("--data", type=Path, default=None,
                    help="read the split from this dataset folder (written by `nnws generate`) instead of regenerating it")
     p.add_argument("--scenarios", type=Path, default=None,
@@ -58,12 +59,15 @@ def load_scenarios(args: argparse.Namespace) -> list:
     scenarios as sources (each is loaded by the process that plans it), a dataset folder as scenarios."""
     from ..scenarios import CATEGORIES, SPLITS, GeneratedScenario, ScenarioFile, load_split, split_categories
     from ..scenarios.generator import check_frame
+    from ..scenarios.storage import WORLD_SPLITS
 
     n = QUICK_N if args.quick and args.n is None else args.n
     if n is not None and n < 1:
         raise InputError(f"--n must be positive, got {n}")
     frame = getattr(args, "frame", "window")
     resolution = getattr(args, "resolution", None)
+    if args.scenarios is None and args.data is None and args.split in WORLD_SPLITS:
+        frame = "world"  # problems on their own maps, at their own cell sizes unless --resolution
     if frame == "window" and resolution is not None:
         raise InputError("--resolution applies to --frame world (the window frame has 0.2 m cells)")
     if frame == "world" and (args.scenarios is not None or args.data is not None):
@@ -94,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..footprint import Vehicle
     from ..machine import run_record
+    from ..scenarios.storage import WORLD_SPLITS
 
     names = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not names:
@@ -113,8 +118,8 @@ def run(args: argparse.Namespace) -> int:
         rows = evaluate(scenarios, names, weights, workers=args.workers, progress=not args.quiet)
     summary = summarize_rows(rows, names)
     meta = {"split": None if args.scenarios or args.data else args.split, "n": len(scenarios), "methods": list(names),
-            "frame": "own" if args.scenarios else args.frame,
-            "resolution": args.resolution if args.frame == "world" else None,
+            "frame": "own" if args.scenarios or (args.split in WORLD_SPLITS and not args.data) else args.frame,
+            "resolution": args.resolution if args.frame == "world" or args.split in WORLD_SPLITS else None,
             "invalid": len(summary["invalid"]),
             "workers": args.workers, "ray": args.ray, "weights": weights or "bundled", "wall_s": time.perf_counter() - t0,
             **run_record(getattr(args, "command_line", None))}

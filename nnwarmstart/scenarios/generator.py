@@ -26,7 +26,7 @@ from .families import BUILDERS, CLEARANCE_RULES
 from .mixes import mix_cycle
 from .checks import dense_reference
 from .paths import CURVATURE_FRACTION, DensePath, integrate
-from .scenario import ALL_CATEGORIES, CATEGORIES, REFERENCE_POSES, Scenario
+from .scenario import ALL_CATEGORIES, CATEGORIES, CITY, REFERENCE_POSES, Scenario
 from .world import OX, OY, RES, SWEEP_SPACING, Canvas, N, World
 
 #: Goal distance bounds [m] and the smallest goal x in the start frame [m].
@@ -124,11 +124,20 @@ def generate_one(seed: int, index: int, categories: Sequence[str] | None = None,
 
     ``frame="world"`` draws it into a world map of ``resolution`` metres (default
     :data:`WORLD_RESOLUTION`) with the start at the pose of :func:`world_placement`; grid, start, goal
-    and reference are then all in the map's frame. Path and objects are those of the window frame."""
+    and reference are then all in the map's frame. Path and objects are those of the window frame.
+    Category ``city`` draws a problem on a city street map instead (:mod:`.city_split`): in the world
+    frame its own map (at its drawn cell size unless ``resolution`` is given), in the window frame that
+    map through the conservative window at the start."""
     cats = _check_categories(categories)
     world_res = check_frame(frame, resolution)
     vehicle = vehicle or Vehicle()
     category = cats[index % len(cats)]
+    if category == CITY:
+        from .city_split import city_problem, city_window
+
+        if frame == "window":
+            return city_window(seed, index, vehicle)
+        return city_problem(seed, index, vehicle, resolution).scenario
     rng = np.random.default_rng([int(seed), int(index)])
     limit = CURVATURE_FRACTION * vehicle.kappa_max
     make_path, furnish = BUILDERS[category]
@@ -168,7 +177,7 @@ def _check_categories(categories: Sequence[str] | None) -> tuple[str, ...]:
     if isinstance(categories, str):
         categories = [categories]
     cats = tuple(categories)
-    unknown = [c for c in cats if c not in BUILDERS]
+    unknown = [c for c in cats if c not in BUILDERS and c != CITY]
     if not cats or unknown:
         raise InputError(f"unknown categories {unknown}; choose from {', '.join(ALL_CATEGORIES)}")
     return cats

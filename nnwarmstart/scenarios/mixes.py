@@ -14,7 +14,10 @@ Named mixes (:data:`MIXES`), used by the fixed splits of the same name (``storag
 - ``train-hard``: the six original categories at 1/15 each (40 %), the four families at 11/240 each
   (18.3 %) and the ten tight variants at 1/24 each (41.7 %): the data of stage 4 of the bundled network,
   which weights the tight variants (half of ``hard``, where the network was weakest) higher while keeping
-  40 % of today's categories.
+  40 % of today's categories;
+- ``train-city``: problems on city street maps only (:mod:`.city_split`), through the conservative window;
+- ``train-city-hard``: half ``train-city``, half ``train-hard``: scenes drawn the way streets look beside
+  the path-first families and the maneuvers at the limits.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import math
 from typing import Mapping
 
 from ..errors import InputError
-from .scenario import ALL_CATEGORIES, CATEGORIES, FAMILIES, TIGHT_CATEGORIES
+from .scenario import ALL_CATEGORIES, CATEGORIES, CITY, FAMILIES, TIGHT_CATEGORIES
 
 #: Length of the category cycle of a mix (divisible by 12, 16 and 40, so the named mixes are exact).
 CYCLE = 240
@@ -33,9 +36,12 @@ TRAIN_MIX: dict[str, float] = {**{c: 0.5 / len(CATEGORIES) for c in CATEGORIES},
                                **{c: 0.025 for c in TIGHT_CATEGORIES}}
 TRAIN_HARD_MIX: dict[str, float] = {**{c: 16 / CYCLE for c in CATEGORIES}, **{c: 11 / CYCLE for c in FAMILIES},
                                     **{c: 10 / CYCLE for c in TIGHT_CATEGORIES}}
+TRAIN_CITY_MIX: dict[str, float] = {CITY: 1.0}
+TRAIN_CITY_HARD_MIX: dict[str, float] = {CITY: 0.5, **{c: w / 2 for c, w in TRAIN_HARD_MIX.items()}}
 #: Named mixes: name -> category -> fraction (sums to 1).
 MIXES: dict[str, dict[str, float]] = {"hard": HARD_MIX, "train-mix": TRAIN_MIX, "val-mix": TRAIN_MIX,
-                                      "train-hard": TRAIN_HARD_MIX}
+                                      "train-hard": TRAIN_HARD_MIX, "train-city": TRAIN_CITY_MIX,
+                                      "train-city-hard": TRAIN_CITY_HARD_MIX, "city": TRAIN_CITY_MIX}
 
 
 def check_weights(weights: Mapping[str, float]) -> dict[str, float]:

@@ -19,12 +19,16 @@ FAMILIES: tuple[str, ...] = ("u_turn", "side_street", "bay_entry", "chicane")
 TIGHT_SUFFIX = "_tight"
 #: The tight variants of the six categories and the four families.
 TIGHT_CATEGORIES: tuple[str, ...] = tuple(c + TIGHT_SUFFIX for c in CATEGORIES + FAMILIES)
-#: Every category the generator can draw.
-ALL_CATEGORIES: tuple[str, ...] = CATEGORIES + FAMILIES + TIGHT_CATEGORIES
+#: Problems on city street maps (:mod:`nnwarmstart.scenarios.city_split`): the category a mix names, and the
+#: names a drawn problem carries (a clean map, a map with sensor noise).
+CITY = "city"
+CITY_CATEGORIES: tuple[str, ...] = ("city", "city_noisy")
+#: Every category the generator can draw (``city`` draws ``city`` or ``city_noisy``).
+ALL_CATEGORIES: tuple[str, ...] = CATEGORIES + FAMILIES + TIGHT_CATEGORIES + (CITY,)
 #: The category names with an index, which dataset shards store (the six originals, the paper's data,
 #: ``custom``, the default of user files, then the families and the tight variants, appended so that
 #: older shards keep their indices). A user's own scenario may carry any other name.
-CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom") + FAMILIES + TIGHT_CATEGORIES
+CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom") + FAMILIES + TIGHT_CATEGORIES + CITY_CATEGORIES
 #: Number of poses of a stored reference path (evenly spaced in arc length).
 REFERENCE_POSES = 64
 

@@ -8,7 +8,9 @@ when made, so a stored dataset reproduces them exactly.
 
 The fixed splits (:data:`SPLITS`) let everyone regenerate identical data: ``nnws generate --split test``.
 ``train``, ``val`` and ``test`` mix the six original categories evenly; ``hard``, ``train-mix``,
-``val-mix`` and ``train-hard`` follow the named mixes of :mod:`.mixes` (:func:`split_categories`).
+``val-mix``, ``train-hard``, ``train-city`` and ``train-city-hard`` follow the named mixes of :mod:`.mixes`
+(:func:`split_categories`); ``city`` holds problems on city street maps (:mod:`.city_split`), evaluated
+on their own maps (:data:`WORLD_SPLITS`).
 """
 
 from __future__ import annotations
@@ -38,7 +40,13 @@ SPLITS: dict[str, tuple[int, int]] = {
     "train-mix": (5005, 100_000),
     "val-mix": (6006, 2_000),
     "train-hard": (7007, 100_000),
+    "city": (8008, 1_000),
+    "train-city": (9009, 100_000),
+    "train-city-hard": (10010, 100_000),
 }
+#: Splits whose problems live on their own maps (world frame, any resolution) when evaluated: each is
+#: planned and judged on its own map; ``nnws generate`` writes their network windows.
+WORLD_SPLITS = ("city",)
 DEFAULT_SHARD_SIZE = 1000
 MANIFEST = "manifest.json"
 _ORIGIN = LOCAL_ORIGIN
