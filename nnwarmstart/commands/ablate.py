@@ -1,5 +1,5 @@
 """``nnws ablate``: warm start vs naive start, tree depth, optimizer samples, knot insertion, hypotheses K,
-pipeline stages."""
+pipeline stages, leave-one-family-out generalization."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from pathlib import Path
 from ..errors import InputError
 from ..scenarios.storage import SPLITS
 
-STUDIES = ("warm", "depth", "samples", "knots", "hypotheses", "pipeline")
+STUDIES = ("warm", "depth", "samples", "knots", "hypotheses", "pipeline", "generalization")
+#: Studies that draw their own problems (not the --split/--data scenarios).
+OWN_PROBLEMS = ("generalization",)
 
 
 def _ints(text: str) -> list[int]:
@@ -34,9 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "refined accuracy (hypotheses refined in score order), inference time of a k-hypothesis network; "
                     "(6) pipeline: Planner.plan on every scenario, grouped by the stage that "
                     "ended the plan (hypothesis 1, a later hypothesis, the search seed, the search path alone, "
-                    "failed): the share of problems each ends, their accuracy and what every stage cost them.")
+                    "failed): the share of problems each ends, their accuracy and what every stage cost them; "
+                    "(7) generalization (not in the default set: it trains): per family of --families, a network "
+                    "of the bundled architecture trained from scratch for --budget-min minutes on train-city-hard "
+                    "without that family (and its tight variant), judged network-only, any-of-K and planner on "
+                    "--n held-out problems of that family (see docs/generalization.md).")
     p.add_argument("--out", required=True, type=Path, help="folder for the results")
-    p.add_argument("--studies", default=",".join(STUDIES), help=f"comma-separated subset of {', '.join(STUDIES)}")
+    p.add_argument("--studies", default=",".join(s for s in STUDIES if s not in OWN_PROBLEMS),
+                   help=f"comma-separated subset of {', '.join(STUDIES)} (default: all but generalization)")
     p.add_argument("--n", type=int, default=200, help="scenarios per study (default 200)")
     p.add_argument("--split", choices=sorted(SPLITS), default="test", help="fixed split to regenerate (default test)")
     p.add_argument("--data", type=Path, default=None,
@@ -56,8 +63,41 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="training config for the per-depth models (its network.depth is replaced; default %(default)s)")
     p.add_argument("--depth-minutes", type=float, default=None,
                    help="training budget per depth in minutes (default: the config's max_minutes)")
+    add_generalization_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
+
+
+def add_generalization_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of study (7), leave-one-family-out."""
+    from eval.generalization import LOFO_FAMILIES
+
+    p.add_argument("--families", default=",".join(LOFO_FAMILIES),
+                   help=f"study 7: families to hold out, one network each (default: all of {', '.join(LOFO_FAMILIES)})")
+    p.add_argument("--budget-min", type=float, default=20.0,
+                   help="study 7: training minutes per held-out family (wall clock, resumes count; default 20)")
+    p.add_argument("--train-n", type=int, default=4000, help="study 7: training scenarios generated per family (default 4000)")
+    p.add_argument("--val-n", type=int, default=200, help="study 7: validation scenarios per family (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="study 7: seed of the training runs and their data (default 0)")
+    p.add_argument("--lofo-runs", type=Path, default=Path("runs/generalization"),
+                   help="study 7: folder of the per-family data and runs; finished ones are reused (default %(default)s)")
+    p.add_argument("--lofo-config", type=Path, default=Path("configs/generalization.yaml"),
+                   help="study 7: training config of the per-family networks (default %(default)s)")
+    p.add_argument("--with-bundled", action="store_true",
+                   help="study 7: also judge the bundled weights (which saw every family) on the same problems")
+    p.add_argument("--workers", type=int, default=2, help="study 7: processes for data and judging (default 2)")
+
+
+def generalization(args: argparse.Namespace) -> list:
+    """Study (7): the leave-one-family-out rows."""
+    from eval.generalization import LofoSettings, generalization_study
+
+    from .train import exact_judge
+
+    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    settings = LofoSettings(args.lofo_config, args.budget_min, args.train_n, args.val_n, args.seed, args.lofo_runs,
+                            args.n, args.workers)
+    return generalization_study(families, settings, exact_judge(), args.with_bundled, progress=not args.quiet)
 
 
 def depth_models(args: argparse.Namespace) -> dict[int, object]:
@@ -100,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--studies must name some of {', '.join(STUDIES)}, got {args.studies!r}")
     if args.n < 1:
         raise InputError("--n must be positive")
-    if args.data is not None:
+    if all(s in OWN_PROBLEMS for s in studies):
+        scenarios = []
+    elif args.data is not None:
         scenarios = load_split(args.data, limit=args.n)
     else:
         from ..scenarios.storage import split_categories
@@ -151,6 +193,8 @@ def run(args: argparse.Namespace) -> int:
 
         planner = Planner(vehicle, network, refiner)
         results["(6) pipeline stages"] = pipeline_stages(planner, scenarios, vehicle, progress, args.budget_ms)
+    if "generalization" in studies:
+        results["(7) leave-one-family-out"] = generalization(args)
     from ..machine import run_record
 
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,

@@ -196,12 +196,44 @@ def city_problem(seed: int, index: int, vehicle: Vehicle | None = None, resoluti
     raise NNWarmstartError(f"no city problem found in {MAX_DRAWS} draws (seed {seed}, index {index})")
 
 
+def add_road_clutter(grid: OccupancyGrid, drivable: np.ndarray, keep_free: np.ndarray, rng: np.random.Generator,
+                     count: int) -> OccupancyGrid:
+    """``grid`` with ``count`` small obstacles (cones, bins, debris: squares and discs of 0.3-0.9 m) at
+    random places on the road surface, none on ``keep_free`` cells (the obstacle-density randomization
+    of the training windows)."""
+    occ = grid.occupied.copy()
+    res = grid.resolution
+    cand = np.flatnonzero(drivable & ~keep_free)
+    if cand.size == 0 or count <= 0:
+        return grid
+    for flat in rng.choice(cand, size=min(int(count), cand.size), replace=False):
+        i, j = divmod(int(flat), occ.shape[1])
+        half = max(int(round(rng.uniform(0.15, 0.45) / res)), 0)
+        yy, xx = np.ogrid[-half:half + 1, -half:half + 1]
+        blob = (xx * xx + yy * yy <= half * half) if rng.random() < 0.5 else np.ones((2 * half + 1,) * 2, bool)
+        i0, j0 = max(i - half, 0), max(j - half, 0)
+        i1, j1 = min(i + half + 1, occ.shape[0]), min(j + half + 1, occ.shape[1])
+        occ[i0:i1, j0:j1] |= blob[i0 - (i - half):i1 - (i - half), j0 - (j - half):j1 - (j - half)]
+    occ &= ~keep_free
+    return OccupancyGrid(occ, res, grid.origin)
+
+
 def city_window(seed: int, index: int, vehicle: Vehicle | None = None) -> Scenario:
-    """City problem ``index`` of ``seed`` as the network sees it: the map through the conservative
-    window at the start (:meth:`OccupancyGrid.local`), start at the origin, goal and reference in the
-    start's frame (a training example; the window inflates obstacles, so the judge never uses it)."""
-    sc = city_problem(seed, index, vehicle).scenario
-    window = sc.grid.local(sc.start)
+    """City problem ``index`` of ``seed`` as the network sees it, for training: on half of the problems
+    the road first gets up to 40 small obstacles (:func:`add_road_clutter`) off the reference path's
+    footprint (grown by 0.15-0.5 m), then the map goes through the conservative window at the start
+    (:meth:`OccupancyGrid.local`); start at the origin, goal and reference in the start's frame. The
+    window inflates obstacles, so the judge never uses it."""
+    vehicle = vehicle or Vehicle()
+    problem = city_problem(seed, index, vehicle)
+    sc = problem.scenario
+    grid = sc.grid
+    rng = np.random.default_rng([int(seed), int(index), 77])
+    if rng.random() < 0.5:
+        path = [Pose(float(x), float(y), float(t)) for x, y, t in resample_path(sc.reference, 160)[:, :3]]
+        keep = _footprint_zone(grid, path, vehicle, float(rng.uniform(0.15, 0.5)))
+        grid = add_road_clutter(grid, problem.city.drivable, keep, rng, int(rng.integers(1, 41)))
+    window = grid.local(sc.start)
     ref = np.array(sc.reference, copy=True)
     ref[:, :3] = to_local(ref[:, :3], sc.start)
     ref[0] = (0.0, 0.0, 0.0, 0.0)
