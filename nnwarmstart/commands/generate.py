@@ -15,7 +15,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "footprint) into compressed .npz shards plus manifest.json. Resumable: complete shards are kept. "
                     "Use --split for the fixed, shared splits (train/val/test: the six original categories; hard: "
                     "the families at the vehicle's limits and the tight variants; train-mix/val-mix: half original, "
-                    "half new), or --n and --seed (with --categories or --mix) for your own.")
+                    "half new; train-city: city street problems through the conservative window, as a user's map goes; "
+                    "train-city-hard: half train-city, half train-hard; city: the network windows of the city eval "
+                    "split), or --n and --seed (with --categories or --mix) for your own.")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
     p.add_argument("--split", choices=list(SPLITS),
                    help="a fixed split: picks its seed, size and category mix ("
@@ -28,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="only these categories, round robin (default: the six originals, mixed evenly)")
     p.add_argument("--mix", metavar="NAME=W,...",
                    help="category fractions, e.g. u_turn=0.3,chicane_tight=0.7 (normalised), or a named mix "
-                        "(hard, train-mix, val-mix)")
+                        "(hard, train-mix, val-mix, train-hard, train-city, train-city-hard)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_ray_arguments(p)
     p.set_defaults(func=run)

@@ -1,0 +1,46 @@
+# Candidate stage 5: fine-tune the bundled network (stage 4, configs/hard_stage4.yaml) on the broader mix
+# train-city-hard (half city street windows through the conservative window with resolution, rotation,
+# clutter-density and sensor-noise randomization; half train-hard), at a low step size so the families it
+# knows are kept. The first 2,000 of train-city-hard (seed 10010) fit the CPU time of one session.
+#   nnws generate --mix train-city-hard --seed 10010 --n 2000 --out data/train-city-hard-2k
+#   nnws generate --mix train-city-hard --seed 10011 --n 200 --out data/val-city-hard
+#   nnws train --config configs/city_stage5.yaml --out runs/city5
+data:
+  train: data/train-city-hard-2k
+  val: data/val-city-hard
+  train_limit: null
+  val_limit: 200
+  workers: 2
+  cache_dir: data/cache
+network:                     # the bundled network's architecture (unchanged: K = 4, same inference cost)
+  depth: 3
+  width: 32
+  hidden: 256
+  use_sdf: false
+  patch: 4
+  hypotheses: 4
+loss:
+  gamma: 0.1
+  samples: 1024
+  collision_stride: 8
+  discs: 8
+  sdf_weight: 1.0
+  sdf_margin: 0.05
+  wta_epsilon: 0.02
+  score_weight: 0.75
+  select_samples: 256
+  score_target: loss
+  score_samples: 256
+training:
+  seed: 15
+  epochs: 12
+  batch_size: 128
+  lr: 3.0e-5
+  lr_schedule: cosine
+  lr_min: 3.0e-6
+  grad_clip: 10.0
+  checkpoint_every: 50
+  max_minutes: 14
+  threads: 2
+  init_from: nnwarmstart/data/planner_default.pt
+  init_noise: 0.0
