@@ -16,8 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "Use --split for the fixed, shared splits (train/val/test: the six original categories; hard: "
                     "the families at the vehicle's limits and the tight variants; train-mix/val-mix: half original, "
                     "half new; train-city: city street problems through the conservative window, as a user's map goes; "
-                    "train-city-hard: half train-city, half train-hard; city: the network windows of the city eval "
-                    "split), or --n and --seed (with --categories or --mix) for your own.")
+                    "train-city-hard: half train-city, half train-hard; city: the city eval split's problems as training "
+                    "windows, road clutter added), or --n and --seed (with --categories or --mix) for your own.")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
     p.add_argument("--split", choices=list(SPLITS),
                    help="a fixed split: picks its seed, size and category mix ("
