@@ -1,8 +1,8 @@
 # Candidate stage 5: fine-tune the bundled network (stage 4, configs/hard_stage4.yaml) on the broader mix
 # train-city-hard (half city street windows through the conservative window with resolution, rotation,
 # clutter-density and sensor-noise randomization; half train-hard), at a low step size so the families it
-# knows are kept. The first 1,600 of train-city-hard (seed 10010) fit the CPU time of one session.
-#   nnws generate --mix train-city-hard --seed 10010 --n 1600 --out data/train-city-hard-2k
+# knows are kept. The first 1,200 of train-city-hard (seed 10010) fit the CPU time of one session.
+#   nnws generate --mix train-city-hard --seed 10010 --n 1200 --out data/train-city-hard-2k
 #   nnws generate --mix train-city-hard --seed 10011 --n 200 --out data/val-city-hard
 #   nnws train --config configs/city_stage5.yaml --out runs/city5
 data:
@@ -40,7 +40,7 @@ training:
   lr_min: 3.0e-6
   grad_clip: 10.0
   checkpoint_every: 50
-  max_minutes: 10
+  max_minutes: 8
   threads: 2
   init_from: nnwarmstart/data/planner_default.pt
   init_noise: 0.0
