@@ -9,6 +9,7 @@ under that window (:func:`user_cells`), a crop that keeps a large map from being
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -31,7 +32,11 @@ from .baselines import BASELINES, plan_ompl
 #: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
 #: order, that the exact checker accepts (else the best-scored), timed as one inference.
 LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
-ALL_METHODS = LEARNED + tuple(BASELINES)
+#: The reversing search alone (:func:`nnwarmstart.reverse_search.search_maneuver`, 200 ms), the plain,
+#: obstacle-blind shortest Reeds-Shepp path (a sanity row), and the planner with its reversing stage off
+#: (``PlannerOptions.reverse="never"``) beside ``planner`` (``"auto"``) for a same-run comparison.
+REVERSING = ("reverse-search", "reeds-shepp", "planner-forward")
+ALL_METHODS = LEARNED + REVERSING + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
 
@@ -46,21 +51,28 @@ class Outcome:
     time_ms: float
     iterations: int = 0
     seed: BSplinePath | None = None
+    cpu_ms: float = math.nan
+    seed_source: str | None = None
+    search_status: str | None = None
 
 
 Method = Callable[[Scenario, int], Outcome]
 
 
 def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: Vehicle | None = None,
-                  refiner_config: Any = None) -> dict[str, Method]:
-    """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared."""
+                  refiner_config: Any = None, planner: dict[str, Any] | None = None) -> dict[str, Method]:
+    """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared.
+    ``planner``: ``{"options": {...}}`` (``PlannerOptions`` fields, e.g. ``budget_ms``, ``schedule``) and
+    ``{"seeds": "network" | "naive" | "shuffled"}`` (:func:`nnwarmstart.planning.seeds.seed_network`) for the
+    planner behind the learned methods."""
     unknown = [n for n in names if n not in ALL_METHODS]
     if unknown:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
     vehicle = Vehicle() if vehicle is None else vehicle
     methods: dict[str, Method] = {}
+    spec = planner or {}
     planner = refiner = None
-    if any(n in ("network", "network-any", "refined", "hypotheses", "planner") for n in names):
+    if any(n in ("network", "network-any", "refined", "hypotheses", "planner", "planner-forward") for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -71,8 +83,12 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             from nnwarmstart.checkpoint import load_model
 
             network = load_model(weights)
+        from nnwarmstart.planning import PlannerOptions
+        from nnwarmstart.planning.seeds import seed_network
+
         refiner = Refiner(vehicle, refiner_config)
-        planner = Planner(vehicle, network, refiner)
+        planner = Planner(vehicle, network, refiner, PlannerOptions(**spec.get("options", {})))
+        planner.network = seed_network(planner.network, spec.get("seeds", "network"))
     if "refined-naive" in names and refiner is None:
         from optimizer import Refiner
 
@@ -95,10 +111,22 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _pipeline_method(alone)
         elif name == "planner":
             methods[name] = _pipeline_method(planner)
+        elif name == "planner-forward":
+            import dataclasses
+
+            from nnwarmstart.planner import Planner
+
+            forward = Planner(vehicle, planner.network, planner.refiner,
+                              dataclasses.replace(planner.options, reverse="never"))
+            methods[name] = _pipeline_method(forward)
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":
             methods[name] = _reference
+        elif name == "reverse-search":
+            methods[name] = _reverse_search_method(vehicle)
+        elif name == "reeds-shepp":
+            methods[name] = _reeds_shepp_method(vehicle)
         else:
             methods[name] = _ompl_method(name, vehicle)
     return methods
@@ -160,7 +188,8 @@ def _pipeline_method(planner: Any) -> Method:
             r.path.sample()
         ms = (time.perf_counter() - t0) * 1e3
         # a plan that says failed gives the caller nothing to drive: no path is judged, whatever its best attempt
-        return Outcome(None if r.status == "failed" else r.plan, r.status, ms, r.iterations, r.network_path)
+        return Outcome(None if r.status == "failed" else r.plan, r.status, ms, r.iterations, r.network_path,
+                       r.stage_ms.get("total", math.nan), r.seed_source, r.search_status)
     return run
 
 
@@ -189,7 +218,33 @@ def _reference(scenario: Scenario, index: int) -> Outcome:
 
 
 def _ompl_method(name: str, vehicle: Vehicle) -> Method:
+    # a reversing planner may need room behind the start, outside the network's window: the whole grid
+    cells = (lambda s: s.grid) if BASELINES[name].space == "reeds-shepp" else user_cells
+
     def run(scenario: Scenario, index: int) -> Outcome:
-        r = plan_ompl(name, user_cells(scenario), scenario.start, scenario.goal, vehicle, seed=index)
+        r = plan_ompl(name, cells(scenario), scenario.start, scenario.goal, vehicle, seed=index)
+        return Outcome(r.poses, r.status, r.time_ms)
+    return run
+
+
+def _reverse_search_method(vehicle: Vehicle, budget_ms: float = 200.0) -> Method:
+    from nnwarmstart.errors import PoseError
+    from nnwarmstart.reverse_search import search_maneuver
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        try:
+            r = search_maneuver(scenario.grid, scenario.start, scenario.goal, vehicle, budget_ms)
+        except PoseError:
+            return Outcome(None, "invalid", (time.perf_counter() - t0) * 1e3)
+        return Outcome(r.poses if r.found else None, r.status, (time.perf_counter() - t0) * 1e3, r.expansions)
+    return run
+
+
+def _reeds_shepp_method(vehicle: Vehicle) -> Method:
+    from .baselines import plan_reeds_shepp
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        r = plan_reeds_shepp(scenario.grid, scenario.start, scenario.goal, vehicle)
         return Outcome(r.poses, r.status, r.time_ms)
     return run

@@ -5,6 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import InputError, check_finite_scalar
+from .schedule import BUDGET_CLOCKS, SCHEDULES
+
+
+#: The values of ``PlannerOptions.reverse``.
+REVERSE_MODES = ("auto", "never", "prefer")
 
 
 @dataclass(frozen=True)
@@ -33,9 +38,24 @@ class PlannerOptions:
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
         hypotheses alone, refined in score order within the whole budget; what ``nnws eval`` calls
-        ``hypotheses``). The defaults: on the test split every refinement of a
+        ``hypotheses``).
+    Reversing (docs/reversing.md)
+        ``reverse``: ``"auto"`` (forward first, as above, within ``budget_ms``; only when that plan fails,
+        the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time
+        has passed since the plan began), ``"never"`` (forward only), ``"prefer"`` (the reversing search
+        alone, within ``reverse_budget_ms``: for maneuvers known to need a cusp); ``reverse_budget_ms``:
+        the whole budget of a plan that reaches the reversing stage (>= ``budget_ms`` under ``auto``).
+        The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
+    The schedule (:mod:`nnwarmstart.planning.schedule`)
+        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, taking turns with
+        slices of ``search_slice_ms`` of the search, a second slice at once for one whose footprint
+        ends in collision over at most ``promising_m`` [m] of arc, then the failed refinements go on from
+        their iterates) or ``"sequential"`` (hypotheses to ``refine_ms`` each within ``1 - search_share`` of
+        the budget, then the search; ``search_share`` applies to it alone); ``budget_clock``: ``"cpu"``
+        (the calling thread's CPU time) or ``"work"`` (deterministic: ``work_ms_per_iteration`` per
+        solver iteration, ``work_ms_per_expansion`` per search expansion, so plans repeat exactly).
     """
 
     min_goal_distance: float = 2.0
@@ -46,17 +66,31 @@ class PlannerOptions:
     budget_ms: float = 100.0
     refine_ms: float = 40.0
     search_share: float = 0.4
-    stop_margin_ms: float = 10.0
+    stop_margin_ms: float = 12.0
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
     search: bool = True
+    schedule: str = "anytime"
+    slice_ms: float = 25.0
+    search_slice_ms: float = 40.0
+    promising_m: float = 0.0
+    budget_clock: str = "cpu"
+    work_ms_per_iteration: float = 3.0
+    work_ms_per_expansion: float = 1.0
+    reverse: str = "auto"
+    reverse_budget_ms: float = 300.0
 
     def __post_init__(self) -> None:
-        for name in ("budget_ms", "refine_ms", "stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance"):
+        positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
+                    "work_ms_per_expansion")
+        for name in ("stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance", "promising_m") + positive:
             v = check_finite_scalar(getattr(self, name), f"PlannerOptions.{name}")
-            if v < 0 or (v == 0 and name in ("budget_ms", "refine_ms")):
-                raise InputError(f"PlannerOptions.{name} must be {'positive' if name in ('budget_ms', 'refine_ms') else '>= 0'}, got {v}")
+            if v < 0 or (v == 0 and name in positive):
+                raise InputError(f"PlannerOptions.{name} must be {'positive' if name in positive else '>= 0'}, got {v}")
             object.__setattr__(self, name, v)
+        for name, allowed in (("schedule", SCHEDULES), ("budget_clock", BUDGET_CLOCKS)):
+            if getattr(self, name) not in allowed:
+                raise InputError(f"PlannerOptions.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         share = check_finite_scalar(self.search_share, "PlannerOptions.search_share")
         if not 0.0 <= share < 1.0:
             raise InputError(f"PlannerOptions.search_share must lie in [0, 1), got {share}")
@@ -65,6 +99,12 @@ class PlannerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "samples" else 1):
                 raise InputError(f"PlannerOptions.{name} must be an integer >= {2 if name == 'samples' else 1}, got {v!r}")
+        if self.reverse not in REVERSE_MODES:
+            raise InputError(f"PlannerOptions.reverse must be one of {', '.join(REVERSE_MODES)}, got {self.reverse!r}")
+        rb = check_finite_scalar(self.reverse_budget_ms, "PlannerOptions.reverse_budget_ms")
+        if rb <= 0:
+            raise InputError(f"PlannerOptions.reverse_budget_ms must be positive, got {rb}")
+        object.__setattr__(self, "reverse_budget_ms", rb)
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads
