@@ -49,6 +49,18 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("eval_world_0.2/summary.json", _world("0.2")),
     ("eval_world_0.1/summary.json", _world("0.1")),
     ("eval_world_0.05/summary.json", _world("0.05")),
+    ("eval_city/summary.json", "nnws eval --split city --n 1000 --methods network,network-any,refined,planner "
+                               "--workers 2 --out results/eval_city"),
+    ("eval_parking/summary.json", "nnws eval --split parking --n 200 --methods planner,planner-forward,reverse-search,"
+                                  "reeds-shepp,bitstar-rs,rrtstar-rs,reference --workers 2 --out results/eval_parking"),
+    ("eval_hard_50ms/summary.json", "nnws eval --split hard --n 600 --methods planner --budget-ms 50 --workers 2 "
+                                    "--out results/eval_hard_50ms"),
+    ("eval_hard_naive/summary.json", "nnws eval --split hard --n 600 --methods planner --seeds naive --workers 2 "
+                                     "--out results/eval_hard_naive"),
+    ("eval_hard_naive_1s/summary.json", "nnws eval --split hard --n 600 --methods planner --seeds naive --budget-ms 1000 "
+                                        "--workers 2 --out results/eval_hard_naive_1s"),
+    ("generalization/ablation.json", "nnws ablate --studies generalization --budget-min 20 --n 200 "
+                                     "--out results/generalization"),
     ("ablate/ablation.json", "nnws ablate --n 200 --out results/ablate"),
     ("ablate_hard/ablation.json", "nnws ablate --studies hypotheses,pipeline --split hard --n 200 --out results/ablate_hard"),
     ("reachable/summary.json", "nnws reachable --map examples/intersection.npy --out results/reachable"),
@@ -74,6 +86,8 @@ HEADLINE_METHODS = (
     ("bitstar-dubins", "OMPL BIT* + Dubins, 100 ms"),
     ("rrtstar-dubins", "OMPL RRT* + Dubins, 100 ms"),
     ("rrtconnect-dubins", "OMPL RRT-Connect + Dubins"),
+    ("bitstar-rs", "OMPL BIT* + Reeds-Shepp, 1 s"),
+    ("rrtstar-rs", "OMPL RRT* + Reeds-Shepp, 1 s"),
 )
 
 
@@ -102,7 +116,7 @@ def run_label(meta: dict[str, Any]) -> str:
     if meta.get("frame") == "world":
         return f"{meta.get('split') or 'test'}, world {meta.get('resolution')} m"
     if meta.get("frame") == "own":
-        return "scenario files"
+        return f"{meta['split']}, own maps" if meta.get("split") else "scenario files"
     return str(meta.get("split") or "scenario shards")
 
 
@@ -149,14 +163,17 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
     """The headline table: accuracy and median time of each method of :data:`HEADLINE_METHODS` in the
     test run, the ``hard`` run, any other split's window-frame run, and the finest world-frame run (of
     several, the one with the most scenarios), and the runs it came from."""
-    runs = [r for r in records if r.kind == "eval" and r.data["meta"].get("frame") in ("window", "world", None)]
+    runs = [r for r in records if r.kind == "eval" and _default_planner(r.data["meta"])
+            and (r.data["meta"].get("frame") in ("window", "world", None)
+                 or (r.data["meta"].get("frame") == "own" and r.data["meta"].get("split")))]
     window = [r for r in runs if r.data["meta"].get("frame") != "world"]
     world = sorted((r for r in runs if r.data["meta"].get("frame") == "world"),
                    key=lambda r: (r.data["meta"].get("resolution") or math.inf, -_size(r), r.path))
     chosen: dict[str, Record] = {}
     for r in sorted(window, key=lambda r: (-_size(r), r.path)):  # the largest run of each split
         chosen.setdefault(str(r.data["meta"].get("split")), r)
-    picked = sorted(chosen.values(), key=lambda r: ({"test": 0, "hard": 1}.get(r.data["meta"].get("split"), 2), r.path))
+    order = {"test": 0, "hard": 1, "city": 2, "parking": 3}
+    picked = sorted(chosen.values(), key=lambda r: (order.get(r.data["meta"].get("split"), 4), r.path))
     picked += world[:1]
     if not picked:
         return "", []
@@ -167,6 +184,13 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
         if any(c != "–" for c in cells):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines), picked
+
+
+def _default_planner(meta: dict[str, Any]) -> bool:
+    """Whether an eval run used the planner's defaults (no budget, schedule, clock or seeds of its own):
+    only those stand in the headline table."""
+    spec = meta.get("planner") or {}
+    return not spec.get("options") and spec.get("seeds", "network") == "network"
 
 
 def _size(r: Record) -> int:

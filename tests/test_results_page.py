@@ -146,3 +146,20 @@ def test_headline_prefers_the_largest_run_of_a_split(results):
 
     _, runs = headline(collect(results))
     assert runs[0].path == "eval/summary.json"
+
+
+def test_headline_leaves_out_runs_with_their_own_planner_settings(results):
+    eval_run(results, "a_hard_naive", {"split": "hard", "n": 50, "frame": "window",
+                                       "planner": {"options": {}, "seeds": "naive"}},
+             {"planner": [False] * 50}, {"planner": 1.0})
+    eval_run(results, "a_hard_50ms", {"split": "hard", "n": 50, "frame": "window",
+                                      "planner": {"options": {"budget_ms": 50.0}, "seeds": "network"}},
+             {"planner": [False] * 50}, {"planner": 1.0})
+    eval_run(results, "eval_city", {"split": "city", "n": 3, "frame": "own", "planner": {"options": {}, "seeds": "network"}},
+             {"planner": [True] * 3}, {"planner": 4.0})
+    from eval.results_page import headline
+
+    _, runs = headline(collect(results))
+    assert [r.path for r in runs] == ["eval/summary.json", "eval_hard/summary.json", "eval_city/summary.json",
+                                      "eval_world_0.05/summary.json"]
+    assert runs[2].title == "city, own maps"
