@@ -186,6 +186,23 @@ def test_plan_goal_frames_errors_and_the_grid_frame_round_trip():
     assert refused.status == "rejected" and refused.xyt is None and "Error" in refused.error
 
 
+def test_a_reversing_plan_is_published_with_the_cars_heading():
+    from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
+
+    planner = Planner.default()
+    assert reverse_keywords(planner, "prefer") == {"reverse": "prefer"}
+    sc = parking_scenario(PARKING_SEED, 1)  # parallel parking: a maneuver with a cusp
+    state = MapState(sc.grid, "map", None, 0.0, 0)
+    job = GoalJob(StampedPose(sc.goal, "map"), StampedPose(sc.start, "map"), 0.0, 1)
+    out = plan_goal(planner, state, job, NodeSettings(reverse="prefer"))
+    assert out.status in ("refined", "search_only"), out.details
+    step = np.diff(out.xyt[:, :2], axis=0)
+    along = step[:, 0] * np.cos(out.xyt[:-1, 2]) + step[:, 1] * np.sin(out.xyt[:-1, 2])
+    # nav2's convention: the orientation is the car's heading, so it points against the motion when reversing
+    assert np.any(along < -1e-4) and np.any(along > 1e-4)
+    assert np.allclose(out.xyt[-1, :2], [sc.goal.x, sc.goal.y], atol=1e-3)
+
+
 def test_worker_newest_goal_wins_and_survives_errors():
     release, started = threading.Event(), threading.Event()
     seen, errors = [], []

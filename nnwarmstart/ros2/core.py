@@ -30,8 +30,8 @@ from ..geometry import Pose, to_world
 from ..grid import OccupancyGrid
 from ..ros import ROTATED, from_ros_pose, grid_frame, grid_from_ros
 
-#: Values of the ``reverse`` parameter. The planner drives forward only: both plan forward paths.
-REVERSE = ("never", "auto")
+#: Values of the ``reverse`` parameter (:attr:`nnwarmstart.planning.PlannerOptions.reverse`).
+REVERSE = ("never", "auto", "prefer")
 #: Values of the ``pose_type`` parameter and the ROS message each subscribes to.
 POSE_TYPES = {"initialpose": "geometry_msgs/msg/PoseWithCovarianceStamped",
               "odometry": "nav_msgs/msg/Odometry",
@@ -64,7 +64,7 @@ class NodeSettings:
     plan_topic: str = "/plan"
     status_topic: str = "/diagnostics"
     budget_ms: float = 0.0
-    reverse: str = "never"
+    reverse: str = "auto"
     map_rotation: str = "resample"
     unknown_occupied: bool = True
     occupied_threshold: float = 50.0
@@ -80,8 +80,7 @@ class NodeSettings:
         if self.pose_type not in POSE_TYPES:
             raise InputError(f"pose_type must be one of {', '.join(POSE_TYPES)}, got {self.pose_type!r}")
         if self.reverse not in REVERSE:
-            raise InputError(f"reverse must be one of {', '.join(REVERSE)} (the planner drives forward only), "
-                             f"got {self.reverse!r}")
+            raise InputError(f"reverse must be one of {', '.join(REVERSE)}, got {self.reverse!r}")
         if self.map_rotation not in ROTATED:
             raise InputError(f"map_rotation must be one of {', '.join(ROTATED)}, got {self.map_rotation!r}")
         budget = check_finite_scalar(self.budget_ms, "budget_ms")
@@ -214,8 +213,8 @@ def _in_map_frame(p: StampedPose, state: MapState, what: str) -> Pose:
 
 
 def reverse_keywords(planner: Any, reverse: str) -> dict[str, str]:
-    """The keyword that passes ``reverse`` to ``planner.plan`` where its signature has one; a planner
-    without it drives forward only, which both :data:`REVERSE` values ask for."""
+    """The keyword that passes ``reverse`` to ``planner.plan`` where its signature has one (a planner
+    without it, such as a test double, gets none and plans as it does)."""
     if reverse not in REVERSE:
         raise InputError(f"reverse must be one of {', '.join(REVERSE)}, got {reverse!r}")
     try:

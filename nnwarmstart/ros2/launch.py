@@ -32,8 +32,8 @@ _PARAMETER_OPTIONS: dict[str, tuple[str, Any, str]] = {
     "--plan-topic": ("plan_topic", str, "nav_msgs/Path output in the map's frame, transient-local (default /plan)"),
     "--status-topic": ("status_topic", str, "diagnostic_msgs/DiagnosticArray status (default /diagnostics)"),
     "--budget-ms": ("budget_ms", float, "CPU-time budget of each plan in ms (default 0: the planner's default, 100)"),
-    "--reverse": ("reverse", str, "never or auto; the planner drives forward only, so both plan forward paths "
-                                  "(default never)"),
+    "--reverse": ("reverse", str, "auto (default: forward first, a maneuver with cusps when no forward plan is "
+                                  "found), never (forward only) or prefer (the reversing search alone)"),
     "--map-rotation": ("map_rotation", str, "a map whose origin has a yaw: resample (default; conservative "
                                             "resampling into the message's frame) or grid (its exact cells)"),
     "--occupied-threshold": ("occupied_threshold", float, "cells above this value (0..100) are occupied (default 50)"),
@@ -124,8 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
 #: What the node does, for both entry points' --help.
 DESCRIPTION = ("A ROS 2 planner node: subscribes to a nav_msgs/OccupancyGrid map (transient local), a start pose and "
                "geometry_msgs/PoseStamped goals; plans each new goal off the executor thread (the newest waiting goal "
-               "wins) and publishes a forward nav_msgs/Path in the map's frame, each pose's orientation the direction "
-               "of travel; reports every event on a diagnostic_msgs/DiagnosticArray topic and logs bad messages "
+               "wins) and publishes a nav_msgs/Path in the map's frame, each pose's orientation the car's heading (nav2's "
+               "convention: in a reversing segment it points against the motion); reports every event on a diagnostic_msgs/DiagnosticArray topic and logs bad messages "
                "without stopping. Sets up its own library path and DDS (shared memory only by default).")
 
 
