@@ -147,7 +147,9 @@ def test_bad_models_and_backends_raise_typed_errors(model, tmp_path):
         OnnxNetwork(tmp_path / "junk.onnx")
     x = onnx.helper.make_tensor_value_info("x", onnx.TensorProto.FLOAT, [1])
     y = onnx.helper.make_tensor_value_info("y", onnx.TensorProto.FLOAT, [1])
-    foreign = onnx.helper.make_model(onnx.helper.make_graph([onnx.helper.make_node("Identity", ["x"], ["y"])], "g", [x], [y]))
+    # a valid model that any onnxruntime loads (an opset and IR version it supports), but not one of ours
+    foreign = onnx.helper.make_model(onnx.helper.make_graph([onnx.helper.make_node("Identity", ["x"], ["y"])], "g", [x], [y]),
+                                     opset_imports=[onnx.helper.make_opsetid("", 17)], ir_version=9)
     onnx.save(foreign, str(tmp_path / "foreign.onnx"))
     with pytest.raises(CheckpointError, match="nnws export"):
         OnnxNetwork(tmp_path / "foreign.onnx")

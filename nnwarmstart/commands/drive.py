@@ -8,7 +8,7 @@ import csv
 import json
 from pathlib import Path
 
-from .plan import parse_origin, parse_pose
+from .plan import load_network, parse_origin, read_map_and_poses
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -54,20 +54,12 @@ def run(args: argparse.Namespace) -> int:
     from ..drive import CarLimits, DriveConfig, drive
     from ..drive.animate import drive_gif, route_png
     from ..errors import InputError
-    from ..grid import OccupancyGrid
     from ..planner import Planner
 
-    grid = OccupancyGrid.load(args.map, args.resolution, args.origin)
-    start = parse_pose(args.start, "start", allow_kappa=False)
-    goal = parse_pose(args.goal, "goal", allow_kappa=False)
+    grid, start, goal = read_map_and_poses(args, start_kappa=False)
     if args.frames < 0:
         raise InputError("--frames must be >= 0")
-    network = None
-    if args.weights is not None:
-        from ..checkpoint import load_model
-
-        network = load_model(args.weights)
-    planner = Planner(network=network)
+    planner = Planner(network=load_network(args.weights))
     appear = []
     for text in args.obstacle:
         try:

@@ -7,8 +7,14 @@ import csv
 import json
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from ..errors import InputError
 from ..geometry import Pose
+
+if TYPE_CHECKING:
+    from ..grid import OccupancyGrid
+    from ..network import PlannerNet
 
 
 def parse_pose(text: str, name: str, allow_kappa: bool = True) -> Pose:
@@ -33,6 +39,24 @@ def parse_origin(text: str) -> tuple[float, float]:
     except ValueError as exc:
         raise InputError(f"--origin must be X,Y, got {text!r}") from exc
     return x, y
+
+
+def load_network(weights: str | Path | None) -> "PlannerNet | None":
+    """The network of ``--weights`` (a checkpoint from ``nnws train``, read safely), or None for the bundled one."""
+    if weights is None:
+        return None
+    from ..checkpoint import load_model
+
+    return load_model(weights)
+
+
+def read_map_and_poses(args: argparse.Namespace, start_kappa: bool = True) -> "tuple[OccupancyGrid, Pose, Pose]":
+    """The map (``--map``, ``--resolution``, ``--origin``), ``--start`` (with a curvature when
+    ``start_kappa``) and ``--goal`` of a command, each checked with a typed error."""
+    from ..grid import OccupancyGrid
+
+    grid = OccupancyGrid.load(args.map, args.resolution, args.origin)
+    return grid, parse_pose(args.start, "start", allow_kappa=start_kappa), parse_pose(args.goal, "goal", allow_kappa=False)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,20 +93,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..grid import OccupancyGrid
     from ..planner import Planner, PlannerOptions
 
-    grid = OccupancyGrid.load(args.map, args.resolution, args.origin)
-    start = parse_pose(args.start, "start")
-    goal = parse_pose(args.goal, "goal", allow_kappa=False)
+    grid, start, goal = read_map_and_poses(args)
     if args.samples < 2:
         raise InputError("--samples must be at least 2")
-    network = None
-    if args.weights is not None:
-        from ..checkpoint import load_model
-
-        network = load_model(args.weights)
-    planner = Planner(network=network, options=PlannerOptions(samples=args.samples, reverse=args.reverse))
+    planner = Planner(network=load_network(args.weights), options=PlannerOptions(samples=args.samples, reverse=args.reverse))
     result = planner.plan(grid, start, goal, refine=not args.no_refine, check=True, budget_ms=args.budget_ms)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

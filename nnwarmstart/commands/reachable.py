@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .plan import parse_origin, parse_pose
+from .plan import load_network, parse_origin, parse_pose
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,12 +49,7 @@ def run(args: argparse.Namespace) -> int:
     grid = OccupancyGrid.load(args.map, args.resolution, args.origin)
     start = parse_pose(args.start, "start") if args.start else Pose(0.0, 0.0, 0.0)
     local = grid.local(start)
-    network = None
-    if args.weights is not None:
-        from ..checkpoint import load_model
-
-        network = load_model(args.weights)
-    planner = Planner(network=network, options=PlannerOptions(torch_threads=None), backend="torch")  # batches use every thread
+    planner = Planner(network=load_network(args.weights), options=PlannerOptions(torch_threads=None), backend="torch")  # batches use every thread
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.ray:
         from ..distributed import ray_session
