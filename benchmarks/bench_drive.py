@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 from nnwarmstart import OccupancyGrid, Planner, Pose, Vehicle  # noqa: E402
 from nnwarmstart.drive import DriveConfig, drive, plan_route  # noqa: E402
 from nnwarmstart.errors import GoalError, GoalOutOfReachError, InputError, PoseError  # noqa: E402
+from nnwarmstart.machine import write_json  # noqa: E402
 from nnwarmstart.grid import footprint_in_window  # noqa: E402
 from nnwarmstart.scenarios.city import CityMap, city, drivable_poses  # noqa: E402
 
@@ -255,8 +256,8 @@ def main() -> None:
     doc["bench_wall_s"] = time.perf_counter() - w0
     doc["bench_cpu_s"] = time.process_time() - c0
     doc["load_avg_end"] = list(os.getloadavg())
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench_drive.json").write_text(json.dumps(doc, indent=1))
+    text = "".join(f"{k}: {json.dumps(doc[k], indent=1)}\n" for k in ("drives", "reach") if k in doc)
+    write_json(args.out / "bench_drive.json", {**doc, "output": text}, "bench_drive")
     print(f"wrote {args.out / 'bench_drive.json'}")
 
 

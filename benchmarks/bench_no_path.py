@@ -92,8 +92,10 @@ def main() -> int:
     summary["no_path_on_feasible_problems"] = len(false)
     print(json.dumps(summary, indent=1))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"summary": summary, "budget_ms": args.budget_ms, "rows": rows}, indent=1))
+        from nnwarmstart.machine import write_json
+
+        write_json(args.json, {"summary": summary, "budget_ms": args.budget_ms, "rows": rows,
+                               "output": json.dumps(summary, indent=1) + "\n"}, "bench_no_path")
     return 1 if false else 0
 
 

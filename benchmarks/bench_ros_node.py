@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from nnwarmstart.ros2.dds import prepare_process  # noqa: E402
+from nnwarmstart.machine import write_json  # noqa: E402
 
 
 def machine() -> dict[str, str]:
@@ -348,7 +349,8 @@ def main() -> int:
             node.kill()
             results["node_exit_code"] = "killed"
         log.close()
-        (args.out / "results.json").write_text(json.dumps(results, indent=1))
+        text = "".join(f"{k}: {json.dumps(results[k], indent=1)}\n" for k in ("fuzz", "latency") if k in results)
+        write_json(args.out / "results.json", {**results, "output": text}, "bench_ros_node")
         print("node exit code:", results.get("node_exit_code"), "->", args.out / "results.json")
     return 0
 

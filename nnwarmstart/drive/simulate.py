@@ -20,7 +20,8 @@ At the replanning rate (``DriveConfig.replan_hz``, of simulated time)
     (:func:`local_goal_candidates`): the route's point ``lookahead`` metres of arc ahead, heading along the
     route, inside the network's window and with its footprint clear of the map by ``goal_clearance``;
     where it is not, nearby points beside the route and then points further back along it. The final goal
-    itself once it is within the lookahead. The planner is forward-only: the car cannot reverse.
+    itself once it is within the lookahead. The loop plans forward only (``reverse="never"``): its
+    controller tracks forward paths.
 Blocked
     A plan whose rest runs into an obstacle (one of ``DriveConfig.appear``, say) is replaced at the next tick;
     when no new plan is found the car follows it to ``stop_margin`` before the obstacle and stops there.
@@ -384,11 +385,11 @@ def _replan(planner: "Planner", grid: OccupancyGrid, seen: OccupancyGrid, route:
         c = time.thread_time()
         try:
             try:
-                result = planner.plan(seen, frame, local, budget_ms=cfg.budget_ms)
+                result = planner.plan(seen, frame, local, budget_ms=cfg.budget_ms, reverse="never")
             except PoseError as exc:
                 if seen is grid or isinstance(exc, GoalError):
                     raise
-                result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms)
+                result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms, reverse="never")
         except (GoalError, PoseError):
             events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, "refused", local, False))
             continue
