@@ -61,6 +61,9 @@ RUNS: tuple[tuple[str, str], ...] = (
                                         "--workers 2 --out results/eval_hard_naive_1s"),
     ("generalization/ablation.json", "nnws ablate --studies generalization --budget-min 20 --n 200 "
                                      "--out results/generalization"),
+    ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
+    ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
+    ("ros_node/results.json", "python benchmarks/bench_ros_node.py --out results/ros_node"),
     ("ablate/ablation.json", "nnws ablate --n 200 --out results/ablate"),
     ("ablate_hard/ablation.json", "nnws ablate --studies hypotheses,pipeline --split hard --n 200 --out results/ablate_hard"),
     ("reachable/summary.json", "nnws reachable --map examples/intersection.npy --out results/reachable"),
