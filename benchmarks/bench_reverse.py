@@ -3,7 +3,7 @@
     python benchmarks/bench_reverse.py --n 45 --budgets 200,500,1000 --out results/bench_reverse
 
 For each of the first ``--n`` parking scenarios and each budget [ms of CPU time], runs
-:func:`nnwarmstart.reverse_search.search_maneuver`, judges a found maneuver with the exact checker, and writes
+:func:`nnwarmstart.search.reverse.search_maneuver`, judges a found maneuver with the exact checker, and writes
 ``bench_reverse.json`` (per budget: solved share, checker-feasible share, median / p95 CPU ms, median cusps;
 per family: solved share) to ``--out``.
 """
@@ -21,7 +21,7 @@ from tqdm import tqdm
 from eval.feasibility import check_feasible
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.machine import run_record
-from nnwarmstart.reverse_search import search_maneuver
+from nnwarmstart.search.reverse import search_maneuver
 from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
 
 

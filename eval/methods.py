@@ -32,7 +32,7 @@ from .baselines import BASELINES, plan_ompl
 #: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
 #: order, that the exact checker accepts (else the best-scored), timed as one inference.
 LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
-#: The reversing search alone (:func:`nnwarmstart.reverse_search.search_maneuver`, 200 ms), the plain,
+#: The reversing search alone (:func:`nnwarmstart.search.reverse.search_maneuver`, 200 ms), the plain,
 #: obstacle-blind shortest Reeds-Shepp path (a sanity row), and the planner with its reversing stage off
 #: (``PlannerOptions.reverse="never"``) beside ``planner`` (``"auto"``) for a same-run comparison.
 REVERSING = ("reverse-search", "reeds-shepp", "planner-forward")
@@ -229,7 +229,7 @@ def _ompl_method(name: str, vehicle: Vehicle) -> Method:
 
 def _reverse_search_method(vehicle: Vehicle, budget_ms: float = 200.0) -> Method:
     from nnwarmstart.errors import PoseError
-    from nnwarmstart.reverse_search import search_maneuver
+    from nnwarmstart.search.reverse import search_maneuver
 
     def run(scenario: Scenario, index: int) -> Outcome:
         t0 = time.perf_counter()

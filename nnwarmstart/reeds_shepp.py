@@ -200,10 +200,9 @@ _SWAP = str.maketrans("LR", "RL")
 _KAPPA = {"L": 1.0, "R": -1.0, "S": 0.0}
 
 
-def _words(x: float, y: float, phi: float, verify: bool = True) -> list[tuple[str, Lengths]]:
-    """Every candidate word for the goal (x, y, phi) in the start frame scaled by 1 / rho, verified by
-    driving it unless ``verify`` is False (lengths only, as the tests check them against OMPL): (types,
-    signed lengths in units of rho)."""
+def _candidates(x: float, y: float, phi: float) -> list[tuple[str, Lengths]]:
+    """Every candidate word for the goal (x, y, phi) in the start frame scaled by 1 / rho, not driven to
+    verify it (:func:`_lands`): (types, signed lengths in units of rho)."""
     out = []
     cp, sp = math.cos(phi), math.sin(phi)
     xb, yb = x * cp + y * sp, x * sp - y * cp
@@ -218,15 +217,16 @@ def _words(x: float, y: float, phi: float, verify: bool = True) -> list[tuple[st
                 word = types.translate(_SWAP) if refl else types
                 if back:
                     word, lengths = word[::-1], lengths[::-1]
-                if not verify:
-                    out.append((word, lengths))
-                    continue
-                ex, ey, eth = 0.0, 0.0, 0.0
-                for t, v in zip(word, lengths):
-                    ex, ey, eth = _drive(ex, ey, eth, _KAPPA[t], v)
-                if math.hypot(ex - x, ey - y) + abs(_mod2pi(eth - phi)) < _VERIFY_TOL:
-                    out.append((word, lengths))
+                out.append((word, lengths))
     return out
+
+
+def _lands(word: str, lengths: Lengths, x: float, y: float, phi: float) -> bool:
+    """Whether the candidate, driven from the origin, ends within ``_VERIFY_TOL`` of (x, y, phi)."""
+    ex, ey, eth = 0.0, 0.0, 0.0
+    for t, v in zip(word, lengths):
+        ex, ey, eth = _drive(ex, ey, eth, _KAPPA[t], v)
+    return math.hypot(ex - x, ey - y) + abs(_mod2pi(eth - phi)) < _VERIFY_TOL
 
 
 def _pose_rows(q: object, name: str) -> np.ndarray:
@@ -254,20 +254,54 @@ def rs_distance(q0: object, q1: object, rho: float) -> np.ndarray:
     """Length (N,) [m] of the shortest Reeds-Shepp path from each pose of ``q0`` (N, 3) to ``q1`` (3,) (the
     search's heuristic: the words are not driven to verify them, which :func:`rs_paths` does)."""
     a, b, r = _pose_rows(q0, "q0"), tuple(_pose_rows(q1, "q1")[0].tolist()), _rho(rho)
-    return np.array([r * min(sum(abs(v) for v in w[1]) for w in _words(*_normalised(tuple(p), b, r), verify=False))
-                     for p in a.tolist()])
+    return np.array([RSQuery(tuple(p), b, r).distance for p in a.tolist()])
 
 
-def rs_paths(q0: object, q1: object, rho: float, reverse_cost: float = 0.0, cusp_cost: float = 0.0) -> list[RSPath]:
+def rs_paths(q0: object, q1: object, rho: float, reverse_cost: float = 0.0, cusp_cost: float = 0.0,
+             limit: int | None = None) -> list[RSPath]:
     """All Reeds-Shepp paths from one pose ``q0`` (3,) to ``q1`` (3,), cheapest first, by length plus
-    ``reverse_cost`` times the reverse length plus ``cusp_cost`` [m] per cusp."""
+    ``reverse_cost`` times the reverse length plus ``cusp_cost`` [m] per cusp; only the ``limit`` cheapest
+    when given (the candidates beyond them are not driven to verify them, which a search's shot saves)."""
     a, b, r = tuple(_pose_rows(q0, "q0")[0].tolist()), tuple(_pose_rows(q1, "q1")[0].tolist()), _rho(rho)
-    uniq: dict[tuple, RSPath] = {}
-    for word, lengths in _words(*_normalised(a, b, r)):
-        keep = [(t, v * r) for t, v in zip(word, lengths) if abs(v) > 1e-9] or [("S", 0.0)]
-        path = RSPath(tuple(t for t, _ in keep), tuple(v for _, v in keep), r)
-        uniq.setdefault((path.types, tuple(round(v, 9) for v in path.lengths)), path)
-    return sorted(uniq.values(), key=lambda p: p.length + reverse_cost * p.reverse_length + cusp_cost * p.cusps)
+    return RSQuery(a, b, r).paths(reverse_cost, cusp_cost, limit)
+
+
+class RSQuery:
+    """The Reeds-Shepp words between two poses (x, y, theta tuples) for turning radius ``rho`` [m], computed
+    once: :attr:`distance` (the shortest length, what :func:`rs_distance` returns) and :meth:`paths` (what
+    :func:`rs_paths` returns). A search asks both of one state (its heuristic and its shot)."""
+
+    def __init__(self, q0: tuple[float, float, float], q1: tuple[float, float, float], rho: float) -> None:
+        self.q0, self.rho = q0, rho
+        self.goal = _normalised(q0, q1, rho)
+        self.words = _candidates(*self.goal)
+
+    @property
+    def distance(self) -> float:
+        """Length [m] of the shortest word."""
+        return self.rho * min(sum(abs(v) for v in w[1]) for w in self.words)
+
+    def paths(self, reverse_cost: float = 0.0, cusp_cost: float = 0.0, limit: int | None = None) -> list[RSPath]:
+        """The verified paths, cheapest first (see :func:`rs_paths`), at most ``limit`` of them."""
+        r = self.rho
+        ranked = []
+        for i, (word, lengths) in enumerate(self.words):
+            signed = [v for v in lengths if abs(v) > 1e-9]
+            cusps = sum(1 for a, b in zip(signed[:-1], signed[1:]) if (a < 0) != (b < 0))
+            cost = r * (sum(abs(v) for v in signed) - reverse_cost * sum(v for v in signed if v < 0)) + cusp_cost * cusps
+            ranked.append((cost, i))
+        ranked.sort()
+        uniq: dict[tuple, RSPath] = {}
+        for _, i in ranked:
+            if limit is not None and len(uniq) >= limit:
+                break
+            word, lengths = self.words[i]
+            keep = [(t, v * r) for t, v in zip(word, lengths) if abs(v) > 1e-9] or [("S", 0.0)]
+            path = RSPath(tuple(t for t, _ in keep), tuple(v for _, v in keep), r)
+            k = (path.types, tuple(round(v, 9) for v in path.lengths))
+            if k not in uniq and _lands(word, lengths, *self.goal):
+                uniq[k] = path
+        return list(uniq.values())
 
 
 def rs_shortest(q0: object, q1: object, rho: float) -> RSPath:
@@ -275,12 +309,17 @@ def rs_shortest(q0: object, q1: object, rho: float) -> RSPath:
     return min(rs_paths(q0, q1, rho), key=lambda p: p.length)
 
 
+def piece_samples(pieces: list[tuple[float, float, float, float, float]], spacing: float) -> np.ndarray:
+    """How many rows (P,) :func:`sample_pieces` gives each piece before the last row."""
+    return np.array([max(int(math.ceil(abs(p[4]) / spacing - 1e-9)), 1) for p in pieces])
+
+
 def sample_pieces(pieces: list[tuple[float, float, float, float, float]], spacing: float) -> np.ndarray:
     """Sample pieces ``(x, y, theta, kappa, signed length)`` at most ``spacing`` [m] apart in driving order:
     rows x, y, theta, kappa, direction. ``kappa`` and ``direction`` are those of the piece that follows
     each row (at a cusp the row is the end of the previous piece, with the next piece's direction); the
     last row is the end of the last piece, with the last piece's values."""
-    n = np.array([max(int(math.ceil(abs(p[4]) / spacing - 1e-9)), 1) for p in pieces])
+    n = piece_samples(pieces, spacing)
     arr = np.repeat(np.asarray(pieces, dtype=np.float64), n, axis=0)
     first = np.repeat(np.cumsum(n) - n, n)
     frac = (np.arange(arr.shape[0]) - first) / np.repeat(n, n)

@@ -10,7 +10,7 @@ from nnwarmstart.errors import InputError, ShapeError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.maneuver import Maneuver, Segment, pose_metrics
-from nnwarmstart.reverse_search import ReverseSearchConfig, search_maneuver
+from nnwarmstart.search.reverse import ReverseSearchConfig, search_maneuver
 from nnwarmstart.scenarios.parking import PARKING_FAMILIES, draw, parking_scenario
 from nnwarmstart.search import search_path
 

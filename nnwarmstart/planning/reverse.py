@@ -1,6 +1,6 @@
 """The reversing stage: a maneuver with cusps when no forward plan will do (docs/reversing.md).
 
-:func:`reverse_stage` runs the reversing hybrid A* (:func:`nnwarmstart.reverse_search.search_maneuver`) on the
+:func:`reverse_stage` runs the reversing hybrid A* (:func:`nnwarmstart.search.reverse.search_maneuver`) on the
 caller's cells (the whole grid when the process has it: a maneuver may need room behind the start, outside the
 network's window; the crop in a worker) and checks what it found the way the forward pipeline checks its
 search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment by segment, each driven
@@ -20,7 +20,7 @@ from ..errors import PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, wrap_angle
 from ..maneuver import Maneuver
-from ..reverse_search import ReverseSearchConfig, search_maneuver
+from ..search.reverse import ReverseSearchConfig, search_maneuver
 from .problem import Problem
 from .seeds import END_TOLERANCE, search_path_reasons
 

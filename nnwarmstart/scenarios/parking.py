@@ -14,8 +14,8 @@ frame (start at the origin heading +x, the map centred on it so the car can reve
 - ``dead_end``: a dead-end street 6.5-8.5 m wide whose end wall is 3-5 m ahead of the car's front; the goal
   faces the way out in the other lane.
 
-A scenario is kept only when the project's reversing search (:func:`nnwarmstart.reverse_search.search_maneuver`
-with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work and not time, so the split is the
+A scenario is kept only when the project's reversing search (:func:`nnwarmstart.search.reverse.search_maneuver`
+on the lattice ``REFERENCE_LATTICE``, with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work and not time, so the split is the
 same on every machine) finds a maneuver; that maneuver is the reference (poses (R, 5) with a
 direction column). Otherwise the draw is repeated with the next sub-seed, so every scenario is solvable.
 """
@@ -38,6 +38,10 @@ PARKING_FAMILIES: tuple[str, ...] = ("parallel_right", "bay_backward", "three_po
 PARKING_SEED = 8008
 PARKING_SIZE = 1000
 REFERENCE_EXPANSIONS = 1000
+#: The reference search's lattice, fixed here so that tuning the planner's reversing search leaves the split
+#: alone: 36 heading bins and heuristic weight 2.5 (thorough and slow), not the planner's greedier defaults.
+REFERENCE_LATTICE = {"heading_bins": 36, "heuristic_weight": 2.5, "shot_distance": 10.0, "shot_every": 6,
+                     "shot_words": 4}
 _REFERENCE_CPU_MS = 600_000.0  # a safety cap far above what the expansion budget takes
 _RES = 0.1
 _HALF = 12.8
@@ -184,9 +188,10 @@ def draw(rng: np.random.Generator, family: str, vehicle: Vehicle) -> tuple[Occup
 def parking_scenario(seed: int, index: int, vehicle: Vehicle | None = None) -> Scenario:
     """Scenario ``index`` of the parking split drawn from ``seed`` (deterministic): family
     ``PARKING_FAMILIES[index % 9]``, redrawn until the reversing search solves it."""
-    from ..reverse_search import ReverseSearchConfig, search_maneuver
+    from ..search import SearchConfig
+    from ..search.reverse import ReverseSearchConfig, search_maneuver
 
-    cfg = ReverseSearchConfig(max_expansions=REFERENCE_EXPANSIONS)
+    cfg = ReverseSearchConfig(lattice=SearchConfig(**REFERENCE_LATTICE), max_expansions=REFERENCE_EXPANSIONS)
     vehicle = Vehicle() if vehicle is None else vehicle
     family = PARKING_FAMILIES[index % len(PARKING_FAMILIES)]
     for attempt in range(_MAX_TRIES):

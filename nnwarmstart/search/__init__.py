@@ -96,8 +96,11 @@ from .collision import CellTable, FootprintChecker, check_spacing, inflated_body
 from .heuristics import _Heuristic2D
 from .hybrid_astar import MIN_END_MARGIN, STATUSES, SearchConfig, SearchResult, SearchSession, search_path
 from .lattice import _pieces_poses, arc_poses
+from .reverse import (MANEUVER_STATUSES, REVERSE_LATTICE, ManeuverSearchResult, ManeuverSession, ReverseSearchConfig,
+                      search_maneuver)
 from .shots import DUBINS_WORDS, _dubins_pieces, dubins_distance, dubins_words
 
-__all__ = ["CellTable", "DUBINS_WORDS", "FootprintChecker", "MIN_END_MARGIN", "STATUSES", "SearchConfig", "SearchResult",
-           "SearchSession", "arc_poses",
-           "check_spacing", "dubins_distance", "dubins_words", "inflated_body", "motion_factor", "search_path"]
+__all__ = ["CellTable", "DUBINS_WORDS", "FootprintChecker", "MANEUVER_STATUSES", "MIN_END_MARGIN", "REVERSE_LATTICE",
+           "STATUSES", "ManeuverSearchResult", "ManeuverSession", "ReverseSearchConfig", "SearchConfig", "SearchResult",
+           "SearchSession", "arc_poses", "check_spacing", "dubins_distance", "dubins_words", "inflated_body",
+           "motion_factor", "search_maneuver", "search_path"]

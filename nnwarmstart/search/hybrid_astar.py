@@ -287,6 +287,10 @@ class _Search:
     def out_of_time(self) -> bool:
         return self.clock() >= self.deadline
 
+    def h_local(self, q: np.ndarray) -> np.ndarray:
+        """Obstacle-free part of the heuristic (n,) for poses (n, 3): the forward Dubins distance."""
+        return dubins_distance(q, self.goal_q, self.rho)
+
     def result(self, status: str, expansions: int, poses: np.ndarray | None = None) -> SearchResult:
         ms = (time.thread_time() - self.t0) * 1e3
         if poses is None:
@@ -337,7 +341,7 @@ class _Search:
             if not math.isfinite(float(h2d(sq[:1], sq[1:2])[0])):
                 return self.result("no_path", 0)
             self.use_checker(whole)
-        h_start = max(float(dubins_distance(sq[None], self.goal_q, self.rho)[0]), float(h2d(sq[:1], sq[1:2])[0]))
+        h_start = max(float(self.h_local(sq[None])[0]), float(h2d(sq[:1], sq[1:2])[0]))
         expansions = 0
         for level in range(cfg.refinements + 1):
             while self.out_of_time():

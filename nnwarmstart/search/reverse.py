@@ -1,0 +1,397 @@
+"""Hybrid A* with reversing: forward and reverse primitives, Reeds-Shepp shots, the exact footprint.
+
+What it does
+    :func:`search_maneuver` finds a maneuver (forward and reverse segments joined at cusps) for the car's
+    rectangle from ``start`` to ``goal`` on the user's grid, in the grid's frame, within a CPU-time budget.
+    It returns a :class:`ManeuverSearchResult` with status ``found``, ``no_path`` (proven, as the forward
+    search proves it), ``exhausted`` (every lattice tried, no proof) or ``time_limit``; a found maneuver's
+    poses (M, 5) are x, y, theta, kappa, direction at most ``output_spacing`` apart in driving order, first
+    row the start, last row exactly the goal. :class:`ManeuverSession` runs it in slices, as
+    :class:`~nnwarmstart.search.SearchSession` runs the forward search.
+
+Search
+    The forward search of :mod:`nnwarmstart.search` (:class:`~nnwarmstart.search.hybrid_astar._Search`: the
+    same crop, exact rectangle test and tight ends, the same check spacing that makes the continuous motion
+    collision-free, the same obstacle-aware 2-D heuristic with its proof of unreachability and its
+    whole-grid retry, the same lattice refinements), with these differences: every primitive arc is driven
+    forward and in reverse (all tested in one batched call per expansion); a reverse metre costs
+    ``reverse_cost`` forward metres, a change of direction ``cusp_cost`` metres; states are told apart by
+    cell and heading bin (keeping the direction apart too doubled the states and solved no more draws).
+    The heuristic is the larger of the obstacle-free Reeds-Shepp distance to the goal
+    (:class:`~nnwarmstart.reeds_shepp.RSQuery`) and the obstacle-aware 2-D distance, evaluated lazily: a
+    child is queued on the 2-D distance alone, and the Reeds-Shepp distance (pure Python, about 0.1 ms) is
+    computed when it first reaches the head of the queue; if that raises its priority above the next
+    state's it is queued again. The expansion order is that of computing both for every child (the 2-D
+    distance is a lower bound of the maximum), at a fraction of the Reeds-Shepp evaluations. The goal is
+    reached by an analytic Reeds-Shepp shot, tried from states whose Reeds-Shepp distance is within
+    ``shot_distance`` of the goal and from every ``shot_every``-th other: its ``shot_words`` cheapest
+    words (by the same costs), all first tested at eight check spacings in one batched call, then the
+    first one that passes at the full density.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Generator
+
+import numpy as np
+
+from ..errors import InputError, check_finite_scalar
+from ..footprint import Vehicle
+from ..geometry import Pose, wrap_angle
+from ..grid import OccupancyGrid
+from ..maneuver import Maneuver
+from ..reeds_shepp import RSQuery, piece_samples, sample_pieces
+from .heuristics import _Heuristic2D
+from .hybrid_astar import SearchConfig, SearchSession, _as_pose, _Search
+from .lattice import arc_poses
+from .shots import _TWO_PI
+
+MANEUVER_STATUSES = ("found", "no_path", "exhausted", "time_limit")
+
+#: The lattice settings of the reversing search: the forward search's with half its heading bins (20 degrees)
+#: and a greedier heuristic, and more frequent shots. On the parking split (90 scenarios, 200 ms of CPU) they
+#: solved 92 % against 69 % with 36 bins and weight 2.5; the three-point, five-point and dead-end turns
+#: needed a median of 50-70 expansions instead of 430 (docs/reversing.md).
+REVERSE_LATTICE = SearchConfig(heading_bins=18, heuristic_weight=6.0, shot_distance=10.0, shot_every=6, shot_words=4)
+
+Piece = tuple[float, float, float, float, float]
+#: A shot's words are tested at these multiples of the check spacing (all words in one call each) before
+#: the survivors are tested at the check spacing itself, cheapest first: most shots collide, and most of
+#: those are found at a metre's spacing.
+_SHOT_SPACINGS = (24.0, 4.0)
+#: A primitive's samples tested when its child is queued: every ``_COARSE``-th and the end (the rest when
+#: the child is expanded).
+_COARSE = 4
+
+
+@dataclass(frozen=True)
+class ReverseSearchConfig:
+    """Settings of :func:`search_maneuver`; lengths in metres.
+
+    ``lattice``: the settings shared with the forward search (:class:`nnwarmstart.search.SearchConfig`:
+    margin, cells, headings, primitives, heuristic, costs, crop, output spacing, refinements, end zone; its
+    ``shot_*`` settings say when a Reeds-Shepp shot is tried and how many of its cheapest words, and
+    ``shot_radii`` is not used). ``reverse_cost``: cost of a reverse metre in forward metres (>= 1);
+    ``cusp_cost``: cost [m] of a change of direction; ``max_expansions``: a budget that counts work instead
+    of time (None: the CPU-time budget alone), so that a result can be repeated exactly on any machine
+    (status ``time_limit`` when it runs out).
+    """
+
+    lattice: SearchConfig = REVERSE_LATTICE
+    reverse_cost: float = 1.5
+    cusp_cost: float = 1.0
+    max_expansions: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.lattice, SearchConfig):
+            raise InputError(f"ReverseSearchConfig.lattice must be a SearchConfig, got {type(self.lattice).__name__}")
+        for name in ("reverse_cost", "cusp_cost"):
+            v = check_finite_scalar(getattr(self, name), f"ReverseSearchConfig.{name}")
+            if v < (1.0 if name == "reverse_cost" else 0.0):
+                raise InputError(f"ReverseSearchConfig.{name} must be >= {1 if name == 'reverse_cost' else 0}, got {v}")
+            object.__setattr__(self, name, v)
+        m = self.max_expansions
+        if m is not None and (not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m < 1):
+            raise InputError(f"ReverseSearchConfig.max_expansions must be a positive integer or None, got {m!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class ManeuverSearchResult:
+    """Outcome of :func:`search_maneuver`, never raised. ``poses`` (M, 5): x, y, theta, kappa, direction in
+    the grid's frame (empty (0, 5) unless found); ``status``; ``expansions``; ``time_ms``: CPU time [ms];
+    ``length`` / ``reverse_length`` [m]; ``cusps``; ``end_margin`` [m]: the margin the footprint was grown
+    by near the start and goal (``SearchConfig.margin`` unless an end lies closer to an obstacle);
+    ``levels``: lattices searched."""
+
+    poses: np.ndarray
+    status: str
+    expansions: int
+    time_ms: float
+    length: float
+    reverse_length: float
+    cusps: int
+    end_margin: float = math.nan
+    levels: int = 0
+
+    @property
+    def found(self) -> bool:
+        return self.status == "found"
+
+    def maneuver(self) -> Maneuver:
+        """The found maneuver as pose-array segments."""
+        if not self.found:
+            raise InputError(f"no maneuver: the search ended with status {self.status!r}")
+        return Maneuver.from_poses(self.poses, self.poses_spacing)
+
+    @property
+    def poses_spacing(self) -> float:
+        return 0.1
+
+
+def search_maneuver(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                    budget_ms: float = 200.0, config: ReverseSearchConfig | None = None,
+                    clock: Callable[[], float] | None = None) -> ManeuverSearchResult:
+    """Search a maneuver with reversing for ``vehicle``'s exact footprint from ``start`` to ``goal``.
+
+    Poses and result in the grid's frame; ``budget_ms``: CPU time of the calling thread [ms] for the whole
+    call (``clock``: the clock [s] it is measured on instead). Bad input (as :func:`~nnwarmstart.search.search_path`
+    refuses it) raises a typed :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its
+    status."""
+    t0 = time.thread_time()
+    budget = check_finite_scalar(budget_ms, "budget_ms")
+    if budget <= 0:
+        raise InputError(f"budget_ms must be positive, got {budget}")
+    session = ManeuverSession(grid, start, goal, vehicle, config, clock)
+    done = session.advance(budget - (time.thread_time() - t0) * 1e3 if clock is None else budget)
+    return session.stop() if done is None else done
+
+
+class ManeuverSession(SearchSession):
+    """The reversing search in slices (:meth:`advance`, :meth:`stop`, :attr:`result`, as
+    :class:`~nnwarmstart.search.SearchSession`), built with the arguments of :func:`search_maneuver` but
+    no budget; its results are :class:`ManeuverSearchResult`."""
+
+    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
+                 config: ReverseSearchConfig | None = None, clock: Callable[[], float] | None = None) -> None:
+        t0 = time.thread_time()
+        if not isinstance(grid, OccupancyGrid):
+            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
+        vehicle = Vehicle() if vehicle is None else vehicle
+        if not isinstance(vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+        cfg = ReverseSearchConfig() if config is None else config
+        if not isinstance(cfg, ReverseSearchConfig):
+            raise InputError(f"config must be a ReverseSearchConfig, got {type(cfg).__name__}")
+        self.clock = time.thread_time if clock is None else clock
+        self._search = _ReverseSearch(grid, start, goal, vehicle, cfg, t0, self.clock)
+        self._steps = self._search.run()
+        self.result = None
+        self.cpu_ms = (time.thread_time() - t0) * 1e3
+
+
+class _ReverseSearch(_Search):
+    """The forward search's machinery with forward and reverse primitives, cusp costs, the lazy Reeds-Shepp
+    heuristic and Reeds-Shepp shots (module docstring)."""
+
+    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: ReverseSearchConfig,
+                 t0: float, clock: Callable[[], float]) -> None:
+        self.rcfg = cfg
+        super().__init__(grid, start, goal, vehicle, cfg.lattice, t0, -math.inf, clock)
+
+    def _primitives(self, step: float, ds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The forward search's primitives (its curvatures), each driven forward and then in reverse:
+        samples (2 P, n_s, 3) in the parent's frame, and the coarse and fine sample indices."""
+        n_s = max(int(math.ceil(step / ds)), 1)
+        s = step * np.arange(1, n_s + 1) / n_s
+        k = np.concatenate([self.curvatures, self.curvatures])
+        d = np.concatenate([np.ones(self.curvatures.size), -np.ones(self.curvatures.size)])
+        self.prim_k, self.prim_d = k, d
+        rel = arc_poses(np.float64(0.0), np.float64(0.0), np.float64(0.0), k[:, None], d[:, None] * s[None, :])
+        coarse = np.unique(np.append(np.arange(_COARSE - 1, n_s, _COARSE), n_s - 1))
+        return rel, coarse, np.setdiff1d(np.arange(n_s), coarse)
+
+    def h_local(self, q: np.ndarray) -> np.ndarray:
+        """Obstacle-free part of the heuristic: the Reeds-Shepp distance to the goal."""
+        goal = tuple(self.goal_q.tolist())
+        return np.array([RSQuery(tuple(p), goal, self.rho).distance for p in q[:, :3].tolist()])
+
+    def result(self, status: str, expansions: int, poses: np.ndarray | None = None) -> ManeuverSearchResult:
+        ms = (time.thread_time() - self.t0) * 1e3
+        if poses is None:
+            return ManeuverSearchResult(np.empty((0, 5)), status, expansions, ms, 0.0, 0.0, 0, self.end_margin,
+                                        self.levels)
+        poses.setflags(write=False)
+        step = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+        d = poses[:-1, 4]
+        return ManeuverSearchResult(poses, status, expansions, ms, float(step.sum()), float(step[d < 0].sum()),
+                                    int(np.sum(d[1:] != d[:-1])), self.end_margin, self.levels)
+
+    def shot_words(self, query: RSQuery) -> list[list[Piece]]:
+        """Pieces of the ``shot_words`` cheapest Reeds-Shepp words from the query's start to the goal."""
+        cfg = self.rcfg
+        return [p.pieces(query.q0) for p in query.paths(cfg.reverse_cost - 1.0, cfg.cusp_cost, self.cfg.shot_words)]
+
+    def word_samples(self, words: list[list[Piece]], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (K, 3) along every word at most ``spacing`` apart (their common start included), sampled
+        in one call, and each pose's word index (K,)."""
+        flat = [pc for word in words for pc in word]
+        rows = sample_pieces(flat, spacing)[:, :3]
+        owner = np.repeat(np.repeat(np.arange(len(words)), [len(word) for word in words]), piece_samples(flat, spacing))
+        return rows, np.append(owner, len(words) - 1)
+
+    def rs_shot(self, words: list[list[Piece]], first: int = 0) -> Generator[None, None, list[Piece] | None]:
+        """The cheapest of ``words`` (pieces, cheapest first) that is collision-free, or None: the words
+        are tested at each spacing of ``_SHOT_SPACINGS[first:]`` (each level in one call, the survivors
+        going on), then at the check spacing one by one. A generator, as :meth:`run`."""
+        for spacing in _SHOT_SPACINGS[first:]:
+            if not words:
+                return None
+            while self.out_of_time():
+                yield
+            rows, owner = self.word_samples(words, spacing * self.ds)
+            bad = np.zeros(len(words), dtype=bool)
+            bad[owner[self.collides(rows)]] = True
+            words = [word for word, b in zip(words, bad) if not b]
+        for word in words:
+            while self.out_of_time():
+                yield
+            if not np.any(self.collides(sample_pieces(word, self.ds)[1:, :3])):
+                return word
+        return None
+
+    def astar(self, h2d: _Heuristic2D, h_start: float, cell: float, bins: int,
+              expansions: int) -> Generator[None, None, tuple[ManeuverSearchResult | None, int]]:
+        """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings (a generator, as
+        :meth:`run`): a found or ``time_limit`` result (``max_expansions`` spent), or None when its lattice
+        is exhausted; and the expansions so far.
+
+        Work per expansion: one Reeds-Shepp query (the heuristic, when the node first reaches the head of
+        the queue; a shot's words), and one batched footprint test of the node's arriving primitive (the
+        samples not tested when it was queued), the shot's words at ``_SHOT_SPACINGS[0]`` and all
+        primitives' coarse samples (every 4th and the end); the rest of a primitive's samples are tested
+        when its child is expanded, if it ever is."""
+        cfg, lat = self.rcfg, self.cfg
+        w = lat.heuristic_weight
+        sq = np.array([self.start.x, self.start.y, self.start.theta])
+        goal = tuple(self.goal_q.tolist())
+        gx, gy, gth = goal
+        # node arrays: pose, curvature and direction of the arriving primitive, parent, cost, Reeds-Shepp
+        # distance (NaN until the node first reaches the head of the queue), 2-D distance, and the arriving
+        # primitive's index and primitive set while its fine samples are untested (-1 once tested)
+        xs, ys, ths, ks, ds_, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [0.0], [-1]
+        self.nodes = (xs, ys, ths, ks, ds_, parents)
+        gs, rs, h2 = [0.0], [math.nan], [float(h2d(sq[:1], sq[1:2])[0])]
+        todo, sets = [-1], [0]
+        best: dict[tuple[int, int, int], float] = {}
+        closed: set[tuple[int, int, int]] = set()
+        heap: list[tuple[float, int]] = [(w * h_start, 0)]
+
+        def key(x: float, y: float, th: float) -> tuple[int, int, int]:
+            return (int(math.floor(x / cell)), int(math.floor(y / cell)),
+                    int(math.floor((th % _TWO_PI) / _TWO_PI * bins)) % bins)
+
+        best[key(*sq)] = 0.0
+        cap = math.inf if cfg.max_expansions is None else cfg.max_expansions
+        step, kmax, rho = self.step, self.kmax, self.rho
+        while heap:
+            while self.out_of_time():
+                yield
+            if expansions >= cap:
+                return self.result("time_limit", expansions), expansions
+            _, n = heapq.heappop(heap)
+            x, y, th = xs[n], ys[n], ths[n]
+            kn = key(x, y, th)
+            if kn in closed or gs[n] > best.get(kn, math.inf):
+                continue  # expanded already, or a cheaper node of the same cell is queued
+            query = None
+            if math.isnan(rs[n]):
+                query = RSQuery((x, y, th), goal, rho)
+                rs[n] = query.distance
+                f = gs[n] + w * max(rs[n], h2[n])
+                if heap and f > heap[0][0]:
+                    heapq.heappush(heap, (f, n))
+                    continue
+            shoot = rs[n] <= lat.shot_distance or (expansions + 1) % lat.shot_every == 1
+            words = self.shot_words(RSQuery((x, y, th), goal, rho) if query is None else query) if shoot else []
+            c, s = math.cos(th), math.sin(th)
+            tight = self.near is not None and bool(self.near_ends(np.array([x]), np.array([y]), self.zone + step)[0])
+            rel, coarse, fine = self.prims[1 if tight else 0]
+            n_p = rel.shape[0]
+            world = np.stack([x + c * rel[..., 0] - s * rel[..., 1], y + s * rel[..., 0] + c * rel[..., 1],
+                              th + rel[..., 2]], -1)
+            blocks = [world[:, coarse].reshape(-1, 3)]
+            if todo[n] >= 0:
+                blocks.append(self.arrival(n, todo[n], sets[n]))
+            if words:
+                rows, owner = self.word_samples(words, _SHOT_SPACINGS[0] * self.ds)
+                blocks.append(rows)
+            hit = self.collides(np.concatenate(blocks))
+            n_c = n_p * coarse.size
+            n_a = blocks[1].shape[0] if todo[n] >= 0 else 0
+            if n_a and hit[n_c:n_c + n_a].any():
+                if best.get(kn) == gs[n]:
+                    del best[kn]  # the cell is free again for another node
+                continue
+            todo[n] = -1
+            closed.add(kn)
+            expansions += 1
+            self.expansions = expansions
+            if words:
+                bad = np.zeros(len(words), dtype=bool)
+                bad[owner[hit[n_c + n_a:]]] = True
+                found = yield from self.rs_shot([word for word, b in zip(words, bad) if not b], first=1)
+                if found is not None:
+                    return self.result("found", expansions, self.path(n, found)), expansions
+            ok = np.nonzero(~hit[:n_c].reshape(n_p, -1).any(1))[0]
+            if ok.size == 0:
+                continue
+            child = world[ok, -1]
+            child[:, 2] = wrap_angle(child[:, 2])
+            # queued on a lower bound of the heuristic: the 2-D distance, the straight-line distance and the
+            # turn to the goal heading at the tightest radius (both below the Reeds-Shepp distance)
+            h = h2d(child[:, 0], child[:, 1])
+            low = np.maximum(np.maximum(h, np.hypot(child[:, 0] - gx, child[:, 1] - gy)),
+                             rho * np.abs(wrap_angle(child[:, 2] - gth)))
+            k_parent, d_parent, g_n = ks[n], ds_[n], gs[n]
+            for m, p in enumerate(ok.tolist()):
+                hm = float(h[m])
+                if not math.isfinite(hm):
+                    continue
+                k, d = float(self.prim_k[p]), float(self.prim_d[p])
+                g = g_n + step * (1.0 + lat.curvature_cost * abs(k) / kmax) * (cfg.reverse_cost if d < 0 else 1.0) \
+                    + lat.steer_change_cost * abs(k - k_parent) / kmax
+                if d_parent != 0.0 and d != d_parent:
+                    g += cfg.cusp_cost
+                cx, cy, cth = (float(v) for v in child[m])
+                kc = key(cx, cy, cth)
+                if kc in closed or best.get(kc, math.inf) <= g:
+                    continue
+                best[kc] = g
+                xs.append(cx)
+                ys.append(cy)
+                ths.append(cth)
+                ks.append(k)
+                ds_.append(d)
+                parents.append(n)
+                gs.append(g)
+                rs.append(math.nan)
+                h2.append(hm)
+                todo.append(p if fine.size else -1)
+                sets.append(1 if tight else 0)
+                heapq.heappush(heap, (g + w * float(low[m]), len(xs) - 1))
+        return None, expansions
+
+    def arrival(self, n: int, p: int, which: int) -> np.ndarray:
+        """Poses (K, 3) of node ``n``'s arriving primitive ``p`` (of primitive set ``which``) not tested
+        when the node was queued."""
+        xs, ys, ths, _, _, parents = self.nodes
+        m = parents[n]
+        rel, _, fine = self.prims[which]
+        r = rel[p, fine]
+        c, s = math.cos(ths[m]), math.sin(ths[m])
+        return np.column_stack([xs[m] + c * r[:, 0] - s * r[:, 1], ys[m] + s * r[:, 0] + c * r[:, 1], ths[m] + r[:, 2]])
+
+    def path(self, n: int, shot: list[Piece]) -> np.ndarray:
+        """Poses (M, 5) from the start through node ``n``'s primitives and the shot to the goal."""
+        xs, ys, ths, ks, ds_, parents = self.nodes
+        chain = []
+        while parents[n] >= 0:
+            chain.append(n)
+            n = parents[n]
+        pieces: list[Piece] = []
+        for m in reversed(chain):
+            p = parents[m]
+            pieces.append((xs[p], ys[p], ths[p], ks[m], ds_[m] * self.step))
+        pieces += [pc for pc in shot if abs(pc[4]) > 1e-9]
+        if not pieces:
+            pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
+        poses = sample_pieces(pieces, self.cfg.output_spacing)
+        poses[0, :3] = (self.start.x, self.start.y, self.start.theta)
+        poses[-1, :3] = self.goal_q
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        return poses
