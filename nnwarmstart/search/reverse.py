@@ -52,11 +52,14 @@ from .shots import _TWO_PI
 
 MANEUVER_STATUSES = ("found", "no_path", "exhausted", "time_limit")
 
-#: The lattice settings of the reversing search: the forward search's with half its heading bins (20 degrees)
-#: and a greedier heuristic, and more frequent shots. On the parking split (90 scenarios, 200 ms of CPU) they
-#: solved 92 % against 69 % with 36 bins and weight 2.5; the three-point, five-point and dead-end turns
-#: needed a median of 50-70 expansions instead of 430 (docs/reversing.md).
-REVERSE_LATTICE = SearchConfig(heading_bins=18, heuristic_weight=6.0, shot_distance=10.0, shot_every=6, shot_words=4)
+#: The lattice settings of the reversing search: the forward search's with half its heading bins (20 degrees),
+#: a greedier heuristic, shots from every state within 5 m (Reeds-Shepp) of the goal and every 6th other,
+#: four words each. Chosen on the first 90 scenarios of the parking split as drawn before this search was
+#: tuned (the search alone, 200 ms of CPU, docs/reversing.md): 36 bins, weight 2.5 and shots within 10 m
+#: solved 69 %; 18 bins and weight 6 90 % (the three-point, five-point and dead-end turns in a median of
+#: 50-70 expansions instead of 430); shots within 5 m instead of 10 m (the far ones nearly always collide)
+#: 98 %.
+REVERSE_LATTICE = SearchConfig(heading_bins=18, heuristic_weight=6.0, shot_distance=5.0, shot_every=6, shot_words=4)
 
 Piece = tuple[float, float, float, float, float]
 #: A shot's words are tested at these multiples of the check spacing (all words in one call each) before
@@ -65,7 +68,7 @@ Piece = tuple[float, float, float, float, float]
 _SHOT_SPACINGS = (24.0, 4.0)
 #: A primitive's samples tested when its child is queued: every ``_COARSE``-th and the end (the rest when
 #: the child is expanded).
-_COARSE = 4
+_COARSE = 8
 
 
 @dataclass(frozen=True)
