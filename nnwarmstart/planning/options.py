@@ -47,7 +47,12 @@ class PlannerOptions:
         the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time
         has passed since the plan began), ``"never"`` (forward only), ``"prefer"`` (the reversing search
         alone, within ``reverse_budget_ms``: for maneuvers known to need a cusp); ``reverse_budget_ms``:
-        the whole budget of a plan that reaches the reversing stage (>= ``budget_ms`` under ``auto``).
+        the whole budget of a plan that reaches the reversing stage (>= ``budget_ms`` under ``auto``);
+        ``reverse_first_ratio``: under ``auto``, a goal whose obstacle-free shortest forward path (Dubins) is
+        longer than this many times the shortest one with reversing (Reeds-Shepp) is searched the other way
+        round: the reversing search first, until ``reverse_budget_ms - budget_ms`` has passed, then the
+        forward stages with the rest (None: always forward first; no problem of the test or hard splits
+        comes near 1.5, docs/reversing.md).
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -82,6 +87,7 @@ class PlannerOptions:
     work_ms_per_expansion: float = 1.0
     reverse: str = "auto"
     reverse_budget_ms: float = 300.0
+    reverse_first_ratio: float | None = 1.5
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
@@ -108,6 +114,11 @@ class PlannerOptions:
         if rb <= 0:
             raise InputError(f"PlannerOptions.reverse_budget_ms must be positive, got {rb}")
         object.__setattr__(self, "reverse_budget_ms", rb)
+        if self.reverse_first_ratio is not None:
+            ratio = check_finite_scalar(self.reverse_first_ratio, "PlannerOptions.reverse_first_ratio")
+            if ratio < 1.0:
+                raise InputError(f"PlannerOptions.reverse_first_ratio must be >= 1 or None, got {ratio}")
+            object.__setattr__(self, "reverse_first_ratio", ratio)
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads

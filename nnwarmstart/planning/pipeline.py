@@ -45,7 +45,8 @@ import numpy as np
 from ..bspline import BSplinePath
 from ..footprint import Vehicle
 from ..maneuver import Maneuver
-from ..search import SearchConfig, SearchResult, SearchSession
+from ..reeds_shepp import rs_distance
+from ..search import SearchConfig, SearchResult, SearchSession, dubins_distance
 from .options import PlannerOptions
 from .problem import Problem
 from .schedule import Budget, anytime, sequential
@@ -145,9 +146,19 @@ class Pipeline:
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
             return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)
+        forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
+        total = max(self.options.reverse_budget_ms, forward_ms)
+        if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio):
+            # the reversing search first, with what the forward stages would leave it; they get the rest
+            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms)
+            if first.status != "failed":
+                return first
+            out = self.forward(problem, seeds, first.cpu_ms, total, time_limit_ms)
+            stage = {**out.stage_ms, "reverse": first.stage_ms["reverse"]}
+            return dataclasses.replace(out, reasons=out.reasons + first.reasons if out.status == "failed" else (),
+                                       stage_ms=stage, wall_ms=out.wall_ms + first.wall_ms)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
         if mode == "auto" and out.status == "failed":
-            total = max(self.options.reverse_budget_ms, self.options.budget_ms if budget_ms is None else float(budget_ms))
             return reverse_after(out, problem, self.vehicle, total, out.cpu_ms)
         return out
 
@@ -295,6 +306,19 @@ class Run:
         cpu = self.budget.cpu_ms()
         return Outcome(status, path, poses, bool(g1), source, tuple(self.attempts), self.search_status, reasons,
                        dict(self.stage), float(cpu), (time.perf_counter() - self.w0) * 1e3)
+
+
+def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> bool:
+    """Whether the obstacle-free shortest paths say the goal is one a car reaches by reversing: the forward
+    one (Dubins) longer than ``ratio`` times the one with reversing (Reeds-Shepp), both at ``kappa_max``
+    (False when ``ratio`` is None). On the test and hard splits the ratio is at most 1.18 (200 problems
+    each); on the parking split it is 1.6-5 except where the goal lies ahead (half the parallel gaps, the
+    angled bays nosed into)."""
+    if ratio is None:
+        return False
+    s, g, rho = problem.start, problem.goal, 1.0 / vehicle.kappa_max
+    q0, q1 = np.array([[s.x, s.y, s.theta]]), np.array([g.x, g.y, g.theta])
+    return float(dubins_distance(q0, q1, rho)[0]) > ratio * float(rs_distance(q0, q1, rho)[0])
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
