@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nnwarmstart.errors import InputError
-from nnwarmstart.reeds_shepp import rs_distance, rs_paths, rs_shortest, sample_pieces
+from nnwarmstart.reeds_shepp import RSQuery, rs_distance, rs_paths, rs_shortest, sample_pieces
 
 RHO = 1.0 / 0.227
 
@@ -56,6 +56,16 @@ def test_costs_order_the_paths_and_cusps_are_counted():
     ranked = rs_paths((0.0, 0.0, 0.0), (-3.0, 0.0, 0.0), RHO, reverse_cost=100.0, cusp_cost=5.0)
     costs = [p.length + 100.0 * p.reverse_length + 5.0 * p.cusps for p in ranked]
     assert costs == sorted(costs) and len(ranked) > 1
+
+
+def test_a_limit_gives_the_cheapest_paths_of_the_full_ranking():
+    q0, q1 = _random_pairs(40, 11)
+    for p, q in zip(q0, q1):
+        full = rs_paths(p, q, RHO, reverse_cost=0.5, cusp_cost=1.0)
+        assert rs_paths(p, q, RHO, reverse_cost=0.5, cusp_cost=1.0, limit=3) == full[:3]
+        query = RSQuery(tuple(p), tuple(q), RHO)
+        assert query.distance == pytest.approx(rs_distance(p, q, RHO)[0], abs=1e-12)
+        assert query.paths(0.5, 1.0) == full
 
 
 def test_bad_input_raises_typed_errors():

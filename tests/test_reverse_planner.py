@@ -85,9 +85,23 @@ def test_a_walled_off_goal_fails_within_the_reversing_budget(planners):
     assert ms <= PlannerOptions().reverse_budget_ms + 15.0 and r.stage_ms["total"] <= ms + 1.0
 
 
+def test_auto_searches_reversing_first_where_the_goal_needs_it():
+    from nnwarmstart.scenarios.parking import parking_scenario
+
+    sc = parking_scenario(8008, 1)  # backing into a bay: the shortest forward path is twice the reversing one
+    assert sc.category == "bay_backward"
+    first = Planner(options=PlannerOptions()).plan(sc.grid, sc.start, sc.goal, check=True)
+    assert first.status == "search_only" and first.feasible and first.attempts == ()
+    assert "reverse" in first.stage_ms and "refine_network" not in first.stage_ms
+    late = Planner(options=PlannerOptions(reverse_first_ratio=None)).plan(sc.grid, sc.start, sc.goal)
+    assert late.attempts and late.stage_ms["refine_network"] > 0  # forward first, as for every forward problem
+
+
 def test_bad_reverse_option_raises():
     with pytest.raises(InputError):
         PlannerOptions(reverse="sideways")
+    with pytest.raises(InputError):
+        PlannerOptions(reverse_first_ratio=0.5)
     with pytest.raises(InputError):
         PlannerOptions(reverse_budget_ms=0.0)
 

@@ -10,7 +10,7 @@ from nnwarmstart.errors import InputError, ShapeError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose
 from nnwarmstart.maneuver import Maneuver, Segment, pose_metrics
-from nnwarmstart.search.reverse import ReverseSearchConfig, search_maneuver
+from nnwarmstart.search.reverse import ManeuverSession, ReverseSearchConfig, search_maneuver
 from nnwarmstart.scenarios.parking import PARKING_FAMILIES, draw, parking_scenario
 from nnwarmstart.search import search_path
 
@@ -34,6 +34,18 @@ def test_parallel_parking_needs_reversing_and_the_found_maneuver_passes_the_chec
     verdict = check_feasible(m, grid, V, start, goal)
     assert verdict.ok, verdict.reasons
     assert check_feasible(res.poses, grid, V, start, goal).ok
+
+
+def test_a_session_in_slices_finds_what_one_call_finds():
+    grid, start, goal = _parallel()
+    cfg = ReverseSearchConfig(max_expansions=400)
+    whole = search_maneuver(grid, start, goal, V, 60000.0, cfg)
+    session = ManeuverSession(grid, start, goal, V, cfg)
+    done = None
+    while done is None:
+        done = session.advance(2.0)
+    assert done.status == whole.status == "found" and done.expansions == whole.expansions
+    np.testing.assert_array_equal(done.poses, whole.poses)
 
 
 def test_checker_judges_each_segment_in_its_direction():
