@@ -52,14 +52,15 @@ from .shots import _TWO_PI
 
 MANEUVER_STATUSES = ("found", "no_path", "exhausted", "time_limit")
 
-#: The lattice settings of the reversing search: the forward search's with half its heading bins (20 degrees),
-#: a greedier heuristic, shots from every state within 5 m (Reeds-Shepp) of the goal and every 6th other,
-#: four words each. Chosen on the first 90 scenarios of the parking split as drawn before this search was
-#: tuned (the search alone, 200 ms of CPU, docs/reversing.md): 36 bins, weight 2.5 and shots within 10 m
-#: solved 69 %; 18 bins and weight 6 90 % (the three-point, five-point and dead-end turns in a median of
-#: 50-70 expansions instead of 430); shots within 5 m instead of 10 m (the far ones nearly always collide)
-#: 98 %.
-REVERSE_LATTICE = SearchConfig(heading_bins=18, heuristic_weight=6.0, shot_distance=5.0, shot_every=6, shot_words=4)
+#: The lattice settings of the reversing search: the forward search's with arcs of 1.5 m (twice its), half
+#: its heading bins (20 degrees), a greedier heuristic, and shots from every state within 5 m (Reeds-Shepp)
+#: of the goal and every 6th other, four words each. Chosen with the search alone at 200 ms of CPU on the
+#: first 90 parking scenarios drawn before and after this search was tuned (docs/reversing.md): 0.75 m arcs,
+#: 36 bins, weight 2.5 and shots within 10 m solved 69 % of the first; 18 bins and weight 6 90 % (three- and
+#: five-point turns and dead ends in a median of 50-70 expansions instead of 430); shots within 5 m (the far
+#: ones nearly always collide) 98 %; 1.5 m arcs 100 % of both (median 20 ms, p95 75 ms).
+REVERSE_LATTICE = SearchConfig(step=1.5, heading_bins=18, heuristic_weight=6.0, shot_distance=5.0, shot_every=6,
+                               shot_words=4)
 
 Piece = tuple[float, float, float, float, float]
 #: A shot's words are tested at these multiples of the check spacing (all words in one call each) before
