@@ -288,7 +288,8 @@ class RSQuery:
         for i, (word, lengths) in enumerate(self.words):
             signed = [v for v in lengths if abs(v) > 1e-9]
             cusps = sum(1 for a, b in zip(signed[:-1], signed[1:]) if (a < 0) != (b < 0))
-            cost = r * (sum(abs(v) for v in signed) - reverse_cost * sum(v for v in signed if v < 0)) + cusp_cost * cusps
+            back = -sum(v for v in signed if v < 0)
+            cost = r * (sum(abs(v) for v in signed) + reverse_cost * back) + cusp_cost * cusps
             ranked.append((cost, i))
         ranked.sort()
         uniq: dict[tuple, RSPath] = {}

@@ -142,7 +142,9 @@ class Pipeline:
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
         """The forward stages (:meth:`forward`), then under ``reverse`` (default ``PlannerOptions.reverse``)
         the reversing stage (:func:`reverse_after`): after a failed forward plan (``auto``) or alone
-        (``prefer``)."""
+        (``prefer``). Under ``auto`` a goal that :func:`needs_reversing` is planned the other way round: the
+        reversing stage until ``reverse_budget_ms - budget_ms`` has passed, then, if it failed, the forward
+        stages until ``reverse_budget_ms``."""
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
             return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)

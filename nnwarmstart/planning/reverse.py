@@ -28,7 +28,7 @@ from .seeds import END_TOLERANCE, search_path_reasons
 @dataclass(frozen=True, eq=False)
 class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
-    (``found``, ``no_path``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
+    (``found``, ``no_path``, ``exhausted``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
     found none; ``cpu_ms``: CPU time of the stage."""
 
     maneuver: Maneuver | None
@@ -76,7 +76,8 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     except PoseError as exc:
         return ReverseOutcome(None, "blocked", (f"reverse: {exc}",), spent())
     if not res.found:
-        why = {"no_path": "no maneuver exists in the search region (or the lattice was exhausted)",
+        why = {"no_path": "no maneuver exists: the goal is unreachable even for the disc the footprint contains",
+               "exhausted": f"every lattice was exhausted ({res.levels} tried): no proof that no maneuver exists",
                "time_limit": f"out of budget after {res.expansions} expansions"}.get(res.status, res.status)
         return ReverseOutcome(None, res.status, (f"reverse: {res.status}: {why}",), spent())
     maneuver = res.maneuver()

@@ -15,15 +15,16 @@ frame (start at the origin heading +x, the map centred on it so the car can reve
   faces the way out in the other lane.
 
 A scenario is kept only when the project's reversing search (:func:`nnwarmstart.search.reverse.search_maneuver`
-on the lattice ``REFERENCE_LATTICE``, with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work and not time, so the split is the
-same on every machine) finds a maneuver; that maneuver is the reference (poses (R, 5) with a
-direction column). Otherwise the draw is repeated with the next sub-seed, so every scenario is solvable.
+on the lattice ``REFERENCE_LATTICE``, with a budget of ``REFERENCE_EXPANSIONS`` expansions, which counts work
+and not time, so the split is the same on every machine) finds a maneuver; that maneuver is the reference
+(poses (R, 5) with a direction column). Otherwise the draw is repeated with the next sub-seed, so every scenario is solvable.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -38,10 +39,11 @@ PARKING_FAMILIES: tuple[str, ...] = ("parallel_right", "bay_backward", "three_po
 PARKING_SEED = 8008
 PARKING_SIZE = 1000
 REFERENCE_EXPANSIONS = 1000
-#: The reference search's lattice, fixed here so that tuning the planner's reversing search leaves the split
-#: alone: 36 heading bins and heuristic weight 2.5 (thorough and slow), not the planner's greedier defaults.
-REFERENCE_LATTICE = {"heading_bins": 36, "heuristic_weight": 2.5, "shot_distance": 10.0, "shot_every": 6,
-                     "shot_words": 4}
+#: The reference search's lattice, fixed here so that tuning the planner's reversing lattice
+#: (``REVERSE_LATTICE``) leaves the split alone: 36 heading bins and heuristic weight 2.5 (thorough and slow),
+#: not the planner's greedier defaults. A change to the search itself still redraws the split.
+REFERENCE_LATTICE = MappingProxyType({"heading_bins": 36, "heuristic_weight": 2.5, "shot_distance": 10.0,
+                                      "shot_every": 6, "shot_words": 4})
 _REFERENCE_CPU_MS = 600_000.0  # a safety cap far above what the expansion budget takes
 _RES = 0.1
 _HALF = 12.8

@@ -25,8 +25,16 @@ Search
     distance is a lower bound of the maximum), at a fraction of the Reeds-Shepp evaluations. The goal is
     reached by an analytic Reeds-Shepp shot, tried from states whose Reeds-Shepp distance is within
     ``shot_distance`` of the goal and from every ``shot_every``-th other: its ``shot_words`` cheapest
-    words (by the same costs), all first tested at eight check spacings in one batched call, then the
-    first one that passes at the full density.
+    words (by the same costs), all tested together at a metre's spacing, then at four check spacings, then
+    the cheapest survivors one by one at the check spacing.
+
+Work per expansion
+    One Reeds-Shepp query and one batched footprint test (:meth:`_ReverseSearch.astar`): the expanded
+    node's arriving arc (only its samples not tested when it was queued), the shot's words at a metre's
+    spacing and every ``_COARSE``-th sample and the end of all children's arcs. A child's other samples are
+    tested when it is expanded, if it ever is (most are not); if they collide it is dropped and its cell is
+    open to another node. Against testing every sample of every child and the Reeds-Shepp distance of
+    every child, about 4 times less CPU per expansion on the parking split (docs/reversing.md).
 """
 
 from __future__ import annotations
@@ -257,7 +265,7 @@ class _ReverseSearch(_Search):
         Work per expansion: one Reeds-Shepp query (the heuristic, when the node first reaches the head of
         the queue; a shot's words), and one batched footprint test of the node's arriving primitive (the
         samples not tested when it was queued), the shot's words at ``_SHOT_SPACINGS[0]`` and all
-        primitives' coarse samples (every 4th and the end); the rest of a primitive's samples are tested
+        primitives' coarse samples (every ``_COARSE``-th and the end); the rest of a primitive's samples are tested
         when its child is expanded, if it ever is."""
         cfg, lat = self.rcfg, self.cfg
         w = lat.heuristic_weight
