@@ -320,7 +320,10 @@ def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> 
         return False
     s, g, rho = problem.start, problem.goal, 1.0 / vehicle.kappa_max
     q0, q1 = np.array([[s.x, s.y, s.theta]]), np.array([g.x, g.y, g.theta])
-    return float(dubins_distance(q0, q1, rho)[0]) > ratio * float(rs_distance(q0, q1, rho)[0])
+    forward = float(dubins_distance(q0, q1, rho)[0])
+    if forward <= ratio * math.hypot(g.x - s.x, g.y - s.y):
+        return False  # the straight line is a lower bound of the Reeds-Shepp distance: no need to compute it
+    return forward > ratio * float(rs_distance(q0, q1, rho)[0])
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
