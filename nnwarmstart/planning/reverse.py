@@ -1,6 +1,6 @@
 """The reversing stage: a maneuver with cusps when no forward plan will do (docs/reversing.md).
 
-:func:`reverse_stage` runs the reversing hybrid A* (:func:`nnwarmstart.reverse_search.search_maneuver`) on the
+:func:`reverse_stage` runs the reversing hybrid A* (:func:`nnwarmstart.search.reverse.search_maneuver`) on the
 caller's cells (the whole grid when the process has it: a maneuver may need room behind the start, outside the
 network's window; the crop in a worker) and checks what it found the way the forward pipeline checks its
 search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment by segment, each driven
@@ -20,7 +20,7 @@ from ..errors import PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, wrap_angle
 from ..maneuver import Maneuver
-from ..reverse_search import ReverseSearchConfig, search_maneuver
+from ..search.reverse import ReverseSearchConfig, search_maneuver
 from .problem import Problem
 from .seeds import END_TOLERANCE, search_path_reasons
 
@@ -28,7 +28,7 @@ from .seeds import END_TOLERANCE, search_path_reasons
 @dataclass(frozen=True, eq=False)
 class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
-    (``found``, ``no_path``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
+    (``found``, ``no_path``, ``exhausted``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
     found none; ``cpu_ms``: CPU time of the stage."""
 
     maneuver: Maneuver | None
@@ -76,7 +76,8 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     except PoseError as exc:
         return ReverseOutcome(None, "blocked", (f"reverse: {exc}",), spent())
     if not res.found:
-        why = {"no_path": "no maneuver exists in the search region (or the lattice was exhausted)",
+        why = {"no_path": "no maneuver exists: the goal is unreachable even for the disc the footprint contains",
+               "exhausted": f"every lattice was exhausted ({res.levels} tried): no proof that no maneuver exists",
                "time_limit": f"out of budget after {res.expansions} expansions"}.get(res.status, res.status)
         return ReverseOutcome(None, res.status, (f"reverse: {res.status}: {why}",), spent())
     maneuver = res.maneuver()
