@@ -285,7 +285,7 @@ class Refiner(_Build, _Verify):
         failed solve is a result. The start curvature is ``start.kappa`` whatever the seed's is.
         ``clock``: the clock [s] the time limit is measured on instead of ``RefinerConfig.time_limit_clock``
         (read once at the start and after every solver iteration; a work counter that advances per call
-        makes the limit an iteration budget, so results repeat: ``nnwarmstart.planning.schedule.WorkClock``).
+        makes the limit an iteration budget, so results repeat: ``nnwarmstart.workclock.WorkClock``).
         """
         t_start = time.perf_counter()
         if clock is None:

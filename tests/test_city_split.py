@@ -107,3 +107,27 @@ def test_eval_loads_city_split_on_own_maps():
     sources = load_scenarios(args)
     assert len(sources) == 3 and all(s.frame == "world" for s in sources)
     assert sources[2].load() == city_problem(SEED, 2).scenario
+
+
+def test_the_admitting_search_counts_work_not_time(monkeypatch):
+    """A machine a thousand times slower (its thread clock runs that much faster) draws the same problems."""
+    import time as real_time
+
+    from nnwarmstart.search import hybrid_astar
+
+    ref = [city_problem(8008, k) for k in range(7)]  # index 6 drops a draw whose goal the search cannot reach
+    assert any(p.dropped for p in ref)
+
+    class Slow:
+        def __getattr__(self, name):
+            return getattr(real_time, name)
+
+        @staticmethod
+        def thread_time():
+            return 1000.0 * real_time.thread_time()
+
+    monkeypatch.setattr(hybrid_astar, "time", Slow())
+    again = [city_problem(8008, k) for k in range(7)]
+    for a, b in zip(ref, again):
+        assert (a.draw, a.dropped) == (b.draw, b.dropped)
+        assert np.array_equal(a.scenario.reference, b.scenario.reference)

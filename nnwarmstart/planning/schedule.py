@@ -33,33 +33,12 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Callable, Sequence
 
+from ..workclock import WorkClock  # noqa: F401  (re-exported: the work clock belongs to the schedules)
 from .options import BUDGET_CLOCKS, SCHEDULES  # noqa: F401  (the schedules' and clocks' names, re-exported)
 from .seeds import Seed
 
 if TYPE_CHECKING:
     from .pipeline import Attempt, Outcome, Run
-
-
-class WorkClock:
-    """A clock that counts work: every call is one unit of work costing ``unit_ms`` and returns the work
-    done so far in seconds (so a deadline ``clock() + limit`` allows about ``limit / unit_ms`` calls).
-
-    The refiner reads its clock once per solver iteration, the search once per expansion and per Dubins
-    word, so given to them it turns a time limit into an iteration or expansion budget, and the result
-    depends on nothing but the problem."""
-
-    def __init__(self, unit_ms: float) -> None:
-        self.unit_ms = float(unit_ms)
-        self.calls = 0
-
-    def __call__(self) -> float:
-        self.calls += 1
-        return self.calls * self.unit_ms / 1e3
-
-    @property
-    def ms(self) -> float:
-        """Work done so far [ms]."""
-        return self.calls * self.unit_ms
 
 
 class Budget:

@@ -9,7 +9,8 @@ and unknown patches (cells no sensor saw; occupied, the map policy of :mod:`nnwa
 off-road space and, more rarely, over stretches of road.
 
 Every problem is kept only if the project's search (:func:`nnwarmstart.search.search_path`, forward
-only, exact footprint, a generous :data:`SEARCH_BUDGET_MS`) finds a path; its path, resampled to
+only, exact footprint, a generous budget that counts work, :data:`SEARCH_BUDGET_MS` of a
+:class:`~nnwarmstart.workclock.WorkClock`, so that the split is the same on every machine) finds a path; its path, resampled to
 :data:`~.scenario.REFERENCE_POSES` poses, is the problem's reference. A draw whose goal cannot be
 reached is dropped and the next draw of the same index is tried (:class:`CityProblem` says how many
 were dropped), so the split is fixed by its seed and the index alone.
@@ -44,8 +45,11 @@ GOAL_DISTANCE = (6.0, 20.0)
 MAX_TURN = math.radians(110.0)
 #: Share of the maps with sensor-like noise.
 NOISY_SHARE = 0.4
-#: CPU budget [ms] of the search that decides whether a drawn problem is kept.
+#: Budget of the search that decides whether a drawn problem is kept, in work [ms] of a
+#: :class:`~nnwarmstart.workclock.WorkClock` at :data:`SEARCH_WORK_UNIT_MS` per clock reading (one per
+#: expansion and per shot): 2,000 readings, about 1 s of CPU time on a loaded 2-core machine.
 SEARCH_BUDGET_MS = 1000.0
+SEARCH_WORK_UNIT_MS = 0.5
 #: Draws tried per index before giving up (never reached in the fixed split).
 MAX_DRAWS = 40
 _START_MARGIN = 14.0  # [m] from the map's edge to the start
@@ -163,6 +167,7 @@ def city_problem(seed: int, index: int, vehicle: Vehicle | None = None, resoluti
     reaches. ``resolution`` [m] overrides the drawn cell size (the layout, poses and noise stay those
     of the seed). Raises :class:`NNWarmstartError` if :data:`MAX_DRAWS` draws give none."""
     from ..search import search_path
+    from ..workclock import WorkClock
 
     vehicle = vehicle or Vehicle()
     dropped = unplaced = 0
@@ -184,7 +189,7 @@ def city_problem(seed: int, index: int, vehicle: Vehicle | None = None, resoluti
         if noisy:
             keep = _footprint_zone(grid, [start, goal], vehicle, 0.3)
             grid = add_sensor_noise(grid, cmap.drivable, keep, rng)
-        found = search_path(grid, start, goal, vehicle, budget_ms=budget_ms)
+        found = search_path(grid, start, goal, vehicle, budget_ms=budget_ms, clock=WorkClock(SEARCH_WORK_UNIT_MS))
         if not found.found:
             dropped += 1
             continue

@@ -145,7 +145,7 @@ def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle |
 
     Poses and result are in the grid's frame. ``budget_ms``: CPU time of the calling thread [ms]
     for the whole call; ``clock``: the clock [s] the budget is measured on instead (a work counter makes
-    the search repeatable, see :class:`nnwarmstart.planning.schedule.WorkClock`). Bad input (not a grid,
+    the search repeatable, see :class:`nnwarmstart.workclock.WorkClock`). Bad input (not a grid,
     pose or vehicle, a non-positive budget, a start or goal whose exact footprint collides or leaves the
     map, or lies within ``MIN_END_MARGIN`` of an occupied cell) raises a typed
     :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
