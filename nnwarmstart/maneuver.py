@@ -24,7 +24,8 @@ Geometry = Union[BSplinePath, np.ndarray]
 
 
 def _spline_poses(path: BSplinePath, spacing: float) -> np.ndarray:
-    smp = path.sample_dense(spacing)
+    # as few uniform parameters as keep neighbours ``spacing`` apart (not sample_dense's 1024 at least)
+    smp = path.sample_dense(spacing, m_min=2)
     return np.column_stack([smp.poses[:, :3], smp.kappa])
 
 

@@ -16,6 +16,7 @@ from nnwarmstart.bspline import basis_at, clamped_knots, start_offset_for_curvat
 from nnwarmstart.errors import CompileError
 
 from .compiled import compile_functions
+from .config import RefinerConfig
 from .field import gather, patch_values
 from .sqp import DenseSQP
 
@@ -229,15 +230,6 @@ class _Build:
         t = np.linspace(0.0, 1.0, m + 2)[1:-1]
         return [basis_at(self.knots, self.config.degree, t, 0), basis_at(self.knots, self.config.degree, t, 1)]
 
-    def _mx_functions(self, functions: dict[str, ca.Function], n_w: int, n_params: int) -> dict[str, Any]:
-        """MX wrappers ``(w, p)`` of the SX functions ``functions`` (``cells`` and the others taking
-        ``(w, ps, fl, c16, ...)``): ``p = (ps, coefficients)``, the field gathered by :func:`gather`."""
-        W = ca.MX.sym("w", n_w)
-        PS = ca.MX.sym("ps", n_params)
-        C = ca.MX.sym("coeffs", self.field_shape[0] * self.field_shape[1])
-        fl_mx, c16_mx = gather(functions["cells"](W, PS), C, self.field_shape)
-        return {"W": W, "P": ca.vertcat(PS, C), "mx_in": [W, PS, fl_mx, c16_mx]}
-
     def _build(self) -> None:
         cfg, veh = self.config, self.vehicle
         nx, m = self.n_variables, cfg.n_samples
@@ -284,33 +276,9 @@ class _Build:
         w, obj, g_all = e["w"], e["obj"], e["g"]
         self._n_eq = e["n_eq"]
         self.n_w = w.shape[0]
-        lam_f = ca.SX.sym("lam_f")
-        lam_g = ca.SX.sym("lam_g", g_all.shape[0])
-        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g_all), w)[0])
-        sx_in = [w, ps, e["fl"], e["c16"]]
-        f_cells = ca.Function("cells", [w, ps], [e["cells"]])
-        f_nlp = ca.Function("nlp_sx", sx_in, [obj, g_all])
-        f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
-        f_jac = ca.Function("jac_sx", sx_in, [g_all, ca.jacobian(g_all, w)])
-        f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
-        if cfg.compile and cfg.compile_fallback:
-            # the derivative functions run compiled; the oracle f_nlp stays symbolic, as CasADi
-            # differentiates it for its own bookkeeping
-            f_grad, f_jac, f_hess = _compiled_or_not([f_grad, f_jac, f_hess], "refiner")
-        mx = self._mx_functions({"cells": f_cells}, self.n_w, self.n_params)
-        W, P, mx_in = mx["W"], mx["P"], mx["mx_in"]
-        LF = ca.MX.sym("lam_f")
-        LG = ca.MX.sym("lam_g", g_all.shape[0])
-        obj_mx, g = f_nlp(*mx_in)
-        custom = {
-            "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [W, P], f_jac(*mx_in), ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        }
+        self._nlp, self._custom = lifted_nlp([w, ps, e["fl"], e["c16"]], obj, g_all, e["cells"], self.field_shape,
+                                             cfg.compile and cfg.compile_fallback, "refiner")
         self._lbg, self._ubg = e["lbg"], e["ubg"]
-        self._custom = custom
-        self._nlp = {"x": W, "p": P, "f": obj_mx, "g": g}
         # idle solver instances; a call checks one out (or builds one) and returns it
         self._solvers: list[_Solver] = []
         self._release(self._checkout())
@@ -367,38 +335,8 @@ class _Build:
         cfg = self.config
         clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
         deadline = _Deadline(self.n_w, self._lbg.size, self.n_params + self.field_shape[0] * self.field_shape[1], clock)
-        opts = {
-            "print_time": False,
-            "error_on_fail": False,
-            # the parameters' multipliers are never read; computing them (through the field's 74k
-            # coefficients) cost about 1.2 ms at the end of every solve
-            "calc_lam_p": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": cfg.max_iter,
-            "iteration_callback": deadline,
-            "ipopt.tol": cfg.tol,
-            "ipopt.constr_viol_tol": cfg.constr_viol_tol,
-            "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
-            "ipopt.compl_inf_tol": cfg.compl_inf_tol,
-            "ipopt.acceptable_iter": cfg.acceptable_iter,
-            "ipopt.acceptable_tol": cfg.acceptable_tol,
-            "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
-            "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
-            "ipopt.hessian_approximation": cfg.hessian,
-            "ipopt.mu_strategy": cfg.mu_strategy,
-            "ipopt.mu_init": cfg.mu_init,
-            "ipopt.bound_push": cfg.bound_push,
-            "ipopt.bound_frac": cfg.bound_push,
-            "ipopt.nlp_scaling_method": cfg.scaling,
-            "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
-            "grad_f": self._custom["grad_f"],
-            "jac_g": self._custom["jac_g"],
-            **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
-        }
-        if cfg.hessian == "exact":
-            opts["hess_lag"] = self._custom["hess_lag"]
-        return _Solver(ca.nlpsol("refine", "ipopt", self._nlp, opts), self._lbg, self._ubg, self.n_w, deadline)
+        solver = ca.nlpsol("refine", "ipopt", self._nlp, ipopt_options(cfg, deadline, self._custom))
+        return _Solver(solver, self._lbg, self._ubg, self.n_w, deadline)
 
     def _ctrl_np(self, x: np.ndarray, ps: np.ndarray) -> np.ndarray:
         """Control points (N, 2) of spline variables ``x`` (numpy; :meth:`_control_points` in numbers)."""
@@ -425,3 +363,78 @@ class _Build:
             return zd.ravel(order="F")
         zk = np.vstack([(k1 @ ctrl).T / l0, (k2 @ ctrl).T / l0])
         return np.concatenate([zd.ravel(order="F"), zk.ravel(order="F")])
+
+
+def lifted_nlp(sx_in: list[ca.SX], obj: ca.SX, g: ca.SX, cells: ca.SX, field_shape: tuple[int, int], compile: bool,
+               name: str) -> tuple[dict[str, ca.MX], dict[str, ca.Function]]:
+    """The lifted NLP for IPOPT and its hand-built derivative functions (gradient, Jacobian, upper triangle of
+    the Hessian of the Lagrangian): ``sx_in`` = ``(w, ps, fl, c16)`` (variables, small parameters, the
+    field's floors and stencils at the discs' node coordinates ``cells``), objective ``obj``, constraints
+    ``g``. The NLP's parameter vector is ``(ps, coefficients)``, the field's coefficients on ``field_shape``
+    gathered by :func:`~optimizer.field.gather`. ``compile``: the derivative functions run gcc-compiled
+    (``name`` their library); the oracle stays symbolic, as CasADi differentiates it for its own bookkeeping."""
+    w, ps = sx_in[0], sx_in[1]
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", g.shape[0])
+    hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g), w)[0])
+    f_cells = ca.Function("cells", [w, ps], [cells])
+    f_nlp = ca.Function("nlp_sx", sx_in, [obj, g])
+    f_grad = ca.Function("grad_sx", sx_in, [obj, ca.gradient(obj, w)])
+    f_jac = ca.Function("jac_sx", sx_in, [g, ca.jacobian(g, w)])
+    f_hess = ca.Function("hess_sx", [*sx_in, lam_f, lam_g], [hess])
+    if compile:
+        f_grad, f_jac, f_hess = _compiled_or_not([f_grad, f_jac, f_hess], name)
+    W = ca.MX.sym("w", w.shape[0])
+    PS = ca.MX.sym("ps", ps.shape[0])
+    C = ca.MX.sym("coeffs", field_shape[0] * field_shape[1])
+    fl_mx, c16_mx = gather(f_cells(W, PS), C, field_shape)
+    mx_in = [W, PS, fl_mx, c16_mx]
+    P = ca.vertcat(PS, C)
+    LF = ca.MX.sym("lam_f")
+    LG = ca.MX.sym("lam_g", g.shape[0])
+    obj_mx, g_mx = f_nlp(*mx_in)
+    custom = {
+        "grad_f": ca.Function("grad_f", [W, P], f_grad(*mx_in), ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("jac_g", [W, P], f_jac(*mx_in), ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [f_hess(*mx_in, LF, LG)],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+    }
+    return {"x": W, "p": P, "f": obj_mx, "g": g_mx}, custom
+
+
+def ipopt_options(cfg: RefinerConfig, deadline: "_Deadline", custom: dict[str, ca.Function]) -> dict[str, Any]:
+    """``nlpsol`` options of an IPOPT instance for ``cfg`` with its deadline callback and the derivative
+    functions ``custom`` of :func:`lifted_nlp`. IPOPT's own time limits stay at their defaults: the callback
+    enforces each call's limit."""
+    opts = {
+        "print_time": False,
+        "error_on_fail": False,
+        # the parameters' multipliers are never read; computing them (through the field's 74k
+        # coefficients) cost about 1.2 ms at the end of every solve
+        "calc_lam_p": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": cfg.max_iter,
+        "iteration_callback": deadline,
+        "ipopt.tol": cfg.tol,
+        "ipopt.constr_viol_tol": cfg.constr_viol_tol,
+        "ipopt.acceptable_constr_viol_tol": cfg.constr_viol_tol,
+        "ipopt.compl_inf_tol": cfg.compl_inf_tol,
+        "ipopt.acceptable_iter": cfg.acceptable_iter,
+        "ipopt.acceptable_tol": cfg.acceptable_tol,
+        "ipopt.acceptable_dual_inf_tol": cfg.acceptable_dual_inf_tol,
+        "ipopt.acceptable_compl_inf_tol": cfg.acceptable_compl_inf_tol,
+        "ipopt.hessian_approximation": cfg.hessian,
+        "ipopt.mu_strategy": cfg.mu_strategy,
+        "ipopt.mu_init": cfg.mu_init,
+        "ipopt.bound_push": cfg.bound_push,
+        "ipopt.bound_frac": cfg.bound_push,
+        "ipopt.nlp_scaling_method": cfg.scaling,
+        "ipopt.constr_mult_init_max": 1000.0 if cfg.least_squares_multipliers else 0.0,
+        "grad_f": custom["grad_f"],
+        "jac_g": custom["jac_g"],
+        **{f"ipopt.{k}": v for k, v in cfg.ipopt_options},
+    }
+    if cfg.hessian == "exact":
+        opts["hess_lag"] = custom["hess_lag"]
+    return opts

@@ -144,11 +144,11 @@ class Pipeline:
         (``prefer``)."""
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
-            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)
+            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms, self.refiner)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
         if mode == "auto" and out.status == "failed":
             total = max(self.options.reverse_budget_ms, self.options.budget_ms if budget_ms is None else float(budget_ms))
-            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms)
+            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms, self.refiner)
         return out
 
     def forward(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
@@ -298,14 +298,15 @@ class Run:
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
-                  spent_ms: float) -> Outcome:
+                  spent_ms: float, refiner: "Refiner | None" = None) -> Outcome:
     """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
-    ``total_ms`` after ``spent_ms``: a ``search_only`` outcome with the maneuver, or ``forward`` (failed)
-    with the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
+    ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when ``refiner`` refined it
+    into verified B-spline segments, else the search's own, ``search_only``), or ``forward`` (failed) with
+    the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
     from .reverse import reverse_stage
 
     w0 = time.perf_counter()
-    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0)
+    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0, refiner=refiner)
     attempts = () if forward is None else forward.attempts
     stage = {} if forward is None else dict(forward.stage_ms)
     stage["reverse"] = rev.cpu_ms
@@ -313,8 +314,8 @@ def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, t
     cpu = spent_ms + rev.cpu_ms
     if rev.maneuver is not None:
         m = rev.maneuver
-        return Outcome("search_only", None, np.array(m.poses[:, :4]), True, "reverse_search", tuple(attempts),
-                       rev.search_status, (), stage, cpu, wall, m)
+        return Outcome("refined" if rev.refined else "search_only", None, np.array(m.poses[:, :4]), not rev.refined,
+                       "reverse_search", tuple(attempts), rev.search_status, (), stage, cpu, wall, m)
     if forward is None:
         return Outcome("failed", None, None, False, None, (), rev.search_status, rev.reasons, stage, cpu, wall)
     return dataclasses.replace(forward, reasons=forward.reasons + rev.reasons, stage_ms=stage, cpu_ms=cpu, wall_ms=wall)

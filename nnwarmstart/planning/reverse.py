@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from ..maneuver import Maneuver
 from ..reverse_search import ReverseSearchConfig, search_maneuver
 from .problem import Problem
 from .seeds import END_TOLERANCE, search_path_reasons
+
+if TYPE_CHECKING:
+    from optimizer import Refiner
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,8 +65,9 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
 
 
 def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
-                  config: ReverseSearchConfig | None = None) -> ReverseOutcome:
-    """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks."""
+                  config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None) -> ReverseOutcome:
+    """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
+    ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`)."""
     t0 = time.thread_time()
 
     def spent() -> float:
@@ -83,4 +88,37 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     problems = maneuver_reasons(maneuver, problem.start, problem.goal, vehicle)
     if problems:
         return ReverseOutcome(None, "rejected", tuple(f"reverse: {r}" for r in problems), spent())
-    return ReverseOutcome(maneuver, "found", (), spent())
+    found = ReverseOutcome(maneuver, "found", (), spent())
+    return found if refiner is None else refine_found(found, problem, refiner, budget_ms - found.cpu_ms)
+
+
+# ---------------------------------------------------------------------------- the multi-segment refinement
+#: CPU time [ms] that must be left of the stage's budget for a found maneuver to be refined.
+MIN_REFINE_MS = 10.0
+#: CPU time [ms] kept back from the refinement's time limit for what follows its last solver iteration (the
+#: exact verification of every segment and the dense poses of the refined maneuver).
+REFINE_RESERVE_MS = 8.0
+
+
+def refine_found(found: ReverseOutcome, problem: Problem, refiner: "Refiner", budget_ms: float) -> ReverseOutcome:
+    """``found`` with its maneuver refined into B-spline segments (:class:`optimizer.segments.SegmentRefiner`,
+    on ``refiner``'s geometry) within ``budget_ms`` of CPU time, when the refinement passed its exact
+    verification (``refined``); else ``found`` as it was, its CPU time added. A segment count whose program
+    is not built yet is not refined: its build (seconds, once per process) starts in the background."""
+    if budget_ms < MIN_REFINE_MS + REFINE_RESERVE_MS or found.maneuver is None:
+        return found
+    from optimizer.segments import MAX_SEGMENTS, segment_refiner
+
+    t0 = time.thread_time()
+    shared = segment_refiner(refiner)
+    n_seg = len(found.maneuver.segments)
+    if n_seg > MAX_SEGMENTS or not shared.ready(n_seg):
+        if n_seg <= MAX_SEGMENTS:
+            shared.build_in_background(n_seg)
+        return replace(found, cpu_ms=found.cpu_ms + (time.thread_time() - t0) * 1e3)
+    grid = problem.crop if problem.grid is None else problem.grid
+    out = shared.refine(grid, problem.start, problem.goal, found.maneuver, budget_ms - REFINE_RESERVE_MS)
+    cpu = found.cpu_ms + (time.thread_time() - t0) * 1e3
+    if out.solved:
+        return ReverseOutcome(out.maneuver, "found", (), cpu, refined=True)
+    return replace(found, cpu_ms=cpu)
