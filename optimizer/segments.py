@@ -32,6 +32,7 @@ Time limit
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -62,6 +63,9 @@ MAX_SEGMENTS = 6
 _JOIN_TOLERANCE = 1e-6  # [m, rad] how closely refined segments meet each other, the start and the goal
 _INPUT_TOLERANCE = 1e-3  # [m, rad] how closely a given maneuver must meet the start, the goal and itself
 _PER_SEGMENT = 3  # parameters of a segment before its seed and allowances: direction flag, seed length, seed jerk
+#: The solves of a call: IPOPT's Hessian and the share of the call's time limit by which the solve must end.
+_STAGES = (("limited-memory", 0.5), ("exact", 1.0))
+SEED_SMOOTH = 0.05  # the fit's weight of the control polygon's second differences (optimizer.fit.fit_reference)
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,7 +156,7 @@ class _Program:
         LG = ca.MX.sym("lam_g", fns.n_g * s_count)
         first_own = 3 * (s_count + 1) + s_count
         obj = grad = hess = 0
-        gs, jacs = [], []
+        objs, gs, grad_gs, jacs = [], [], [], []
         for i in range(s_count):
             own = first_own + n_own * i
             idx = [*range(3 * i, 3 * i + 6), 3 * (s_count + 1) + i, *range(own, own + n_own)]
@@ -160,44 +164,77 @@ class _Program:
             v = W[idx]
             p = ca.vertcat(PS[0:3], PS[3 + per * i:3 + per * (i + 1)])
             fl, c16 = gather(fns.cells(v, p), C, refiner.field_shape)
+            f_i, g_i = fns.nlp(v, p, fl, c16)
+            objs.append(f_i)
+            gs.append(g_i)
             f_i, gr_i = fns.grad(v, p, fl, c16)
-            g_i, j_i = fns.jac(v, p, fl, c16)
-            h_i = fns.hess(v, p, fl, c16, LF, LG[fns.n_g * i:fns.n_g * (i + 1)])
             obj = obj + f_i
             grad = grad + ca.mtimes(sel.T, gr_i)
-            hess = hess + ca.mtimes(sel.T, ca.mtimes(h_i, sel))
-            gs.append(g_i)
+            g_i, j_i = fns.jac(v, p, fl, c16)
+            grad_gs.append(g_i)
             jacs.append(ca.mtimes(j_i, sel))
-        g = ca.vertcat(*gs)
+            h_i = fns.hess(v, p, fl, c16, LF, LG[fns.n_g * i:fns.n_g * (i + 1)])
+            hess = hess + ca.mtimes(sel.T, ca.mtimes(h_i, sel))
         self.custom = {
             "grad_f": ca.Function("grad_f", [W, P], [obj, grad], ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [W, P], [g, ca.vertcat(*jacs)], ["x", "p"], ["g", "jac_g_x"]),
+            "jac_g": ca.Function("jac_g", [W, P], [ca.vertcat(*grad_gs), ca.vertcat(*jacs)], ["x", "p"],
+                                 ["g", "jac_g_x"]),
             "hess_lag": ca.Function("hess_lag", [W, P, LF, LG], [hess], ["x", "p", "lam_f", "lam_g"],
                                     ["triu_hess_gamma_x_x"]),
         }
-        self.nlp = {"x": W, "p": P, "f": obj, "g": g}
+        # the oracle (objective and constraints alone) from the segments' own functions, not their derivatives'
+        self.nlp = {"x": W, "p": P, "f": sum(objs[1:], objs[0]), "g": ca.vertcat(*gs)}
         self.lbg, self.ubg = np.tile(fns.lbg, s_count), np.tile(fns.ubg, s_count)
         self._lock = threading.Lock()
-        self._solvers: list[_Solver] = []
-        self._release(self._checkout())
+        self._solvers: dict[str, list[_Solver]] = {}
+        for hessian, _ in _STAGES:
+            self._release(hessian, self._checkout(hessian))
         self.build_s = time.perf_counter() - t0
 
-    def _checkout(self) -> _Solver:
-        """An IPOPT instance this call alone uses until :meth:`_release` (as ``Refiner._checkout``)."""
+    def _checkout(self, hessian: str) -> _Solver:
+        """An IPOPT instance (``hessian``: ``exact`` or ``limited-memory``) this call alone uses until
+        :meth:`_release` (as ``Refiner._checkout``)."""
         with self._lock:
-            if self._solvers:
-                return self._solvers.pop()
-            cfg = self.refiner.config
+            pool = self._solvers.setdefault(hessian, [])
+            if pool:
+                return pool.pop()
+            cfg = dataclasses.replace(self.refiner.config, hessian=hessian)
             clock = time.thread_time if cfg.time_limit_clock == "cpu" else time.perf_counter
             hp, wp = self.refiner.field_shape
             deadline = _Deadline(self.n_w, self.lbg.size, self.n_params + hp * wp, clock)
             solver = ca.nlpsol(f"segments{self.n_segments}", "ipopt", self.nlp, ipopt_options(cfg, deadline, self.custom))
             return _Solver(solver, self.lbg, self.ubg, self.n_w, deadline)
 
-    def _release(self, solver: _Solver) -> None:
+    def _release(self, hessian: str, solver: _Solver) -> None:
         with self._lock:
-            if len(self._solvers) < 16:
-                self._solvers.append(solver)
+            pool = self._solvers.setdefault(hessian, [])
+            if len(pool) < 16:
+                pool.append(solver)
+
+    def solve(self, hessian: str, inputs: dict[str, np.ndarray], deadline: float,
+              clock: Callable[[], float]) -> tuple[np.ndarray, str, str, int, float]:
+        """One IPOPT solve from ``inputs`` (x0, lbx, ubx, p) until ``deadline`` on ``clock``: the point, the
+        refiner's status, IPOPT's, its iterations and the call's wall time [ms]."""
+        solver = self._checkout(hessian)
+        solver.deadline.deadline = deadline
+        solver.deadline.clock = clock
+        buf = solver.inputs
+        for name, values in inputs.items():
+            buf[name][:] = values
+        buf["lam_x0"][:] = 0.0
+        buf["lam_g0"][:] = 0.0
+        t_solve = time.perf_counter()
+        try:
+            solver.evaluate()
+            stats = solver.buffer.stats()
+            w = solver.outputs["x"].copy()
+            ipopt_status = str(stats.get("return_status", "unknown"))
+            out = (w, _IPOPT_STATUS.get(ipopt_status, "error"), ipopt_status, int(stats.get("iter_count", 0)))
+        except RuntimeError as exc:
+            out = (inputs["x0"].copy(), "error", f"exception: {exc}", 0)
+        finally:
+            self._release(hessian, solver)
+        return (*out, (time.perf_counter() - t_solve) * 1e3)
 
 
 @dataclass(frozen=True)
@@ -226,7 +263,6 @@ class SegmentRefiner:
         self._programs: dict[int, _Program] = {}
         self._functions: _SegmentFunctions | None = None
         self._lock = threading.Lock()
-        self._building: dict[int, threading.Thread] = {}
         #: how many programs this instance has built (one per segment count)
         self.builds = 0
 
@@ -249,17 +285,11 @@ class SegmentRefiner:
         """Whether the program for ``n_segments`` segments is built (:meth:`refine` then starts at once)."""
         return int(n_segments) in self._programs
 
-    def build_in_background(self, n_segments: int) -> threading.Thread:
-        """Start building the program for ``n_segments`` segments in a daemon thread (one per segment count;
-        the running or finished one when there is one already) and return the thread."""
-        n = int(n_segments)
-        with self._lock:
-            thread = self._building.get(n)
-            if thread is None:
-                thread = self._building[n] = threading.Thread(target=self.program, args=(n,), daemon=True,
-                                                              name=f"segments{n}-build")
-                thread.start()
-        return thread
+    def warm(self, up_to: int = MAX_SEGMENTS) -> None:
+        """Build the programs for 1 .. ``up_to`` segments now (the first costs the segment's derivatives,
+        about 2 s; each further one tens of ms)."""
+        for n in range(1, int(up_to) + 1):
+            self.program(n)
 
     # ------------------------------------------------------------------ per call
     def _check(self, grid: Any, start: Any, goal: Any, maneuver: Any) -> tuple[OccupancyGrid, Pose, Pose, Maneuver]:
@@ -293,7 +323,7 @@ class SegmentRefiner:
         k0 = float(np.clip(p[0, 3], -kmax, kmax)) if kappa0 is None else float(kappa0)
         first = Pose(float(p[0, 0]), float(p[0, 1]), float(p[0, 2]), k0)
         last = Pose(float(p[-1, 0]), float(p[-1, 1]), float(p[-1, 2]))
-        path = fit_reference(first, last, p[:, :2], n_control=cfg.n_control, degree=cfg.degree)
+        path = fit_reference(first, last, p[:, :2], n_control=cfg.n_control, degree=cfg.degree, smooth=SEED_SMOOTH)
         cp = path.insert_knots(cfg.extra_knots).control_points
         x0 = r._initial(cp, first, last)
         length = max(r.seed_length(cp), 1e-3)
@@ -309,7 +339,7 @@ class SegmentRefiner:
         first if it is not yet (not counted). Bad input (not a grid, poses or a Maneuver; segments that do not
         alternate direction or meet each other, the start and the goal within 1 mm / 1 mrad; a non-positive
         time limit) raises a typed :mod:`nnwarmstart.errors` error; a failed refinement is a result whose
-        ``maneuver`` is the one given."""
+        ``maneuver`` is the one given; more than :data:`MAX_SEGMENTS` segments are not refined (``no_seed``)."""
         grid, start, goal, maneuver = self._check(grid, start, goal, maneuver)
         r, cfg = self.refiner, self.refiner.config
         limit = cfg.time_limit if time_limit_ms is None else check_finite_scalar(time_limit_ms, "time_limit_ms") / 1e3
@@ -375,34 +405,26 @@ class SegmentRefiner:
             ubs += [ubx, z_hi]
             params.append(np.concatenate([[1.0 if seg.direction > 0 else 0.0, l0, sd.jerk], x0, allow]))
         p_small = np.concatenate(params)
-        solver = prog._checkout()
-        solver.deadline.deadline = t_clock + limit
-        solver.deadline.clock = clock
-        buf = solver.inputs
-        buf["x0"][:] = np.concatenate(x0s)
-        buf["lbx"][:] = np.concatenate(lbs)
-        buf["ubx"][:] = np.concatenate(ubs)
-        buf["p"][:p_small.size] = p_small
-        buf["p"][p_small.size:] = field.coeffs.ravel()
-        buf["lam_x0"][:] = 0.0
-        buf["lam_g0"][:] = 0.0
-        t_solve = time.perf_counter()
-        try:
-            solver.evaluate()
-            stats = solver.buffer.stats()
-            w = solver.outputs["x"].copy()
-            ipopt_status = str(stats.get("return_status", "unknown"))
-            iterations = int(stats.get("iter_count", 0))
-            status = _IPOPT_STATUS.get(ipopt_status, "error")
-        except RuntimeError as exc:
-            w, ipopt_status, iterations, status = buf["x0"].copy(), f"exception: {exc}", 0, "error"
-        finally:
-            prog._release(solver)
-        solve_ms = (time.perf_counter() - t_solve) * 1e3
-        if not np.all(np.isfinite(w)):
-            return _unrefined(maneuver, "error", ipopt_status, t_start, iterations, solve_ms)
-        return self._outcome(w, prog, segs, small, grid, near, start, goal, maneuver, status, ipopt_status,
-                             iterations, solve_ms, t_start)
+        inputs = {"x0": np.concatenate(x0s), "lbx": np.concatenate(lbs), "ubx": np.concatenate(ubs),
+                  "p": np.concatenate([p_small, field.coeffs.ravel()])}
+        # quasi-Newton first (cheap iterations; solves most seeds that are near feasible in a few), then the
+        # exact Hessian from the seed again with what is left
+        iterations, solve_ms = 0, 0.0
+        done = None
+        for hessian, share in _STAGES:
+            deadline = t_clock + share * limit
+            if clock() >= deadline:
+                continue
+            w, status, ipopt_status, its, ms = prog.solve(hessian, inputs, deadline, clock)
+            iterations, solve_ms = iterations + its, solve_ms + ms
+            if not np.all(np.isfinite(w)):
+                done = _unrefined(maneuver, "error", ipopt_status, t_start, iterations, solve_ms)
+                continue
+            done = self._outcome(w, prog, segs, small, grid, near, start, goal, maneuver, status, ipopt_status,
+                                 iterations, solve_ms, t_start)
+            if done.solved:
+                return done
+        return done if done is not None else _unrefined(maneuver, "time_limit", "no time left to solve", t_start)
 
     def _outcome(self, w: np.ndarray, prog: _Program, segs: tuple[Segment, ...], small: list[np.ndarray],
                  grid: OccupancyGrid, near: Any, start: Pose, goal: Pose, seed: Maneuver, status: str,

@@ -31,7 +31,9 @@ def parallel():
 def test_auto_reverses_into_a_parallel_gap_and_the_plan_passes_the_checker(planners, parallel):
     grid, start, goal = parallel
     r = planners["auto"].plan(grid, start, goal, check=True)
-    assert r.status == "search_only" and r.seed_source == "reverse_search" and r.ok and r.feasible
+    # the search's maneuver, or its multi-segment refinement when that verified within the budget
+    assert r.status in ("search_only", "refined") and r.seed_source == "reverse_search" and r.ok and r.feasible
+    assert r.g1 == (r.status == "search_only")
     assert r.cusps >= 1 and len(r.directions) == r.cusps + 1 and -1 in r.directions
     assert r.maneuver is not None and r.plan is r.maneuver and len(r.segments) == len(r.directions)
     assert r.poses.shape[1] == 4 and r.pose_directions.shape == (r.poses.shape[0],)
@@ -47,7 +49,7 @@ def test_never_fails_and_prefer_reverses_alone(planners, parallel):
     never = planners["never"].plan(grid, start, goal)
     assert never.status == "failed" and never.cusps == 0 and "reverse" not in never.stage_ms
     prefer = planners["prefer"].plan(grid, start, goal, check=True)
-    assert prefer.status == "search_only" and prefer.feasible and prefer.cusps >= 1
+    assert prefer.status in ("search_only", "refined") and prefer.feasible and prefer.cusps >= 1
     assert prefer.attempts == ()  # no forward refinement ran
 
 

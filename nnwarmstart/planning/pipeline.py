@@ -136,6 +136,10 @@ class Pipeline:
                  search_config: SearchConfig | None = None) -> None:
         self.refiner, self.vehicle, self.options = refiner, vehicle, options
         self.search_config = SearchConfig() if search_config is None else search_config
+        if options.reverse != "never":
+            from .reverse import prepare_refinement
+
+            prepare_refinement(refiner)
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:

@@ -33,12 +33,14 @@ if TYPE_CHECKING:
 class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
     (``found``, ``no_path``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
-    found none; ``cpu_ms``: CPU time of the stage."""
+    found none; ``cpu_ms``: CPU time of the stage; ``refined``: ``maneuver`` is the search's maneuver refined
+    into verified B-spline segments (:func:`refine_found`)."""
 
     maneuver: Maneuver | None
     search_status: str
     reasons: tuple[str, ...]
     cpu_ms: float
+    refined: bool = False
 
 
 def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehicle) -> tuple[str, ...]:
@@ -95,29 +97,35 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
 # ---------------------------------------------------------------------------- the multi-segment refinement
 #: CPU time [ms] that must be left of the stage's budget for a found maneuver to be refined.
 MIN_REFINE_MS = 10.0
-#: CPU time [ms] kept back from the refinement's time limit for what follows its last solver iteration (the
-#: exact verification of every segment and the dense poses of the refined maneuver).
+#: CPU time [ms] per segment kept back from the refinement's time limit for what follows the deadline: the
+#: solver iteration running then, the exact verification of every segment and the refined maneuver's poses.
 REFINE_RESERVE_MS = 8.0
+
+
+def prepare_refinement(refiner: "Refiner") -> None:
+    """Build the multi-segment programs on ``refiner``'s geometry ahead of the first reversing plan (a few
+    seconds, once per process, car and refiner configuration: :func:`optimizer.segments.segment_refiner`)."""
+    from optimizer.segments import segment_refiner
+
+    segment_refiner(refiner).warm()
 
 
 def refine_found(found: ReverseOutcome, problem: Problem, refiner: "Refiner", budget_ms: float) -> ReverseOutcome:
     """``found`` with its maneuver refined into B-spline segments (:class:`optimizer.segments.SegmentRefiner`,
     on ``refiner``'s geometry) within ``budget_ms`` of CPU time, when the refinement passed its exact
-    verification (``refined``); else ``found`` as it was, its CPU time added. A segment count whose program
-    is not built yet is not refined: its build (seconds, once per process) starts in the background."""
-    if budget_ms < MIN_REFINE_MS + REFINE_RESERVE_MS or found.maneuver is None:
+    verification (``refined``); else ``found`` as it was, its CPU time added. A program not built ahead
+    (:func:`prepare_refinement`) is built here first, and its build counts."""
+    if found.maneuver is None:
         return found
-    from optimizer.segments import MAX_SEGMENTS, segment_refiner
+    reserve = REFINE_RESERVE_MS * len(found.maneuver.segments)
+    if budget_ms < MIN_REFINE_MS + reserve:
+        return found
+    from optimizer.segments import segment_refiner
 
     t0 = time.thread_time()
-    shared = segment_refiner(refiner)
-    n_seg = len(found.maneuver.segments)
-    if n_seg > MAX_SEGMENTS or not shared.ready(n_seg):
-        if n_seg <= MAX_SEGMENTS:
-            shared.build_in_background(n_seg)
-        return replace(found, cpu_ms=found.cpu_ms + (time.thread_time() - t0) * 1e3)
     grid = problem.crop if problem.grid is None else problem.grid
-    out = shared.refine(grid, problem.start, problem.goal, found.maneuver, budget_ms - REFINE_RESERVE_MS)
+    out = segment_refiner(refiner).refine(grid, problem.start, problem.goal, found.maneuver,
+                                          budget_ms - reserve)
     cpu = found.cpu_ms + (time.thread_time() - t0) * 1e3
     if out.solved:
         return ReverseOutcome(out.maneuver, "found", (), cpu, refined=True)
