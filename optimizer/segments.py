@@ -49,7 +49,7 @@ from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.maneuver import Maneuver, Segment
 
 from .build import _N_SMALL, _Deadline, _Solver, ipopt_options
-from .field import gather, pooled_grid
+from .field import gather, patch_values, pooled_grid
 from .fit import fit_reference
 from .refine import _IPOPT_STATUS, Refiner
 
@@ -101,27 +101,46 @@ class _SegmentFunctions:
     """One segment's NLP as SX functions of its own variables ``v`` = (node it starts from in driving order
     (3), node it ends at (3), start curvature of its forward curve, its spline and lifted variables) and
     parameters ``p`` = (field origin x, y, resolution, direction flag, seed length, seed jerk, seed
-    variables, clearance allowances): the one-segment refiner's expressions (``Refiner._expressions``) and
-    their derivatives, differentiated once per Refiner and called once per segment by every program."""
+    variables, clearance allowances of the disc samples, clearance allowances of the discs at the forward
+    curve's first and last pose): the one-segment refiner's expressions (``Refiner._expressions``) and
+    their derivatives, differentiated once per Refiner and called once per segment by every program.
+
+    Beyond the one-segment program, the discs at both end poses keep the field's clearance too (``radius +
+    margin`` less their allowance, which is the seed's shortfall there): a cusp pose is a variable, and the
+    disc samples are interior, so without them a cusp could move into an obstacle that the allowances of
+    the samples next to it let pass."""
 
     def __init__(self, refiner: Refiner) -> None:
         r, cfg = refiner, refiner.config
-        nx, m = r.n_variables, cfg.n_samples
-        self.n_p = 3 + _PER_SEGMENT + nx + cfg.n_discs * m
+        nx, m, n_d = r.n_variables, cfg.n_samples, cfg.n_discs
+        self.n_p = 3 + _PER_SEGMENT + nx + n_d * m + 2 * n_d
         a, b = ca.SX.sym("a", 3), ca.SX.sym("b", 3)
         kappa0, x, p = ca.SX.sym("kappa0"), ca.SX.sym("x", nx), ca.SX.sym("p", self.n_p)
         fwd = p[3]
         # a forward segment's curve runs from a to b; a reverse segment's, driven backwards in time, from b to a
         first, last = fwd * a + (1 - fwd) * b, fwd * b + (1 - fwd) * a
-        ps = ca.vertcat(first, kappa0, last, p[4], p[0:3], p[5], p[3 + _PER_SEGMENT:])
+        n_spline = 3 + _PER_SEGMENT + nx + n_d * m
+        ps = ca.vertcat(first, kappa0, last, p[4], p[0:3], p[5], p[3 + _PER_SEGMENT:n_spline])
         e = r._expressions(x, ps, m, lifted=True, shape=r.field_shape)
+        ox, oy, res = p[0], p[1], p[2]
+        ends = ca.horzcat(first, last)
+        ct, st = ca.cos(ends[2, :]), ca.sin(ends[2, :])
+        px = ca.horzcat(*[ends[0, :] + cx * ct - cy * st for cx, cy in r._disc_body])
+        py = ca.horzcat(*[ends[1, :] + cx * st + cy * ct for cx, cy in r._disc_body])
+        end_cells = ca.vertcat(px / res - ox / res - 0.5, py / res - oy / res - 0.5)      # (2, 2 n_d), disc-major
+        end_fl, end_c16 = ca.SX.sym("end_fl", 2, 2 * n_d), ca.SX.sym("end_c16", 16, 2 * n_d)
+        end_allow = ca.reshape(p[n_spline:], 2, n_d)                                       # (first, last) x disc
+        end_clear = (patch_values(end_cells, end_fl, end_c16, r.field_shape, res)
+                     - (r.disc_radius + cfg.margin) + ca.vec(end_allow))
         v = ca.vertcat(a, b, kappa0, e["w"])
-        self.n_v, self.n_g = int(v.shape[0]), int(e["g"].shape[0])
-        self.lbg, self.ubg = e["lbg"], e["ubg"]
-        obj, g, fl, c16 = e["obj"], e["g"], e["fl"], e["c16"]
+        obj, g = e["obj"], ca.vertcat(e["g"], end_clear)
+        fl, c16 = ca.horzcat(e["fl"], end_fl), ca.horzcat(e["c16"], end_c16)
+        self.n_v, self.n_g = int(v.shape[0]), int(g.shape[0])
+        self.lbg = np.concatenate([e["lbg"], np.zeros(2 * n_d)])
+        self.ubg = np.concatenate([e["ubg"], np.full(2 * n_d, np.inf)])
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
         sx_in = [v, p, fl, c16]
-        self.cells = ca.Function("segment_cells", [v, p], [e["cells"]])
+        self.cells = ca.Function("segment_cells", [v, p], [ca.horzcat(e["cells"], end_cells)])
         self.nlp = ca.Function("segment_nlp", sx_in, [obj, g])
         self.grad = ca.Function("segment_grad", sx_in, [obj, ca.gradient(obj, v)])
         self.jac = ca.Function("segment_jac", sx_in, [g, ca.jacobian(g, v)])
@@ -403,7 +422,10 @@ class SegmentRefiner:
             x0s += [x0, z0]
             lbs += [lbx, z_lo]
             ubs += [ubx, z_hi]
-            params.append(np.concatenate([[1.0 if seg.direction > 0 else 0.0, l0, sd.jerk], x0, allow]))
+            # the end poses' discs keep what the seed has there, up to the margin (plus 1 mm, so that a fixed
+            # end's constraint is never exactly active)
+            end_allow = (np.maximum(0.0, cfg.margin - end_clear) + 1e-3).ravel(order="F")
+            params.append(np.concatenate([[1.0 if seg.direction > 0 else 0.0, l0, sd.jerk], x0, allow, end_allow]))
         p_small = np.concatenate(params)
         inputs = {"x0": np.concatenate(x0s), "lbx": np.concatenate(lbs), "ubx": np.concatenate(ubs),
                   "p": np.concatenate([p_small, field.coeffs.ravel()])}

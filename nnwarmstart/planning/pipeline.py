@@ -314,6 +314,8 @@ def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, t
     attempts = () if forward is None else forward.attempts
     stage = {} if forward is None else dict(forward.stage_ms)
     stage["reverse"] = rev.cpu_ms
+    if rev.refine_ms > 0:
+        stage["refine_reverse"] = rev.refine_ms  # part of "reverse"
     wall = (0.0 if forward is None else forward.wall_ms) + (time.perf_counter() - w0) * 1e3
     cpu = spent_ms + rev.cpu_ms
     if rev.maneuver is not None:

@@ -34,13 +34,15 @@ class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
     (``found``, ``no_path``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
     found none; ``cpu_ms``: CPU time of the stage; ``refined``: ``maneuver`` is the search's maneuver refined
-    into verified B-spline segments (:func:`refine_found`)."""
+    into verified B-spline segments (:func:`refine_found`); ``refine_ms``: CPU time of that refinement (0 when
+    none ran), part of ``cpu_ms``."""
 
     maneuver: Maneuver | None
     search_status: str
     reasons: tuple[str, ...]
     cpu_ms: float
     refined: bool = False
+    refine_ms: float = 0.0
 
 
 def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehicle) -> tuple[str, ...]:
@@ -126,7 +128,7 @@ def refine_found(found: ReverseOutcome, problem: Problem, refiner: "Refiner", bu
     grid = problem.crop if problem.grid is None else problem.grid
     out = segment_refiner(refiner).refine(grid, problem.start, problem.goal, found.maneuver,
                                           budget_ms - reserve)
-    cpu = found.cpu_ms + (time.thread_time() - t0) * 1e3
+    refine_ms = (time.thread_time() - t0) * 1e3
     if out.solved:
-        return ReverseOutcome(out.maneuver, "found", (), cpu, refined=True)
-    return replace(found, cpu_ms=cpu)
+        return ReverseOutcome(out.maneuver, "found", (), found.cpu_ms + refine_ms, True, refine_ms)
+    return replace(found, cpu_ms=found.cpu_ms + refine_ms, refine_ms=refine_ms)
