@@ -25,6 +25,11 @@ Verification
     caller's grid (``Refiner._verify``: footprint rectangles against the cells, curvature, no reversal
     inside a segment) and the segments meet the start, the goal and each other within 1e-6 m / rad; the
     refined maneuver is then one the exact checker accepts.
+Solving
+    IPOPT (MUMPS) on the lifted NLP with the segments' own derivative functions (interpreted; compiled with
+    ``RefinerConfig.compile`` and ``compile_fallback``, as the one-segment IPOPT's), first with a
+    quasi-Newton Hessian, then, if that ends early without a verified maneuver, with the exact one from the
+    seed again (see ``_STAGES``).
 Time limit
     the one-segment refiner's deadline callback, from the start of the call (seeding included), on the
     calling thread's CPU clock by default or the caller's ``clock``.
@@ -48,7 +53,7 @@ from nnwarmstart.geometry import Pose, as_pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.maneuver import Maneuver, Segment
 
-from .build import _N_SMALL, _Deadline, _Solver, ipopt_options
+from .build import _N_SMALL, _compiled_or_not, _Deadline, _Solver, ipopt_options
 from .field import gather, patch_values, pooled_grid
 from .fit import fit_reference
 from .refine import _IPOPT_STATUS, Refiner
@@ -64,7 +69,13 @@ _JOIN_TOLERANCE = 1e-6  # [m, rad] how closely refined segments meet each other,
 _INPUT_TOLERANCE = 1e-3  # [m, rad] how closely a given maneuver must meet the start, the goal and itself
 _PER_SEGMENT = 3  # parameters of a segment before its seed and allowances: direction flag, seed length, seed jerk
 #: The solves of a call: IPOPT's Hessian and the share of the call's time limit by which the solve must end.
-_STAGES = (("limited-memory", 0.5), ("exact", 1.0))
+#: Quasi-Newton iterations cost a fraction of exact ones and solve most of the search's maneuvers in 2-12 of
+#: them; when that solve ends without a verified maneuver before the limit, the exact Hessian gets the rest.
+#: Measured on the 17 maneuvers the planner's reversing search finds on the first 45 parking scenarios
+#: (limits of 100 / 150 / 300 ms CPU): quasi-Newton alone 13 / 12 / 14 verified, three quarters of the
+#: limit to it and the rest to the exact Hessian 10 / 13 / 13, half and half 8 / 9 / -, the exact Hessian
+#: alone slower still (shared 2-core machine; figures vary by one or two between runs).
+_STAGES = (("limited-memory", 1.0), ("exact", 1.0))
 SEED_SMOOTH = 0.05  # the fit's weight of the control polygon's second differences (optimizer.fit.fit_reference)
 
 
@@ -146,6 +157,9 @@ class _SegmentFunctions:
         self.jac = ca.Function("segment_jac", sx_in, [g, ca.jacobian(g, v)])
         self.hess = ca.Function("segment_hess", [*sx_in, lam_f, lam_g],
                                 [ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, g), v)[0])])
+        if cfg.compile and cfg.compile_fallback:
+            # gcc-compiled (minutes once, cached on disk), as the one-segment IPOPT's with compile_fallback
+            self.grad, self.jac, self.hess = _compiled_or_not([self.grad, self.jac, self.hess], "segments")
 
 
 class _Program:
@@ -429,8 +443,8 @@ class SegmentRefiner:
         p_small = np.concatenate(params)
         inputs = {"x0": np.concatenate(x0s), "lbx": np.concatenate(lbs), "ubx": np.concatenate(ubs),
                   "p": np.concatenate([p_small, field.coeffs.ravel()])}
-        # quasi-Newton first (cheap iterations; solves most seeds that are near feasible in a few), then the
-        # exact Hessian from the seed again with what is left
+        # quasi-Newton first (cheap iterations; solves most seeds in a few), then, when it ended early without
+        # a verified maneuver, the exact Hessian from the seed again with what is left
         iterations, solve_ms = 0, 0.0
         done = None
         for hessian, share in _STAGES:
