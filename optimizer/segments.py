@@ -76,6 +76,7 @@ _PER_SEGMENT = 3  # parameters of a segment before its seed and allowances: dire
 #: limit to it and the rest to the exact Hessian 10 / 13 / 13, half and half 8 / 9 / -, the exact Hessian
 #: alone slower still (shared 2-core machine; figures vary by one or two between runs).
 _STAGES = (("limited-memory", 1.0), ("exact", 1.0))
+_LATER_STAGE_MS = 25.0  # [ms CPU per segment] a later solve of _STAGES starts only with more than this left
 SEED_SMOOTH = 0.05  # the fit's weight of the control polygon's second differences (optimizer.fit.fit_reference)
 
 
@@ -449,7 +450,9 @@ class SegmentRefiner:
         done = None
         for hessian, share in _STAGES:
             deadline = t_clock + share * limit
-            if clock() >= deadline:
+            # a later solve only with time for a few of its iterations (its first one overruns otherwise)
+            least = 0.0 if done is None else _LATER_STAGE_MS * n_seg / 1e3
+            if deadline - clock() <= least:
                 continue
             w, status, ipopt_status, its, ms = prog.solve(hessian, inputs, deadline, clock)
             iterations, solve_ms = iterations + its, solve_ms + ms
