@@ -46,7 +46,8 @@ class PlanResult:
 
     Status (``status``, one of :data:`PLAN_STATUSES`)
         ``refined``: a refined spline verified on the caller's cells (``seed_source``: ``network[k]``, the
-        k-th hypothesis, or ``search``); ``search_only``: the fallback search's path, which refinement
+        k-th hypothesis, or ``search``), or a maneuver of refined spline segments (``reverse_search``,
+        ``path`` None, ``maneuver`` the plan); ``search_only``: the fallback search's path, which refinement
         could not improve (``path`` is None, ``poses`` is the plan, ``g1`` True where its curvature
         jumps); ``failed``: nothing feasible within the budget (``path``: the best attempt,
         ``feasible=False``, ``reasons`` say why); ``network``: ``refine=False``, the first hypothesis,

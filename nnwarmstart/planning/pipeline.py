@@ -98,8 +98,8 @@ class Outcome:
     obstacle); ``reasons``: why a ``failed`` plan failed (empty otherwise); ``stage_ms``: CPU time [ms]
     of each stage run here (``refine_network``, ``search``, ``refine_search``); ``cpu_ms``: CPU time of
     the whole plan, ``spent_ms`` included; ``wall_ms``: wall time of :meth:`Pipeline.run` alone;
-    ``maneuver``: the plan when the reversing stage made it (``search_only``; ``search_poses`` are then its
-    poses without the direction column), else None.
+    ``maneuver``: the plan when the reversing stage made it (``search_only``: the search's; ``refined``: its
+    multi-segment refinement; ``search_poses`` are then its poses without the direction column), else None.
     """
 
     status: str

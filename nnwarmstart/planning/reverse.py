@@ -5,7 +5,8 @@ caller's cells (the whole grid when the process has it: a maneuver may need room
 network's window; the crop in a worker) and checks what it found the way the forward pipeline checks its
 search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment by segment, each driven
 backwards in time when it is a reverse segment, plus the cusps' continuity. The maneuver is returned as the
-search found it (circular arcs and straights, G1 within a segment): status ``search_only``.
+search found it (circular arcs and straights, G1 within a segment): status ``search_only``; or, given the
+pipeline's refiner and budget left, refined into verified B-spline segments (:func:`refine_found`): ``refined``.
 """
 
 from __future__ import annotations
