@@ -1,6 +1,7 @@
 """The multi-segment refiner (optimizer.segments): reversing-search maneuvers refined into verified B-spline
 segments, one program per segment count, typed errors, and the planner's reversing stage using it."""
 
+import json
 import math
 
 import numpy as np
@@ -113,7 +114,9 @@ def test_bad_input_raises_typed_errors(refiner, two):
         SegmentRefiner("not a refiner")
 
 
-def test_the_planner_refines_a_reversing_plan(three):
+def test_the_planner_refines_a_reversing_plan(three, tmp_path):
+    from nnwarmstart.commands.plan import write_plan
+
     grid, start, goal, _ = three
     planner = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS))
     r = planner.plan(grid, start, goal, check=True)
@@ -124,3 +127,6 @@ def test_the_planner_refines_a_reversing_plan(three):
     assert np.hypot(*np.diff(r.poses[:, :2], axis=0).T).max() <= 0.1 + 1e-9
     assert set(np.unique(r.pose_directions)) == {-1.0, 1.0}
     assert check_feasible(r.plan, grid, V, start, goal).ok
+    write_plan(r, grid, V, start, goal, tmp_path)
+    doc = json.loads((tmp_path / "path.json").read_text())
+    assert doc["status"] == "refined" and doc["cusps"] == r.cusps and len(doc["poses"]["rows"]) == r.poses.shape[0]

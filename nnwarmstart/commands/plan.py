@@ -146,9 +146,11 @@ def write_plan(result, grid, vehicle, start, goal, out: Path) -> None:  # noqa: 
     for k, h in enumerate(result.hypotheses):
         draw_path(ax, h.sample(256).poses, vehicle, "tab:blue", "network" if k == 0 else None,
                   footprint_every=None, lw=1.0 if k == 0 else 0.6)
-    if result.status == "search_only":
-        draw_path(ax, poses, vehicle, "tab:orange", "search (the plan)", footprint_every=2.0)
-    if result.refined_path is not None:
+    refined_maneuver = result.status == "refined" and result.maneuver is not None
+    if result.status == "search_only" or refined_maneuver:
+        label = "refined maneuver (the plan)" if refined_maneuver else "search (the plan)"
+        draw_path(ax, poses, vehicle, "tab:orange", label, footprint_every=2.0)
+    if result.refined_path is not None and not refined_maneuver:
         label = f"refined from {result.seed_source}" if result.status == "refined" else f"refinement ({result.refine_status})"
         draw_path(ax, result.refined_path.sample(256).poses, vehicle, "tab:red", label,
                   footprint_every=2.0 if result.status != "search_only" else None)
