@@ -219,7 +219,9 @@ class _Program:
         # the oracle (objective and constraints alone) from the segments' own functions, not their derivatives'
         self.nlp = {"x": W, "p": P, "f": sum(objs[1:], objs[0]), "g": ca.vertcat(*gs)}
         self.lbg, self.ubg = np.tile(fns.lbg, s_count), np.tile(fns.ubg, s_count)
-        self._lock = threading.Lock()
+        # the Refiner's own lock guards the pool: building IPOPT instances is not thread-safe, so this program's
+        # and the one-segment refiner's are never built at the same time
+        self._lock = refiner._lock
         self._solvers: dict[str, list[_Solver]] = {}
         for hessian, _ in _STAGES:
             self._release(hessian, self._checkout(hessian))
@@ -287,7 +289,9 @@ class _Seeded:
 class SegmentRefiner:
     """Refines maneuvers with cusps on the geometry of one :class:`~optimizer.Refiner` (its spline, field,
     constraints, deadline callback and exact verification); one program per segment count, built on first
-    use (:meth:`program`) and shared by every later call. Safe to share between threads."""
+    use (:meth:`program`) and shared by every later call. Safe to share between threads once the programs it
+    will run are built (:meth:`warm`; the planner builds them when it is constructed): each call checks out its
+    own IPOPT instance, as :class:`~optimizer.Refiner` does."""
 
     def __init__(self, refiner: Refiner) -> None:
         if not isinstance(refiner, Refiner):
@@ -321,7 +325,7 @@ class SegmentRefiner:
 
     def warm(self, up_to: int = MAX_SEGMENTS) -> None:
         """Build the programs for 1 .. ``up_to`` segments now (the first costs the segment's derivatives,
-        about 2 s; each further one tens of ms)."""
+        about 2.5 s; each further one tens of ms)."""
         for n in range(1, int(up_to) + 1):
             self.program(n)
 
