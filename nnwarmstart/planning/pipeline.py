@@ -99,8 +99,8 @@ class Outcome:
     obstacle); ``reasons``: why a ``failed`` plan failed (empty otherwise); ``stage_ms``: CPU time [ms]
     of each stage run here (``refine_network``, ``search``, ``refine_search``); ``cpu_ms``: CPU time of
     the whole plan, ``spent_ms`` included; ``wall_ms``: wall time of :meth:`Pipeline.run` alone;
-    ``maneuver``: the plan when the reversing stage made it (``search_only``; ``search_poses`` are then its
-    poses without the direction column), else None.
+    ``maneuver``: the plan when the reversing stage made it (``search_only``: the search's; ``refined``: its
+    multi-segment refinement; ``search_poses`` are then its poses without the direction column), else None.
     """
 
     status: str
@@ -137,6 +137,10 @@ class Pipeline:
                  search_config: SearchConfig | None = None) -> None:
         self.refiner, self.vehicle, self.options = refiner, vehicle, options
         self.search_config = SearchConfig() if search_config is None else search_config
+        if options.reverse != "never":
+            from .reverse import prepare_refinement
+
+            prepare_refinement(refiner)
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
@@ -147,21 +151,21 @@ class Pipeline:
         stages until ``reverse_budget_ms``."""
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
-            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms)
+            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms, self.refiner)
         forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
         total = max(self.options.reverse_budget_ms, forward_ms)
         if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio):
             # the reversing search first, with what the forward stages would leave it; they get the rest
-            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms)
+            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms, self.refiner)
             if first.status != "failed":
                 return first
             out = self.forward(problem, seeds, first.cpu_ms, total, time_limit_ms)
-            stage = {**out.stage_ms, "reverse": first.stage_ms["reverse"]}
+            stage = {**out.stage_ms, **first.stage_ms}
             return dataclasses.replace(out, reasons=out.reasons + first.reasons if out.status == "failed" else (),
                                        stage_ms=stage, wall_ms=out.wall_ms + first.wall_ms)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
         if mode == "auto" and out.status == "failed":
-            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms)
+            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms, self.refiner)
         return out
 
     def forward(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
@@ -327,23 +331,26 @@ def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> 
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
-                  spent_ms: float) -> Outcome:
+                  spent_ms: float, refiner: "Refiner | None" = None) -> Outcome:
     """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
-    ``total_ms`` after ``spent_ms``: a ``search_only`` outcome with the maneuver, or ``forward`` (failed)
-    with the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
+    ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when ``refiner`` refined it
+    into verified B-spline segments, else the search's own, ``search_only``), or ``forward`` (failed) with
+    the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
     from .reverse import reverse_stage
 
     w0 = time.perf_counter()
-    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0)
+    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0, refiner=refiner)
     attempts = () if forward is None else forward.attempts
     stage = {} if forward is None else dict(forward.stage_ms)
     stage["reverse"] = rev.cpu_ms
+    if rev.refine_ms > 0:
+        stage["refine_reverse"] = rev.refine_ms  # part of "reverse"
     wall = (0.0 if forward is None else forward.wall_ms) + (time.perf_counter() - w0) * 1e3
     cpu = spent_ms + rev.cpu_ms
     if rev.maneuver is not None:
         m = rev.maneuver
-        return Outcome("search_only", None, np.array(m.poses[:, :4]), True, "reverse_search", tuple(attempts),
-                       rev.search_status, (), stage, cpu, wall, m)
+        return Outcome("refined" if rev.refined else "search_only", None, np.array(m.poses[:, :4]), not rev.refined,
+                       "reverse_search", tuple(attempts), rev.search_status, (), stage, cpu, wall, m)
     if forward is None:
         return Outcome("failed", None, None, False, None, (), rev.search_status, rev.reasons, stage, cpu, wall)
     return dataclasses.replace(forward, reasons=forward.reasons + rev.reasons, stage_ms=stage, cpu_ms=cpu, wall_ms=wall)

@@ -5,14 +5,16 @@ caller's cells (the whole grid when the process has it: a maneuver may need room
 network's window; the crop in a worker) and checks what it found the way the forward pipeline checks its
 search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment by segment, each driven
 backwards in time when it is a reverse segment, plus the cusps' continuity. The maneuver is returned as the
-search found it (circular arcs and straights, G1 within a segment): status ``search_only``.
+search found it (circular arcs and straights, G1 within a segment): status ``search_only``; or, given the
+pipeline's refiner and budget left, refined into verified B-spline segments (:func:`refine_found`): ``refined``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,17 +26,24 @@ from ..search.reverse import ReverseSearchConfig, search_maneuver
 from .problem import Problem
 from .seeds import END_TOLERANCE, search_path_reasons
 
+if TYPE_CHECKING:
+    from optimizer import Refiner
+
 
 @dataclass(frozen=True, eq=False)
 class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
-    (``found``, ``no_path``, ``exhausted``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons`` when it
-    found none; ``cpu_ms``: CPU time of the stage."""
+    (``found``, ``no_path``, ``exhausted``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons``
+    when it found none; ``cpu_ms``: CPU time of the stage; ``refined``: ``maneuver`` is the search's maneuver
+    refined into verified B-spline segments (:func:`refine_found`); ``refine_ms``: CPU time of that
+    refinement (0 when none ran), part of ``cpu_ms``."""
 
     maneuver: Maneuver | None
     search_status: str
     reasons: tuple[str, ...]
     cpu_ms: float
+    refined: bool = False
+    refine_ms: float = 0.0
 
 
 def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehicle) -> tuple[str, ...]:
@@ -61,8 +70,9 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
 
 
 def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
-                  config: ReverseSearchConfig | None = None) -> ReverseOutcome:
-    """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks."""
+                  config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None) -> ReverseOutcome:
+    """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
+    ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`)."""
     t0 = time.thread_time()
 
     def spent() -> float:
@@ -84,4 +94,43 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     problems = maneuver_reasons(maneuver, problem.start, problem.goal, vehicle)
     if problems:
         return ReverseOutcome(None, "rejected", tuple(f"reverse: {r}" for r in problems), spent())
-    return ReverseOutcome(maneuver, "found", (), spent())
+    found = ReverseOutcome(maneuver, "found", (), spent())
+    return found if refiner is None else refine_found(found, problem, refiner, budget_ms - found.cpu_ms)
+
+
+# ---------------------------------------------------------------------------- the multi-segment refinement
+#: CPU time [ms] that must be left of the stage's budget for a found maneuver to be refined.
+MIN_REFINE_MS = 10.0
+#: CPU time [ms] per segment kept back from the refinement's time limit for what follows the deadline: the
+#: solver iteration running then, the exact verification of every segment and the refined maneuver's poses.
+REFINE_RESERVE_MS = 8.0
+
+
+def prepare_refinement(refiner: "Refiner") -> None:
+    """Build the multi-segment programs on ``refiner``'s geometry ahead of the first reversing plan (a few
+    seconds, once per process, car and refiner configuration: :func:`optimizer.segments.segment_refiner`)."""
+    from optimizer.segments import segment_refiner
+
+    segment_refiner(refiner).warm()
+
+
+def refine_found(found: ReverseOutcome, problem: Problem, refiner: "Refiner", budget_ms: float) -> ReverseOutcome:
+    """``found`` with its maneuver refined into B-spline segments (:class:`optimizer.segments.SegmentRefiner`,
+    on ``refiner``'s geometry) within ``budget_ms`` of CPU time, when the refinement passed its exact
+    verification (``refined``); else ``found`` as it was, its CPU time added. A program not built ahead
+    (:func:`prepare_refinement`) is built here first, and its build counts."""
+    if found.maneuver is None:
+        return found
+    reserve = REFINE_RESERVE_MS * len(found.maneuver.segments)
+    if budget_ms < MIN_REFINE_MS + reserve:
+        return found
+    from optimizer.segments import segment_refiner
+
+    t0 = time.thread_time()
+    grid = problem.crop if problem.grid is None else problem.grid
+    out = segment_refiner(refiner).refine(grid, problem.start, problem.goal, found.maneuver,
+                                          budget_ms - reserve)
+    refine_ms = (time.thread_time() - t0) * 1e3
+    if out.solved:
+        return ReverseOutcome(out.maneuver, "found", (), found.cpu_ms + refine_ms, True, refine_ms)
+    return replace(found, cpu_ms=found.cpu_ms + refine_ms, refine_ms=refine_ms)
