@@ -93,7 +93,8 @@ def test_auto_searches_reversing_first_where_the_goal_needs_it():
     sc = parking_scenario(8008, 1)  # backing into a bay: the shortest forward path is twice the reversing one
     assert sc.category == "bay_backward"
     first = Planner(options=PlannerOptions()).plan(sc.grid, sc.start, sc.goal, check=True)
-    assert first.status == "search_only" and first.feasible and first.attempts == ()
+    assert first.status in ("refined", "search_only") and first.seed_source == "reverse_search"
+    assert first.feasible and first.attempts == () and first.cusps >= 1
     assert "reverse" in first.stage_ms and "refine_network" not in first.stage_ms
     late = Planner(options=PlannerOptions(reverse_first_ratio=None)).plan(sc.grid, sc.start, sc.goal)
     assert late.attempts and late.stage_ms["refine_network"] > 0  # forward first, as for every forward problem

@@ -15,7 +15,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
 from nnwarmstart.maneuver import Maneuver, Segment
 from nnwarmstart.planning import PlannerOptions
-from nnwarmstart.reverse_search import ReverseSearchConfig, search_maneuver
+from nnwarmstart.search.reverse import ReverseSearchConfig, search_maneuver
 from nnwarmstart.scenarios.parking import draw
 from optimizer import Refiner
 from optimizer.segments import MAX_SEGMENTS, SegmentRefiner, segment_refiner
@@ -36,17 +36,27 @@ def refiner():
     return SegmentRefiner(Refiner(V))
 
 
+def _first_with(n_segments, families):
+    """The first draw (seeds [1, 2, k]) of ``families`` whose searched maneuver has ``n_segments`` segments."""
+    for k in range(30):
+        for family in families:
+            case = _searched([1, 2, k], family)
+            if len(case[3].segments) == n_segments:
+                return case
+    pytest.fail(f"no draw with {n_segments} segments")
+
+
 @pytest.fixture(scope="module")
 def two():
-    case = _searched([1, 2, 1], "bay_backward")
-    assert case[3].directions == (1, -1)
+    case = _first_with(2, ("bay_backward", "angled_backward"))
+    assert case[3].directions in ((1, -1), (-1, 1))
     return case
 
 
 @pytest.fixture(scope="module")
 def three():
-    case = _searched([1, 2, 0], "parallel_right")
-    assert case[3].directions == (1, -1, 1)
+    case = _first_with(3, ("parallel_right", "parallel_left", "bay_backward"))
+    assert len(case[3].directions) == 3 and case[3].cusps == 2
     return case
 
 
