@@ -6,9 +6,9 @@
 problem; a rerun reuses them), then runs and judges ``--methods`` for each of ``--weights`` (``bundled``:
 the bundled weights) exactly as ``nnws eval --split city`` does (``eval.run``: each problem planned and
 judged by the exact checker on its own map) and writes ``summary.json``, ``per_scenario.csv`` and
-``table.md`` into the matching ``--outs`` folder. Drawing a problem runs the search with 1 s of CPU
-time and drops draws it cannot solve; drawing once saves those searches for every further set of
-weights and keeps the problems identical between them.
+``table.md`` into the matching ``--outs`` folder. Drawing a problem runs the admitting search (up to 2,000
+expansions) and drops draws it cannot solve; drawing once saves those searches for every further set of
+weights.
 """
 
 from __future__ import annotations
