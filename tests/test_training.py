@@ -186,6 +186,34 @@ def test_packed_scenarios_keep_occupancy_exactly_and_sdf_to_half_a_step(tiny):
     assert np.abs(batch["sdf"][1].numpy() - clipped).max() <= SDF_STEP / 2 + 1e-6
 
 
+def test_two_writers_of_one_cache_file_do_not_collide(tmp_path):
+    import threading
+
+    from synthetic_scenarios import make_scenarios
+
+    from nnwarmstart.training import PackedScenarios
+
+    grids, goals, k0s, refs = make_scenarios(2, seed=22)
+    packed = PackedScenarios(np.stack([g.occupied for g in grids]), np.stack([g.sdf for g in grids]), goals, k0s, refs)
+    target, errors = tmp_path / "cache" / "train.npz", []
+
+    def write():
+        try:
+            for _ in range(20):
+                packed.save(target)
+        except Exception as exc:  # noqa: BLE001 - the test reports any failure of a writer
+            errors.append(exc)
+
+    threads = [threading.Thread(target=write) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert np.array_equal(PackedScenarios.load(target).goal.numpy(), packed.goal.numpy())
+    assert sorted(p.name for p in target.parent.iterdir()) == ["train.npz"]  # no temporary file left
+
+
 @pytest.fixture(scope="module")
 def shard_dirs(tmp_path_factory):
     from nnwarmstart.scenarios import generate, write_scenarios

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -108,7 +109,7 @@ def write_shard(path: str | Path, scenarios: Sequence[Scenario], indices: Sequen
     """Write one compressed shard atomically (a temporary file renamed into place)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")  # unique to this writer
     with open(tmp, "wb") as fh:
         np.savez_compressed(fh, **pack(scenarios, indices))
     os.replace(tmp, path)

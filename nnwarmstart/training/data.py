@@ -3,6 +3,9 @@ and cached on disk."""
 
 from __future__ import annotations
 
+import os
+import threading
+
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -61,7 +64,8 @@ class PackedScenarios:
         """Write the packed arrays (uncompressed ``.npz``, ~18 kB per scenario) for fast reloading."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
+        # a name of this process and thread alone: two trainings may fill the same cache at once
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp.npz")
         np.savez(tmp, occupied=self.occupied, sdf=self.sdf.numpy(), goal=self.goal.numpy(), kappa0=self.kappa0.numpy(),
                  reference=self.reference.numpy(), category=self.category.numpy())
         tmp.replace(path)
