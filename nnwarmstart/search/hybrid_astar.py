@@ -8,7 +8,7 @@ import heapq
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Generator, Iterator
+from typing import Any, Callable, Generator, Iterator
 
 import numpy as np
 
@@ -168,8 +168,11 @@ class SearchSession:
     raising what :func:`search_path` raises); ``clock``: the clock [s] of every slice's budget (default
     the calling thread's CPU time). :attr:`result` is the final result once there is one."""
 
+    #: The settings' type (a subclass's search takes its own).
+    config_type: type = SearchConfig
+
     def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
-                 config: SearchConfig | None = None, clock: Callable[[], float] | None = None) -> None:
+                 config: Any = None, clock: Callable[[], float] | None = None) -> None:
         t0 = time.thread_time()
         if not isinstance(grid, OccupancyGrid):
             raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
@@ -177,14 +180,19 @@ class SearchSession:
         vehicle = Vehicle() if vehicle is None else vehicle
         if not isinstance(vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
-        cfg = SearchConfig() if config is None else config
-        if not isinstance(cfg, SearchConfig):
-            raise InputError(f"config must be a SearchConfig, got {type(cfg).__name__}")
+        cfg = self.config_type() if config is None else config
+        if not isinstance(cfg, self.config_type):
+            raise InputError(f"config must be a {self.config_type.__name__}, got {type(cfg).__name__}")
         self.clock = time.thread_time if clock is None else clock
-        self._search = _Search(grid, start, goal, vehicle, cfg, t0, -math.inf, self.clock)
+        self._search = self._new_search(grid, start, goal, vehicle, cfg, t0)
         self._steps = self._search.run()
-        self.result: SearchResult | None = None
+        self.result: Any = None
         self.cpu_ms = (time.thread_time() - t0) * 1e3
+
+    def _new_search(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: Any,
+                    t0: float) -> "_Search":
+        """The search this session advances, built on checked inputs."""
+        return _Search(grid, start, goal, vehicle, cfg, t0, -math.inf, self.clock)
 
     @property
     def expansions(self) -> int:

@@ -54,7 +54,7 @@ from ..grid import OccupancyGrid
 from ..maneuver import Maneuver
 from ..reeds_shepp import RSQuery, piece_samples, sample_pieces
 from .heuristics import _Heuristic2D
-from .hybrid_astar import SearchConfig, SearchSession, _as_pose, _Search
+from .hybrid_astar import SearchConfig, SearchSession, _Search
 from .lattice import arc_poses
 from .shots import _TWO_PI
 
@@ -167,23 +167,11 @@ class ManeuverSession(SearchSession):
     :class:`~nnwarmstart.search.SearchSession`), built with the arguments of :func:`search_maneuver` but
     no budget; its results are :class:`ManeuverSearchResult`."""
 
-    def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
-                 config: ReverseSearchConfig | None = None, clock: Callable[[], float] | None = None) -> None:
-        t0 = time.thread_time()
-        if not isinstance(grid, OccupancyGrid):
-            raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-        start, goal = _as_pose(start, "start"), _as_pose(goal, "goal")
-        vehicle = Vehicle() if vehicle is None else vehicle
-        if not isinstance(vehicle, Vehicle):
-            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
-        cfg = ReverseSearchConfig() if config is None else config
-        if not isinstance(cfg, ReverseSearchConfig):
-            raise InputError(f"config must be a ReverseSearchConfig, got {type(cfg).__name__}")
-        self.clock = time.thread_time if clock is None else clock
-        self._search = _ReverseSearch(grid, start, goal, vehicle, cfg, t0, self.clock)
-        self._steps = self._search.run()
-        self.result = None
-        self.cpu_ms = (time.thread_time() - t0) * 1e3
+    config_type = ReverseSearchConfig
+
+    def _new_search(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: ReverseSearchConfig,
+                    t0: float) -> "_ReverseSearch":
+        return _ReverseSearch(grid, start, goal, vehicle, cfg, t0, self.clock)
 
 
 class _ReverseSearch(_Search):
