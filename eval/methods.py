@@ -87,8 +87,19 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
         from nnwarmstart.planning.seeds import seed_network
 
         refiner = Refiner(vehicle, refiner_config)
-        planner = Planner(vehicle, network, refiner, PlannerOptions(**spec.get("options", {})))
-        planner.network = seed_network(planner.network, spec.get("seeds", "network"))
+        options = PlannerOptions(**spec.get("options", {}))
+        seeds = seed_network(network, spec.get("seeds", "network"))
+
+        def variant(**changes: Any) -> Any:
+            """A planner on the shared network and refiner with ``changes`` to the options, its seeds
+            those of ``spec`` (set after construction, which takes a network)."""
+            import dataclasses
+
+            out = Planner(vehicle, network, refiner, dataclasses.replace(options, **changes))
+            out.network = seeds
+            return out
+
+        planner = variant()
     if "refined-naive" in names and refiner is None:
         from optimizer import Refiner
 
@@ -102,23 +113,11 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
         elif name == "network-any":
             methods[name] = _any_hypothesis_method(planner)
         elif name == "hypotheses":
-            import dataclasses
-
-            from nnwarmstart.planner import Planner
-
-            alone = Planner(vehicle, planner.network, planner.refiner,
-                            dataclasses.replace(planner.options, search=False))
-            methods[name] = _pipeline_method(alone)
+            methods[name] = _pipeline_method(variant(search=False))
         elif name == "planner":
             methods[name] = _pipeline_method(planner)
         elif name == "planner-forward":
-            import dataclasses
-
-            from nnwarmstart.planner import Planner
-
-            forward = Planner(vehicle, planner.network, planner.refiner,
-                              dataclasses.replace(planner.options, reverse="never"))
-            methods[name] = _pipeline_method(forward)
+            methods[name] = _pipeline_method(variant(reverse="never"))
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":

@@ -64,7 +64,10 @@ def _init_worker(names: tuple[str, ...], weights: str | None, threads: int, plan
     import torch
 
     torch.set_num_threads(threads)
-    _WORKER["methods"] = build_methods(names, weights, planner=planner)
+    try:
+        _WORKER["methods"] = build_methods(names, weights, planner=planner)
+    except Exception as exc:  # noqa: BLE001 - a pool restarts a worker whose initializer raises, forever
+        _WORKER["error"] = exc  # the first job raises it in the caller instead
     _WORKER["vehicle"] = Vehicle()
 
 
@@ -76,6 +79,8 @@ def invalid_row(index: int, category: str, method: str, reason: str, source: str
 
 def _run_one(job: tuple[int, Scenario | ScenarioSource]) -> list[dict[str, Any]]:
     index, item = job
+    if "error" in _WORKER:
+        raise _WORKER["error"]
     methods, vehicle = _WORKER["methods"], _WORKER["vehicle"]
     label = str(index) if isinstance(item, Scenario) else item.label
     try:

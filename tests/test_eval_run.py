@@ -116,3 +116,31 @@ def test_analysis_notebook_runs(results, monkeypatch):
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not any(o.get("output_type") == "error" for o in outputs)
     assert any("refined" in str(o.get("data", {}).get("text/markdown", "")) for o in outputs)
+
+
+def test_naive_seeds_reach_every_planner_method():
+    from eval.methods import build_methods
+    from nnwarmstart.planning.seeds import NaiveSeeds
+
+    from nnwarmstart.planner import Planner
+
+    methods = build_methods(("planner", "planner-forward", "hypotheses"), planner={"options": {}, "seeds": "naive"})
+    assert len(methods) == 3
+    for name, method in methods.items():  # each method's planner plans from the naive seed alone
+        planners = [c.cell_contents for c in method.__closure__ if isinstance(c.cell_contents, Planner)]
+        assert len(planners) == 1 and isinstance(planners[0].network, NaiveSeeds), name
+    reverse = {name: [c.cell_contents for c in m.__closure__][0].options.reverse for name, m in methods.items()}
+    assert reverse == {"planner": "auto", "planner-forward": "never", "hypotheses": "auto"}
+
+
+def test_a_worker_that_cannot_start_fails_the_run_instead_of_hanging(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    code = ("from eval.run import evaluate\n"
+            "from nnwarmstart.scenarios import generate\n"
+            f"evaluate(generate(4, seed=3), ['network'], weights={str(tmp_path / 'missing.pt')!r}, workers=2, progress=False)\n")
+    run = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=240)
+    assert run.returncode != 0 and "missing.pt" in run.stderr
