@@ -86,6 +86,7 @@ HEADLINE_METHODS = (
     ("network", "network (best-scored of 4)"),
     ("refined", "refined (best-scored + SQP/IPOPT)"),
     ("planner", "planner (`Planner.plan`)"),
+    ("planner-forward", "planner, forward only"),
     ("bitstar-dubins", "OMPL BIT* + Dubins, 100 ms"),
     ("rrtstar-dubins", "OMPL RRT* + Dubins, 100 ms"),
     ("rrtconnect-dubins", "OMPL RRT-Connect + Dubins"),
