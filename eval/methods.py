@@ -35,7 +35,7 @@ LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refine
 #: The reversing search alone (:func:`nnwarmstart.search.reverse.search_maneuver`, 200 ms), the plain,
 #: obstacle-blind shortest Reeds-Shepp path (a sanity row), and the planner with its reversing stage off
 #: (``PlannerOptions.reverse="never"``) beside ``planner`` (``"auto"``) for a same-run comparison.
-REVERSING = ("reverse-search", "reeds-shepp", "planner-forward")
+REVERSING = ("reverse-search", "reeds-shepp", "planner-forward", "planner-refine-reverse")
 ALL_METHODS = LEARNED + REVERSING + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
@@ -72,7 +72,8 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     methods: dict[str, Method] = {}
     spec = planner or {}
     planner = refiner = None
-    if any(n in ("network", "network-any", "refined", "hypotheses", "planner", "planner-forward") for n in names):
+    if any(n in ("network", "network-any", "refined", "hypotheses", "planner", "planner-forward",
+                 "planner-refine-reverse") for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -118,6 +119,8 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _pipeline_method(planner)
         elif name == "planner-forward":
             methods[name] = _pipeline_method(variant(reverse="never"))
+        elif name == "planner-refine-reverse":
+            methods[name] = _pipeline_method(variant(refine_reverse=True))
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":

@@ -128,7 +128,7 @@ def test_the_planner_refines_a_reversing_plan(three, tmp_path):
     from nnwarmstart.commands.plan import write_plan
 
     grid, start, goal, _ = three
-    planner = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS))
+    planner = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS, refine_reverse=True))
     r = planner.plan(grid, start, goal, check=True)
     assert r.status == "refined" and r.seed_source == "reverse_search" and r.ok and r.feasible, r.reasons
     assert r.maneuver is not None and r.plan is r.maneuver and r.cusps == len(r.directions) - 1 >= 1
@@ -140,3 +140,11 @@ def test_the_planner_refines_a_reversing_plan(three, tmp_path):
     write_plan(r, grid, V, start, goal, tmp_path)
     doc = json.loads((tmp_path / "path.json").read_text())
     assert doc["status"] == "refined" and doc["cusps"] == r.cusps and len(doc["poses"]["rows"]) == r.poses.shape[0]
+
+
+def test_maneuvers_are_refined_only_when_asked(three):
+    grid, start, goal, _ = three
+    plain = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS)).plan(grid, start, goal)
+    assert plain.status == "search_only" and plain.g1 and "refine_reverse" not in plain.stage_ms
+    with pytest.raises(InputError):
+        PlannerOptions(refine_reverse="yes")

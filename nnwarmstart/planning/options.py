@@ -52,7 +52,10 @@ class PlannerOptions:
         longer than this many times the shortest one with reversing (Reeds-Shepp) is searched the other way
         round: the reversing search first, until ``reverse_budget_ms - budget_ms`` has passed, then the
         forward stages with the rest (None: always forward first; no problem of the test or hard splits
-        comes near 1.5, docs/reversing.md).
+        comes near 1.5, docs/reversing.md); ``refine_reverse``: refine a found maneuver into verified B-spline
+        segments (:mod:`optimizer.segments`) with what is left of ``reverse_budget_ms``; off by default, as
+        it costs a median of about 90 ms more per reversing plan (it builds its programs once, about 3 s,
+        when the planner is made).
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -88,6 +91,7 @@ class PlannerOptions:
     reverse: str = "auto"
     reverse_budget_ms: float = 300.0
     reverse_first_ratio: float | None = 1.5
+    refine_reverse: bool = False
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
@@ -119,6 +123,8 @@ class PlannerOptions:
             if ratio < 1.0:
                 raise InputError(f"PlannerOptions.reverse_first_ratio must be >= 1 or None, got {ratio}")
             object.__setattr__(self, "reverse_first_ratio", ratio)
+        if not isinstance(self.refine_reverse, bool):
+            raise InputError(f"PlannerOptions.refine_reverse must be a bool, got {self.refine_reverse!r}")
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads

@@ -137,10 +137,15 @@ class Pipeline:
                  search_config: SearchConfig | None = None) -> None:
         self.refiner, self.vehicle, self.options = refiner, vehicle, options
         self.search_config = SearchConfig() if search_config is None else search_config
-        if options.reverse != "never":
+        if options.reverse != "never" and options.refine_reverse:
             from .reverse import prepare_refinement
 
             prepare_refinement(refiner)
+
+    @property
+    def _maneuver_refiner(self) -> "Refiner | None":
+        """The refiner whose geometry refines found maneuvers (``PlannerOptions.refine_reverse``), else None."""
+        return self.refiner if self.options.refine_reverse else None
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
@@ -151,12 +156,13 @@ class Pipeline:
         stages until ``reverse_budget_ms``."""
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
-            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms, self.refiner)
+            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms,
+                                 self._maneuver_refiner)
         forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
         total = max(self.options.reverse_budget_ms, forward_ms)
         if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio):
             # the reversing search first, with what the forward stages would leave it; they get the rest
-            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms, self.refiner)
+            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms, self._maneuver_refiner)
             if first.status != "failed":
                 return first
             out = self.forward(problem, seeds, first.cpu_ms, total, time_limit_ms)
@@ -165,7 +171,7 @@ class Pipeline:
                                        stage_ms=stage, wall_ms=out.wall_ms + first.wall_ms)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
         if mode == "auto" and out.status == "failed":
-            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms, self.refiner)
+            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms, self._maneuver_refiner)
         return out
 
     def forward(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
