@@ -60,8 +60,8 @@ class PlannerOptions:
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
     The schedule (:mod:`nnwarmstart.planning.schedule`)
-        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, at most a quarter of the
-        plan's budget, taking turns with slices of ``search_slice_ms`` of the search, a second slice at once for one whose footprint
+        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, taking turns with
+        slices of ``search_slice_ms`` of the search, a second slice at once for one whose footprint
         ends in collision over at most ``promising_m`` [m] of arc, then the failed refinements go on from
         their iterates) or ``"sequential"`` (hypotheses to ``refine_ms`` each within ``1 - search_share`` of
         the budget, then the search; ``search_share`` applies to it alone); ``budget_clock``: ``"cpu"``

@@ -104,12 +104,6 @@ def sequential(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     return run.failed(seeds)
 
 
-#: Largest share of the plan's budget one refinement slice of the anytime schedule takes (``slice_ms`` at
-#: the default 100 ms; at 50 ms, 12.5 ms slices solved 4 of the 8 tight ``hard`` problems that 25 ms
-#: slices left to a search that ran out of time, and lost none of 29 others).
-SLICE_SHARE = 0.25
-
-
 def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     """Every hypothesis a slice, taking turns with slices of the search; a found search path refined with
     what is left; then the failed refinements continued from their iterates (module docstring)."""
@@ -117,8 +111,7 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     pending = deque(seeds)
     # a time limit per refinement given by the caller is every refinement's slice, and the search's
     # slices are at least as long (with a long limit, the order of turns then depends on no clock)
-    # a budget smaller than four slices gets shorter ones, so that more than one hypothesis gets a turn
-    slice_ms = run.cap if run.capped else min(opt.slice_ms, SLICE_SHARE * budget.budget_ms)
+    slice_ms = run.cap if run.capped else opt.slice_ms
     search_ms = max(opt.search_slice_ms, run.cap) if run.capped else opt.search_slice_ms
 
     search_turn = False
