@@ -230,7 +230,7 @@ def pipeline_schedules(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
     rows = []
     try:
         for label, changes, kind in settings:
-            options = dataclasses.replace(base_options, **changes)
+            options = dataclasses.replace(base_options, reverse="never", **changes)  # the forward budget alone
             planner.options, planner.network = options, seed_network(base_network, kind)
             planner.pipeline = Pipeline(planner.refiner, planner.vehicle, options)
             plans = []

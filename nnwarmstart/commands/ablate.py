@@ -193,9 +193,10 @@ def run(args: argparse.Namespace) -> int:
         results["(5) hypotheses per inference"] = hypotheses_study(network, refiner, scenarios, vehicle, args.k_values,
                                                                    progress)
     if "pipeline" in studies:
-        from ..planner import Planner
+        from ..planner import Planner, PlannerOptions
 
-        planner = Planner(vehicle, network, refiner)
+        # the forward stages alone: studies (6) and (7) are about how their budget is spent
+        planner = Planner(vehicle, network, refiner, PlannerOptions(reverse="never"))
         results["(6) pipeline stages"] = pipeline_stages(planner, scenarios, vehicle, progress, args.budget_ms)
         results["(7) pipeline schedules and bad seeds"] = pipeline_schedules(planner, scenarios, vehicle, progress,
                                                                              args.budget_ms)
