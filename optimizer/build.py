@@ -92,6 +92,19 @@ class _Deadline(ca.Callback):
         return 0
 
 
+#: IPOPT's return statuses as a refinement's status (any other: ``error``).
+_IPOPT_STATUS = {
+    "Solve_Succeeded": "solved",
+    "Solved_To_Acceptable_Level": "solved",
+    "Maximum_Iterations_Exceeded": "max_iter",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+    "Maximum_WallTime_Exceeded": "time_limit",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Restoration_Failed": "infeasible",
+    "User_Requested_Stop": "time_limit",  # the deadline callback (_Deadline) is the only one that asks
+}
+
+
 class _Solver:
     """An IPOPT solver with caller-owned numpy buffers for every input and for x, f, g, and its deadline
     callback (set :attr:`_Deadline.deadline` before each solve)."""
@@ -109,6 +122,21 @@ class _Solver:
         for i, name in enumerate(solver.name_out()):
             if name in self.outputs:
                 self.buffer.set_res(i, memoryview(self.outputs[name]))
+
+    def run(self) -> tuple[np.ndarray, float, str, int, str]:
+        """Solve from the inputs as set (the multipliers' start reset to 0): the point, the objective,
+        IPOPT's return status, its iterations and the refinement's status (:data:`_IPOPT_STATUS`); when
+        IPOPT raises, the start point with status ``error``."""
+        self.inputs["lam_x0"][:] = 0.0
+        self.inputs["lam_g0"][:] = 0.0
+        try:
+            self.evaluate()
+        except RuntimeError as exc:
+            return self.inputs["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
+        stats = self.buffer.stats()
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        return (self.outputs["x"].copy(), float(self.outputs["f"][0]), ipopt_status, int(stats.get("iter_count", 0)),
+                _IPOPT_STATUS.get(ipopt_status, "error"))
 
 
 class _Build:

@@ -86,17 +86,6 @@ from .verify import _Verify
 #: Statuses of a :class:`RefineResult` (the planner's are ``nnwarmstart.planner.PLAN_STATUSES``).
 REFINE_STATUSES = ("solved", "max_iter", "time_limit", "infeasible", "error")
 
-_IPOPT_STATUS = {
-    "Solve_Succeeded": "solved",
-    "Solved_To_Acceptable_Level": "solved",
-    "Maximum_Iterations_Exceeded": "max_iter",
-    "Maximum_CpuTime_Exceeded": "time_limit",
-    "Maximum_WallTime_Exceeded": "time_limit",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Restoration_Failed": "infeasible",
-    "User_Requested_Stop": "time_limit",  # the deadline callback (_Deadline) is the only one that asks
-}
-
 _SQP_PAD = 4  # nodes of outside-the-region distance around the SQP's field (its stencils reach 2 beyond a point)
 _BACK_OFF = 0.25  # [m] how far an end pose is moved along its heading to see which way its discs' clearance grows
 
@@ -361,19 +350,9 @@ class Refiner(_Build, _Verify):
         buf["ubx"][:nx], buf["ubx"][nx:] = ubx, z_hi
         buf["p"][:ps.size] = ps
         buf["p"][ps.size:] = field.coeffs.ravel()
-        buf["lam_x0"][:] = 0.0
-        buf["lam_g0"][:] = 0.0
         t_solve = time.perf_counter()
         try:
-            solver.evaluate()
-            stats = solver.buffer.stats()
-            w = solver.outputs["x"].copy()
-            objective = float(solver.outputs["f"][0])
-            ipopt_status = str(stats.get("return_status", "unknown"))
-            iterations = int(stats.get("iter_count", 0))
-            status = _IPOPT_STATUS.get(ipopt_status, "error")
-        except RuntimeError as exc:
-            w, objective, ipopt_status, iterations, status = buf["x0"].copy(), math.nan, f"exception: {exc}", 0, "error"
+            w, objective, ipopt_status, iterations, status = solver.run()
         finally:
             self._release(solver)
         solve_ms = (time.perf_counter() - t_solve) * 1e3

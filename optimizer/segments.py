@@ -56,7 +56,7 @@ from nnwarmstart.maneuver import Maneuver, Segment
 from .build import _N_SMALL, _compiled_or_not, _Deadline, _Solver, ipopt_options
 from .field import gather, patch_values, pooled_grid
 from .fit import fit_reference
-from .refine import _IPOPT_STATUS, Refiner
+from .refine import Refiner
 
 #: Statuses of a :class:`ManeuverRefineResult`: the one-segment refiner's, and ``no_seed`` (a segment that
 #: the one-segment spline cannot follow: its end does not lie ahead of its start, driven forward in time).
@@ -254,23 +254,14 @@ class _Program:
         solver = self._checkout(hessian)
         solver.deadline.deadline = deadline
         solver.deadline.clock = clock
-        buf = solver.inputs
         for name, values in inputs.items():
-            buf[name][:] = values
-        buf["lam_x0"][:] = 0.0
-        buf["lam_g0"][:] = 0.0
+            solver.inputs[name][:] = values
         t_solve = time.perf_counter()
         try:
-            solver.evaluate()
-            stats = solver.buffer.stats()
-            w = solver.outputs["x"].copy()
-            ipopt_status = str(stats.get("return_status", "unknown"))
-            out = (w, _IPOPT_STATUS.get(ipopt_status, "error"), ipopt_status, int(stats.get("iter_count", 0)))
-        except RuntimeError as exc:
-            out = (inputs["x0"].copy(), "error", f"exception: {exc}", 0)
+            w, _, ipopt_status, iterations, status = solver.run()
         finally:
             self._release(hessian, solver)
-        return (*out, (time.perf_counter() - t_solve) * 1e3)
+        return w, status, ipopt_status, iterations, (time.perf_counter() - t_solve) * 1e3
 
 
 @dataclass(frozen=True)
