@@ -150,11 +150,18 @@ def search_path(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle |
     map, or lies within ``MIN_END_MARGIN`` of an occupied cell) raises a typed
     :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its status.
     """
+    return run_session(SearchSession, grid, start, goal, vehicle, budget_ms, config, clock)
+
+
+def run_session(session_type: type, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None,
+                budget_ms: float, config: Any, clock: Callable[[], float] | None) -> Any:
+    """One whole search of ``session_type`` (a :class:`SearchSession`) within ``budget_ms`` on ``clock``
+    (default the calling thread's CPU time, counted from this call): its final result."""
     t0 = time.thread_time()
     budget = check_finite_scalar(budget_ms, "budget_ms")
     if budget <= 0:
         raise InputError(f"budget_ms must be positive, got {budget}")
-    session = SearchSession(grid, start, goal, vehicle, config, clock)  # checks the rest
+    session = session_type(grid, start, goal, vehicle, config, clock)  # checks the rest
     done = session.advance(budget - (time.thread_time() - t0) * 1e3 if clock is None else budget)
     return session.stop() if done is None else done
 

@@ -54,7 +54,7 @@ from ..grid import OccupancyGrid
 from ..maneuver import Maneuver
 from ..reeds_shepp import RSQuery, piece_samples, sample_pieces
 from .heuristics import _Heuristic2D
-from .hybrid_astar import SearchConfig, SearchSession, _Search
+from .hybrid_astar import SearchConfig, SearchSession, _Search, run_session
 from .lattice import arc_poses
 from .shots import _TWO_PI
 
@@ -153,13 +153,7 @@ def search_maneuver(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehic
     call (``clock``: the clock [s] it is measured on instead). Bad input (as :func:`~nnwarmstart.search.search_path`
     refuses it) raises a typed :mod:`nnwarmstart.errors` error; an unsuccessful search is a result with its
     status."""
-    t0 = time.thread_time()
-    budget = check_finite_scalar(budget_ms, "budget_ms")
-    if budget <= 0:
-        raise InputError(f"budget_ms must be positive, got {budget}")
-    session = ManeuverSession(grid, start, goal, vehicle, config, clock)
-    done = session.advance(budget - (time.thread_time() - t0) * 1e3 if clock is None else budget)
-    return session.stop() if done is None else done
+    return run_session(ManeuverSession, grid, start, goal, vehicle, budget_ms, config, clock)
 
 
 class ManeuverSession(SearchSession):
