@@ -35,7 +35,12 @@ LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refine
 #: The reversing search alone (:func:`nnwarmstart.search.reverse.search_maneuver`, 200 ms), the plain,
 #: obstacle-blind shortest Reeds-Shepp path (a sanity row), and the planner with its reversing stage off
 #: (``PlannerOptions.reverse="never"``) beside ``planner`` (``"auto"``) for a same-run comparison.
-REVERSING = ("reverse-search", "reeds-shepp", "planner-forward", "planner-refine-reverse")
+REVERSING = ("reverse-search", "reeds-shepp", "planner-forward", "planner-refine-reverse", "planner-search-reverse",
+             "network-reverse", "network-reverse-any", "refine-reverse-network", "refine-reverse-search")
+#: Methods that need the maneuver network (the learned reversing seed).
+MANEUVER_NETWORK = ("network-reverse", "network-reverse-any", "refine-reverse-network")
+#: CPU time limit [ms] of the refinements that ``refine-reverse-network`` and ``refine-reverse-search`` compare.
+REVERSE_REFINE_MS = 300.0
 ALL_METHODS = LEARNED + REVERSING + tuple(BASELINES)
 DEFAULT_METHODS = ("network", "refined", "planner", "refined-naive", "reference", "bitstar-dubins")
 
@@ -64,7 +69,8 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     """Callables for ``names`` (see :data:`ALL_METHODS`); the network and refiner are built once and shared.
     ``planner``: ``{"options": {...}}`` (``PlannerOptions`` fields, e.g. ``budget_ms``, ``schedule``) and
     ``{"seeds": "network" | "naive" | "shuffled"}`` (:func:`nnwarmstart.planning.seeds.seed_network`) for the
-    planner behind the learned methods."""
+    planner behind the learned methods, and ``{"maneuver_weights": PATH}`` for its maneuver network (default:
+    the bundled one)."""
     unknown = [n for n in names if n not in ALL_METHODS]
     if unknown:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(ALL_METHODS)}")
@@ -73,7 +79,8 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
     spec = planner or {}
     planner = refiner = None
     if any(n in ("network", "network-any", "refined", "hypotheses", "planner", "planner-forward",
-                 "planner-refine-reverse") for n in names):
+                 "planner-refine-reverse", "planner-search-reverse", "refine-reverse-search") + MANEUVER_NETWORK
+           for n in names):
         from nnwarmstart.network import PlannerNet
         from nnwarmstart.planner import Planner
         from optimizer import Refiner
@@ -96,7 +103,8 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             those of ``spec`` (set after construction, which takes a network)."""
             import dataclasses
 
-            out = Planner(vehicle, network, refiner, dataclasses.replace(options, **changes))
+            out = Planner(vehicle, network, refiner, dataclasses.replace(options, **changes),
+                          maneuver_network=spec.get("maneuver_weights", "default"))
             out.network = seeds
             return out
 
@@ -121,6 +129,15 @@ def build_methods(names: tuple[str, ...], weights: str | None = None, vehicle: V
             methods[name] = _pipeline_method(variant(reverse="never"))
         elif name == "planner-refine-reverse":
             methods[name] = _pipeline_method(variant(refine_reverse=True))
+        elif name == "planner-search-reverse":
+            methods[name] = _pipeline_method(variant(reverse_network=False))
+        elif name in ("network-reverse", "network-reverse-any"):
+            methods[name] = _maneuver_network_method(_require_maneuver_network(planner), vehicle,
+                                                     oracle=name.endswith("-any"))
+        elif name == "refine-reverse-network":
+            methods[name] = _reverse_refine_method(planner, _require_maneuver_network(planner))
+        elif name == "refine-reverse-search":
+            methods[name] = _reverse_refine_method(planner, None)
         elif name == "refined-naive":
             methods[name] = _naive_method(refiner)
         elif name == "reference":
@@ -249,4 +266,59 @@ def _reeds_shepp_method(vehicle: Vehicle) -> Method:
     def run(scenario: Scenario, index: int) -> Outcome:
         r = plan_reeds_shepp(scenario.grid, scenario.start, scenario.goal, vehicle)
         return Outcome(r.poses, r.status, r.time_ms)
+    return run
+
+
+def _require_maneuver_network(planner: Any) -> Any:
+    if planner.maneuver_network is None:
+        raise InputError("this method needs the maneuver network (nnwarmstart/data/maneuver_default.pt, written by "
+                         "`nnws train-maneuver`); it is not installed")
+    return planner.maneuver_network
+
+
+def _maneuver_network_method(network: Any, vehicle: Vehicle, oracle: bool = False) -> Method:
+    """The learned reversing seed alone: the maneuver network's best-scored maneuver (``oracle``: the first in
+    score order that the exact checker accepts on the scenario's cells, as ``network-any`` for the forward
+    network); time: one inference and building the maneuvers."""
+    from eval.feasibility import check_feasible
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        t0 = time.perf_counter()
+        proposals = network.propose(scenario.grid, scenario.start, scenario.goal)
+        ms = (time.perf_counter() - t0) * 1e3
+        if not proposals:
+            return Outcome(None, "outside_window", ms)
+        if oracle:
+            for k, (m, _) in enumerate(proposals):
+                if check_feasible(m, scenario.grid, vehicle, scenario.start, scenario.goal).ok:
+                    return Outcome(m, f"hypothesis[{k}]", ms)
+            return Outcome(proposals[0][0], "none_feasible", ms)
+        return Outcome(proposals[0][0], f"{proposals[0][0].cusps}_cusps", ms)
+    return run
+
+
+def _reverse_refine_method(planner: Any, network: Any) -> Method:
+    """The multi-segment refiner on one seed with :data:`REVERSE_REFINE_MS` of CPU time: the maneuver network's
+    best-scored maneuver (``network`` given) or the reversing search's maneuver (200 ms; a scenario where it finds
+    none is ``no_seed``). The path is the refined maneuver when solved, else none (not feasible); the time is the
+    refinement's alone (wall), so the two seeds compare on what the refiner makes of them."""
+    from nnwarmstart.search.reverse import search_maneuver
+    from optimizer.segments import segment_refiner
+
+    refiner = segment_refiner(planner.refiner)
+    refiner.warm(4)
+
+    def run(scenario: Scenario, index: int) -> Outcome:
+        if network is not None:
+            proposals = network.propose(scenario.grid, scenario.start, scenario.goal)
+            seed = proposals[0][0] if proposals else None
+        else:
+            found = search_maneuver(scenario.grid, scenario.start, scenario.goal, planner.vehicle, 200.0)
+            seed = found.maneuver() if found.found else None
+        if seed is None:
+            return Outcome(None, "no_seed", math.nan)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        out = refiner.refine(scenario.grid, scenario.start, scenario.goal, seed, REVERSE_REFINE_MS)
+        ms, cpu = (time.perf_counter() - t0) * 1e3, (time.thread_time() - c0) * 1e3
+        return Outcome(out.maneuver if out.solved else None, out.status, ms, out.iterations, None, cpu)
     return run

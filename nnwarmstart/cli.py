@@ -31,6 +31,7 @@ COMMANDS = [
     "nnwarmstart.commands.generate",
     "nnwarmstart.commands.show_scenarios",
     "nnwarmstart.commands.train",
+    "nnwarmstart.commands.train_maneuver",
     "nnwarmstart.commands.export",
     "nnwarmstart.commands.report",
     "nnwarmstart.commands.info",

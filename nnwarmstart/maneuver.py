@@ -88,13 +88,18 @@ class Maneuver:
 
     segments: tuple[Segment, ...]
     spacing: float = 0.1
-    _poses: np.ndarray = field(init=False, repr=False)
+    _poses: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         segs = tuple(self.segments)
         if not segs or not all(isinstance(s, Segment) for s in segs):
             raise InputError("a Maneuver needs at least one Segment")
         object.__setattr__(self, "segments", segs)
+
+    def _dense(self) -> np.ndarray:
+        """The dense poses, built on first use (sampling spline segments densely costs milliseconds, which a
+        maneuver that is only refined or checked segment by segment never needs)."""
+        segs = self.segments
         rows = []
         for i, s in enumerate(segs):
             p = s.poses(self.spacing)
@@ -103,7 +108,8 @@ class Maneuver:
             rows.append(np.column_stack([p, np.full(p.shape[0], float(s.direction))]))
         poses = np.vstack(rows)
         poses.setflags(write=False)
-        object.__setattr__(self, "_poses", poses)
+        object.__setattr__(self, "_poses", poses)  # the same values whichever thread builds them first
+        return poses
 
     @classmethod
     def from_poses(cls, poses: object, spacing: float = 0.1) -> "Maneuver":
@@ -122,7 +128,7 @@ class Maneuver:
 
     @property
     def poses(self) -> np.ndarray:
-        return self._poses
+        return self._dense() if self._poses is None else self._poses
 
     @property
     def directions(self) -> tuple[int, ...]:

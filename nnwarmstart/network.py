@@ -82,6 +82,75 @@ class NetConfig:
             raise InputError(f"unknown network setting(s) {sorted(unknown)}; known: {sorted(known)}")
         return cls(**dict(values))
 
+def build_map_encoder(channels: int, width: int, patch: int, hidden: int) -> nn.Sequential:
+    """The map encoder of the project's networks: a strided "patchify" convolution (``patch`` x ``patch``
+    cells at once), three stride-2 convolutions of ``width``, ``2 width`` and ``4 width`` channels and one
+    dense layer to ``hidden`` features, for ``channels`` map channels of the 128 x 128 window."""
+    w, cells = width, LOCAL_SIZE // (patch * 8)
+    return nn.Sequential(
+        nn.Conv2d(channels, w, patch, patch), nn.ReLU(),
+        nn.Conv2d(w, w, 3, 2, 1), nn.ReLU(),
+        nn.Conv2d(w, 2 * w, 3, 2, 1), nn.ReLU(),
+        nn.Conv2d(2 * w, 4 * w, 3, 2, 1), nn.ReLU(),
+        nn.Flatten(), nn.Linear(4 * w * cells * cells, hidden), nn.ReLU(),
+    )
+
+
+class MapEncoding:
+    """What a network with a :func:`build_map_encoder` encoder (``self.map_encoder``) and a config with
+    ``patch`` and ``use_sdf`` shares: the window's map channels and the fast CPU encoder for inference."""
+
+    map_encoder: nn.Sequential
+    config: Any
+
+    def _window_maps(self, grid: OccupancyGrid) -> torch.Tensor:
+        """The map channels (1, C, 128, 128) of one local window, on the network's device and dtype: the
+        occupancy and, with ``use_sdf``, ``tanh(sdf / SDF_SCALE)``."""
+        require_local_window(grid)
+        ref = next(self.parameters())  # type: ignore[attr-defined]
+        occ = torch.from_numpy(grid.occupied.astype(np.float32)).to(ref.device, ref.dtype)
+        if self.config.use_sdf:
+            sdf = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32)).to(ref.device, ref.dtype)
+            return torch.stack([occ, torch.tanh(sdf / SDF_SCALE)], 0)[None]
+        return occ[None, None]
+
+    def _encode_maps(self, maps: torch.Tensor) -> torch.Tensor:
+        """The map encoder for inference: :meth:`_encode_map_fast` where it serves, else the layers."""
+        return self._encode_map_fast(maps) if self._fast_map_ok(maps) else _run_layers(self.map_encoder, maps)
+
+    def _fast_map_ok(self, maps: torch.Tensor) -> bool:
+        """Whether :meth:`_encode_map_fast` serves ``maps``: float32 on the CPU, in inference mode, with the
+        encoder :meth:`__init__` builds."""
+        return (maps.device.type == "cpu" and maps.dtype == torch.float32 and torch.is_inference_mode_enabled()
+                and len(self.map_encoder) == 11 and maps.shape[-1] % self.config.patch == 0)
+
+    def _encode_map_fast(self, maps: torch.Tensor) -> torch.Tensor:
+        """The map encoder for CPU inference: the patchify convolution (kernel = stride) as one matrix
+        product over the patches, the next convolutions in channels-last memory (oneDNN's fast layout for
+        these small maps; the weights converted once per weights version). Same layers, other kernels:
+        the values of the module forward to float32 rounding."""
+        enc, p = self.map_encoder, self.config.patch
+        first = enc[0]
+        b, c, h, w = maps.shape
+        rows, cols, width = h // p, w // p, first.out_channels
+        patches = maps.reshape(b, c, rows, p, cols, p).permute(0, 2, 4, 1, 3, 5).reshape(b * rows * cols, c * p * p)
+        x = torch.addmm(first.bias, patches, first.weight.reshape(width, c * p * p).t())
+        x = torch.relu_(x).reshape(b, rows, cols, width).permute(0, 3, 1, 2)  # NCHW, channels-last memory
+        for conv, weight in zip((enc[2], enc[4], enc[6]), self._channels_last_weights()):
+            x = torch.relu_(F.conv2d(x, weight, conv.bias, conv.stride, conv.padding))
+        return torch.relu_(F.linear(x.flatten(1), enc[9].weight, enc[9].bias))
+
+    def _channels_last_weights(self) -> tuple[torch.Tensor, ...]:
+        """Channels-last copies of the 2nd-4th convolutions' weights, rebuilt when a weight changes (another
+        tensor, or an in-place update: an optimizer step or ``load_state_dict``, which bump its version)."""
+        convs = (self.map_encoder[2], self.map_encoder[4], self.map_encoder[6])
+        key = tuple((c.weight.data_ptr(), c.weight._version) for c in convs)
+        cached = self.__dict__.get("_cl_weights")
+        if cached is None or cached[0] != key:
+            cached = (key, tuple(c.weight.detach().contiguous(memory_format=torch.channels_last) for c in convs))
+            self.__dict__["_cl_weights"] = cached
+        return cached[1]
+
 
 def _as_map(x: Any, name: str, batch: int | None) -> torch.Tensor:
     if not isinstance(x, torch.Tensor):
@@ -91,7 +160,7 @@ def _as_map(x: Any, name: str, batch: int | None) -> torch.Tensor:
     return x
 
 
-class PlannerNet(nn.Module):
+class PlannerNet(MapEncoding, nn.Module):
     """Map + start curvature + goal -> tree outputs ``phi`` (B, 2(2**D - 1)) in (-1, 1), or K hypotheses
     ``phi`` (B, K, 2(2**D - 1)) with score logits (B, K) (see the module docstring).
 
@@ -108,15 +177,7 @@ class PlannerNet(nn.Module):
         if vehicle is not None and not isinstance(vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
         self.vehicle = vehicle or Vehicle()
-        w, c = width, 2 if use_sdf else 1
-        cells = LOCAL_SIZE // (patch * 8)
-        self.map_encoder = nn.Sequential(
-            nn.Conv2d(c, w, patch, patch), nn.ReLU(),
-            nn.Conv2d(w, w, 3, 2, 1), nn.ReLU(),
-            nn.Conv2d(w, 2 * w, 3, 2, 1), nn.ReLU(),
-            nn.Conv2d(2 * w, 4 * w, 3, 2, 1), nn.ReLU(),
-            nn.Flatten(), nn.Linear(4 * w * cells * cells, hidden), nn.ReLU(),
-        )
+        self.map_encoder = build_map_encoder(2 if use_sdf else 1, width, patch, hidden)
         self.pose_encoder = nn.Sequential(nn.Linear(5, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU())
         self.head = nn.Sequential(
             nn.Linear(hidden + 64, hidden), nn.ReLU(),
@@ -191,7 +252,7 @@ class PlannerNet(nn.Module):
         the same layers called as functions rather than through the modules (one scenario's forward is
         small enough that module dispatch is a tenth of it); on the CPU the map encoder runs as
         :meth:`_encode_map_fast`, which gives the same values to float32 rounding (about 1e-7)."""
-        encoded = self._encode_map_fast(maps) if self._fast_map_ok(maps) else _run_layers(self.map_encoder, maps)
+        encoded = self._encode_maps(maps)
         features = torch.cat([encoded, _run_layers(self.pose_encoder, pose)], 1)
         if self.score_head is None:
             phi = torch.tanh(_run_layers(self.head, features))
@@ -287,52 +348,13 @@ class PlannerNet(nn.Module):
             phi, logits = self._infer(*self._single_inputs(grid, goal, kappa0))
         return self._rank(phi, logits, np.array([[goal.x, goal.y, goal.theta]]), np.array([float(kappa0)]))[0]
 
-    def _fast_map_ok(self, maps: torch.Tensor) -> bool:
-        """Whether :meth:`_encode_map_fast` serves ``maps``: float32 on the CPU, in inference mode, with the
-        encoder :meth:`__init__` builds."""
-        return (maps.device.type == "cpu" and maps.dtype == torch.float32 and torch.is_inference_mode_enabled()
-                and len(self.map_encoder) == 11 and maps.shape[-1] % self.config.patch == 0)
-
-    def _encode_map_fast(self, maps: torch.Tensor) -> torch.Tensor:
-        """The map encoder for CPU inference: the patchify convolution (kernel = stride) as one matrix
-        product over the patches, the next convolutions in channels-last memory (oneDNN's fast layout for
-        these small maps; the weights converted once per weights version). Same layers, other kernels:
-        the values of the module forward to float32 rounding."""
-        enc, p = self.map_encoder, self.config.patch
-        first = enc[0]
-        b, c, h, w = maps.shape
-        rows, cols, width = h // p, w // p, first.out_channels
-        patches = maps.reshape(b, c, rows, p, cols, p).permute(0, 2, 4, 1, 3, 5).reshape(b * rows * cols, c * p * p)
-        x = torch.addmm(first.bias, patches, first.weight.reshape(width, c * p * p).t())
-        x = torch.relu_(x).reshape(b, rows, cols, width).permute(0, 3, 1, 2)  # NCHW, channels-last memory
-        for conv, weight in zip((enc[2], enc[4], enc[6]), self._channels_last_weights()):
-            x = torch.relu_(F.conv2d(x, weight, conv.bias, conv.stride, conv.padding))
-        return torch.relu_(F.linear(x.flatten(1), enc[9].weight, enc[9].bias))
-
-    def _channels_last_weights(self) -> tuple[torch.Tensor, ...]:
-        """Channels-last copies of the 2nd-4th convolutions' weights, rebuilt when a weight changes (another
-        tensor, or an in-place update: an optimizer step or ``load_state_dict``, which bump its version)."""
-        convs = (self.map_encoder[2], self.map_encoder[4], self.map_encoder[6])
-        key = tuple((c.weight.data_ptr(), c.weight._version) for c in convs)
-        cached = self.__dict__.get("_cl_weights")
-        if cached is None or cached[0] != key:
-            cached = (key, tuple(c.weight.detach().contiguous(memory_format=torch.channels_last) for c in convs))
-            self.__dict__["_cl_weights"] = cached
-        return cached[1]
-
     def _single_inputs(self, grid: OccupancyGrid, goal: Pose, kappa0: float) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`encode_inputs` of :meth:`_single_batch` without the batch dict: the same values, built
         straight from the window's arrays."""
-        require_local_window(grid)
         if not isinstance(goal, Pose):
             raise InputError(f"goal must be a Pose, got {type(goal).__name__}")
+        maps = self._window_maps(grid)
         ref = next(self.parameters())
-        occ = torch.from_numpy(grid.occupied.astype(np.float32)).to(ref.device, ref.dtype)
-        if self.config.use_sdf:
-            sdf = torch.from_numpy(np.asarray(grid.sdf, dtype=np.float32)).to(ref.device, ref.dtype)
-            maps = torch.stack([occ, torch.tanh(sdf / SDF_SCALE)], 0)[None]
-        else:
-            maps = occ[None, None]
         g = torch.tensor([[goal.x, goal.y, goal.theta]], dtype=torch.float32).to(ref.device, ref.dtype)
         k0 = torch.tensor([float(kappa0)], dtype=torch.float32).to(ref.device, ref.dtype)
         return maps, self._pose_features(g, k0)

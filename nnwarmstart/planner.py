@@ -34,6 +34,7 @@ from .raster import crop_grid
 if TYPE_CHECKING:
     from optimizer import Refiner
 
+    from .maneuver_net import ManeuverNet
     from .network import PlannerNet
     from .onnx_backend import OnnxNetwork
 
@@ -143,7 +144,8 @@ class Planner:
 
     def __init__(self, vehicle: Vehicle | None = None, network: "PlannerNet | OnnxNetwork | None" = None,
                  refiner: "Refiner | None" = None, options: PlannerOptions | None = None,
-                 backend: str = "auto", model: "str | os.PathLike[str] | None" = None) -> None:
+                 backend: str = "auto", model: "str | os.PathLike[str] | None" = None,
+                 maneuver_network: "ManeuverNet | str | os.PathLike[str] | None" = "default") -> None:
         """``backend="torch"`` runs a :class:`PlannerNet` (``network``, else the checkpoint ``model``, else
         the bundled weights); ``backend="onnxruntime"`` runs the graph ``nnws export`` wrote to ``model``
         (or an :class:`~nnwarmstart.onnx_backend.OnnxNetwork` given as ``network``) and imports no torch;
@@ -153,7 +155,13 @@ class Planner:
         (:func:`~nnwarmstart.onnx_backend.cached_export`) and must give the PlannerNet's hypotheses (to
         float32 rounding) on a probe input, else the PlannerNet runs under torch. The network's weights are
         then those of construction time (a PlannerNet trained further needs a new planner).
-        :attr:`backend` says which runtime was chosen, :attr:`network` is the object that runs."""
+        :attr:`backend` says which runtime was chosen, :attr:`network` is the object that runs.
+
+        ``maneuver_network``: the learned reversing seed (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, a
+        checkpoint path, or ``"default"``: the bundled weights where they are installed, except under an
+        explicit ``backend="onnxruntime"``, which imports no torch; ``None``: the reversing stage searches at
+        once). It runs under torch in the process that plans; :meth:`plan_batch`'s worker processes search
+        at once. Unused with ``PlannerOptions(reverse="never")`` or ``reverse_network=False``."""
         from optimizer import Refiner
 
         self.vehicle = Vehicle() if vehicle is None else vehicle
@@ -170,11 +178,12 @@ class Planner:
         # exact checker of check=True is always called with self.vehicle)
         require_same_vehicle(self.vehicle, self.refiner.vehicle, "the refiner")
         self.options = PlannerOptions() if options is None else options
-        if self.options.torch_threads is not None and self.backend == "torch":
+        self.maneuver_network = _maneuver_network(maneuver_network, backend, self.vehicle, self.options)
+        if self.options.torch_threads is not None and (self.backend == "torch" or self.maneuver_network is not None):
             import torch
 
             torch.set_num_threads(int(self.options.torch_threads))
-        self.pipeline = Pipeline(self.refiner, self.vehicle, self.options)
+        self.pipeline = Pipeline(self.refiner, self.vehicle, self.options, maneuver_network=self.maneuver_network)
         from .workers import RefinePools
 
         self._pools = RefinePools(self.vehicle, self.refiner.config, self.options)
@@ -395,6 +404,33 @@ def _network_backend(backend: str, network: Any, model: Any, vehicle: Vehicle) -
 #: Largest difference [m] between the control points of a PlannerNet and of its ONNX twin on the probe
 #: input that ``backend="auto"`` accepts (float32 rounding gives about 1e-6).
 TWIN_TOLERANCE = 1e-4
+
+
+def _maneuver_network(value: Any, backend: str, vehicle: Vehicle, options: PlannerOptions) -> "ManeuverNet | None":
+    """The planner's learned reversing seed for ``value`` (see :class:`Planner`), or None."""
+    if value is None or options.reverse == "never" or not options.reverse_network:
+        return None
+    if isinstance(value, str) and value == "default":
+        from .maneuver_net import DEFAULT_MANEUVER_WEIGHTS
+
+        if backend == "onnxruntime" or not DEFAULT_MANEUVER_WEIGHTS.is_file():
+            return None
+        from .maneuver_net import ManeuverNet
+
+        net = ManeuverNet.default()
+    elif isinstance(value, (str, os.PathLike)):
+        from .maneuver_net import load_maneuver_model
+
+        net = load_maneuver_model(value)
+    else:
+        from .maneuver_net import ManeuverNet
+
+        if not isinstance(value, ManeuverNet):
+            raise InputError(f"maneuver_network must be a ManeuverNet, a checkpoint path, 'default' or None, "
+                             f"got {type(value).__name__}")
+        net = value
+    require_same_vehicle(vehicle, net.vehicle, "the maneuver network")
+    return net.eval()
 
 
 def _onnx_twin(net: "PlannerNet") -> "OnnxNetwork | None":

@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated methods out of {', '.join(ALL_METHODS)} (default: %(default)s)")
     p.add_argument("--weights", type=Path, default=None,
                    help="network checkpoint written by `nnws train` (default: the bundled weights)")
+    p.add_argument("--maneuver-weights", type=Path, default=None,
+                   help="maneuver network checkpoint written by `nnws train-maneuver` (the learned reversing seed; "
+                        "default: the bundled weights)")
     p.add_argument("--workers", type=int, default=1,
                    help="processes (default 1: timings then use the 2 cores for one plan at a time)")
     p.add_argument("--quick", action="store_true",
@@ -121,7 +124,10 @@ def planner_spec(args: argparse.Namespace) -> dict:
                                  ("schedule", getattr(args, "schedule", None)),
                                  ("budget_clock", getattr(args, "budget_clock", None))) if v is not None}
     PlannerOptions(**options)
-    return {"options": options, "seeds": getattr(args, "seeds", "network")}
+    spec = {"options": options, "seeds": getattr(args, "seeds", "network")}
+    if getattr(args, "maneuver_weights", None) is not None:
+        spec["maneuver_weights"] = str(args.maneuver_weights)
+    return spec
 
 
 def run(args: argparse.Namespace) -> int:

@@ -55,7 +55,10 @@ class PlannerOptions:
         comes near 1.5, docs/reversing.md); ``refine_reverse``: refine a found maneuver into verified B-spline
         segments (:mod:`optimizer.segments`) with what is left of ``reverse_budget_ms``; off by default, as
         it costs a median of about 90 ms more per reversing plan (it builds its programs once, about 3 s,
-        when the planner is made).
+        when the planner is made). ``reverse_network``: the reversing stage first refines the learned
+        reversing seed (the best-scored maneuver of :class:`~nnwarmstart.maneuver_net.ManeuverNet`, when the
+        planner has one) for at most ``reverse_network_ms``, and runs the search only when that does not
+        give a verified maneuver (it builds the multi-segment programs once, as ``refine_reverse`` does).
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -92,10 +95,12 @@ class PlannerOptions:
     reverse_budget_ms: float = 300.0
     reverse_first_ratio: float | None = 1.5
     refine_reverse: bool = False
+    reverse_network: bool = True
+    reverse_network_ms: float = 60.0
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
-                    "work_ms_per_expansion")
+                    "work_ms_per_expansion", "reverse_network_ms")
         for name in ("stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance", "promising_m") + positive:
             v = check_finite_scalar(getattr(self, name), f"PlannerOptions.{name}")
             if v < 0 or (v == 0 and name in positive):
@@ -123,8 +128,9 @@ class PlannerOptions:
             if ratio < 1.0:
                 raise InputError(f"PlannerOptions.reverse_first_ratio must be >= 1 or None, got {ratio}")
             object.__setattr__(self, "reverse_first_ratio", ratio)
-        if not isinstance(self.refine_reverse, bool):
-            raise InputError(f"PlannerOptions.refine_reverse must be a bool, got {self.refine_reverse!r}")
+        for name in ("refine_reverse", "reverse_network"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"PlannerOptions.{name} must be a bool, got {getattr(self, name)!r}")
         if not isinstance(self.search, bool):
             raise InputError(f"PlannerOptions.search must be a bool, got {self.search!r}")
         t = self.torch_threads

@@ -55,6 +55,8 @@ from .seeds import Seed, fit_search_seed, search_path_reasons, search_session
 if TYPE_CHECKING:
     from optimizer import RefineResult, Refiner
 
+    from ..maneuver_net import ManeuverNet
+
 #: Statuses of a plan: the pipeline's three, and ``network`` for ``refine=False``.
 PLAN_STATUSES = ("refined", "search_only", "failed", "network")
 
@@ -134,10 +136,12 @@ class Pipeline:
     the network (``nnwarmstart.workers``) runs exactly the same stages as :meth:`Planner.plan`."""
 
     def __init__(self, refiner: "Refiner", vehicle: Vehicle, options: PlannerOptions,
-                 search_config: SearchConfig | None = None) -> None:
+                 search_config: SearchConfig | None = None, maneuver_network: "ManeuverNet | None" = None) -> None:
         self.refiner, self.vehicle, self.options = refiner, vehicle, options
         self.search_config = SearchConfig() if search_config is None else search_config
-        if options.reverse != "never" and options.refine_reverse:
+        #: the learned reversing seed (None: the reversing stage searches at once)
+        self.maneuver_network = maneuver_network if options.reverse_network else None
+        if options.reverse != "never" and (options.refine_reverse or self.maneuver_network is not None):
             from .reverse import prepare_refinement
 
             prepare_refinement(refiner)
@@ -146,6 +150,10 @@ class Pipeline:
     def _maneuver_refiner(self) -> "Refiner | None":
         """The refiner whose geometry refines found maneuvers (``PlannerOptions.refine_reverse``), else None."""
         return self.refiner if self.options.refine_reverse else None
+
+    def _reverse(self, forward: "Outcome | None", problem: Problem, total_ms: float, spent_ms: float) -> "Outcome":
+        return reverse_after(forward, problem, self.vehicle, total_ms, spent_ms, self._maneuver_refiner,
+                             self.maneuver_network, self.refiner, self.options.reverse_network_ms)
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
@@ -156,13 +164,12 @@ class Pipeline:
         stages until ``reverse_budget_ms``."""
         mode = self.options.reverse if reverse is None else reverse
         if mode == "prefer":
-            return reverse_after(None, problem, self.vehicle, self.options.reverse_budget_ms, spent_ms,
-                                 self._maneuver_refiner)
+            return self._reverse(None, problem, self.options.reverse_budget_ms, spent_ms)
         forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
         total = max(self.options.reverse_budget_ms, forward_ms)
         if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio):
             # the reversing search first, with what the forward stages would leave it; they get the rest
-            first = reverse_after(None, problem, self.vehicle, total - forward_ms, spent_ms, self._maneuver_refiner)
+            first = self._reverse(None, problem, total - forward_ms, spent_ms)
             if first.status != "failed":
                 return first
             out = self.forward(problem, seeds, first.cpu_ms, total, time_limit_ms)
@@ -171,7 +178,7 @@ class Pipeline:
                                        stage_ms=stage, wall_ms=out.wall_ms + first.wall_ms)
         out = self.forward(problem, seeds, spent_ms, budget_ms, time_limit_ms)
         if mode == "auto" and out.status == "failed":
-            return reverse_after(out, problem, self.vehicle, total, out.cpu_ms, self._maneuver_refiner)
+            return self._reverse(out, problem, total, out.cpu_ms)
         return out
 
     def forward(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
@@ -337,26 +344,31 @@ def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> 
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
-                  spent_ms: float, refiner: "Refiner | None" = None) -> Outcome:
+                  spent_ms: float, refiner: "Refiner | None" = None, network: "ManeuverNet | None" = None,
+                  network_refiner: "Refiner | None" = None, network_ms: float = 60.0) -> Outcome:
     """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
-    ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when ``refiner`` refined it
-    into verified B-spline segments, else the search's own, ``search_only``), or ``forward`` (failed) with
-    the stage's reasons added (a ``failed`` outcome of its own when there was no forward stage)."""
+    ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when it was refined into
+    verified B-spline segments: the maneuver network's seed on ``network_refiner``, or the search's by
+    ``refiner``; else the search's own, ``search_only``), or ``forward`` (failed) with the stage's reasons
+    added (a ``failed`` outcome of its own when there was no forward stage)."""
     from .reverse import reverse_stage
 
     w0 = time.perf_counter()
-    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0, refiner=refiner)
+    rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0, refiner=refiner, network=network,
+                        network_refiner=network_refiner, network_ms=network_ms)
     attempts = () if forward is None else forward.attempts
     stage = {} if forward is None else dict(forward.stage_ms)
     stage["reverse"] = rev.cpu_ms
     if rev.refine_ms > 0:
         stage["refine_reverse"] = rev.refine_ms  # part of "reverse"
+    if rev.network_ms > 0:
+        stage["network_reverse"] = rev.network_ms  # part of "reverse"
     wall = (0.0 if forward is None else forward.wall_ms) + (time.perf_counter() - w0) * 1e3
     cpu = spent_ms + rev.cpu_ms
     if rev.maneuver is not None:
         m = rev.maneuver
         return Outcome("refined" if rev.refined else "search_only", None, np.array(m.poses[:, :4]), not rev.refined,
-                       "reverse_search", tuple(attempts), rev.search_status, (), stage, cpu, wall, m)
+                       rev.source, tuple(attempts), rev.search_status, (), stage, cpu, wall, m)
     if forward is None:
         return Outcome("failed", None, None, False, None, (), rev.search_status, rev.reasons, stage, cpu, wall)
     return dataclasses.replace(forward, reasons=forward.reasons + rev.reasons, stage_ms=stage, cpu_ms=cpu, wall_ms=wall)

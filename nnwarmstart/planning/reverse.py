@@ -7,6 +7,11 @@ search path (:func:`~nnwarmstart.planning.seeds.search_path_reasons`), segment b
 backwards in time when it is a reverse segment, plus the cusps' continuity. The maneuver is returned as the
 search found it (circular arcs and straights, G1 within a segment): status ``search_only``; or, given the
 pipeline's refiner and budget left, refined into verified B-spline segments (:func:`refine_found`): ``refined``.
+
+Before the search, given a maneuver network (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, the learned
+reversing seed), :func:`network_stage` refines its best-scored maneuver with the multi-segment refiner for at
+most ``PlannerOptions.reverse_network_ms``: a verified result is the plan (``refined``, seed source
+``network_reverse``) and the search does not run.
 """
 
 from __future__ import annotations
@@ -29,14 +34,18 @@ from .seeds import END_TOLERANCE, search_path_reasons
 if TYPE_CHECKING:
     from optimizer import Refiner
 
+    from ..maneuver_net import ManeuverNet
+
 
 @dataclass(frozen=True, eq=False)
 class ReverseOutcome:
     """``maneuver`` (caller's frame) when the stage found a valid one, else None; ``search_status``
     (``found``, ``no_path``, ``exhausted``, ``time_limit``, ``blocked``, ``rejected``, ``not_run``); ``reasons``
-    when it found none; ``cpu_ms``: CPU time of the stage; ``refined``: ``maneuver`` is the search's maneuver
-    refined into verified B-spline segments (:func:`refine_found`); ``refine_ms``: CPU time of that
-    refinement (0 when none ran), part of ``cpu_ms``."""
+    when it found none; ``cpu_ms``: CPU time of the stage; ``refined``: ``maneuver`` is a maneuver refined
+    into verified B-spline segments (:func:`refine_found`, :func:`network_stage`); ``refine_ms``: CPU time of
+    the refinements (0 when none ran), part of ``cpu_ms``; ``source``: the seed of ``maneuver``
+    (``reverse_search`` or ``network_reverse``); ``network_ms``: CPU time of :func:`network_stage` (its
+    inference and refinement), part of ``cpu_ms``."""
 
     maneuver: Maneuver | None
     search_status: str
@@ -44,6 +53,8 @@ class ReverseOutcome:
     cpu_ms: float
     refined: bool = False
     refine_ms: float = 0.0
+    source: str = "reverse_search"
+    network_ms: float = 0.0
 
 
 def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehicle) -> tuple[str, ...]:
@@ -69,10 +80,42 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
     return tuple(reasons)
 
 
+def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
+                  limit_ms: float) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
+    """The learned reversing seed: ``network``'s best-scored maneuver refined by the multi-segment refiner
+    on ``refiner``'s geometry within ``limit_ms`` of CPU time (its inference included). Returns the
+    outcome when the refined maneuver passed its exact verification (else None), the reasons when it did
+    not, and the CPU time [ms] spent."""
+    t0 = time.thread_time()
+    grid = problem.crop if problem.grid is None else problem.grid
+    proposals = network.propose(grid, problem.start, problem.goal)
+    if not proposals:
+        return None, ("network_reverse: the goal lies outside the maneuver network's window",), \
+            (time.thread_time() - t0) * 1e3
+    from optimizer.segments import segment_refiner
+
+    maneuver, _ = proposals[0]
+    left = limit_ms - (time.thread_time() - t0) * 1e3 - REFINE_RESERVE_MS * len(maneuver.segments)
+    if left < MIN_REFINE_MS:
+        return None, ("network_reverse: no time left to refine",), (time.thread_time() - t0) * 1e3
+    r0 = time.thread_time()
+    out = segment_refiner(refiner).refine(grid, problem.start, problem.goal, maneuver, left)
+    cpu, refine_ms = (time.thread_time() - t0) * 1e3, (time.thread_time() - r0) * 1e3
+    if out.solved:
+        return ReverseOutcome(out.maneuver, "not_run", (), cpu, True, refine_ms, "network_reverse", cpu), (), cpu
+    why = (f"network_reverse: refinement of the {len(maneuver.segments)}-segment maneuver ended {out.status} "
+           f"({out.ipopt_status})")
+    return None, (why,), cpu
+
+
 def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
-                  config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None) -> ReverseOutcome:
+                  config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None,
+                  network: "ManeuverNet | None" = None, network_refiner: "Refiner | None" = None,
+                  network_ms: float = 60.0) -> ReverseOutcome:
     """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
-    ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`)."""
+    ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`). Given a
+    maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first for at most
+    ``network_ms`` (and half the budget), and the search only when it gave no verified maneuver."""
     t0 = time.thread_time()
 
     def spent() -> float:
@@ -81,21 +124,31 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     if budget_ms <= 0:
         return ReverseOutcome(None, "not_run", ("reverse: no budget left for the reversing search",), 0.0)
     grid = problem.crop if problem.grid is None else problem.grid
+    net_reasons: tuple[str, ...] = ()
+    net_ms = 0.0
+    if network is not None and network_refiner is not None:
+        found, net_reasons, net_ms = network_stage(problem, network, network_refiner, min(network_ms, 0.5 * budget_ms))
+        if found is not None:
+            return found
     try:
-        res = search_maneuver(grid, problem.start, problem.goal, vehicle, budget_ms, config)
+        res = search_maneuver(grid, problem.start, problem.goal, vehicle, budget_ms - spent(), config)
     except PoseError as exc:
-        return ReverseOutcome(None, "blocked", (f"reverse: {exc}",), spent())
+        return ReverseOutcome(None, "blocked", net_reasons + (f"reverse: {exc}",), spent(), network_ms=net_ms)
     if not res.found:
         why = {"no_path": "no maneuver exists: the goal is unreachable even for the disc the footprint contains",
                "exhausted": f"every lattice was exhausted ({res.levels} tried): no proof that no maneuver exists",
                "time_limit": f"out of budget after {res.expansions} expansions"}.get(res.status, res.status)
-        return ReverseOutcome(None, res.status, (f"reverse: {res.status}: {why}",), spent())
+        return ReverseOutcome(None, res.status, net_reasons + (f"reverse: {res.status}: {why}",), spent(),
+                              network_ms=net_ms)
     maneuver = res.maneuver()
     problems = maneuver_reasons(maneuver, problem.start, problem.goal, vehicle)
     if problems:
-        return ReverseOutcome(None, "rejected", tuple(f"reverse: {r}" for r in problems), spent())
-    found = ReverseOutcome(maneuver, "found", (), spent())
-    return found if refiner is None else refine_found(found, problem, refiner, budget_ms - found.cpu_ms)
+        return ReverseOutcome(None, "rejected", net_reasons + tuple(f"reverse: {r}" for r in problems), spent(),
+                              network_ms=net_ms)
+    found = ReverseOutcome(maneuver, "found", (), spent(), network_ms=net_ms)
+    if refiner is None:
+        return found
+    return refine_found(found, problem, refiner, budget_ms - found.cpu_ms)
 
 
 # ---------------------------------------------------------------------------- the multi-segment refinement
@@ -132,5 +185,5 @@ def refine_found(found: ReverseOutcome, problem: Problem, refiner: "Refiner", bu
                                           budget_ms - reserve)
     refine_ms = (time.thread_time() - t0) * 1e3
     if out.solved:
-        return ReverseOutcome(out.maneuver, "found", (), found.cpu_ms + refine_ms, True, refine_ms)
+        return replace(found, maneuver=out.maneuver, cpu_ms=found.cpu_ms + refine_ms, refined=True, refine_ms=refine_ms)
     return replace(found, cpu_ms=found.cpu_ms + refine_ms, refine_ms=refine_ms)

@@ -1,0 +1,50 @@
+"""``nnws train-maneuver``: train the learned reversing seed (:class:`nnwarmstart.maneuver_net.ManeuverNet`)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train-maneuver", help="train the network that proposes maneuvers with cusps",
+        description="Train ManeuverNet (one maneuver per direction pattern: forward-reverse, forward-reverse-forward, "
+                    "forward-reverse-forward-reverse) with the paper's loss per segment, winner-takes-all over the "
+                    "patterns, on parking scenarios drawn from training seeds other than the evaluation split's. "
+                    "Draws the scenarios once into DIR (or --data-dir), then writes DIR/best.pt (best validation rate "
+                    "of the fast SDF judgement), DIR/last.pt (for --resume), DIR/history.csv and DIR/config.json. "
+                    "The bundled nnwarmstart/data/maneuver_default.pt is DIR/best.pt of the defaults.")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder for checkpoints and logs")
+    p.add_argument("--data-dir", default=None, metavar="DIR", help="where the drawn scenarios are stored (default: --out)")
+    p.add_argument("--n-train", type=int, default=4000, metavar="N", help="training scenarios (default 4000)")
+    p.add_argument("--n-val", type=int, default=200, metavar="N", help="validation scenarios (default 200)")
+    p.add_argument("--steps", type=int, default=12000, metavar="N", help="optimizer steps (default 12000)")
+    p.add_argument("--batch", type=int, default=48, metavar="B", help="scenarios per step (default 48)")
+    p.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights, the batches and the mirroring (default 0)")
+    p.add_argument("--checkpoint-every", type=int, default=250, metavar="N",
+                   help="validate and write last.pt every N steps (default 250)")
+    p.add_argument("--no-init-forward", action="store_true",
+                   help="start the map encoder from random weights instead of the bundled forward network's")
+    p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
+    p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
+    p.add_argument("--max-minutes", type=float, default=None, metavar="M",
+                   help="stop after M minutes of training, validate and checkpoint (continue with --resume)")
+    p.add_argument("--resume", action="store_true", help="continue from DIR/last.pt (the settings must match)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from ..training.maneuver import ManeuverTrainConfig, train_maneuver
+
+    torch.set_num_threads(max(1, args.threads))
+    cfg = ManeuverTrainConfig(n_train=args.n_train, n_val=args.n_val, steps=args.steps, batch=args.batch, lr=args.lr,
+                              seed=args.seed, init_forward=not args.no_init_forward,
+                              checkpoint_every=args.checkpoint_every)
+    best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
+                          progress=not args.quiet, data_dir=args.data_dir)
+    print(f"best checkpoint -> {best}")
+    return 0

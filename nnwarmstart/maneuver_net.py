@@ -1,0 +1,326 @@
+"""The learned reversing seed: a network that proposes maneuvers with cusps in one inference (docs/reversing.md).
+
+The window
+    The forward network (:mod:`nnwarmstart.network`) sees the 25.6 m window ahead of the start; a maneuver with
+    reversing needs room behind the car too. :class:`ManeuverNet` reads the same kind of window centred on the
+    start: the conservative 128 x 128 window at 0.2 m of a virtual pose :data:`CENTRE_SHIFT` (11.4 m) behind
+    the start (:func:`centred_window`), so it covers 12.8 m on every side of the rear axle. Its map encoder is
+    the forward network's (:func:`nnwarmstart.network.build_map_encoder`; training starts from the bundled
+    forward weights).
+The hypotheses
+    One per pattern of directions (:data:`PATTERNS`: forward-reverse, forward-reverse-forward,
+    forward-reverse-forward-reverse), each the poses of its cusps and the tree outputs ``phi`` of each of its
+    segments, and one score logit per pattern (the probability that the maneuver is feasible).
+The segments
+    Nodes ``N_0`` (the start), the cusps, ``N_S`` (the goal). Segment ``i`` joins ``N_i`` and ``N_{i+1}``:
+    driven forward it is the tree curve (:func:`nnwarmstart.bspline.tree_control_points`) from ``N_i`` to
+    ``N_{i+1}``; driven in reverse the tree curve from ``N_{i+1}`` to ``N_i`` with the same headings (a reverse
+    segment driven backwards in time is a forward path, as :class:`~nnwarmstart.maneuver.Segment` stores it).
+    Position and heading are therefore continuous at every cusp by construction, and the curvature may jump
+    there as a cusp allows. The start curvature of the first segment is the car's; after a cusp, and at the
+    goal, it is 0.
+The cusps
+    Each cusp is an offset from a prior: the point ``j / S`` of the way from the start to the goal, with the
+    heading turned ``j / S`` of the way; the network adds up to :data:`CUSP_REACH` metres and ``pi`` radians
+    (tanh outputs), so an untrained network proposes the prior maneuver rather than cusps at the start.
+Training
+    :mod:`nnwarmstart.training.maneuver`: the paper's loss per segment, winner-takes-all over the patterns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+from .bspline import BSplinePath, n_outputs, tree_control_points, tree_degree
+from .checkpoint_format import load_checkpoint, save_checkpoint
+from .errors import CheckpointError, InputError, ShapeError
+from .footprint import Vehicle
+from .geometry import Pose
+from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
+from .maneuver import Maneuver, Segment
+from .network import SDF_SCALE, MapEncoding, _run_layers, build_map_encoder
+
+#: Direction patterns of the hypotheses, one per hypothesis (+1 forward, -1 reverse), in driving order.
+PATTERNS: tuple[tuple[int, ...], ...] = ((1, -1), (1, -1, 1), (1, -1, 1, -1))
+#: How far [m] the virtual pose of the centred window lies behind the start: the window then reaches
+#: ``LOCAL_SIZE * LOCAL_RESOLUTION / 2`` (12.8 m) behind and ahead of the rear axle.
+CENTRE_SHIFT = LOCAL_SIZE * LOCAL_RESOLUTION / 2 - LOCAL_REAR
+#: Half the side [m] of the centred window: a goal farther from the start along either axis is not proposed for.
+HALF_WINDOW = LOCAL_SIZE * LOCAL_RESOLUTION / 2
+#: The largest offset [m] of a cusp from its prior along each axis.
+CUSP_REACH = 8.0
+#: Checkpoints of this network say so in their metadata (``meta["kind"]``).
+KIND = "maneuver"
+#: Where :meth:`ManeuverNet.default` looks for the bundled weights.
+DEFAULT_MANEUVER_WEIGHTS = Path(__file__).resolve().parent / "data" / "maneuver_default.pt"
+
+
+@dataclass(frozen=True)
+class ManeuverNetConfig:
+    """Architecture of :class:`ManeuverNet`: ``depth`` (tree depth of every segment), ``width``, ``hidden``,
+    ``use_sdf``, ``patch`` as :class:`nnwarmstart.network.NetConfig`."""
+
+    depth: int = 3
+    width: int = 32
+    hidden: int = 256
+    use_sdf: bool = True
+    patch: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("depth", "width", "hidden", "patch"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise InputError(f"ManeuverNetConfig.{name} must be a positive integer, got {value!r}")
+        if LOCAL_SIZE % (self.patch * 8):
+            raise InputError(f"ManeuverNetConfig.patch must divide {LOCAL_SIZE // 8}, got {self.patch}")
+        if not isinstance(self.use_sdf, bool):
+            raise InputError(f"ManeuverNetConfig.use_sdf must be a bool, got {self.use_sdf!r}")
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "ManeuverNetConfig":
+        """From a mapping; unknown keys raise :class:`InputError`."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise InputError(f"unknown maneuver network setting(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**dict(values))
+
+
+def centred_frame(start: Pose) -> Pose:
+    """The virtual pose whose network window is centred on ``start``: :data:`CENTRE_SHIFT` behind it."""
+    return Pose(-CENTRE_SHIFT, 0.0, 0.0).to_world(start)
+
+
+def centred_window(grid: OccupancyGrid, start: Pose) -> OccupancyGrid:
+    """The conservative 128 x 128 window at 0.2 m of ``grid`` centred on ``start`` (in the frame of
+    :func:`centred_frame`: the start lies at ``(CENTRE_SHIFT, 0)`` heading +x)."""
+    if not isinstance(grid, OccupancyGrid):
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    if not isinstance(start, Pose):
+        raise InputError(f"start must be a Pose, got {type(start).__name__}")
+    return grid.local(centred_frame(start))
+
+
+def goal_in_window(goal_local: Any) -> bool:
+    """Whether a goal ``(x, y, ...)`` in the start's frame lies inside the centred window."""
+    return abs(float(goal_local[0])) < HALF_WINDOW and abs(float(goal_local[1])) < HALF_WINDOW
+
+
+def _n_outputs(pattern: tuple[int, ...], depth: int) -> int:
+    return 4 * (len(pattern) - 1) + len(pattern) * n_outputs(depth)
+
+
+def _frame_points(ctrl: Any, frame: Any) -> Any:
+    """Control points ``ctrl`` (..., N, 2) given in the frame of poses ``frame`` (..., 3), in the outer frame."""
+    c, s = torch.cos(frame[..., 2]), torch.sin(frame[..., 2])
+    x = c[..., None] * ctrl[..., 0] - s[..., None] * ctrl[..., 1] + frame[..., None, 0]
+    y = s[..., None] * ctrl[..., 0] + c[..., None] * ctrl[..., 1] + frame[..., None, 1]
+    return torch.stack([x, y], -1)
+
+
+def _relative(pose: Any, frame: Any) -> Any:
+    """Poses ``pose`` (..., 3) in the frames ``frame`` (..., 3)."""
+    c, s = torch.cos(frame[..., 2]), torch.sin(frame[..., 2])
+    dx, dy = pose[..., 0] - frame[..., 0], pose[..., 1] - frame[..., 1]
+    dth = torch.atan2(torch.sin(pose[..., 2] - frame[..., 2]), torch.cos(pose[..., 2] - frame[..., 2]))
+    return torch.stack([c * dx + s * dy, -s * dx + c * dy, dth], -1)
+
+
+def cusp_priors(goal: Any, n_segments: int) -> Any:
+    """The prior cusp poses (B, S - 1, 3) of an ``n_segments`` maneuver to ``goal`` (B, 3) in the start frame:
+    the point ``j / S`` of the way, the heading turned ``j / S`` of the wrapped heading difference."""
+    j = torch.arange(1, n_segments, dtype=goal.dtype, device=goal.device) / n_segments
+    turn = torch.atan2(torch.sin(goal[:, 2]), torch.cos(goal[:, 2]))
+    return torch.stack([goal[:, None, 0] * j, goal[:, None, 1] * j, turn[:, None] * j], -1)
+
+
+def segment_control_points(raw: Any, goal: Any, kappa0: Any, pattern: tuple[int, ...], depth: int) -> tuple[Any, Any]:
+    """One pattern's maneuvers from its raw outputs ``raw`` (B, n) (before tanh) for goals ``goal`` (B, 3)
+    and start curvatures ``kappa0`` (B,) in the start frame: the control points (B, S, N, 2) of every segment
+    as a forward curve in the start frame (a reverse segment from its end to its start) and the nodes
+    (B, S + 1, 3) (start, cusps, goal). Differentiable."""
+    b, n_seg = goal.shape[0], len(pattern)
+    n_phi = n_outputs(depth)
+    cusp = torch.tanh(raw[:, :4 * (n_seg - 1)]).reshape(b, n_seg - 1, 4)
+    phi = torch.tanh(raw[:, 4 * (n_seg - 1):]).reshape(b, n_seg, n_phi)
+    prior = cusp_priors(goal, n_seg)
+    # heading offset from a (cos, sin) pair whose zero output means "no offset": atan2(s, 1 + c) in (-pi, pi)
+    theta = prior[..., 2] + 2.0 * torch.atan2(cusp[..., 3], 1.0 + cusp[..., 2] + 1e-6)
+    cusps = torch.stack([prior[..., 0] + CUSP_REACH * cusp[..., 0], prior[..., 1] + CUSP_REACH * cusp[..., 1], theta], -1)
+    zero = goal.new_zeros(b, 1, 3)
+    nodes = torch.cat([zero, cusps, goal[:, None, :3]], 1)
+    ctrl = []
+    for i, d in enumerate(pattern):
+        a, e = (nodes[:, i], nodes[:, i + 1]) if d > 0 else (nodes[:, i + 1], nodes[:, i])
+        k0 = kappa0 if (i == 0 and d > 0) else kappa0 * 0.0
+        local = tree_control_points(_relative(e, a), k0, phi[:, i], depth)
+        ctrl.append(_frame_points(local, a))
+    return torch.stack(ctrl, 1), nodes
+
+
+class ManeuverNet(MapEncoding, nn.Module):
+    """Centred window + goal + start curvature -> one maneuver per pattern of :data:`PATTERNS`, with score
+    logits (see the module docstring). Inputs follow the forward network's batch contract (``occupied``,
+    ``sdf`` of the centred window; ``goal`` (B, 3) and ``kappa0`` (B,) in the start frame)."""
+
+    def __init__(self, depth: int = 3, width: int = 32, hidden: int = 256, use_sdf: bool = True, patch: int = 4,
+                 vehicle: Vehicle | None = None) -> None:
+        super().__init__()
+        self.config = ManeuverNetConfig(depth, width, hidden, use_sdf, patch)
+        if vehicle is not None and not isinstance(vehicle, Vehicle):
+            raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
+        self.vehicle = vehicle or Vehicle()
+        self.map_encoder = build_map_encoder(2 if use_sdf else 1, width, patch, hidden)
+        self.pose_encoder = nn.Sequential(nn.Linear(5, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU())
+        self.trunk = nn.Sequential(nn.Linear(hidden + 64, hidden), nn.ReLU(), nn.Linear(hidden, hidden // 2), nn.ReLU())
+        self.heads = nn.ModuleList(nn.Linear(hidden // 2, _n_outputs(p, depth)) for p in PATTERNS)
+        self.score_head = nn.Linear(hidden // 2, len(PATTERNS))
+        with torch.no_grad():  # start near the prior maneuvers with phi = 0
+            for head in self.heads:
+                head.weight.mul_(0.1)
+                head.bias.zero_()
+
+    @classmethod
+    def from_config(cls, config: ManeuverNetConfig | Mapping[str, Any], vehicle: Vehicle | None = None) -> "ManeuverNet":
+        cfg = config if isinstance(config, ManeuverNetConfig) else ManeuverNetConfig.from_dict(config)
+        return cls(**asdict(cfg), vehicle=vehicle)
+
+    @classmethod
+    def default(cls, device: str | torch.device = "cpu") -> "ManeuverNet":
+        """The bundled trained network (``nnwarmstart/data/maneuver_default.pt``), in eval mode."""
+        if not DEFAULT_MANEUVER_WEIGHTS.is_file():
+            raise CheckpointError(f"bundled maneuver weights {DEFAULT_MANEUVER_WEIGHTS} are missing; produce them "
+                                  "with `nnws train-maneuver --out runs/maneuver` and copy runs/maneuver/best.pt there")
+        return load_maneuver_model(DEFAULT_MANEUVER_WEIGHTS, device=device)
+
+    @property
+    def depth(self) -> int:
+        return self.config.depth
+
+    def init_encoder_from(self, forward: nn.Module) -> None:
+        """Copy the map encoder of a forward :class:`~nnwarmstart.network.PlannerNet` of the same width,
+        patch and hidden size (the windows read alike; only where the car sits differs). A forward network
+        without the SDF channel gives its occupancy weights; this network's SDF weights then start at 0."""
+        try:
+            state = dict(forward.map_encoder.state_dict())
+            first = self.map_encoder[0].weight
+            if state["0.weight"].shape[1] < first.shape[1]:
+                grown = torch.zeros_like(first)
+                grown[:, :state["0.weight"].shape[1]] = state["0.weight"]
+                state["0.weight"] = grown
+            self.map_encoder.load_state_dict(state)
+        except (AttributeError, RuntimeError) as exc:
+            raise InputError(f"cannot take the map encoder of {type(forward).__name__}: {str(exc).splitlines()[0]}") from exc
+
+    # ------------------------------------------------------------------ forward
+    def _pose_features(self, goal: torch.Tensor, kappa0: torch.Tensor) -> torch.Tensor:
+        return torch.stack([goal[:, 0] / HALF_WINDOW, goal[:, 1] / HALF_WINDOW, torch.sin(goal[:, 2]),
+                            torch.cos(goal[:, 2]), kappa0 / self.vehicle.kappa_max], 1)
+
+    def _features(self, maps: torch.Tensor, pose: torch.Tensor, fast: bool) -> torch.Tensor:
+        if fast:
+            return _run_layers(self.trunk, torch.cat([self._encode_maps(maps), _run_layers(self.pose_encoder, pose)], 1))
+        return self.trunk(torch.cat([self.map_encoder(maps), self.pose_encoder(pose)], 1))
+
+    def forward(self, batch: Mapping[str, Any]) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
+        """Per pattern the control points (B, S, N, 2) of its segments and its nodes (B, S + 1, 3), in the
+        start frame, and the score logits (B, len(PATTERNS)). Differentiable."""
+        for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.config.use_sdf else ()):
+            if key not in batch:
+                raise InputError(f"batch lacks '{key}'")
+        goal, kappa0 = batch["goal"], batch["kappa0"]
+        if not isinstance(goal, torch.Tensor) or goal.ndim != 2 or goal.shape[1] != 3:
+            raise ShapeError(f"goal must be a tensor of shape (B, 3), got {getattr(goal, 'shape', type(goal).__name__)}")
+        ref = next(self.parameters())
+        b = goal.shape[0]
+        if not isinstance(kappa0, torch.Tensor) or tuple(kappa0.shape) != (b,):
+            raise ShapeError(f"kappa0 must be a tensor of shape ({b},)")
+        channels = [batch["occupied"].to(ref.device, ref.dtype)]
+        if self.config.use_sdf:
+            channels.append(torch.tanh(batch["sdf"].to(ref.device, ref.dtype) / SDF_SCALE))
+        maps = torch.stack(channels, 1)
+        if tuple(maps.shape[2:]) != (LOCAL_SIZE, LOCAL_SIZE) or maps.shape[0] != b:
+            raise ShapeError(f"maps must have shape (B, {LOCAL_SIZE}, {LOCAL_SIZE}), got {tuple(maps.shape[1:])}")
+        goal, kappa0 = goal.to(ref.device, ref.dtype), kappa0.to(ref.device, ref.dtype)
+        trunk = self._features(maps, self._pose_features(goal, kappa0), fast=False)
+        ctrls, nodes = [], []
+        for pattern, head in zip(PATTERNS, self.heads):
+            c, n = segment_control_points(head(trunk), goal, kappa0, pattern, self.depth)
+            ctrls.append(c)
+            nodes.append(n)
+        return ctrls, nodes, self.score_head(trunk)
+
+    # ------------------------------------------------------------------ inference
+    def propose(self, grid: OccupancyGrid, start: Pose, goal: Pose) -> list[tuple[Maneuver, float]]:
+        """The maneuvers of all patterns from ``start`` to ``goal`` (``grid``'s frame, any resolution and
+        rotation) as ``(maneuver, score)``, best score first (score: the probability that it is feasible);
+        empty when the goal lies outside the centred window. One inference on :func:`centred_window`; the
+        tree curves are built in float64 so every maneuver meets the start and the goal exactly. Safe to
+        call from several threads at once (no state changes)."""
+        if not isinstance(start, Pose) or not isinstance(goal, Pose):
+            raise InputError("start and goal must be Pose objects")
+        g = goal.relative_to(start)
+        if not goal_in_window((g.x, g.y)):
+            return []
+        window = centred_window(grid, start)
+        with torch.inference_mode():
+            maps = self._window_maps(window)
+            ref = next(self.parameters())
+            gt = torch.tensor([[g.x, g.y, g.theta]], dtype=ref.dtype, device=ref.device)
+            kt = torch.tensor([float(start.kappa)], dtype=ref.dtype, device=ref.device)
+            trunk = self._features(maps, self._pose_features(gt, kt), fast=True)
+            raws = [head(trunk).double().cpu() for head in self.heads]
+            logits = self.score_head(trunk)[0].double().cpu().numpy()
+        g64 = torch.tensor([[g.x, g.y, g.theta]], dtype=torch.float64)
+        k64 = torch.tensor([float(start.kappa)], dtype=torch.float64)
+        degree = tree_degree(self.depth)
+        out = []
+        for pattern, raw, logit in zip(PATTERNS, raws, logits):
+            ctrl, _ = segment_control_points(raw, g64, k64, pattern, self.depth)
+            segs = []
+            for i, d in enumerate(pattern):
+                path = BSplinePath(ctrl[0, i].numpy(), degree).transformed(start)
+                segs.append(Segment(path, d))
+            out.append((Maneuver(tuple(segs)), float(1.0 / (1.0 + math.exp(-logit)))))
+        order = np.argsort(-logits, kind="stable")
+        return [out[k] for k in order]
+
+
+# ---------------------------------------------------------------------- checkpoints
+def save_maneuver_model(path: str | Path, model: ManeuverNet, meta: Mapping[str, Any] | None = None,
+                        optimizer: torch.optim.Optimizer | None = None) -> Path:
+    """Write ``model`` as a checkpoint (the planner checkpoint format, ``meta["kind"] = "maneuver"``)."""
+    info = dict(meta or {})
+    info["kind"] = KIND
+    return save_checkpoint(path, model, info, optimizer)
+
+
+def load_maneuver_model(path: str | Path, device: str | torch.device = "cpu") -> ManeuverNet:
+    """A :class:`ManeuverNet` from a checkpoint (loaded with ``weights_only=True``), in eval mode; a
+    checkpoint of another network raises :class:`CheckpointError`."""
+    data = load_checkpoint(path)
+    if data["meta"].get("kind") != KIND:
+        raise CheckpointError(f"{path} is not a maneuver network checkpoint (kind {data['meta'].get('kind')!r})")
+    try:
+        cfg = ManeuverNetConfig.from_dict(data["network"])
+    except (InputError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {path} describes an unknown maneuver network: {exc}") from exc
+    model = ManeuverNet.from_config(cfg, vehicle=data["vehicle"])
+    try:
+        model.load_state_dict(data["state_dict"], strict=True)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"weights in {path} do not fit the stored maneuver network {asdict(cfg)}: "
+                              f"{str(exc).splitlines()[0]}") from exc
+    return model.to(device).eval()
+
+
+__all__ = ["CENTRE_SHIFT", "DEFAULT_MANEUVER_WEIGHTS", "HALF_WINDOW", "PATTERNS", "ManeuverNet", "ManeuverNetConfig",
+           "centred_frame", "centred_window", "goal_in_window", "load_maneuver_model", "save_maneuver_model",
+           "segment_control_points"]

@@ -1,0 +1,211 @@
+"""The learned reversing seed: ManeuverNet's maneuvers, its window, checkpoints, training and the pipeline."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from nnwarmstart import Planner
+from nnwarmstart.errors import CheckpointError, InputError
+from nnwarmstart.footprint import Vehicle
+from nnwarmstart.geometry import Pose, wrap_angle
+from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.maneuver_net import (CENTRE_SHIFT, DEFAULT_MANEUVER_WEIGHTS, PATTERNS, ManeuverNet, centred_window,
+                                      load_maneuver_model, save_maneuver_model, segment_control_points)
+from nnwarmstart.network import PlannerNet, load_model
+from nnwarmstart.planning import PlannerOptions
+from nnwarmstart.scenarios.parking import draw
+from nnwarmstart.training.maneuver import ManeuverData, ManeuverTrainConfig, maneuver_loss, train_maneuver
+
+V = Vehicle()
+
+
+def _gap(a, b):
+    return max(math.hypot(a[0] - b[0], a[1] - b[1]), abs(float(wrap_angle(a[2] - b[2]))))
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(3)
+    with torch.no_grad():
+        m = ManeuverNet()
+        for head in m.heads:  # outputs far from the prior, so that the joins are tested on real offsets
+            head.weight.normal_(0.0, 0.05)
+            head.bias.normal_(0.0, 0.5)
+    return m.eval()
+
+
+@pytest.fixture(scope="module")
+def turn():
+    return draw(np.random.default_rng([4, 4, 0]), "three_point", V)
+
+
+def test_every_proposal_meets_the_start_the_goal_and_itself_at_its_cusps(net, turn):
+    grid, _, goal = turn
+    start = Pose(0.0, 0.0, 0.0, 0.05)
+    proposals = net.propose(grid, start, goal)
+    assert sorted(m.directions for m, _ in proposals) == sorted(PATTERNS)
+    scores = [p for _, p in proposals]
+    assert scores == sorted(scores, reverse=True) and all(0.0 < p < 1.0 for p in scores)
+    for m, _ in proposals:
+        segs = m.segments
+        assert _gap(segs[0].first, start.as_array()) < 1e-9 and _gap(segs[-1].last, goal.as_array()) < 1e-9
+        for a, b in zip(segs[:-1], segs[1:]):
+            assert _gap(a.last, b.first) < 1e-9 and a.direction == -b.direction
+        assert m.cusps == len(segs) - 1
+        # the first segment starts with the car's curvature (a forward tree curve from the start)
+        assert abs(segs[0].poses()[0, 3] - 0.05) < 1e-6
+
+
+def test_segment_construction_is_differentiable_and_matches_its_directions():
+    raw = torch.randn(3, 4 * 2 + 3 * 14, dtype=torch.float64, requires_grad=True)
+    goal = torch.tensor([[6.0, -4.0, math.pi], [3.0, 5.0, 1.0], [-5.0, 2.0, -2.0]], dtype=torch.float64)
+    ctrl, nodes = segment_control_points(raw, goal, torch.zeros(3, dtype=torch.float64), (1, -1, 1), 3)
+    assert ctrl.shape == (3, 3, 12, 2) and nodes.shape == (3, 4, 3)
+    # forward segments start at their first node, the reverse one (a forward curve from its end) at its second
+    assert torch.allclose(ctrl[:, 0, 0], nodes[:, 0, :2]) and torch.allclose(ctrl[:, 0, -1], nodes[:, 1, :2])
+    assert torch.allclose(ctrl[:, 1, 0], nodes[:, 2, :2]) and torch.allclose(ctrl[:, 1, -1], nodes[:, 1, :2])
+    assert torch.allclose(nodes[:, -1], goal)
+    ctrl.sum().backward()
+    assert raw.grad is not None and torch.isfinite(raw.grad).all() and raw.grad.abs().sum() > 0
+
+
+def test_the_centred_window_sees_behind_the_start():
+    occ = np.zeros((256, 256), dtype=bool)
+    occ[120:136, 10:20] = True  # a block 10.8-11.8 m behind the start (cells of 0.1 m, map centred on it)
+    grid = OccupancyGrid(occ, 0.1, (-12.8, -12.8))
+    win = centred_window(grid, Pose(0.0, 0.0, 0.0))
+    assert win.occupied.shape == (128, 128) and win.resolution == 0.2
+    # in the window's frame the start lies CENTRE_SHIFT ahead of the virtual pose: the block at x = -11.4 + ..
+    x = win.origin[0] + 0.2 * (np.nonzero(win.occupied.any(0))[0] + 0.5) - CENTRE_SHIFT
+    inside = (x > -12.0) & (x < -10.5)
+    assert inside.any() and not win.occupied[:, 100:].any()
+
+
+def test_goals_outside_the_window_get_no_proposal(net):
+    grid = OccupancyGrid(np.zeros((400, 400), dtype=bool), 0.1, (-20.0, -20.0))
+    assert net.propose(grid, Pose(0.0, 0.0, 0.0), Pose(14.0, 0.0, 0.0)) == []
+    with pytest.raises(InputError):
+        net.propose(grid, (0.0, 0.0, 0.0), Pose(5.0, 0.0, 0.0))
+
+
+def test_checkpoints_round_trip_and_refuse_the_other_network(net, tmp_path, turn):
+    path = save_maneuver_model(tmp_path / "m.pt", net, {"note": "test"})
+    back = load_maneuver_model(path)
+    grid, start, goal = turn
+    a, b = net.propose(grid, start, goal), back.propose(grid, start, goal)
+    assert [m.directions for m, _ in a] == [m.directions for m, _ in b]
+    assert np.allclose(a[0][0].poses, b[0][0].poses)
+    with pytest.raises(CheckpointError):
+        load_model(path)  # a maneuver checkpoint is not a forward planner checkpoint
+    from nnwarmstart.checkpoint_format import save_checkpoint
+
+    forward = save_checkpoint(tmp_path / "f.pt", PlannerNet())
+    with pytest.raises(CheckpointError, match="not a maneuver network"):
+        load_maneuver_model(forward)
+    with pytest.raises(CheckpointError):
+        load_maneuver_model(tmp_path / "missing.pt")
+
+
+def test_the_encoder_starts_from_the_forward_network():
+    fwd = PlannerNet(use_sdf=False)
+    m = ManeuverNet()
+    m.init_encoder_from(fwd)
+    w = m.map_encoder[0].weight
+    assert torch.equal(w[:, :1], fwd.map_encoder[0].weight) and not w[:, 1:].any()
+    assert torch.equal(m.map_encoder[9].weight, fwd.map_encoder[9].weight)
+    with pytest.raises(InputError):
+        m.init_encoder_from(PlannerNet(width=16))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("maneuver")
+    cfg = ManeuverTrainConfig(n_train=18, n_val=6, steps=4, batch=6, checkpoint_every=2, init_forward=False)
+    best = train_maneuver(out, cfg, progress=False)
+    return out, cfg, best
+
+
+def test_training_writes_checkpoints_history_and_resumes(trained):
+    out, cfg, best = trained
+    assert best.is_file() and (out / "last.pt").is_file()
+    rows = (out / "history.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("step,loss") and [r.split(",")[0] for r in rows[1:]] == ["2", "4"]
+    load_maneuver_model(best)
+    longer = ManeuverTrainConfig(**{**cfg.__dict__, "steps": 6})
+    with pytest.raises(CheckpointError, match="other settings"):
+        train_maneuver(out, longer, resume=True, progress=False)
+    train_maneuver(out, cfg, resume=True, progress=False)  # finished: resuming adds no step
+    assert (out / "history.csv").read_text().strip().splitlines()[-1].split(",")[0] == "4"
+
+
+def test_mirrored_batches_mirror_the_scene(trained):
+    out, _, _ = trained
+    data = ManeuverData(next(out.glob("maneuver_train_*.npz")))
+    plain, mirrored = data.batch([0, 1]), data.batch([0, 1], [True, False])
+    assert torch.equal(mirrored["occupied"][0], plain["occupied"][0].flip(0))
+    assert torch.allclose(mirrored["goal"][0], plain["goal"][0] * torch.tensor([1.0, -1.0, -1.0]))
+    assert torch.allclose(mirrored["reference"][0, :, 1], -plain["reference"][0, :, 1])
+    assert torch.equal(mirrored["goal"][1], plain["goal"][1])
+
+
+def test_the_loss_falls_when_fitting_one_batch(trained):
+    out, cfg, _ = trained
+    data = ManeuverData(next(out.glob("maneuver_train_*.npz")))
+    batch = data.batch(range(4))
+    torch.manual_seed(0)
+    m = ManeuverNet().train()
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(12):
+        ctrls, _, logits = m(batch)
+        terms = maneuver_loss(ctrls, logits, batch, V, cfg)
+        loss = terms["total"].mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert terms["per"].shape == (4, len(PATTERNS)) and terms["winner"].shape == (4,)
+    assert losses[-1] < 0.7 * losses[0]
+
+
+def test_planner_options_and_construction_of_the_maneuver_network(net, tmp_path):
+    with pytest.raises(InputError):
+        PlannerOptions(reverse_network="yes")
+    with pytest.raises(InputError):
+        PlannerOptions(reverse_network_ms=0.0)
+    assert Planner(maneuver_network=None).maneuver_network is None
+    assert Planner(maneuver_network=net, options=PlannerOptions(reverse="never")).maneuver_network is None
+    assert Planner(maneuver_network=net, options=PlannerOptions(reverse_network=False)).maneuver_network is None
+    with pytest.raises(InputError):
+        Planner(maneuver_network=object())
+    path = save_maneuver_model(tmp_path / "m.pt", net)
+    assert isinstance(Planner(maneuver_network=str(path)).maneuver_network, ManeuverNet)
+
+
+def test_a_seed_that_does_not_refine_leaves_the_plan_to_the_search(net, turn):
+    grid, start, goal = turn
+    planner = Planner(maneuver_network=net, options=PlannerOptions(reverse="prefer"))
+    r = planner.plan(grid, start, goal, check=True)
+    assert r.status in ("search_only", "refined") and r.feasible
+    if r.seed_source == "reverse_search":
+        assert r.stage_ms["network_reverse"] > 0.0
+    else:
+        assert r.seed_source == "network_reverse" and r.status == "refined"
+
+
+@pytest.mark.skipif(not DEFAULT_MANEUVER_WEIGHTS.is_file(), reason="no bundled maneuver network")
+def test_the_bundled_network_seeds_reversing_plans_that_pass_the_checker():
+    from eval.feasibility import check_feasible
+    from nnwarmstart.scenarios.parking import parking_scenario
+
+    planner = Planner(options=PlannerOptions(reverse="prefer"))
+    assert planner.maneuver_network is not None
+    sources = []
+    for i in range(9):  # one of each parking family
+        s = parking_scenario(8008, i)
+        r = planner.plan(s.grid, s.start, s.goal, check=True)
+        assert r.status != "failed" and r.feasible and check_feasible(r.plan, s.grid, V, s.start, s.goal).ok
+        sources.append(r.seed_source)
+    assert sources.count("network_reverse") >= 3, sources
