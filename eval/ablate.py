@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -19,6 +20,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from nnwarmstart.bspline import n_outputs, tree_path
+from nnwarmstart.errors import InputError
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.scenarios import Scenario
 
@@ -313,3 +315,64 @@ def write_ablation(out: str | Path, studies: dict[str, list[dict[str, Any]]], me
     (out / "ablation.md").write_text("\n".join(parts))
     (out / "ablation.json").write_text(json.dumps({"studies": studies, "meta": meta}, indent=1, default=float))
     return out
+
+
+def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Vehicle,
+                       progress: Callable[[Any], Any] = iter, limit_ms: float = 300.0) -> list[dict[str, Any]]:
+    """(9) the learned reversing seed against the search's: on every (parking) scenario the maneuver network's
+    best-scored maneuver judged alone, and the multi-segment refiner (``limit_ms`` of CPU time) run from it and
+    from the reversing search's maneuver (200 ms); then ``Planner.plan`` with the network seed first (the
+    default) and without it (the search at once). Per row: scenarios with a seed, success (the exact checker
+    on the maneuver: a refinement counts only when solved), CPU time of the refinement or plan (median, p95),
+    the refiner's iterations (median) and the median cusps of the successes."""
+    from nnwarmstart.search.reverse import search_maneuver
+    from optimizer.segments import segment_refiner
+
+    from .feasibility import check_feasible
+    from .metrics import time_stats
+
+    net = planner.maneuver_network
+    if net is None:
+        raise InputError("study (9) needs the maneuver network (nnwarmstart/data/maneuver_default.pt or "
+                         "--maneuver-weights)")
+    seg = segment_refiner(planner.refiner)
+    seg.warm(4)
+    no_net = dataclasses.replace(planner.options, reverse_network=False)
+    from nnwarmstart.planner import Planner
+
+    without = Planner(planner.vehicle, planner.network, planner.refiner, no_net, maneuver_network=None)
+    rows_of: dict[str, list[tuple[bool, float, int, int]]] = {k: [] for k in (
+        "network seed alone", "refined from the network seed", "refined from the search seed",
+        "planner (network seed first)", "planner (search only)")}
+    for sc in progress(list(scenarios)):
+        def ok(m: Any) -> bool:
+            return m is not None and check_feasible(m, sc.grid, vehicle, sc.start, sc.goal).ok
+
+        proposals = net.propose(sc.grid, sc.start, sc.goal)
+        seeds = {"network": proposals[0][0] if proposals else None}
+        found = search_maneuver(sc.grid, sc.start, sc.goal, vehicle, 200.0)
+        seeds["search"] = found.maneuver() if found.found else None
+        if seeds["network"] is not None:
+            m = seeds["network"]
+            rows_of["network seed alone"].append((ok(m), 0.0, 0, m.cusps))
+        for kind, m in seeds.items():
+            if m is None:
+                continue
+            c0 = time.thread_time()
+            out = seg.refine(sc.grid, sc.start, sc.goal, m, limit_ms)
+            cpu = (time.thread_time() - c0) * 1e3
+            good = out.solved and ok(out.maneuver)
+            rows_of[f"refined from the {kind} seed"].append((good, cpu, out.iterations, out.maneuver.cusps))
+        for label, p in (("planner (network seed first)", planner), ("planner (search only)", without)):
+            r = p.plan(sc.grid, sc.start, sc.goal)
+            good = r.status != "failed" and ok(r.plan)
+            rows_of[label].append((good, r.stage_ms["total"], r.iterations, r.cusps))
+    rows = []
+    for label, got in rows_of.items():
+        t = time_stats([c for _, c, _, _ in got]) if "alone" not in label else {"median": math.nan, "p95": math.nan}
+        wins = [k for g, _, _, k in got if g]
+        rows.append({"setting": label, "n": len(got), "success": float(np.mean([g for g, *_ in got])) if got else math.nan,
+                     "cpu_ms_median": t["median"], "cpu_ms_p95": t["p95"],
+                     "iterations_median": float(np.median([i for _, _, i, _ in got])) if got else math.nan,
+                     "cusps_median": float(np.median(wins)) if wins else math.nan})
+    return rows

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ._array import array_module
 from .bspline import BSplinePath, n_outputs, tree_control_points, tree_degree
 from .checkpoint_format import load_checkpoint, save_checkpoint
 from .errors import CheckpointError, InputError, ShapeError
@@ -118,51 +119,57 @@ def _n_outputs(pattern: tuple[int, ...], depth: int) -> int:
 
 
 def _frame_points(ctrl: Any, frame: Any) -> Any:
-    """Control points ``ctrl`` (..., N, 2) given in the frame of poses ``frame`` (..., 3), in the outer frame."""
-    c, s = torch.cos(frame[..., 2]), torch.sin(frame[..., 2])
+    """Control points ``ctrl`` (..., N, 2) given in the frame of poses ``frame`` (..., 3), in the outer frame
+    (numpy or torch)."""
+    xp = array_module(ctrl, frame)
+    c, s = xp.cos(frame[..., 2]), xp.sin(frame[..., 2])
     x = c[..., None] * ctrl[..., 0] - s[..., None] * ctrl[..., 1] + frame[..., None, 0]
     y = s[..., None] * ctrl[..., 0] + c[..., None] * ctrl[..., 1] + frame[..., None, 1]
-    return torch.stack([x, y], -1)
+    return xp.stack([x, y], -1)
 
 
 def _relative(pose: Any, frame: Any) -> Any:
-    """Poses ``pose`` (..., 3) in the frames ``frame`` (..., 3)."""
-    c, s = torch.cos(frame[..., 2]), torch.sin(frame[..., 2])
+    """Poses ``pose`` (..., 3) in the frames ``frame`` (..., 3) (numpy or torch)."""
+    xp = array_module(pose, frame)
+    c, s = xp.cos(frame[..., 2]), xp.sin(frame[..., 2])
     dx, dy = pose[..., 0] - frame[..., 0], pose[..., 1] - frame[..., 1]
-    dth = torch.atan2(torch.sin(pose[..., 2] - frame[..., 2]), torch.cos(pose[..., 2] - frame[..., 2]))
-    return torch.stack([c * dx + s * dy, -s * dx + c * dy, dth], -1)
+    dth = xp.arctan2(xp.sin(pose[..., 2] - frame[..., 2]), xp.cos(pose[..., 2] - frame[..., 2]))
+    return xp.stack([c * dx + s * dy, -s * dx + c * dy, dth], -1)
 
 
 def cusp_priors(goal: Any, n_segments: int) -> Any:
     """The prior cusp poses (B, S - 1, 3) of an ``n_segments`` maneuver to ``goal`` (B, 3) in the start frame:
-    the point ``j / S`` of the way, the heading turned ``j / S`` of the wrapped heading difference."""
-    j = torch.arange(1, n_segments, dtype=goal.dtype, device=goal.device) / n_segments
-    turn = torch.atan2(torch.sin(goal[:, 2]), torch.cos(goal[:, 2]))
-    return torch.stack([goal[:, None, 0] * j, goal[:, None, 1] * j, turn[:, None] * j], -1)
+    the point ``j / S`` of the way, the heading turned ``j / S`` of the wrapped heading difference (numpy or
+    torch)."""
+    xp = array_module(goal)
+    turn = xp.arctan2(xp.sin(goal[:, 2]), xp.cos(goal[:, 2]))
+    rows = [xp.stack([goal[:, 0] * (j / n_segments), goal[:, 1] * (j / n_segments), turn * (j / n_segments)], -1)
+            for j in range(1, n_segments)]
+    return xp.stack(rows, 1)
 
 
 def segment_control_points(raw: Any, goal: Any, kappa0: Any, pattern: tuple[int, ...], depth: int) -> tuple[Any, Any]:
     """One pattern's maneuvers from its raw outputs ``raw`` (B, n) (before tanh) for goals ``goal`` (B, 3)
     and start curvatures ``kappa0`` (B,) in the start frame: the control points (B, S, N, 2) of every segment
     as a forward curve in the start frame (a reverse segment from its end to its start) and the nodes
-    (B, S + 1, 3) (start, cusps, goal). Differentiable."""
+    (B, S + 1, 3) (start, cusps, goal). Numpy or torch (differentiable); the same operations either way."""
+    xp = array_module(raw, goal, kappa0)
     b, n_seg = goal.shape[0], len(pattern)
     n_phi = n_outputs(depth)
-    cusp = torch.tanh(raw[:, :4 * (n_seg - 1)]).reshape(b, n_seg - 1, 4)
-    phi = torch.tanh(raw[:, 4 * (n_seg - 1):]).reshape(b, n_seg, n_phi)
+    cusp = xp.tanh(raw[:, :4 * (n_seg - 1)]).reshape(b, n_seg - 1, 4)
+    phi = xp.tanh(raw[:, 4 * (n_seg - 1):]).reshape(b, n_seg, n_phi)
     prior = cusp_priors(goal, n_seg)
     # heading offset from a (cos, sin) pair whose zero output means "no offset": atan2(s, 1 + c) in (-pi, pi)
-    theta = prior[..., 2] + 2.0 * torch.atan2(cusp[..., 3], 1.0 + cusp[..., 2] + 1e-6)
-    cusps = torch.stack([prior[..., 0] + CUSP_REACH * cusp[..., 0], prior[..., 1] + CUSP_REACH * cusp[..., 1], theta], -1)
-    zero = goal.new_zeros(b, 1, 3)
-    nodes = torch.cat([zero, cusps, goal[:, None, :3]], 1)
+    theta = prior[..., 2] + 2.0 * xp.arctan2(cusp[..., 3], 1.0 + cusp[..., 2] + 1e-6)
+    cusps = xp.stack([prior[..., 0] + CUSP_REACH * cusp[..., 0], prior[..., 1] + CUSP_REACH * cusp[..., 1], theta], -1)
+    nodes = xp.concatenate([goal[:, None, :3] * 0.0, cusps, goal[:, None, :3]], 1)
     ctrl = []
     for i, d in enumerate(pattern):
         a, e = (nodes[:, i], nodes[:, i + 1]) if d > 0 else (nodes[:, i + 1], nodes[:, i])
         k0 = kappa0 if (i == 0 and d > 0) else kappa0 * 0.0
         local = tree_control_points(_relative(e, a), k0, phi[:, i], depth)
         ctrl.append(_frame_points(local, a))
-    return torch.stack(ctrl, 1), nodes
+    return xp.stack(ctrl, 1), nodes
 
 
 class ManeuverNet(MapEncoding, nn.Module):
@@ -276,17 +283,17 @@ class ManeuverNet(MapEncoding, nn.Module):
             gt = torch.tensor([[g.x, g.y, g.theta]], dtype=ref.dtype, device=ref.device)
             kt = torch.tensor([float(start.kappa)], dtype=ref.dtype, device=ref.device)
             trunk = self._features(maps, self._pose_features(gt, kt), fast=True)
-            raws = [head(trunk).double().cpu() for head in self.heads]
+            raws = [head(trunk).double().cpu().numpy() for head in self.heads]
             logits = self.score_head(trunk)[0].double().cpu().numpy()
-        g64 = torch.tensor([[g.x, g.y, g.theta]], dtype=torch.float64)
-        k64 = torch.tensor([float(start.kappa)], dtype=torch.float64)
+        g64 = np.array([[g.x, g.y, g.theta]])
+        k64 = np.array([float(start.kappa)])
         degree = tree_degree(self.depth)
         out = []
         for pattern, raw, logit in zip(PATTERNS, raws, logits):
             ctrl, _ = segment_control_points(raw, g64, k64, pattern, self.depth)
             segs = []
             for i, d in enumerate(pattern):
-                path = BSplinePath(ctrl[0, i].numpy(), degree).transformed(start)
+                path = BSplinePath(ctrl[0, i], degree).transformed(start)
                 segs.append(Segment(path, d))
             out.append((Maneuver(tuple(segs)), float(1.0 / (1.0 + math.exp(-logit)))))
         order = np.argsort(-logits, kind="stable")

@@ -11,9 +11,9 @@ from pathlib import Path
 from ..errors import InputError
 from ..scenarios.storage import SPLITS
 
-STUDIES = ("warm", "depth", "samples", "knots", "hypotheses", "pipeline", "generalization")
+STUDIES = ("warm", "depth", "samples", "knots", "hypotheses", "pipeline", "generalization", "reverse_seed")
 #: Studies that draw their own problems (not the --split/--data scenarios).
-OWN_PROBLEMS = ("generalization",)
+OWN_PROBLEMS = ("generalization", "reverse_seed")
 
 
 def _ints(text: str) -> list[int]:
@@ -43,7 +43,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "(8) generalization (not in the default set: it trains): per family of --families, a network "
                     "of the bundled architecture trained from scratch for --budget-min minutes on train-city-hard "
                     "without that family (and its tight variant), judged network-only, any-of-K and planner on "
-                    "--n held-out problems of that family (see docs/generalization.md).")
+                    "--n held-out problems of that family (see docs/generalization.md); (9) reverse_seed (not in the "
+                    "default set: it runs on the parking split): the learned reversing seed (the maneuver network's "
+                    "best maneuver) alone and refined by the multi-segment refiner, against the reversing search's "
+                    "maneuver refined the same way, and the planner with and without the network seed (success, "
+                    "CPU time, iterations, cusps; see docs/reversing.md).")
     p.add_argument("--out", required=True, type=Path, help="folder for the results")
     p.add_argument("--studies", default=",".join(s for s in STUDIES if s not in OWN_PROBLEMS),
                    help=f"comma-separated subset of {', '.join(STUDIES)} (default: all but generalization)")
@@ -52,6 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, default=None,
                    help="read the scenarios from this dataset folder (written by `nnws generate`) instead")
     p.add_argument("--weights", type=Path, default=None, help="network for studies 1, 3, 4, 5, 6 (default: bundled weights)")
+    p.add_argument("--maneuver-weights", type=Path, default=None,
+                   help="maneuver network for study 9 (default: the bundled nnwarmstart/data/maneuver_default.pt)")
     p.add_argument("--k-values", type=_ints, default=[1, 2, 4, 8],
                    help="hypotheses per inference for study 5 (default 1,2,4,8; those above the network's K are skipped)")
     p.add_argument("--budget-ms", type=float, default=None,
@@ -202,6 +208,16 @@ def run(args: argparse.Namespace) -> int:
                                                                              args.budget_ms)
     if "generalization" in studies:
         results["(8) leave-one-family-out"] = generalization(args)
+    if "reverse_seed" in studies:
+        from eval.ablate import reverse_seed_study
+
+        from ..planner import Planner
+        from ..scenarios.parking import PARKING_SEED, parking_scenario
+
+        parking = [parking_scenario(PARKING_SEED, i) for i in range(args.n)]
+        planner = Planner(vehicle, maneuver_network="default" if args.maneuver_weights is None
+                          else str(args.maneuver_weights))
+        results["(9) learned reversing seed"] = reverse_seed_study(planner, parking, planner.vehicle, progress)
     from ..machine import run_record
 
     out = write_ablation(args.out, results, {"n": len(scenarios), "studies": studies,
