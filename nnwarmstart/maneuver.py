@@ -29,6 +29,16 @@ def _spline_poses(path: BSplinePath, spacing: float) -> np.ndarray:
     return np.column_stack([smp.poses[:, :3], smp.kappa])
 
 
+def _spline_end(path: BSplinePath, at_start: bool) -> np.ndarray:
+    """The pose (x, y, theta) at the start or the end of a clamped spline, from its end control points (its
+    ends interpolate them, tangent to the first and last legs); sampled where a leg has no length."""
+    cp = path.control_points
+    p, q = (cp[0], cp[1]) if at_start else (cp[-2], cp[-1])
+    if np.hypot(*(q - p)) <= 1e-12:
+        return path.sample_at([path.knots[0] if at_start else path.knots[-1]]).poses[0, :3]
+    return np.array([*(p if at_start else q), math.atan2(q[1] - p[1], q[0] - p[0])])
+
+
 @dataclass(frozen=True, eq=False)
 class Segment:
     """One stretch of a maneuver driven in one ``direction`` (+1 forward, -1 reverse).
@@ -68,10 +78,16 @@ class Segment:
 
     @property
     def first(self) -> np.ndarray:
+        """The first pose (x, y, theta) in driving order."""
+        if isinstance(self.path, BSplinePath):
+            return _spline_end(self.path, self.direction > 0)
         return self.poses()[0, :3]
 
     @property
     def last(self) -> np.ndarray:
+        """The last pose (x, y, theta) in driving order."""
+        if isinstance(self.path, BSplinePath):
+            return _spline_end(self.path, self.direction < 0)
         return self.poses()[-1, :3]
 
     @property

@@ -19,7 +19,8 @@ The program
 Seeds
     each segment's poses of the given maneuver (the reversing search's arcs and straights), driven
     forward in time, fitted by :func:`optimizer.fit.fit_reference` as :func:`optimizer.search_seed.search_seed`
-    fits a forward search path.
+    fits a forward search path; a segment that is already a spline of the refiner's form (the maneuver
+    network's) is taken as it is.
 Verification
     a result is ``solved`` only if every segment passes the one-segment refiner's exact verification on the
     caller's grid (``Refiner._verify``: footprint rectangles against the cells, curvature, no reversal
@@ -47,7 +48,7 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
-from nnwarmstart.bspline import BSplinePath
+from nnwarmstart.bspline import BSplinePath, clamped_knots
 from nnwarmstart.errors import GoalError, InputError, check_finite_scalar
 from nnwarmstart.geometry import Pose, as_pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
@@ -340,10 +341,35 @@ class SegmentRefiner:
             raise InputError("the maneuver does not end at the goal pose")
         return grid, start, goal, maneuver
 
-    def _seed(self, seg: Segment, kappa0: float | None) -> _Seeded:
-        """The fitted seed of ``seg`` driven forward in time (raises GoalError when the spline cannot follow
-        it); ``kappa0``: the start curvature to fit (None: the segment's own)."""
+    def _spline_seed(self, path: BSplinePath, kappa0: float | None) -> _Seeded | None:
+        """The seed of a segment that is already a spline of the refiner's own form (clamped uniform knots,
+        ``n_control`` points, ``degree``; the maneuver network's segments): its control points as they are,
+        with no fit (a fit needs its end ahead of its start, which a network's iterate need not have).
+        None for another spline."""
         r, cfg = self.refiner, self.refiner.config
+        if path.degree != cfg.degree or path.n_control != cfg.n_control \
+                or not np.allclose(path.knots, clamped_knots(cfg.n_control, cfg.degree)):
+            return None
+        cp = path.control_points
+        kmax = (1.0 - cfg.kappa_margin) * self.vehicle.kappa_max
+        k0 = float(np.clip(path.sample(16).kappa[0], -kmax, kmax)) if kappa0 is None else float(kappa0)
+        first = Pose(float(cp[0, 0]), float(cp[0, 1]), math.atan2(*(cp[1] - cp[0])[::-1]), k0)
+        last = Pose(float(cp[-1, 0]), float(cp[-1, 1]), math.atan2(*(cp[-1] - cp[-2])[::-1]))
+        cp = path.insert_knots(cfg.extra_knots).control_points
+        x0 = r._initial(cp, first, last)
+        length = max(r.seed_length(cp), 1e-3)
+        jerk = max(float(np.sum(cp * (r._jerk_q @ cp))), 1e-9 * length ** 2)
+        return _Seeded(first, last, path, x0, length, jerk)
+
+    def _seed(self, seg: Segment, kappa0: float | None) -> _Seeded:
+        """The seed of ``seg`` driven forward in time: a spline of the refiner's own form as it is
+        (:meth:`_spline_seed`), else its poses fitted (raises GoalError when the spline cannot follow them);
+        ``kappa0``: the start curvature to fit (None: the segment's own)."""
+        r, cfg = self.refiner, self.refiner.config
+        if isinstance(seg.path, BSplinePath):
+            own = self._spline_seed(seg.path, kappa0)
+            if own is not None:
+                return own
         p = np.asarray(seg.poses(), dtype=float)
         if seg.direction < 0:
             # backwards in time: a forward path; each row's kappa is that of the step after it
@@ -358,6 +384,34 @@ class SegmentRefiner:
         length = max(r.seed_length(cp), 1e-3)
         jerk = max(float(np.sum(cp * (r._jerk_q @ cp))), 1e-9 * length ** 2)
         return _Seeded(first, last, path, x0, length, jerk)
+
+    def verify(self, grid: OccupancyGrid, start: Pose, goal: Pose, maneuver: Maneuver) -> ManeuverRefineResult:
+        """The refiner's exact verification of ``maneuver`` as it is, no solve: ``solved`` (0 iterations) when
+        every segment is a spline of the refiner's form (:meth:`_spline_seed`) that passes ``Refiner._verify``
+        on ``grid`` and the segments meet the start, the goal and each other, else ``infeasible`` (or
+        ``no_seed`` for a segment of another form). Bad input raises as :meth:`refine` does."""
+        grid, start, goal, maneuver = self._check(grid, start, goal, maneuver)
+        t_start = time.perf_counter()
+        r, cfg = self.refiner, self.refiner.config
+        segs = maneuver.segments
+        if not all(isinstance(seg.path, BSplinePath) and self._spline_seed(seg.path, None) is not None for seg in segs):
+            return _unrefined(maneuver, "no_seed", "a segment that is not a spline of the refiner's form", t_start)
+        # the refinement's distance field over the segments' region: it only lets the exact test skip poses
+        boxes = np.array([r.region(grid, seg.path) for seg in segs])
+        region = (float(boxes[:, 0].min()), float(boxes[:, 1].max()), float(boxes[:, 2].min()), float(boxes[:, 3].max()))
+        near, _ = r._near_field(grid, pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing))
+        clear, curv, ends = [], [], []
+        for seg in segs:
+            path = seg.path
+            ctrl = path.insert_knots(cfg.extra_knots).control_points
+            c, _, k = r._verify(ctrl, grid, near)
+            clear.append(c)
+            curv.append(k)
+            ends.append(_ends(path.control_points, seg.direction))
+        ok = all(c == 0.0 for c in clear) and all(k <= 1e-4 for k in curv) and _joined(ends, start, goal)
+        return ManeuverRefineResult(maneuver, "solved" if ok else "infeasible", 0, 0.0,
+                                    (time.perf_counter() - t_start) * 1e3, tuple(clear), tuple(curv), "not run",
+                                    maneuver, maneuver)
 
     def refine(self, grid: OccupancyGrid, start: Pose, goal: Pose, maneuver: Maneuver,
                time_limit_ms: float | None = None, clock: Callable[[], float] | None = None) -> ManeuverRefineResult:

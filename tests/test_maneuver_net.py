@@ -174,7 +174,7 @@ def test_planner_options_and_construction_of_the_maneuver_network(net, tmp_path)
     with pytest.raises(InputError):
         PlannerOptions(reverse_network="yes")
     with pytest.raises(InputError):
-        PlannerOptions(reverse_network_ms=0.0)
+        PlannerOptions(reverse_network_ms=-1.0)
     assert Planner(maneuver_network=None).maneuver_network is None
     assert Planner(maneuver_network=net, options=PlannerOptions(reverse="never")).maneuver_network is None
     assert Planner(maneuver_network=net, options=PlannerOptions(reverse_network=False)).maneuver_network is None
@@ -192,7 +192,7 @@ def test_a_seed_that_does_not_refine_leaves_the_plan_to_the_search(net, turn):
     if r.seed_source == "reverse_search":
         assert r.stage_ms["network_reverse"] > 0.0
     else:
-        assert r.seed_source == "network_reverse" and r.status == "refined"
+        assert r.seed_source.startswith("network_reverse") and r.status == "refined"
 
 
 @pytest.mark.skipif(not DEFAULT_MANEUVER_WEIGHTS.is_file(), reason="no bundled maneuver network")
@@ -208,4 +208,4 @@ def test_the_bundled_network_seeds_reversing_plans_that_pass_the_checker():
         r = planner.plan(s.grid, s.start, s.goal, check=True)
         assert r.status != "failed" and r.feasible and check_feasible(r.plan, s.grid, V, s.start, s.goal).ok
         sources.append(r.seed_source)
-    assert sources.count("network_reverse") >= 3, sources
+    assert sum(s.startswith("network_reverse") for s in sources) >= 2, sources

@@ -55,10 +55,12 @@ class PlannerOptions:
         comes near 1.5, docs/reversing.md); ``refine_reverse``: refine a found maneuver into verified B-spline
         segments (:mod:`optimizer.segments`) with what is left of ``reverse_budget_ms``; off by default, as
         it costs a median of about 90 ms more per reversing plan (it builds its programs once, about 3 s,
-        when the planner is made). ``reverse_network``: the reversing stage first refines the learned
-        reversing seed (the best-scored maneuver of :class:`~nnwarmstart.maneuver_net.ManeuverNet`, when the
-        planner has one) for at most ``reverse_network_ms``, and runs the search only when that does not
-        give a verified maneuver (it builds the multi-segment programs once, as ``refine_reverse`` does).
+        when the planner is made). ``reverse_network``: the reversing stage first tries the learned
+        reversing seed (the maneuvers of :class:`~nnwarmstart.maneuver_net.ManeuverNet`, when the planner
+        has one): each gets the multi-segment refiner's exact verification as it is, and the first that
+        passes is the plan; ``reverse_network_ms`` > 0 also refines the best-scored one for at most that long
+        when none passes (0, the default: the search at once, which is faster than that refinement, see
+        docs/reversing.md). The search runs only when this gave no verified maneuver.
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -96,12 +98,13 @@ class PlannerOptions:
     reverse_first_ratio: float | None = 1.5
     refine_reverse: bool = False
     reverse_network: bool = True
-    reverse_network_ms: float = 60.0
+    reverse_network_ms: float = 0.0
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
-                    "work_ms_per_expansion", "reverse_network_ms")
-        for name in ("stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance", "promising_m") + positive:
+                    "work_ms_per_expansion")
+        for name in ("stop_margin_ms", "min_refine_ms", "distinct_m", "min_goal_distance", "promising_m",
+                     "reverse_network_ms") + positive:
             v = check_finite_scalar(getattr(self, name), f"PlannerOptions.{name}")
             if v < 0 or (v == 0 and name in positive):
                 raise InputError(f"PlannerOptions.{name} must be {'positive' if name in positive else '>= 0'}, got {v}")

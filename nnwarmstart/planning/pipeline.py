@@ -345,7 +345,7 @@ def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
                   spent_ms: float, refiner: "Refiner | None" = None, network: "ManeuverNet | None" = None,
-                  network_refiner: "Refiner | None" = None, network_ms: float = 60.0) -> Outcome:
+                  network_refiner: "Refiner | None" = None, network_ms: float = 0.0) -> Outcome:
     """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
     ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when it was refined into
     verified B-spline segments: the maneuver network's seed on ``network_refiner``, or the search's by

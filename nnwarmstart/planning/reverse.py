@@ -9,9 +9,10 @@ search found it (circular arcs and straights, G1 within a segment): status ``sea
 pipeline's refiner and budget left, refined into verified B-spline segments (:func:`refine_found`): ``refined``.
 
 Before the search, given a maneuver network (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, the learned
-reversing seed), :func:`network_stage` refines its best-scored maneuver with the multi-segment refiner for at
-most ``PlannerOptions.reverse_network_ms``: a verified result is the plan (``refined``, seed source
-``network_reverse``) and the search does not run.
+reversing seed), :func:`network_stage` gives each of its maneuvers the multi-segment refiner's exact
+verification (and, with ``PlannerOptions.reverse_network_ms`` > 0, refines the best-scored one): a maneuver
+that passes is the plan (``refined``, seed source ``network_reverse[k]``, k its rank) and the search does not
+run.
 """
 
 from __future__ import annotations
@@ -81,41 +82,53 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
 
 
 def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
-                  limit_ms: float) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
-    """The learned reversing seed: ``network``'s best-scored maneuver refined by the multi-segment refiner
-    on ``refiner``'s geometry within ``limit_ms`` of CPU time (its inference included). Returns the
-    outcome when the refined maneuver passed its exact verification (else None), the reasons when it did
-    not, and the CPU time [ms] spent."""
+                  limit_ms: float, refine_ms: float = 0.0) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
+    """The learned reversing seed: ``network``'s maneuvers in score order, each given the multi-segment
+    refiner's exact verification as it is (on ``refiner``'s geometry), the first that passes is the plan;
+    when none does and ``refine_ms`` > 0, the best-scored one refined for at most ``refine_ms``. All within
+    ``limit_ms`` of CPU time (the inference included). Returns the outcome when a maneuver passed (else
+    None), the reasons when none did, and the CPU time [ms] spent."""
+    from optimizer.segments import segment_refiner
+
     t0 = time.thread_time()
+
+    def spent() -> float:
+        return (time.thread_time() - t0) * 1e3
+
     grid = problem.crop if problem.grid is None else problem.grid
     proposals = network.propose(grid, problem.start, problem.goal)
     if not proposals:
-        return None, ("network_reverse: the goal lies outside the maneuver network's window",), \
-            (time.thread_time() - t0) * 1e3
-    from optimizer.segments import segment_refiner
-
-    maneuver, _ = proposals[0]
-    left = limit_ms - (time.thread_time() - t0) * 1e3 - REFINE_RESERVE_MS * len(maneuver.segments)
-    if left < MIN_REFINE_MS:
-        return None, ("network_reverse: no time left to refine",), (time.thread_time() - t0) * 1e3
+        return None, ("network_reverse: the goal lies outside the maneuver network's window",), spent()
+    seg = segment_refiner(refiner)
+    for k, (maneuver, _) in enumerate(proposals):
+        if spent() >= limit_ms:
+            break
+        if seg.verify(grid, problem.start, problem.goal, maneuver).solved:
+            return ReverseOutcome(maneuver, "not_run", (), spent(), True, 0.0, f"network_reverse[{k}]", spent()), \
+                (), spent()
+    reasons = (f"network_reverse: none of its {len(proposals)} maneuvers passed the exact verification",)
+    best = proposals[0][0]
+    left = min(refine_ms, limit_ms - spent()) - REFINE_RESERVE_MS * len(best.segments)
+    if refine_ms <= 0 or left < MIN_REFINE_MS:
+        return None, reasons, spent()
     r0 = time.thread_time()
-    out = segment_refiner(refiner).refine(grid, problem.start, problem.goal, maneuver, left)
-    cpu, refine_ms = (time.thread_time() - t0) * 1e3, (time.thread_time() - r0) * 1e3
+    out = seg.refine(grid, problem.start, problem.goal, best, left)
     if out.solved:
-        return ReverseOutcome(out.maneuver, "not_run", (), cpu, True, refine_ms, "network_reverse", cpu), (), cpu
-    why = (f"network_reverse: refinement of the {len(maneuver.segments)}-segment maneuver ended {out.status} "
-           f"({out.ipopt_status})")
-    return None, (why,), cpu
+        cpu = spent()
+        return ReverseOutcome(out.maneuver, "not_run", (), cpu, True, (time.thread_time() - r0) * 1e3,
+                              "network_reverse[0]", cpu), (), cpu
+    return None, reasons + (f"network_reverse: refinement of the best-scored maneuver ended {out.status}",), spent()
 
 
 def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
                   config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None,
                   network: "ManeuverNet | None" = None, network_refiner: "Refiner | None" = None,
-                  network_ms: float = 60.0) -> ReverseOutcome:
+                  network_ms: float = 0.0) -> ReverseOutcome:
     """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
     ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`). Given a
-    maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first for at most
-    ``network_ms`` (and half the budget), and the search only when it gave no verified maneuver."""
+    maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first (its maneuvers verified,
+    the best refined for ``network_ms`` when that is positive; within half the budget), and the search only
+    when it gave no verified maneuver."""
     t0 = time.thread_time()
 
     def spent() -> float:
@@ -127,7 +140,7 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     net_reasons: tuple[str, ...] = ()
     net_ms = 0.0
     if network is not None and network_refiner is not None:
-        found, net_reasons, net_ms = network_stage(problem, network, network_refiner, min(network_ms, 0.5 * budget_ms))
+        found, net_reasons, net_ms = network_stage(problem, network, network_refiner, 0.5 * budget_ms, network_ms)
         if found is not None:
             return found
     try:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -53,7 +54,8 @@ class ManeuverTrainConfig:
     """Settings of :func:`train_maneuver`: data sizes, optimisation (Adam ``lr``, ``batch``, ``steps``),
     the loss' ``samples`` per segment, ``wta_epsilon`` and ``score_weight``, ``seed`` (weights, batches,
     mirroring), ``init_forward`` (start the map encoder from the bundled forward network), checkpoints and
-    validation every ``checkpoint_every`` steps."""
+    validation every ``checkpoint_every`` steps; ``cosine``: the learning rate falls from ``lr`` to 0 along a
+    cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -66,6 +68,8 @@ class ManeuverTrainConfig:
     seed: int = 0
     init_forward: bool = True
     checkpoint_every: int = 250
+    cosine: bool = False
+    init: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -259,9 +263,12 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
     train, val = ManeuverData(train_path), ManeuverData(val_path)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = ManeuverNet.from_config(ManeuverNetConfig())
-    if cfg.init_forward:
-        model.init_encoder_from(PlannerNet.default())
+    if cfg.init is not None:
+        model = load_maneuver_model(cfg.init)
+    else:
+        model = ManeuverNet.from_config(ManeuverNetConfig())
+        if cfg.init_forward:
+            model.init_encoder_from(PlannerNet.default())
     model.to(device).train()
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     step, best_rate = 0, -1.0
@@ -290,7 +297,8 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
         nonlocal best_rate
         meta = {"step": step, "best_rate": max(best_rate, rate), "val_rate": rate, "train_config": settings,
                 "recipe": (f"nnws train-maneuver --steps {cfg.steps} --n-train {cfg.n_train} --batch {cfg.batch} "
-                           f"--lr {cfg.lr} --seed {cfg.seed}")}
+                           f"--lr {cfg.lr} --seed {cfg.seed}" + (" --cosine" if cfg.cosine else "")
+                           + ("" if cfg.init is None else f" --init {cfg.init}"))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
@@ -306,6 +314,9 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        if cfg.cosine:
+            for group in opt.param_groups:
+                group["lr"] = 0.5 * cfg.lr * (1.0 + math.cos(math.pi * step / cfg.steps))
         opt.step()
         step += 1
         running += float(loss.detach())
