@@ -30,7 +30,7 @@ Training
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -46,7 +46,7 @@ from .footprint import Vehicle
 from .geometry import Pose
 from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 from .maneuver import Maneuver, Segment
-from .network import SDF_SCALE, MapEncoding, _run_layers, build_map_encoder
+from .network import SDF_SCALE, MapEncoding, NetConfig, _run_layers, build_map_encoder, config_from_dict
 
 #: Direction patterns of the hypotheses, one per hypothesis (+1 forward, -1 reverse), in driving order.
 PATTERNS: tuple[tuple[int, ...], ...] = ((1, -1), (1, -1, 1), (1, -1, 1, -1))
@@ -75,23 +75,12 @@ class ManeuverNetConfig:
     patch: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("depth", "width", "hidden", "patch"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise InputError(f"ManeuverNetConfig.{name} must be a positive integer, got {value!r}")
-        if LOCAL_SIZE % (self.patch * 8):
-            raise InputError(f"ManeuverNetConfig.patch must divide {LOCAL_SIZE // 8}, got {self.patch}")
-        if not isinstance(self.use_sdf, bool):
-            raise InputError(f"ManeuverNetConfig.use_sdf must be a bool, got {self.use_sdf!r}")
+        NetConfig(self.depth, self.width, self.hidden, self.use_sdf, self.patch)  # the same rules
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "ManeuverNetConfig":
         """From a mapping; unknown keys raise :class:`InputError`."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise InputError(f"unknown maneuver network setting(s) {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**dict(values))
+        return config_from_dict(cls, values, "maneuver network")
 
 
 def centred_frame(start: Pose) -> Pose:

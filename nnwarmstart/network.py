@@ -76,11 +76,16 @@ class NetConfig:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "NetConfig":
         """From a mapping (a config file section); unknown keys raise :class:`InputError`."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise InputError(f"unknown network setting(s) {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**dict(values))
+        return config_from_dict(cls, values, "network")
+
+
+def config_from_dict(cls: Any, values: Mapping[str, Any], what: str) -> Any:
+    """The dataclass ``cls`` from a mapping; keys that are not its fields raise :class:`InputError`."""
+    known = {f.name for f in fields(cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise InputError(f"unknown {what} setting(s) {sorted(unknown)}; known: {sorted(known)}")
+    return cls(**dict(values))
 
 def build_map_encoder(channels: int, width: int, patch: int, hidden: int) -> nn.Sequential:
     """The map encoder of the project's networks: a strided "patchify" convolution (``patch`` x ``patch``

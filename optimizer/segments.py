@@ -341,14 +341,20 @@ class SegmentRefiner:
             raise InputError("the maneuver does not end at the goal pose")
         return grid, start, goal, maneuver
 
+    def _own_form(self, path: Any) -> bool:
+        """Whether ``path`` is a spline of the refiner's form: clamped uniform knots, ``n_control`` points,
+        ``degree``."""
+        cfg = self.refiner.config
+        return (isinstance(path, BSplinePath) and path.degree == cfg.degree and path.n_control == cfg.n_control
+                and np.allclose(path.knots, clamped_knots(cfg.n_control, cfg.degree)))
+
     def _spline_seed(self, path: BSplinePath, kappa0: float | None) -> _Seeded | None:
         """The seed of a segment that is already a spline of the refiner's own form (clamped uniform knots,
         ``n_control`` points, ``degree``; the maneuver network's segments): its control points as they are,
         with no fit (a fit needs its end ahead of its start, which a network's iterate need not have).
         None for another spline."""
         r, cfg = self.refiner, self.refiner.config
-        if path.degree != cfg.degree or path.n_control != cfg.n_control \
-                or not np.allclose(path.knots, clamped_knots(cfg.n_control, cfg.degree)):
+        if not self._own_form(path):
             return None
         cp = path.control_points
         kmax = (1.0 - cfg.kappa_margin) * self.vehicle.kappa_max
@@ -394,21 +400,20 @@ class SegmentRefiner:
         t_start = time.perf_counter()
         r, cfg = self.refiner, self.refiner.config
         segs = maneuver.segments
-        if not all(isinstance(seg.path, BSplinePath) and self._spline_seed(seg.path, None) is not None for seg in segs):
+        if not all(self._own_form(seg.path) for seg in segs):
             return _unrefined(maneuver, "no_seed", "a segment that is not a spline of the refiner's form", t_start)
         # the refinement's distance field over the segments' region: it only lets the exact test skip poses
         boxes = np.array([r.region(grid, seg.path) for seg in segs])
         region = (float(boxes[:, 0].min()), float(boxes[:, 1].max()), float(boxes[:, 2].min()), float(boxes[:, 3].max()))
         near, _ = r._near_field(grid, pooled_grid(grid, region, cfg.grid_shape, cfg.field_spacing))
-        clear, curv, ends = [], [], []
-        for seg in segs:
-            path = seg.path
-            ctrl = path.insert_knots(cfg.extra_knots).control_points
-            c, _, k = r._verify(ctrl, grid, near)
-            clear.append(c)
-            curv.append(k)
-            ends.append(_ends(path.control_points, seg.direction))
-        ok = all(c == 0.0 for c in clear) and all(k <= 1e-4 for k in curv) and _joined(ends, start, goal)
+        ends = [_ends(seg.path.control_points, seg.direction) for seg in segs]
+        clear, curv = [math.inf] * len(segs), [math.inf] * len(segs)
+        ok = _joined(ends, start, goal)
+        for i, seg in enumerate(segs):
+            if not ok:
+                break  # the first segment that fails decides; the rest stay unverified (infinite)
+            clear[i], _, curv[i] = r._verify(seg.path.insert_knots(cfg.extra_knots).control_points, grid, near)
+            ok = clear[i] == 0.0 and curv[i] <= 1e-4
         return ManeuverRefineResult(maneuver, "solved" if ok else "infeasible", 0, 0.0,
                                     (time.perf_counter() - t_start) * 1e3, tuple(clear), tuple(curv), "not run",
                                     maneuver, maneuver)

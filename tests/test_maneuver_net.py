@@ -192,7 +192,7 @@ def test_a_seed_that_does_not_refine_leaves_the_plan_to_the_search(net, turn):
     if r.seed_source == "reverse_search":
         assert r.stage_ms["network_reverse"] > 0.0
     else:
-        assert r.seed_source.startswith("network_reverse") and r.status == "refined"
+        assert r.seed_source == "network_reverse" and r.status == "refined"
 
 
 @pytest.mark.skipif(not DEFAULT_MANEUVER_WEIGHTS.is_file(), reason="no bundled maneuver network")
@@ -208,4 +208,33 @@ def test_the_bundled_network_seeds_reversing_plans_that_pass_the_checker():
         r = planner.plan(s.grid, s.start, s.goal, check=True)
         assert r.status != "failed" and r.feasible and check_feasible(r.plan, s.grid, V, s.start, s.goal).ok
         sources.append(r.seed_source)
-    assert sum(s.startswith("network_reverse") for s in sources) >= 2, sources
+    assert sources.count("network_reverse") >= 2, sources
+
+
+def _straight(a, b):
+    from nnwarmstart.bspline import BSplinePath
+
+    return BSplinePath(np.linspace(a, b, 12))
+
+
+def test_verifying_a_spline_maneuver_agrees_with_the_checker():
+    from eval.feasibility import check_feasible
+    from nnwarmstart.maneuver import Maneuver, Segment
+    from optimizer import Refiner
+    from optimizer.segments import segment_refiner
+
+    seg = segment_refiner(Refiner())
+    start, goal = Pose(0.0, 0.0, 0.0), Pose(2.0, 0.0, 0.0)
+    # forward to (6, 0), then back to (2, 0): the reverse segment is stored as the forward curve goal -> cusp
+    m = Maneuver((Segment(_straight([0.0, 0.0], [6.0, 0.0]), 1), Segment(_straight([2.0, 0.0], [6.0, 0.0]), -1)))
+    free = OccupancyGrid(np.zeros((256, 256), dtype=bool), 0.1, (-12.8, -12.8))
+    out = seg.verify(free, start, goal, m)
+    assert out.solved and out.iterations == 0 and check_feasible(m, free, V, start, goal).ok
+    occ = np.zeros((256, 256), dtype=bool)
+    occ[128:131, 128 + 75:128 + 78] = True  # in front of the cusp, where the car's nose comes at x = 6 m
+    blocked = OccupancyGrid(occ, 0.1, (-12.8, -12.8))
+    out = seg.verify(blocked, start, goal, m)
+    assert out.status == "infeasible" and not check_feasible(m, blocked, V, start, goal).ok
+    poses = Maneuver((Segment(np.array([[0.0, 0.0, 0.0], [6.0, 0.0, 0.0]]), 1),
+                      Segment(np.array([[6.0, 0.0, 0.0], [2.0, 0.0, 0.0]]), -1)))
+    assert seg.verify(free, start, goal, poses).status == "no_seed"

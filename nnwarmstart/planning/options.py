@@ -56,10 +56,10 @@ class PlannerOptions:
         segments (:mod:`optimizer.segments`) with what is left of ``reverse_budget_ms``; off by default, as
         it costs a median of about 90 ms more per reversing plan (it builds its programs once, about 3 s,
         when the planner is made). ``reverse_network``: the reversing stage first tries the learned
-        reversing seed (the maneuvers of :class:`~nnwarmstart.maneuver_net.ManeuverNet`, when the planner
-        has one): each gets the multi-segment refiner's exact verification as it is, and the first that
-        passes is the plan; ``reverse_network_ms`` > 0 also refines the best-scored one for at most that long
-        when none passes (0, the default: the search at once, which is faster than that refinement, see
+        reversing seed (the best-scored maneuver of :class:`~nnwarmstart.maneuver_net.ManeuverNet`, when the
+        planner has one): it gets the multi-segment refiner's exact verification as it is, and when it
+        passes it is the plan; ``reverse_network_ms`` > 0 also refines it for at most that long when it does
+        not (0, the default: the search at once, which is faster than that refinement, see
         docs/reversing.md). The search runs only when this gave no verified maneuver.
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search

@@ -11,8 +11,7 @@ pipeline's refiner and budget left, refined into verified B-spline segments (:fu
 Before the search, given a maneuver network (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, the learned
 reversing seed), :func:`network_stage` gives each of its maneuvers the multi-segment refiner's exact
 verification (and, with ``PlannerOptions.reverse_network_ms`` > 0, refines the best-scored one): a maneuver
-that passes is the plan (``refined``, seed source ``network_reverse[k]``, k its rank) and the search does not
-run.
+that passes is the plan (``refined``, seed source ``network_reverse``) and the search does not run.
 """
 
 from __future__ import annotations
@@ -83,11 +82,12 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
 
 def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
                   limit_ms: float, refine_ms: float = 0.0) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
-    """The learned reversing seed: ``network``'s maneuvers in score order, each given the multi-segment
-    refiner's exact verification as it is (on ``refiner``'s geometry), the first that passes is the plan;
-    when none does and ``refine_ms`` > 0, the best-scored one refined for at most ``refine_ms``. All within
-    ``limit_ms`` of CPU time (the inference included). Returns the outcome when a maneuver passed (else
-    None), the reasons when none did, and the CPU time [ms] spent."""
+    """The learned reversing seed: ``network``'s best-scored maneuver given the multi-segment refiner's exact
+    verification as it is (on ``refiner``'s geometry): when it passes it is the plan; when not and
+    ``refine_ms`` > 0, it is refined for at most ``refine_ms`` (within ``limit_ms`` of CPU time, the
+    inference included). Only the best-scored one: the others of the pattern set pass where it does not on 1
+    parking problem in 90, not worth their verification (about 7 ms each). Returns the outcome when a maneuver
+    passed (else None), the reasons when none did, and the CPU time [ms] spent."""
     from optimizer.segments import segment_refiner
 
     t0 = time.thread_time()
@@ -100,14 +100,10 @@ def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
     if not proposals:
         return None, ("network_reverse: the goal lies outside the maneuver network's window",), spent()
     seg = segment_refiner(refiner)
-    for k, (maneuver, _) in enumerate(proposals):
-        if spent() >= limit_ms:
-            break
-        if seg.verify(grid, problem.start, problem.goal, maneuver).solved:
-            return ReverseOutcome(maneuver, "not_run", (), spent(), True, 0.0, f"network_reverse[{k}]", spent()), \
-                (), spent()
-    reasons = (f"network_reverse: none of its {len(proposals)} maneuvers passed the exact verification",)
     best = proposals[0][0]
+    if seg.verify(grid, problem.start, problem.goal, best).solved:
+        return ReverseOutcome(best, "not_run", (), spent(), True, 0.0, "network_reverse", spent()), (), spent()
+    reasons = ("network_reverse: its best-scored maneuver did not pass the exact verification",)
     left = min(refine_ms, limit_ms - spent()) - REFINE_RESERVE_MS * len(best.segments)
     if refine_ms <= 0 or left < MIN_REFINE_MS:
         return None, reasons, spent()
@@ -116,7 +112,7 @@ def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
     if out.solved:
         cpu = spent()
         return ReverseOutcome(out.maneuver, "not_run", (), cpu, True, (time.thread_time() - r0) * 1e3,
-                              "network_reverse[0]", cpu), (), cpu
+                              "network_reverse", cpu), (), cpu
     return None, reasons + (f"network_reverse: refinement of the best-scored maneuver ended {out.status}",), spent()
 
 

@@ -36,7 +36,7 @@ import torch
 from ..errors import CheckpointError, InputError
 from ..footprint import Vehicle
 from ..losses import LossConfig, feasible_by_sdf, planner_loss
-from ..maneuver_net import CENTRE_SHIFT, PATTERNS, ManeuverNet, ManeuverNetConfig, centred_window, \
+from ..maneuver_net import CENTRE_SHIFT, ManeuverNet, ManeuverNetConfig, centred_window, \
     load_maneuver_model, save_maneuver_model
 from ..checkpoint_format import load_checkpoint
 
