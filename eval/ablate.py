@@ -283,7 +283,7 @@ def plot_study(rows: Sequence[dict[str, Any]], title: str, path: str | Path) -> 
 
     plt = use_agg()
     labels = [r["setting"] for r in rows]
-    acc_key = "accuracy" if "accuracy" in rows[0] else "network_accuracy"
+    acc_key = next(k for k in ("accuracy", "success", "network_accuracy") if k in rows[0])
     t_key = next(k for k in ("time_ms_median", "cpu_ms_median", "inference_ms_median") if k in rows[0])
     fig, ax = plt.subplots(figsize=(1.6 * len(rows) + 2, 3.2))
     x = np.arange(len(rows))
@@ -323,8 +323,9 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
     best-scored maneuver judged alone, and the multi-segment refiner (``limit_ms`` of CPU time) run from it and
     from the reversing search's maneuver (200 ms); then ``Planner.plan`` with the network seed first (the
     default) and without it (the search at once). Per row: scenarios with a seed, success (the exact checker
-    on the maneuver: a refinement counts only when solved), CPU time of the refinement or plan (median, p95),
-    the refiner's iterations (median) and the median cusps of the successes."""
+    on the maneuver: a refinement counts only when solved), CPU time of the refinement or plan (median, p95;
+    and the median of the successes alone), the refiner's iterations (median) and the median cusps of the
+    successes."""
     from nnwarmstart.search.reverse import search_maneuver
     from optimizer.segments import segment_refiner
 
@@ -371,8 +372,10 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
     for label, got in rows_of.items():
         t = time_stats([c for _, c, _, _ in got]) if "alone" not in label else {"median": math.nan, "p95": math.nan}
         wins = [k for g, _, _, k in got if g]
-        rows.append({"setting": label, "n": len(got), "success": float(np.mean([g for g, *_ in got])) if got else math.nan,
+        solved = [c for g, c, _, _ in got if g]
+        rows.append({"setting": label, "n": len(got), "success": float(np.mean([g for g, *_ in got])) if got else 0.0,
                      "cpu_ms_median": t["median"], "cpu_ms_p95": t["p95"],
+                     "cpu_ms_median_of_successes": float(np.median(solved)) if solved and "alone" not in label else math.nan,
                      "iterations_median": float(np.median([i for _, _, i, _ in got])) if got else math.nan,
                      "cusps_median": float(np.median(wins)) if wins else math.nan})
     return rows
