@@ -13,6 +13,7 @@ from nnwarmstart.maneuver import Maneuver, Segment, pose_metrics
 from nnwarmstart.search.reverse import ManeuverSession, ReverseSearchConfig, search_maneuver
 from nnwarmstart.scenarios.parking import PARKING_FAMILIES, draw, parking_scenario
 from nnwarmstart.search import search_path
+from nnwarmstart.workclock import WorkClock
 
 V = Vehicle()
 
@@ -46,6 +47,53 @@ def test_a_session_in_slices_finds_what_one_call_finds():
         done = session.advance(2.0)
     assert done.status == whole.status == "found" and done.expansions == whole.expansions
     np.testing.assert_array_equal(done.poses, whole.poses)
+
+
+def _bay():
+    return draw(np.random.default_rng([1, 0, 0]), "bay_backward", V)
+
+
+def _cost(res, cfg=ReverseSearchConfig()):
+    return res.length + (cfg.reverse_cost - 1.0) * res.reverse_length + cfg.cusp_cost * res.cusps
+
+
+def test_the_shortcut_removes_the_cusps_the_lattice_added_and_the_maneuver_stays_feasible():
+    grid, start, goal = _bay()
+    raw = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000, shortcut=False))
+    short = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000))
+    assert raw.found and short.found and short.expansions == raw.expansions
+    # the lattice backs into the bay with two extra cusps; one cusp does: forward past the bay, reverse in
+    assert raw.cusps == 3 and short.cusps == 1 and short.length < raw.length
+    np.testing.assert_allclose(short.poses[0, :3], [start.x, start.y, start.theta], atol=1e-12)
+    np.testing.assert_allclose(short.poses[-1, :3], [goal.x, goal.y, goal.theta], atol=1e-12)
+    assert np.max(np.hypot(*np.diff(short.poses[:, :2], axis=0).T)) <= 0.1 + 1e-9
+    verdict = check_feasible(short.maneuver(), grid, V, start, goal)
+    assert verdict.ok, verdict.reasons
+
+
+@pytest.mark.parametrize("family,draw_index", [("parallel_right", 1), ("three_point", 0), ("angled_backward", 1),
+                                               ("dead_end", 2), ("five_point", 0)])
+def test_the_shortcut_never_adds_cusps_or_cost_nor_makes_a_maneuver_infeasible(family, draw_index):
+    grid, start, goal = draw(np.random.default_rng([1, draw_index, 0]), family, V)
+    raw = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000, shortcut=False))
+    short = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000))
+    assert raw.found and short.found
+    assert short.cusps < raw.cusps or (short.cusps == raw.cusps and _cost(short) <= _cost(raw) + 1e-6)
+    verdict = check_feasible(short.poses, grid, V, start, goal)
+    assert verdict.ok, verdict.reasons
+
+
+def test_a_search_stopped_while_shortcutting_returns_the_maneuver_found_so_far():
+    grid, start, goal = _bay()
+    clock = WorkClock(1.0)
+    raw = search_maneuver(grid, start, goal, V, 1e6, ReverseSearchConfig(shortcut=False), clock=clock)
+    whole = search_maneuver(grid, start, goal, V, 1e6, ReverseSearchConfig(), clock=WorkClock(1.0))
+    assert whole.cusps < raw.cusps
+    # a work budget that runs out just after the search found its maneuver, inside the shortcut
+    for extra in (0, 5):
+        cut = search_maneuver(grid, start, goal, V, clock.ms + extra, ReverseSearchConfig(), clock=WorkClock(1.0))
+        assert cut.found and whole.cusps <= cut.cusps <= raw.cusps
+        assert check_feasible(cut.poses, grid, V, start, goal).ok
 
 
 def test_checker_judges_each_segment_in_its_direction():
@@ -95,6 +143,8 @@ def test_a_closed_goal_is_no_path_and_bad_input_raises():
         ReverseSearchConfig(reverse_cost=0.5)
     with pytest.raises(InputError):
         ReverseSearchConfig(max_expansions=0)
+    with pytest.raises(InputError):
+        ReverseSearchConfig(shortcut=1)
     with pytest.raises(ShapeError):
         Maneuver.from_poses(np.zeros((3, 4)))
     with pytest.raises(InputError):

@@ -193,7 +193,8 @@ def parking_scenario(seed: int, index: int, vehicle: Vehicle | None = None) -> S
     from ..search import SearchConfig
     from ..search.reverse import ReverseSearchConfig, search_maneuver
 
-    cfg = ReverseSearchConfig(lattice=SearchConfig(**REFERENCE_LATTICE), max_expansions=REFERENCE_EXPANSIONS)
+    cfg = ReverseSearchConfig(lattice=SearchConfig(**REFERENCE_LATTICE), max_expansions=REFERENCE_EXPANSIONS,
+                              shortcut=False)
     vehicle = Vehicle() if vehicle is None else vehicle
     family = PARKING_FAMILIES[index % len(PARKING_FAMILIES)]
     for attempt in range(_MAX_TRIES):

@@ -28,6 +28,20 @@ Search
     words (by the same costs), all tested together at a metre's spacing, then at four check spacings, then
     the cheapest survivors one by one at the check spacing.
 
+Shortcut
+    The greedy lattice (weight 6) finds maneuvers fast, not short: it turns where the queue happened to
+    lead and often adds small back-and-forth moves at a cusp. With ``shortcut`` (the default) a found
+    maneuver is shortened before it is returned: along its pieces (the lattice's arcs and the shot's
+    pieces, cut to at most ``_SHORTCUT_SPACING``), greedily from the start, the Reeds-Shepp words (the
+    ``shot_words`` cheapest, by the search's costs) from state i to every later state and to the goal are
+    ranked by the cusps and then the cost of the whole maneuver with that stretch replaced, those that save
+    a cusp, or cost at the same cusps, are tested as a shot's words (all in one call at a metre's spacing,
+    then at four check spacings, then one by one at the check spacing, the same exact footprint test), and
+    the first collision-free one is spliced in; then state i + 1. So the cusps never increase, and every
+    stretch that is kept or spliced in has passed the search's own test. It runs on the search's clock and
+    budget; a session stopped during it (:meth:`ManeuverSession.stop`) returns the best maneuver so far.
+    The parking split's reference search turns it off (its references stay those of the plain search).
+
 Work per expansion
     One Reeds-Shepp query and one batched footprint test (:meth:`_ReverseSearch.astar`): the expanded
     node's arriving arc (only its samples not tested when it was queued), the shot's words at a metre's
@@ -39,6 +53,7 @@ Work per expansion
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import time
@@ -52,7 +67,7 @@ from ..footprint import Vehicle
 from ..geometry import Pose, wrap_angle
 from ..grid import OccupancyGrid
 from ..maneuver import Maneuver
-from ..reeds_shepp import RSQuery, piece_samples, sample_pieces
+from ..reeds_shepp import RSPath, RSQuery, _drive, piece_samples, sample_pieces
 from .heuristics import _Heuristic2D
 from .hybrid_astar import SearchConfig, SearchSession, _Search, run_session
 from .lattice import arc_poses
@@ -78,6 +93,11 @@ _SHOT_SPACINGS = (24.0, 4.0)
 #: A primitive's samples tested when its child is queued: every ``_COARSE``-th and the end (the rest when
 #: the child is expanded).
 _COARSE = 8
+#: The shortcut's states lie at most this far apart [m] along the found maneuver (the lattice's arcs are
+#: 1.5 m; a shot's longer pieces are cut).
+_SHORTCUT_SPACING = 1.5
+#: The least cost [m] a shortcut must save to be taken without saving a cusp.
+_SHORTCUT_GAIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -90,13 +110,15 @@ class ReverseSearchConfig:
     ``shot_radii`` is not used). ``reverse_cost``: cost of a reverse metre in forward metres (>= 1);
     ``cusp_cost``: cost [m] of a change of direction; ``max_expansions``: a budget that counts work instead
     of time (None: the CPU-time budget alone), so that a result can be repeated exactly on any machine
-    (status ``time_limit`` when it runs out).
+    (status ``time_limit`` when it runs out); ``shortcut``: shorten a found maneuver with Reeds-Shepp words
+    between its states where that saves cusps or cost (module docstring, "Shortcut").
     """
 
     lattice: SearchConfig = REVERSE_LATTICE
     reverse_cost: float = 1.5
     cusp_cost: float = 1.0
     max_expansions: int | None = None
+    shortcut: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.lattice, SearchConfig):
@@ -106,6 +128,8 @@ class ReverseSearchConfig:
             if v < (1.0 if name == "reverse_cost" else 0.0):
                 raise InputError(f"ReverseSearchConfig.{name} must be >= {1 if name == 'reverse_cost' else 0}, got {v}")
             object.__setattr__(self, name, v)
+        if not isinstance(self.shortcut, bool):
+            raise InputError(f"ReverseSearchConfig.shortcut must be a bool, got {self.shortcut!r}")
         m = self.max_expansions
         if m is not None and (not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m < 1):
             raise InputError(f"ReverseSearchConfig.max_expansions must be a positive integer or None, got {m!r}")
@@ -167,6 +191,16 @@ class ManeuverSession(SearchSession):
                     t0: float) -> "_ReverseSearch":
         return _ReverseSearch(grid, start, goal, vehicle, cfg, t0, self.clock)
 
+    def stop(self) -> ManeuverSearchResult:
+        """The final result: the one found (shortcut as far as the budget let it be), or ``time_limit``
+        with the expansions so far."""
+        search = self._search
+        if self.result is None and search.found_pieces is not None:
+            found = search.result("found", self.expansions, search.poses(search.found_pieces))
+            self.result = dataclasses.replace(found, time_ms=self.cpu_ms)
+            self._steps.close()
+        return super().stop()
+
 
 class _ReverseSearch(_Search):
     """The forward search's machinery with forward and reverse primitives, cusp costs, the lazy Reeds-Shepp
@@ -175,6 +209,7 @@ class _ReverseSearch(_Search):
     def __init__(self, grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle, cfg: ReverseSearchConfig,
                  t0: float, clock: Callable[[], float]) -> None:
         self.rcfg = cfg
+        self.found_pieces: list[Piece] | None = None
         super().__init__(grid, start, goal, vehicle, cfg.lattice, t0, -math.inf, clock)
 
     def _primitives(self, step: float, ds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -320,7 +355,10 @@ class _ReverseSearch(_Search):
                 bad[owner[hit[n_c + n_a:]]] = True
                 found = yield from self.rs_shot([word for word, b in zip(words, bad) if not b], first=1)
                 if found is not None:
-                    return self.result("found", expansions, self.path(n, found)), expansions
+                    pieces = self.pieces(n, found)
+                    if cfg.shortcut:
+                        pieces = yield from self.shortcut(pieces)
+                    return self.result("found", expansions, self.poses(pieces)), expansions
             ok = np.nonzero(~hit[:n_c].reshape(n_p, -1).any(1))[0]
             if ok.size == 0:
                 continue
@@ -370,8 +408,9 @@ class _ReverseSearch(_Search):
         c, s = math.cos(ths[m]), math.sin(ths[m])
         return np.column_stack([xs[m] + c * r[:, 0] - s * r[:, 1], ys[m] + s * r[:, 0] + c * r[:, 1], ths[m] + r[:, 2]])
 
-    def path(self, n: int, shot: list[Piece]) -> np.ndarray:
-        """Poses (M, 5) from the start through node ``n``'s primitives and the shot to the goal."""
+    def pieces(self, n: int, shot: list[Piece]) -> list[Piece]:
+        """Pieces from the start through node ``n``'s primitives and the shot to the goal, in driving order
+        (zero-length pieces left out)."""
         xs, ys, ths, ks, ds_, parents = self.nodes
         chain = []
         while parents[n] >= 0:
@@ -381,7 +420,10 @@ class _ReverseSearch(_Search):
         for m in reversed(chain):
             p = parents[m]
             pieces.append((xs[p], ys[p], ths[p], ks[m], ds_[m] * self.step))
-        pieces += [pc for pc in shot if abs(pc[4]) > 1e-9]
+        return pieces + [pc for pc in shot if abs(pc[4]) > 1e-9]
+
+    def poses(self, pieces: list[Piece]) -> np.ndarray:
+        """Poses (M, 5) of ``pieces`` at the output spacing, first row exactly the start, last the goal."""
         if not pieces:
             pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
         poses = sample_pieces(pieces, self.cfg.output_spacing)
@@ -389,3 +431,67 @@ class _ReverseSearch(_Search):
         poses[-1, :3] = self.goal_q
         poses[:, 2] = wrap_angle(poses[:, 2])
         return poses
+
+    def shortcut(self, pieces: list[Piece]) -> Generator[None, None, list[Piece]]:
+        """``pieces`` with stretches replaced by collision-free Reeds-Shepp words between their states where
+        that saves a cusp, or cost at the same cusps (module docstring, "Shortcut"). A generator, as
+        :meth:`run`; :attr:`found_pieces` holds the best pieces so far, which the session returns when it
+        is stopped."""
+        cfg = self.rcfg
+        extra, cusp = cfg.reverse_cost - 1.0, cfg.cusp_cost
+        pieces = _split(pieces, _SHORTCUT_SPACING)
+        self.found_pieces = pieces
+        goal = tuple(self.goal_q.tolist())
+        i = 0
+        while i < len(pieces) - 1:
+            n = len(pieces)
+            back = [pc[4] < 0 for pc in pieces]
+            # prefix sums over pieces[:k]: cost of the metres (a reverse metre at reverse_cost) and cusps
+            metres, cusps = [0.0], [0, 0]
+            for k, pc in enumerate(pieces):
+                metres.append(metres[-1] + abs(pc[4]) * (cfg.reverse_cost if back[k] else 1.0))
+                if k:
+                    cusps.append(cusps[-1] + (back[k] != back[k - 1]))
+            here = (cusps[n], metres[n] + cusp * cusps[n])
+            x0, y0, th0 = origin = tuple(float(v) for v in pieces[i][:3])
+            better: list[tuple[tuple[int, float], int, RSPath]] = []
+            for j in range(n, i + 1, -1):
+                x1, y1, th1 = target = goal if j == n else tuple(float(v) for v in pieces[j][:3])
+                # what the pieces kept before state i and from state j on cost, and a lower bound of a word's
+                kept_cusps = cusps[i] + cusps[n] - cusps[min(j + 1, n)]
+                kept = metres[i] + metres[n] - metres[j]
+                low = max(math.hypot(x1 - x0, y1 - y0), self.rho * abs(wrap_angle(th1 - th0)))
+                if kept_cusps >= here[0] and kept + cusp * kept_cusps + low >= here[1] - _SHORTCUT_GAIN:
+                    continue  # no word from state i to state j saves a cusp or cost
+                while self.out_of_time():
+                    yield
+                for path in RSQuery(origin, target, self.rho).paths(extra, cusp, self.cfg.shot_words):
+                    lengths = [v for v in path.lengths if abs(v) > 1e-9]
+                    if not lengths:
+                        continue
+                    c = kept_cusps + path.cusps + (i > 0 and back[i - 1] != (lengths[0] < 0)) \
+                        + (j < n and back[j] != (lengths[-1] < 0))
+                    total = kept + path.length + extra * path.reverse_length + cusp * c
+                    if c < here[0] or (c == here[0] and total < here[1] - _SHORTCUT_GAIN):
+                        better.append(((c, total), j, path))
+            if better:
+                better.sort(key=lambda b: (b[0], -b[1]))
+                words = [[pc for pc in b[2].pieces(origin) if abs(pc[4]) > 1e-9] for b in better]
+                found = yield from self.rs_shot(words)
+                if found is not None:
+                    j = better[next(m for m, w in enumerate(words) if w is found)][1]
+                    pieces = pieces[:i] + found + pieces[j:]
+                    self.found_pieces = pieces
+            i += 1
+        return pieces
+
+
+def _split(pieces: list[Piece], longest: float) -> list[Piece]:
+    """The same motion as ``pieces``, each piece cut into equal pieces of at most ``longest`` [m]."""
+    out: list[Piece] = []
+    for x, y, th, k, length in pieces:
+        m = max(int(math.ceil(abs(length) / longest - 1e-9)), 1)
+        for _ in range(m):
+            out.append((x, y, th, k, length / m))
+            x, y, th = _drive(x, y, th, k, length / m)
+    return out
