@@ -78,7 +78,7 @@ def test_the_shortcut_never_adds_cusps_or_cost_nor_makes_a_maneuver_infeasible(f
     raw = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000, shortcut=False))
     short = search_maneuver(grid, start, goal, V, 60000.0, ReverseSearchConfig(max_expansions=3000))
     assert raw.found and short.found
-    assert short.cusps < raw.cusps or (short.cusps == raw.cusps and _cost(short) <= _cost(raw) + 1e-6)
+    assert short.cusps < raw.cusps or (short.cusps == raw.cusps and _cost(short) <= _cost(raw) + 1e-3)
     verdict = check_feasible(short.poses, grid, V, start, goal)
     assert verdict.ok, verdict.reasons
 

@@ -31,15 +31,17 @@ Search
 Shortcut
     The greedy lattice (weight 6) finds maneuvers fast, not short: it turns where the queue happened to
     lead and often adds small back-and-forth moves at a cusp. With ``shortcut`` (the default) a found
-    maneuver is shortened before it is returned: along its pieces (the lattice's arcs and the shot's
-    pieces, cut to at most ``_SHORTCUT_SPACING``), greedily from the start, the Reeds-Shepp words (the
-    ``shot_words`` cheapest, by the search's costs) from state i to every later state and to the goal are
-    ranked by the cusps and then the cost of the whole maneuver with that stretch replaced, those that save
-    a cusp, or cost at the same cusps, are tested as a shot's words (all in one call at a metre's spacing,
-    then at four check spacings, then one by one at the check spacing, the same exact footprint test), and
-    the first collision-free one is spliced in; then state i + 1. So the cusps never increase, and every
-    stretch that is kept or spliced in has passed the search's own test. It runs on the search's clock and
-    budget; a session stopped during it (:meth:`ManeuverSession.stop`) returns the best maneuver so far.
+    maneuver is shortened before it is returned. Its states are the starts of its pieces (the lattice's
+    arcs and the shot's pieces, cut to at most ``_SHORTCUT_SPACING``) and the goal; greedily from the
+    start, for state i the Reeds-Shepp words (the ``shot_words`` cheapest, by the search's costs) to every
+    later state j such that a cusp lies between them (or at them) are ranked by the cusps and then the cost
+    of the whole maneuver with that stretch replaced; those that save a cusp, or cost at the same cusps,
+    are tested as a shot's words are (all in one call at a metre's spacing, then at four check spacings,
+    then one by one at the check spacing: the same exact footprint test), and the first collision-free one
+    is spliced in; then state i + 1. So the cusps never increase, and every stretch that is kept or spliced
+    in has passed the search's own test. It runs on the search's clock and budget (on the parking split
+    about 12 ms of CPU per maneuver, a Reeds-Shepp query per pair of states and a few batched tests per
+    state); a session stopped during it (:meth:`ManeuverSession.stop`) returns the best maneuver so far.
     The parking split's reference search turns it off (its references stay those of the plain search).
 
 Work per expansion
@@ -453,16 +455,15 @@ class _ReverseSearch(_Search):
                 if k:
                     cusps.append(cusps[-1] + (back[k] != back[k - 1]))
             here = (cusps[n], metres[n] + cusp * cusps[n])
-            x0, y0, th0 = origin = tuple(float(v) for v in pieces[i][:3])
+            origin = tuple(float(v) for v in pieces[i][:3])
             better: list[tuple[tuple[int, float], int, RSPath]] = []
             for j in range(n, i + 1, -1):
-                x1, y1, th1 = target = goal if j == n else tuple(float(v) for v in pieces[j][:3])
-                # what the pieces kept before state i and from state j on cost, and a lower bound of a word's
+                target = goal if j == n else tuple(float(v) for v in pieces[j][:3])
+                # the cusps and the cost of the metres of the pieces kept before state i and from state j on
                 kept_cusps = cusps[i] + cusps[n] - cusps[min(j + 1, n)]
+                if kept_cusps >= here[0]:
+                    continue  # no cusp between states i and j: nothing to save there
                 kept = metres[i] + metres[n] - metres[j]
-                low = max(math.hypot(x1 - x0, y1 - y0), self.rho * abs(wrap_angle(th1 - th0)))
-                if kept_cusps >= here[0] and kept + cusp * kept_cusps + low >= here[1] - _SHORTCUT_GAIN:
-                    continue  # no word from state i to state j saves a cusp or cost
                 while self.out_of_time():
                     yield
                 for path in RSQuery(origin, target, self.rho).paths(extra, cusp, self.cfg.shot_words):
@@ -495,3 +496,4 @@ def _split(pieces: list[Piece], longest: float) -> list[Piece]:
             out.append((x, y, th, k, length / m))
             x, y, th = _drive(x, y, th, k, length / m)
     return out
+
