@@ -40,8 +40,8 @@ Shortcut
     then one by one at the check spacing: the same exact footprint test), and the first collision-free one
     is spliced in; then state i + 1. So the cusps never increase, and every stretch that is kept or spliced
     in has passed the search's own test. It runs on the search's clock and budget (on the parking split
-    about 12 ms of CPU per maneuver, a Reeds-Shepp query per pair of states and a few batched tests per
-    state); a session stopped during it (:meth:`ManeuverSession.stop`) returns the best maneuver so far.
+    11-13 ms of CPU per maneuver at the median: a Reeds-Shepp query per pair of states with a cusp between
+    them and a few batched tests per state); a session stopped during it (:meth:`ManeuverSession.stop`) returns the best maneuver so far.
     The parking split's reference search turns it off (its references stay those of the plain search).
 
 Work per expansion
