@@ -94,8 +94,9 @@ def _reference(poses: np.ndarray, start: Any, n: int) -> np.ndarray:
 def training_scenario(seed: int, index: int, vehicle: Vehicle | None = None) -> Any:
     """Training scenario ``index`` of ``seed``: a draw of the parking family ``index % 9``
     (:func:`nnwarmstart.scenarios.parking.draw`) with a maneuver of the planner's own reversing search (its
-    greedy default lattice, up to :data:`TRAIN_SEARCH_EXPANSIONS` expansions: about 8 times cheaper than the
-    split's thorough reference search, and only the loss' collision pull reads it), redrawn until the search
+    greedy default lattice without the shortcut pass, up to :data:`TRAIN_SEARCH_EXPANSIONS` expansions: about
+    8 times cheaper than the split's thorough reference search, and only the loss' collision pull reads it;
+    fixed here so that tuning the planner's search leaves the data alone), redrawn until the search
     finds one (deterministic: the search budget counts expansions, not time)."""
     from ..errors import PoseError
     from ..scenarios.parking import PARKING_FAMILIES, draw
@@ -104,7 +105,7 @@ def training_scenario(seed: int, index: int, vehicle: Vehicle | None = None) -> 
 
     vehicle = Vehicle() if vehicle is None else vehicle
     family = PARKING_FAMILIES[index % len(PARKING_FAMILIES)]
-    cfg = ReverseSearchConfig(max_expansions=TRAIN_SEARCH_EXPANSIONS)
+    cfg = ReverseSearchConfig(max_expansions=TRAIN_SEARCH_EXPANSIONS, shortcut=False)
     for attempt in range(16):
         grid, start, goal = draw(np.random.default_rng([seed, index, attempt]), family, vehicle)
         try:
