@@ -37,6 +37,11 @@ _HARD = ("nnws eval --split hard --n 600 --methods network,network-any,refined,h
          "rrtstar-dubins --workers 2 --out results/eval_hard")
 
 
+#: The methods of the parking run.
+PARKING_METHODS = ("planner,planner-search-reverse,planner-refine-reverse,planner-forward,network-reverse,"
+                   "network-reverse-any,reverse-search,reeds-shepp,bitstar-rs,rrtstar-rs,reference")
+
+
 def _world(r: str) -> str:
     return (f"nnws eval --frame world --resolution {r} --n 1000 --methods network,refined,planner --workers 2 "
             f"--out results/eval_world_{r}")
@@ -51,8 +56,9 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("eval_world_0.05/summary.json", _world("0.05")),
     ("eval_city/summary.json", "nnws eval --split city --n 1000 --methods network,network-any,refined,planner "
                                "--workers 2 --out results/eval_city"),
-    ("eval_parking/summary.json", "nnws eval --split parking --n 200 --methods planner,planner-forward,reverse-search,"
-                                  "reeds-shepp,bitstar-rs,rrtstar-rs,reference --workers 2 --out results/eval_parking"),
+    ("eval_parking/summary.json", "nnws eval --split parking --n 200 --methods " + PARKING_METHODS
+                                  + " --workers 2 --out results/eval_parking"),
+    ("ablate_reverse_seed/ablation.json", "nnws ablate --studies reverse_seed --n 90 --out results/ablate_reverse_seed"),
     ("eval_hard_50ms/summary.json", "nnws eval --split hard --n 600 --methods planner --budget-ms 50 --workers 2 "
                                     "--out results/eval_hard_50ms"),
     ("eval_hard_naive/summary.json", "nnws eval --split hard --n 600 --methods planner --seeds naive --workers 2 "
@@ -81,9 +87,9 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("bench/scenario_stats_hard.json", "python benchmarks/scenario_stats.py --split hard --feasible --json results/bench/scenario_stats_hard.json"),
 )
 
-#: Methods of the headline table, in order, with the label a reader sees.
+#: Methods of the headline table, in order, with the label a reader sees (of several names, the first a run has).
 HEADLINE_METHODS = (
-    ("network", "network (best-scored of 4)"),
+    (("network", "network-reverse"), "network (best-scored; parking: the maneuver network's)"),
     ("refined", "refined (best-scored + SQP/IPOPT)"),
     ("planner", "planner (`Planner.plan`)"),
     ("planner-forward", "planner, forward only"),
@@ -183,8 +189,9 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
         return "", []
     lines = ["| method | " + " | ".join(f"{r.title} (n = {_n(r)})" for r in picked) + " |",
              "|---|" + "---|" * len(picked)]
-    for name, label in HEADLINE_METHODS:
-        cells = [_cell(r.data["methods"].get(name)) for r in picked]
+    for names, label in HEADLINE_METHODS:
+        names = (names,) if isinstance(names, str) else names
+        cells = [_cell(next((r.data["methods"][n] for n in names if n in r.data["methods"]), None)) for r in picked]
         if any(c != "–" for c in cells):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines), picked
