@@ -20,6 +20,8 @@ Goals in reach (``--reach N``)
 
     python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/bench_drive
 
+``--reverse auto`` drives the same routes with ``DriveConfig(reverse="auto")`` (plans with cusps allowed).
+
 Prints the machine (CPU model, cores, load, versions) and writes ``bench_drive.json`` into ``--out``.
 """
 
@@ -117,7 +119,7 @@ def routes_on(cm: CityMap, count: int, seed: int, vehicle: Vehicle, lo: float = 
     return out
 
 
-def run_drives(planner: Planner, n_routes: int, seed: int) -> list[dict]:
+def run_drives(planner: Planner, n_routes: int, seed: int, reverse: str = "never") -> list[dict]:
     maps = []
     n_example = max(1, n_routes // 4)
     maps.append(("examples/city.yaml", example_map(), n_example))
@@ -133,7 +135,7 @@ def run_drives(planner: Planner, n_routes: int, seed: int) -> list[dict]:
     rows = []
     for name, cm, count in maps:
         for start, goal, length in routes_on(cm, count, seed + len(rows), planner.vehicle):
-            r = drive(planner, cm.grid, start, goal, DriveConfig())
+            r = drive(planner, cm.grid, start, goal, DriveConfig(reverse=reverse))
             s = r.summary(cm.grid, planner.vehicle)
             s.update({"map": name, "resolution": cm.grid.resolution, "start": start.as_array()[:3].tolist(),
                       "goal": goal.as_array()[:3].tolist(), "plan_ms": [e.cpu_ms for e in r.events]})
@@ -220,16 +222,18 @@ def main() -> None:
     ap.add_argument("--routes", type=int, default=24, help="drives (default 24; at least 20 for the targets)")
     ap.add_argument("--reach", type=int, default=0, help="problems of the goals-in-reach count (default 0: skip)")
     ap.add_argument("--seed", type=int, default=2026, help="seed of maps and poses (default 2026)")
+    ap.add_argument("--reverse", choices=("never", "auto"), default="never",
+                    help="DriveConfig.reverse of the drives (default never; auto: plans with cusps allowed)")
     ap.add_argument("--out", required=True, type=Path, help="folder for bench_drive.json")
     args = ap.parse_args()
     info = machine()
     print("machine:", json.dumps(info))
     planner = Planner.default()
     info["backend"] = planner.backend
-    doc: dict = {"machine": info, "seed": args.seed}
+    doc: dict = {"machine": info, "seed": args.seed, "reverse": args.reverse}
     w0, c0 = time.perf_counter(), time.process_time()
     if args.routes:
-        rows = run_drives(planner, args.routes, args.seed)
+        rows = run_drives(planner, args.routes, args.seed, args.reverse)
         ms = np.concatenate([r["plan_ms"] for r in rows]) if rows else np.zeros(1)
         sim = sum(r["sim_s"] for r in rows)
         agg = {
@@ -240,6 +244,7 @@ def main() -> None:
             "min_clearance_m": float(min(r["min_clearance_m"] for r in rows)),
             "lateral_error_mean_m": float(np.mean([r["lateral_error_mean_m"] for r in rows])),
             "lateral_error_max_m": float(max(r["lateral_error_max_m"] for r in rows)),
+            "cusps": int(sum(r["cusps"] for r in rows)),
             "plans": int(ms.size), "plan_ms_p50": float(np.percentile(ms, 50)),
             "plan_ms_p99": float(np.percentile(ms, 99)), "plan_ms_max": float(ms.max()),
             "route_m_total": float(sum(r["route_length_m"] for r in rows)),

@@ -31,7 +31,8 @@ class RouteConfig:
     missing; ``spacing`` [m] between the route's points; ``smoothing`` passes of neighbour averaging; ``stub`` [m]:
     the route leaves the start and reaches the goal along their headings over this length, and the cells
     within ``closed_radius`` [m] behind the start and beyond the goal, and inside the circles of the tightest
-    turn beside them, are closed to it (the car drives forward only)."""
+    turn beside them, are closed to it (the car drives forward only; :func:`plan_route` with
+    ``forward_only=False`` uses neither)."""
 
     cell: float = 0.5
     margin: float = 0.45
@@ -98,9 +99,12 @@ def clearance_field(grid: OccupancyGrid, cell: float) -> tuple[np.ndarray, float
 
 
 def plan_route(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | None = None,
-               config: RouteConfig | None = None) -> Route:
+               config: RouteConfig | None = None, forward_only: bool = True) -> Route:
     """The route from ``start`` to ``goal`` (map frame) over ``grid``; raises
-    :class:`~nnwarmstart.errors.InputError` when the goal cannot be reached in the clearance field."""
+    :class:`~nnwarmstart.errors.InputError` when the goal cannot be reached in the clearance field.
+    ``forward_only``: the route leaves the start and reaches the goal along their headings (stubs and
+    closed cells, see :class:`RouteConfig`); False: the plain shortest route between the two positions (a
+    car that may reverse turns or parks with a maneuver the local planner finds)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
@@ -131,12 +135,13 @@ def plan_route(grid: OccupancyGrid, start: Pose, goal: Pose, vehicle: Vehicle | 
     # at a point ``stub`` ahead of the start and ends at one ``stub`` behind the goal, with the half discs
     # behind the start and beyond the goal closed, and the discs of the tightest turns beside them (so it
     # cannot turn on the spot: a U-turn swings out as wide as the car must)
-    ahead = Pose(start.x + cfg.stub * math.cos(start.theta), start.y + cfg.stub * math.sin(start.theta), start.theta)
-    behind = Pose(goal.x - cfg.stub * math.cos(goal.theta), goal.y - cfg.stub * math.sin(goal.theta), goal.theta)
+    stub = cfg.stub if forward_only else 0.0
+    ahead = Pose(start.x + stub * math.cos(start.theta), start.y + stub * math.sin(start.theta), start.theta)
+    behind = Pose(goal.x - stub * math.cos(goal.theta), goal.y - stub * math.sin(goal.theta), goal.theta)
     ci, cj = np.mgrid[0:rows, 0:cols]
     cx, cy = ox + (cj + 0.5) * size, oy + (ci + 0.5) * size
     radius = 1.0 / vehicle.kappa_max
-    for pose, sign in ((start, -1.0), (goal, 1.0)):
+    for pose, sign in ((start, -1.0), (goal, 1.0)) if forward_only else ():
         c, s = math.cos(pose.theta), math.sin(pose.theta)
         dx, dy = cx - pose.x, cy - pose.y
         along = dx * c + dy * s

@@ -20,8 +20,21 @@ At the replanning rate (``DriveConfig.replan_hz``, of simulated time)
     (:func:`local_goal_candidates`): the route's point ``lookahead`` metres of arc ahead, heading along the
     route, inside the network's window and with its footprint clear of the map by ``goal_clearance``;
     where it is not, nearby points beside the route and then points further back along it. The final goal
-    itself once it is within the lookahead. The loop plans forward only (``reverse="never"``): its
-    controller tracks forward paths.
+    itself once it is within the lookahead.
+Reversing (``DriveConfig.reverse``)
+    ``"never"`` (the default): every plan is forward (``Planner.plan(..., reverse="never")``) and the route
+    leaves the start and reaches the goal along their headings. ``"auto"``: the route is that forward one
+    where one exists, else the plain shortest route (the goal may then be reached by a maneuver: a
+    three-point turn, a parking bay); the planner is called with ``reverse="auto"`` (forward first, the
+    reversing search only when that fails) whenever the car can stop at the replanning pose (a plan that
+    begins in reverse needs a stop there), else with ``"never"``. A plan with cusps is tracked segment by
+    segment: the speed profile stops the car at every cusp, the car waits there until its steering is
+    within ``cusp_steer`` of the next segment's command, then drives the next segment (backwards at a
+    negative speed in a reverse one). While a cusp or a reverse segment lies ahead, the loop does not
+    replan from a predicted pose in the middle of the maneuver: the plan is kept while its rest is free
+    and the car within ``max_deviation`` of it; otherwise the car stops on it (before the obstacle by
+    ``stop_margin``, at the next cusp, or within its braking distance) and replans from where it stands.
+    Once the car drives the plan's last segment forward, the loop replans as above.
 Blocked
     A plan whose rest runs into an obstacle (one of ``DriveConfig.appear``, say) is replaced at the next tick;
     when no new plan is found the car follows it to ``stop_margin`` before the obstacle and stops there.
@@ -35,7 +48,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import numpy as np
@@ -52,6 +65,10 @@ if TYPE_CHECKING:
     from ..planner import Planner
 
 
+#: The values of ``DriveConfig.reverse``.
+DRIVE_REVERSE_MODES = ("never", "auto")
+
+
 @dataclass(frozen=True)
 class DriveConfig:
     """The loop's settings: ``dt`` [s] control period; ``replan_hz`` [1/s of simulated time];
@@ -66,7 +83,11 @@ class DriveConfig:
     summary judge the real map; ``stop_margin`` [m]: how far before an obstacle on
     its plan the car stops when no new plan is found; ``appear``: ``(t, (xmin, xmax, ymin, ymax))`` boxes [s, m] that
     appear on the map at simulated time ``t`` (a car pulling out), seen by the loop from then on; ``limits`` and ``tracker``: the car and its controller;
-    ``route``: the global route's settings."""
+    ``route``: the global route's settings; ``reverse``: ``"never"`` or ``"auto"`` (plans with cusps, see
+    the module docstring); ``cusp_tolerance`` [m]: the car standing this close to a cusp drives on into
+    the next segment; ``cusp_steer`` [rad]: there it waits until its steering angle is this close to the
+    command; ``creep`` [m/s]: the least speed of the profile along a plan with cusps (its arcs' curvature
+    jumps would all but stop the car)."""
 
     dt: float = 0.04
     replan_hz: float = 5.0
@@ -87,8 +108,18 @@ class DriveConfig:
     limits: CarLimits = field(default_factory=CarLimits)
     tracker: Tracker = field(default_factory=Tracker)
     route: RouteConfig = field(default_factory=RouteConfig)
+    reverse: str = "never"
+    cusp_tolerance: float = 0.3
+    cusp_steer: float = 0.1
+    creep: float = 0.15
 
     def __post_init__(self) -> None:
+        if self.reverse not in DRIVE_REVERSE_MODES:
+            raise InputError(f"DriveConfig.reverse must be one of {', '.join(DRIVE_REVERSE_MODES)}, got {self.reverse!r}")
+        for name in ("cusp_tolerance", "cusp_steer", "creep"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"DriveConfig.{name} must be a positive number, got {v!r}")
         for name in ("dt", "replan_hz", "lookahead", "min_lookahead", "keep_horizon", "blocked_timeout"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -100,13 +131,16 @@ class DriveConfig:
 @dataclass(frozen=True)
 class PlanEvent:
     """One call of the planner: simulated time ``t`` [s], CPU time ``cpu_ms`` of the call, the plan's
-    ``status``, the local ``goal`` asked for, whether it was ``accepted``."""
+    ``status``, the local ``goal`` asked for, whether it was ``accepted``, the ``reverse`` mode asked for
+    and the plan's ``cusps``."""
 
     t: float
     cpu_ms: float
     status: str
     goal: Pose
     accepted: bool
+    reverse: str = "never"
+    cusps: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,9 +149,11 @@ class DriveResult:
 
     ``trajectory`` (T, 6): t [s], x [m], y [m], theta [rad], v [m/s], steer [rad] every ``dt``;
     ``lateral_error`` (T,) [m] against the plan being tracked (NaN while there is none); ``route``;
-    ``events``: every planner call; ``plans``: ``(t, poses (M, 4))`` each time the tracked plan changed;
-    ``reached``; ``reason``: why the drive ended (``reached``, ``blocked``, ``time_limit``); ``wall_s`` and
-    ``cpu_s``: the loop's wall and CPU time (planner included), ``sim_s``: simulated time."""
+    ``events``: every planner call; ``plans``: ``(t, poses (M, 4))`` each time the tracked plan changed
+    (``(M, 5)`` with a direction column for a plan with cusps); ``reached``; ``reason``: why the drive ended
+    (``reached``, ``blocked``, ``time_limit``); ``wall_s`` and ``cpu_s``: the loop's wall and CPU time
+    (planner included), ``sim_s``: simulated time; ``cusps``: the cusps the car drove through (stopped and
+    went on in the other direction)."""
 
     trajectory: np.ndarray
     lateral_error: np.ndarray
@@ -131,6 +167,7 @@ class DriveResult:
     wall_s: float
     cpu_s: float
     appear: tuple[tuple[float, tuple[float, float, float, float]], ...] = ()
+    cusps: int = 0
 
     @property
     def sim_s(self) -> float:
@@ -140,7 +177,8 @@ class DriveResult:
     def summary(self, grid: OccupancyGrid, vehicle: Vehicle) -> dict[str, Any]:
         """What users judge, as plain numbers: completion, collisions and minimum clearance of the driven
         footprints by the exact checker (``eval.collision``, python-fcl boxes) on ``grid`` at poses at most
-        0.05 m apart, lateral tracking error, replanning count and CPU latency, route length, timing."""
+        0.05 m apart, lateral tracking error, replanning count and CPU latency, route length, cusps driven
+        and distance driven in reverse, timing."""
         from eval.collision import CollisionWorld
 
         from ..raster import crop_grid
@@ -163,7 +201,8 @@ class DriveResult:
         lat = np.abs(self.lateral_error[np.isfinite(self.lateral_error)])
         ms = np.array([e.cpu_ms for e in self.events]) if self.events else np.zeros(1)
         end = traj[-1]
-        driven = float(np.sum(np.hypot(*np.diff(traj[:, 1:3], axis=0).T)))
+        steps = np.hypot(*np.diff(traj[:, 1:3], axis=0).T)
+        driven = float(np.sum(steps))
         return {
             "reached": bool(self.reached),
             "reason": self.reason,
@@ -179,6 +218,9 @@ class DriveResult:
             "plan_ms_max": float(ms.max()),
             "route_length_m": float(self.route.length),
             "driven_m": driven,
+            "reverse_m": float(np.sum(steps[(traj[:-1, 4] + traj[1:, 4]) < 0])),
+            "cusps": int(self.cusps),
+            "plans_with_cusps": int(sum(e.accepted and e.cusps > 0 for e in self.events)),
             "goal_error_m": float(math.hypot(end[1] - self.goal.x, end[2] - self.goal.y)),
             "goal_heading_error_rad": float(abs(wrap_angle(end[3] - self.goal.theta))),
             "sim_s": self.sim_s,
@@ -248,7 +290,12 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         if grid.rectangle_collides(vehicle.corners(np.array([pose.x, pose.y, pose.theta]))):
             raise PoseError(f"{name} footprint is in collision or leaves the map")
     w0, c0 = time.perf_counter(), time.process_time()
-    route = plan_route(grid, start, goal, vehicle, cfg.route)
+    try:
+        route = plan_route(grid, start, goal, vehicle, cfg.route)
+    except InputError:
+        if cfg.reverse == "never":
+            raise
+        route = plan_route(grid, start, goal, vehicle, cfg.route, forward_only=False)
     seen = inflated(grid, cfg.inflate)
     limits, tracker = cfg.limits, cfg.tracker
     min_distance = planner.options.min_goal_distance + 0.5
@@ -256,9 +303,11 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
     period = 1.0 / cfg.replan_hz
     state = CarState(start.x, start.y, start.theta, 0.0, 0.0)
     path: TrackedPath | None = None
+    seg = (0.0, 0.0, 1)  # the segment of the path being driven: start, end [m], direction
     prof_s = prof_v = np.zeros(1)
-    ends_at_goal = False
+    ends_at_goal = aligning = False
     s_path = s_route = 0.0
+    cusps = 0
     rows: list[tuple[float, ...]] = []
     lateral: list[float] = []
     events: list[PlanEvent] = []
@@ -271,14 +320,22 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
     while True:
         lat = math.nan
         if path is not None:
-            s_path, lat, heading = path.project(state.x, state.y, near=s_path)
+            s_path, lat, heading = path.project(state.x, state.y, near=s_path, within=seg[:2])
+            if seg[1] < path.length and s_path >= seg[1] - cfg.cusp_tolerance and abs(state.v) < 0.05:
+                seg = path.segment(seg[1])  # stopped at the cusp: on into the next segment
+                cusps += 1
+                aligning = True
+                s_path, lat, heading = path.project(state.x, state.y, near=seg[0], within=seg[:2])
+                prof_s, prof_v = _profile_from(path, s_path, 0.0, seg, vehicle, limits, cfg.creep)
         s_route = route.project(state.x, state.y, near=s_route)
         if progress is not None:
             progress(s_route, route.length)
         rows.append((t, state.x, state.y, state.theta, state.v, state.steer))
         lateral.append(lat)
         close = math.hypot(state.x - goal.x, state.y - goal.y) <= tol_d and abs(wrap_angle(state.theta - goal.theta)) <= tol_th
-        if close and state.v < 0.05:
+        # a maneuver is driven to its end (its last segment may be a short one within the tolerance)
+        done = path is None or (seg[1] >= path.length and (not path.cusps or s_path >= path.length - cfg.cusp_tolerance))
+        if close and abs(state.v) < 0.05 and done:
             reason = "reached"
             break
         if t >= max_time:
@@ -291,40 +348,80 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         if t >= next_tick - 1e-9:
             next_tick += period
             tracking = path is not None and abs(lat) <= cfg.max_deviation
-            s_hit = _first_hit(grid, vehicle, path, s_path) if tracking else None
-            if not tracking or s_hit is not None or (not ends_at_goal and path.length - s_path < cfg.keep_horizon):
-                s_join = min(s_path + max(state.v, 0.0) * cfg.latency, path.length) if tracking else 0.0
-                join = tracking and (s_hit is None or s_hit > s_join + 1.0)
-                if join:
-                    here = path.at(s_join)
-                    frame = Pose(float(here[0]), float(here[1]), float(here[2]), float(here[3]))
-                else:
-                    k0 = math.tan(state.steer) / vehicle.wheelbase
-                    frame = Pose(state.x, state.y, state.theta, float(np.clip(k0, -vehicle.kappa_max, vehicle.kappa_max)))
-                found = _replan(planner, grid, seen, route, s_route, frame, goal, vehicle, cfg, min_distance, t, events)
-                changed = True
-                if found is not None:
-                    new, ends_at_goal = found
-                    path = path.joined(s_join, new) if join else new
-                    plans.append((t, new.poses))
-                elif s_hit is not None and s_hit - cfg.stop_margin > s_path:
-                    path, ends_at_goal = path.truncated(s_hit - cfg.stop_margin), False  # stop short of the obstacle
-                elif not tracking or s_hit is not None:
-                    path, ends_at_goal = None, False
-                else:
-                    changed = False
-                if changed and path is not None:
-                    s_path, lat, heading = path.project(state.x, state.y, near=s_path)
-                    prof_s = path.s
-                    prof_v = _profile_from(path, s_path, state.v, vehicle, limits)
+            free = path is None or (seg[2] > 0 and seg[1] >= path.length)  # no cusp ahead, driving forward
+            changed = False
+            if free and state.v > -0.05:
+                s_hit = _first_hit(grid, vehicle, path, s_path) if tracking else None
+                if not tracking or s_hit is not None or (not ends_at_goal and path.length - s_path < cfg.keep_horizon):
+                    s_join = min(s_path + max(state.v, 0.0) * cfg.latency, path.length) if tracking else 0.0
+                    join = tracking and (s_hit is None or s_hit > s_join + 1.0)
+                    if join:
+                        here = path.at(s_join)
+                        frame = Pose(float(here[0]), float(here[1]), float(here[2]), float(here[3]))
+                    else:
+                        frame = _here(state, vehicle)
+                    # a plan may begin in reverse only where the car can stop
+                    room = (s_join - s_path if join else 0.0) + 0.02
+                    mode = cfg.reverse if state.v ** 2 / (2.0 * limits.decel) <= room else "never"
+                    found = _replan(planner, grid, seen, route, s_route, frame, goal, vehicle, cfg, min_distance, t,
+                                    events, mode)
+                    changed = True
+                    if found is not None:
+                        new, ends_at_goal = found
+                        path = path.joined(s_join, new) if join else new
+                        if not join:
+                            seg, s_path = (0.0, 0.0, 1), 0.0
+                        plans.append((t, _plan_poses(new)))
+                    elif s_hit is not None and s_hit - cfg.stop_margin > s_path:
+                        path, ends_at_goal = path.truncated(s_hit - cfg.stop_margin), False  # stop short of the obstacle
+                    elif not tracking or s_hit is not None:
+                        path, ends_at_goal = None, False
+                    else:
+                        changed = False
+            elif not free:
+                # in a maneuver: keep it, or stop on it and plan again from where the car stands
+                s_hit = _first_hit(grid, vehicle, path, s_path)
+                standing = abs(state.v) < 0.05
+                at_end = standing and not ends_at_goal and s_path >= path.length - cfg.cusp_tolerance
+                if not (tracking and s_hit is None and not at_end):
+                    changed = True
+                    if not standing:
+                        stop = seg[1]
+                        if s_hit is not None:
+                            stop = min(stop, s_hit - cfg.stop_margin)
+                        if not tracking:
+                            stop = min(stop, s_path + state.v ** 2 / (2.0 * limits.decel))
+                        path, ends_at_goal = path.truncated(max(stop, s_path + 0.05)), False
+                    else:
+                        found = _replan(planner, grid, seen, route, s_route, _here(state, vehicle), goal, vehicle, cfg,
+                                        min_distance, t, events, cfg.reverse)
+                        if found is not None:
+                            path, ends_at_goal = found
+                            seg, s_path = (0.0, 0.0, 1), 0.0
+                            plans.append((t, _plan_poses(path)))
+                        elif s_hit is not None and s_hit - cfg.stop_margin > s_path:
+                            path, ends_at_goal = path.truncated(s_hit - cfg.stop_margin), False
+                        elif not tracking or s_hit is not None or at_end:
+                            path, ends_at_goal = None, False
+                        else:
+                            changed = False
+            if changed and path is not None:
+                seg = path.segment(seg[0])
+                s_path, lat, heading = path.project(state.x, state.y, near=s_path, within=seg[:2])
+                prof_s, prof_v = _profile_from(path, s_path, abs(state.v), seg, vehicle, limits, cfg.creep)
         if path is None:
             v_cmd, steer_cmd = 0.0, state.steer
         else:
-            v_cmd = float(np.interp(s_path + state.v * cfg.dt, prof_s, prof_v))
-            steer_cmd = tracker.steer(state, path, s_path, lat, heading, vehicle)
+            lo, hi, d = seg
+            v_cmd = d * float(np.interp(min(s_path + abs(state.v) * cfg.dt, hi), prof_s, prof_v))
+            steer_cmd = tracker.steer(state, path, s_path, lat, heading, vehicle, d, hi)
             if ends_at_goal and s_path >= path.length - 0.05:
                 v_cmd = 0.0
-        if state.v < 0.05 and v_cmd < 0.05:
+            if aligning:  # at a cusp: the wheel turns first (towards the command within the steering limit)
+                lim = limits.steer_limit(vehicle)
+                aligning = abs(min(max(steer_cmd, -lim), lim) - state.steer) > cfg.cusp_steer and abs(state.v) < 0.05
+                v_cmd = 0.0 if aligning else v_cmd
+        if abs(state.v) < 0.05 and abs(v_cmd) < 0.05:
             still_since = t if still_since is None else still_since
             if t - still_since > cfg.blocked_timeout:
                 reason = "blocked"
@@ -335,19 +432,42 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         t = round(t + cfg.dt, 9)
     close = reason == "reached"
     return DriveResult(np.array(rows), np.array(lateral), route, tuple(events), tuple(plans), close, reason, start, goal,
-                       time.perf_counter() - w0, time.process_time() - c0, tuple(sorted(cfg.appear)))
+                       time.perf_counter() - w0, time.process_time() - c0, tuple(sorted(cfg.appear)), cusps)
 
 
-def _profile_from(path: TrackedPath, s_now: float, v_now: float, vehicle: Vehicle, limits: CarLimits) -> np.ndarray:
-    """Speeds along the whole ``path``: the curvature profile from ``s_now`` on (starting at ``v_now``), and
-    ``v_now`` before it (already driven)."""
-    k = int(np.searchsorted(path.s, s_now))
-    v = np.full(len(path.s), v_now)
-    if k < len(path.s) - 1:
-        v[k:] = speed_profile(path.s[k:], path.poses[k:, 3], max(v_now, 0.8), vehicle, limits)
+def _here(state: CarState, vehicle: Vehicle) -> Pose:
+    """The car's pose, with the curvature of its steering angle (within the vehicle's limit)."""
+    k0 = math.tan(state.steer) / vehicle.wheelbase
+    return Pose(state.x, state.y, state.theta, float(np.clip(k0, -vehicle.kappa_max, vehicle.kappa_max)))
+
+
+def _plan_poses(path: TrackedPath) -> np.ndarray:
+    """A plan's poses (M, 4), with a direction column (M, 5) when it has cusps."""
+    if not path.cusps and path.directions[0] > 0:
+        return path.poses
+    k = np.clip(np.searchsorted(path.starts, path.s + 1e-9, side="right") - 1, 0, len(path.starts) - 1)
+    return np.column_stack([path.poses, np.asarray(path.directions, dtype=float)[k]])
+
+
+def _profile_from(path: TrackedPath, s_now: float, v_now: float, seg: tuple[float, float, int], vehicle: Vehicle,
+                  limits: CarLimits, creep: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Arc lengths and speeds (magnitudes) along the segment ``seg`` (start, end, direction) of ``path``:
+    the curvature profile from ``s_now`` on (starting at ``v_now`` [m/s], at most ``v_reverse`` in reverse,
+    at least ``creep`` on a path with cusps or in reverse, stopping at the segment's end), and ``v_now``
+    before it (already driven)."""
+    a = int(np.searchsorted(path.s, seg[0] - 1e-9))
+    b = int(np.searchsorted(path.s, seg[1] + 1e-9))
+    s = path.s[a:b]
+    if seg[2] < 0:
+        limits = replace(limits, v_max=min(limits.v_max, limits.v_reverse))
+    creep = creep if path.cusps or seg[2] < 0 else 0.0
+    k = int(np.searchsorted(s, s_now))
+    v = np.full(len(s), v_now)
+    if k < len(s) - 1:
+        v[k:] = speed_profile(s[k:], path.poses[a + k:b, 3], max(v_now, 0.8), vehicle, limits, creep=creep)
     else:
         v[:] = 0.0
-    return v
+    return s, v
 
 
 def _first_hit(grid: OccupancyGrid, vehicle: Vehicle, path: TrackedPath, s_now: float) -> float | None:
@@ -371,11 +491,12 @@ def inflated(grid: OccupancyGrid, margin: float) -> OccupancyGrid:
 
 
 def _replan(planner: "Planner", grid: OccupancyGrid, seen: OccupancyGrid, route: Route, s_route: float, frame: Pose,
-            goal: Pose, vehicle: Vehicle, cfg: DriveConfig, min_distance: float, t: float, events: list[PlanEvent]
-            ) -> tuple[TrackedPath, bool] | None:
+            goal: Pose, vehicle: Vehicle, cfg: DriveConfig, min_distance: float, t: float, events: list[PlanEvent],
+            reverse: str = "never") -> tuple[TrackedPath, bool] | None:
     """Plan from ``frame`` to the best local goal that the planner solves (at most ``cfg.tries`` calls), on
     the inflated map ``seen``; where the inflated map refuses the start or goal (a footprint inside the
-    margin), on the real ``grid``."""
+    margin), on the real ``grid``; ``reverse``: the planner's mode (a maneuver is tracked with its
+    cusps)."""
     tried = 0
     for local, final in local_goal_candidates(route, route.project(frame.x, frame.y, near=s_route), frame, goal,
                                               grid, vehicle, cfg, min_distance):
@@ -385,16 +506,18 @@ def _replan(planner: "Planner", grid: OccupancyGrid, seen: OccupancyGrid, route:
         c = time.thread_time()
         try:
             try:
-                result = planner.plan(seen, frame, local, budget_ms=cfg.budget_ms, reverse="never")
+                result = planner.plan(seen, frame, local, budget_ms=cfg.budget_ms, reverse=reverse)
             except PoseError as exc:
                 if seen is grid or isinstance(exc, GoalError):
                     raise
-                result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms, reverse="never")
+                result = planner.plan(grid, frame, local, budget_ms=cfg.budget_ms, reverse=reverse)
         except (GoalError, PoseError):
-            events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, "refused", local, False))
+            events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, "refused", local, False, reverse))
             continue
         ok = result.ok
-        events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, result.status, local, ok))
+        events.append(PlanEvent(t, (time.thread_time() - c) * 1e3, result.status, local, ok, reverse,
+                                result.cusps if ok else 0))
         if ok:
-            return TrackedPath.from_poses(result.poses), final
+            poses = result.poses if result.maneuver is None else result.maneuver.poses
+            return TrackedPath.from_poses(poses), final
     return None
