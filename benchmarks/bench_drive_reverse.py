@@ -5,7 +5,7 @@ Parking
     (``nnwarmstart.scenarios.parking.parking_scenario``: seed ``PARKING_SEED``, scenarios 0..9k-1, each one
     solvable by the reversing search), each driven from its start to its goal by the loop
     (``nnwarmstart.drive.drive``) with ``reverse="auto"``, and once with ``reverse="never"`` (which must
-    not arrive where the goal needs a cusp).
+    not arrive where the goal needs a cusp; ``refused`` where no forward route reaches the goal).
 Dead-end street (``--street N``)
     N maps of a street 7-8 m wide and 60 m long, closed at its end: the car enters it and the goal, 40-45 m
     in, faces the way out in the other lane. No forward route turns there, so the loop takes the plain
@@ -42,6 +42,7 @@ import numpy as np  # noqa: E402
 from bench_drive import machine  # noqa: E402
 from nnwarmstart import OccupancyGrid, Planner, Pose  # noqa: E402
 from nnwarmstart.drive import DriveConfig, drive  # noqa: E402
+from nnwarmstart.errors import InputError  # noqa: E402
 from nnwarmstart.machine import write_json  # noqa: E402
 from nnwarmstart.scenarios.parking import PARKING_FAMILIES, PARKING_SEED, parking_scenario  # noqa: E402
 
@@ -123,11 +124,21 @@ def main() -> None:
         auto.append(s)
         print(line(i, sc.category, s), flush=True)
         if not args.no_never:
-            s = judge(planner, sc.grid, sc.start, sc.goal, "never")
+            try:
+                s = judge(planner, sc.grid, sc.start, sc.goal, "never")
+            except InputError as exc:  # no forward route to the goal: the forward loop refuses it
+                never.append({"family": sc.category, "index": i, "reached": False, "reason": "refused", "error": str(exc)})
+                print(f"{i:3d} {sc.category + ' never':24s} refused: {exc}", flush=True)
+                continue
             s.update({"family": sc.category, "index": i})
             never.append(s)
             print(line(i, sc.category + " never", s), flush=True)
-    doc["parking"] = {"auto": aggregate(auto), "never": aggregate(never), "rows_auto": auto, "rows_never": never}
+    driven = [r for r in never if r["reason"] != "refused"]
+    never_agg = {"drives": len(never), "reached": int(sum(r["reached"] for r in never)),
+                 "refused_no_forward_route": len(never) - len(driven),
+                 "collisions": int(sum(r["collisions"] for r in driven)), "cusps": int(sum(r["cusps"] for r in driven)),
+                 "reasons": {k: sum(r["reason"] == k for r in never) for k in sorted({r["reason"] for r in never})}}
+    doc["parking"] = {"auto": aggregate(auto), "never": never_agg if never else {}, "rows_auto": auto, "rows_never": never}
     print("parking auto:", json.dumps(doc["parking"]["auto"], indent=1))
     if never:
         print("parking never:", json.dumps(doc["parking"]["never"], indent=1))

@@ -17,9 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Closed loop on a map: a global route (2-D search on the car's clearance), local goals "
                     "along it inside the network's window, Planner.plan at a fixed rate of simulated time from "
                     "the predicted pose (a valid plan is kept), a tracker on a kinematic bicycle with steering "
-                    "angle and rate limits and a speed profile from the curvature. Forward driving only (the "
-                    "planner does not reverse): start facing along the route. Writes trajectory.csv, "
-                    "summary.json, drive.gif and route.png to --out.")
+                    "angle and rate limits and a speed profile from the curvature. Forward driving by default "
+                    "(start facing along the route); --reverse auto also drives maneuvers with cusps (a "
+                    "three-point turn, a parking bay). Writes trajectory.csv, summary.json, drive.gif and "
+                    "route.png to --out.")
     p.add_argument("--map", required=True, type=Path,
                    help="map file: ROS map_server .yaml, .png/.pgm image (dark = occupied) or .npy boolean array")
     p.add_argument("--resolution", type=float, default=None, help="cell size in metres for .png/.npy maps")
@@ -35,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--v-max", type=float, default=6.0, help="top speed in m/s (default 6)")
     p.add_argument("--budget-ms", type=float, default=None,
                    help="the planner's CPU budget per plan in ms (default: PlannerOptions.budget_ms, 100)")
+    p.add_argument("--reverse", choices=("never", "auto"), default="never",
+                   help="never (default): forward plans only; auto: plans with reversing where forward fails, "
+                        "driven segment by segment with a stop at every cusp")
     p.add_argument("--obstacle", action="append", default=[], metavar="T,XMIN,XMAX,YMIN,YMAX",
                    help="a box (m) that appears on the map at simulated time T (s), e.g. a car pulling out; "
                         "repeatable")
@@ -73,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--v-max must be positive")
     # the trajectory is written every control period: at most 0.24 m apart at top speed
     cfg = DriveConfig(dt=min(0.04, 0.24 / args.v_max), replan_hz=args.replan_hz, lookahead=args.lookahead, budget_ms=args.budget_ms,
-                      appear=tuple(appear), limits=dataclasses.replace(CarLimits(), v_max=args.v_max))
+                      appear=tuple(appear), limits=dataclasses.replace(CarLimits(), v_max=args.v_max), reverse=args.reverse)
     with tqdm(total=100, desc="drive", unit="%", leave=False) as bar:
         def progress(s: float, length: float) -> None:
             done = int(100 * s / max(length, 1e-9))
@@ -98,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
           f"{summary['sim_s']:.1f} s simulated in {summary['wall_s']:.1f} s wall; collisions {summary['collisions']}, "
           f"min clearance {summary['min_clearance_m']:.3f} m, lateral error mean {summary['lateral_error_mean_m']:.3f} / "
           f"max {summary['lateral_error_max_m']:.3f} m; {summary['replans']} plans, p50 {summary['plan_ms_p50']:.1f} / "
-          f"p99 {summary['plan_ms_p99']:.1f} ms CPU")
+          f"p99 {summary['plan_ms_p99']:.1f} ms CPU" + (f"; {summary['cusps']} cusps, {summary['reverse_m']:.1f} m in reverse"
+                                                         if args.reverse != "never" else ""))
     print(f"wrote {out / 'trajectory.csv'}, {out / 'summary.json'}, {out / 'route.png'}"
           + (f", {out / 'drive.gif'}" if args.frames else ""))
     return 0 if result.reached and summary["collisions"] == 0 else 1

@@ -1,7 +1,8 @@
 """The closed loop above the planner: a global route, local goals, replanning, tracking, a picture that moves.
 
 ``route``       :func:`plan_route`: a 2-D shortest path on the car's clearance field over the whole map.
-``controller``  the kinematic bicycle (steering angle and rate limits), the speed profile, the tracker.
+``controller``  the kinematic bicycle (steering angle and rate limits, forward and reverse), the speed
+                profile, the tracked path (segments and cusps), the tracker.
 ``simulate``    :func:`drive`: route -> local goal inside the window -> ``Planner.plan`` -> track -> replan.
 ``animate``     ``drive.gif`` and ``route.png`` of a :class:`DriveResult`.
 
