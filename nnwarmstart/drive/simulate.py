@@ -85,7 +85,7 @@ class DriveConfig:
     appear on the map at simulated time ``t`` (a car pulling out), seen by the loop from then on; ``limits`` and ``tracker``: the car and its controller;
     ``route``: the global route's settings; ``reverse``: ``"never"`` or ``"auto"`` (plans with cusps, see
     the module docstring); ``cusp_tolerance`` [m]: the car standing this close to a cusp drives on into
-    the next segment; ``cusp_steer`` [rad]: there it waits until its steering angle is this close to the
+    the next segment (half a segment shorter than twice this); ``cusp_steer`` [rad]: there it waits until its steering angle is this close to the
     command; ``creep`` [m/s]: the least speed of the profile along a plan with cusps (its arcs' curvature
     jumps would all but stop the car)."""
 
@@ -152,8 +152,9 @@ class DriveResult:
     ``events``: every planner call; ``plans``: ``(t, poses (M, 4))`` each time the tracked plan changed
     (``(M, 5)`` with a direction column for a plan with cusps); ``reached``; ``reason``: why the drive ended
     (``reached``, ``blocked``, ``time_limit``); ``wall_s`` and ``cpu_s``: the loop's wall and CPU time
-    (planner included), ``sim_s``: simulated time; ``cusps``: the cusps the car drove through (stopped and
-    went on in the other direction)."""
+    (planner included), ``sim_s``: simulated time; ``cusps``: the cusps of its plans the loop passed
+    (the car stood at the cusp and took the next segment; one whose segment it already stood at the end
+    of is passed without moving: the summary's ``cusps`` counts the changes of the driven direction)."""
 
     trajectory: np.ndarray
     lateral_error: np.ndarray
@@ -178,7 +179,7 @@ class DriveResult:
         """What users judge, as plain numbers: completion, collisions and minimum clearance of the driven
         footprints by the exact checker (``eval.collision``, python-fcl boxes) on ``grid`` at poses at most
         0.05 m apart, lateral tracking error, replanning count and CPU latency, route length, cusps driven
-        and distance driven in reverse, timing."""
+        (changes of the driven direction), cusps of the plans passed, distance driven in reverse, timing."""
         from eval.collision import CollisionWorld
 
         from ..raster import crop_grid
@@ -219,7 +220,8 @@ class DriveResult:
             "route_length_m": float(self.route.length),
             "driven_m": driven,
             "reverse_m": float(np.sum(steps[(traj[:-1, 4] + traj[1:, 4]) < 0])),
-            "cusps": int(self.cusps),
+            "cusps": _direction_changes(traj[:, 4]),
+            "cusps_passed": int(self.cusps),
             "plans_with_cusps": int(sum(e.accepted and e.cusps > 0 for e in self.events)),
             "goal_error_m": float(math.hypot(end[1] - self.goal.x, end[2] - self.goal.y)),
             "goal_heading_error_rad": float(abs(wrap_angle(end[3] - self.goal.theta))),
@@ -229,6 +231,13 @@ class DriveResult:
             "realtime_factor_wall": self.sim_s / max(self.wall_s, 1e-9),
             "realtime_factor_cpu": self.sim_s / max(self.cpu_s, 1e-9),
         }
+
+
+def _direction_changes(v: np.ndarray, still: float = 0.05) -> int:
+    """How often the driven direction changes along speeds ``v`` [m/s] (the speeds within ``still`` of 0
+    left out)."""
+    moving = np.sign(v[np.abs(v) > still])
+    return int(np.sum(moving[1:] != moving[:-1]))
 
 
 def _densify(poses: np.ndarray, spacing: float) -> np.ndarray:
@@ -321,7 +330,9 @@ def drive(planner: "Planner", grid: OccupancyGrid, start: Any, goal: Any, config
         lat = math.nan
         if path is not None:
             s_path, lat, heading = path.project(state.x, state.y, near=s_path, within=seg[:2])
-            if seg[1] < path.length and s_path >= seg[1] - cfg.cusp_tolerance and abs(state.v) < 0.05:
+            # a segment shorter than twice the tolerance is driven at least half way
+            near_cusp = s_path >= seg[1] - min(cfg.cusp_tolerance, 0.5 * (seg[1] - seg[0]))
+            if seg[1] < path.length and near_cusp and abs(state.v) < 0.05:
                 seg = path.segment(seg[1])  # stopped at the cusp: on into the next segment
                 cusps += 1
                 aligning = True
