@@ -107,3 +107,26 @@ def test_a_drive_that_needs_cusps_reaches_its_goal_and_never_refuses_it(planner,
         return
     assert not forward.reached and forward.cusps == 0 and forward.trajectory[:, 4].min() >= 0.0
     assert all(e.reverse == "never" and e.cusps == 0 for e in forward.events)
+
+
+def test_no_replanning_while_reversing_and_an_obstacle_on_the_maneuver_stops_the_car(planner):
+    grid, start, goal = draw(np.random.default_rng([7, 1]), "three_point", planner.vehicle)
+    cfg = DriveConfig(reverse="auto", budget_ms=100.0)
+    clear = drive(planner, grid, start, goal, cfg)
+    traj = clear.trajectory
+    for e in clear.events:  # every planner call came while the car stood or drove forward
+        assert traj[np.searchsorted(traj[:, 0], e.t), 4] > -0.05
+    plan = clear.plans[0][1]
+    assert plan.shape[1] == 5 and (plan[:, 4] < 0).any()
+    x, y = plan[int(0.7 * len(plan)), :2]  # on the rest of the maneuver, after the car has set off
+    box = (x - 0.3, x + 0.3, y - 0.3, y + 0.3)
+    blocked = drive(planner, grid, start, goal, DriveConfig(reverse="auto", budget_ms=100.0, blocked_timeout=3.0,
+                                                            appear=((2.0, box),)))
+    summary = blocked.summary(grid, planner.vehicle)
+    assert summary["collisions"] == 0
+    late = [e for e in blocked.events if e.t > 2.0]
+    assert late  # the maneuver's rest was found blocked and the car planned again
+    tr = blocked.trajectory
+    for e in late:  # standing, or on a forward segment with no cusp left ahead (the rest cut at the cusp)
+        assert tr[np.searchsorted(tr[:, 0], e.t), 4] > -0.05
+    assert blocked.reason in ("reached", "blocked") and tr[-1, 4] == pytest.approx(0.0, abs=0.05)
