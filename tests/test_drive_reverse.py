@@ -130,3 +130,22 @@ def test_no_replanning_while_reversing_and_an_obstacle_on_the_maneuver_stops_the
     for e in late:  # standing, or on a forward segment with no cusp left ahead (the rest cut at the cusp)
         assert tr[np.searchsorted(tr[:, 0], e.t), 4] > -0.05
     assert blocked.reason in ("reached", "blocked") and tr[-1, 4] == pytest.approx(0.0, abs=0.05)
+
+
+def test_cli_drive_reverse_auto_drives_the_cusps(tmp_path, planner):
+    import json
+    import subprocess
+    import sys
+
+    grid, start, goal = draw(np.random.default_rng([7, 1]), "three_point", planner.vehicle)
+    grid.to_npy(tmp_path / "map.npy")
+    x0, y0 = grid.origin
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "nnwarmstart", "drive", "--map", str(tmp_path / "map.npy"), "--resolution",
+           str(grid.resolution), f"--origin={x0},{y0}", f"--start={start.x},{start.y},{start.theta}",
+           f"--goal={goal.x},{goal.y},{goal.theta}", "--reverse", "auto", "--out", str(out), "--frames", "0"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reached"] and summary["collisions"] == 0 and summary["cusps"] >= 1 and summary["reverse_m"] > 1.0
+    assert "cusps" in proc.stdout
