@@ -443,6 +443,48 @@ def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return scan_rows(row_prefix(occ), u, v)
 
 
+def scan_rectangles(prefix: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`scan_rows` for rectangles (vertices (K, 4) in order, cell units of the grid whose row prefix
+    counts are ``prefix``), at about a third of its cost: each row's extent comes from the rectangle's
+    leftmost and rightmost corners instead of from every edge. The boundary left of a convex polygon is a
+    convex function of the height, and a rectangle's leftmost corner joins its two left edges (the upper
+    one to the top corner, the lower one to the bottom corner), so over a row the boundary is least at
+    the leftmost corner's height clamped to the row, on the edge on that side; the right side likewise.
+    True where a rectangle overlaps an occupied cell with positive area (the search's footprint test)."""
+    h, w = prefix.shape[0], prefix.shape[1] - 1
+    k = np.arange(u.shape[0])
+
+    def side(i: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Corner ``i`` (K,) and the slopes du/dv of its edges to the upper and the lower neighbour."""
+        ui, vi = u[k, i], v[k, i]
+        a, b = (i + 1) % 4, (i + 3) % 4
+        ua, va, ub, vb = u[k, a], v[k, a], u[k, b], v[k, b]
+        up = va >= vb
+        du_up, dv_up = np.where(up, ua, ub) - ui, np.where(up, va, vb) - vi
+        du_lo, dv_lo = np.where(up, ub, ua) - ui, np.where(up, vb, va) - vi
+        s_up = np.where(dv_up != 0, du_up / np.where(dv_up != 0, dv_up, 1.0), 0.0)
+        s_lo = np.where(dv_lo != 0, du_lo / np.where(dv_lo != 0, dv_lo, 1.0), 0.0)
+        return ui[:, None], vi[:, None], s_up[:, None], s_lo[:, None]
+
+    vmin, vmax = v.min(1)[:, None], v.max(1)[:, None]
+    first = np.floor(vmin).astype(np.int64)
+    n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))
+    rows = first + np.arange(max(n_rows, 1))[None, :]                               # (K, R)
+    lo, hi = np.maximum(rows, vmin), np.minimum(rows + 1, vmax)
+    valid = (lo < hi) & (rows >= 0) & (rows < h)
+    ext = []
+    for i in (u.argmin(1), u.argmax(1)):
+        ui, vi, s_up, s_lo = side(i)
+        dy = np.minimum(np.maximum(vi, lo), hi) - vi
+        ext.append(ui + dy * np.where(dy > 0, s_up, s_lo))
+    xmin, xmax = ext
+    valid &= xmin < xmax
+    c0 = np.minimum(np.maximum(np.floor(np.where(valid, xmin, 0.0)), 0), w).astype(np.int64)
+    c1 = np.minimum(np.maximum(np.ceil(np.where(valid, xmax, 0.0)), 0), w).astype(np.int64)
+    rr = np.minimum(np.maximum(rows, 0), h - 1)
+    return np.any(valid & (prefix[rr, c1] - prefix[rr, c0] > 0), axis=1)
+
+
 def scan_rows(prefix: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Scanline core of :func:`polygons_overlap` (and of the fallback search's batched footprint test, which
     keeps ``prefix`` of its crop): convex polygons with vertices ``(u, v)`` (K, V), in order, in cell units

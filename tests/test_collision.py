@@ -149,3 +149,34 @@ def test_block_any_is_the_any_of_each_block(shape, k, fill):
     big = np.full((rows * k, cols * k), fill)
     big[:shape[0], :shape[1]] = occ
     np.testing.assert_array_equal(block_any(occ, k, fill), big.reshape(rows, k, cols, k).any(axis=(1, 3)))
+
+
+def test_rectangle_scan_matches_the_polygon_scanline():
+    # the search's rectangle scanline gives scan_rows' verdicts, batched, including rectangles on cell edges
+    # and corners (rounded coordinates), axis-aligned ones, either vertex order and ones off the grid
+    from nnwarmstart.collision import row_prefix, scan_rectangles, scan_rows
+
+    rng = np.random.default_rng(12)
+    hits = 0
+    for trial in range(300):
+        h, w = rng.integers(2, 30, 2)
+        prefix = row_prefix(rng.random((h, w)) < rng.uniform(0.01, 0.3))
+        n = 10
+        centre = rng.uniform(-3, max(h, w) + 3, (n, 1, 2))
+        length, width = rng.uniform(0.1, 10, (2, n, 1))
+        theta = rng.choice([0.0, np.pi / 2, np.pi / 4, np.pi], (n, 1)) if trial % 5 == 0 else rng.uniform(-4, 4, (n, 1))
+        if trial % 3 == 0:  # axis-aligned, corners on cell edges and corners
+            centre, length, width = np.round(centre * 2) / 2, np.round(length) + 1, np.round(width) + 1
+            theta = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2], (n, 1))
+        bx = np.stack([length, length, -length, -length], -1)[:, 0] / 2
+        by = np.stack([width, -width, -width, width], -1)[:, 0] / 2
+        if trial % 2:
+            bx, by = bx[:, ::-1], by[:, ::-1]
+        u = centre[..., 0] + np.cos(theta) * bx - np.sin(theta) * by
+        v = centre[..., 1] + np.sin(theta) * bx + np.cos(theta) * by
+        if trial % 3 == 0:
+            u, v = np.round(u * 2) / 2, np.round(v * 2) / 2
+        expected = scan_rows(prefix, u, v)
+        assert np.array_equal(scan_rectangles(prefix, u, v), expected)
+        hits += int(expected.sum())
+    assert 300 < hits < 2700

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from ..collision import scan_rows
+from ..collision import scan_rectangles
 from ..errors import PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose
@@ -79,9 +79,10 @@ class CellTable:
         return self.count(i0, i1, j0, j1) > 0
 
     def rows_collide(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Exact test of rectangles inside the crop, corners (K, 4) in cell units ``u, v``: the core's
-        scanline (:func:`nnwarmstart.collision.scan_rows`) on this crop's row prefix counts."""
-        return scan_rows(self.row_sums, u, v)
+        """Exact test of rectangles inside the crop, corners (K, 4) in order in cell units ``u, v``: the
+        core's scanline for rectangles (:func:`nnwarmstart.collision.scan_rectangles`) on this crop's row
+        prefix counts."""
+        return scan_rectangles(self.row_sums, u, v)
 
 
 def inflated_body(vehicle: Vehicle, margin: float) -> np.ndarray:

@@ -16,6 +16,7 @@ from ..errors import InputError, PoseError, check_finite_scalar
 from ..footprint import Vehicle
 from ..geometry import Pose, wrap_angle
 from ..grid import OccupancyGrid
+from ..reeds_shepp import piece_samples, sample_pieces
 from .collision import CellTable, FootprintChecker
 from .heuristics import _Heuristic2D
 from .lattice import _pieces_poses, arc_poses
@@ -315,11 +316,12 @@ class _Search:
         length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
         return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length, self.end_margin, self.levels)
 
-    def shot(self, q: np.ndarray) -> Generator[None, None, list[tuple[float, float, float, float, float]] | None]:
-        """Pieces of a collision-free Dubins path from ``q`` to the goal, or None: for each turning radius
-        of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
-        an end arc of more than half a turn (loops). A generator, as :meth:`run`: it pauses before a word
-        when the clock has passed the deadline, so slices change nothing but where the search pauses."""
+    def shot_words(self, q: np.ndarray) -> list[list[tuple[float, float, float, float, float]]]:
+        """Pieces of the Dubins words a shot from ``q`` to the goal tries, in the order tried: for each turning
+        radius of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
+        an end arc of more than half a turn (loops: a poor seed, and a wider radius or a later state does
+        better). An empty word (``q`` is the goal) ends the list."""
+        words = []
         for scale in self.cfg.shot_radii:
             rho = scale * self.rho
             lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
@@ -327,18 +329,41 @@ class _Search:
             for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
                 if not np.isfinite(total[w]):
                     break
-                while self.out_of_time():
-                    yield
                 if np.max(lengths[w][[0, 2]]) > math.pi * rho:
-                    continue  # a loop: a poor seed, and a wider radius or a later state does better
-                pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
-                if not pieces:
-                    return pieces
-                # most shots collide: a sparse sampling (8 check spacings) rejects them at an eighth of the cost
-                if np.any(self.collides(_pieces_poses(pieces, 8.0 * self.ds)[1:, :3])):
                     continue
-                if not np.any(self.collides(_pieces_poses(pieces, self.ds)[1:, :3])):
-                    return pieces
+                pieces = _dubins_pieces(q, DUBINS_WORDS[w], lengths[w], 1.0 / rho)
+                words.append(pieces)
+                if not pieces:
+                    return words
+        return words
+
+    def shot_samples(self, words: list[list[tuple[float, float, float, float, float]]],
+                     spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (K, 3) along every non-empty word at most ``spacing`` apart, sampled in one call, and each
+        pose's index in ``words`` (K,)."""
+        index = [i for i, word in enumerate(words) if word]
+        if not index:
+            return np.empty((0, 3)), np.empty(0, dtype=np.int64)
+        flat = [pc for i in index for pc in words[i]]
+        rows = sample_pieces(flat, spacing)[:, :3]
+        owner = np.repeat(np.repeat(np.array(index), [len(words[i]) for i in index]), piece_samples(flat, spacing))
+        return rows, np.append(owner, index[-1])
+
+    def shot(self, words: list[list[tuple[float, float, float, float, float]]], rejected: np.ndarray
+             ) -> Generator[None, None, list[tuple[float, float, float, float, float]] | None]:
+        """The first of ``words`` (:meth:`shot_words`) not ``rejected`` by the sparse test (every 8th check
+        spacing, done with the expansion's primitives) that is collision-free at the check spacing, or None.
+        A generator, as :meth:`run`: it pauses before a word when the clock has passed the deadline, so
+        slices change nothing but where the search pauses."""
+        for word, bad in zip(words, rejected):
+            if bad:
+                continue
+            if not word:
+                return word
+            while self.out_of_time():
+                yield
+            if not np.any(self.collides(sample_pieces(word, self.ds)[1:, :3])):
+                return word
         return None
 
     def run(self) -> Iterator[None]:
@@ -372,17 +397,25 @@ class _Search:
     def astar(self, h2d: "_Heuristic2D", h_start: float, cell: float, bins: int,
               expansions: int) -> Generator[None, None, tuple[SearchResult | None, int]]:
         """One hybrid-A* run on duplicate cells of ``cell`` metres and ``bins`` headings (a generator, as
-        :meth:`run`): a found result, or None when its lattice is exhausted; and the expansions so far."""
+        :meth:`run`): a found result, or None when its lattice is exhausted; and the expansions so far.
+
+        One batched footprint test per expansion: the node's arriving primitive at the samples not tested
+        when it was queued (a node whose primitive collides there is dropped, not expanded), the shot's
+        words at every 8th check spacing and every primitive's coarse samples (every 4th and the end); the
+        rest of a primitive's samples are tested when its child is expanded, if it ever is."""
         cfg = self.cfg
+        w = cfg.heuristic_weight
         sq = np.array([self.start.x, self.start.y, self.start.theta])
-        # node arrays: pose, curvature of the arriving primitive, parent
+        # node arrays: pose, curvature of the arriving primitive, parent; cost, Dubins distance, and the
+        # arriving primitive's index and primitive set while its fine samples are untested (-1 once tested)
         xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
         self.nodes = (xs, ys, ths, ks, parents)
         gs = [0.0]
         dubins = [float(dubins_distance(sq[None], self.goal_q, self.rho)[0])]
+        todo, sets = [-1], [0]
         best: dict[tuple[int, int, int], float] = {}
         closed: set[tuple[int, int, int]] = set()
-        heap: list[tuple[float, int]] = [(cfg.heuristic_weight * h_start, 0)]
+        heap: list[tuple[float, int]] = [(w * h_start, 0)]
 
         def key(x: float, y: float, th: float) -> tuple[int, int, int]:
             return (int(math.floor(x / cell)), int(math.floor(y / cell)),
@@ -390,59 +423,88 @@ class _Search:
 
         best[key(*sq)] = 0.0
         n_p = self.curvatures.size
+        step, kmax = self.step, self.kmax
+        reach = self.zone + step
+        ends = ((self.start.x, self.start.y), (self.goal.x, self.goal.y))
         while heap:
             while self.out_of_time():
                 yield
             _, n = heapq.heappop(heap)
-            kn = key(xs[n], ys[n], ths[n])
+            x, y, th = xs[n], ys[n], ths[n]
+            kn = key(x, y, th)
             if kn in closed:
                 continue
+            q = np.array([x, y, th])
+            shoot = dubins[n] <= cfg.shot_distance or (expansions + 1) % cfg.shot_every == 1
+            words = self.shot_words(q) if shoot else []
+            c, s = math.cos(th), math.sin(th)
+            tight = self.near is not None and any(math.hypot(x - ex, y - ey) < reach for ex, ey in ends)
+            rel, coarse, fine = self.prims[1 if tight else 0]
+            world = np.stack([x + c * rel[..., 0] - s * rel[..., 1], y + s * rel[..., 0] + c * rel[..., 1],
+                              th + rel[..., 2]], -1)
+            blocks = [world[:, coarse].reshape(-1, 3)]
+            n_c = blocks[0].shape[0]
+            if todo[n] >= 0:
+                blocks.append(self.arrival(n, todo[n], sets[n]))
+            n_a = blocks[1].shape[0] if todo[n] >= 0 else 0
+            if words:
+                rows, owner = self.shot_samples(words, 8.0 * self.ds)  # most shots collide: sparse first
+                blocks.append(rows)
+            hit = self.collides(np.concatenate(blocks))
+            if n_a and hit[n_c:n_c + n_a].any():
+                if best.get(kn) == gs[n]:
+                    del best[kn]  # the cell is free again for another node
+                continue
+            todo[n] = -1
             closed.add(kn)
             expansions += 1
             self.expansions = expansions
-            q = np.array([xs[n], ys[n], ths[n]])
-            if dubins[n] <= cfg.shot_distance or expansions % cfg.shot_every == 1:
-                hit = yield from self.shot(q)
-                if hit is not None:
-                    return self.result("found", expansions, self.path(n, hit)), expansions
-            c, s = math.cos(q[2]), math.sin(q[2])
-            tight = self.near is not None and bool(self.near_ends(q[:1], q[1:2], self.zone + self.step)[0])
-            rel, coarse, fine = self.prims[1 if tight else 0]
-            wx = q[0] + c * rel[..., 0] - s * rel[..., 1]
-            wy = q[1] + s * rel[..., 0] + c * rel[..., 1]
-            wth = q[2] + rel[..., 2]
-            world = np.stack([wx, wy, wth], -1)
-            # the primitives' every 4th sample and end first: most colliding primitives fail there cheaply
-            ok = np.nonzero(~self.collides(world[:, coarse].reshape(-1, 3)).reshape(n_p, -1).any(1))[0]
-            if ok.size and coarse.size < world.shape[1]:
-                rest = world[ok][:, fine]
-                ok = ok[~self.collides(rest.reshape(-1, 3)).reshape(ok.size, -1).any(1)]
+            if words:
+                rejected = np.zeros(len(words), dtype=bool)
+                rejected[owner[hit[n_c + n_a:]]] = True
+                found = yield from self.shot(words, rejected)
+                if found is not None:
+                    return self.result("found", expansions, self.path(n, found)), expansions
+            ok = np.nonzero(~hit[:n_c].reshape(n_p, -1).any(1))[0]
             if ok.size == 0:
                 continue
             child = world[ok, -1]
             child[:, 2] = wrap_angle(child[:, 2])
             h_dub = dubins_distance(child, self.goal_q, self.rho)
             h = np.maximum(h_dub, h2d(child[:, 0], child[:, 1]))
-            k_parent = ks[n]
-            for m, p in enumerate(ok):
-                if not math.isfinite(h[m]):
+            k_parent, g_n = ks[n], gs[n]
+            for m, p in enumerate(ok.tolist()):
+                hm = float(h[m])
+                if not math.isfinite(hm):
                     continue
                 k = float(self.curvatures[p])
-                g = gs[n] + self.step * (1.0 + cfg.curvature_cost * abs(k) / self.kmax) \
-                    + cfg.steer_change_cost * abs(k - k_parent) / self.kmax
-                kc = key(*child[m])
+                g = g_n + step * (1.0 + cfg.curvature_cost * abs(k) / kmax) + cfg.steer_change_cost * abs(k - k_parent) / kmax
+                cx, cy, cth = (float(v) for v in child[m])
+                kc = key(cx, cy, cth)
                 if kc in closed or best.get(kc, math.inf) <= g:
                     continue
                 best[kc] = g
-                xs.append(float(child[m, 0]))
-                ys.append(float(child[m, 1]))
-                ths.append(float(child[m, 2]))
+                xs.append(cx)
+                ys.append(cy)
+                ths.append(cth)
                 ks.append(k)
                 parents.append(n)
                 gs.append(g)
                 dubins.append(float(h_dub[m]))
-                heapq.heappush(heap, (g + cfg.heuristic_weight * float(h[m]), len(xs) - 1))
+                todo.append(p if fine.size else -1)
+                sets.append(1 if tight else 0)
+                heapq.heappush(heap, (g + w * hm, len(xs) - 1))
         return None, expansions
+
+    def arrival(self, n: int, p: int, which: int) -> np.ndarray:
+        """Poses (K, 3) of node ``n``'s arriving primitive ``p`` (of primitive set ``which``) not tested
+        when the node was queued."""
+        xs, ys, ths = self.nodes[:3]
+        m = self.nodes[-1][n]
+        rel, _, fine = self.prims[which]
+        r = rel[p, fine]
+        c, s = math.cos(ths[m]), math.sin(ths[m])
+        return np.column_stack([xs[m] + c * r[:, 0] - s * r[:, 1], ys[m] + s * r[:, 0] + c * r[:, 1], ths[m] + r[:, 2]])
 
     def path(self, n: int, shot: list[tuple[float, float, float, float, float]]) -> np.ndarray:
         """Poses (M, 4) from the start through node ``n``'s primitives and the Dubins shot to the goal."""
