@@ -316,15 +316,17 @@ class _Search:
         length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
         return SearchResult(poses, status, expansions, ms, bool(np.any(jumps)), length, self.end_margin, self.levels)
 
-    def shot_words(self, q: np.ndarray) -> list[list[tuple[float, float, float, float, float]]]:
+    def shot_words(self, q: np.ndarray, tightest: np.ndarray | None = None
+                   ) -> list[list[tuple[float, float, float, float, float]]]:
         """Pieces of the Dubins words a shot from ``q`` to the goal tries, in the order tried: for each turning
         radius of ``shot_radii`` (times 1 / kappa_max), the ``shot_words`` shortest words, skipping words with
         an end arc of more than half a turn (loops: a poor seed, and a wider radius or a later state does
-        better). An empty word (``q`` is the goal) ends the list."""
+        better). An empty word (``q`` is the goal) ends the list. ``tightest``: the words' lengths (6, 3) at
+        radius 1 / kappa_max when already known."""
         words = []
         for scale in self.cfg.shot_radii:
             rho = scale * self.rho
-            lengths = dubins_words(q[None, :], self.goal_q, rho)[0]
+            lengths = tightest if scale == 1.0 and tightest is not None else dubins_words(q[None, :], self.goal_q, rho)[0]
             total = lengths.sum(1)
             for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
                 if not np.isfinite(total[w]):
@@ -402,16 +404,19 @@ class _Search:
         One batched footprint test per expansion: the node's arriving primitive at the samples not tested
         when it was queued (a node whose primitive collides there is dropped, not expanded), the shot's
         words at every 8th check spacing and every primitive's coarse samples (every 4th and the end); the
-        rest of a primitive's samples are tested when its child is expanded, if it ever is."""
+        rest of a primitive's samples are tested when its child is expanded, if it ever is. A node is queued
+        on a lower bound of its heuristic (the 2-D distance and the straight line to the goal) and gets its
+        Dubins distance when it first reaches the head of the queue (queued again if that puts it behind
+        the next node), so the nodes are expanded in the order of their full heuristic."""
         cfg = self.cfg
         w = cfg.heuristic_weight
         sq = np.array([self.start.x, self.start.y, self.start.theta])
-        # node arrays: pose, curvature of the arriving primitive, parent; cost, Dubins distance, and the
-        # arriving primitive's index and primitive set while its fine samples are untested (-1 once tested)
+        # node arrays: pose, curvature of the arriving primitive, parent; cost, Dubins distance (NaN until the
+        # node first reaches the head of the queue), 2-D distance, and the arriving primitive's index and
+        # primitive set while its fine samples are untested (-1 once tested)
         xs, ys, ths, ks, parents = [sq[0]], [sq[1]], [sq[2]], [self.start.kappa], [-1]
         self.nodes = (xs, ys, ths, ks, parents)
-        gs = [0.0]
-        dubins = [float(dubins_distance(sq[None], self.goal_q, self.rho)[0])]
+        gs, dubins, h2 = [0.0], [math.nan], [h_start]
         todo, sets = [-1], [0]
         best: dict[tuple[int, int, int], float] = {}
         closed: set[tuple[int, int, int]] = set()
@@ -426,6 +431,7 @@ class _Search:
         step, kmax = self.step, self.kmax
         reach = self.zone + step
         ends = ((self.start.x, self.start.y), (self.goal.x, self.goal.y))
+        gx, gy = self.goal.x, self.goal.y
         while heap:
             while self.out_of_time():
                 yield
@@ -435,8 +441,16 @@ class _Search:
             if kn in closed:
                 continue
             q = np.array([x, y, th])
+            tightest = None
+            if math.isnan(dubins[n]):
+                tightest = dubins_words(q[None, :], self.goal_q, self.rho)[0]
+                dubins[n] = float(np.nanmin(tightest.sum(1)))
+                f = gs[n] + w * max(dubins[n], h2[n])
+                if heap and f > heap[0][0]:
+                    heapq.heappush(heap, (f, n))
+                    continue
             shoot = dubins[n] <= cfg.shot_distance or (expansions + 1) % cfg.shot_every == 1
-            words = self.shot_words(q) if shoot else []
+            words = self.shot_words(q, tightest) if shoot else []
             c, s = math.cos(th), math.sin(th)
             tight = self.near is not None and any(math.hypot(x - ex, y - ey) < reach for ex, ey in ends)
             rel, coarse, fine = self.prims[1 if tight else 0]
@@ -470,8 +484,8 @@ class _Search:
                 continue
             child = world[ok, -1]
             child[:, 2] = wrap_angle(child[:, 2])
-            h_dub = dubins_distance(child, self.goal_q, self.rho)
-            h = np.maximum(h_dub, h2d(child[:, 0], child[:, 1]))
+            h = h2d(child[:, 0], child[:, 1])
+            low = np.maximum(h, np.hypot(child[:, 0] - gx, child[:, 1] - gy))  # both at most the Dubins distance
             k_parent, g_n = ks[n], gs[n]
             for m, p in enumerate(ok.tolist()):
                 hm = float(h[m])
@@ -490,10 +504,11 @@ class _Search:
                 ks.append(k)
                 parents.append(n)
                 gs.append(g)
-                dubins.append(float(h_dub[m]))
+                dubins.append(math.nan)
+                h2.append(hm)
                 todo.append(p if fine.size else -1)
                 sets.append(1 if tight else 0)
-                heapq.heappush(heap, (g + w * hm, len(xs) - 1))
+                heapq.heappush(heap, (g + w * float(low[m]), len(xs) - 1))
         return None, expansions
 
     def arrival(self, n: int, p: int, which: int) -> np.ndarray:

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 
-from .lattice import arc_poses
 
 _TWO_PI = 2.0 * math.pi
 #: Dubins words: curvature signs (+1 left, 0 straight, -1 right) of their three pieces.
@@ -77,13 +76,20 @@ def dubins_distance(q0: np.ndarray, q1: np.ndarray, rho: float) -> np.ndarray:
 
 def _dubins_pieces(q0: np.ndarray, word: tuple[int, int, int], lengths: np.ndarray,
                    kappa_max: float) -> list[tuple[float, float, float, float, float]]:
+    """Pieces (x, y, theta, kappa, length) of ``word`` with piece ``lengths`` from ``q0``; the pose after each
+    piece by :func:`~nnwarmstart.search.lattice.arc_poses`' formula on plain floats (a shot builds a few
+    words per expansion)."""
     pieces = []
     x, y, th = (float(v) for v in q0)
-    for sign, length in zip(word, lengths):
+    for sign, length in zip(word, lengths.tolist()):
         if length <= 1e-9:
             continue
         k = sign * kappa_max
-        pieces.append((x, y, th, k, float(length)))
-        x, y, th = (float(v) for v in arc_poses(np.float64(x), np.float64(y), np.float64(th), np.float64(k),
-                                                 np.float64(length)))
+        pieces.append((x, y, th, k, length))
+        th1 = th + k * length
+        if abs(k * length) < 1e-9:
+            x, y = x + length * math.cos(th + 0.5 * k * length), y + length * math.sin(th + 0.5 * k * length)
+        else:
+            x, y = x + (math.sin(th1) - math.sin(th)) / k, y + (math.cos(th) - math.cos(th1)) / k
+        th = th1
     return pieces
