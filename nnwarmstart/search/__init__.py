@@ -48,9 +48,9 @@ Collision test (exact rectangle, not a disc cover)
     edge. A summed-area table of the crop's occupancy (and per-row prefix sums) answers, for a batch
     of rectangles, cheapest first and each step exact: off the crop (collision); no occupied cell in
     the bounding box (free); one of 36 probe points strictly inside on an occupied cell (collision);
-    no occupied cell in the bounding boxes of four pieces along the car (free); otherwise row by row,
-    where the rectangle's extent in each row of cells is an interval (the intersection of its two
-    strips) and the row's occupied count over it is two look-ups. The verdicts equal
+    otherwise row by row, where the rectangle's extent in each row of cells is an interval (from its
+    leftmost and rightmost corners and their edges, :func:`nnwarmstart.collision.scan_rectangles`) and
+    the row's occupied count over it is two look-ups. The verdicts equal
     ``OccupancyGrid.rectangle_collides`` (separating axes; tested on 3,000 random poses), at 4-8 us
     per rectangle in batches against 35-57 us per call (measured here under load); the search makes
     about 10^5 such tests per second of budget. A signed distance field is not used: on a 0.05 m

@@ -92,18 +92,13 @@ def inflated_body(vehicle: Vehicle, margin: float) -> np.ndarray:
                      [-vehicle.rear - margin, -w], [-vehicle.rear - margin, w]])
 
 
-def _shortcut_points(body: np.ndarray, n_long: int = 9, n_wide: int = 4,
-                     n_pieces: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame probe points strictly inside the rectangle ``body`` (4, 2), and the corners of
-    ``n_pieces`` rectangles that split it along its length (flattened, (4 n_pieces, 2))."""
+def _probe_points(body: np.ndarray, n_long: int = 9, n_wide: int = 4) -> np.ndarray:
+    """Body-frame probe points (n_long n_wide, 2) strictly inside the rectangle ``body`` (4, 2)."""
     x0, x1 = body[2, 0], body[0, 0]
     y0, y1 = body[1, 1], body[0, 1]
     xs = x0 + (x1 - x0) * (np.arange(n_long) + 0.5) / n_long
     ys = y0 + (y1 - y0) * (np.arange(n_wide) + 0.5) / n_wide
-    probes = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-    cuts = np.linspace(x0, x1, n_pieces + 1)
-    pieces = np.concatenate([[[b, y1], [b, y0], [a, y0], [a, y1]] for a, b in zip(cuts[:-1], cuts[1:])])
-    return probes, pieces
+    return np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
 
 
 def motion_factor(vehicle: Vehicle) -> float:
@@ -126,9 +121,9 @@ class FootprintChecker:
         self.table, self.vehicle, self.margin = table, vehicle, float(margin)
         self.body = inflated_body(vehicle, self.margin)
         self.ds = check_spacing(vehicle, self.margin)
-        self.probe_body, self.piece_body = _shortcut_points(self.body)
+        self.probe_body = _probe_points(self.body)
         r = table.resolution
-        self.body_cells, self.probe_cells, self.piece_cells = self.body / r, self.probe_body / r, self.piece_body / r
+        self.body_cells, self.probe_cells = self.body / r, self.probe_body / r
 
     @classmethod
     def around(cls, grid: OccupancyGrid, vehicle: Vehicle, poses: tuple[Pose, ...], margin: float,
@@ -144,8 +139,8 @@ class FootprintChecker:
         """(K,) bool: the grown footprint at poses (K, 3) collides or leaves the crop (exact).
 
         Cheapest first: off the crop (collision); no occupied cell in the bounding box (free); a probe
-        point strictly inside on an occupied cell (collision); no occupied cell in the bounding boxes
-        of four pieces along the car (free); then the exact row test. Works in cell units."""
+        point strictly inside on an occupied cell (collision); then the exact row test for rectangles
+        (:func:`nnwarmstart.collision.scan_rectangles`). Works in cell units."""
         tab = self.table
         pu = (poses[:, 0] - tab.origin[0]) / tab.resolution
         pv = (poses[:, 1] - tab.origin[1]) / tab.resolution
@@ -168,10 +163,6 @@ class FootprintChecker:
             occ = tab.occupied[qi, qj].any(1)
             hit[todo[occ]] = True
             todo = todo[~occ]
-        if todo.size:
-            qu, qv = place(self.piece_cells, todo)
-            qu, qv = qu.reshape(todo.size, -1, 4), qv.reshape(todo.size, -1, 4)
-            todo = todo[tab._box_busy(qu.min(2), qu.max(2), qv.min(2), qv.max(2)).any(1)]
         if todo.size:
             hit[todo] = tab.rows_collide(u[todo], v[todo])
         return hit
