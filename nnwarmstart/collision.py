@@ -453,31 +453,23 @@ def scan_rectangles(prefix: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndar
     True where a rectangle overlaps an occupied cell with positive area (the search's footprint test)."""
     h, w = prefix.shape[0], prefix.shape[1] - 1
     k = np.arange(u.shape[0])
-
-    def side(i: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Corner ``i`` (K,) and the slopes du/dv of its edges to the upper and the lower neighbour."""
-        ui, vi = u[k, i], v[k, i]
-        a, b = (i + 1) % 4, (i + 3) % 4
-        ua, va, ub, vb = u[k, a], v[k, a], u[k, b], v[k, b]
-        up = va >= vb
-        du_up, dv_up = np.where(up, ua, ub) - ui, np.where(up, va, vb) - vi
-        du_lo, dv_lo = np.where(up, ub, ua) - ui, np.where(up, vb, va) - vi
-        s_up = np.where(dv_up != 0, du_up / np.where(dv_up != 0, dv_up, 1.0), 0.0)
-        s_lo = np.where(dv_lo != 0, du_lo / np.where(dv_lo != 0, dv_lo, 1.0), 0.0)
-        return ui[:, None], vi[:, None], s_up[:, None], s_lo[:, None]
-
+    i = np.stack([u.argmin(1), u.argmax(1)])                                       # (2, K): left, right
+    a, b = (i + 1) % 4, (i + 3) % 4
+    ui, vi, ua, va, ub, vb = u[k, i], v[k, i], u[k, a], v[k, a], u[k, b], v[k, b]
+    up = va >= vb
+    du_up, dv_up = np.where(up, ua, ub) - ui, np.where(up, va, vb) - vi
+    du_lo, dv_lo = np.where(up, ub, ua) - ui, np.where(up, vb, va) - vi
+    s_up = np.where(dv_up != 0, du_up / np.where(dv_up != 0, dv_up, 1.0), 0.0)[..., None]
+    s_lo = np.where(dv_lo != 0, du_lo / np.where(dv_lo != 0, dv_lo, 1.0), 0.0)[..., None]
     vmin, vmax = v.min(1)[:, None], v.max(1)[:, None]
     first = np.floor(vmin).astype(np.int64)
     n_rows = int(np.max(np.ceil(vmax).astype(np.int64) - first))
     rows = first + np.arange(max(n_rows, 1))[None, :]                               # (K, R)
     lo, hi = np.maximum(rows, vmin), np.minimum(rows + 1, vmax)
     valid = (lo < hi) & (rows >= 0) & (rows < h)
-    ext = []
-    for i in (u.argmin(1), u.argmax(1)):
-        ui, vi, s_up, s_lo = side(i)
-        dy = np.minimum(np.maximum(vi, lo), hi) - vi
-        ext.append(ui + dy * np.where(dy > 0, s_up, s_lo))
-    xmin, xmax = ext
+    ui, vi = ui[..., None], vi[..., None]
+    dy = np.minimum(np.maximum(vi, lo), hi) - vi                                    # (2, K, R)
+    xmin, xmax = ui + dy * np.where(dy > 0, s_up, s_lo)
     valid &= xmin < xmax
     c0 = np.minimum(np.maximum(np.floor(np.where(valid, xmin, 0.0)), 0), w).astype(np.int64)
     c1 = np.minimum(np.maximum(np.ceil(np.where(valid, xmax, 0.0)), 0), w).astype(np.int64)

@@ -20,7 +20,7 @@ from ..reeds_shepp import piece_samples, sample_pieces
 from .collision import CellTable, FootprintChecker
 from .heuristics import _Heuristic2D
 from .lattice import _pieces_poses, arc_poses
-from .shots import _TWO_PI, DUBINS_WORDS, _dubins_pieces, dubins_distance, dubins_words
+from .shots import _TWO_PI, DUBINS_WORDS, _dubins_pieces, _dubins_word_lengths, dubins_distance, dubins_words
 
 STATUSES = ("found", "no_path", "exhausted", "time_limit")
 #: The smallest margin [m] an end pose may be checked with (the checker's own sweep allowance is under 1 mm).
@@ -431,7 +431,7 @@ class _Search:
         step, kmax = self.step, self.kmax
         reach = self.zone + step
         ends = ((self.start.x, self.start.y), (self.goal.x, self.goal.y))
-        gx, gy = self.goal.x, self.goal.y
+        gx, gy, gth = (float(v) for v in self.goal_q)
         while heap:
             while self.out_of_time():
                 yield
@@ -443,13 +443,15 @@ class _Search:
             q = np.array([x, y, th])
             tightest = None
             if math.isnan(dubins[n]):
-                tightest = dubins_words(q[None, :], self.goal_q, self.rho)[0]
-                dubins[n] = float(np.nanmin(tightest.sum(1)))
+                tightest = _dubins_word_lengths(x, y, th, gx, gy, gth, self.rho)
+                dubins[n] = min(sum(lengths) for lengths in tightest if lengths is not None)
                 f = gs[n] + w * max(dubins[n], h2[n])
                 if heap and f > heap[0][0]:
                     heapq.heappush(heap, (f, n))
                     continue
             shoot = dubins[n] <= cfg.shot_distance or (expansions + 1) % cfg.shot_every == 1
+            if shoot and tightest is not None:
+                tightest = np.array([[math.nan] * 3 if lengths is None else lengths for lengths in tightest])
             words = self.shot_words(q, tightest) if shoot else []
             c, s = math.cos(th), math.sin(th)
             tight = self.near is not None and any(math.hypot(x - ex, y - ey) < reach for ex, ey in ends)
