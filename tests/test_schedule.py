@@ -94,9 +94,25 @@ def test_the_work_clock_makes_plans_repeat(planner):
 
 
 def test_schedule_options_are_checked():
-    for bad in ({"schedule": "fifo"}, {"budget_clock": "wall"}, {"slice_ms": 0.0}, {"promising_m": -1.0}):
+    for bad in ({"schedule": "fifo"}, {"budget_clock": "wall"}, {"slice_ms": 0.0}, {"promising_m": -1.0},
+                {"slice_share": 0.0}, {"slice_share": 1.5}):
         with pytest.raises(InputError):
             PlannerOptions(**bad)
+
+
+def test_a_short_budget_gives_the_hypotheses_shorter_slices(planner):
+    # a slice is at most slice_share of the budget (but not under min_refine_ms): 25 ms at 100 ms, 15 ms at
+    # 50 ms, 10.5 ms at 35 ms (each also within what the budget leaves after the network and the stop margin)
+    sc = generate(1, SPLITS["hard"][0], split_categories("hard"))[0]
+    base = planner.network
+    try:
+        planner.network = seed_network(base, "naive")
+        for budget, slice_ms in ((100.0, 25.0), (50.0, 15.0), (35.0, 10.5)):
+            r = planner.plan(sc.grid, sc.start, sc.goal, budget_ms=budget)
+            assert r.attempts and r.attempts[0].source == "network[0]"
+            assert r.attempts[0].limit_ms == pytest.approx(min(slice_ms, budget - r.stage_ms["network"] - 12.0), abs=3.0)
+    finally:
+        planner.network = base
 
 
 def test_bad_seed_sources(planner):

@@ -60,7 +60,8 @@ class PlannerOptions:
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
     The schedule (:mod:`nnwarmstart.planning.schedule`)
-        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, taking turns with
+        ``schedule``: ``"anytime"`` (every hypothesis gets a slice of ``slice_ms``, at most ``slice_share``
+        of the budget but not under ``min_refine_ms`` (so 25 ms at 100 ms, 15 ms at 50 ms), taking turns with
         slices of ``search_slice_ms`` of the search, a second slice at once for one whose footprint
         ends in collision over at most ``promising_m`` [m] of arc, then the failed refinements go on from
         their iterates) or ``"sequential"`` (hypotheses to ``refine_ms`` each within ``1 - search_share`` of
@@ -83,6 +84,7 @@ class PlannerOptions:
     search: bool = True
     schedule: str = "anytime"
     slice_ms: float = 25.0
+    slice_share: float = 0.3
     search_slice_ms: float = 40.0
     promising_m: float = 0.0
     budget_clock: str = "cpu"
@@ -104,6 +106,10 @@ class PlannerOptions:
         for name, allowed in (("schedule", SCHEDULES), ("budget_clock", BUDGET_CLOCKS)):
             if getattr(self, name) not in allowed:
                 raise InputError(f"PlannerOptions.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        part = check_finite_scalar(self.slice_share, "PlannerOptions.slice_share")
+        if not 0.0 < part <= 1.0:
+            raise InputError(f"PlannerOptions.slice_share must lie in (0, 1], got {part}")
+        object.__setattr__(self, "slice_share", part)
         share = check_finite_scalar(self.search_share, "PlannerOptions.search_share")
         if not 0.0 <= share < 1.0:
             raise InputError(f"PlannerOptions.search_share must lie in [0, 1), got {share}")

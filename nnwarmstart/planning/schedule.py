@@ -6,7 +6,9 @@ Two schedules (``PlannerOptions.schedule``)
     seed refined. A refinement that will fail takes its whole cap, and later hypotheses and the search
     wait for it.
     ``anytime`` (the default): every seed gets a short turn early and the search runs interleaved:
-        1. the hypotheses in score order, ``slice_ms`` each, taking turns with slices of
+        1. the hypotheses in score order, ``slice_ms`` each (at most ``slice_share`` of the budget, not under
+           ``min_refine_ms``: under a short budget a failing refinement, which overruns its slice by up to
+           about 13 ms, leaves the search enough of it), taking turns with slices of
            ``search_slice_ms`` of the search (:class:`~nnwarmstart.search.SearchSession` keeps its
            open list between slices, so no slice is wasted); with ``promising_m`` > 0 a hypothesis whose
            slice ends close to feasible gets a second slice at once, from its last iterate (off by default:
@@ -111,7 +113,7 @@ def anytime(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
     pending = deque(seeds)
     # a time limit per refinement given by the caller is every refinement's slice, and the search's
     # slices are at least as long (with a long limit, the order of turns then depends on no clock)
-    slice_ms = run.cap if run.capped else opt.slice_ms
+    slice_ms = run.cap if run.capped else max(min(opt.slice_ms, opt.slice_share * budget.budget_ms), run.least)
     search_ms = max(opt.search_slice_ms, run.cap) if run.capped else opt.search_slice_ms
 
     search_turn = False
