@@ -29,7 +29,12 @@ Search
     of the goal and from every ``shot_every``-th other: the ``shot_words`` shortest Dubins words for
     each turning radius of ``shot_radii``, skipping loops, checked like primitives. An exhausted
     lattice is searched again finer while budget remains (``refinements`` times): half the cell,
-    twice the headings, more curvatures, and every second time half the arc length.
+    twice the headings, more curvatures, and every second time half the arc length. Each expansion makes
+    one batched footprint test: the node's arriving primitive at the samples not tested when it was
+    queued (a node whose primitive collides there is dropped), the shot's words sparsely (every 8th
+    check spacing; the survivors then at the check spacing) and every primitive's every 4th sample and
+    end. A node is queued on a lower bound of its heuristic (the 2-D distance and the straight line)
+    and gets its Dubins distance when it first reaches the head of the queue.
 
 Tight ends
     The start and goal are checked with the exact footprint. Where an end lies closer than ``margin``
