@@ -239,3 +239,17 @@ def test_typed_errors():
         SearchConfig(shot_radii=(0.5,))
     with pytest.raises(InputError):
         SearchConfig(heuristic_weight=0.9)
+
+
+def test_tight_problems_with_deferred_fine_checks():
+    # a primitive's samples between its coarse ones are tested only when its child is expanded (a node
+    # whose primitive collides there is dropped): on these tight maneuvers of the hard split (0.1-0.3 m
+    # of clearance) a search that skipped that test returns paths the independent checks reject
+    from nnwarmstart.scenarios import CATEGORIES, SPLITS, GeneratedScenario, split_categories
+
+    seed, _ = SPLITS["hard"]
+    cats = split_categories("hard")
+    for k in (35, 75, 126, 271, 289, 444):
+        s = GeneratedScenario(seed, k, "window", None, None if cats == CATEGORIES else cats).load()
+        assert s.category.endswith("_tight")
+        assert_valid_path(search_path(s.grid, s.start, s.goal, VEHICLE, budget_ms=1000.0), s.grid, s.start, s.goal)
