@@ -19,7 +19,7 @@ from ..grid import OccupancyGrid
 from ..reeds_shepp import piece_samples, sample_pieces
 from .collision import CellTable, FootprintChecker
 from .heuristics import _Heuristic2D
-from .lattice import _pieces_poses, arc_poses
+from .lattice import arc_poses
 from .shots import _TWO_PI, DUBINS_WORDS, _dubins_pieces, _dubins_word_lengths, dubins_distance, dubins_words
 
 STATUSES = ("found", "no_path", "exhausted", "time_limit")
@@ -537,7 +537,7 @@ class _Search:
         pieces += shot
         if not pieces:
             pieces = [(self.start.x, self.start.y, self.start.theta, 0.0, 0.0)]
-        poses = _pieces_poses(pieces, self.cfg.output_spacing)
+        poses = sample_pieces(pieces, self.cfg.output_spacing)[:, :4]  # one vectorised call
         poses[0, :3] = (self.start.x, self.start.y, self.start.theta)
         poses[-1, :3] = self.goal_q
         poses[:, 2] = wrap_angle(poses[:, 2])
