@@ -110,7 +110,8 @@ def test_a_short_budget_gives_the_hypotheses_shorter_slices(planner):
         for budget, slice_ms in ((100.0, 25.0), (50.0, 15.0), (35.0, 10.5)):
             r = planner.plan(sc.grid, sc.start, sc.goal, budget_ms=budget)
             assert r.attempts and r.attempts[0].source == "network[0]"
-            assert r.attempts[0].limit_ms == pytest.approx(min(slice_ms, budget - r.stage_ms["network"] - 12.0), abs=3.0)
+            room = budget - r.stage_ms["network"] - 12.0  # what the budget leaves after the network and the margin
+            assert r.attempts[0].limit_ms == pytest.approx(min(slice_ms, room), abs=3.0)
     finally:
         planner.network = base
 

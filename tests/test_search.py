@@ -149,7 +149,7 @@ def test_cell_table_agrees_with_separating_axes():
     want = np.array([grid.rectangle_collides(c) for c in corners])
     assert 0.2 < got.mean() < 0.9
     assert np.array_equal(got, want)
-    # the search's checker (probe points, pieces, then the row test) gives the same verdicts; its inflated
+    # the search's checker (bounding box, then the rectangle scanline) gives the same verdicts; its inflated
     # rectangle collides wherever the car does, and more often
     assert np.array_equal(FootprintChecker(table, VEHICLE, 1e-9).collides(poses), want)
     grown = FootprintChecker(table, VEHICLE, 0.05).collides(poses)

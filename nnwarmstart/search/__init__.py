@@ -52,10 +52,9 @@ Collision test (exact rectangle, not a disc cover)
     clipped to the map): nothing scans the whole map, and the crop's border counts as the map's
     edge. A summed-area table of the crop's occupancy (and per-row prefix sums) answers, for a batch
     of rectangles, cheapest first and each step exact: off the crop (collision); no occupied cell in
-    the bounding box (free); one of 36 probe points strictly inside on an occupied cell (collision);
-    otherwise row by row, where the rectangle's extent in each row of cells is an interval (from its
-    leftmost and rightmost corners and their edges, :func:`nnwarmstart.collision.scan_rectangles`) and
-    the row's occupied count over it is two look-ups. The verdicts equal
+    the bounding box (free); otherwise row by row, where the rectangle's extent in each row of cells
+    is an interval (from its leftmost and rightmost corners and their edges,
+    :func:`nnwarmstart.collision.scan_rectangles`) and the row's occupied count over it is two look-ups. The verdicts equal
     ``OccupancyGrid.rectangle_collides`` (separating axes; tested on 3,000 random poses), at 4-8 us
     per rectangle in batches against 35-57 us per call (measured here under load); the search makes
     about 10^5 such tests per second of budget. A signed distance field is not used: on a 0.05 m
@@ -74,8 +73,8 @@ Between checks
 
 Budget
     ``budget_ms`` of CPU time of the calling thread (``time.thread_time``: other threads and
-    processes do not count), checked at every expansion and before every Dubins word; the crop and
-    the heuristic's set-up (a few ms) count too but are not interrupted.
+    processes do not count), checked at every expansion and before every Dubins word tested at the
+    check spacing; the crop and the heuristic's set-up (a few ms) count too but are not interrupted.
 
 Why hybrid A* and not OMPL BIT* (``python benchmarks/bench_search.py --n 200 --methods hybrid-astar
 bitstar bitstar-fcl --refine``; 2-core machine shared with other jobs, load average 10-13, so the

@@ -92,15 +92,6 @@ def inflated_body(vehicle: Vehicle, margin: float) -> np.ndarray:
                      [-vehicle.rear - margin, -w], [-vehicle.rear - margin, w]])
 
 
-def _probe_points(body: np.ndarray, n_long: int = 9, n_wide: int = 4) -> np.ndarray:
-    """Body-frame probe points (n_long n_wide, 2) strictly inside the rectangle ``body`` (4, 2)."""
-    x0, x1 = body[2, 0], body[0, 0]
-    y0, y1 = body[1, 1], body[0, 1]
-    xs = x0 + (x1 - x0) * (np.arange(n_long) + 0.5) / n_long
-    ys = y0 + (y1 - y0) * (np.arange(n_wide) + 0.5) / n_wide
-    return np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-
-
 def motion_factor(vehicle: Vehicle) -> float:
     """Largest speed of a body point per unit speed of the rear axle over |kappa| <= kappa_max: the
     factor ``f`` of the between-checks bound (module docstring)."""
@@ -121,9 +112,7 @@ class FootprintChecker:
         self.table, self.vehicle, self.margin = table, vehicle, float(margin)
         self.body = inflated_body(vehicle, self.margin)
         self.ds = check_spacing(vehicle, self.margin)
-        self.probe_body = _probe_points(self.body)
-        r = table.resolution
-        self.body_cells, self.probe_cells = self.body / r, self.probe_body / r
+        self.body_cells = self.body / table.resolution
 
     @classmethod
     def around(cls, grid: OccupancyGrid, vehicle: Vehicle, poses: tuple[Pose, ...], margin: float,
@@ -138,31 +127,19 @@ class FootprintChecker:
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """(K,) bool: the grown footprint at poses (K, 3) collides or leaves the crop (exact).
 
-        Cheapest first: off the crop (collision); no occupied cell in the bounding box (free); a probe
-        point strictly inside on an occupied cell (collision); then the exact row test for rectangles
-        (:func:`nnwarmstart.collision.scan_rectangles`). Works in cell units."""
+        Cheapest first: off the crop (collision); no occupied cell in the bounding box (free); then the
+        exact row test for rectangles (:func:`nnwarmstart.collision.scan_rectangles`). Works in cell units."""
         tab = self.table
         pu = (poses[:, 0] - tab.origin[0]) / tab.resolution
         pv = (poses[:, 1] - tab.origin[1]) / tab.resolution
-        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-
-        def place(body: np.ndarray, idx: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray]:
-            cc, ss = c[idx, None], s[idx, None]
-            return pu[idx, None] + cc * body[:, 0] - ss * body[:, 1], pv[idx, None] + ss * body[:, 0] + cc * body[:, 1]
-
-        u, v = place(self.body_cells, slice(None))
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        bx, by = self.body_cells[:, 0], self.body_cells[:, 1]
+        u, v = pu[:, None] + c * bx - s * by, pv[:, None] + s * bx + c * by
         umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
         hit = (umin < 0.0) | (vmin < 0.0) | (umax > tab.width) | (vmax > tab.height)
         todo = np.nonzero(~hit)[0]
         if todo.size:
             todo = todo[tab._box_busy(umin[todo], umax[todo], vmin[todo], vmax[todo])]
-        if todo.size:
-            qu, qv = place(self.probe_cells, todo)
-            qj = np.minimum(qu.astype(np.int64), tab.width - 1)
-            qi = np.minimum(qv.astype(np.int64), tab.height - 1)
-            occ = tab.occupied[qi, qj].any(1)
-            hit[todo[occ]] = True
-            todo = todo[~occ]
         if todo.size:
             hit[todo] = tab.rows_collide(u[todo], v[todo])
         return hit

@@ -326,7 +326,8 @@ class _Search:
         words = []
         for scale in self.cfg.shot_radii:
             rho = scale * self.rho
-            lengths = tightest if scale == 1.0 and tightest is not None else dubins_words(q[None, :], self.goal_q, rho)[0]
+            known = scale == 1.0 and tightest is not None
+            lengths = tightest if known else dubins_words(q[None, :], self.goal_q, rho)[0]
             total = lengths.sum(1)
             for w in np.argsort(np.where(np.isnan(total), np.inf, total))[:self.cfg.shot_words]:
                 if not np.isfinite(total[w]):
@@ -494,7 +495,8 @@ class _Search:
                 if not math.isfinite(hm):
                     continue
                 k = float(self.curvatures[p])
-                g = g_n + step * (1.0 + cfg.curvature_cost * abs(k) / kmax) + cfg.steer_change_cost * abs(k - k_parent) / kmax
+                g = g_n + step * (1.0 + cfg.curvature_cost * abs(k) / kmax) \
+                    + cfg.steer_change_cost * abs(k - k_parent) / kmax
                 cx, cy, cth = (float(v) for v in child[m])
                 kc = key(cx, cy, cth)
                 if kc in closed or best.get(kc, math.inf) <= g:
