@@ -267,7 +267,8 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
         if isinstance(v, float):
             if v != v:
                 return "-"
-            if k in ("solved", "accuracy", "share", "search_refined") or k.endswith("_accuracy") or k.endswith("_solved"):
+            if k in ("solved", "accuracy", "share", "search_refined", "success") or k.endswith("_accuracy") \
+                    or k.endswith("_solved"):
                 return f"{100 * v:.1f} %"
             return f"{v:.2f}"
         return str(v)

@@ -130,7 +130,8 @@ def test_nnws_plan_writes_its_files(tmp_path, world):
     assert doc["timings_ms"]["total"] > 0 and doc["budget_ms"] == 100.0 and len(doc["hypotheses"]) >= 1
     rows = (out / "path.csv").read_text().splitlines()
     assert rows[0].startswith("s_m,x_m") and len(rows) == len(doc["poses"]["rows"]) + 1
-    if doc["status"] != "search_only" and doc["seed_source"] != "reverse_search":  # a maneuver has no one path
+    if doc["status"] != "search_only" and doc["seed_source"] not in ("reverse_search", "network_reverse"):
+        # a maneuver has no one path
         assert len(doc["path"]["control_points"]) >= 12 and len(rows) == 257
     assert (out / "plan.png").stat().st_size > 10_000
     assert main(["plan", "--map", str(tmp_path / "map.yaml"), "--start", "42,-3", "--goal", "58,1,0.3",

@@ -32,7 +32,9 @@ def test_auto_reverses_into_a_parallel_gap_and_the_plan_passes_the_checker(plann
     grid, start, goal = parallel
     r = planners["auto"].plan(grid, start, goal, check=True)
     # the search's maneuver, or its multi-segment refinement when that verified within the budget
-    assert r.status in ("search_only", "refined") and r.seed_source == "reverse_search" and r.ok and r.feasible
+    # the search's maneuver, or the maneuver network's when it passed the exact verification
+    assert r.status in ("search_only", "refined") and r.seed_source in ("reverse_search", "network_reverse")
+    assert r.ok and r.feasible
     assert r.g1 == (r.status == "search_only")
     assert r.cusps >= 1 and len(r.directions) == r.cusps + 1 and -1 in r.directions
     assert r.maneuver is not None and r.plan is r.maneuver and len(r.segments) == len(r.directions)
@@ -93,7 +95,7 @@ def test_auto_searches_reversing_first_where_the_goal_needs_it():
     sc = parking_scenario(8008, 1)  # backing into a bay: the shortest forward path is twice the reversing one
     assert sc.category == "bay_backward"
     first = Planner(options=PlannerOptions()).plan(sc.grid, sc.start, sc.goal, check=True)
-    assert first.status in ("refined", "search_only") and first.seed_source == "reverse_search"
+    assert first.status in ("refined", "search_only") and first.seed_source in ("reverse_search", "network_reverse")
     assert first.feasible and first.attempts == () and first.cusps >= 1
     assert "reverse" in first.stage_ms and "refine_network" not in first.stage_ms
     late = Planner(options=PlannerOptions(reverse_first_ratio=None)).plan(sc.grid, sc.start, sc.goal)

@@ -128,7 +128,9 @@ def test_the_planner_refines_a_reversing_plan(three, tmp_path):
     from nnwarmstart.commands.plan import write_plan
 
     grid, start, goal, _ = three
-    planner = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS, refine_reverse=True))
+    # the search's maneuver refined (no maneuver network: its seed would make the search's refinement moot)
+    planner = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS, refine_reverse=True),
+                      maneuver_network=None)
     r = planner.plan(grid, start, goal, check=True)
     assert r.status == "refined" and r.seed_source == "reverse_search" and r.ok and r.feasible, r.reasons
     assert r.maneuver is not None and r.plan is r.maneuver and r.cusps == len(r.directions) - 1 >= 1
