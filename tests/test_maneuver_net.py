@@ -238,3 +238,16 @@ def test_verifying_a_spline_maneuver_agrees_with_the_checker():
     poses = Maneuver((Segment(np.array([[0.0, 0.0, 0.0], [6.0, 0.0, 0.0]]), 1),
                       Segment(np.array([[6.0, 0.0, 0.0], [2.0, 0.0, 0.0]]), -1)))
     assert seg.verify(free, start, goal, poses).status == "no_seed"
+
+
+def test_a_held_out_family_is_left_out_of_the_data(trained):
+    out, _, _ = trained
+    path = next(out.glob("maneuver_train_*.npz"))
+    every = ManeuverData(path)
+    held = every.family[0]
+    rest = ManeuverData(path, (held,))
+    assert held not in rest.family and len(rest) == len(every) - every.family.count(held) > 0
+    assert rest.goal.shape[0] == rest.occupied.shape[0] == len(rest)
+    with pytest.raises(InputError):
+        ManeuverTrainConfig(exclude=("no_such_family",))
+    assert ManeuverTrainConfig(exclude=["three_point"]).exclude == ("three_point",)

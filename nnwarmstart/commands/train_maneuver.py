@@ -29,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cosine", action="store_true", help="let the learning rate fall to 0 along a cosine over the steps")
     p.add_argument("--init", type=str, default=None, metavar="FILE",
                    help="start from the weights of this maneuver checkpoint (continue a finished run in a new folder)")
+    p.add_argument("--exclude", action="append", default=[], metavar="FAMILY",
+                   help="leave this parking family out of training and validation (repeatable; a held-out family)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
@@ -46,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     cfg = ManeuverTrainConfig(n_train=args.n_train, n_val=args.n_val, steps=args.steps, batch=args.batch, lr=args.lr,
                               seed=args.seed, init_forward=not args.no_init_forward,
-                              checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init)
+                              checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
+                              exclude=tuple(args.exclude))
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
     print(f"best checkpoint -> {best}")

@@ -55,7 +55,9 @@ class ManeuverTrainConfig:
     the loss' ``samples`` per segment, ``wta_epsilon`` and ``score_weight``, ``seed`` (weights, batches,
     mirroring), ``init_forward`` (start the map encoder from the bundled forward network), checkpoints and
     validation every ``checkpoint_every`` steps; ``cosine``: the learning rate falls from ``lr`` to 0 along a
-    cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run)."""
+    cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run);
+    ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
+    leave-one-family-out figure)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -70,6 +72,7 @@ class ManeuverTrainConfig:
     checkpoint_every: int = 250
     cosine: bool = False
     init: str | None = None
+    exclude: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -78,6 +81,13 @@ class ManeuverTrainConfig:
                 raise InputError(f"ManeuverTrainConfig.{name} must be a positive integer, got {v!r}")
         if not self.lr > 0:
             raise InputError(f"ManeuverTrainConfig.lr must be positive, got {self.lr}")
+        from ..scenarios.parking import PARKING_FAMILIES
+
+        object.__setattr__(self, "exclude", tuple(self.exclude))
+        unknown = [f for f in self.exclude if f not in PARKING_FAMILIES]
+        if unknown or len(self.exclude) >= len(PARKING_FAMILIES):
+            raise InputError(f"ManeuverTrainConfig.exclude must name some (not all) of {', '.join(PARKING_FAMILIES)}, "
+                             f"got {list(self.exclude)}")
 
 
 # ---------------------------------------------------------------------------- data
@@ -158,16 +168,18 @@ def build_maneuver_data(path: str | Path, seed: int, n: int, progress: bool = Tr
 
 
 class ManeuverData:
-    """The stored scenarios as tensors; :meth:`batch` gives the network's batch dict, mirrored on request."""
+    """The stored scenarios as tensors (without the families of ``exclude``); :meth:`batch` gives the
+    network's batch dict, mirrored on request."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, exclude: tuple[str, ...] = ()) -> None:
         with np.load(Path(path)) as f:
-            self.occupied = torch.from_numpy(np.unpackbits(f["occupied"], axis=-1)[..., :128].astype(np.float32))
-            self.sdf = torch.from_numpy(f["sdf"].astype(np.float32))
-            self.goal = torch.from_numpy(f["goal"])
-            self.kappa0 = torch.from_numpy(f["kappa0"].astype(np.float32))
-            self.reference = torch.from_numpy(f["reference"])
-            self.family = [str(x) for x in f["family"]]
+            keep = np.array([str(x) not in exclude for x in f["family"]], dtype=bool)
+            self.occupied = torch.from_numpy(np.unpackbits(f["occupied"][keep], axis=-1)[..., :128].astype(np.float32))
+            self.sdf = torch.from_numpy(f["sdf"][keep].astype(np.float32))
+            self.goal = torch.from_numpy(f["goal"][keep])
+            self.kappa0 = torch.from_numpy(f["kappa0"][keep].astype(np.float32))
+            self.reference = torch.from_numpy(f["reference"][keep])
+            self.family = [str(x) for x in f["family"][keep]]
 
     def __len__(self) -> int:
         return int(self.goal.shape[0])
@@ -261,7 +273,7 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
     train_path = build_maneuver_data(data_dir / f"maneuver_train_{TRAIN_SEED}_{cfg.n_train}.npz", TRAIN_SEED,
                                      cfg.n_train, progress)
     val_path = build_maneuver_data(data_dir / f"maneuver_val_{VAL_SEED}_{cfg.n_val}.npz", VAL_SEED, cfg.n_val, progress)
-    train, val = ManeuverData(train_path), ManeuverData(val_path)
+    train, val = ManeuverData(train_path, cfg.exclude), ManeuverData(val_path, cfg.exclude)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     if cfg.init is not None:
@@ -278,7 +290,7 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
     if resume and last.is_file():
         data = load_checkpoint(last)
         stored = data["meta"].get("train_config")
-        if stored != settings:
+        if stored != json.loads(json.dumps(settings)):  # as JSON stores it (tuples become lists)
             raise CheckpointError(f"{last} was trained with other settings {stored}; start a new folder")
         model = load_maneuver_model(last, device).train()
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -299,7 +311,8 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
         meta = {"step": step, "best_rate": max(best_rate, rate), "val_rate": rate, "train_config": settings,
                 "recipe": (f"nnws train-maneuver --steps {cfg.steps} --n-train {cfg.n_train} --batch {cfg.batch} "
                            f"--lr {cfg.lr} --seed {cfg.seed}" + (" --cosine" if cfg.cosine else "")
-                           + ("" if cfg.init is None else f" --init {cfg.init}"))}
+                           + ("" if cfg.init is None else f" --init {cfg.init}")
+                           + "".join(f" --exclude {f}" for f in cfg.exclude))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
