@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Iterator, Sequence
@@ -23,7 +24,7 @@ import numpy as np
 
 from .bspline import BSplinePath
 from .errors import InputError, check_finite_scalar
-from .footprint import Vehicle, require_same_vehicle
+from .footprint import Vehicle, require_same_vehicle, same_vehicle
 from .geometry import Pose
 from .grid import OccupancyGrid
 from .maneuver import Maneuver, Segment
@@ -158,9 +159,9 @@ class Planner:
         :attr:`backend` says which runtime was chosen, :attr:`network` is the object that runs.
 
         ``maneuver_network``: the learned reversing seed (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, a
-        checkpoint path, or ``"default"``: the bundled weights where they are installed, except under an
-        explicit ``backend="onnxruntime"``, which imports no torch; ``None``: the reversing stage searches at
-        once). It runs under torch in the process that plans; :meth:`plan_batch`'s worker processes search
+        checkpoint path, or ``"default"``: the bundled weights where they are installed, were trained for the
+        planner's vehicle and torch is in use, so not under ``backend="onnxruntime"``, which imports no torch;
+        ``None``: the reversing stage searches at once). It runs under torch in the process that plans; :meth:`plan_batch`'s worker processes search
         at once. Unused with ``PlannerOptions(reverse="never")`` or ``reverse_network=False``."""
         from optimizer import Refiner
 
@@ -411,13 +412,16 @@ def _maneuver_network(value: Any, backend: str, vehicle: Vehicle, options: Plann
     if value is None or options.reverse == "never" or not options.reverse_network:
         return None
     if isinstance(value, str) and value == "default":
-        from .maneuver_net import DEFAULT_MANEUVER_WEIGHTS
-
-        if backend == "onnxruntime" or not DEFAULT_MANEUVER_WEIGHTS.is_file():
+        # torch only where the planner has it already: an onnxruntime planner imports no torch
+        if backend == "onnxruntime" or "torch" not in sys.modules:
             return None
-        from .maneuver_net import ManeuverNet
+        from .maneuver_net import DEFAULT_MANEUVER_WEIGHTS, ManeuverNet
 
+        if not DEFAULT_MANEUVER_WEIGHTS.is_file():
+            return None
         net = ManeuverNet.default()
+        if not same_vehicle(vehicle, net.vehicle):
+            return None  # the bundled weights are the default car's: another car's reversing stage searches
     elif isinstance(value, (str, os.PathLike)):
         from .maneuver_net import load_maneuver_model
 
