@@ -62,7 +62,7 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("eval_hard_50ms/summary.json", "nnws eval --split hard --n 600 --methods planner-forward --budget-ms 50 "
                                     "--workers 1 --out results/eval_hard_50ms"),
     ("eval_hard_naive/summary.json", "nnws eval --split hard --n 600 --methods planner-forward --seeds naive "
-                                     "--workers 1 --out results/eval_hard_naive"),
+                                     "--workers 2 --out results/eval_hard_naive"),
     ("eval_hard_naive_1s/summary.json", "nnws eval --split hard --n 600 --methods planner --seeds naive --budget-ms 1000 "
                                         "--workers 2 --out results/eval_hard_naive_1s"),
     ("generalization/ablation.json", "nnws ablate --studies generalization --budget-min 20 --n 200 "
@@ -201,10 +201,10 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
 
 
 def _default_planner(meta: dict[str, Any]) -> bool:
-    """Whether an eval run used the planner's defaults (no budget, schedule, clock or seeds of its own):
-    only those stand in the headline table."""
+    """Whether an eval run used the planner's defaults (no budget, schedule, clock, seeds or maneuver network
+    of its own): only those stand in the headline table."""
     spec = meta.get("planner") or {}
-    return not spec.get("options") and spec.get("seeds", "network") == "network"
+    return not spec.get("options") and spec.get("seeds", "network") == "network" and not spec.get("maneuver_weights")
 
 
 def _size(r: Record) -> int:
