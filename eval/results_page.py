@@ -59,8 +59,8 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("eval_parking/summary.json", "nnws eval --split parking --n 200 --methods " + PARKING_METHODS
                                   + " --workers 2 --out results/eval_parking"),
     ("ablate_reverse_seed/ablation.json", "nnws ablate --studies reverse_seed --n 90 --out results/ablate_reverse_seed"),
-    ("eval_hard_50ms/summary.json", "nnws eval --split hard --n 600 --methods planner-forward --budget-ms 50 "
-                                    "--workers 1 --out results/eval_hard_50ms"),
+    ("eval_hard_50ms/summary.json", "nnws eval --split hard --n 600 --methods planner,planner-forward --budget-ms 50 "
+                                    "--workers 2 --out results/eval_hard_50ms"),
     ("eval_hard_naive/summary.json", "nnws eval --split hard --n 600 --methods planner-forward --seeds naive "
                                      "--workers 2 --out results/eval_hard_naive"),
     ("eval_hard_naive_1s/summary.json", "nnws eval --split hard --n 600 --methods planner --seeds naive --budget-ms 1000 "
