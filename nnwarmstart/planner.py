@@ -161,8 +161,9 @@ class Planner:
         ``maneuver_network``: the learned reversing seed (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, a
         checkpoint path, or ``"default"``: the bundled weights where they are installed, were trained for the
         planner's vehicle and torch is in use, so not under ``backend="onnxruntime"``, which imports no torch;
-        ``None``: the reversing stage searches at once). It runs under torch in the process that plans; :meth:`plan_batch`'s worker processes search
-        at once. Unused with ``PlannerOptions(reverse="never")`` or ``reverse_network=False``."""
+        ``None``: the reversing stage searches at once). It runs under torch in the process that plans;
+        :meth:`plan_batch`'s worker processes search at once. Unused with ``PlannerOptions(reverse="never")``
+        or ``reverse_network=False``."""
         from optimizer import Refiner
 
         self.vehicle = Vehicle() if vehicle is None else vehicle

@@ -9,8 +9,8 @@ search found it (circular arcs and straights, G1 within a segment): status ``sea
 pipeline's refiner and budget left, refined into verified B-spline segments (:func:`refine_found`): ``refined``.
 
 Before the search, given a maneuver network (:class:`~nnwarmstart.maneuver_net.ManeuverNet`, the learned
-reversing seed), :func:`network_stage` gives each of its maneuvers the multi-segment refiner's exact
-verification (and, with ``PlannerOptions.reverse_network_ms`` > 0, refines the best-scored one): a maneuver
+reversing seed), :func:`network_stage` gives its best-scored maneuver the multi-segment refiner's exact
+verification (and, with ``PlannerOptions.reverse_network_ms`` > 0, refines it when it fails): a maneuver
 that passes is the plan (``refined``, seed source ``network_reverse``) and the search does not run.
 """
 
@@ -86,7 +86,7 @@ def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner",
     verification as it is (on ``refiner``'s geometry): when it passes it is the plan; when not and
     ``refine_ms`` > 0, it is refined for at most ``refine_ms`` (within ``limit_ms`` of CPU time, the
     inference included). Only the best-scored one: the others of the pattern set pass where it does not on 1
-    parking problem in 90, not worth their verification (about 7 ms each). Returns the outcome when a maneuver
+    parking problem in 90, not worth their verification (a few ms each). Returns the outcome when a maneuver
     passed (else None), the reasons when none did, and the CPU time [ms] spent."""
     from optimizer.segments import segment_refiner
 
@@ -122,9 +122,9 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
                   network_ms: float = 0.0) -> ReverseOutcome:
     """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
     ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`). Given a
-    maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first (its maneuvers verified,
-    the best refined for ``network_ms`` when that is positive; within half the budget), and the search only
-    when it gave no verified maneuver."""
+    maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first (its best maneuver
+    verified, and refined for ``network_ms`` when that is positive; within half the budget), and the search
+    only when it gave no verified maneuver."""
     t0 = time.thread_time()
 
     def spent() -> float:
