@@ -211,6 +211,8 @@ def main() -> int:
     ap.add_argument("--fuzz", type=int, default=1000, help="bad messages (default 1000)")
     ap.add_argument("--budget-ms", type=float, default=100.0, help="plan budget in ms for both (default 100)")
     ap.add_argument("--seed", type=int, default=27, help="scenario and fuzz seed (default 27)")
+    ap.add_argument("--isolation", choices=("thread", "process"), default="thread",
+                    help="the node's isolation parameter: its planner in a thread (default) or a process")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS domain (default: 1 + pid % 100)")
     ap.add_argument("--out", type=Path, required=True, help="folder for results.json and node.log")
     args = ap.parse_args()
@@ -230,7 +232,7 @@ def main() -> int:
     log = open(args.out / "node.log", "w")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     node = subprocess.Popen([sys.executable, "-m", "nnwarmstart.ros_node", "--domain-id", str(domain),
-                             "--budget-ms", str(args.budget_ms), "--status-period", "0"],
+                             "--budget-ms", str(args.budget_ms), "--status-period", "0", "--isolation", args.isolation],
                             env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     vehicle = Vehicle()
     disable_onnxruntime_telemetry()
@@ -308,6 +310,7 @@ def main() -> int:
                              "overhead_ms": float(status.get("overhead_ms", "nan")) if status else math.nan,
                              "queue_ms": float(status.get("queue_ms", "nan")) if status else math.nan,
                              "publish_ms": float(status.get("publish_ms", "nan")) if status else math.nan,
+                             "reply_ms": float(status.get("reply_ms", "nan")) if status else math.nan,
                              "overhead_cpu_ms": float(status.get("overhead_cpu_ms", "nan")) if status else math.nan,
                              "node_plan_cpu_ms": float(status.get("plan_cpu_ms", "nan")) if status else math.nan,
                              "direct_cpu_ms": direct_cpu,
@@ -316,7 +319,7 @@ def main() -> int:
         bar.close()
         both = [r for r in rows if r["node_status"] in ("refined", "search_only") and r["direct_status"] in ("refined", "search_only")]
         summary = {k: stats([r[k] for r in both]) for k in ("direct_ms", "latency_ms", "node_plan_ms", "overhead_ms",
-                                                              "queue_ms", "publish_ms", "round_trip_ms",
+                                                              "queue_ms", "reply_ms", "publish_ms", "round_trip_ms",
                                                               "direct_cpu_ms", "node_plan_cpu_ms", "overhead_cpu_ms")}
         d, lat = summary["direct_ms"], summary["latency_ms"]
         summary["median_above_direct_ms"] = lat["median"] - d["median"]

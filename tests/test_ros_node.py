@@ -1,4 +1,4 @@
-"""The ROS 2 planner node: settings, readers, the worker, the DDS environment and profiles (no ROS needed), and
+"""The ROS 2 planner node: settings, readers, the planner process, the DDS environment and profiles (no ROS needed), and
 two real planner nodes under rclpy in subprocesses, driven by a client node in a third process
 (``tests/ros_node_client.py``): paths judged by the exact checker, bad messages logged without a crash.
 
@@ -88,7 +88,7 @@ def test_settings_are_checked():
     assert s.plan_budget_ms is None and NodeSettings(budget_ms=250).plan_budget_ms == 250.0
     for bad in ({"reverse": "always"}, {"budget_ms": -1.0}, {"budget_ms": float("nan")}, {"pose_type": "tf"},
                 {"map_rotation": "rotate"}, {"occupied_threshold": 100.0}, {"max_map_cells": 2}, {"map_topic": ""},
-                {"unknown_occupied": "yes"}):
+                {"unknown_occupied": "yes"}, {"isolation": "container"}):
         with pytest.raises(InputError):
             NodeSettings(**bad)
 
@@ -240,6 +240,172 @@ def test_worker_newest_goal_wins_and_survives_errors():
         worker.stop()
 
 
+class _FakePlanner:
+    """A planner double for the planner process's loop: goal x = 1 blocks until released, x = 4 raises."""
+
+    vehicle, backend = Vehicle(), "fake"
+
+    def __init__(self):
+        self.started, self.release, self.calls = threading.Event(), threading.Event(), []
+
+    def plan(self, grid, start, goal, budget_ms=None):
+        self.calls.append((grid.width, goal.x))
+        if goal.x == 1:
+            self.started.set()
+            self.release.wait(10)
+        if goal.x == 4:
+            raise RuntimeError("boom")
+        return NS(ok=False, status="failed", reasons=["fake"], seed_source="", total_ms=0.0, budget_ms=0.0)
+
+
+def _job(x, seq):
+    return GoalJob(StampedPose(Pose(float(x), 0.0, 0.0), "map"), StampedPose(Pose(0.0, 0.0, 0.0), "map"),
+                   time.perf_counter(), seq)
+
+
+def test_planner_process_loop_newest_goal_wins_maps_first_and_survives_errors():
+    from multiprocessing.connection import Pipe
+
+    from nnwarmstart.ros2.planning import PlanReply, serve
+
+    control, control_child = Pipe()
+    maps, maps_child = Pipe()
+    fake = _FakePlanner()
+    done = []
+    thread = threading.Thread(target=lambda: done.append(serve(control_child, maps_child, planner=fake)), daemon=True)
+    thread.start()
+
+    def next_message(kind=None):
+        assert control.poll(10), "the loop sent nothing"
+        got = control.recv()
+        assert kind is None or got[0] == kind, got
+        return got[1]
+
+    control.send(("settings", NodeSettings()))
+    assert next_message("ready")["backend"] == "fake"
+    maps.send(("map", ros_map(np.zeros((40, 50)), 0.5)))
+    assert next_message("map")["width"] == 50
+    control.send(("goal", _job(1, 1)))
+    assert fake.started.wait(10)
+    control.send(("goal", _job(2, 2)))
+    control.send(("goal", _job(3, 3)))
+    maps.send(("map", ros_map(np.zeros((40, 60)), 0.5)))
+    time.sleep(0.2)
+    fake.release.set()
+    first = next_message("plan")
+    assert isinstance(first, PlanReply) and first.seq == 1 and first.outcome.status == "failed"
+    assert first.received <= first.picked <= first.sent
+    assert next_message("map")["width"] == 60  # the map that waited, read before the goal planned on it ...
+    assert next_message("superseded") == {"input": "goal", "goal": 2, "by": 3}
+    assert next_message("plan").seq == 3
+    assert fake.calls[-1] == (60, 3.0)  # ... and goal 2, replaced while it waited, never planned
+    control.send(("goal", _job(4, 4)))
+    bad = next_message("rejected")
+    assert bad["input"] == "goal" and bad["error_type"] == "RuntimeError" and "boom" in bad["traceback"]
+    maps.send(("map", ros_map(np.zeros((40, 50)), float("nan"))))
+    bad = next_message("rejected")
+    assert bad["input"] == "map" and bad["error_type"] == "NonFiniteError" and bad["typed"] == "true"
+    control.send(("goal", _job(5, 5)))
+    assert next_message("plan").seq == 5 and fake.calls[-1] == (60, 5.0)  # the last good map stayed
+    control.send(("stop", None))
+    thread.join(10)
+    assert done == [0]
+
+
+def test_planner_thread_sends_what_the_process_sends():
+    from nnwarmstart.ros2.planning import PlannerThread, PlanReply
+
+    fake = _FakePlanner()
+    got, cond = [], threading.Condition()
+
+    def on_message(kind, data):
+        with cond:
+            got.append((kind, data))
+            cond.notify_all()
+
+    def wait_count(n):
+        with cond:
+            assert cond.wait_for(lambda: len(got) >= n, 10), got
+
+    worker = PlannerThread(NodeSettings(), on_message, planner=fake)
+    try:
+        assert worker.info["backend"] == "fake" and worker.info["kappa_max"] == Vehicle().kappa_max
+        worker.put_map(ros_map(np.zeros((40, 50)), 0.5))
+        wait_count(1)
+        worker.put_goal(_job(1, 1))
+        assert fake.started.wait(10)
+        worker.put_goal(_job(2, 2))
+        worker.put_goal(_job(3, 3))
+        fake.release.set()
+        wait_count(4)
+        kinds = [k for k, _ in got]
+        assert kinds == ["map", "superseded", "plan", "plan"], kinds
+        assert got[1][1] == {"input": "goal", "goal": 2, "by": 3}
+        assert isinstance(got[3][1], PlanReply) and got[3][1].seq == 3
+        worker.put_map(ros_map(np.zeros((40, 50)), float("nan")))
+        wait_count(5)
+        assert got[4][0] == "rejected" and got[4][1]["error_type"] == "NonFiniteError"
+    finally:
+        worker.stop()
+
+
+def test_planner_process_restarts_after_a_crash_and_resends_the_map():
+    """A real child process (the bundled planner): a goal planned, the child killed with SIGKILL, the node's
+    end restarts it, resends the map, and the next goal gives a path the exact checker accepts."""
+    import signal
+
+    from eval.feasibility import check_feasible
+    from nnwarmstart.ros2.client import grid_message
+    from nnwarmstart.ros2.planning import PlannerProcess
+    from nnwarmstart.scenarios.generator import generate_one
+
+    s = generate_one(27, 0, frame="world", resolution=0.05)
+    got, cond = [], threading.Condition()
+
+    def on_message(kind, data):
+        with cond:
+            got.append((kind, data))
+            cond.notify_all()
+
+    def wait_for(kind, count=1):
+        with cond:
+            assert cond.wait_for(lambda: sum(k == kind for k, _ in got) >= count, 120), got
+            return [d for k, d in got if k == kind][count - 1]
+
+    proc = PlannerProcess(NodeSettings(budget_ms=400.0), on_message)
+    try:
+        first_pid = proc.pid
+        assert proc.info["kappa_max"] == pytest.approx(Vehicle().kappa_max)
+        proc.put_map(grid_message(s.grid))
+        assert wait_for("map")["width"] == s.grid.width
+        proc.put_goal(GoalJob(StampedPose(s.goal, "map"), StampedPose(s.start, "map"), time.perf_counter(), 1))
+        assert wait_for("plan").outcome.status in ("refined", "search_only")
+        os.kill(first_pid, signal.SIGKILL)
+        assert wait_for("exited")["code"] == -signal.SIGKILL
+        assert wait_for("restarted")["pid"] != first_pid
+        assert wait_for("map", 2)["width"] == s.grid.width  # resent without a new map message
+        proc.put_goal(GoalJob(StampedPose(s.goal, "map"), StampedPose(s.start, "map"), time.perf_counter(), 2))
+        reply = wait_for("plan", 2)
+        assert reply.seq == 2 and reply.outcome.xyt is not None
+        verdict = check_feasible(reply.outcome.xyt, s.grid, Vehicle(), s.start, s.goal)
+        assert verdict.ok, verdict.reasons
+    finally:
+        proc.stop()
+    assert proc.pid is None
+
+
+def test_planner_process_refuses_bad_weights_and_oversized_maps(tmp_path):
+    from nnwarmstart.ros2.planning import PlannerProcess, PlannerProcessError, check_map_size
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(PlannerProcessError, match="could not be built"):
+        PlannerProcess(NodeSettings(weights=str(bad)), lambda kind, data: None)
+    with pytest.raises(MapFileError, match="max_map_cells"):
+        check_map_size(ros_map(np.zeros((40, 50)), 0.5), NodeSettings(max_map_cells=100))
+    check_map_size(ros_map(np.zeros((40, 50)), 0.5), NodeSettings(max_map_cells=2000))
+
+
 # ---------------------------------------------------------------------- real rclpy, in subprocesses
 def _require_rclpy() -> None:
     if importlib.util.find_spec("rclpy") is None:
@@ -250,7 +416,8 @@ def _require_rclpy() -> None:
 
 @pytest.fixture(scope="module")
 def nodes(tmp_path_factory):
-    """Two planner nodes (``NS/a``: defaults; ``NS/b``: exact cells of rotated maps, odometry start) started by
+    """Two planner nodes (``NS/a``: defaults; ``NS/b``: exact cells of rotated maps, odometry start, the planner
+    in a process of its own) started by
     the launcher from an environment without the ROS library path, as a user's shell would be."""
     _require_rclpy()
     folder = tmp_path_factory.mktemp("ros")
@@ -265,7 +432,7 @@ def nodes(tmp_path_factory):
     procs = {}
     for name, extra in (("a", ["--pose-topic", "initialpose"]),
                         ("b", ["--pose-topic", "odom", "--pose-type", "odometry", "--map-rotation", "grid",
-                               "--reverse", "auto"])):
+                               "--reverse", "auto", "--isolation", "process"])):
         log = open(folder / f"node_{name}.log", "w")
         procs[name] = (subprocess.Popen([sys.executable, "-m", "nnwarmstart.ros_node", "--namespace", f"{ns}/{name}",
                                          *common, *extra], env=base, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT), log)

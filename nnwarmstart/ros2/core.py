@@ -30,6 +30,8 @@ from ..geometry import Pose, to_world
 from ..grid import OccupancyGrid
 from ..ros import ROTATED, from_ros_pose, grid_frame, grid_from_ros
 
+#: Values of the ``isolation`` parameter: where :meth:`nnwarmstart.Planner.plan` runs.
+ISOLATION = ("thread", "process")
 #: Values of the ``reverse`` parameter (:attr:`nnwarmstart.planning.PlannerOptions.reverse`).
 REVERSE = ("never", "auto", "prefer")
 #: Values of the ``pose_type`` parameter and the ROS message each subscribes to.
@@ -54,7 +56,10 @@ class NodeSettings:
     (:data:`REVERSE`); ``map_rotation``: how a map with a rotated origin is read
     (:func:`nnwarmstart.ros.grid_from_ros`'s ``rotated``); ``unknown_occupied``, ``occupied_threshold``
     (0..100): the occupancy rule; ``max_map_cells``: larger maps are refused; ``status_period_s``: period
-    [s] of the summary on the status topic (0: none); ``weights``: a network checkpoint ('' = bundled).
+    [s] of the summary on the status topic (0: none); ``weights``: a network checkpoint ('' = bundled);
+    ``isolation`` (:data:`ISOLATION`): where the planner runs, ``thread`` (a thread of the node's process,
+    the lowest latency) or ``process`` (a child process: a planner that crashes takes only the child down,
+    and the node restarts it; about 0.6-1 ms more per goal, docs/ros.md).
     """
 
     map_topic: str = "/map"
@@ -71,6 +76,7 @@ class NodeSettings:
     max_map_cells: int = 25_000_000
     status_period_s: float = 1.0
     weights: str = ""
+    isolation: str = "thread"
 
     def __post_init__(self) -> None:
         for name in ("map_topic", "goal_topic", "pose_topic", "plan_topic", "status_topic"):
@@ -96,6 +102,8 @@ class NodeSettings:
             raise InputError(f"status_period_s must be >= 0, got {self.status_period_s}")
         if not isinstance(self.unknown_occupied, bool):
             raise InputError(f"unknown_occupied must be a bool, got {self.unknown_occupied!r}")
+        if self.isolation not in ISOLATION:
+            raise InputError(f"isolation must be one of {', '.join(ISOLATION)}, got {self.isolation!r}")
         if not isinstance(self.weights, str):
             raise InputError(f"weights must be a path or '', got {self.weights!r}")
 

@@ -40,6 +40,8 @@ _PARAMETER_OPTIONS: dict[str, tuple[str, Any, str]] = {
     "--max-map-cells": ("max_map_cells", int, "refuse larger maps (default 25000000)"),
     "--status-period": ("status_period_s", float, "seconds between summaries on the status topic (default 1; 0: none)"),
     "--weights": ("weights", str, "network checkpoint from `nnws train` (default: the bundled weights)"),
+    "--isolation": ("isolation", str, "where the planner runs: thread (default; the lowest latency) or process "
+                    "(a child process the node restarts should it crash; about 1 ms more per goal)"),
 }
 
 

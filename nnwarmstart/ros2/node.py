@@ -1,11 +1,12 @@
 """The rclpy planner node: subscriptions, publishers, parameters and status around :mod:`nnwarmstart.ros2.core`.
 
-Callbacks run on a single-threaded executor and only read messages and hand work over: maps and goals
-go to a :class:`~nnwarmstart.ros2.core.LatestWorker`, which converts maps and runs
-:meth:`nnwarmstart.Planner.plan` on its own thread, so a slow plan blocks no callback. Paths are
-published as serialized CDR (:mod:`nnwarmstart.ros2.cdr`). Every event (ready, map, plan, superseded
-goal, rejected message) is one ``diagnostic_msgs/DiagnosticArray`` on the status topic and one log line;
-nothing a message holds stops the node.
+Callbacks run on rclpy's events executor (its loop is C++, so it holds Python's interpreter lock only
+inside a callback) and only read messages and hand work over: maps and goals go to the planner's thread
+or process (:mod:`nnwarmstart.ros2.planning`), which converts maps and runs
+:meth:`nnwarmstart.Planner.plan`, so a slow plan blocks no callback. Its replies publish the path as
+serialized CDR (:mod:`nnwarmstart.ros2.cdr`). Every event (ready, map, plan,
+superseded goal, rejected message, a restarted planner process) is one ``diagnostic_msgs/DiagnosticArray``
+on the status topic and one log line; nothing a message holds stops the node.
 
 Import this module only in a process prepared by :func:`nnwarmstart.ros2.dds.prepare_process` (the
 launcher does it): rclpy's libraries must be on the library path when the process starts.
@@ -19,7 +20,6 @@ import signal
 import sys
 import threading
 import time
-import traceback
 from typing import Any, Callable, Sequence
 
 import rclpy
@@ -27,7 +27,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -35,11 +36,12 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import NNWarmstartError
 from .cdr import path_cdr
-from .core import (GoalJob, LatestWorker, NodeSettings, disable_onnxruntime_telemetry, plan_goal, read_goal, read_map,
-                   read_pose)
+from .core import GoalJob, NodeSettings, read_goal, read_pose
+from .planning import PlannerProcess, PlannerThread, PlanReply, error_values
 
 #: Parameters that pick topics or the network: fixed once the node runs.
-READ_ONLY = ("map_topic", "goal_topic", "pose_topic", "pose_type", "plan_topic", "status_topic", "weights")
+READ_ONLY = ("map_topic", "goal_topic", "pose_topic", "pose_type", "plan_topic", "status_topic", "weights",
+             "isolation")
 #: QoS of the map (as nav2's map_server publishes it) and of the plan (late subscribers get the last one).
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -48,8 +50,6 @@ RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=Rel
 #: Odometry arrives fast and often best-effort: keep the newest (a best-effort reader matches both kinds).
 LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
-#: Python's thread switch interval [s] in the node's process (the default is 0.005).
-SWITCH_INTERVAL_S = 2e-4
 _POSE_MESSAGES = {"initialpose": PoseWithCovarianceStamped, "odometry": Odometry, "pose": PoseStamped}
 _LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
@@ -78,11 +78,11 @@ def _as_setting(name: str, value: Any) -> Any:
 
 class PlannerNode(Node):
     """The planner node (module docstring). ``overrides``: parameter values (:class:`NodeSettings` names)
-    that win over the defaults and over ``--ros-args -p``; ``planner``: a built :class:`nnwarmstart.Planner`
-    (default: built from the ``weights`` parameter)."""
+    that win over the defaults and over ``--ros-args -p``. The planner (the ``weights`` parameter) is built,
+    where ``isolation`` says (:mod:`nnwarmstart.ros2.planning`), before the node subscribes; a bad
+    ``weights`` file raises a typed error."""
 
-    def __init__(self, overrides: dict[str, Any] | None = None, name: str = "nnws_planner", namespace: str = "",
-                 planner: Any = None) -> None:
+    def __init__(self, overrides: dict[str, Any] | None = None, name: str = "nnws_planner", namespace: str = "") -> None:
         params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
         super().__init__(name, namespace=namespace, parameter_overrides=params)
         defaults = NodeSettings()
@@ -92,28 +92,23 @@ class PlannerNode(Node):
         self.settings = NodeSettings(**{f.name: _as_setting(f.name, self.get_parameter(f.name).value)
                                         for f in dataclasses.fields(NodeSettings)})
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        if planner is None:
-            from ..planner import Planner
-
-            disable_onnxruntime_telemetry()
-            planner = Planner(model=self.settings.weights) if self.settings.weights else Planner.default()
-        self.planner = planner
-        self.counts = {"maps": 0, "goals": 0, "plans": 0, "failed": 0, "rejected": 0, "superseded": 0}
+        self.counts = {"maps": 0, "goals": 0, "plans": 0, "failed": 0, "rejected": 0, "superseded": 0, "restarts": 0}
         self.last_status = "waiting for a map"
-        self._map_state: Any = None
         self._start: Any = None
         self._status_lock = threading.Lock()
         s = self.settings
         self._status_pub = self.create_publisher(DiagnosticArray, s.status_topic, RELIABLE)
         self._plan_pub = self.create_publisher(Path, s.plan_topic, LATCHED)
-        self.worker = LatestWorker(self._convert_map, self._plan, self._worker_error)
+        self.process = (PlannerProcess if s.isolation == "process" else PlannerThread)(s, self._on_process)
         self.create_subscription(OccupancyGrid, s.map_topic, self._on_map, LATCHED)
         pose_qos = LATEST if s.pose_type == "odometry" else RELIABLE
         self.create_subscription(_POSE_MESSAGES[s.pose_type], s.pose_topic, self._on_pose, pose_qos)
         self.create_subscription(PoseStamped, s.goal_topic, self._on_goal, RELIABLE)
         if s.status_period_s > 0:
             self.create_timer(s.status_period_s, self._summary)
-        self.report("ok", "ready", "ready", backend=str(getattr(planner, "backend", "")),
+        info = self.process.info
+        self.report("ok", "ready", "ready", backend=info.get("backend", ""), planner_pid=info.get("pid", ""),
+                    isolation=s.isolation,
                     map_topic=self.resolve_topic_name(s.map_topic), goal_topic=self.resolve_topic_name(s.goal_topic),
                     pose_topic=self.resolve_topic_name(s.pose_topic), plan_topic=self.resolve_topic_name(s.plan_topic))
 
@@ -142,13 +137,14 @@ class PlannerNode(Node):
             print(f"nnws ros node: could not report {event!r}: {type(exc).__name__}: {exc}", file=sys.stderr)
 
     def _reject(self, what: str, exc: BaseException) -> None:
+        self._rejected(error_values(what, exc))
+
+    def _rejected(self, values: dict[str, str]) -> None:
         self.counts["rejected"] += 1
-        typed = isinstance(exc, NNWarmstartError)
-        text = f"{type(exc).__name__}: {exc}"
-        if not typed:  # a bug, not a bad message: keep the traceback in the log
-            self.get_logger().error("".join(traceback.format_exception(exc)).rstrip())
-        self.report("error", "rejected", f"bad {what}: {text}", input=what, error_type=type(exc).__name__,
-                    error=str(exc)[:500], typed=str(typed).lower())
+        trace = values.pop("traceback", None)
+        if trace:
+            self.get_logger().error(trace)
+        self.report("error", "rejected", f"bad {values['input']}: {values['error_type']}: {values['error']}", **values)
 
     @functools.partial(_guarded, "summary")
     def _summary(self) -> None:
@@ -160,79 +156,88 @@ class PlannerNode(Node):
             self.settings = dataclasses.replace(self.settings, **changes)
         except (NNWarmstartError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        process = getattr(self, "process", None)
+        if process is not None:
+            process.update_settings(self.settings)
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ callbacks (executor thread)
     @functools.partial(_guarded, "map")
     def _on_map(self, msg: OccupancyGrid) -> None:
-        if self.worker.put_map(msg) is not None:
-            self.report("warn", "superseded", "a newer map replaced one still waiting", input="map")
+        self.process.put_map(msg)
 
     @functools.partial(_guarded, "start pose")
     def _on_pose(self, msg: Any) -> None:
-        try:
-            self._start = read_pose(msg, self.settings.pose_type, self.planner.vehicle.kappa_max)
-        except Exception as exc:  # noqa: BLE001 - a bad message is logged, never fatal
-            self._reject("start pose", exc)
+        self._start = read_pose(msg, self.settings.pose_type, self.process.info["kappa_max"])
 
     @functools.partial(_guarded, "goal")
     def _on_goal(self, msg: PoseStamped) -> None:
         received, cpu = time.perf_counter(), time.thread_time()
         self.counts["goals"] += 1
-        try:
-            goal = read_goal(msg)
-        except Exception as exc:  # noqa: BLE001
-            self._reject("goal", exc)
-            return
-        job = GoalJob(goal, self._start, received, self.counts["goals"], (time.thread_time() - cpu) * 1e3)
-        old = self.worker.put_goal(job)
-        if old is not None:
-            self.counts["superseded"] += 1
-            self.report("warn", "superseded", f"goal {old.seq} replaced by goal {job.seq} before it was planned",
-                        input="goal", goal=old.seq, by=job.seq)
+        goal = read_goal(msg)
+        self.process.put_goal(GoalJob(goal, self._start, received, self.counts["goals"],
+                                      (time.thread_time() - cpu) * 1e3))
 
-    # ------------------------------------------------------------------ worker thread
-    def _worker_error(self, kind: str, exc: BaseException) -> None:
-        self._reject(kind, exc)
+    # ------------------------------------------------------------------ the planner's thread or process
+    def _on_process(self, kind: str, data: Any) -> None:
+        if kind == "plan":
+            self._publish(data)
+        elif kind == "map":
+            self.counts["maps"] += 1
+            self.last_status = "map ready"
+            self.report("ok", "map", f"map {data['width']} x {data['height']} at {data['resolution']:g} m in "
+                        f"'{data['frame_id']}'", **data)
+        elif kind == "rejected":
+            self._rejected(dict(data))
+        elif kind == "superseded":
+            if data.get("input") == "goal":
+                self.counts["superseded"] += 1
+                self.report("warn", "superseded", f"goal {data['goal']} replaced by goal {data['by']} before it was "
+                            "planned", **data)
+            else:
+                self.report("warn", "superseded", "a newer map replaced one still waiting", **data)
+        elif kind == "exited":
+            self.report("error", "planner_exited", f"the planner process ended (exit code {data.get('code')}); "
+                        "starting it again", **data)
+        elif kind == "restarted":
+            self.counts["restarts"] += 1
+            self.report("ok", "restarted", "the planner process runs again; the last map was sent to it",
+                        backend=data.get("backend", ""), planner_pid=data.get("pid", ""))
+        elif kind == "down":
+            self.last_status = "planner process down"
+            self.report("error", "planner_down", f"the planner process ended {data['restarts']} times in a row; "
+                        "goals are refused", **data)
 
-    def _convert_map(self, msg: OccupancyGrid) -> None:
-        state = read_map(msg, self.settings, self.counts["maps"])
-        self._map_state = state
-        self.counts["maps"] += 1
-        g = state.grid
-        self.last_status = "map ready"
-        self.report("ok", "map", f"map {g.width} x {g.height} at {g.resolution:g} m in '{state.frame_id}'",
-                    width=g.width, height=g.height, resolution=g.resolution, frame_id=state.frame_id,
-                    read_ms=f"{state.read_ms:.3f}", seq=state.seq)
-
-    def _plan(self, job: GoalJob) -> None:
-        picked, cpu = time.perf_counter(), time.thread_time()
-        out = plan_goal(self.planner, self._map_state, job, self.settings)
+    def _publish(self, reply: PlanReply) -> None:
+        got, cpu = time.perf_counter(), time.thread_time()
+        out = reply.outcome
         published = None
-        planned = time.perf_counter()
         if out.xyt is not None:
             sec, nanosec = self.get_clock().now().seconds_nanoseconds()
             self._plan_pub.publish(path_cdr(out.xyt, out.frame_id, sec, nanosec))
             published = time.perf_counter()
-        worker_cpu = (time.thread_time() - cpu) * 1e3
         ok = out.xyt is not None
         self.counts["plans" if ok else ("failed" if out.status == "failed" else "rejected")] += 1
-        self.last_status = f"goal {job.seq}: {out.status}"
-        timing = {"queue_ms": f"{(picked - job.received) * 1e3:.3f}", "plan_ms": f"{out.plan_ms:.3f}"}
+        self.last_status = f"goal {reply.seq}: {out.status}"
+        timing = {"queue_ms": f"{(reply.picked - reply.received) * 1e3:.3f}", "plan_ms": f"{out.plan_ms:.3f}"}
         if published is not None:
-            timing["latency_ms"] = f"{(published - job.received) * 1e3:.3f}"
-            timing["overhead_ms"] = f"{(published - job.received) * 1e3 - out.plan_ms:.3f}"
-            timing["publish_ms"] = f"{(published - planned) * 1e3:.3f}"
-            # CPU time the node spent on the goal outside Planner.plan: the callback and the worker's share
-            timing["overhead_cpu_ms"] = f"{job.callback_cpu_ms + worker_cpu - out.plan_cpu_ms:.3f}"
+            latency = (published - reply.received) * 1e3
+            timing["latency_ms"] = f"{latency:.3f}"
+            timing["overhead_ms"] = f"{latency - out.plan_ms:.3f}"
+            timing["reply_ms"] = f"{(got - reply.sent) * 1e3:.3f}"
+            timing["publish_ms"] = f"{(published - got) * 1e3:.3f}"
+            # CPU time spent on the goal outside Planner.plan: the goal callback, the planner process's
+            # share around the plan and this thread's publication
+            outside = reply.callback_cpu_ms + reply.worker_cpu_ms - out.plan_cpu_ms + (time.thread_time() - cpu) * 1e3
+            timing["overhead_cpu_ms"] = f"{outside:.3f}"
             timing["plan_cpu_ms"] = f"{out.plan_cpu_ms:.3f}"
             timing["poses"] = str(len(out.xyt))
-        text = f"goal {job.seq}: {out.status}" + (f" ({out.error})" if out.error else "")
-        self.report("ok" if ok else ("warn" if out.status == "failed" else "error"), "plan", text, goal=job.seq,
+        text = f"goal {reply.seq}: {out.status}" + (f" ({out.error})" if out.error else "")
+        self.report("ok" if ok else ("warn" if out.status == "failed" else "error"), "plan", text, goal=reply.seq,
                     status=out.status, error=out.error, **timing, **out.details)
 
     def destroy_node(self) -> None:
-        self.worker.stop()
+        self.process.stop()
         super().destroy_node()
 
 
@@ -245,9 +250,6 @@ def run_node(overrides: dict[str, Any], name: str, namespace: str, ros_args: Seq
 
     The signals are handled in Python (a flag the executor loop checks at least every
     :data:`SIGNAL_POLL_S`) rather than by rclpy's own handler, which was seen to miss a SIGTERM."""
-    # the executor thread holds the GIL for its Python bookkeeping after each callback; a short switch
-    # interval lets the worker take a goal within about 0.5 ms instead of up to 5 ms (measured, docs/ros.md)
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=["nnws-ros-node", "--ros-args", *ros_args] if ros_args else None,
@@ -255,7 +257,9 @@ def run_node(overrides: dict[str, Any], name: str, namespace: str, ros_args: Seq
     node = None
     try:
         node = PlannerNode(overrides, name, namespace)
-        executor = SingleThreadedExecutor()
+        # the events executor's loop is C++: a Python executor's bookkeeping after each callback held the
+        # interpreter lock while the planner started (plans 0.7-1.5 ms slower, measured in docs/ros.md)
+        executor = EventsExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SIGNAL_POLL_S)
