@@ -254,14 +254,17 @@ class ManeuverNet(MapEncoding, nn.Module):
         return ctrls, nodes, self.score_head(trunk)
 
     # ------------------------------------------------------------------ inference
-    def propose(self, grid: OccupancyGrid, start: Pose, goal: Pose) -> list[tuple[Maneuver, float]]:
-        """The maneuvers of all patterns from ``start`` to ``goal`` (``grid``'s frame, any resolution and
-        rotation) as ``(maneuver, score)``, best score first (score: the probability that it is feasible);
-        empty when the goal lies outside the centred window. One inference on :func:`centred_window`; the
+    def propose(self, grid: OccupancyGrid, start: Pose, goal: Pose, top: int | None = None) -> list[tuple[Maneuver, float]]:
+        """The maneuvers of all patterns (``top``: of the ``top`` best-scored only, which saves building the
+        others) from ``start`` to ``goal`` (``grid``'s frame, any resolution and rotation) as ``(maneuver,
+        score)``, best score first (score: the probability that it is feasible); empty when the goal lies
+        outside the centred window. One inference on :func:`centred_window`; the
         tree curves are built in float64 so every maneuver meets the start and the goal exactly. Safe to
         call from several threads at once (no state changes)."""
         if not isinstance(start, Pose) or not isinstance(goal, Pose):
             raise InputError("start and goal must be Pose objects")
+        if top is not None and (isinstance(top, bool) or not isinstance(top, int) or top < 1):
+            raise InputError(f"top must be None or an integer >= 1, got {top!r}")
         g = goal.relative_to(start)
         if not goal_in_window((g.x, g.y)):
             return []
@@ -272,21 +275,19 @@ class ManeuverNet(MapEncoding, nn.Module):
             gt = torch.tensor([[g.x, g.y, g.theta]], dtype=ref.dtype, device=ref.device)
             kt = torch.tensor([float(start.kappa)], dtype=ref.dtype, device=ref.device)
             trunk = self._features(maps, self._pose_features(gt, kt), fast=True)
-            raws = [head(trunk).double().cpu().numpy() for head in self.heads]
             logits = self.score_head(trunk)[0].double().cpu().numpy()
+            order = np.argsort(-logits, kind="stable")[:top]
+            raws = {int(k): self.heads[int(k)](trunk).double().cpu().numpy() for k in order}
         g64 = np.array([[g.x, g.y, g.theta]])
         k64 = np.array([float(start.kappa)])
         degree = tree_degree(self.depth)
         out = []
-        for pattern, raw, logit in zip(PATTERNS, raws, logits):
-            ctrl, _ = segment_control_points(raw, g64, k64, pattern, self.depth)
-            segs = []
-            for i, d in enumerate(pattern):
-                path = BSplinePath(ctrl[0, i], degree).transformed(start)
-                segs.append(Segment(path, d))
-            out.append((Maneuver(tuple(segs)), float(1.0 / (1.0 + math.exp(-logit)))))
-        order = np.argsort(-logits, kind="stable")
-        return [out[k] for k in order]
+        for k in order:
+            pattern = PATTERNS[int(k)]
+            ctrl, _ = segment_control_points(raws[int(k)], g64, k64, pattern, self.depth)
+            segs = tuple(Segment(BSplinePath(ctrl[0, i], degree).transformed(start), d) for i, d in enumerate(pattern))
+            out.append((Maneuver(segs), float(1.0 / (1.0 + math.exp(-logits[k])))))
+        return out
 
 
 # ---------------------------------------------------------------------- checkpoints

@@ -170,6 +170,36 @@ def test_the_loss_falls_when_fitting_one_batch(trained):
     assert losses[-1] < 0.7 * losses[0]
 
 
+def test_the_top_proposals_are_the_best_scored_ones_built_alone(net, turn):
+    grid, _, goal = turn
+    start = Pose(0.0, 0.0, 0.0, 0.05)
+    every = net.propose(grid, start, goal)
+    (best, score), = net.propose(grid, start, goal, top=1)
+    assert score == every[0][1] and best.directions == every[0][0].directions
+    assert np.array_equal(best.poses, every[0][0].poses)
+    assert [p for _, p in net.propose(grid, start, goal, top=2)] == [p for _, p in every[:2]]
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(InputError):
+            net.propose(grid, start, goal, top=bad)
+
+
+def test_a_low_score_skips_the_verification(net, turn):
+    from nnwarmstart.planning.problem import prepare
+    from nnwarmstart.planning.reverse import network_stage
+
+    grid, start, goal = turn
+    planner = Planner(maneuver_network=net, options=PlannerOptions(reverse="prefer"))
+    problem = prepare(grid, start, goal, planner.vehicle, planner.options)
+    score = net.propose(grid, start, goal, top=1)[0][1]
+    found, reasons, cpu = network_stage(problem, net, planner.refiner, 200.0, min_score=min(score + 1e-6, 0.999999))
+    assert found is None and "not verified" in reasons[0] and cpu > 0.0
+    _, reasons, _ = network_stage(problem, net, planner.refiner, 200.0, min_score=0.0)
+    assert all("not verified" not in r for r in reasons)
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(InputError):
+            PlannerOptions(reverse_network_min_score=bad)
+
+
 def test_planner_options_and_construction_of_the_maneuver_network(net, tmp_path):
     with pytest.raises(InputError):
         PlannerOptions(reverse_network="yes")

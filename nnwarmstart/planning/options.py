@@ -61,6 +61,10 @@ class PlannerOptions:
         passes it is the plan; ``reverse_network_ms`` > 0 also refines it for at most that long when it does
         not (0, the default: the search at once, which is faster than that refinement, see
         docs/reversing.md). The search runs only when this gave no verified maneuver.
+        ``reverse_network_min_score``: a best-scored maneuver whose score (the network's probability that
+        it is feasible) is lower is not verified, the search runs at once (0: always verify; at 0.1 the
+        bundled network skips the verification on about half the parking split and loses 1 of its
+        verified maneuvers in 200, docs/reversing.md).
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -101,6 +105,7 @@ class PlannerOptions:
     refine_reverse: bool = False
     reverse_network: bool = True
     reverse_network_ms: float = 0.0
+    reverse_network_min_score: float = 0.1
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
@@ -111,6 +116,10 @@ class PlannerOptions:
             if v < 0 or (v == 0 and name in positive):
                 raise InputError(f"PlannerOptions.{name} must be {'positive' if name in positive else '>= 0'}, got {v}")
             object.__setattr__(self, name, v)
+        score = check_finite_scalar(self.reverse_network_min_score, "PlannerOptions.reverse_network_min_score")
+        if not 0.0 <= score < 1.0:
+            raise InputError(f"PlannerOptions.reverse_network_min_score must lie in [0, 1), got {score}")
+        object.__setattr__(self, "reverse_network_min_score", score)
         for name, allowed in (("schedule", SCHEDULES), ("budget_clock", BUDGET_CLOCKS)):
             if getattr(self, name) not in allowed:
                 raise InputError(f"PlannerOptions.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
