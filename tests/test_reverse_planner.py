@@ -102,6 +102,37 @@ def test_auto_searches_reversing_first_where_the_goal_needs_it():
     assert late.attempts and late.stage_ms["refine_network"] > 0  # forward first, as for every forward problem
 
 
+def test_a_goal_no_forward_arc_enters_is_searched_reversing_first():
+    from nnwarmstart.planning.pipeline import goal_entry_blocked, needs_reversing
+    from nnwarmstart.planning.problem import prepare
+    from nnwarmstart.scenarios.parking import parking_scenario
+    from nnwarmstart.scenarios.sources import GeneratedScenario
+    from nnwarmstart.scenarios import SPLITS
+
+    gaps = [parking_scenario(8008, i) for i in range(200) if i % 9 in (0, 4)][:12]  # parallel gaps, both sides
+    assert {g.category for g in gaps} == {"parallel_right", "parallel_left"}
+    for sc in gaps:
+        assert goal_entry_blocked(sc.grid, sc.goal, V, 3.0), sc.category
+    assert not goal_entry_blocked(gaps[0].grid, gaps[0].goal, V, 0.25)  # too short a stretch to meet the cars
+    seed, _ = SPLITS["test"]
+    for i in range(20):
+        sc = GeneratedScenario(seed, i, "window").load()
+        assert not goal_entry_blocked(sc.grid, sc.goal, V, 3.0), i
+    planner = Planner(options=PlannerOptions())
+
+    def ratio_alone(sc):
+        return needs_reversing(prepare(sc.grid, sc.start, sc.goal, V, planner.options), V, 1.5, None)
+
+    left = next(g for g in gaps if not ratio_alone(g))  # a gap ahead: the shortest paths say nothing
+    first = planner.plan(left.grid, left.start, left.goal, check=True)
+    assert first.feasible and first.attempts == () and "refine_network" not in first.stage_ms
+    late = Planner(options=PlannerOptions(reverse_first_entry_m=None)).plan(left.grid, left.start, left.goal)
+    assert late.attempts and late.stage_ms["refine_network"] > 0
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(InputError):
+            PlannerOptions(reverse_first_entry_m=bad)
+
+
 def test_bad_reverse_option_raises():
     with pytest.raises(InputError):
         PlannerOptions(reverse="sideways")

@@ -52,7 +52,10 @@ class PlannerOptions:
         longer than this many times the shortest one with reversing (Reeds-Shepp) is searched the other way
         round: the reversing search first, until ``reverse_budget_ms - budget_ms`` has passed, then the
         forward stages with the rest (None: always forward first; no problem of the test or hard splits
-        comes near 1.5, docs/reversing.md); ``refine_reverse``: refine a found maneuver into verified B-spline
+        comes near 1.5, docs/reversing.md); ``reverse_first_entry_m``: under ``auto``, a goal that no arc of
+        constant curvature enters forward over the last this many metres (the footprint collides on each;
+        :func:`~nnwarmstart.planning.pipeline.goal_entry_blocked`: a parallel gap, a bay to back into) is
+        searched reversing first too (None: the ratio alone); ``refine_reverse``: refine a found maneuver into verified B-spline
         segments (:mod:`optimizer.segments`) with what is left of ``reverse_budget_ms``; off by default, as
         it costs a median of about 90 ms more per reversing plan (it builds its programs once, about 3 s,
         when the planner is made). ``reverse_network``: the reversing stage first tries the learned
@@ -102,6 +105,7 @@ class PlannerOptions:
     reverse: str = "auto"
     reverse_budget_ms: float = 300.0
     reverse_first_ratio: float | None = 1.5
+    reverse_first_entry_m: float | None = 3.0
     refine_reverse: bool = False
     reverse_network: bool = True
     reverse_network_ms: float = 0.0
@@ -146,6 +150,11 @@ class PlannerOptions:
             if ratio < 1.0:
                 raise InputError(f"PlannerOptions.reverse_first_ratio must be >= 1 or None, got {ratio}")
             object.__setattr__(self, "reverse_first_ratio", ratio)
+        if self.reverse_first_entry_m is not None:
+            entry = check_finite_scalar(self.reverse_first_entry_m, "PlannerOptions.reverse_first_entry_m")
+            if entry <= 0:
+                raise InputError(f"PlannerOptions.reverse_first_entry_m must be positive or None, got {entry}")
+            object.__setattr__(self, "reverse_first_entry_m", entry)
         for name in ("refine_reverse", "reverse_network"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"PlannerOptions.{name} must be a bool, got {getattr(self, name)!r}")

@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from ..bspline import BSplinePath
+from ..errors import PoseError
 from ..footprint import Vehicle
 from ..maneuver import Maneuver
 from ..reeds_shepp import rs_distance
@@ -54,6 +55,9 @@ from .seeds import Seed, fit_search_seed, search_path_reasons, search_session
 
 if TYPE_CHECKING:
     from optimizer import RefineResult, Refiner
+
+    from ..geometry import Pose
+    from ..grid import OccupancyGrid
 
     from ..maneuver_net import ManeuverNet
 
@@ -168,7 +172,8 @@ class Pipeline:
             return self._reverse(None, problem, self.options.reverse_budget_ms, spent_ms)
         forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
         total = max(self.options.reverse_budget_ms, forward_ms)
-        if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio):
+        if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio,
+                                              self.options.reverse_first_entry_m):
             # the reversing search first, with what the forward stages would leave it; they get the rest
             first = self._reverse(None, problem, total - forward_ms, spent_ms)
             if first.status != "failed":
@@ -328,20 +333,58 @@ class Run:
                        dict(self.stage), float(cpu), (time.perf_counter() - self.w0) * 1e3)
 
 
-def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None) -> bool:
-    """Whether the obstacle-free shortest paths say the goal is one a car reaches by reversing: the forward
-    one (Dubins) longer than ``ratio`` times the one with reversing (Reeds-Shepp), both at ``kappa_max``
-    (False when ``ratio`` is None). On the test and hard splits the ratio is at most 1.18 (200 problems
-    each); on the parking split it is 1.6-5 except where the goal lies ahead (half the parallel gaps, the
-    angled bays nosed into)."""
+def needs_reversing(problem: Problem, vehicle: Vehicle, ratio: float | None, entry_m: float | None = None) -> bool:
+    """Whether the goal is one a car reaches by reversing: the obstacle-free forward shortest path (Dubins)
+    longer than ``ratio`` times the one with reversing (Reeds-Shepp), both at ``kappa_max``; or, with
+    ``entry_m``, the goal's forward entry blocked (:func:`goal_entry_blocked`). False when ``ratio`` is
+    None. On the test and hard splits the ratio is at most 1.18 (200 problems each); on the parking split
+    it is 1.6-5 except where the goal lies ahead (half the parallel gaps, the angled bays nosed into), and
+    there the entry test finds the parallel gaps."""
     if ratio is None:
         return False
     s, g, rho = problem.start, problem.goal, 1.0 / vehicle.kappa_max
     q0, q1 = np.array([[s.x, s.y, s.theta]]), np.array([g.x, g.y, g.theta])
     forward = float(dubins_distance(q0, q1, rho)[0])
-    if forward <= ratio * math.hypot(g.x - s.x, g.y - s.y):
-        return False  # the straight line is a lower bound of the Reeds-Shepp distance: no need to compute it
-    return forward > ratio * float(rs_distance(q0, q1, rho)[0])
+    # the straight line is a lower bound of the Reeds-Shepp distance: no need to compute it below it
+    if forward > ratio * math.hypot(g.x - s.x, g.y - s.y) and forward > ratio * float(rs_distance(q0, q1, rho)[0]):
+        return True
+    return entry_m is not None and goal_entry_blocked(problem.crop if problem.grid is None else problem.grid,
+                                                      g, vehicle, entry_m)
+
+
+#: Curvatures of the arcs :func:`goal_entry_blocked` tries (as fractions of ``kappa_max``, straight first).
+ENTRY_ARCS = (0.0, 0.25, -0.25, 0.5, -0.5, 0.75, -0.75, 1.0, -1.0)
+#: Arc-length spacing [m] of the footprints it places along each arc.
+ENTRY_STEP_M = 0.25
+
+
+def goal_entry_blocked(grid: "OccupancyGrid", goal: "Pose", vehicle: Vehicle, reach_m: float) -> bool:
+    """Whether the car cannot drive forward into ``goal`` along any arc of constant curvature: for each of
+    :data:`ENTRY_ARCS` (``|kappa| <= kappa_max``) the footprint overlaps an occupied cell or leaves the map
+    somewhere over the last ``reach_m`` [m] before the goal (every :data:`ENTRY_STEP_M`). A test of the arcs
+    only, not of every path, so it only orders the stages: the reversing search, which drives forward
+    too, goes first. The search's exact rectangle test (:class:`~nnwarmstart.search.collision.FootprintChecker`)
+    on a crop around the goal; a free arc ends the test. With ``reach_m = 3`` it holds for every parallel gap
+    and backed-into bay of the parking split and for none of 1,000 test, 600 hard and 200 world-frame
+    problems (docs/reversing.md)."""
+    from ..search.collision import FootprintChecker
+
+    s = -np.arange(ENTRY_STEP_M, reach_m + 1e-9, ENTRY_STEP_M)
+    k = np.asarray(ENTRY_ARCS)[:, None] * vehicle.kappa_max
+    straight = np.abs(k) < 1e-12
+    safe = np.where(straight, 1.0, k)
+    dx = np.where(straight, s, np.sin(k * s) / safe)
+    dy = np.where(straight, 0.0, (1.0 - np.cos(k * s)) / safe)
+    c, n = math.cos(goal.theta), math.sin(goal.theta)
+    poses = np.stack([goal.x + c * dx - n * dy, goal.y + n * dx + c * dy, goal.theta + k * s], -1)
+    try:
+        checker = FootprintChecker.around(grid, vehicle, (goal,), 0.0, crop_margin=reach_m + 1.0)
+    except PoseError:  # the goal lies off the cells: nothing to enter
+        return False
+    for arc in poses:
+        if not checker.collides(arc).any():
+            return False
+    return True
 
 
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
