@@ -172,8 +172,11 @@ class Pipeline:
             return self._reverse(None, problem, self.options.reverse_budget_ms, spent_ms)
         forward_ms = self.options.budget_ms if budget_ms is None else float(budget_ms)
         total = max(self.options.reverse_budget_ms, forward_ms)
-        if mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio,
-                                              self.options.reverse_first_entry_m):
+        c0 = time.thread_time()
+        first_reverse = mode == "auto" and needs_reversing(problem, self.vehicle, self.options.reverse_first_ratio,
+                                                           self.options.reverse_first_entry_m)
+        spent_ms += (time.thread_time() - c0) * 1e3  # the test counts in the budget
+        if first_reverse:
             # the reversing search first, with what the forward stages would leave it; they get the rest
             first = self._reverse(None, problem, total - forward_ms, spent_ms)
             if first.status != "failed":
@@ -360,29 +363,51 @@ ENTRY_STEP_M = 0.25
 
 def goal_entry_blocked(grid: "OccupancyGrid", goal: "Pose", vehicle: Vehicle, reach_m: float) -> bool:
     """Whether the car cannot drive forward into ``goal`` along any arc of constant curvature: for each of
-    :data:`ENTRY_ARCS` (``|kappa| <= kappa_max``) the footprint overlaps an occupied cell or leaves the map
-    somewhere over the last ``reach_m`` [m] before the goal (every :data:`ENTRY_STEP_M`). A test of the arcs
-    only, not of every path, so it only orders the stages: the reversing search, which drives forward
-    too, goes first. The search's exact rectangle test (:class:`~nnwarmstart.search.collision.FootprintChecker`)
-    on a crop around the goal; a free arc ends the test. With ``reach_m = 3`` it holds for every parallel gap
-    and backed-into bay of the parking split and for none of 1,000 test, 600 hard and 200 world-frame
-    problems (docs/reversing.md)."""
-    from ..search.collision import FootprintChecker
-
-    s = -np.arange(ENTRY_STEP_M, reach_m + 1e-9, ENTRY_STEP_M)
-    k = np.asarray(ENTRY_ARCS)[:, None] * vehicle.kappa_max
-    straight = np.abs(k) < 1e-12
-    safe = np.where(straight, 1.0, k)
-    dx = np.where(straight, s, np.sin(k * s) / safe)
-    dy = np.where(straight, 0.0, (1.0 - np.cos(k * s)) / safe)
+    :data:`ENTRY_ARCS` (``|kappa| <= kappa_max``) a footprint holds the centre of an occupied cell or leaves
+    the map somewhere over the last ``reach_m`` [m] before the goal (every :data:`ENTRY_STEP_M`; the straight
+    arc as the one rectangle its footprints sweep). The test only orders the stages, so it is optimistic
+    rather than exact (a cell whose centre lies outside a footprint does not block it: a goal it misses is
+    planned forward first, as without it) and tests arcs, not every path (the reversing search that then
+    goes first drives forward too). One look at the occupied cells of the box the arcs cover, then a
+    vectorised point-in-rectangle test: tens of microseconds. With ``reach_m = 3`` it holds for every
+    parallel gap and backed-into bay of the parking split and for none of 1,000 test, 600 hard and 200
+    world-frame problems (docs/reversing.md)."""
     c, n = math.cos(goal.theta), math.sin(goal.theta)
-    poses = np.stack([goal.x + c * dx - n * dy, goal.y + n * dx + c * dy, goal.theta + k * s], -1)
-    try:
-        checker = FootprintChecker.around(grid, vehicle, (goal,), 0.0, crop_margin=reach_m + 1.0)
-    except PoseError:  # the goal lies off the cells: nothing to enter
-        return False
-    for arc in poses:
-        if not checker.collides(arc).any():
+    w, r, (ox, oy) = vehicle.width / 2.0, grid.resolution, grid.origin
+    xmin, xmax, ymin, ymax = grid.extent
+
+    def cells(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centres of the occupied cells in the box ``lo``-``hi`` [m]."""
+        j0, j1 = max(int((lo[0] - ox) / r), 0), min(int(math.ceil((hi[0] - ox) / r)), grid.width)
+        i0, i1 = max(int((lo[1] - oy) / r), 0), min(int(math.ceil((hi[1] - oy) / r)), grid.height)
+        rows, cols = np.nonzero(grid.occupied[i0:i1, j0:j1])
+        return ox + (cols + j0 + 0.5) * r, oy + (rows + i0 + 0.5) * r
+
+    def off_map(points: np.ndarray) -> bool:
+        return bool((points[..., 0] < xmin).any() or (points[..., 0] > xmax).any()
+                    or (points[..., 1] < ymin).any() or (points[..., 1] > ymax).any())
+
+    # the straight arc: one rectangle from the goal's front to reach_m behind its rear
+    ends = np.array([[vehicle.front, w], [vehicle.front, -w], [-vehicle.rear - reach_m, -w], [-vehicle.rear - reach_m, w]])
+    swept = np.stack([goal.x + c * ends[:, 0] - n * ends[:, 1], goal.y + n * ends[:, 0] + c * ends[:, 1]], 1)
+    if not off_map(swept):
+        px, py = cells(swept.min(0), swept.max(0))
+        u, v = c * (px - goal.x) + n * (py - goal.y), -n * (px - goal.x) + c * (py - goal.y)
+        if not np.any((u <= vehicle.front) & (u >= -vehicle.rear - reach_m) & (np.abs(v) <= w)):
+            return False
+    s = -np.arange(ENTRY_STEP_M, reach_m + 1e-9, ENTRY_STEP_M)
+    for frac in ENTRY_ARCS[1:]:
+        k = frac * vehicle.kappa_max
+        th = goal.theta + k * s
+        x = goal.x + c * np.sin(k * s) / k - n * (1.0 - np.cos(k * s)) / k
+        y = goal.y + n * np.sin(k * s) / k + c * (1.0 - np.cos(k * s)) / k
+        corners = vehicle.corners(np.stack([x, y, th], 1))
+        if off_map(corners):
+            continue
+        px, py = cells(corners.reshape(-1, 2).min(0), corners.reshape(-1, 2).max(0))
+        ca, sa = np.cos(th)[:, None], np.sin(th)[:, None]
+        u, v = ca * (px - x[:, None]) + sa * (py - y[:, None]), -sa * (px - x[:, None]) + ca * (py - y[:, None])
+        if not np.any((u <= vehicle.front) & (u >= -vehicle.rear) & (np.abs(v) <= w)):
             return False
     return True
 
