@@ -57,6 +57,8 @@ CENTRE_SHIFT = LOCAL_SIZE * LOCAL_RESOLUTION / 2 - LOCAL_REAR
 HALF_WINDOW = LOCAL_SIZE * LOCAL_RESOLUTION / 2
 #: The largest offset [m] of a cusp from its prior along each axis.
 CUSP_REACH = 8.0
+#: A goal heading within this [rad] of +-pi is a half turn of no direction of its own (:func:`prior_turn`).
+HALF_TURN_TIE = 1e-4
 #: Checkpoints of this network say so in their metadata (``meta["kind"]``).
 KIND = "maneuver"
 #: Where :meth:`ManeuverNet.default` looks for the bundled weights.
@@ -126,12 +128,25 @@ def _relative(pose: Any, frame: Any) -> Any:
     return xp.stack([c * dx + s * dy, -s * dx + c * dy, dth], -1)
 
 
-def cusp_priors(goal: Any, n_segments: int) -> Any:
-    """The prior cusp poses (B, S - 1, 3) of an ``n_segments`` maneuver to ``goal`` (B, 3) in the start frame:
-    the point ``j / S`` of the way, the heading turned ``j / S`` of the wrapped heading difference (numpy or
-    torch)."""
+def prior_turn(goal: Any) -> Any:
+    """The heading change (B,) [rad] the cusp priors spread over a maneuver to ``goal`` (B, 3) in the start
+    frame: the wrapped heading difference in (-pi, pi]. A half turn (within :data:`HALF_TURN_TIE` of pi,
+    as the turning families' goals are) has no direction of its own: the rounding of the goal heading would
+    pick one (a float32 copy of pi - 1e-9 wraps to -pi, the float64 value to +pi), so it is fixed by the side
+    the goal lies on: -pi for a goal to the left (y > 0), +pi otherwise. Mirrored scenes then get mirrored
+    priors and float32 and float64 inputs the same prior (numpy or torch)."""
     xp = array_module(goal)
     turn = xp.arctan2(xp.sin(goal[:, 2]), xp.cos(goal[:, 2]))
+    one = xp.ones_like(turn)
+    half = math.pi * xp.where(goal[:, 1] > 0, -one, one)
+    return xp.where(xp.abs(turn) > math.pi - HALF_TURN_TIE, half, turn)
+
+
+def cusp_priors(goal: Any, n_segments: int) -> Any:
+    """The prior cusp poses (B, S - 1, 3) of an ``n_segments`` maneuver to ``goal`` (B, 3) in the start frame:
+    the point ``j / S`` of the way, the heading turned ``j / S`` of :func:`prior_turn` (numpy or torch)."""
+    xp = array_module(goal)
+    turn = prior_turn(goal)
     rows = [xp.stack([goal[:, 0] * (j / n_segments), goal[:, 1] * (j / n_segments), turn * (j / n_segments)], -1)
             for j in range(1, n_segments)]
     return xp.stack(rows, 1)
@@ -317,6 +332,6 @@ def load_maneuver_model(path: str | Path, device: str | torch.device = "cpu") ->
     return model.to(device).eval()
 
 
-__all__ = ["CENTRE_SHIFT", "DEFAULT_MANEUVER_WEIGHTS", "HALF_WINDOW", "PATTERNS", "ManeuverNet", "ManeuverNetConfig",
-           "centred_frame", "centred_window", "goal_in_window", "load_maneuver_model", "save_maneuver_model",
-           "segment_control_points"]
+__all__ = ["CENTRE_SHIFT", "DEFAULT_MANEUVER_WEIGHTS", "HALF_TURN_TIE", "HALF_WINDOW", "PATTERNS", "ManeuverNet",
+           "ManeuverNetConfig", "centred_frame", "centred_window", "cusp_priors", "goal_in_window",
+           "load_maneuver_model", "prior_turn", "save_maneuver_model", "segment_control_points"]

@@ -12,7 +12,7 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.maneuver_net import (CENTRE_SHIFT, DEFAULT_MANEUVER_WEIGHTS, PATTERNS, ManeuverNet, centred_window,
-                                      load_maneuver_model, save_maneuver_model, segment_control_points)
+                                      load_maneuver_model, prior_turn, save_maneuver_model, segment_control_points)
 from nnwarmstart.network import PlannerNet, load_model
 from nnwarmstart.planning import PlannerOptions
 from nnwarmstart.scenarios.parking import draw
@@ -69,6 +69,19 @@ def test_segment_construction_is_differentiable_and_matches_its_directions():
     assert torch.allclose(nodes[:, -1], goal)
     ctrl.sum().backward()
     assert raw.grad is not None and torch.isfinite(raw.grad).all() and raw.grad.abs().sum() > 0
+
+
+def test_a_half_turn_gets_the_same_prior_in_float32_and_float64_and_mirrored():
+    # the turning families' goals head pi - 1e-9: float32 rounds it past pi (wrapping to -pi), float64 not
+    goal = np.array([[5.8, 4.4, math.pi - 1e-9], [5.8, -4.4, -(math.pi - 1e-9)], [3.0, 2.0, 1.0]])
+    raw = np.random.default_rng(0).normal(0.0, 0.3, (3, 4 * 2 + 3 * 14))
+    wide, _ = segment_control_points(raw, goal, np.zeros(3), (1, -1, 1), 3)
+    narrow, _ = segment_control_points(torch.tensor(raw, dtype=torch.float32), torch.tensor(goal, dtype=torch.float32),
+                                       torch.zeros(3), (1, -1, 1), 3)
+    assert np.abs(narrow.numpy() - wide).max() < 1e-3
+    turns = prior_turn(goal)
+    assert turns[0] == pytest.approx(-math.pi) and turns[1] == pytest.approx(math.pi) and turns[2] == pytest.approx(1.0)
+    assert torch.allclose(prior_turn(torch.tensor(goal, dtype=torch.float32)), torch.tensor(turns, dtype=torch.float32))
 
 
 def test_the_centred_window_sees_behind_the_start():
