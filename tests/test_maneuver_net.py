@@ -16,7 +16,8 @@ from nnwarmstart.maneuver_net import (CENTRE_SHIFT, DEFAULT_MANEUVER_WEIGHTS, PA
 from nnwarmstart.network import PlannerNet, load_model
 from nnwarmstart.planning import PlannerOptions
 from nnwarmstart.scenarios.parking import draw
-from nnwarmstart.training.maneuver import ManeuverData, ManeuverTrainConfig, maneuver_loss, train_maneuver
+from nnwarmstart.training.maneuver import (ManeuverData, ManeuverTrainConfig, maneuver_loss, segment_lengths,
+                                          track_distance, train_maneuver)
 
 V = Vehicle()
 
@@ -264,3 +265,46 @@ def test_a_held_out_family_is_left_out_of_the_data(trained):
     with pytest.raises(InputError):
         ManeuverTrainConfig(exclude=("no_such_family",))
     assert ManeuverTrainConfig(exclude=["three_point"]).exclude == ("three_point",)
+
+
+def _straight_maneuvers(lengths, offset=0.0):
+    """Per pattern, maneuvers (B, S, 12, 2) of straight segments along y = ``offset`` with the given lengths, on
+    a free map with a reference along y = 0 (a batch for :func:`maneuver_loss`)."""
+    b = len(lengths)
+    t = torch.linspace(0.0, 1.0, 12, dtype=torch.float64)
+    line = torch.stack([t, torch.full_like(t, offset)], -1)
+    ctrls = [torch.stack([line * torch.tensor([ln, 1.0], dtype=torch.float64) for ln in lengths])[:, None]
+             .expand(b, len(p), 12, 2).clone() for p in PATTERNS]
+    ref = torch.zeros(b, 96, 3, dtype=torch.float64)
+    ref[..., 0] = torch.linspace(0.0, 6.0, 96, dtype=torch.float64)
+    batch = {"sdf": torch.full((b, 128, 128), 5.0, dtype=torch.float64), "reference": ref}
+    return ctrls, torch.zeros(b, len(PATTERNS), dtype=torch.float64), batch
+
+
+def test_the_length_term_costs_a_longer_maneuver_more():
+    ctrls, logits, batch = _straight_maneuvers([1.0, 4.0])
+    assert torch.allclose(segment_lengths(ctrls[0][:, 0], 256), torch.tensor([1.0, 4.0], dtype=torch.float64))
+    plain = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig())["per"]
+    weighted = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(length_weight=0.5))["per"]
+    added = weighted - plain
+    # every segment of the pattern counts: 0.5 per metre of each of its S segments
+    expected = 0.5 * torch.tensor([[ln * len(p) for p in PATTERNS] for ln in (1.0, 4.0)], dtype=torch.float64)
+    assert torch.allclose(added, expected, atol=1e-6)
+    assert (added[1] > added[0]).all()
+
+
+def test_the_track_term_costs_a_maneuver_away_from_the_reference_more():
+    on, logits, batch = _straight_maneuvers([4.0, 4.0])
+    off, _, _ = _straight_maneuvers([4.0, 4.0], offset=1.0)
+    assert torch.allclose(track_distance(off[0], batch["reference"], 64), torch.ones(2, dtype=torch.float64), atol=1e-3)
+    cfg = ManeuverTrainConfig(track_weight=2.0)
+    near = maneuver_loss(on, logits, batch, V, cfg)["per"] - maneuver_loss(on, logits, batch, V, ManeuverTrainConfig())["per"]
+    far = maneuver_loss(off, logits, batch, V, cfg)["per"] - maneuver_loss(off, logits, batch, V, ManeuverTrainConfig())["per"]
+    # on the reference only the spacing of its poses (6 cm) counts; 1 m beside it, 2.0 per metre
+    assert (near.abs() < 0.05).all() and torch.allclose(far, torch.full_like(far, 2.0), atol=1e-2)
+
+
+@pytest.mark.parametrize("field", ["length_weight", "track_weight"])
+def test_the_optional_loss_weights_must_be_non_negative(field):
+    with pytest.raises(InputError, match=field):
+        ManeuverTrainConfig(**{field: -0.1})

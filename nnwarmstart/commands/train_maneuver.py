@@ -31,6 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="start from the weights of this maneuver checkpoint (continue a finished run in a new folder)")
     p.add_argument("--exclude", action="append", default=[], metavar="FAMILY",
                    help="leave this parking family out of training and validation (repeatable; a held-out family)")
+    p.add_argument("--length-weight", type=float, default=0.0, metavar="W",
+                   help="add W times each maneuver's length [m] to its loss (shorter maneuvers; default 0: off)")
+    p.add_argument("--track-weight", type=float, default=0.0, metavar="W",
+                   help="add W times the mean distance [m] of each maneuver from the reference maneuver's path to "
+                        "its loss (default 0: off)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
@@ -49,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = ManeuverTrainConfig(n_train=args.n_train, n_val=args.n_val, steps=args.steps, batch=args.batch, lr=args.lr,
                               seed=args.seed, init_forward=not args.no_init_forward,
                               checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
-                              exclude=tuple(args.exclude))
+                              exclude=tuple(args.exclude), length_weight=args.length_weight,
+                              track_weight=args.track_weight)
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
     print(f"best checkpoint -> {best}")

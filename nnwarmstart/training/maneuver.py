@@ -11,7 +11,10 @@ Loss
     hypothesis' segments; winner-takes-all over the direction patterns as
     :func:`nnwarmstart.losses.hypothesis_loss` does for the forward network (the winner gets the loss, the
     others ``wta_epsilon`` of it), and a score head trained by cross entropy against "every segment free of
-    curvature and collision terms".
+    curvature and collision terms". Two optional terms join each hypothesis' loss before the winner is
+    picked: ``length_weight`` times the maneuver's length [m] (:func:`segment_lengths`, summed over its
+    segments) and ``track_weight`` times the mean distance [m] of its samples from the reference maneuver's
+    path (:func:`track_distance`).
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
@@ -33,6 +36,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from ..bspline import DEFAULT_DEGREE, basis_matrices
 from ..errors import CheckpointError, InputError
 from ..footprint import Vehicle
 from ..losses import LossConfig, feasible_by_sdf, planner_loss
@@ -57,7 +61,8 @@ class ManeuverTrainConfig:
     validation every ``checkpoint_every`` steps; ``cosine``: the learning rate falls from ``lr`` to 0 along a
     cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run);
     ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
-    leave-one-family-out figure)."""
+    leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
+    length and reference-track terms of :func:`maneuver_loss` (0: off)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -73,6 +78,8 @@ class ManeuverTrainConfig:
     cosine: bool = False
     init: str | None = None
     exclude: tuple[str, ...] = ()
+    length_weight: float = 0.0
+    track_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -81,6 +88,10 @@ class ManeuverTrainConfig:
                 raise InputError(f"ManeuverTrainConfig.{name} must be a positive integer, got {v!r}")
         if not self.lr > 0:
             raise InputError(f"ManeuverTrainConfig.lr must be positive, got {self.lr}")
+        for name in ("length_weight", "track_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise InputError(f"ManeuverTrainConfig.{name} must be a finite number >= 0, got {v!r}")
         from ..scenarios.parking import PARKING_FAMILIES
 
         object.__setattr__(self, "exclude", tuple(self.exclude))
@@ -209,11 +220,28 @@ def _window_points(ctrl: torch.Tensor) -> torch.Tensor:
     return ctrl + ctrl.new_tensor([CENTRE_SHIFT, 0.0])
 
 
+def segment_lengths(ctrl: torch.Tensor, samples: int) -> torch.Tensor:
+    """Lengths (...,) [m] of the curves of control points ``ctrl`` (..., N, 2): the polyline through
+    ``samples`` uniform parameters (differentiable)."""
+    basis = basis_matrices(DEFAULT_DEGREE, ctrl.shape[-2], samples, like=ctrl)
+    xy = basis.b0 @ ctrl
+    return torch.linalg.vector_norm(xy[..., 1:, :] - xy[..., :-1, :], dim=-1).sum(-1)
+
+
+def track_distance(ctrl: torch.Tensor, reference: torch.Tensor, samples: int) -> torch.Tensor:
+    """Mean distance (B,) [m] of the points of maneuvers ``ctrl`` (B, S, N, 2) at ``samples`` uniform
+    parameters of each segment from the nearest of the reference poses ``reference`` (B, R, >=2) (the same
+    frame; differentiable in ``ctrl``)."""
+    basis = basis_matrices(DEFAULT_DEGREE, ctrl.shape[-2], samples, like=ctrl)
+    xy = (basis.b0 @ ctrl).reshape(ctrl.shape[0], -1, 2)
+    return torch.cdist(xy, reference[..., :2].to(xy.dtype)).amin(-1).mean(-1)
+
+
 def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[str, torch.Tensor],
                   vehicle: Vehicle, config: ManeuverTrainConfig) -> dict[str, torch.Tensor]:
     """Winner-takes-all loss of the patterns' maneuvers (see the module docstring): ``total`` (B,), the
-    per-pattern losses ``per`` (B, P), ``feasible`` (B, P) (every segment free of curvature and collision
-    terms) and ``winner`` (B,)."""
+    per-pattern losses ``per`` (B, P) (the optional length and track terms included), ``feasible`` (B, P)
+    (every segment free of curvature and collision terms) and ``winner`` (B,)."""
     import torch.nn.functional as F
 
     b = logits.shape[0]
@@ -225,7 +253,12 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
         s = ctrl.shape[1]
         flat = _window_points(ctrl).reshape(b * s, *ctrl.shape[2:])
         terms = planner_loss(flat, sdf.repeat_interleave(s, 0), ref.repeat_interleave(s, 0), vehicle, cfg)
-        per.append(terms.total.reshape(b, s).sum(1))
+        loss = terms.total.reshape(b, s).sum(1)
+        if config.length_weight > 0:
+            loss = loss + config.length_weight * segment_lengths(ctrl, config.samples).sum(1)
+        if config.track_weight > 0:
+            loss = loss + config.track_weight * track_distance(_window_points(ctrl), ref, config.samples // 4)
+        per.append(loss)
         feasible.append(((terms.curv + terms.coll).detach() == 0).reshape(b, s).all(1))
     per_t, feas_t = torch.stack(per, 1), torch.stack(feasible, 1)
     winner = per_t.detach().argmin(1)
@@ -312,7 +345,9 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                 "recipe": (f"nnws train-maneuver --steps {cfg.steps} --n-train {cfg.n_train} --batch {cfg.batch} "
                            f"--lr {cfg.lr} --seed {cfg.seed}" + (" --cosine" if cfg.cosine else "")
                            + ("" if cfg.init is None else f" --init {cfg.init}")
-                           + "".join(f" --exclude {f}" for f in cfg.exclude))}
+                           + "".join(f" --exclude {f}" for f in cfg.exclude)
+                           + (f" --length-weight {cfg.length_weight}" if cfg.length_weight else "")
+                           + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else ""))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
@@ -355,4 +390,4 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
 
 
 __all__ = ["ManeuverData", "ManeuverTrainConfig", "TRAIN_SEED", "VAL_SEED", "build_maneuver_data", "maneuver_loss",
-           "train_maneuver", "validation_rate"]
+           "segment_lengths", "track_distance", "train_maneuver", "validation_rate"]
