@@ -304,7 +304,28 @@ def test_the_track_term_costs_a_maneuver_away_from_the_reference_more():
     assert (near.abs() < 0.05).all() and torch.allclose(far, torch.full_like(far, 2.0), atol=1e-2)
 
 
-@pytest.mark.parametrize("field", ["length_weight", "track_weight"])
-def test_the_optional_loss_weights_must_be_non_negative(field):
+def test_the_curvature_margin_costs_an_arc_just_inside_the_limit():
+    from nnwarmstart.bspline import basis_matrices
+    from nnwarmstart.losses import path_samples
+
+    radius = 1.0 / (0.99 * V.kappa_max)  # a quarter circle just inside the limit, fitted by 12 control points
+    a = np.linspace(0.0, math.pi / 2, 400)
+    arc = np.stack([radius * np.sin(a), radius * (1.0 - np.cos(a))], -1)
+    fit = torch.tensor(np.linalg.lstsq(basis_matrices(7, 12, 400).b0, arc, rcond=None)[0])
+    kappa = path_samples(fit[None], 256)[1].abs()
+    assert (kappa > 0.96 * V.kappa_max).all() and (kappa < V.kappa_max).all()
+    ctrls, logits, batch = _straight_maneuvers([4.0])
+    ctrls = [c.clone() for c in ctrls]
+    for c in ctrls:
+        c[:, 0] = fit + torch.tensor([-2.0, 0.0], dtype=torch.float64)
+    plain = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig())
+    tight = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(kappa_margin=0.05))
+    assert (plain["per"] < 1.0).all() and (tight["per"] > plain["per"] + 1.0).all()
+    assert plain["feasible"].all() and not tight["feasible"].any()
+
+
+@pytest.mark.parametrize("field,value", [("length_weight", -0.1), ("track_weight", -0.1), ("kappa_margin", -0.01),
+                                         ("kappa_margin", 0.5)])
+def test_the_optional_loss_settings_are_checked(field, value):
     with pytest.raises(InputError, match=field):
-        ManeuverTrainConfig(**{field: -0.1})
+        ManeuverTrainConfig(**{field: value})

@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--track-weight", type=float, default=0.0, metavar="W",
                    help="add W times the mean distance [m] of each maneuver from the reference maneuver's path to "
                         "its loss (default 0: off)")
+    p.add_argument("--kappa-margin", type=float, default=0.0, metavar="F",
+                   help="train the curvature term against (1 - F) times the vehicle's curvature limit, so that near "
+                        "misses of the limit fall inside it (default 0: the vehicle's limit)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                               seed=args.seed, init_forward=not args.no_init_forward,
                               checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
                               exclude=tuple(args.exclude), length_weight=args.length_weight,
-                              track_weight=args.track_weight)
+                              track_weight=args.track_weight, kappa_margin=args.kappa_margin)
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
     print(f"best checkpoint -> {best}")

@@ -14,7 +14,8 @@ Loss
     curvature and collision terms". Two optional terms join each hypothesis' loss before the winner is
     picked: ``length_weight`` times the maneuver's length [m] (:func:`segment_lengths`, summed over its
     segments) and ``track_weight`` times the mean distance [m] of its samples from the reference maneuver's
-    path (:func:`track_distance`).
+    path (:func:`track_distance`). ``kappa_margin`` trains the curvature term (and the score's target)
+    against a limit that share below the vehicle's, so that near misses of the limit fall inside it.
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
@@ -29,7 +30,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -62,7 +63,8 @@ class ManeuverTrainConfig:
     cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run);
     ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
     leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
-    length and reference-track terms of :func:`maneuver_loss` (0: off)."""
+    length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
+    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -80,6 +82,7 @@ class ManeuverTrainConfig:
     exclude: tuple[str, ...] = ()
     length_weight: float = 0.0
     track_weight: float = 0.0
+    kappa_margin: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -92,6 +95,8 @@ class ManeuverTrainConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise InputError(f"ManeuverTrainConfig.{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.kappa_margin, (int, float)) and 0.0 <= self.kappa_margin < 0.5):
+            raise InputError(f"ManeuverTrainConfig.kappa_margin must lie in [0, 0.5), got {self.kappa_margin!r}")
         from ..scenarios.parking import PARKING_FAMILIES
 
         object.__setattr__(self, "exclude", tuple(self.exclude))
@@ -246,6 +251,8 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
 
     b = logits.shape[0]
     cfg = LossConfig(samples=config.samples, collision_stride=max(1, config.samples // 128))
+    if config.kappa_margin > 0:
+        vehicle = replace(vehicle, kappa_max=vehicle.kappa_max * (1.0 - config.kappa_margin))
     sdf, ref = batch["sdf"], batch["reference"].clone()
     ref[..., 0] += CENTRE_SHIFT
     per, feasible = [], []
@@ -347,7 +354,8 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                            + ("" if cfg.init is None else f" --init {cfg.init}")
                            + "".join(f" --exclude {f}" for f in cfg.exclude)
                            + (f" --length-weight {cfg.length_weight}" if cfg.length_weight else "")
-                           + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else ""))}
+                           + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else "")
+                           + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else ""))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
