@@ -324,8 +324,18 @@ def test_the_curvature_margin_costs_an_arc_just_inside_the_limit():
     assert plain["feasible"].all() and not tight["feasible"].any()
 
 
+def test_boosted_families_are_drawn_more_often(trained):
+    out, _, _ = trained
+    data = ManeuverData(next(out.glob("maneuver_train_*.npz")))
+    w = data.draw_weights(("three_point",), 3.0)
+    turns = np.array([f == "three_point" for f in data.family])
+    assert turns.any() and w.sum() == pytest.approx(1.0)
+    assert np.allclose(w[turns], 3.0 * w[~turns][0]) and np.allclose(w[~turns], w[~turns][0])
+    assert np.allclose(data.draw_weights(), 1.0 / len(data))
+
+
 @pytest.mark.parametrize("field,value", [("length_weight", -0.1), ("track_weight", -0.1), ("kappa_margin", -0.01),
-                                         ("kappa_margin", 0.5)])
+                                         ("kappa_margin", 0.5), ("boost", ("roundabout",)), ("boost_factor", 0.0)])
 def test_the_optional_loss_settings_are_checked(field, value):
     with pytest.raises(InputError, match=field):
         ManeuverTrainConfig(**{field: value})

@@ -39,6 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kappa-margin", type=float, default=0.0, metavar="F",
                    help="train the curvature term against (1 - F) times the vehicle's curvature limit, so that near "
                         "misses of the limit fall inside it (default 0: the vehicle's limit)")
+    p.add_argument("--boost", action="append", default=[], metavar="FAMILY",
+                   help="draw this parking family's training scenarios --boost-factor times as often (repeatable)")
+    p.add_argument("--boost-factor", type=float, default=3.0, metavar="F",
+                   help="how much more often the --boost families are drawn (default 3)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
@@ -58,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
                               seed=args.seed, init_forward=not args.no_init_forward,
                               checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
                               exclude=tuple(args.exclude), length_weight=args.length_weight,
-                              track_weight=args.track_weight, kappa_margin=args.kappa_margin)
+                              track_weight=args.track_weight, kappa_margin=args.kappa_margin,
+                              boost=tuple(args.boost), boost_factor=args.boost_factor)
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
     print(f"best checkpoint -> {best}")

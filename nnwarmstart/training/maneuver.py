@@ -64,7 +64,8 @@ class ManeuverTrainConfig:
     ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
     leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
     length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
-    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own)."""
+    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``boost``: parking families
+    whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -83,6 +84,8 @@ class ManeuverTrainConfig:
     length_weight: float = 0.0
     track_weight: float = 0.0
     kappa_margin: float = 0.0
+    boost: tuple[str, ...] = ()
+    boost_factor: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -104,6 +107,13 @@ class ManeuverTrainConfig:
         if unknown or len(self.exclude) >= len(PARKING_FAMILIES):
             raise InputError(f"ManeuverTrainConfig.exclude must name some (not all) of {', '.join(PARKING_FAMILIES)}, "
                              f"got {list(self.exclude)}")
+        object.__setattr__(self, "boost", tuple(self.boost))
+        if any(f not in PARKING_FAMILIES for f in self.boost):
+            raise InputError(f"ManeuverTrainConfig.boost must name families of {', '.join(PARKING_FAMILIES)}, "
+                             f"got {list(self.boost)}")
+        if not (isinstance(self.boost_factor, (int, float)) and math.isfinite(self.boost_factor)
+                and self.boost_factor > 0):
+            raise InputError(f"ManeuverTrainConfig.boost_factor must be a positive number, got {self.boost_factor!r}")
 
 
 # ---------------------------------------------------------------------------- data
@@ -199,6 +209,12 @@ class ManeuverData:
 
     def __len__(self) -> int:
         return int(self.goal.shape[0])
+
+    def draw_weights(self, boost: tuple[str, ...] = (), factor: float = 1.0) -> np.ndarray:
+        """Probabilities (len,) of drawing each scenario: ``factor`` times as high for the families of
+        ``boost`` as for the others."""
+        w = np.array([factor if f in boost else 1.0 for f in self.family], dtype=float)
+        return w / w.sum()
 
     def batch(self, index: Any, mirror: Any = None) -> dict[str, torch.Tensor]:
         """Scenarios ``index``; where ``mirror`` (bool per scenario) holds, mirrored across the car's axis
@@ -355,15 +371,18 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                            + "".join(f" --exclude {f}" for f in cfg.exclude)
                            + (f" --length-weight {cfg.length_weight}" if cfg.length_weight else "")
                            + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else "")
-                           + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else ""))}
+                           + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else "")
+                           + "".join(f" --boost {f}" for f in cfg.boost)
+                           + (f" --boost-factor {cfg.boost_factor}" if cfg.boost else ""))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
         save_maneuver_model(last, model, meta, opt)
 
+    draw = train.draw_weights(cfg.boost, cfg.boost_factor) if cfg.boost else None
     bar = tqdm(total=cfg.steps, initial=step, desc="maneuver training", disable=not progress)
     while step < cfg.steps:
-        idx = rng.integers(0, len(train), cfg.batch)
+        idx = rng.integers(0, len(train), cfg.batch) if draw is None else rng.choice(len(train), cfg.batch, p=draw)
         batch = {k: v.to(device) for k, v in train.batch(idx, rng.random(cfg.batch) < 0.5).items()}
         ctrls, _, logits = model(batch)
         terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg)
