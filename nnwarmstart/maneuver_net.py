@@ -21,7 +21,8 @@ The segments
     goal, it is 0.
 The cusps
     Each cusp is an offset from a prior: the point ``j / S`` of the way from the start to the goal, with the
-    heading turned ``j / S`` of the way; the network adds up to :data:`CUSP_REACH` metres and ``pi`` radians
+    heading turned ``j / S`` of the way (:func:`prior_turn`: a half turn turns away from the goal's side, the
+    same way in float32 and float64); the network adds up to :data:`CUSP_REACH` metres and ``pi`` radians
     (tanh outputs), so an untrained network proposes the prior maneuver rather than cusps at the start.
 Training
     :mod:`nnwarmstart.training.maneuver`: the paper's loss per segment, winner-takes-all over the patterns.
