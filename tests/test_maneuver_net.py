@@ -297,9 +297,9 @@ def test_the_track_term_costs_a_maneuver_away_from_the_reference_more():
     on, logits, batch = _straight_maneuvers([4.0, 4.0])
     off, _, _ = _straight_maneuvers([4.0, 4.0], offset=1.0)
     assert torch.allclose(track_distance(off[0], batch["reference"], 64), torch.ones(2, dtype=torch.float64), atol=1e-3)
-    cfg = ManeuverTrainConfig(track_weight=2.0)
-    near = maneuver_loss(on, logits, batch, V, cfg)["per"] - maneuver_loss(on, logits, batch, V, ManeuverTrainConfig())["per"]
-    far = maneuver_loss(off, logits, batch, V, cfg)["per"] - maneuver_loss(off, logits, batch, V, ManeuverTrainConfig())["per"]
+    cfg, plain = ManeuverTrainConfig(track_weight=2.0), ManeuverTrainConfig()
+    near = maneuver_loss(on, logits, batch, V, cfg)["per"] - maneuver_loss(on, logits, batch, V, plain)["per"]
+    far = maneuver_loss(off, logits, batch, V, cfg)["per"] - maneuver_loss(off, logits, batch, V, plain)["per"]
     # on the reference only the spacing of its poses (6 cm) counts; 1 m beside it, 2.0 per metre
     assert (near.abs() < 0.05).all() and torch.allclose(far, torch.full_like(far, 2.0), atol=1e-2)
 

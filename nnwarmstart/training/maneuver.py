@@ -4,7 +4,8 @@ Data
     Scenarios of the ``parking`` generator's families (:func:`training_scenario`) drawn from seeds other than
     the evaluation split's (:data:`TRAIN_SEED`, :data:`VAL_SEED`), each with a maneuver of the reversing search; stored once as ``.npz`` (the centred window's occupancy and SDF,
     the goal and start curvature in the start frame, the reference poses) and mirrored across the car's axis
-    at random during training (a parking scene mirrored is one of the other side).
+    at random during training (a parking scene mirrored is one of the other side). Batches draw the scenarios
+    uniformly, or the families of ``boost`` ``boost_factor`` times as often (:meth:`ManeuverData.draw_weights`).
 Loss
     The paper's loss (:func:`nnwarmstart.losses.planner_loss`: curvature, collision pulled towards the
     reference, the SDF hinge, the gated total curvature) of every segment as a forward curve, summed over a
