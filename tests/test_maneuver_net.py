@@ -12,11 +12,12 @@ from nnwarmstart.footprint import Vehicle
 from nnwarmstart.geometry import Pose, wrap_angle
 from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.maneuver_net import (CENTRE_SHIFT, DEFAULT_MANEUVER_WEIGHTS, PATTERNS, ManeuverNet, centred_window,
-                                      load_maneuver_model, save_maneuver_model, segment_control_points)
+                                      load_maneuver_model, prior_turn, save_maneuver_model, segment_control_points)
 from nnwarmstart.network import PlannerNet, load_model
 from nnwarmstart.planning import PlannerOptions
 from nnwarmstart.scenarios.parking import draw
-from nnwarmstart.training.maneuver import ManeuverData, ManeuverTrainConfig, maneuver_loss, train_maneuver
+from nnwarmstart.training.maneuver import (ManeuverData, ManeuverTrainConfig, maneuver_loss, segment_lengths,
+                                          track_distance, train_maneuver)
 
 V = Vehicle()
 
@@ -69,6 +70,19 @@ def test_segment_construction_is_differentiable_and_matches_its_directions():
     assert torch.allclose(nodes[:, -1], goal)
     ctrl.sum().backward()
     assert raw.grad is not None and torch.isfinite(raw.grad).all() and raw.grad.abs().sum() > 0
+
+
+def test_a_half_turn_gets_the_same_prior_in_float32_and_float64_and_mirrored():
+    # the turning families' goals head pi - 1e-9: float32 rounds it past pi (wrapping to -pi), float64 not
+    goal = np.array([[5.8, 4.4, math.pi - 1e-9], [5.8, -4.4, -(math.pi - 1e-9)], [3.0, 2.0, 1.0]])
+    raw = np.random.default_rng(0).normal(0.0, 0.3, (3, 4 * 2 + 3 * 14))
+    wide, _ = segment_control_points(raw, goal, np.zeros(3), (1, -1, 1), 3)
+    narrow, _ = segment_control_points(torch.tensor(raw, dtype=torch.float32), torch.tensor(goal, dtype=torch.float32),
+                                       torch.zeros(3), (1, -1, 1), 3)
+    assert np.abs(narrow.numpy() - wide).max() < 1e-3
+    turns = prior_turn(goal)
+    assert turns[0] == pytest.approx(-math.pi) and turns[1] == pytest.approx(math.pi) and turns[2] == pytest.approx(1.0)
+    assert torch.allclose(prior_turn(torch.tensor(goal, dtype=torch.float32)), torch.tensor(turns, dtype=torch.float32))
 
 
 def test_the_centred_window_sees_behind_the_start():
@@ -281,3 +295,77 @@ def test_a_held_out_family_is_left_out_of_the_data(trained):
     with pytest.raises(InputError):
         ManeuverTrainConfig(exclude=("no_such_family",))
     assert ManeuverTrainConfig(exclude=["three_point"]).exclude == ("three_point",)
+
+
+def _straight_maneuvers(lengths, offset=0.0):
+    """Per pattern, maneuvers (B, S, 12, 2) of straight segments along y = ``offset`` with the given lengths, on
+    a free map with a reference along y = 0 (a batch for :func:`maneuver_loss`)."""
+    b = len(lengths)
+    t = torch.linspace(0.0, 1.0, 12, dtype=torch.float64)
+    line = torch.stack([t, torch.full_like(t, offset)], -1)
+    ctrls = [torch.stack([line * torch.tensor([ln, 1.0], dtype=torch.float64) for ln in lengths])[:, None]
+             .expand(b, len(p), 12, 2).clone() for p in PATTERNS]
+    ref = torch.zeros(b, 96, 3, dtype=torch.float64)
+    ref[..., 0] = torch.linspace(0.0, 6.0, 96, dtype=torch.float64)
+    batch = {"sdf": torch.full((b, 128, 128), 5.0, dtype=torch.float64), "reference": ref}
+    return ctrls, torch.zeros(b, len(PATTERNS), dtype=torch.float64), batch
+
+
+def test_the_length_term_costs_a_longer_maneuver_more():
+    ctrls, logits, batch = _straight_maneuvers([1.0, 4.0])
+    assert torch.allclose(segment_lengths(ctrls[0][:, 0], 256), torch.tensor([1.0, 4.0], dtype=torch.float64))
+    plain = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig())["per"]
+    weighted = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(length_weight=0.5))["per"]
+    added = weighted - plain
+    # every segment of the pattern counts: 0.5 per metre of each of its S segments
+    expected = 0.5 * torch.tensor([[ln * len(p) for p in PATTERNS] for ln in (1.0, 4.0)], dtype=torch.float64)
+    assert torch.allclose(added, expected, atol=1e-6)
+    assert (added[1] > added[0]).all()
+
+
+def test_the_track_term_costs_a_maneuver_away_from_the_reference_more():
+    on, logits, batch = _straight_maneuvers([4.0, 4.0])
+    off, _, _ = _straight_maneuvers([4.0, 4.0], offset=1.0)
+    assert torch.allclose(track_distance(off[0], batch["reference"], 64), torch.ones(2, dtype=torch.float64), atol=1e-3)
+    cfg, plain = ManeuverTrainConfig(track_weight=2.0), ManeuverTrainConfig()
+    near = maneuver_loss(on, logits, batch, V, cfg)["per"] - maneuver_loss(on, logits, batch, V, plain)["per"]
+    far = maneuver_loss(off, logits, batch, V, cfg)["per"] - maneuver_loss(off, logits, batch, V, plain)["per"]
+    # on the reference only the spacing of its poses (6 cm) counts; 1 m beside it, 2.0 per metre
+    assert (near.abs() < 0.05).all() and torch.allclose(far, torch.full_like(far, 2.0), atol=1e-2)
+
+
+def test_the_curvature_margin_costs_an_arc_just_inside_the_limit():
+    from nnwarmstart.bspline import basis_matrices
+    from nnwarmstart.losses import path_samples
+
+    radius = 1.0 / (0.99 * V.kappa_max)  # a quarter circle just inside the limit, fitted by 12 control points
+    a = np.linspace(0.0, math.pi / 2, 400)
+    arc = np.stack([radius * np.sin(a), radius * (1.0 - np.cos(a))], -1)
+    fit = torch.tensor(np.linalg.lstsq(basis_matrices(7, 12, 400).b0, arc, rcond=None)[0])
+    kappa = path_samples(fit[None], 256)[1].abs()
+    assert (kappa > 0.96 * V.kappa_max).all() and (kappa < V.kappa_max).all()
+    ctrls, logits, batch = _straight_maneuvers([4.0])
+    ctrls = [c.clone() for c in ctrls]
+    for c in ctrls:
+        c[:, 0] = fit + torch.tensor([-2.0, 0.0], dtype=torch.float64)
+    plain = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig())
+    tight = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(kappa_margin=0.05))
+    assert (plain["per"] < 1.0).all() and (tight["per"] > plain["per"] + 1.0).all()
+    assert plain["feasible"].all() and not tight["feasible"].any()
+
+
+def test_boosted_families_are_drawn_more_often(trained):
+    out, _, _ = trained
+    data = ManeuverData(next(out.glob("maneuver_train_*.npz")))
+    w = data.draw_weights(("three_point",), 3.0)
+    turns = np.array([f == "three_point" for f in data.family])
+    assert turns.any() and w.sum() == pytest.approx(1.0)
+    assert np.allclose(w[turns], 3.0 * w[~turns][0]) and np.allclose(w[~turns], w[~turns][0])
+    assert np.allclose(data.draw_weights(), 1.0 / len(data))
+
+
+@pytest.mark.parametrize("field,value", [("length_weight", -0.1), ("track_weight", -0.1), ("kappa_margin", -0.01),
+                                         ("kappa_margin", 0.5), ("boost", ("roundabout",)), ("boost_factor", 0.0)])
+def test_the_optional_loss_settings_are_checked(field, value):
+    with pytest.raises(InputError, match=field):
+        ManeuverTrainConfig(**{field: value})

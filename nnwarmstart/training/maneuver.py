@@ -4,14 +4,19 @@ Data
     Scenarios of the ``parking`` generator's families (:func:`training_scenario`) drawn from seeds other than
     the evaluation split's (:data:`TRAIN_SEED`, :data:`VAL_SEED`), each with a maneuver of the reversing search; stored once as ``.npz`` (the centred window's occupancy and SDF,
     the goal and start curvature in the start frame, the reference poses) and mirrored across the car's axis
-    at random during training (a parking scene mirrored is one of the other side).
+    at random during training (a parking scene mirrored is one of the other side). Batches draw the scenarios
+    uniformly, or the families of ``boost`` ``boost_factor`` times as often (:meth:`ManeuverData.draw_weights`).
 Loss
     The paper's loss (:func:`nnwarmstart.losses.planner_loss`: curvature, collision pulled towards the
     reference, the SDF hinge, the gated total curvature) of every segment as a forward curve, summed over a
     hypothesis' segments; winner-takes-all over the direction patterns as
     :func:`nnwarmstart.losses.hypothesis_loss` does for the forward network (the winner gets the loss, the
     others ``wta_epsilon`` of it), and a score head trained by cross entropy against "every segment free of
-    curvature and collision terms".
+    curvature and collision terms". Two optional terms join each hypothesis' loss before the winner is
+    picked: ``length_weight`` times the maneuver's length [m] (:func:`segment_lengths`, summed over its
+    segments) and ``track_weight`` times the mean distance [m] of its samples from the reference maneuver's
+    path (:func:`track_distance`). ``kappa_margin`` trains the curvature term (and the score's target)
+    against a limit that share below the vehicle's, so that near misses of the limit fall inside it.
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
@@ -26,13 +31,14 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from ..bspline import DEFAULT_DEGREE, basis_matrices
 from ..errors import CheckpointError, InputError
 from ..footprint import Vehicle
 from ..losses import LossConfig, feasible_by_sdf, planner_loss
@@ -57,7 +63,10 @@ class ManeuverTrainConfig:
     validation every ``checkpoint_every`` steps; ``cosine``: the learning rate falls from ``lr`` to 0 along a
     cosine over the steps; ``init``: start from the weights of this maneuver checkpoint (a continued run);
     ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
-    leave-one-family-out figure)."""
+    leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
+    length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
+    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``boost``: parking families
+    whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly)."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -73,6 +82,11 @@ class ManeuverTrainConfig:
     cosine: bool = False
     init: str | None = None
     exclude: tuple[str, ...] = ()
+    length_weight: float = 0.0
+    track_weight: float = 0.0
+    kappa_margin: float = 0.0
+    boost: tuple[str, ...] = ()
+    boost_factor: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -81,6 +95,12 @@ class ManeuverTrainConfig:
                 raise InputError(f"ManeuverTrainConfig.{name} must be a positive integer, got {v!r}")
         if not self.lr > 0:
             raise InputError(f"ManeuverTrainConfig.lr must be positive, got {self.lr}")
+        for name in ("length_weight", "track_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise InputError(f"ManeuverTrainConfig.{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.kappa_margin, (int, float)) and 0.0 <= self.kappa_margin < 0.5):
+            raise InputError(f"ManeuverTrainConfig.kappa_margin must lie in [0, 0.5), got {self.kappa_margin!r}")
         from ..scenarios.parking import PARKING_FAMILIES
 
         object.__setattr__(self, "exclude", tuple(self.exclude))
@@ -88,6 +108,13 @@ class ManeuverTrainConfig:
         if unknown or len(self.exclude) >= len(PARKING_FAMILIES):
             raise InputError(f"ManeuverTrainConfig.exclude must name some (not all) of {', '.join(PARKING_FAMILIES)}, "
                              f"got {list(self.exclude)}")
+        object.__setattr__(self, "boost", tuple(self.boost))
+        if any(f not in PARKING_FAMILIES for f in self.boost):
+            raise InputError(f"ManeuverTrainConfig.boost must name families of {', '.join(PARKING_FAMILIES)}, "
+                             f"got {list(self.boost)}")
+        if not (isinstance(self.boost_factor, (int, float)) and math.isfinite(self.boost_factor)
+                and self.boost_factor > 0):
+            raise InputError(f"ManeuverTrainConfig.boost_factor must be a positive number, got {self.boost_factor!r}")
 
 
 # ---------------------------------------------------------------------------- data
@@ -184,6 +211,12 @@ class ManeuverData:
     def __len__(self) -> int:
         return int(self.goal.shape[0])
 
+    def draw_weights(self, boost: tuple[str, ...] = (), factor: float = 1.0) -> np.ndarray:
+        """Probabilities (len,) of drawing each scenario: ``factor`` times as high for the families of
+        ``boost`` as for the others."""
+        w = np.array([factor if f in boost else 1.0 for f in self.family], dtype=float)
+        return w / w.sum()
+
     def batch(self, index: Any, mirror: Any = None) -> dict[str, torch.Tensor]:
         """Scenarios ``index``; where ``mirror`` (bool per scenario) holds, mirrored across the car's axis
         (window rows flipped, y and headings negated)."""
@@ -209,15 +242,34 @@ def _window_points(ctrl: torch.Tensor) -> torch.Tensor:
     return ctrl + ctrl.new_tensor([CENTRE_SHIFT, 0.0])
 
 
+def segment_lengths(ctrl: torch.Tensor, samples: int) -> torch.Tensor:
+    """Lengths (...,) [m] of the curves of control points ``ctrl`` (..., N, 2): the polyline through
+    ``samples`` uniform parameters (differentiable)."""
+    basis = basis_matrices(DEFAULT_DEGREE, ctrl.shape[-2], samples, like=ctrl)
+    xy = basis.b0 @ ctrl
+    return torch.linalg.vector_norm(xy[..., 1:, :] - xy[..., :-1, :], dim=-1).sum(-1)
+
+
+def track_distance(ctrl: torch.Tensor, reference: torch.Tensor, samples: int) -> torch.Tensor:
+    """Mean distance (B,) [m] of the points of maneuvers ``ctrl`` (B, S, N, 2) at ``samples`` uniform
+    parameters of each segment from the nearest of the reference poses ``reference`` (B, R, >=2) (the same
+    frame; differentiable in ``ctrl``)."""
+    basis = basis_matrices(DEFAULT_DEGREE, ctrl.shape[-2], samples, like=ctrl)
+    xy = (basis.b0 @ ctrl).reshape(ctrl.shape[0], -1, 2)
+    return torch.cdist(xy, reference[..., :2].to(xy.dtype)).amin(-1).mean(-1)
+
+
 def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[str, torch.Tensor],
                   vehicle: Vehicle, config: ManeuverTrainConfig) -> dict[str, torch.Tensor]:
     """Winner-takes-all loss of the patterns' maneuvers (see the module docstring): ``total`` (B,), the
-    per-pattern losses ``per`` (B, P), ``feasible`` (B, P) (every segment free of curvature and collision
-    terms) and ``winner`` (B,)."""
+    per-pattern losses ``per`` (B, P) (the optional length and track terms included), ``feasible`` (B, P)
+    (every segment free of curvature and collision terms) and ``winner`` (B,)."""
     import torch.nn.functional as F
 
     b = logits.shape[0]
     cfg = LossConfig(samples=config.samples, collision_stride=max(1, config.samples // 128))
+    if config.kappa_margin > 0:
+        vehicle = replace(vehicle, kappa_max=vehicle.kappa_max * (1.0 - config.kappa_margin))
     sdf, ref = batch["sdf"], batch["reference"].clone()
     ref[..., 0] += CENTRE_SHIFT
     per, feasible = [], []
@@ -225,7 +277,12 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
         s = ctrl.shape[1]
         flat = _window_points(ctrl).reshape(b * s, *ctrl.shape[2:])
         terms = planner_loss(flat, sdf.repeat_interleave(s, 0), ref.repeat_interleave(s, 0), vehicle, cfg)
-        per.append(terms.total.reshape(b, s).sum(1))
+        loss = terms.total.reshape(b, s).sum(1)
+        if config.length_weight > 0:
+            loss = loss + config.length_weight * segment_lengths(ctrl, config.samples).sum(1)
+        if config.track_weight > 0:
+            loss = loss + config.track_weight * track_distance(_window_points(ctrl), ref, config.samples // 4)
+        per.append(loss)
         feasible.append(((terms.curv + terms.coll).detach() == 0).reshape(b, s).all(1))
     per_t, feas_t = torch.stack(per, 1), torch.stack(feasible, 1)
     winner = per_t.detach().argmin(1)
@@ -312,15 +369,21 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                 "recipe": (f"nnws train-maneuver --steps {cfg.steps} --n-train {cfg.n_train} --batch {cfg.batch} "
                            f"--lr {cfg.lr} --seed {cfg.seed}" + (" --cosine" if cfg.cosine else "")
                            + ("" if cfg.init is None else f" --init {cfg.init}")
-                           + "".join(f" --exclude {f}" for f in cfg.exclude))}
+                           + "".join(f" --exclude {f}" for f in cfg.exclude)
+                           + (f" --length-weight {cfg.length_weight}" if cfg.length_weight else "")
+                           + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else "")
+                           + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else "")
+                           + "".join(f" --boost {f}" for f in cfg.boost)
+                           + (f" --boost-factor {cfg.boost_factor}" if cfg.boost else ""))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
         save_maneuver_model(last, model, meta, opt)
 
+    draw = train.draw_weights(cfg.boost, cfg.boost_factor) if cfg.boost else None
     bar = tqdm(total=cfg.steps, initial=step, desc="maneuver training", disable=not progress)
     while step < cfg.steps:
-        idx = rng.integers(0, len(train), cfg.batch)
+        idx = rng.integers(0, len(train), cfg.batch) if draw is None else rng.choice(len(train), cfg.batch, p=draw)
         batch = {k: v.to(device) for k, v in train.batch(idx, rng.random(cfg.batch) < 0.5).items()}
         ctrls, _, logits = model(batch)
         terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg)
@@ -355,4 +418,4 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
 
 
 __all__ = ["ManeuverData", "ManeuverTrainConfig", "TRAIN_SEED", "VAL_SEED", "build_maneuver_data", "maneuver_loss",
-           "train_maneuver", "validation_rate"]
+           "segment_lengths", "track_distance", "train_maneuver", "validation_rate"]
