@@ -23,10 +23,23 @@ from .errors import InputError, ShapeError, as_float_array
 Geometry = Union[BSplinePath, np.ndarray]
 
 
+#: The sample counts of a segment's poses are multiples of this, so that few basis matrices are cached.
+SAMPLE_STEP = 32
+
+
 def _spline_poses(path: BSplinePath, spacing: float) -> np.ndarray:
-    # as few uniform parameters as keep neighbours ``spacing`` apart (not sample_dense's 1024 at least)
-    smp = path.sample_dense(spacing, m_min=2)
-    return np.column_stack([smp.poses[:, :3], smp.kappa])
+    """Poses (x, y, theta, kappa) of a spline at uniform parameters, neighbours at most ``spacing`` [m] apart.
+    The count starts from the length of :data:`SAMPLE_STEP` samples, as ``BSplinePath.sample_dense`` starts
+    from the length, and is a multiple of :data:`SAMPLE_STEP`, so the samples come from the cached basis
+    matrices (``BSplinePath.sample``) rather than an evaluation of the basis at new parameters (about 10
+    times slower)."""
+    coarse = path.sample(SAMPLE_STEP)
+    m = SAMPLE_STEP * max(1, math.ceil((1.5 * float(coarse.s[-1]) / spacing + 2.0) / SAMPLE_STEP))
+    while True:
+        smp = path.sample(m)
+        if np.all(np.diff(smp.s) <= spacing):
+            return np.column_stack([smp.poses[:, :3], smp.kappa])
+        m *= 2
 
 
 def _spline_end(path: BSplinePath, at_start: bool) -> np.ndarray:
