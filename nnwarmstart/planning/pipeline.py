@@ -43,7 +43,6 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from ..bspline import BSplinePath
-from ..errors import PoseError
 from ..footprint import Vehicle
 from ..maneuver import Maneuver
 from ..reeds_shepp import rs_distance
@@ -368,45 +367,48 @@ def goal_entry_blocked(grid: "OccupancyGrid", goal: "Pose", vehicle: Vehicle, re
     arc as the one rectangle its footprints sweep). The test only orders the stages, so it is optimistic
     rather than exact (a cell whose centre lies outside a footprint does not block it: a goal it misses is
     planned forward first, as without it) and tests arcs, not every path (the reversing search that then
-    goes first drives forward too). One look at the occupied cells of the box the arcs cover, then a
-    vectorised point-in-rectangle test: tens of microseconds. With ``reach_m = 3`` it holds for every
+    goes first drives forward too). One look at the occupied cells of the box the arc covers, then a
+    vectorised point-in-rectangle test: about 0.1 ms where the straight arc is free. With ``reach_m = 3`` it holds for every
     parallel gap and backed-into bay of the parking split and for none of 1,000 test, 600 hard and 200
     world-frame problems (docs/reversing.md)."""
-    c, n = math.cos(goal.theta), math.sin(goal.theta)
+    from ..footprint import place_body_points
+    from ..geometry import to_local
+    from ..search.lattice import arc_poses
+
     w, r, (ox, oy) = vehicle.width / 2.0, grid.resolution, grid.origin
     xmin, xmax, ymin, ymax = grid.extent
 
-    def cells(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centres of the occupied cells in the box ``lo``-``hi`` [m]."""
+    def cells(corners: np.ndarray) -> np.ndarray:
+        """Centres (K, 2) [m] of the occupied cells in the box around ``corners`` (..., 2)."""
+        lo, hi = corners.reshape(-1, 2).min(0), corners.reshape(-1, 2).max(0)
         j0, j1 = max(int((lo[0] - ox) / r), 0), min(int(math.ceil((hi[0] - ox) / r)), grid.width)
         i0, i1 = max(int((lo[1] - oy) / r), 0), min(int(math.ceil((hi[1] - oy) / r)), grid.height)
         rows, cols = np.nonzero(grid.occupied[i0:i1, j0:j1])
-        return ox + (cols + j0 + 0.5) * r, oy + (rows + i0 + 0.5) * r
+        return np.column_stack([ox + (cols + j0 + 0.5) * r, oy + (rows + i0 + 0.5) * r])
 
-    def off_map(points: np.ndarray) -> bool:
-        return bool((points[..., 0] < xmin).any() or (points[..., 0] > xmax).any()
-                    or (points[..., 1] < ymin).any() or (points[..., 1] > ymax).any())
+    def off_map(corners: np.ndarray) -> bool:
+        x, y = corners[..., 0], corners[..., 1]
+        return bool(x.min() < xmin or x.max() > xmax or y.min() < ymin or y.max() > ymax)
 
     # the straight arc: one rectangle from the goal's front to reach_m behind its rear
-    ends = np.array([[vehicle.front, w], [vehicle.front, -w], [-vehicle.rear - reach_m, -w], [-vehicle.rear - reach_m, w]])
-    swept = np.stack([goal.x + c * ends[:, 0] - n * ends[:, 1], goal.y + n * ends[:, 0] + c * ends[:, 1]], 1)
+    body = vehicle.body_corners()
+    body[2:, 0] -= reach_m
+    swept = place_body_points(body, np.array([goal.x, goal.y, goal.theta]))
     if not off_map(swept):
-        px, py = cells(swept.min(0), swept.max(0))
-        u, v = c * (px - goal.x) + n * (py - goal.y), -n * (px - goal.x) + c * (py - goal.y)
-        if not np.any((u <= vehicle.front) & (u >= -vehicle.rear - reach_m) & (np.abs(v) <= w)):
+        local = to_local(cells(swept), goal)
+        if not np.any((local[:, 0] <= vehicle.front) & (local[:, 0] >= -vehicle.rear - reach_m)
+                      & (np.abs(local[:, 1]) <= w)):
             return False
     s = -np.arange(ENTRY_STEP_M, reach_m + 1e-9, ENTRY_STEP_M)
-    for frac in ENTRY_ARCS[1:]:
-        k = frac * vehicle.kappa_max
-        th = goal.theta + k * s
-        x = goal.x + c * np.sin(k * s) / k - n * (1.0 - np.cos(k * s)) / k
-        y = goal.y + n * np.sin(k * s) / k + c * (1.0 - np.cos(k * s)) / k
-        corners = vehicle.corners(np.stack([x, y, th], 1))
+    kappa = np.asarray(ENTRY_ARCS[1:])[:, None] * vehicle.kappa_max
+    for poses in arc_poses(goal.x, goal.y, goal.theta, kappa, s):  # (steps, 3) per arc
+        corners = vehicle.corners(poses)
         if off_map(corners):
             continue
-        px, py = cells(corners.reshape(-1, 2).min(0), corners.reshape(-1, 2).max(0))
-        ca, sa = np.cos(th)[:, None], np.sin(th)[:, None]
-        u, v = ca * (px - x[:, None]) + sa * (py - y[:, None]), -sa * (px - x[:, None]) + ca * (py - y[:, None])
+        pts = cells(corners)
+        ca, sa = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        dx, dy = pts[:, 0] - poses[:, 0:1], pts[:, 1] - poses[:, 1:2]
+        u, v = ca * dx + sa * dy, -sa * dx + ca * dy  # (steps, K): the cells in each footprint's frame
         if not np.any((u <= vehicle.front) & (u >= -vehicle.rear) & (np.abs(v) <= w)):
             return False
     return True
