@@ -350,9 +350,11 @@ def block_any(occ: np.ndarray, k: int, fill: bool = False) -> np.ndarray:
     return out
 
 
-def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
+def polygons_overlap(grid, polygons, outside: bool = True, rectangles: bool = False) -> np.ndarray:
     """Boolean (K,): whether each convex polygon ``polygons`` (K, V, 2) [m, vertices in order] overlaps
     the interior of an occupied cell of ``grid`` with positive area, or (``outside``) leaves the map.
+    ``rectangles``: the polygons are rectangles (as :func:`grown_corners` gives), which
+    :func:`scan_rectangles` scans at about a third of the cost, with the same verdicts.
 
     Touching a cell along an edge or at a corner is not an overlap. Exact scanline test on the crop of
     the grid under the polygons' bounding box; on fine grids, a first pass over blocks of cells (a block
@@ -378,18 +380,19 @@ def polygons_overlap(grid, polygons, outside: bool = True) -> np.ndarray:
     if not crop.any():
         return out
     u, v = u - j0, v - i0
+    scan = _scan_rectangles if rectangles and p.shape[1] == 4 else _scan
     block = int(round(_BLOCK / r))
     todo = np.arange(k)
     if block > 1 and (k > 8 or v.max() - v.min() > _ONE_ROWS):
         # (also one large footprint on a fine grid, as a planner's end pose on a 0.05 m map: the cells only
         # where a block is occupied)
-        todo = np.flatnonzero(_scan(block_any(crop, block), u / block, v / block))
+        todo = np.flatnonzero(scan(block_any(crop, block), u / block, v / block))
         if todo.size == 0:
             return out
     if k == 1 and v[0].max() - v[0].min() <= _ONE_ROWS:
         out[0] |= _scan_one(crop, u[0].tolist(), v[0].tolist())
         return out
-    out[todo] |= _scan(crop, u[todo], v[todo])
+    out[todo] |= scan(crop, u[todo], v[todo])
     return out
 
 
@@ -441,6 +444,11 @@ def row_prefix(occ: np.ndarray) -> np.ndarray:
 def _scan(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """:func:`scan_rows` on ``occ`` (H, W) itself."""
     return scan_rows(row_prefix(occ), u, v)
+
+
+def _scan_rectangles(occ: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`scan_rectangles` on ``occ`` (H, W) itself."""
+    return scan_rectangles(row_prefix(occ), u, v)
 
 
 def scan_rectangles(prefix: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

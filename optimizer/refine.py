@@ -317,6 +317,7 @@ class Refiner(_Build, _Verify):
         # the SQPs run in this thread: its CPU clock (the process's is slow to read), from the call's start
         deadline = t_clock + limit
         start_x, iterations, solve_ms = x0, 0, 0.0
+        seen: dict[bytes, tuple[float, float | None, float]] = {}  # verdicts of this call, by control points
         for sqp, basis in self._sqps:
             ps_sqp = np.concatenate([small, x0, self._allowance(basis @ ctrl0, start, goal, end_clear, growth).ravel()])
             ps_sqp[8:10] = near.origin
@@ -325,7 +326,7 @@ class Refiner(_Build, _Verify):
             iterations += out.iterations
             solve_ms += (time.perf_counter() - t_solve) * 1e3
             first = _Solve(out.x, out.objective, f"sqp: {out.reason}", iterations, out.status, solve_ms)
-            done = self._outcome(first, ps_sqp, grid, seed, t_start, near)
+            done = self._outcome(first, ps_sqp, grid, seed, t_start, near, seen)
             if done.verified:
                 return done if done.solved else dataclasses.replace(done, status="solved")
             if out.status == "time_limit":
@@ -360,20 +361,28 @@ class Refiner(_Build, _Verify):
             iterations += first.iterations
             solve_ms += first.solve_ms
         done = self._outcome(_Solve(w, objective, ipopt_status, iterations, status, solve_ms), ps, grid, seed, t_start,
-                             near)
+                             near, seen)
         return dataclasses.replace(done, status="solved") if done.verified else done
 
     def _outcome(self, run: "_Solve", ps: np.ndarray, grid: OccupancyGrid, seed: BSplinePath,
-                 t_start: float, cover: SplineField | None = None) -> RefineResult:
+                 t_start: float, cover: SplineField | None = None,
+                 seen: dict[bytes, tuple[float, float | None, float]] | None = None) -> RefineResult:
         """The result of solver output ``run``: its path verified exactly on ``grid`` (``solved`` only if it
         passes; ``cover`` only skips work, see :meth:`_verify`), or the seed when the solver gave no finite
-        point."""
+        point. ``seen``: the verdicts already computed in this call, by control points (a later solver that
+        stops at once where the previous one ended is not verified again)."""
         path, status = seed, run.status
         clearance_violation = curvature_violation = math.inf
         first_collision = None
         if np.all(np.isfinite(run.w)):
             ctrl = self._ctrl_np(run.w[:self.n_variables], ps)
-            clearance_violation, first_collision, curvature_violation = self._verify(ctrl, grid, cover)
+            key = ctrl.tobytes()
+            verdict = None if seen is None else seen.get(key)
+            if verdict is None:
+                verdict = self._verify(ctrl, grid, cover)
+                if seen is not None:
+                    seen[key] = verdict
+            clearance_violation, first_collision, curvature_violation = verdict
             path = BSplinePath(ctrl, self.config.degree, self.knots)
         else:
             status = "error"

@@ -116,7 +116,8 @@ class _Verify:
         hit = np.zeros(poses.shape[0], dtype=bool)
         todo = np.arange(poses.shape[0]) if cover is None else np.flatnonzero(~self._certified_clear(poses, cover, grow))
         if todo.size:
-            hit[todo] = polygons_overlap(grid, grown_corners(self.vehicle, poses[todo], grow), outside=True)
+            hit[todo] = polygons_overlap(grid, grown_corners(self.vehicle, poses[todo], grow), outside=True,
+                                         rectangles=True)
         if not hit.any():
             return 0.0, None, curv
         sk = s[keep]

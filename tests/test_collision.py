@@ -180,3 +180,31 @@ def test_rectangle_scan_matches_the_polygon_scanline():
         assert np.array_equal(scan_rectangles(prefix, u, v), expected)
         hits += int(expected.sum())
     assert 300 < hits < 2700
+
+
+def test_polygons_overlap_on_rectangles_gives_the_polygon_verdicts():
+    # the verification's rectangle scan (both passes: the blocks of a 0.05 m grid, then the cells) gives the
+    # general scanline's verdicts on footprints at random poses, batched and one at a time, on and off the map
+    from nnwarmstart.collision import grown_corners, polygons_overlap
+    from nnwarmstart.grid import OccupancyGrid
+
+    rng = np.random.default_rng(5)
+    vehicle = Vehicle()
+    hits = 0
+    for trial in range(40):
+        res = (0.05, 0.1, 0.2)[trial % 3]
+        n = int(round(20.0 / res))
+        occ = np.zeros((n, n), dtype=bool)
+        for _ in range(int(rng.integers(1, 6))):
+            i, j = rng.integers(0, n, 2)
+            a, b = rng.integers(1, max(2, int(2.0 / res)), 2)
+            occ[i:i + a, j:j + b] = True
+        occ |= rng.random((n, n)) < 0.0005
+        grid = OccupancyGrid(occ, res, (-10.0, -10.0))
+        poses = np.column_stack([rng.uniform(-11, 11, 30), rng.uniform(-11, 11, 30), rng.uniform(-4, 4, 30)])
+        corners = grown_corners(vehicle, poses, rng.uniform(0.0, 0.05))
+        expected = polygons_overlap(grid, corners)
+        assert np.array_equal(polygons_overlap(grid, corners, rectangles=True), expected)
+        assert np.array_equal(polygons_overlap(grid, corners[:3], rectangles=True), expected[:3])
+        hits += int(expected.sum())
+    assert 100 < hits < 1100
