@@ -9,6 +9,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from nnwarmstart.bspline import curvature
+from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import SQUARE_SLACK, OccupancyGrid
 from nnwarmstart.collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 
@@ -31,6 +32,23 @@ class _Verify:
         hulls (``eval.feasibility``) and :data:`~nnwarmstart.collision.CONTACT_TOLERANCE` (touching
         collides), so a verified path is one the checker accepts (docs/design.md §7, §11)."""
         return self.vehicle.kappa_max * self.vehicle.rear * spacing + 0.002 + CONTACT_TOLERANCE
+
+    def unverifiable_ends(self, grid: OccupancyGrid, start: Pose, goal: Pose) -> str | None:
+        """Why no path from ``start`` to ``goal`` can pass the verification on ``grid``, or None when one can:
+        the verification tests the footprint at the start and goal poses themselves, grown by
+        :meth:`verify_grow` (about 15 mm with the default car), so an end whose grown footprint overlaps an
+        occupied cell or leaves the map fails every path, however good. The planner then skips the
+        refinements (a search path may still be the plan: its margin near the ends is 2 mm). The test uses a
+        footprint 1 um smaller than the verification's, so it never refuses what the verification could pass.
+        Two rectangles: a fraction of a millisecond even on a 0.05 m map."""
+        grow = self.verify_grow(self.config.verify_spacing)
+        poses = np.array([[start.x, start.y, start.theta], [goal.x, goal.y, goal.theta]], dtype=float)
+        hit = polygons_overlap(grid, grown_corners(self.vehicle, poses, grow - 1e-6), outside=True, rectangles=True)
+        for name, blocked in zip(("start", "goal"), hit):
+            if blocked:
+                return (f"the {name} footprint lies within {grow * 1e3:.0f} mm of an occupied cell or the map's edge, "
+                        "closer than the exact verification allows at the ends: no refined path can pass it")
+        return None
 
     def _certified_clear(self, poses: np.ndarray, cover: SplineField, grow: float) -> np.ndarray:
         """Boolean (K,): poses whose footprint rectangle grown by ``grow`` [m] is certainly clear of every

@@ -268,3 +268,38 @@ def test_the_facade_imports_neither_optimizer_nor_eval_at_module_level():
             "print(sorted(m for m in ('optimizer', 'eval') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def _wall_beside(d: float, res: float = 0.05) -> OccupancyGrid:
+    """A 0.5 m thick wall ``d`` [m] left of a car at the origin (heading +x), as long as the car and 1.5 m more."""
+    n = int(30 / res)
+    occ = np.zeros((n, n), dtype=bool)
+    i = n // 2
+    oy = (VEHICLE.width / 2 + d) - i * res  # the wall's lower edge on a cell boundary at y = width / 2 + d
+    ox = -10.0
+    j0, j1 = int((-VEHICLE.rear - 1.0 - ox) / res), int((VEHICLE.front + 0.5 - ox) / res)
+    occ[i:i + 10, j0:j1] = True
+    return OccupancyGrid(occ, res, (ox, oy))
+
+
+def test_an_end_too_close_for_the_verification_skips_the_refinements(planner):
+    # the verification tests the end footprints grown by its allowance (10 mm): an end closer than that to
+    # a cell fails every refined path, so none is tried; the search (2 mm near the ends) is the plan
+    start, goal = Pose(0.0, 0.0, 0.0), Pose(12.0, -1.5, 0.0)
+    refiner = planner.pipeline.refiner
+    allowance = refiner.verify_grow(refiner.config.verify_spacing)
+    assert 0.005 < allowance < 0.03
+    assert refiner.unverifiable_ends(_wall_beside(0.03), start, goal) is None
+    near = _wall_beside(0.005)
+    why = refiner.unverifiable_ends(near, start, goal)
+    assert why is not None and "start footprint" in why
+    # the same end as a goal: reached from behind it
+    assert "goal footprint" in refiner.unverifiable_ends(near, Pose(-8.0, -1.5, 0.0), start)
+    r = planner.plan(near, start, goal)
+    assert r.status == "search_only" and r.attempts == ()
+    assert check_feasible(r.poses, near, VEHICLE, start, goal).ok
+    # within the search's own 2 mm as well: failed at once, with both reasons
+    r = planner.plan(_wall_beside(0.001), start, goal)
+    assert r.status == "failed" and r.attempts == ()
+    assert r.reasons[0].startswith("refinement: not tried: the start footprint")
+    assert any(s.startswith("search: blocked") for s in r.reasons)

@@ -201,6 +201,11 @@ class Pipeline:
                         opt.work_ms_per_iteration, opt.work_ms_per_expansion)
         cap = opt.refine_ms if time_limit_ms is None else float(time_limit_ms)
         run = Run(self, problem, budget, cap, time_limit_ms is not None)
+        # an end too close to an obstacle for any refined path to pass the verification: the search alone
+        # (the test counts in the budget)
+        run.unrefinable = self.refiner.unverifiable_ends(problem.crop, problem.start, problem.goal)
+        if run.unrefinable is not None:
+            seeds = ()
         return (sequential if opt.schedule == "sequential" else anytime)(run, seeds)
 
     def _refine(self, problem: Problem, seed: Seed, limit_ms: float, budget: Budget) -> Attempt:
@@ -232,6 +237,8 @@ class Run:
         if not self.options.search:
             self.search_status, self.search_reason = "disabled", "the search stage is off (PlannerOptions.search=False)"
         self.found: SearchResult | None = None
+        #: why no refinement can pass the verification (None: refinements run)
+        self.unrefinable: str | None = None
 
     # ------------------------------------------------------------------ steps
     def room(self, end_ms: float | None = None) -> float:
@@ -306,7 +313,7 @@ class Run:
         def limit() -> float:
             return min(self.cap, self.room()) if capped else self.room()
 
-        if limit() >= self.least:
+        if self.unrefinable is None and limit() >= self.least:
             seed = Seed("search", fit_search_seed(found, self.problem, self.pipeline.refiner.config), math.nan)
             if limit() >= self.least:  # the fit took its share
                 a = self.refine(seed, limit())
@@ -319,6 +326,8 @@ class Run:
         if self.session is not None and self.session.result is None:
             self.session.stop()
         reasons = tuple(_describe(a) for a in self.attempts) + (f"search: {self.search_status}: {self.search_reason}",)
+        if self.unrefinable is not None:
+            reasons = (f"refinement: not tried: {self.unrefinable}",) + reasons
         if self.attempts:
             best = min(self.attempts, key=lambda a: (a.clearance_violation, a.curvature_violation))
             path, source = best.path, best.source

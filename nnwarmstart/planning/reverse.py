@@ -140,6 +140,11 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
     grid = problem.crop if problem.grid is None else problem.grid
     net_reasons: tuple[str, ...] = ()
     net_ms = 0.0
+    checker = network_refiner if network_refiner is not None else refiner
+    why = None if checker is None else checker.unverifiable_ends(grid, problem.start, problem.goal)
+    if why is not None:  # no segment from or to that end can pass the verification: the search alone
+        net_reasons = (f"reverse refinement: not tried: {why}",)
+        network = refiner = None
     if network is not None and network_refiner is not None:
         found, net_reasons, net_ms = network_stage(problem, network, network_refiner, 0.5 * budget_ms, network_ms,
                                                    network_min_score)
