@@ -152,3 +152,48 @@ def test_refiner_threads_equal_sequential_and_pool_stays_bounded():
         print("OK", sorted({s[0] for s in sequential}))
     """)
     assert "OK" in out and "solved" in out
+
+
+def test_reversing_plans_in_threads_equal_sequential():
+    # the reversing stage shared by two threads: the learned seed's network and verification, the reversing
+    # search and the multi-segment refiner (its own IPOPT instances); budgets far above what any plan needs
+    out = _run("""
+        import threading
+        from eval.feasibility import check_feasible
+        from nnwarmstart import Planner
+        from nnwarmstart.footprint import Vehicle
+        from nnwarmstart.planner import PlannerOptions
+        from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
+
+        scenes = [parking_scenario(PARKING_SEED, k) for k in range(9)]  # one of each family
+        opts = PlannerOptions(refine_reverse=True, budget_clock="work", reverse_budget_ms=20000.0)
+        planner = Planner.default(opts)
+
+        def key(r):
+            return (r.status, r.seed_source, r.cusps)
+
+        sequential = [planner.plan(s.grid, s.start, s.goal) for s in scenes]
+        threaded = [[None] * len(scenes) for _ in range(2)]
+        errors = []
+
+        def work(k):
+            try:
+                for i in range(len(scenes)):
+                    j = (i + 4 * k) % len(scenes)
+                    threaded[k][j] = planner.plan(scenes[j].grid, scenes[j].start, scenes[j].goal)
+            except BaseException as exc:
+                errors.append(repr(exc))
+
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors, errors
+        for k in range(2):
+            assert [key(r) for r in threaded[k]] == [key(r) for r in sequential], k
+            for r, s in zip(threaded[k], scenes):
+                assert r.status != "failed" and check_feasible(r.plan, s.grid, Vehicle(), s.start, s.goal).ok
+        print("OK", sorted({r.seed_source for r in sequential}))
+    """)
+    assert "OK" in out and "network_reverse" in out and "reverse_search" in out
