@@ -28,6 +28,24 @@ import numpy as np
 WORLD_M = 40.0
 
 
+def world_problems(n: int, resolution: float, seed: int):
+    """The first ``n`` parking scenarios redrawn into world maps of ``resolution`` [m] cells, the car at a
+    random pose of ``seed``: (family, grid, start, goal) each."""
+    from nnwarmstart.geometry import Pose
+    from nnwarmstart.grid import OccupancyGrid
+    from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
+
+    rng = np.random.default_rng(seed)
+    size = int(round(WORLD_M / resolution))
+    for k in range(n):
+        sc = parking_scenario(PARKING_SEED, k)
+        car = Pose(WORLD_M / 2 + rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-math.pi, math.pi))
+        # the world frame's origin in the scenario's frame: the scenario resampled into the world's axes
+        world = sc.grid.local(Pose(0.0, 0.0, 0.0).relative_to(car), size=size, resolution=resolution, rear=0.0)
+        grid = OccupancyGrid(world.occupied, resolution, (0.0, -WORLD_M / 2))
+        yield sc.category, grid, sc.start.to_world(car), sc.goal.to_world(car)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--n", type=int, default=45, help="parking scenarios (default 45: 5 of each family)")
@@ -42,24 +60,13 @@ def main(argv: list[str] | None = None) -> int:
     from eval.feasibility import check_feasible
     from nnwarmstart import Planner
     from nnwarmstart.errors import PoseError
-    from nnwarmstart.geometry import Pose
-    from nnwarmstart.grid import OccupancyGrid
     from nnwarmstart.machine import run_record
-    from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
 
     planner = Planner()
     net = planner.maneuver_network
-    rng = np.random.default_rng(args.seed)
-    size = int(round(WORLD_M / args.resolution))
     rows = []
-    for k in range(args.n):
-        sc = parking_scenario(PARKING_SEED, k)
-        car = Pose(WORLD_M / 2 + rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-math.pi, math.pi))
-        # the world frame's origin in the scenario's frame: the scenario resampled into the world's axes
-        world = sc.grid.local(Pose(0.0, 0.0, 0.0).relative_to(car), size=size, resolution=args.resolution, rear=0.0)
-        grid = OccupancyGrid(world.occupied, args.resolution, (0.0, -WORLD_M / 2))
-        start, goal = sc.start.to_world(car), sc.goal.to_world(car)
-        row = {"scenario": k, "family": sc.category}
+    for k, (family, grid, start, goal) in enumerate(world_problems(args.n, args.resolution, args.seed)):
+        row = {"scenario": k, "family": family}
         try:
             t0 = time.perf_counter()
             r = planner.plan(grid, start, goal)
