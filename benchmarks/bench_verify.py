@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     kinds["parking, world 0.05 m"] = [(g, s, t) for _, g, s, t in world_problems(args.n, 0.05, 7)
                                       if not planner.pipeline.refiner.unverifiable_ends(g, s, t)]
 
-    rows = []
+    rows, lines = [], []
     for name, problems in kinds.items():
         calls = _recorded(planner, problems)
         polygon_ms = rect_ms = verify_ms = 0.0
@@ -111,11 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         n = max(len(calls), 1)
         rows.append({"maps": name, "verifications": len(calls), "polygon_scan_ms": polygon_ms / n,
                      "rectangle_scan_ms": rect_ms / n, "verify_ms": verify_ms / n, "same_verdicts": same})
-        print(f"{name:22s} {len(calls):4d} verifications: all rectangles, polygon scan {polygon_ms / n:6.2f} ms, "
-              f"rectangle scan {rect_ms / n:6.2f} ms; whole verification {verify_ms / n:6.2f} ms; "
-              f"same verdicts: {same}")
+        lines.append(f"{name:22s} {len(calls):4d} verifications: all rectangles, polygon scan {polygon_ms / n:6.2f} ms, "
+                     f"rectangle scan {rect_ms / n:6.2f} ms; whole verification {verify_ms / n:6.2f} ms; "
+                     f"same verdicts: {same}")
+        print(lines[-1])
     args.out.mkdir(parents=True, exist_ok=True)
-    record = {"benchmark": "verify", "n": args.n, "rows": rows,
+    record = {"benchmark": "verify", "n": args.n, "rows": rows, "output": "\n".join(lines),
               **run_record(" ".join(["python", "benchmarks/bench_verify.py", *(argv or sys.argv[1:])]))}
     (args.out / "bench_verify.json").write_text(json.dumps(record, indent=1, default=float))
     return 0 if all(r["same_verdicts"] for r in rows) else 1

@@ -70,6 +70,7 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
+    ("verify/bench_verify.json", "python benchmarks/bench_verify.py --n 60 --out results/verify"),
     ("drive_reverse/bench_drive_reverse.json",
      "python benchmarks/bench_drive_reverse.py --per-family 2 --street 3 --out results/drive_reverse"),
     ("ros_node/results.json", "python benchmarks/bench_ros_node.py --out results/ros_node"),

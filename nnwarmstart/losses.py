@@ -83,6 +83,8 @@ class LossConfig:
     ``select_samples``: curvature samples of the per-hypothesis loss that picks the winner (``None``:
     the full loss on every hypothesis); ``score_target``: ``"loss"`` or ``"sdf"`` (see the module
     docstring); ``score_samples``: samples of the SDF judge when ``score_target == "sdf"``.
+    ``kappa_margin``: the curvature term holds ``|kappa|`` to ``(1 - kappa_margin) kappa_max`` (0: the
+    vehicle's own limit, the paper's term).
     """
 
     gamma: float = 0.1
@@ -98,6 +100,7 @@ class LossConfig:
     select_samples: int | None = 256
     score_target: str = "loss"
     score_samples: int = 256
+    kappa_margin: float = 0.0
 
     def __post_init__(self) -> None:
         if self.samples < 8 or not 1 <= self.collision_stride <= self.samples // 4:
@@ -116,6 +119,8 @@ class LossConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"LossConfig.{name} must be finite and >= 0, got {value}")
+        if not (isinstance(self.kappa_margin, (int, float)) and 0.0 <= self.kappa_margin < 0.5):
+            raise InputError(f"LossConfig.kappa_margin must lie in [0, 0.5), got {self.kappa_margin!r}")
 
 
 class LossTerms(NamedTuple):
@@ -217,7 +222,7 @@ def planner_loss(ctrl: Any, sdf: Any, reference: Any, vehicle: Vehicle | None = 
     basis = basis_matrices(DEFAULT_DEGREE, ctrl.shape[-2], cfg.samples, like=ctrl)
     d1, d2 = basis.b1 @ ctrl, basis.b2 @ ctrl
     kappa = curvature(d1, d2)
-    curv = torch.relu(kappa.abs() - vehicle.kappa_max).sum(-1)
+    curv = torch.relu(kappa.abs() - (1.0 - cfg.kappa_margin) * vehicle.kappa_max).sum(-1)
     tcurv = (kappa[:, 1:] - kappa[:, :-1]).abs().sum(-1)
 
     rows = _collision_rows(cfg.samples, cfg.collision_stride, ctrl.device)
