@@ -187,3 +187,30 @@ def test_bad_inputs_raise_typed_errors():
         planner_loss(ctrl, torch.zeros(2, 128, 128), torch.zeros(2, 8))
     with pytest.raises(ShapeError):
         feasible_by_sdf(torch.zeros(2, 12), torch.zeros(2, 128, 128))
+
+
+def test_kappa_margin_penalises_curvature_below_the_limit():
+    # a bend whose largest curvature lies within 10 % below kappa_max: no curvature term at margin 0,
+    # a positive one with a gradient at margin 0.1; a margin outside [0, 0.5) is refused
+    from nnwarmstart.bspline import curvature, basis_matrices
+
+    for scale in np.linspace(0.05, 1.5, 60):
+        phi0 = torch.zeros(1, 14, dtype=torch.float64)
+        phi0[0, 1] = float(scale)
+        _, ctrl, _ = batch_of([OccupancyGrid.empty()], [[12.0, 3.0, 0.6]], phi=phi0)
+        basis = basis_matrices(7, ctrl.shape[-2], 1024, like=ctrl)
+        peak = curvature(basis.b1 @ ctrl, basis.b2 @ ctrl).abs().max().item()
+        if 0.92 * V.kappa_max < peak < 0.99 * V.kappa_max:
+            break
+    else:
+        pytest.fail("no bend with its peak curvature just below the limit")
+    phi, ctrl, sdf = batch_of([OccupancyGrid.empty()], [[12.0, 3.0, 0.6]], phi=phi0)
+    ref = straight_reference(12.0)
+    assert planner_loss(ctrl, sdf, ref).curv.item() == 0
+    curv = planner_loss(ctrl, sdf, ref, config=LossConfig(kappa_margin=0.1)).curv
+    assert curv.item() > 0
+    (g,) = torch.autograd.grad(curv.sum(), phi)
+    assert torch.any(g != 0)
+    for bad in (-0.1, 0.5, float("nan")):
+        with pytest.raises(InputError):
+            LossConfig(kappa_margin=bad)
