@@ -36,7 +36,7 @@ class _Verify:
     def unverifiable_ends(self, grid: OccupancyGrid, start: Pose, goal: Pose) -> str | None:
         """Why no path from ``start`` to ``goal`` can pass the verification on ``grid``, or None when one can:
         the verification tests the footprint at the start and goal poses themselves, grown by
-        :meth:`verify_grow` (about 15 mm with the default car), so an end whose grown footprint overlaps an
+        :meth:`verify_grow` (about 10 mm with the default car), so an end whose grown footprint overlaps an
         occupied cell or leaves the map fails every path, however good. The planner then skips the
         refinements (a search path may still be the plan: its margin near the ends is 2 mm). The test uses a
         footprint 1 um smaller than the verification's, so it never refuses what the verification could pass.
