@@ -8,9 +8,11 @@ The window
     the forward network's (:func:`nnwarmstart.network.build_map_encoder`; training starts from the bundled
     forward weights).
 The hypotheses
-    One per pattern of directions (:data:`PATTERNS`: forward-reverse, forward-reverse-forward,
-    forward-reverse-forward-reverse), each the poses of its cusps and the tree outputs ``phi`` of each of its
+    One per pattern of directions of the network's config (``ManeuverNetConfig.patterns``; by default
+    :data:`PATTERNS`: forward-reverse, forward-reverse-forward, forward-reverse-forward-reverse; a checkpoint
+    that names none has these three), each the poses of its cusps and the tree outputs ``phi`` of each of its
     segments, and one score logit per pattern (the probability that the maneuver is feasible).
+    :func:`grow_patterns` gives a network more patterns, starting from the weights of one with fewer.
 The segments
     Nodes ``N_0`` (the start), the cusps, ``N_S`` (the goal). Segment ``i`` joins ``N_i`` and ``N_{i+1}``:
     driven forward it is the tree curve (:func:`nnwarmstart.bspline.tree_control_points`) from ``N_i`` to
@@ -49,7 +51,8 @@ from .grid import LOCAL_REAR, LOCAL_RESOLUTION, LOCAL_SIZE, OccupancyGrid
 from .maneuver import Maneuver, Segment
 from .network import SDF_SCALE, MapEncoding, NetConfig, _run_layers, build_map_encoder, config_from_dict
 
-#: Direction patterns of the hypotheses, one per hypothesis (+1 forward, -1 reverse), in driving order.
+#: The default direction patterns of the hypotheses, one per hypothesis (+1 forward, -1 reverse), in driving
+#: order: those of a checkpoint that names none.
 PATTERNS: tuple[tuple[int, ...], ...] = ((1, -1), (1, -1, 1), (1, -1, 1, -1))
 #: How far [m] the virtual pose of the centred window lies behind the start: the window then reaches
 #: ``LOCAL_SIZE * LOCAL_RESOLUTION / 2`` (12.8 m) behind and ahead of the rear axle.
@@ -66,19 +69,47 @@ KIND = "maneuver"
 DEFAULT_MANEUVER_WEIGHTS = Path(__file__).resolve().parent / "data" / "maneuver_default.pt"
 
 
+def alternating_patterns(cusps: Any) -> tuple[tuple[int, ...], ...]:
+    """The direction patterns that start forward and change direction at every node, one per cusp count of
+    ``cusps`` (``(1, 2, 3)`` gives :data:`PATTERNS`, ``4`` adds forward-reverse-forward-reverse-forward)."""
+    try:
+        counts = [int(c) for c in cusps]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"cusp counts must be integers, got {cusps!r}") from exc
+    if not counts or any(c < 1 for c in counts) or len(set(counts)) != len(counts):
+        raise InputError(f"cusp counts must be distinct integers >= 1, got {list(cusps)}")
+    return tuple(tuple(1 if i % 2 == 0 else -1 for i in range(c + 1)) for c in counts)
+
+
+def _check_patterns(patterns: Any) -> tuple[tuple[int, ...], ...]:
+    """``patterns`` as a tuple of tuples (a checkpoint's JSON stores lists); :class:`InputError` unless every
+    pattern has at least two segments, each +1 or -1, a direction change at every cusp, and no pattern twice."""
+    try:
+        out = tuple(tuple(int(d) for d in p) for p in patterns)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"patterns must be sequences of +1 / -1, got {patterns!r}") from exc
+    bad = [p for p in out if len(p) < 2 or any(d not in (1, -1) for d in p) or any(a == b for a, b in zip(p, p[1:]))]
+    if not out or bad or len(set(out)) != len(out):
+        raise InputError(f"patterns must be distinct sequences of at least two alternating +1 / -1, got {patterns!r}")
+    return out
+
+
 @dataclass(frozen=True)
 class ManeuverNetConfig:
     """Architecture of :class:`ManeuverNet`: ``depth`` (tree depth of every segment), ``width``, ``hidden``,
-    ``use_sdf``, ``patch`` as :class:`nnwarmstart.network.NetConfig`."""
+    ``use_sdf``, ``patch`` as :class:`nnwarmstart.network.NetConfig`; ``patterns``: the direction patterns
+    of the hypotheses, one head each (a checkpoint without the entry has :data:`PATTERNS`)."""
 
     depth: int = 3
     width: int = 32
     hidden: int = 256
     use_sdf: bool = True
     patch: int = 4
+    patterns: tuple[tuple[int, ...], ...] = PATTERNS
 
     def __post_init__(self) -> None:
         NetConfig(self.depth, self.width, self.hidden, self.use_sdf, self.patch)  # the same rules
+        object.__setattr__(self, "patterns", _check_patterns(self.patterns))
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "ManeuverNetConfig":
@@ -178,22 +209,22 @@ def segment_control_points(raw: Any, goal: Any, kappa0: Any, pattern: tuple[int,
 
 
 class ManeuverNet(MapEncoding, nn.Module):
-    """Centred window + goal + start curvature -> one maneuver per pattern of :data:`PATTERNS`, with score
+    """Centred window + goal + start curvature -> one maneuver per pattern of ``patterns``, with score
     logits (see the module docstring). Inputs follow the forward network's batch contract (``occupied``,
     ``sdf`` of the centred window; ``goal`` (B, 3) and ``kappa0`` (B,) in the start frame)."""
 
     def __init__(self, depth: int = 3, width: int = 32, hidden: int = 256, use_sdf: bool = True, patch: int = 4,
-                 vehicle: Vehicle | None = None) -> None:
+                 vehicle: Vehicle | None = None, patterns: Any = PATTERNS) -> None:
         super().__init__()
-        self.config = ManeuverNetConfig(depth, width, hidden, use_sdf, patch)
+        self.config = ManeuverNetConfig(depth, width, hidden, use_sdf, patch, patterns)
         if vehicle is not None and not isinstance(vehicle, Vehicle):
             raise InputError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
         self.vehicle = vehicle or Vehicle()
         self.map_encoder = build_map_encoder(2 if use_sdf else 1, width, patch, hidden)
         self.pose_encoder = nn.Sequential(nn.Linear(5, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU())
         self.trunk = nn.Sequential(nn.Linear(hidden + 64, hidden), nn.ReLU(), nn.Linear(hidden, hidden // 2), nn.ReLU())
-        self.heads = nn.ModuleList(nn.Linear(hidden // 2, _n_outputs(p, depth)) for p in PATTERNS)
-        self.score_head = nn.Linear(hidden // 2, len(PATTERNS))
+        self.heads = nn.ModuleList(nn.Linear(hidden // 2, _n_outputs(p, depth)) for p in self.patterns)
+        self.score_head = nn.Linear(hidden // 2, len(self.patterns))
         with torch.no_grad():  # start near the prior maneuvers with phi = 0
             for head in self.heads:
                 head.weight.mul_(0.1)
@@ -215,6 +246,11 @@ class ManeuverNet(MapEncoding, nn.Module):
     @property
     def depth(self) -> int:
         return self.config.depth
+
+    @property
+    def patterns(self) -> tuple[tuple[int, ...], ...]:
+        """The direction patterns of the hypotheses, in the order of the heads and score logits."""
+        return self.config.patterns
 
     def init_encoder_from(self, forward: nn.Module) -> None:
         """Copy the map encoder of a forward :class:`~nnwarmstart.network.PlannerNet` of the same width,
@@ -243,7 +279,7 @@ class ManeuverNet(MapEncoding, nn.Module):
 
     def forward(self, batch: Mapping[str, Any]) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
         """Per pattern the control points (B, S, N, 2) of its segments and its nodes (B, S + 1, 3), in the
-        start frame, and the score logits (B, len(PATTERNS)). Differentiable."""
+        start frame, and the score logits (B, len(patterns)). Differentiable."""
         for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.config.use_sdf else ()):
             if key not in batch:
                 raise InputError(f"batch lacks '{key}'")
@@ -263,7 +299,7 @@ class ManeuverNet(MapEncoding, nn.Module):
         goal, kappa0 = goal.to(ref.device, ref.dtype), kappa0.to(ref.device, ref.dtype)
         trunk = self._features(maps, self._pose_features(goal, kappa0), fast=False)
         ctrls, nodes = [], []
-        for pattern, head in zip(PATTERNS, self.heads):
+        for pattern, head in zip(self.patterns, self.heads):
             c, n = segment_control_points(head(trunk), goal, kappa0, pattern, self.depth)
             ctrls.append(c)
             nodes.append(n)
@@ -299,11 +335,57 @@ class ManeuverNet(MapEncoding, nn.Module):
         degree = tree_degree(self.depth)
         out = []
         for k in order:
-            pattern = PATTERNS[int(k)]
+            pattern = self.patterns[int(k)]
             ctrl, _ = segment_control_points(raws[int(k)], g64, k64, pattern, self.depth)
             segs = tuple(Segment(BSplinePath(ctrl[0, i], degree).transformed(start), d) for i, d in enumerate(pattern))
             out.append((Maneuver(segs), float(1.0 / (1.0 + math.exp(-logits[k])))))
         return out
+
+
+# ---------------------------------------------------------------------- more patterns
+def _donor(pattern: tuple[int, ...], have: tuple[tuple[int, ...], ...]) -> int:
+    """Index of the pattern of ``have`` that is the longest prefix of ``pattern`` (the first when none is)."""
+    best, size = 0, 0
+    for k, p in enumerate(have):
+        if len(p) > size and tuple(pattern[:len(p)]) == p:
+            best, size = k, len(p)
+    return best
+
+
+def grow_patterns(source: ManeuverNet, patterns: Any) -> ManeuverNet:
+    """A :class:`ManeuverNet` with ``patterns`` (which must include all of ``source``'s), starting from
+    ``source``'s weights: the map and pose encoders, the trunk, the heads and score rows of ``source``'s
+    patterns copied; the head of a new pattern takes, from the head of the longest of ``source``'s patterns
+    that begins it (the first pattern when none does), the rows of its first cusps and of its first segments
+    and their score row, and starts its other cusps and segments from small random weights (as a fresh head:
+    at their priors, ``phi`` near 0). In train mode, on ``source``'s device."""
+    if not isinstance(source, ManeuverNet):
+        raise InputError(f"source must be a ManeuverNet, got {type(source).__name__}")
+    cfg = ManeuverNetConfig(**{**asdict(source.config), "patterns": patterns})
+    missing = [p for p in source.patterns if p not in cfg.patterns]
+    if missing:
+        raise InputError(f"the grown patterns {cfg.patterns} lack the source's {missing}")
+    ref = next(source.parameters())
+    model = ManeuverNet.from_config(cfg, vehicle=source.vehicle).to(ref.device, ref.dtype)
+    state = {k: v for k, v in source.state_dict().items() if not k.startswith(("heads.", "score_head."))}
+    model.load_state_dict(state, strict=False)
+    n_phi = n_outputs(source.depth)
+    with torch.no_grad():
+        for k, pattern in enumerate(cfg.patterns):
+            new = model.heads[k]
+            if pattern in source.patterns:
+                j = source.patterns.index(pattern)
+                new.load_state_dict(source.heads[j].state_dict())
+            else:
+                j = _donor(pattern, source.patterns)
+                old, c_old, c_new = source.heads[j], len(source.patterns[j]) - 1, len(pattern) - 1
+                c, s = min(c_old, c_new), min(c_old, c_new) + 1
+                for lo_new, lo_old, n in ((0, 0, 4 * c), (4 * c_new, 4 * c_old, s * n_phi)):
+                    new.weight[lo_new:lo_new + n] = old.weight[lo_old:lo_old + n]
+                    new.bias[lo_new:lo_new + n] = old.bias[lo_old:lo_old + n]
+            model.score_head.weight[k] = source.score_head.weight[j]
+            model.score_head.bias[k] = source.score_head.bias[j]
+    return model.train()
 
 
 # ---------------------------------------------------------------------- checkpoints
@@ -334,6 +416,7 @@ def load_maneuver_model(path: str | Path, device: str | torch.device = "cpu") ->
     return model.to(device).eval()
 
 
-__all__ = ["CENTRE_SHIFT", "DEFAULT_MANEUVER_WEIGHTS", "HALF_TURN_TIE", "HALF_WINDOW", "PATTERNS", "ManeuverNet",
-           "ManeuverNetConfig", "centred_frame", "centred_window", "cusp_priors", "goal_in_window",
-           "load_maneuver_model", "prior_turn", "save_maneuver_model", "segment_control_points"]
+__all__ = ["CENTRE_SHIFT", "DEFAULT_MANEUVER_WEIGHTS", "HALF_TURN_TIE", "HALF_WINDOW", "PATTERNS",
+           "ManeuverNet", "ManeuverNetConfig", "alternating_patterns", "centred_frame", "centred_window",
+           "cusp_priors", "goal_in_window", "grow_patterns", "load_maneuver_model", "prior_turn",
+           "save_maneuver_model", "segment_control_points"]

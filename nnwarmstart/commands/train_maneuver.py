@@ -8,8 +8,8 @@ import argparse
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train-maneuver", help="train the network that proposes maneuvers with cusps",
-        description="Train ManeuverNet (one maneuver per direction pattern: forward-reverse, forward-reverse-forward, "
-                    "forward-reverse-forward-reverse) with the paper's loss per segment, winner-takes-all over the "
+        description="Train ManeuverNet (one maneuver per direction pattern: by default forward-reverse, "
+                    "forward-reverse-forward, forward-reverse-forward-reverse; see --cusps) with the paper's loss per segment, winner-takes-all over the "
                     "patterns, on parking scenarios drawn from training seeds other than the evaluation split's. "
                     "Draws the scenarios once into DIR (or --data-dir), then writes DIR/best.pt (best validation rate "
                     "of the fast SDF judgement), DIR/last.pt (for --resume), DIR/history.csv and DIR/config.json. "
@@ -43,6 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="draw this parking family's training scenarios --boost-factor times as often (repeatable)")
     p.add_argument("--boost-factor", type=float, default=3.0, metavar="F",
                    help="how much more often the --boost families are drawn (default 3)")
+    p.add_argument("--cusps", default=None, metavar="N,N,...",
+                   help="the cusp counts of the direction patterns, each starting forward and changing direction at "
+                        "every cusp (e.g. 1,2,3,4 adds forward-reverse-forward-reverse-forward; default: --init's "
+                        "patterns, else 1,2,3); an --init with fewer patterns is grown, its weights copied")
+    p.add_argument("--warmup-steps", type=int, default=0, metavar="N",
+                   help="for the first N steps the patterns --init lacks get their full loss on every scenario, not "
+                        "only where they win the winner-takes-all (default 0)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",
@@ -55,6 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from ..maneuver_net import alternating_patterns
     from ..training.maneuver import ManeuverTrainConfig, train_maneuver
 
     torch.set_num_threads(max(1, args.threads))
@@ -63,7 +71,10 @@ def run(args: argparse.Namespace) -> int:
                               checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
                               exclude=tuple(args.exclude), length_weight=args.length_weight,
                               track_weight=args.track_weight, kappa_margin=args.kappa_margin,
-                              boost=tuple(args.boost), boost_factor=args.boost_factor)
+                              boost=tuple(args.boost), boost_factor=args.boost_factor,
+                              patterns=None if args.cusps is None else
+                              alternating_patterns(c for c in args.cusps.split(",") if c.strip()),
+                              warmup_steps=args.warmup_steps)
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
     print(f"best checkpoint -> {best}")

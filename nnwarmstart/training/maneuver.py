@@ -17,6 +17,12 @@ Loss
     segments) and ``track_weight`` times the mean distance [m] of its samples from the reference maneuver's
     path (:func:`track_distance`). ``kappa_margin`` trains the curvature term (and the score's target)
     against a limit that share below the vehicle's, so that near misses of the limit fall inside it.
+More patterns
+    ``patterns`` (``nnws train-maneuver --cusps``) trains a network with those direction patterns; from an
+    ``init`` checkpoint with fewer, :func:`nnwarmstart.maneuver_net.grow_patterns` copies its weights into
+    it. A new head that starts worse than the others would never win the winner-takes-all and never learn:
+    for the first ``warmup_steps`` steps every pattern the init lacks gets its full loss on every scenario
+    (``also`` of :func:`maneuver_loss`), as if it had won too.
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
@@ -42,7 +48,7 @@ from ..bspline import DEFAULT_DEGREE, basis_matrices
 from ..errors import CheckpointError, InputError
 from ..footprint import Vehicle
 from ..losses import LossConfig, feasible_by_sdf, planner_loss
-from ..maneuver_net import CENTRE_SHIFT, ManeuverNet, ManeuverNetConfig, centred_window, \
+from ..maneuver_net import CENTRE_SHIFT, ManeuverNet, ManeuverNetConfig, centred_window, grow_patterns, \
     load_maneuver_model, save_maneuver_model
 from ..checkpoint_format import load_checkpoint
 
@@ -66,7 +72,10 @@ class ManeuverTrainConfig:
     leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
     length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
     limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``boost``: parking families
-    whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly)."""
+    whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly);
+    ``patterns``: the network's direction patterns (None: the init's, else the default three; an init with
+    fewer is grown by :func:`nnwarmstart.maneuver_net.grow_patterns`); ``warmup_steps``: for so many first
+    steps the patterns the init lacks (all, without an init) get their full loss on every scenario."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -87,6 +96,8 @@ class ManeuverTrainConfig:
     kappa_margin: float = 0.0
     boost: tuple[str, ...] = ()
     boost_factor: float = 3.0
+    patterns: tuple[tuple[int, ...], ...] | None = None
+    warmup_steps: int = 0
 
     def __post_init__(self) -> None:
         for name in ("n_train", "n_val", "steps", "batch", "samples", "checkpoint_every"):
@@ -115,6 +126,10 @@ class ManeuverTrainConfig:
         if not (isinstance(self.boost_factor, (int, float)) and math.isfinite(self.boost_factor)
                 and self.boost_factor > 0):
             raise InputError(f"ManeuverTrainConfig.boost_factor must be a positive number, got {self.boost_factor!r}")
+        if self.patterns is not None:
+            object.__setattr__(self, "patterns", ManeuverNetConfig(patterns=self.patterns).patterns)
+        if not isinstance(self.warmup_steps, int) or isinstance(self.warmup_steps, bool) or self.warmup_steps < 0:
+            raise InputError(f"ManeuverTrainConfig.warmup_steps must be an integer >= 0, got {self.warmup_steps!r}")
 
 
 # ---------------------------------------------------------------------------- data
@@ -260,10 +275,11 @@ def track_distance(ctrl: torch.Tensor, reference: torch.Tensor, samples: int) ->
 
 
 def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[str, torch.Tensor],
-                  vehicle: Vehicle, config: ManeuverTrainConfig) -> dict[str, torch.Tensor]:
+                  vehicle: Vehicle, config: ManeuverTrainConfig, also: tuple[int, ...] = ()) -> dict[str, torch.Tensor]:
     """Winner-takes-all loss of the patterns' maneuvers (see the module docstring): ``total`` (B,), the
     per-pattern losses ``per`` (B, P) (the optional length and track terms included), ``feasible`` (B, P)
-    (every segment free of curvature and collision terms) and ``winner`` (B,)."""
+    (every segment free of curvature and collision terms) and ``winner`` (B,). The patterns of index
+    ``also`` get their full loss wherever they do not win (the warm-up of new patterns)."""
     import torch.nn.functional as F
 
     b = logits.shape[0]
@@ -291,6 +307,10 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
     others = (per_t * lose).sum(1) / max(1, per_t.shape[1] - 1)
     score = F.binary_cross_entropy_with_logits(logits, feas_t.to(logits.dtype), reduction="none").mean(1)
     total = per_t[rows, winner] + config.wta_epsilon * others + config.score_weight * score
+    if also:
+        extra = torch.zeros_like(per_t)
+        extra[:, list(also)] = 1.0 - config.wta_epsilon / max(1, per_t.shape[1] - 1)
+        total = total + (per_t * extra * lose).sum(1)
     return {"total": total, "per": per_t.detach(), "feasible": feas_t, "winner": winner}
 
 
@@ -335,11 +355,16 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
     rng = np.random.default_rng(cfg.seed)
     if cfg.init is not None:
         model = load_maneuver_model(cfg.init)
+        inherited = model.patterns
+        if cfg.patterns is not None and cfg.patterns != model.patterns:
+            model = grow_patterns(model, cfg.patterns)
     else:
-        model = ManeuverNet.from_config(ManeuverNetConfig())
+        inherited = ()
+        model = ManeuverNet.from_config(ManeuverNetConfig(patterns=cfg.patterns or ManeuverNetConfig().patterns))
         if cfg.init_forward:
             model.init_encoder_from(PlannerNet.default())
     model.to(device).train()
+    new_patterns = tuple(k for k, p in enumerate(model.patterns) if p not in inherited)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     step, best_rate = 0, -1.0
     last, best = out / "last.pt", out / "best.pt"
@@ -374,7 +399,10 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                            + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else "")
                            + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else "")
                            + "".join(f" --boost {f}" for f in cfg.boost)
-                           + (f" --boost-factor {cfg.boost_factor}" if cfg.boost else ""))}
+                           + (f" --boost-factor {cfg.boost_factor}" if cfg.boost else "")
+                           + ("" if cfg.patterns is None else
+                              " --cusps " + ",".join(str(len(p) - 1) for p in cfg.patterns))
+                           + (f" --warmup-steps {cfg.warmup_steps}" if cfg.warmup_steps else ""))}
         if rate > best_rate:
             best_rate = rate
             save_maneuver_model(best, model, meta)
@@ -386,7 +414,8 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
         idx = rng.integers(0, len(train), cfg.batch) if draw is None else rng.choice(len(train), cfg.batch, p=draw)
         batch = {k: v.to(device) for k, v in train.batch(idx, rng.random(cfg.batch) < 0.5).items()}
         ctrls, _, logits = model(batch)
-        terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg)
+        terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg,
+                              new_patterns if step < cfg.warmup_steps else ())
         loss = terms["total"].mean()
         opt.zero_grad()
         loss.backward()
