@@ -144,3 +144,24 @@ def test_the_warm_up_trains_the_new_patterns_where_they_do_not_win():
     with pytest.raises(InputError):
         ManeuverTrainConfig(warmup_steps=-1)
     assert ManeuverTrainConfig(patterns=[[1, -1], [1, -1, 1]]).patterns == ((1, -1), (1, -1, 1))
+
+
+def test_the_planner_takes_a_network_with_more_patterns(turn):
+    from nnwarmstart import Planner
+    from nnwarmstart.planning import PlannerOptions
+    from nnwarmstart.planning.problem import prepare
+    from nnwarmstart.planning.reverse import network_stage
+
+    torch.manual_seed(7)
+    net = ManeuverNet(patterns=FIVE).eval()
+    with torch.no_grad():
+        net.score_head.bias.copy_(torch.tensor([-3.0, -3.0, -3.0, 3.0, -3.0]))  # the 4-cusp maneuver scores best
+    grid, start, goal = turn
+    planner = Planner(maneuver_network=net, options=PlannerOptions(reverse="prefer"))
+    problem = prepare(grid, start, goal, planner.vehicle, planner.options)
+    (best, _), = net.propose(grid, start, goal, top=1)
+    assert best.cusps == 4
+    found, reasons, cpu = network_stage(problem, net, planner.refiner, 200.0)
+    assert cpu > 0.0 and (found is not None or "did not pass" in reasons[0])
+    r = planner.plan(grid, start, goal, check=True)
+    assert r.status != "failed" and r.feasible
