@@ -277,9 +277,10 @@ class ManeuverNet(MapEncoding, nn.Module):
             return _run_layers(self.trunk, torch.cat([self._encode_maps(maps), _run_layers(self.pose_encoder, pose)], 1))
         return self.trunk(torch.cat([self.map_encoder(maps), self.pose_encoder(pose)], 1))
 
-    def forward(self, batch: Mapping[str, Any]) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
+    def forward(self, batch: Mapping[str, Any], detach: tuple[int, ...] = ()) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
         """Per pattern the control points (B, S, N, 2) of its segments and its nodes (B, S + 1, 3), in the
-        start frame, and the score logits (B, len(patterns)). Differentiable."""
+        start frame, and the score logits (B, len(patterns)). Differentiable; the heads of the patterns of
+        index ``detach`` read the trunk's features detached (their loss trains the head alone)."""
         for key in ("occupied", "goal", "kappa0") + (("sdf",) if self.config.use_sdf else ()):
             if key not in batch:
                 raise InputError(f"batch lacks '{key}'")
@@ -299,8 +300,9 @@ class ManeuverNet(MapEncoding, nn.Module):
         goal, kappa0 = goal.to(ref.device, ref.dtype), kappa0.to(ref.device, ref.dtype)
         trunk = self._features(maps, self._pose_features(goal, kappa0), fast=False)
         ctrls, nodes = [], []
-        for pattern, head in zip(self.patterns, self.heads):
-            c, n = segment_control_points(head(trunk), goal, kappa0, pattern, self.depth)
+        for k, (pattern, head) in enumerate(zip(self.patterns, self.heads)):
+            c, n = segment_control_points(head(trunk.detach() if k in detach else trunk), goal, kappa0, pattern,
+                                          self.depth)
             ctrls.append(c)
             nodes.append(n)
         return ctrls, nodes, self.score_head(trunk)

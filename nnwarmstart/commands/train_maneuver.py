@@ -49,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "patterns, else 1,2,3); an --init with fewer patterns is grown, its weights copied")
     p.add_argument("--warmup-steps", type=int, default=0, metavar="N",
                    help="for the first N steps the patterns --init lacks get their full loss on every scenario, not "
-                        "only where they win the winner-takes-all (default 0)")
+                        "only where they win the winner-takes-all, training their heads alone (default 0)")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, metavar="M",

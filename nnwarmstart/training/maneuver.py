@@ -22,7 +22,8 @@ More patterns
     ``init`` checkpoint with fewer, :func:`nnwarmstart.maneuver_net.grow_patterns` copies its weights into
     it. A new head that starts worse than the others would never win the winner-takes-all and never learn:
     for the first ``warmup_steps`` steps every pattern the init lacks gets its full loss on every scenario
-    (``also`` of :func:`maneuver_loss`), as if it had won too.
+    (``also`` of :func:`maneuver_loss`), as if it had won too, on the trunk's features detached (its head
+    alone learns, so that its early, large losses leave the trunk and the other heads alone).
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
@@ -75,7 +76,8 @@ class ManeuverTrainConfig:
     whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly);
     ``patterns``: the network's direction patterns (None: the init's, else the default three; an init with
     fewer is grown by :func:`nnwarmstart.maneuver_net.grow_patterns`); ``warmup_steps``: for so many first
-    steps the patterns the init lacks (all, without an init) get their full loss on every scenario."""
+    steps the patterns the init lacks (none without an init) get their full loss on every scenario, their heads
+    on the trunk's features detached."""
 
     n_train: int = 3000
     n_val: int = 200
@@ -359,10 +361,10 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
         if cfg.patterns is not None and cfg.patterns != model.patterns:
             model = grow_patterns(model, cfg.patterns)
     else:
-        inherited = ()
         model = ManeuverNet.from_config(ManeuverNetConfig(patterns=cfg.patterns or ManeuverNetConfig().patterns))
         if cfg.init_forward:
             model.init_encoder_from(PlannerNet.default())
+        inherited = model.patterns  # nothing to warm up: every head starts alike
     model.to(device).train()
     new_patterns = tuple(k for k, p in enumerate(model.patterns) if p not in inherited)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -413,9 +415,9 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
     while step < cfg.steps:
         idx = rng.integers(0, len(train), cfg.batch) if draw is None else rng.choice(len(train), cfg.batch, p=draw)
         batch = {k: v.to(device) for k, v in train.batch(idx, rng.random(cfg.batch) < 0.5).items()}
-        ctrls, _, logits = model(batch)
-        terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg,
-                              new_patterns if step < cfg.warmup_steps else ())
+        warm = new_patterns if step < cfg.warmup_steps else ()
+        ctrls, _, logits = model(batch, detach=warm)
+        terms = maneuver_loss(ctrls, logits, batch, model.vehicle, cfg, warm)
         loss = terms["total"].mean()
         opt.zero_grad()
         loss.backward()
