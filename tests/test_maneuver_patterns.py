@@ -82,8 +82,8 @@ def test_checkpoints_keep_their_patterns_and_old_ones_have_the_three(tmp_path, t
 
 
 @pytest.mark.skipif(not DEFAULT_MANEUVER_WEIGHTS.is_file(), reason="no bundled maneuver network")
-def test_the_bundled_weights_have_the_three_patterns():
-    assert ManeuverNet.default().patterns == PATTERNS
+def test_the_bundled_weights_have_the_four_patterns():
+    assert ManeuverNet.default().patterns == alternating_patterns((1, 2, 3, 4))
 
 
 def test_growing_copies_the_weights_of_the_smaller_network(turn):

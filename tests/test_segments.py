@@ -146,7 +146,9 @@ def test_the_planner_refines_a_reversing_plan(three, tmp_path):
 
 def test_maneuvers_are_refined_only_when_asked(three):
     grid, start, goal, _ = three
-    plain = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS)).plan(grid, start, goal)
+    # without the maneuver network, whose maneuver may pass as it is (then the plan is the network's)
+    plain = Planner(options=PlannerOptions(reverse="prefer", reverse_budget_ms=LIMIT_MS),
+                    maneuver_network=None).plan(grid, start, goal)
     assert plain.status == "search_only" and plain.g1 and "refine_reverse" not in plain.stage_ms
     with pytest.raises(InputError):
         PlannerOptions(refine_reverse="yes")
