@@ -20,10 +20,12 @@ Loss
 More patterns
     ``patterns`` (``nnws train-maneuver --cusps``) trains a network with those direction patterns; from an
     ``init`` checkpoint with fewer, :func:`nnwarmstart.maneuver_net.grow_patterns` copies its weights into
-    it. A new head that starts worse than the others would never win the winner-takes-all and never learn:
-    for the first ``warmup_steps`` steps every pattern the init lacks gets its full loss on every scenario
-    (``also`` of :func:`maneuver_loss`), as if it had won too, on the trunk's features detached (its head
-    alone learns, so that its early, large losses leave the trunk and the other heads alone).
+    it. A new head that started worse than the others everywhere would never win the winner-takes-all and
+    never learn; optionally, for the first ``warmup_steps`` steps every pattern the init lacks gets its full
+    loss on every scenario (``also`` of :func:`maneuver_loss`), as if it had won too, on the trunk's
+    features detached (its head alone learns, so that its early, large losses leave the trunk and the other
+    heads alone). Measured with a fourth pattern, it is not needed (docs/reversing.md, "More cusps"): the
+    new head wins at once where the old ones fail.
 Validation
     The best-scored hypothesis of each validation scenario judged by :func:`nnwarmstart.losses.feasible_by_sdf`
     on every segment (the fast proxy of the exact checker); ``best.pt`` keeps the best validation rate.
