@@ -277,7 +277,8 @@ class ManeuverNet(MapEncoding, nn.Module):
             return _run_layers(self.trunk, torch.cat([self._encode_maps(maps), _run_layers(self.pose_encoder, pose)], 1))
         return self.trunk(torch.cat([self.map_encoder(maps), self.pose_encoder(pose)], 1))
 
-    def forward(self, batch: Mapping[str, Any], detach: tuple[int, ...] = ()) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
+    def forward(self, batch: Mapping[str, Any],
+                detach: tuple[int, ...] = ()) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
         """Per pattern the control points (B, S, N, 2) of its segments and its nodes (B, S + 1, 3), in the
         start frame, and the score logits (B, len(patterns)). Differentiable; the heads of the patterns of
         index ``detach`` read the trunk's features detached (their loss trains the head alone)."""

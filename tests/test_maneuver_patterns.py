@@ -39,7 +39,8 @@ def test_alternating_patterns_and_their_checks():
         with pytest.raises(InputError):
             ManeuverNetConfig(patterns=bad)
     # a checkpoint's JSON stores lists; the config holds tuples
-    assert ManeuverNetConfig.from_dict({"patterns": [[1, -1], [1, -1, 1, -1, 1]]}).patterns == ((1, -1), (1, -1, 1, -1, 1))
+    stored = ManeuverNetConfig.from_dict({"patterns": [[1, -1], [1, -1, 1, -1, 1]]})
+    assert stored.patterns == ((1, -1), (1, -1, 1, -1, 1))
 
 
 def test_a_network_with_four_and_five_cusps_proposes_continuous_maneuvers(turn):
@@ -99,7 +100,8 @@ def test_growing_copies_the_weights_of_the_smaller_network(turn):
         if not name.startswith(("heads.", "score_head.")):
             assert torch.equal(big.state_dict()[name], value), name
     for k in range(3):  # the old patterns' heads and score rows
-        assert torch.equal(big.heads[k].weight, small.heads[k].weight) and torch.equal(big.heads[k].bias, small.heads[k].bias)
+        assert torch.equal(big.heads[k].weight, small.heads[k].weight)
+        assert torch.equal(big.heads[k].bias, small.heads[k].bias)
     assert torch.equal(big.score_head.weight[:3], small.score_head.weight)
     n_phi = (small.heads[2].weight.shape[0] - 12) // 4
     for k, cusps in ((3, 4), (4, 5)):  # from the 3-cusp head: its three cusps, its four segments, its score row
@@ -107,7 +109,8 @@ def test_growing_copies_the_weights_of_the_smaller_network(turn):
         assert new.weight.shape[0] == 4 * cusps + (cusps + 1) * n_phi
         assert torch.equal(new.weight[:12], old.weight[:12]) and torch.equal(new.bias[:12], old.bias[:12])
         lo = 4 * cusps
-        assert torch.equal(new.weight[lo:lo + 4 * n_phi], old.weight[12:]) and torch.equal(new.bias[lo:lo + 4 * n_phi], old.bias[12:])
+        assert torch.equal(new.weight[lo:lo + 4 * n_phi], old.weight[12:])
+        assert torch.equal(new.bias[lo:lo + 4 * n_phi], old.bias[12:])
         # the rest small: its cusps at their priors, its segments' phi near 0
         assert not new.bias[12:lo].any() and not new.bias[lo + 4 * n_phi:].any()
         assert new.weight[12:lo].abs().max() < 0.1 and new.weight[lo + 4 * n_phi:].abs().max() < 0.1

@@ -9,7 +9,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train-maneuver", help="train the network that proposes maneuvers with cusps",
         description="Train ManeuverNet (one maneuver per direction pattern: by default forward-reverse, "
-                    "forward-reverse-forward, forward-reverse-forward-reverse; see --cusps) with the paper's loss per segment, winner-takes-all over the "
+                    "forward-reverse-forward, forward-reverse-forward-reverse; see --cusps) with the paper's loss "
+                    "per segment, winner-takes-all over the "
                     "patterns, on parking scenarios drawn from training seeds other than the evaluation split's. "
                     "Draws the scenarios once into DIR (or --data-dir), then writes DIR/best.pt (best validation rate "
                     "of the fast SDF judgement), DIR/last.pt (for --resume), DIR/history.csv and DIR/config.json. "
