@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                               track_weight=args.track_weight, kappa_margin=args.kappa_margin,
                               boost=tuple(args.boost), boost_factor=args.boost_factor,
                               patterns=None if args.cusps is None else
-                              alternating_patterns(c for c in args.cusps.split(",") if c.strip()),
+                              alternating_patterns([c for c in args.cusps.split(",") if c.strip()]),
                               warmup_steps=args.warmup_steps)
     best = train_maneuver(args.out, cfg, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
                           progress=not args.quiet, data_dir=args.data_dir)
