@@ -67,6 +67,9 @@ RUNS: tuple[tuple[str, str], ...] = (
                                         "--workers 2 --out results/eval_hard_naive_1s"),
     ("generalization/ablation.json", "nnws ablate --studies generalization --budget-min 20 --n 200 "
                                      "--out results/generalization"),
+    ("generalization_more/ablation.json", "nnws ablate --studies generalization --families narrow_passage,chicane,"
+                                          "parking,bay_entry,intersection --budget-min 8 --train-n 1500 --val-n 100 "
+                                          "--n 60 --workers 1 --out results/generalization_more"),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),

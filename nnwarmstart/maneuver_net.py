@@ -309,17 +309,20 @@ class ManeuverNet(MapEncoding, nn.Module):
         return ctrls, nodes, self.score_head(trunk)
 
     # ------------------------------------------------------------------ inference
-    def propose(self, grid: OccupancyGrid, start: Pose, goal: Pose, top: int | None = None) -> list[tuple[Maneuver, float]]:
+    def propose(self, grid: OccupancyGrid, start: Pose, goal: Pose, top: int | None = None,
+                max_cusps: int | None = None) -> list[tuple[Maneuver, float]]:
         """The maneuvers of all patterns (``top``: of the ``top`` best-scored only, which saves building the
-        others) from ``start`` to ``goal`` (``grid``'s frame, any resolution and rotation) as ``(maneuver,
-        score)``, best score first (score: the probability that it is feasible); empty when the goal lies
-        outside the centred window. One inference on :func:`centred_window`; the
+        others; ``max_cusps``: of the patterns with at most that many cusps only) from ``start`` to ``goal``
+        (``grid``'s frame, any resolution and rotation) as ``(maneuver, score)``, best score first (score:
+        the probability that it is feasible); empty when the goal lies outside the centred window. One inference on :func:`centred_window`; the
         tree curves are built in float64 so every maneuver meets the start and the goal exactly. Safe to
         call from several threads at once (no state changes)."""
         if not isinstance(start, Pose) or not isinstance(goal, Pose):
             raise InputError("start and goal must be Pose objects")
         if top is not None and (isinstance(top, bool) or not isinstance(top, int) or top < 1):
             raise InputError(f"top must be None or an integer >= 1, got {top!r}")
+        if max_cusps is not None and (isinstance(max_cusps, bool) or not isinstance(max_cusps, int) or max_cusps < 1):
+            raise InputError(f"max_cusps must be None or an integer >= 1, got {max_cusps!r}")
         g = goal.relative_to(start)
         if not goal_in_window((g.x, g.y)):
             return []
@@ -331,7 +334,10 @@ class ManeuverNet(MapEncoding, nn.Module):
             kt = torch.tensor([float(start.kappa)], dtype=ref.dtype, device=ref.device)
             trunk = self._features(maps, self._pose_features(gt, kt), fast=True)
             logits = self.score_head(trunk)[0].double().cpu().numpy()
-            order = np.argsort(-logits, kind="stable")[:top]
+            order = np.argsort(-logits, kind="stable")
+            if max_cusps is not None:
+                order = order[[len(self.patterns[int(k)]) - 1 <= max_cusps for k in order]]
+            order = order[:top]
             raws = {int(k): self.heads[int(k)](trunk).double().cpu().numpy() for k in order}
         g64 = np.array([[g.x, g.y, g.theta]])
         k64 = np.array([float(start.kappa)])

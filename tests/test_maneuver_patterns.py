@@ -168,3 +168,25 @@ def test_the_planner_takes_a_network_with_more_patterns(turn):
     assert cpu > 0.0 and (found is not None or "did not pass" in reasons[0])
     r = planner.plan(grid, start, goal, check=True)
     assert r.status != "failed" and r.feasible
+
+
+def test_max_cusps_leaves_out_the_longer_patterns(turn):
+    # propose(max_cusps=k) keeps only the patterns with at most k cusps, best score first among them; the
+    # planner's default leaves the bundled network's 4-cusp maneuvers to the search
+    from nnwarmstart.planner import PlannerOptions
+
+    grid, start, goal = turn
+    net = ManeuverNet.default()
+    every = net.propose(grid, start, goal)
+    assert sorted(m.cusps for m, _ in every) == [1, 2, 3, 4]
+    for k in (1, 2, 3, 4):
+        some = net.propose(grid, start, goal, max_cusps=k)
+        assert [m.cusps for m, _ in some] == [m.cusps for m, _ in every if m.cusps <= k]
+        best = net.propose(grid, start, goal, top=1, max_cusps=k)
+        assert len(best) == 1 and best[0][1] == some[0][1]
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(InputError):
+            net.propose(grid, start, goal, max_cusps=bad)
+        with pytest.raises(InputError):
+            PlannerOptions(reverse_network_max_cusps=bad)
+    assert PlannerOptions().reverse_network_max_cusps == 3

@@ -67,7 +67,10 @@ class PlannerOptions:
         ``reverse_network_min_score``: a best-scored maneuver whose score (the network's probability that
         it is feasible) is lower is not verified, the search runs at once (0: always verify; at 0.1 the
         bundled network skips the verification on about half the parking split and loses 1 of its
-        verified maneuvers in 200, docs/reversing.md).
+        verified maneuvers in 200, docs/reversing.md). ``reverse_network_max_cusps``: the learned seed's
+        maneuvers with more cusps are not considered (None: all of its patterns); at 3 the bundled
+        network's 4-cusp maneuvers (mostly parallel gaps, where the search needs 2) are left to the search,
+        so the plans have no more cusps than the search's (docs/reversing.md).
         The defaults: on the test split every refinement of a
         network seed that solves does so within 50 ms of CPU time (99 % within 44 ms), and the search
         finds its paths in a median of 8 ms (``benchmarks/bench_search.py``).
@@ -110,6 +113,7 @@ class PlannerOptions:
     reverse_network: bool = True
     reverse_network_ms: float = 0.0
     reverse_network_min_score: float = 0.1
+    reverse_network_max_cusps: int | None = 3
 
     def __post_init__(self) -> None:
         positive = ("budget_ms", "refine_ms", "slice_ms", "search_slice_ms", "work_ms_per_iteration",
@@ -124,6 +128,9 @@ class PlannerOptions:
         if not 0.0 <= score < 1.0:
             raise InputError(f"PlannerOptions.reverse_network_min_score must lie in [0, 1), got {score}")
         object.__setattr__(self, "reverse_network_min_score", score)
+        cusps = self.reverse_network_max_cusps
+        if cusps is not None and (isinstance(cusps, bool) or not isinstance(cusps, int) or cusps < 1):
+            raise InputError(f"PlannerOptions.reverse_network_max_cusps must be None or an integer >= 1, got {cusps!r}")
         for name, allowed in (("schedule", SCHEDULES), ("budget_clock", BUDGET_CLOCKS)):
             if getattr(self, name) not in allowed:
                 raise InputError(f"PlannerOptions.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")

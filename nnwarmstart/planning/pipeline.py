@@ -157,7 +157,7 @@ class Pipeline:
     def _reverse(self, forward: "Outcome | None", problem: Problem, total_ms: float, spent_ms: float) -> "Outcome":
         return reverse_after(forward, problem, self.vehicle, total_ms, spent_ms, self._maneuver_refiner,
                              self.maneuver_network, self.refiner, self.options.reverse_network_ms,
-                             self.options.reverse_network_min_score)
+                             self.options.reverse_network_min_score, self.options.reverse_network_max_cusps)
 
     def run(self, problem: Problem, seeds: Sequence[Seed], spent_ms: float = 0.0, budget_ms: float | None = None,
             time_limit_ms: float | None = None, reverse: str | None = None) -> Outcome:
@@ -426,7 +426,7 @@ def goal_entry_blocked(grid: "OccupancyGrid", goal: "Pose", vehicle: Vehicle, re
 def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, total_ms: float,
                   spent_ms: float, refiner: "Refiner | None" = None, network: "ManeuverNet | None" = None,
                   network_refiner: "Refiner | None" = None, network_ms: float = 0.0,
-                  network_min_score: float = 0.0) -> Outcome:
+                  network_min_score: float = 0.0, network_max_cusps: int | None = None) -> Outcome:
     """The reversing stage (:func:`~nnwarmstart.planning.reverse.reverse_stage`) with what is left of
     ``total_ms`` after ``spent_ms``: an outcome with the maneuver (``refined`` when it was refined into
     verified B-spline segments: the maneuver network's seed on ``network_refiner``, or the search's by
@@ -436,7 +436,8 @@ def reverse_after(forward: Outcome | None, problem: Problem, vehicle: Vehicle, t
 
     w0 = time.perf_counter()
     rev = reverse_stage(problem, vehicle, total_ms - spent_ms - 1.0, refiner=refiner, network=network,
-                        network_refiner=network_refiner, network_ms=network_ms, network_min_score=network_min_score)
+                        network_refiner=network_refiner, network_ms=network_ms, network_min_score=network_min_score,
+                        network_max_cusps=network_max_cusps)
     attempts = () if forward is None else forward.attempts
     stage = {} if forward is None else dict(forward.stage_ms)
     stage["reverse"] = rev.cpu_ms

@@ -81,9 +81,11 @@ def maneuver_reasons(maneuver: Maneuver, start: Pose, goal: Pose, vehicle: Vehic
 
 
 def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner", limit_ms: float,
-                  refine_ms: float = 0.0, min_score: float = 0.0) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
+                  refine_ms: float = 0.0, min_score: float = 0.0,
+                  max_cusps: int | None = None) -> tuple[ReverseOutcome | None, tuple[str, ...], float]:
     """The learned reversing seed: ``network``'s best-scored maneuver given the multi-segment refiner's exact
-    verification as it is (on ``refiner``'s geometry), unless its score is below ``min_score``: when it
+    verification as it is (on ``refiner``'s geometry; of the patterns with at most ``max_cusps`` cusps),
+    unless its score is below ``min_score``: when it
     passes it is the plan; when not and
     ``refine_ms`` > 0, it is refined for at most ``refine_ms`` (within ``limit_ms`` of CPU time, the
     inference included). Only the best-scored one: the others of the pattern set pass where it does not on 1
@@ -97,7 +99,7 @@ def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner", 
         return (time.thread_time() - t0) * 1e3
 
     grid = problem.crop if problem.grid is None else problem.grid
-    proposals = network.propose(grid, problem.start, problem.goal, top=1)
+    proposals = network.propose(grid, problem.start, problem.goal, top=1, max_cusps=max_cusps)
     if not proposals:
         return None, ("network_reverse: the goal lies outside the maneuver network's window",), spent()
     best, score = proposals[0]
@@ -123,11 +125,13 @@ def network_stage(problem: Problem, network: "ManeuverNet", refiner: "Refiner", 
 def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
                   config: ReverseSearchConfig | None = None, refiner: "Refiner | None" = None,
                   network: "ManeuverNet | None" = None, network_refiner: "Refiner | None" = None,
-                  network_ms: float = 0.0, network_min_score: float = 0.0) -> ReverseOutcome:
+                  network_ms: float = 0.0, network_min_score: float = 0.0,
+                  network_max_cusps: int | None = None) -> ReverseOutcome:
     """The reversing search within ``budget_ms`` of CPU time, on the caller's cells, and its checks; with a
     ``refiner``, the found maneuver refined in what is left of the budget (:func:`refine_found`). Given a
     maneuver ``network`` and a ``network_refiner``, :func:`network_stage` runs first (its best maneuver
-    verified unless it scores below ``network_min_score``, and refined for ``network_ms`` when that is
+    verified unless it scores below ``network_min_score``, of the patterns with at most ``network_max_cusps``
+    cusps, and refined for ``network_ms`` when that is
     positive; within half the budget), and the search
     only when it gave no verified maneuver."""
     t0 = time.thread_time()
@@ -147,7 +151,7 @@ def reverse_stage(problem: Problem, vehicle: Vehicle, budget_ms: float,
         network = refiner = None
     if network is not None and network_refiner is not None:
         found, net_reasons, net_ms = network_stage(problem, network, network_refiner, 0.5 * budget_ms, network_ms,
-                                                   network_min_score)
+                                                   network_min_score, network_max_cusps)
         if found is not None:
             return found
     try:
