@@ -25,6 +25,26 @@ for g, goal, k in list(zip(grids, goals, k0s))[:10]:
     dx, dy = 40.0, -6.0  # whole cells: the world window is the same map
     world = OccupancyGrid(g.occupied, g.resolution, (g.origin[0] + dx, g.origin[1] + dy))
     problems.append((world, Pose(dx, dy, 0.0, float(k)), Pose(goal[0] + dx, goal[1] + dy, goal[2])))
+
+
+def in_threads(count, work):
+    # run work(k) for k < count in as many threads at once; the exceptions they raised, as reprs
+    import threading
+
+    errors = []
+
+    def guarded(k):
+        try:
+            work(k)
+        except BaseException as exc:
+            errors.append(repr(exc))
+
+    threads = [threading.Thread(target=guarded, args=(k,)) for k in range(count)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return errors
 """
 
 
@@ -39,7 +59,6 @@ def _run(body: str, timeout: float = 600.0) -> str:
 
 def test_threads_equal_sequential():
     out = _run("""
-        import threading
         from nnwarmstart import Planner
 
         planner = Planner.default()
@@ -53,20 +72,12 @@ def test_threads_equal_sequential():
 
         sequential = [[key(planner.plan(*problems[j], time_limit_ms=LIMIT, budget_ms=BUDGET)) for j in seq] for seq in order]
         threaded = [[None] * 30 for _ in order]
-        errors = []
 
         def work(k):
-            try:
-                for i, j in enumerate(order[k]):
-                    threaded[k][i] = key(planner.plan(*problems[j], time_limit_ms=LIMIT, budget_ms=BUDGET))
-            except BaseException as exc:
-                errors.append(repr(exc))
+            for i, j in enumerate(order[k]):
+                threaded[k][i] = key(planner.plan(*problems[j], time_limit_ms=LIMIT, budget_ms=BUDGET))
 
-        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        errors = in_threads(4, work)
         assert not errors, errors
         diff = sum(a != b for s, t in zip(sequential, threaded) for a, b in zip(s, t))
         assert diff == 0, f"{diff} of 120 plans differ"
@@ -158,7 +169,6 @@ def test_reversing_plans_in_threads_equal_sequential():
     # the reversing stage shared by two threads: the learned seed's network and verification, the reversing
     # search and the multi-segment refiner (its own IPOPT instances); budgets far above what any plan needs
     out = _run("""
-        import threading
         from eval.feasibility import check_feasible
         from nnwarmstart import Planner
         from nnwarmstart.footprint import Vehicle
@@ -174,21 +184,13 @@ def test_reversing_plans_in_threads_equal_sequential():
 
         sequential = [planner.plan(s.grid, s.start, s.goal) for s in scenes]
         threaded = [[None] * len(scenes) for _ in range(2)]
-        errors = []
 
         def work(k):
-            try:
-                for i in range(len(scenes)):
-                    j = (i + 4 * k) % len(scenes)
-                    threaded[k][j] = planner.plan(scenes[j].grid, scenes[j].start, scenes[j].goal)
-            except BaseException as exc:
-                errors.append(repr(exc))
+            for i in range(len(scenes)):
+                j = (i + 4 * k) % len(scenes)
+                threaded[k][j] = planner.plan(scenes[j].grid, scenes[j].start, scenes[j].goal)
 
-        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        errors = in_threads(2, work)
         assert not errors, errors
         for k in range(2):
             assert [key(r) for r in threaded[k]] == [key(r) for r in sequential], k

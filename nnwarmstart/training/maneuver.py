@@ -40,7 +40,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -287,9 +287,8 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
     import torch.nn.functional as F
 
     b = logits.shape[0]
-    cfg = LossConfig(samples=config.samples, collision_stride=max(1, config.samples // 128))
-    if config.kappa_margin > 0:
-        vehicle = replace(vehicle, kappa_max=vehicle.kappa_max * (1.0 - config.kappa_margin))
+    cfg = LossConfig(samples=config.samples, collision_stride=max(1, config.samples // 128),
+                     kappa_margin=config.kappa_margin)
     sdf, ref = batch["sdf"], batch["reference"].clone()
     ref[..., 0] += CENTRE_SHIFT
     per, feasible = [], []
