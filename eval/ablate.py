@@ -268,7 +268,7 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
             if v != v:
                 return "-"
             if k in ("solved", "accuracy", "share", "search_refined", "success") or k.endswith("_accuracy") \
-                    or k.endswith("_solved"):
+                    or k.endswith("_solved") or k.startswith("share_"):
                 return f"{100 * v:.1f} %"
             return f"{v:.2f}"
         return str(v)
@@ -325,8 +325,10 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
     from the reversing search's maneuver (200 ms); then ``Planner.plan`` with the network seed first (the
     default) and without it (the search at once). Per row: scenarios with a seed, success (the exact checker
     on the maneuver: a refinement counts only when solved), CPU time of the refinement or plan (median, p95;
-    and the median of the successes alone), the refiner's iterations (median) and the median cusps of the
-    successes."""
+    the median of the successes alone; and, for the two refinements, the median over the scenarios where
+    both succeed, the same problems for both rows), the refiner's iterations (median), the share of
+    refinements that end at their start point (0 iterations: the seed meets every constraint of the
+    program) and the median cusps of the successes."""
     from nnwarmstart.search.reverse import search_maneuver
     from optimizer.segments import segment_refiner
 
@@ -346,7 +348,8 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
     rows_of: dict[str, list[tuple[bool, float, int, int]]] = {k: [] for k in (
         "network seed alone", "refined from the network seed", "refined from the search seed",
         "planner (network seed first)", "planner (search only)")}
-    for sc in progress(list(scenarios)):
+    refined_at: dict[str, dict[int, tuple[bool, float]]] = {"network": {}, "search": {}}
+    for index, sc in enumerate(progress(list(scenarios))):
         def ok(m: Any) -> bool:
             return m is not None and check_feasible(m, sc.grid, vehicle, sc.start, sc.goal).ok
 
@@ -365,18 +368,25 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
             cpu = (time.thread_time() - c0) * 1e3
             good = out.solved and ok(out.maneuver)
             rows_of[f"refined from the {kind} seed"].append((good, cpu, out.iterations, out.maneuver.cusps))
+            refined_at[kind][index] = (good, cpu)
         for label, p in (("planner (network seed first)", planner), ("planner (search only)", without)):
             r = p.plan(sc.grid, sc.start, sc.goal)
             good = r.status != "failed" and ok(r.plan)
             rows_of[label].append((good, r.stage_ms["total"], r.iterations, r.cusps))
+    both = [i for i, (g, _) in refined_at["network"].items() if g and refined_at["search"].get(i, (False,))[0]]
     rows = []
     for label, got in rows_of.items():
         t = time_stats([c for _, c, _, _ in got]) if "alone" not in label else {"median": math.nan, "p95": math.nan}
         wins = [k for g, _, _, k in got if g]
         solved = [c for g, c, _, _ in got if g]
+        kind = label.split(" ")[-2] if label.startswith("refined from") else None
         rows.append({"setting": label, "n": len(got), "success": float(np.mean([g for g, *_ in got])) if got else 0.0,
                      "cpu_ms_median": t["median"], "cpu_ms_p95": t["p95"],
                      "cpu_ms_median_of_successes": float(np.median(solved)) if solved and "alone" not in label else math.nan,
+                     "cpu_ms_median_paired": (float(np.median([refined_at[kind][i][1] for i in both]))
+                                                   if kind and both else math.nan),
+                     "n_paired": len(both) if kind else 0,
                      "iterations_median": float(np.median([i for _, _, i, _ in got])) if got else math.nan,
+                     "share_ended_at_start": (float(np.mean([i == 0 for _, _, i, _ in got])) if got and kind else math.nan),
                      "cusps_median": float(np.median(wins)) if wins else math.nan})
     return rows

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Any
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
@@ -58,6 +58,11 @@ class _Deadline(ca.Callback):
     IPOPT calls it after every iteration, restoration iterations included, in the calling thread, so
     ``time.thread_time`` measures the calling thread's CPU time; ``time.perf_counter`` is the wall
     clock. Why a callback, its cost and its precision: the module docstring ("Time limit").
+
+    ``at_start``: None, or a function of the start point ``(x, g)`` (numpy views of IPOPT's buffers, valid
+    during the call only) that IPOPT calls once, at its iteration 0, before any step; when it returns True
+    IPOPT stops there (``User_Requested_Stop``). IPOPT itself never stops at its start point, however
+    feasible: set it (and reset it to None) while the instance is checked out.
     """
 
     def __init__(self, n_w: int, n_g: int, n_p: int, clock: Any) -> None:
@@ -65,6 +70,7 @@ class _Deadline(ca.Callback):
         self._dims = {"x": n_w, "lam_x": n_w, "f": 1, "g": n_g, "lam_g": n_g, "lam_p": n_p}
         self.clock = clock
         self.deadline = math.inf
+        self.at_start: Callable[[np.ndarray, np.ndarray], bool] | None = None
         self.construct("deadline", {})
 
     def get_n_in(self) -> int:
@@ -88,6 +94,10 @@ class _Deadline(ca.Callback):
     def eval_buffer(self, arg: Any, res: Any) -> int:
         # the raw-buffer interface: CasADi hands over memoryviews instead of building a DM per input
         # (the field's 74k parameter multipliers made that about 0.2 ms per iteration)
+        check, self.at_start = self.at_start, None
+        if check is not None and check(np.frombuffer(arg[0], dtype=float), np.frombuffer(arg[2], dtype=float)):
+            res[0].cast("d")[0] = 1.0
+            return 0
         res[0].cast("d")[0] = 1.0 if self.clock() >= self.deadline else 0.0
         return 0
 

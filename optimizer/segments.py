@@ -31,6 +31,12 @@ Solving
     ``RefinerConfig.compile`` and ``compile_fallback``, as the one-segment IPOPT's), first with a
     quasi-Newton Hessian, then, if that ends early without a verified maneuver, with the exact one from the
     seed again (see ``_STAGES``).
+The start point
+    IPOPT never stops at its start point, however feasible, and its first steps away from a seed that
+    already meets every constraint (the maneuver network's often does) take 6-20 iterations to come back
+    within the constraint tolerance. So the first solve's deadline callback checks the start point at
+    IPOPT's iteration 0: when it meets every constraint of the program within ``constr_viol_tol`` and its
+    segments pass the exact verification, it is the refined maneuver (0 iterations).
 Time limit
     the one-segment refiner's deadline callback, from the start of the call (seeding included), on the
     calling thread's CPU clock by default or the caller's ``clock``.
@@ -248,19 +254,22 @@ class _Program:
             if len(pool) < 16:
                 pool.append(solver)
 
-    def solve(self, hessian: str, inputs: dict[str, np.ndarray], deadline: float,
-              clock: Callable[[], float]) -> tuple[np.ndarray, str, str, int, float]:
+    def solve(self, hessian: str, inputs: dict[str, np.ndarray], deadline: float, clock: Callable[[], float],
+              at_start: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> tuple[np.ndarray, str, str, int, float]:
         """One IPOPT solve from ``inputs`` (x0, lbx, ubx, p) until ``deadline`` on ``clock``: the point, the
-        refiner's status, IPOPT's, its iterations and the call's wall time [ms]."""
+        refiner's status, IPOPT's, its iterations and the call's wall time [ms]. ``at_start``: the deadline
+        callback's check of the start point (``_Deadline.at_start``)."""
         solver = self._checkout(hessian)
         solver.deadline.deadline = deadline
         solver.deadline.clock = clock
+        solver.deadline.at_start = at_start
         for name, values in inputs.items():
             solver.inputs[name][:] = values
         t_solve = time.perf_counter()
         try:
             w, _, ipopt_status, iterations, status = solver.run()
         finally:
+            solver.deadline.at_start = None
             self._release(hessian, solver)
         return w, status, ipopt_status, iterations, (time.perf_counter() - t_solve) * 1e3
 
@@ -502,13 +511,28 @@ class SegmentRefiner:
         # a verified maneuver, the exact Hessian from the seed again with what is left
         iterations, solve_ms = 0, 0.0
         done = None
+        tol = cfg.constr_viol_tol
+        accepted: list[ManeuverRefineResult] = []
+
+        def at_start(x: np.ndarray, g: np.ndarray) -> bool:
+            # the seed as IPOPT starts from it: within every constraint of the program, and verified exactly
+            if np.any(g < prog.lbg - tol) or np.any(g > prog.ubg + tol):
+                return False
+            out = self._outcome(x.copy(), prog, segs, small, grid, near, start, goal, maneuver, "solved",
+                                "the start point meets the program's constraints", 0, 0.0, t_start)
+            accepted.extend([out] if out.solved else [])
+            return out.solved
+
         for hessian, share in _STAGES:
             deadline = t_clock + share * limit
             # a later solve only with time for a few of its iterations (its first one overruns otherwise)
             least = 0.0 if done is None else _LATER_STAGE_MS * n_seg / 1e3
             if deadline - clock() <= least:
                 continue
-            w, status, ipopt_status, its, ms = prog.solve(hessian, inputs, deadline, clock)
+            w, status, ipopt_status, its, ms = prog.solve(hessian, inputs, deadline, clock,
+                                                          at_start if done is None else None)
+            if accepted:
+                return dataclasses.replace(accepted[0], solve_ms=ms, total_ms=(time.perf_counter() - t_start) * 1e3)
             iterations, solve_ms = iterations + its, solve_ms + ms
             if not np.all(np.isfinite(w)):
                 done = _unrefined(maneuver, "error", ipopt_status, t_start, iterations, solve_ms)

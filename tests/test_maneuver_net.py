@@ -354,6 +354,17 @@ def test_the_curvature_margin_costs_an_arc_just_inside_the_limit():
     assert plain["feasible"].all() and not tight["feasible"].any()
 
 
+def test_the_sdf_margin_sets_the_clearance_the_hinge_asks_for():
+    # 0.1 m of clearance everywhere: within the default 0.05 m target, short of a 0.15 m one
+    ctrls, logits, batch = _straight_maneuvers([4.0])
+    batch["sdf"] = torch.full_like(batch["sdf"], 0.1)
+    plain = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig())
+    same = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(sdf_margin=0.05))
+    wide = maneuver_loss(ctrls, logits, batch, V, ManeuverTrainConfig(sdf_margin=0.15))
+    assert torch.allclose(plain["per"], same["per"])
+    assert (wide["per"] > plain["per"] + 0.01).all()
+
+
 def test_boosted_families_are_drawn_more_often(trained):
     out, _, _ = trained
     data = ManeuverData(next(out.glob("maneuver_train_*.npz")))
@@ -365,7 +376,8 @@ def test_boosted_families_are_drawn_more_often(trained):
 
 
 @pytest.mark.parametrize("field,value", [("length_weight", -0.1), ("track_weight", -0.1), ("kappa_margin", -0.01),
-                                         ("kappa_margin", 0.5), ("boost", ("roundabout",)), ("boost_factor", 0.0)])
+                                         ("kappa_margin", 0.5), ("sdf_margin", -0.1), ("sdf_margin", 2.0),
+                                         ("boost", ("roundabout",)), ("boost_factor", 0.0)])
 def test_the_optional_loss_settings_are_checked(field, value):
     with pytest.raises(InputError, match=field):
         ManeuverTrainConfig(**{field: value})

@@ -153,3 +153,21 @@ def test_plan_files_carry_the_direction(planners, parallel, tmp_path):
     doc = json.loads((tmp_path / "path.json").read_text())
     assert doc["cusps"] == r.cusps and doc["poses"]["columns"][-1] == "direction"
     assert [row[-1] for row in doc["poses"]["rows"]] == [int(d) for d in r.pose_directions]
+
+
+def test_the_reverse_seed_study_pairs_its_refinements():
+    # study (9) on two parking problems: every row judges each problem once, the paired median reads the
+    # problems both refinements solve, and a refinement that ends at its start point has 0 iterations
+    from eval.ablate import reverse_seed_study
+    from nnwarmstart.scenarios.parking import PARKING_SEED, parking_scenario
+
+    scenarios = [parking_scenario(PARKING_SEED, i) for i in (1, 5)]
+    rows = {r["setting"]: r for r in reverse_seed_study(Planner(), scenarios, V)}
+    assert set(rows) == {"network seed alone", "refined from the network seed", "refined from the search seed",
+                         "planner (network seed first)", "planner (search only)"}
+    assert all(r["n"] == 2 for r in rows.values())
+    assert rows["planner (network seed first)"]["success"] == 1.0
+    net, search = rows["refined from the network seed"], rows["refined from the search seed"]
+    assert net["n_paired"] == search["n_paired"] >= 1
+    assert net["cpu_ms_median_paired"] > 0 and search["cpu_ms_median_paired"] > 0
+    assert 0.0 <= net["share_ended_at_start"] <= 1.0 and np.isnan(rows["network seed alone"]["share_ended_at_start"])

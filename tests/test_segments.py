@@ -88,6 +88,19 @@ def test_a_three_segment_maneuver_is_refined_and_passes_the_checker(refiner, thr
     _assert_refined(refiner.refine(grid, start, goal, seed, time_limit_ms=LIMIT_MS), grid, start, goal, seed)
 
 
+def test_a_seed_that_meets_the_program_is_the_refined_maneuver(refiner, two):
+    # IPOPT never stops at its start point; the refiner does when the seed meets every constraint of the
+    # program and verifies exactly (a refined maneuver refined again), with 0 iterations
+    grid, start, goal, seed = two
+    first = refiner.refine(grid, start, goal, seed, time_limit_ms=LIMIT_MS)
+    assert first.solved and first.iterations > 0  # the search's arcs, fitted, break the curvature bound
+    again = refiner.refine(grid, start, goal, first.maneuver, time_limit_ms=LIMIT_MS)
+    _assert_refined(again, grid, start, goal, first.maneuver)
+    assert again.iterations == 0
+    for a, b in zip(again.maneuver.segments, first.maneuver.segments):
+        assert np.allclose(a.path.control_points, b.path.control_points, atol=1e-4)
+
+
 def test_one_program_per_segment_count(refiner, two, three):
     for case in (two, three, two):
         refiner.refine(*case, time_limit_ms=LIMIT_MS)

@@ -40,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kappa-margin", type=float, default=0.0, metavar="F",
                    help="train the curvature term against (1 - F) times the vehicle's curvature limit, so that near "
                         "misses of the limit fall inside it (default 0: the vehicle's limit)")
+    p.add_argument("--sdf-margin", type=float, default=None, metavar="M",
+                   help="clearance target [m] of the loss' SDF hinge on the footprint outline (default: the loss' "
+                        "0.05 m); a larger one keeps maneuvers further from obstacles, nearer the refiner's margins")
     p.add_argument("--boost", action="append", default=[], metavar="FAMILY",
                    help="draw this parking family's training scenarios --boost-factor times as often (repeatable)")
     p.add_argument("--boost-factor", type=float, default=3.0, metavar="F",
@@ -72,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
                               checkpoint_every=args.checkpoint_every, cosine=args.cosine, init=args.init,
                               exclude=tuple(args.exclude), length_weight=args.length_weight,
                               track_weight=args.track_weight, kappa_margin=args.kappa_margin,
+                              sdf_margin=args.sdf_margin,
                               boost=tuple(args.boost), boost_factor=args.boost_factor,
                               patterns=None if args.cusps is None else
                               alternating_patterns([c for c in args.cusps.split(",") if c.strip()]),

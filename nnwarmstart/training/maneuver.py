@@ -74,7 +74,8 @@ class ManeuverTrainConfig:
     ``exclude``: parking families left out of the training and validation scenarios (a held-out family for a
     leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
     length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
-    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``boost``: parking families
+    limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``sdf_margin`` [m]: the
+    clearance target of the loss' SDF hinge (None: :class:`~nnwarmstart.losses.LossConfig`'s); ``boost``: parking families
     whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly);
     ``patterns``: the network's direction patterns (None: the init's, else the default three; an init with
     fewer is grown by :func:`nnwarmstart.maneuver_net.grow_patterns`); ``warmup_steps``: for so many first
@@ -98,6 +99,7 @@ class ManeuverTrainConfig:
     length_weight: float = 0.0
     track_weight: float = 0.0
     kappa_margin: float = 0.0
+    sdf_margin: float | None = None
     boost: tuple[str, ...] = ()
     boost_factor: float = 3.0
     patterns: tuple[tuple[int, ...], ...] | None = None
@@ -116,6 +118,10 @@ class ManeuverTrainConfig:
                 raise InputError(f"ManeuverTrainConfig.{name} must be a finite number >= 0, got {v!r}")
         if not (isinstance(self.kappa_margin, (int, float)) and 0.0 <= self.kappa_margin < 0.5):
             raise InputError(f"ManeuverTrainConfig.kappa_margin must lie in [0, 0.5), got {self.kappa_margin!r}")
+        if self.sdf_margin is not None and not (isinstance(self.sdf_margin, (int, float))
+                                                and not isinstance(self.sdf_margin, bool)
+                                                and 0.0 <= self.sdf_margin <= 1.0):
+            raise InputError(f"ManeuverTrainConfig.sdf_margin must be None or lie in [0, 1] m, got {self.sdf_margin!r}")
         from ..scenarios.parking import PARKING_FAMILIES
 
         object.__setattr__(self, "exclude", tuple(self.exclude))
@@ -287,8 +293,9 @@ def maneuver_loss(ctrls: list[torch.Tensor], logits: torch.Tensor, batch: dict[s
     import torch.nn.functional as F
 
     b = logits.shape[0]
+    margin = {} if config.sdf_margin is None else {"sdf_margin": float(config.sdf_margin)}
     cfg = LossConfig(samples=config.samples, collision_stride=max(1, config.samples // 128),
-                     kappa_margin=config.kappa_margin)
+                     kappa_margin=config.kappa_margin, **margin)
     sdf, ref = batch["sdf"], batch["reference"].clone()
     ref[..., 0] += CENTRE_SHIFT
     per, feasible = [], []
@@ -401,6 +408,7 @@ def train_maneuver(out_dir: str | Path, config: ManeuverTrainConfig | None = Non
                            + (f" --length-weight {cfg.length_weight}" if cfg.length_weight else "")
                            + (f" --track-weight {cfg.track_weight}" if cfg.track_weight else "")
                            + (f" --kappa-margin {cfg.kappa_margin}" if cfg.kappa_margin else "")
+                           + ("" if cfg.sdf_margin is None else f" --sdf-margin {cfg.sdf_margin}")
                            + "".join(f" --boost {f}" for f in cfg.boost)
                            + (f" --boost-factor {cfg.boost_factor}" if cfg.boost else "")
                            + ("" if cfg.patterns is None else
