@@ -87,9 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     table = "\n".join(lines)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from nnwarmstart.machine import run_record
+
     command = "python benchmarks/select_maneuver_weights.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    (out / "selection.json").write_text(json.dumps({"rows": rows, "chosen": rows[best]["checkpoint"],
-                                                    "command": command}, indent=1))
+    (out / "selection.json").write_text(json.dumps({"benchmark": "maneuver_selection", "n": args.n, "rows": rows,
+                                                    "chosen": rows[best]["checkpoint"], "output": table,
+                                                    **run_record(command)}, indent=1))
     (out / "selection.md").write_text(f"Network alone on {args.n} validation problems (seed 6262), exact checker\n\n"
                                       f"{table}\n")
     print(table)

@@ -70,10 +70,16 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("generalization_more/ablation.json", "nnws ablate --studies generalization --families narrow_passage,chicane,"
                                           "parking,bay_entry,intersection --budget-min 8 --train-n 1500 --val-n 100 "
                                           "--n 60 --workers 1 --out results/generalization_more"),
+    ("generalization_rest/ablation.json", "nnws ablate --studies generalization --families curved_road,lane_change,"
+                                          "open_area,side_street --budget-min 8 --train-n 1500 --val-n 100 "
+                                          "--n 60 --workers 1 --out results/generalization_rest"),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
     ("verify/bench_verify.json", "python benchmarks/bench_verify.py --n 60 --out results/verify"),
+    ("maneuver_selection/selection.json",
+     "python benchmarks/select_maneuver_weights.py runs/P4L/best.pt runs/P4L/last.pt runs/PM/best.pt runs/PMa/best.pt "
+     "runs/PMb/best.pt --n 1000 --out results/maneuver_selection --export nnwarmstart/data/maneuver_default.pt"),
     ("drive_reverse/bench_drive_reverse.json",
      "python benchmarks/bench_drive_reverse.py --per-family 2 --street 3 --out results/drive_reverse"),
     ("ros_node/results.json", "python benchmarks/bench_ros_node.py --out results/ros_node"),
