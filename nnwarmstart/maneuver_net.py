@@ -347,7 +347,7 @@ class ManeuverNet(MapEncoding, nn.Module):
             pattern = self.patterns[int(k)]
             ctrl, _ = segment_control_points(raws[int(k)], g64, k64, pattern, self.depth)
             segs = tuple(Segment(BSplinePath(ctrl[0, i], degree).transformed(start), d) for i, d in enumerate(pattern))
-            out.append((Maneuver(segs), float(1.0 / (1.0 + math.exp(-logits[k])))))
+            out.append((Maneuver(segs), float(0.5 * (1.0 + math.tanh(0.5 * logits[k])))))  # sigmoid, any logit
         return out
 
 
