@@ -14,7 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "patterns, on parking scenarios drawn from training seeds other than the evaluation split's. "
                     "Draws the scenarios once into DIR (or --data-dir), then writes DIR/best.pt (best validation rate "
                     "of the fast SDF judgement), DIR/last.pt (for --resume), DIR/history.csv and DIR/config.json. "
-                    "The recipe of the bundled nnwarmstart/data/maneuver_default.pt is in docs/reversing.md.")
+                    "benchmarks/select_maneuver_weights.py chooses between checkpoints with the exact checker on "
+                    "1,000 validation problems. The recipe of the bundled nnwarmstart/data/maneuver_default.pt is in "
+                    "docs/reversing.md.")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder for checkpoints and logs")
     p.add_argument("--data-dir", default=None, metavar="DIR", help="where the drawn scenarios are stored (default: --out)")
     p.add_argument("--n-train", type=int, default=4000, metavar="N", help="training scenarios (default 4000)")
