@@ -384,9 +384,10 @@ def reverse_seed_study(planner: Any, scenarios: Sequence[Scenario], vehicle: Veh
                      "cpu_ms_median": t["median"], "cpu_ms_p95": t["p95"],
                      "cpu_ms_median_of_successes": float(np.median(solved)) if solved and "alone" not in label else math.nan,
                      "cpu_ms_median_paired": (float(np.median([refined_at[kind][i][1] for i in both]))
-                                                   if kind and both else math.nan),
+                                              if kind and both else math.nan),
                      "n_paired": len(both) if kind else 0,
                      "iterations_median": float(np.median([i for _, _, i, _ in got])) if got else math.nan,
-                     "share_ended_at_start": (float(np.mean([i == 0 for _, _, i, _ in got])) if got and kind else math.nan),
+                     "share_ended_at_start": (float(np.mean([i == 0 for _, _, i, _ in got]))
+                                              if got and kind else math.nan),
                      "cusps_median": float(np.median(wins)) if wins else math.nan})
     return rows

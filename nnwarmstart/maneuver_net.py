@@ -314,8 +314,9 @@ class ManeuverNet(MapEncoding, nn.Module):
         """The maneuvers of all patterns (``top``: of the ``top`` best-scored only, which saves building the
         others; ``max_cusps``: of the patterns with at most that many cusps only) from ``start`` to ``goal``
         (``grid``'s frame, any resolution and rotation) as ``(maneuver, score)``, best score first (score:
-        the probability that it is feasible); empty when the goal lies outside the centred window. One inference on :func:`centred_window`; the
-        tree curves are built in float64 so every maneuver meets the start and the goal exactly. Safe to
+        the probability that it is feasible); empty when the goal lies outside the centred window. One
+        inference on :func:`centred_window`; the tree curves are built in float64 so every maneuver meets the
+        start and the goal exactly. Safe to
         call from several threads at once (no state changes)."""
         if not isinstance(start, Pose) or not isinstance(goal, Pose):
             raise InputError("start and goal must be Pose objects")

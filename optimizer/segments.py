@@ -255,7 +255,8 @@ class _Program:
                 pool.append(solver)
 
     def solve(self, hessian: str, inputs: dict[str, np.ndarray], deadline: float, clock: Callable[[], float],
-              at_start: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> tuple[np.ndarray, str, str, int, float]:
+              at_start: Callable[[np.ndarray, np.ndarray], bool] | None = None
+              ) -> tuple[np.ndarray, str, str, int, float]:
         """One IPOPT solve from ``inputs`` (x0, lbx, ubx, p) until ``deadline`` on ``clock``: the point, the
         refiner's status, IPOPT's, its iterations and the call's wall time [ms]. ``at_start``: the deadline
         callback's check of the start point (``_Deadline.at_start``)."""

@@ -75,8 +75,9 @@ class ManeuverTrainConfig:
     leave-one-family-out figure); ``length_weight`` [1/m] and ``track_weight`` [1/m]: weights of the optional
     length and reference-track terms of :func:`maneuver_loss` (0: off); ``kappa_margin``: the loss' curvature
     limit is ``(1 - kappa_margin)`` times the vehicle's (0: the vehicle's own); ``sdf_margin`` [m]: the
-    clearance target of the loss' SDF hinge (None: :class:`~nnwarmstart.losses.LossConfig`'s); ``boost``: parking families
-    whose training scenarios are drawn ``boost_factor`` times as often as the others' (none: uniformly);
+    clearance target of the loss' SDF hinge (None: :class:`~nnwarmstart.losses.LossConfig`'s); ``boost``:
+    parking families whose training scenarios are drawn ``boost_factor`` times as often as the others'
+    (none: uniformly);
     ``patterns``: the network's direction patterns (None: the init's, else the default three; an init with
     fewer is grown by :func:`nnwarmstart.maneuver_net.grow_patterns`); ``warmup_steps``: for so many first
     steps the patterns the init lacks (none without an init) get their full loss on every scenario, their heads
