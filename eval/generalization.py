@@ -15,6 +15,13 @@ bundled weights, which saw every family) for a fixed CPU budget in minutes, and 
 checkpoint. :func:`family_rows` then judges it on problems of the held-out family only (its tight variant
 included; city problems on their own maps, the first of the fixed ``city`` split): network-only
 (best-scored hypothesis), any-of-K, and the whole ``planner``, each by the exact checker.
+
+Groups (:func:`group_model`): one network trained without several families at once (their union held out)
+is judged on each of them. It is a stricter test than holding one family out, and it lets one longer
+training run stand for several families. Its city windows, which take seconds each to generate, can come
+from stored datasets (``city_pool``: for instance the data of earlier leave-one-out runs, which never hold
+the group's path-first families) through :func:`nnwarmstart.scenarios.storage.merge_datasets`; the
+path-first part of the mix is generated fresh.
 """
 
 from __future__ import annotations
@@ -47,14 +54,33 @@ def held_out(family: str) -> tuple[str, ...]:
     return (family, tight) if tight in TIGHT_CATEGORIES else (family,)
 
 
-def training_mix(family: str) -> dict[str, float]:
-    """:data:`BASE_MIX` without ``family`` (and its tight variant), renormalised."""
-    out = held_out(family)
-    return check_weights({c: w for c, w in MIXES[BASE_MIX].items() if c not in out})
+def held_out_group(families: Sequence[str]) -> tuple[str, ...]:
+    """The categories a held-out group of ``families`` removes from training (each with its tight variant)."""
+    if not families:
+        raise InputError("a held-out group needs at least one family")
+    if len(set(families)) != len(families):
+        raise InputError(f"a held-out group names a family twice: {', '.join(families)}")
+    return tuple(c for f in families for c in held_out(f))
+
+
+def group_name(families: Sequence[str]) -> str:
+    """The name of a held-out group: its families joined by ``+`` (one family: its own name)."""
+    held_out_group(families)
+    return "+".join(families)
+
+
+def training_mix(family: str | Sequence[str]) -> dict[str, float]:
+    """:data:`BASE_MIX` without ``family`` (or a group of families), each with its tight variant, renormalised."""
+    out = held_out_group((family,) if isinstance(family, str) else tuple(family))
+    kept = {c: w for c, w in MIXES[BASE_MIX].items() if c not in out}
+    if not kept:
+        raise InputError("the group holds out every family of the training mix")
+    return check_weights(kept)
 
 
 def family_seeds(family: str, seed: int) -> tuple[int, int]:
-    """Seeds (train, val) of the data of the network without ``family``: fixed per family and ``seed``."""
+    """Seeds (train, val) of the data of the network without ``family`` (or a :func:`group_name`): fixed per
+    family and ``seed``."""
     h = int(hashlib.sha256(f"{family}|{seed}".encode()).hexdigest()[:6], 16)
     return 20_000 + 2 * h, 20_001 + 2 * h
 
@@ -74,7 +100,9 @@ def family_sources(family: str, n: int) -> list[GeneratedScenario]:
 class LofoSettings:
     """One leave-one-out study: ``config`` (a training YAML whose data paths are replaced), ``budget_min``
     minutes of training per family, ``train_n`` / ``val_n`` scenarios generated per family, ``seed``,
-    ``runs`` the folder of the per-family data and runs, ``n_eval`` held-out problems per family, ``workers``."""
+    ``runs`` the folder of the per-family data and runs, ``n_eval`` held-out problems per family, ``workers``,
+    ``city_pool`` stored datasets whose city windows stand in for generated ones (empty: generate them),
+    ``threads`` torch threads of each training run (``None``: the config's)."""
 
     config: Path
     budget_min: float
@@ -84,6 +112,8 @@ class LofoSettings:
     runs: Path
     n_eval: int
     workers: int = 2
+    city_pool: tuple[Path, ...] = ()
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if not self.budget_min > 0:
@@ -91,39 +121,92 @@ class LofoSettings:
         for name in ("train_n", "val_n", "n_eval", "workers"):
             if int(getattr(self, name)) < 1:
                 raise InputError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.threads is not None and int(self.threads) < 1:
+            raise InputError(f"threads must be >= 1, got {self.threads}")
+        for path in self.city_pool:
+            if not (Path(path) / "manifest.json").is_file():
+                raise InputError(f"city pool {path}: not a dataset folder (no manifest.json)")
 
 
 def family_model(family: str, settings: LofoSettings, judge: Any = None, progress: bool = True) -> Path:
     """The best checkpoint (the last one if no epoch ended) of the network trained without ``family``:
     trained now unless ``runs/without-<family>/done.json`` names it; an interrupted run resumes, and the
     budget counts the time of every part. Never initialised from another checkpoint."""
-    from nnwarmstart.scenarios.storage import generate_dataset
+    return group_model((family,), settings, judge, progress)
+
+
+def _group_data(families: Sequence[str], mix: dict[str, float], settings: LofoSettings, base: Path,
+                progress: bool) -> tuple[Path, Path]:
+    """The training and validation sets of the network without ``families``: the mix generated from the
+    group's seeds, or, with a city pool, its city share taken from the pool (training from the front,
+    validation from the back, so they never share a window) and the rest generated."""
+    from nnwarmstart.scenarios.scenario import CITY_CATEGORIES
+    from nnwarmstart.scenarios.storage import generate_dataset, merge_datasets, read_manifest
+
+    train_seed, val_seed = family_seeds(group_name(families), settings.seed)
+    train_dir, val_dir = base / "data" / "train", base / "data" / "val"
+    city_share = sum(w for c, w in mix.items() if c in CITY_CATEGORIES)
+    if not settings.city_pool or city_share == 0.0:
+        for out, n, seed in ((train_dir, settings.train_n, train_seed), (val_dir, settings.val_n, val_seed)):
+            generate_dataset(out, n, seed, workers=settings.workers, weights=mix, progress=progress)
+        return train_dir, val_dir
+    pool = base / "data" / "city_pool"
+    if not (pool / "manifest.json").is_file():
+        merge_datasets(settings.city_pool, pool, only=CITY_CATEGORIES)
+    have = int(read_manifest(pool)["n"])
+    rest = {c: w for c, w in mix.items() if c not in CITY_CATEGORIES}
+    for out, n, seed, part in ((train_dir, settings.train_n, train_seed, "front"),
+                               (val_dir, settings.val_n, val_seed, "back")):
+        if (out / "manifest.json").is_file():
+            continue
+        n_city = round(n * city_share)
+        need = round(settings.train_n * city_share) + round(settings.val_n * city_share)
+        if need > have:
+            raise InputError(f"the city pool holds {have} city windows; --train-n and --val-n ask for {need}")
+        pieces = [(pool, (0, n_city) if part == "front" else (have - n_city, have))]
+        if n - n_city > 0 and rest:
+            generated = base / "data" / f"{out.name}_path_first"
+            generate_dataset(generated, n - n_city, seed, workers=settings.workers, weights=check_weights(rest),
+                             progress=progress)
+            pieces.append((generated, None))
+        merge_datasets([p for p, _ in pieces], out, ranges=[r for _, r in pieces])
+    return train_dir, val_dir
+
+
+def group_model(families: Sequence[str], settings: LofoSettings, judge: Any = None, progress: bool = True) -> Path:
+    """The best checkpoint (the last one if no epoch ended) of the network trained without every family of
+    ``families``: trained now unless ``runs/without-<group>/done.json`` names it (:func:`group_name`); an
+    interrupted run resumes, and the budget counts the time of every part. Never initialised from another
+    checkpoint."""
     from nnwarmstart.training import TrainConfig, train
 
     import json
 
-    base = settings.runs / f"without-{family}"
+    name = group_name(families)
+    base = settings.runs / f"without-{name}"
     run_dir = base / "run"
     done = base / "done.json"
     if done.is_file():
         return Path(json.loads(done.read_text())["weights"])
-    mix = training_mix(family)
-    train_seed, val_seed = family_seeds(family, settings.seed)
-    train_dir, val_dir = base / "data" / "train", base / "data" / "val"
-    generate_dataset(train_dir, settings.train_n, train_seed, workers=settings.workers, weights=mix, progress=progress)
-    generate_dataset(val_dir, settings.val_n, val_seed, workers=settings.workers, weights=mix, progress=progress)
+    mix = training_mix(families)
+    train_seed, val_seed = family_seeds(name, settings.seed)
+    train_dir, val_dir = _group_data(families, mix, settings, base, progress)
     cfg = TrainConfig.load(settings.config)
     cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, train=str(train_dir), val=str(val_dir),
                                                             train_limit=None, val_limit=settings.val_n,
                                                             cache_dir=None))
-    cfg = cfg.with_overrides(max_minutes=settings.budget_min, seed=settings.seed, init_from=None)
+    overrides: dict[str, Any] = {"max_minutes": settings.budget_min, "seed": settings.seed, "init_from": None}
+    if settings.threads is not None:
+        overrides["threads"] = int(settings.threads)
+    cfg = cfg.with_overrides(**overrides)
     result = train(cfg, run_dir, resume=(run_dir / "last.pt").is_file(), judge=judge, progress=progress,
                    judge_name="exact" if judge is not None else "sdf")
     weights = result.best_path if Path(result.best_path).is_file() else result.last_path
-    done.write_text(json.dumps({"family": family, "held_out": list(held_out(family)), "weights": str(weights),
-                                "best_val_accuracy": result.best_accuracy, "train_seed": train_seed,
-                                "val_seed": val_seed, "mix": mix, "budget_min": settings.budget_min,
-                                "train_n": settings.train_n, "seed": settings.seed}, indent=1))
+    done.write_text(json.dumps({"family": name, "families": list(families), "held_out": list(held_out_group(families)),
+                                "weights": str(weights), "best_val_accuracy": result.best_accuracy,
+                                "train_seed": train_seed, "val_seed": val_seed, "mix": mix,
+                                "budget_min": settings.budget_min, "train_n": settings.train_n, "seed": settings.seed,
+                                "city_pool": [str(p) for p in settings.city_pool]}, indent=1))
     return Path(weights)
 
 
@@ -144,18 +227,26 @@ def family_rows(family: str, weights: str | None, settings: LofoSettings, label:
             "budget_min": settings.budget_min, "train_n": settings.train_n, "seed": settings.seed}
 
 
-def generalization_study(families: Sequence[str], settings: LofoSettings, judge: Any = None,
-                         with_bundled: bool = False, progress: bool = True,
-                         log: Callable[[str], None] = print) -> list[dict[str, Any]]:
-    """Per family: train (or reuse) the network without it and judge it on it; with ``with_bundled`` also
-    the bundled weights on the same problems (which saw the family: an in-distribution reference)."""
+def group_study(groups: Sequence[Sequence[str]], settings: LofoSettings, judge: Any = None,
+                with_bundled: bool = False, progress: bool = True,
+                log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+    """Per group of families: train (or reuse) the network without all of them and judge it on each
+    (label ``held out``, or ``held out with <group>``); with ``with_bundled`` also the bundled weights."""
+    seen: set[str] = set()
+    for group in groups:
+        held_out_group(group)
+        if seen & set(group):
+            raise InputError(f"a family is in two groups: {', '.join(sorted(seen & set(group)))}")
+        seen |= set(group)
     rows = []
-    for family in families:
-        held_out(family)
-    for family in families:
-        log(f"generalization: the network without {family} ({', '.join(held_out(family))} held out)")
-        best = family_model(family, settings, judge, progress)
-        rows.append(family_rows(family, str(best), settings, "held out", progress))
-        if with_bundled:
-            rows.append(family_rows(family, None, settings, "bundled, saw it", progress))
+    for group in groups:
+        log(f"generalization: the network without {', '.join(group)} ({', '.join(held_out_group(group))} held out)")
+        best = group_model(group, settings, judge, progress)
+        label = "held out" if len(group) == 1 else f"held out with {len(group)} families"
+        for family in group:
+            row = family_rows(family, str(best), settings, label, progress)
+            row["group"] = list(group)
+            rows.append(row)
+            if with_bundled:
+                rows.append(family_rows(family, None, settings, "bundled, saw it", progress))
     return rows

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from eval.generalization import (LOFO_FAMILIES, LofoSettings, family_model, family_rows, family_seeds,
-                                 family_sources, held_out, training_mix)
+from eval.generalization import (LOFO_FAMILIES, LofoSettings, _group_data, family_model, family_rows, family_seeds,
+                                 family_sources, group_name, group_study, held_out, held_out_group, training_mix)
 from nnwarmstart.errors import InputError
 from nnwarmstart.scenarios import CATEGORIES, FAMILIES, MIXES, mix_cycle
 
@@ -53,3 +53,60 @@ def test_settings_are_checked(tmp_path: Path):
         LofoSettings(Path("configs/generalization.yaml"), 0.0, 10, 4, 0, tmp_path, 2)
     with pytest.raises(InputError):
         LofoSettings(Path("configs/generalization.yaml"), 1.0, 0, 4, 0, tmp_path, 2)
+
+
+def _labelled_pool(tmp_path: Path, n: int) -> Path:
+    """A stand-in city pool: path-first scenarios relabelled city / city_noisy (the merge only reads labels)."""
+    import dataclasses
+
+    from nnwarmstart.scenarios.generator import generate
+    from nnwarmstart.scenarios.storage import write_scenarios
+
+    scen = [dataclasses.replace(s, category="city" if k % 3 else "city_noisy")
+            for k, s in enumerate(generate(n, 99, ("parking",)))]
+    return write_scenarios(tmp_path / "pool", scen, shard_size=4)
+
+
+def test_group_holds_out_every_family_and_rejects_overlaps(tmp_path: Path):
+    group = ("u_turn", "parking", "city")
+    out = held_out_group(group)
+    assert set(out) == {"u_turn", "u_turn_tight", "parking", "parking_tight", "city"}
+    mix = training_mix(group)
+    assert not set(out) & set(mix) and abs(sum(mix.values()) - 1.0) < 1e-9
+    assert group_name(group) == "u_turn+parking+city" and group_name(("u_turn",)) == "u_turn"
+    assert training_mix(("u_turn",)) == training_mix("u_turn")
+    with pytest.raises(InputError):
+        held_out_group(("u_turn", "u_turn"))
+    settings = LofoSettings(Path("configs/generalization.yaml"), 1.0, 10, 4, 0, tmp_path, 2, workers=1)
+    with pytest.raises(InputError, match="two groups"):
+        group_study([("u_turn", "parking"), ("parking",)], settings, progress=False, log=lambda _: None)
+    with pytest.raises(InputError, match="not a dataset"):
+        LofoSettings(Path("configs/generalization.yaml"), 1.0, 10, 4, 0, tmp_path, 2, city_pool=(tmp_path,))
+
+
+def test_group_data_takes_city_windows_from_the_pool_without_sharing_them(tmp_path: Path):
+    from nnwarmstart.scenarios.storage import load_split, read_manifest
+
+    pool = _labelled_pool(tmp_path, 14)
+    group = ("bay_entry", "side_street")
+    settings = LofoSettings(Path("configs/generalization.yaml"), 1.0, 12, 6, 0, tmp_path / "runs", 2, workers=1,
+                            city_pool=(pool,))
+    mix = training_mix(group)
+    train_dir, val_dir = _group_data(group, mix, settings, tmp_path / "runs" / "g", progress=False)
+    train, val = load_split(train_dir), load_split(val_dir)
+    assert len(train) == 12 and len(val) == 6
+    cats = {s.category for s in train + val}
+    assert not cats & set(held_out_group(group))
+    n_city = sum(s.category.startswith("city") for s in train)
+    assert n_city == round(12 * (mix["city"]))
+    spans = [r["range"] for r in read_manifest(train_dir)["merged_from"]] + \
+            [r["range"] for r in read_manifest(val_dir)["merged_from"]]
+    (lo_t, hi_t), (lo_v, hi_v) = spans[0], spans[2]
+    assert lo_t == 0 and hi_v == 14 and hi_t <= lo_v  # front for training, back for validation
+    key = lambda s: s.goal.as_array().tobytes()  # noqa: E731
+    assert not {key(s) for s in train if s.category.startswith("city")} & \
+        {key(s) for s in val if s.category.startswith("city")}
+    small = LofoSettings(Path("configs/generalization.yaml"), 1.0, 40, 6, 0, tmp_path / "runs2", 2, workers=1,
+                         city_pool=(pool,))
+    with pytest.raises(InputError, match="city pool holds"):
+        _group_data(group, mix, small, tmp_path / "runs2" / "g", progress=False)

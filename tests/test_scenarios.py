@@ -169,6 +169,32 @@ def test_dataset_items_match_generated(tmp_path) -> None:
     assert batch["kappa0"].shape == (4,) and batch["category"].dtype == torch.int64
 
 
+def test_merge_keeps_the_chosen_categories_and_ranges_exactly(tmp_path) -> None:
+    from nnwarmstart.scenarios.storage import generate_dataset, load_split, merge_datasets
+
+    a = generate_dataset(tmp_path / "a", 9, 5, shard_size=4, workers=1, categories=("parking", "u_turn"),
+                         progress=False)
+    b = generate_dataset(tmp_path / "b", 6, 6, shard_size=4, workers=1, categories=("chicane",), progress=False)
+    out = merge_datasets([a, b], tmp_path / "m", exclude=("u_turn",), shard_size=3)
+    merged, want = load_split(out), [s for s in load_split(a) if s.category != "u_turn"] + load_split(b)
+    assert len(merged) == len(want) == 11
+    for x, y in zip(merged, want):
+        assert x.category == y.category and x.goal == y.goal
+        assert np.array_equal(x.grid.occupied, y.grid.occupied) and np.array_equal(x.reference, y.reference)
+    meta = read_manifest(out)
+    assert [r["kept"] for r in meta["merged_from"]] == [5, 6] and meta["exclude"] == ["u_turn"]
+    part = load_split(merge_datasets([a, b], tmp_path / "r", only=("parking", "chicane"), ranges=[(1, 4), None]))
+    assert [s.goal for s in part[:3]] == [s.goal for s in want[1:4]] and len(part) == 9
+    with pytest.raises(InputError, match="already holds"):
+        merge_datasets([a], out)
+    with pytest.raises(InputError, match="unknown categories"):
+        merge_datasets([a], tmp_path / "x", only=("parkin",))
+    with pytest.raises(InputError, match="asks for more"):
+        merge_datasets([a], tmp_path / "y", only=("parking",), ranges=[(0, 6)])
+    with pytest.raises(InputError, match="no scenario"):
+        merge_datasets([b], tmp_path / "z", only=("parking",))
+
+
 def test_dataset_errors(tmp_path) -> None:
     from nnwarmstart.dataset import ScenarioDataset
 

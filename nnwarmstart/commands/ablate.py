@@ -83,6 +83,15 @@ def add_generalization_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--families", default=",".join(LOFO_FAMILIES),
                    help=f"study 7: families to hold out, one network each (default: all of {', '.join(LOFO_FAMILIES)})")
+    p.add_argument("--groups", default=None, metavar="F1,F2;F3,...",
+                   help="study 7: hold out groups of families instead, one network per group judged on each of its "
+                        "families (';' between groups, ',' within one); replaces --families")
+    p.add_argument("--city-pool", type=Path, nargs="+", default=(), metavar="DIR",
+                   help="study 7: stored datasets whose city windows stand in for generated ones (city windows take "
+                        "seconds each to make; e.g. the data folders of earlier runs of this study, which hold no "
+                        "path-first family of a group that keeps city)")
+    p.add_argument("--lofo-threads", type=int, default=None,
+                   help="study 7: torch threads of each training run (default: the config's)")
     p.add_argument("--budget-min", type=float, default=20.0,
                    help="study 7: training minutes per held-out family (wall clock, resumes count; default 20)")
     p.add_argument("--train-n", type=int, default=4000, help="study 7: training scenarios generated per family (default 4000)")
@@ -99,14 +108,17 @@ def add_generalization_arguments(p: argparse.ArgumentParser) -> None:
 
 def generalization(args: argparse.Namespace) -> list:
     """Study (7): the leave-one-family-out rows."""
-    from eval.generalization import LofoSettings, generalization_study
+    from eval.generalization import LofoSettings, group_study
 
     from .train import exact_judge
 
-    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    if args.groups:
+        groups = [[f.strip() for f in g.split(",") if f.strip()] for g in args.groups.split(";") if g.strip()]
+    else:
+        groups = [[f.strip()] for f in args.families.split(",") if f.strip()]
     settings = LofoSettings(args.lofo_config, args.budget_min, args.train_n, args.val_n, args.seed, args.lofo_runs,
-                            args.n, args.workers)
-    return generalization_study(families, settings, exact_judge(), args.with_bundled, progress=not args.quiet)
+                            args.n, args.workers, tuple(args.city_pool), args.lofo_threads)
+    return group_study(groups, settings, exact_judge(), args.with_bundled, progress=not args.quiet)
 
 
 def depth_models(args: argparse.Namespace) -> dict[int, object]:

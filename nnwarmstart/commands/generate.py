@@ -31,6 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mix", metavar="NAME=W,...",
                    help="category fractions, e.g. u_turn=0.3,chicane_tight=0.7 (normalised), or a named mix "
                         "(hard, train-mix, val-mix, train-hard, train-city, train-city-hard)")
+    p.add_argument("--merge", nargs="+", metavar="DIR",
+                   help="instead of generating, copy the scenarios of these stored datasets (in order) into --out; "
+                        "with --categories only those, with --exclude all but those")
+    p.add_argument("--exclude", nargs="+", metavar="NAME", default=(),
+                   help="with --merge: leave out these categories")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_ray_arguments(p)
     p.set_defaults(func=run)
@@ -39,8 +44,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..scenarios.mixes import MIXES, parse_mix
-    from ..scenarios.storage import SPLITS, generate_dataset
+    from ..scenarios.storage import SPLITS, generate_dataset, merge_datasets, read_manifest
 
+    if args.merge:
+        if args.split or args.n is not None or args.seed is not None or args.mix:
+            raise InputError("--merge copies stored datasets; drop --split, --n, --seed and --mix")
+        out = merge_datasets(args.merge, args.out, exclude=tuple(args.exclude), only=args.categories,
+                             shard_size=args.shard_size)
+        print(f"wrote {read_manifest(out)['n']} scenarios of {len(args.merge)} datasets to {out}")
+        return 0
+    if args.exclude:
+        raise InputError("--exclude goes with --merge")
     if args.split is None and (args.n is None or args.seed is None):
         raise InputError("give --split, or both --n and --seed")
     seed, n = SPLITS[args.split] if args.split else (None, None)

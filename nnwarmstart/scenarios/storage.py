@@ -107,11 +107,15 @@ def unpack_occupied(packed_row: np.ndarray) -> np.ndarray:
 
 def write_shard(path: str | Path, scenarios: Sequence[Scenario], indices: Sequence[int] | None = None) -> Path:
     """Write one compressed shard atomically (a temporary file renamed into place)."""
+    return _write_arrays(path, pack(scenarios, indices))
+
+
+def _write_arrays(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")  # unique to this writer
     with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **pack(scenarios, indices))
+        np.savez_compressed(fh, **arrays)
     os.replace(tmp, path)
     return path
 
@@ -194,6 +198,68 @@ def write_scenarios(directory: str | Path, scenarios: Sequence[Scenario], shard_
     return directory
 
 
+def merge_datasets(sources: Sequence[str | Path], out: str | Path, exclude: Sequence[str] = (),
+                   only: Sequence[str] | None = None, shard_size: int = DEFAULT_SHARD_SIZE,
+                   ranges: Sequence[tuple[int, int] | None] | None = None) -> Path:
+    """Write the scenarios of the datasets ``sources`` (in order) into one new dataset ``out``, keeping
+    only the categories in ``only`` (``None`` = every category) that are not in ``exclude``, and of each
+    source only the kept scenarios ``start <= k < stop`` of its ``ranges`` entry (``None``: all of them).
+
+    Expensive scenarios (city windows take seconds each) are generated once and reused: a training set for
+    a network that must never see some families is the union of stored sets without them. Every scenario
+    keeps its arrays exactly; the manifest records each source's seed, size and how many it gave."""
+    names = set(exclude) | set(only or ())
+    unknown = sorted(names - set(CATEGORY_NAMES))
+    if unknown:
+        raise InputError(f"unknown categories {', '.join(unknown)}; choose from {', '.join(CATEGORY_NAMES)}")
+    if not sources:
+        raise InputError("give at least one source dataset")
+    if shard_size < 1:
+        raise InputError(f"shard size must be positive, got {shard_size}")
+    ranges = list(ranges) if ranges is not None else [None] * len(sources)
+    if len(ranges) != len(sources):
+        raise InputError(f"give one range per source: {len(ranges)} ranges for {len(sources)} sources")
+    out = Path(out)
+    if (out / MANIFEST).exists():
+        raise InputError(f"{out} already holds a dataset; choose another directory")
+    keep = np.array([(only is None or c in only) and c not in exclude for c in CATEGORY_NAMES])
+    parts: dict[str, list[np.ndarray]] = {}
+    record = []
+    for src, span in zip(sources, ranges):
+        meta = read_manifest(src)
+        if meta.get("category_names", list(CATEGORY_NAMES)) != list(CATEGORY_NAMES):
+            raise InputError(f"{src}: stored with other category names; regenerate it with this version")
+        lo, hi = (0, None) if span is None else (int(span[0]), int(span[1]))
+        if lo < 0 or (hi is not None and hi < lo):
+            raise InputError(f"{src}: range {span} is not 0 <= start <= stop")
+        seen = kept = 0
+        for path, _ in shard_paths(src, meta):
+            arrays = read_shard(path)
+            rank = seen + np.cumsum(keep[arrays["category"].astype(np.int64)]) - 1
+            mask = keep[arrays["category"].astype(np.int64)] & (rank >= lo) & (hi is None or rank < hi)
+            seen = int(rank[-1]) + 1 if len(rank) else seen
+            kept += int(mask.sum())
+            for key, value in arrays.items():
+                parts.setdefault(key, []).append(value[mask])
+        if hi is not None and seen < hi:
+            raise InputError(f"{src}: range {span} asks for more than the {seen} scenarios it holds of the kept categories")
+        record.append({"path": str(src), "seed": meta.get("seed"), "n": int(meta["n"]), "range": span, "kept": kept})
+    merged = {key: np.concatenate(values) for key, values in parts.items()}
+    n = len(merged["kappa0"])
+    if n == 0:
+        raise InputError("no scenario of the sources is of the kept categories")
+    out.mkdir(parents=True, exist_ok=True)
+    for k, start in enumerate(range(0, n, shard_size)):
+        _write_arrays(out / shard_name(k), {key: value[start:start + shard_size] for key, value in merged.items()})
+    manifest = {"format": "nnwarmstart-scenarios", "version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION,
+                "n": n, "shard_size": int(shard_size), "category_names": list(CATEGORY_NAMES),
+                "reference_poses": REFERENCE_POSES, "merged_from": record, "exclude": sorted(exclude),
+                "only": None if only is None else sorted(only),
+                "grid": {"size": LOCAL_SIZE, "resolution": LOCAL_RESOLUTION, "origin": list(_ORIGIN)}}
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=2))
+    return out
+
+
 def _make_shard(job: tuple[str, int, int, int, int, tuple[str, ...]]) -> int:
     out, k, seed, start, count, cats = job
     from .generator import generate
@@ -273,6 +339,6 @@ def generate_dataset(out: str | Path, n: int, seed: int, shard_size: int = DEFAU
     return out
 
 
-__all__ = ["CATEGORIES", "DEFAULT_SHARD_SIZE", "FORMAT_VERSION", "SPLITS", "generate_dataset", "load_split",
+__all__ = ["CATEGORIES", "DEFAULT_SHARD_SIZE", "FORMAT_VERSION", "SPLITS", "generate_dataset", "load_split", "merge_datasets",
            "pack", "read_manifest", "read_shard", "shard_paths", "split_categories", "unpack", "unpack_occupied",
            "write_scenarios", "write_shard"]
