@@ -224,6 +224,11 @@ def test_cli_generate_with_a_mix_and_show_the_hard_split(tmp_path) -> None:
     assert read_manifest(out)["mix"] == {"u_turn": 0.5, "chicane": 0.5}
     assert main(["generate", "--split", "hard", "--mix", "u_turn=1", "--out", str(tmp_path / "x")]) == 2
     assert main(["generate", "--n", "3", "--seed", "2", "--mix", "bogus=1", "--out", str(tmp_path / "y")]) == 2
+    assert main(["generate", "--merge", str(out), str(out), "--exclude", "u_turn", "--out", str(tmp_path / "m")]) == 0
+    merged = read_manifest(tmp_path / "m")
+    assert merged["n"] == 2 * sum(c == "chicane" for c in read_manifest(out)["categories"][:3])
+    assert main(["generate", "--merge", str(out), "--n", "3", "--out", str(tmp_path / "m2")]) == 2
+    assert main(["generate", "--n", "3", "--seed", "2", "--exclude", "u_turn", "--out", str(tmp_path / "m3")]) == 2
     assert main(["show-scenarios", "--out", str(tmp_path), "--split", "hard", "--per-category", "1", "--dpi", "30",
                  "--name", "hard.png"]) == 0
     assert (tmp_path / "hard.png").stat().st_size > 0
