@@ -33,6 +33,7 @@ from typing import Any, Callable, Sequence
 
 from nnwarmstart.errors import InputError
 from nnwarmstart.scenarios import CATEGORIES, FAMILIES, SPLITS, GeneratedScenario
+from nnwarmstart.scenarios.generic import RANDOM_PATH
 from nnwarmstart.scenarios.mixes import MIXES, check_weights
 from nnwarmstart.scenarios.scenario import CITY, TIGHT_CATEGORIES, TIGHT_SUFFIX
 
@@ -69,13 +70,20 @@ def group_name(families: Sequence[str]) -> str:
     return "+".join(families)
 
 
-def training_mix(family: str | Sequence[str]) -> dict[str, float]:
-    """:data:`BASE_MIX` without ``family`` (or a group of families), each with its tight variant, renormalised."""
+def training_mix(family: str | Sequence[str], generic: float = 0.0) -> dict[str, float]:
+    """:data:`BASE_MIX` without ``family`` (or a group of families), each with its tight variant, renormalised;
+    with ``generic`` > 0 that share of the mix is the generic family (:data:`RANDOM_PATH`), which is never
+    held out."""
+    if not (isinstance(generic, (int, float)) and 0.0 <= generic < 1.0):
+        raise InputError(f"the generic share must lie in [0, 1), got {generic!r}")
     out = held_out_group((family,) if isinstance(family, str) else tuple(family))
     kept = {c: w for c, w in MIXES[BASE_MIX].items() if c not in out}
     if not kept:
         raise InputError("the group holds out every family of the training mix")
-    return check_weights(kept)
+    mix = check_weights(kept)
+    if generic == 0.0:
+        return mix
+    return {**{c: w * (1.0 - generic) for c, w in mix.items()}, RANDOM_PATH: float(generic)}
 
 
 def family_seeds(family: str, seed: int) -> tuple[int, int]:
@@ -102,7 +110,8 @@ class LofoSettings:
     minutes of training per family, ``train_n`` / ``val_n`` scenarios generated per family, ``seed``,
     ``runs`` the folder of the per-family data and runs, ``n_eval`` held-out problems per family, ``workers``,
     ``city_pool`` stored datasets whose city windows stand in for generated ones (empty: generate them),
-    ``threads`` torch threads of each training run (``None``: the config's)."""
+    ``threads`` torch threads of each training run (``None``: the config's), ``generic`` the share of the
+    training mix drawn from the generic family (:func:`training_mix`)."""
 
     config: Path
     budget_min: float
@@ -114,8 +123,10 @@ class LofoSettings:
     workers: int = 2
     city_pool: tuple[Path, ...] = ()
     threads: int | None = None
+    generic: float = 0.0
 
     def __post_init__(self) -> None:
+        training_mix("city", self.generic)  # checks the share
         if not self.budget_min > 0:
             raise InputError(f"budget_min must be positive, got {self.budget_min}")
         for name in ("train_n", "val_n", "n_eval", "workers"):
@@ -188,7 +199,7 @@ def group_model(families: Sequence[str], settings: LofoSettings, judge: Any = No
     done = base / "done.json"
     if done.is_file():
         return Path(json.loads(done.read_text())["weights"])
-    mix = training_mix(families)
+    mix = training_mix(families, settings.generic)
     train_seed, val_seed = family_seeds(name, settings.seed)
     train_dir, val_dir = _group_data(families, mix, settings, base, progress)
     cfg = TrainConfig.load(settings.config)
@@ -206,7 +217,8 @@ def group_model(families: Sequence[str], settings: LofoSettings, judge: Any = No
                                 "weights": str(weights), "best_val_accuracy": result.best_accuracy,
                                 "train_seed": train_seed, "val_seed": val_seed, "mix": mix,
                                 "budget_min": settings.budget_min, "train_n": settings.train_n, "seed": settings.seed,
-                                "city_pool": [str(p) for p in settings.city_pool]}, indent=1))
+                                "city_pool": [str(p) for p in settings.city_pool],
+                                "generic": settings.generic}, indent=1))
     return Path(weights)
 
 

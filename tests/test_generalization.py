@@ -110,3 +110,19 @@ def test_group_data_takes_city_windows_from_the_pool_without_sharing_them(tmp_pa
                          city_pool=(pool,))
     with pytest.raises(InputError, match="city pool holds"):
         _group_data(group, mix, small, tmp_path / "runs2" / "g", progress=False)
+
+
+def test_generic_share_joins_the_mix_and_is_never_held_out():
+    from nnwarmstart.scenarios.generic import RANDOM_PATH
+
+    mix = training_mix(("u_turn", "city"), 0.3)
+    assert mix[RANDOM_PATH] == pytest.approx(0.3) and abs(sum(mix.values()) - 1.0) < 1e-9
+    base = training_mix(("u_turn", "city"))
+    assert all(mix[c] == pytest.approx(0.7 * w) for c, w in base.items())
+    assert RANDOM_PATH not in LOFO_FAMILIES
+    with pytest.raises(InputError):
+        held_out(RANDOM_PATH)
+    with pytest.raises(InputError, match="generic share"):
+        training_mix("u_turn", 1.0)
+    with pytest.raises(InputError, match="generic share"):
+        LofoSettings(Path("configs/generalization.yaml"), 1.0, 10, 4, 0, Path("."), 2, generic=-0.1)

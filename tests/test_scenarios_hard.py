@@ -232,3 +232,21 @@ def test_cli_generate_with_a_mix_and_show_the_hard_split(tmp_path) -> None:
     assert main(["show-scenarios", "--out", str(tmp_path), "--split", "hard", "--per-category", "1", "--dpi", "30",
                  "--name", "hard.png"]) == 0
     assert (tmp_path / "hard.png").stat().st_size > 0
+
+
+def test_generic_family_draws_varied_feasible_maneuvers() -> None:
+    from nnwarmstart.scenarios.generic import RANDOM_PATH
+
+    scen = _scenarios(RANDOM_PATH, 40)
+    assert CATEGORY_NAMES[-1] == RANDOM_PATH and scen[0].category_index == len(CATEGORY_NAMES) - 1
+    for k, s in enumerate(scen):
+        assert s.category == RANDOM_PATH
+        assert reference_problems(s, VEHICLE) == [], k
+        assert _feasible(s), k
+        assert _kfrac(s) <= 0.95 + 1e-6
+    turns = [abs(float(np.unwrap(s.reference[:, 2])[-1])) for s in scen]
+    # no single kind: straight-ish, ordinary and hairpin-like heading changes, S-bends and near-limit arcs
+    assert min(turns) < 0.3 and max(turns) > 2.0
+    assert sum(len(_lobes(s.reference, 0.3 * KMAX)) >= 2 for s in scen) >= 5
+    assert sum(_kfrac(s) > 0.8 for s in scen) >= 10
+    assert [s.goal for s in _scenarios(RANDOM_PATH, 3)] == [s.goal for s in scen[:3]]

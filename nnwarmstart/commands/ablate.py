@@ -90,6 +90,9 @@ def add_generalization_arguments(p: argparse.ArgumentParser) -> None:
                    help="study 7: stored datasets whose city windows stand in for generated ones (city windows take "
                         "seconds each to make; e.g. the data folders of earlier runs of this study, which hold no "
                         "path-first family of a group that keeps city)")
+    p.add_argument("--generic-share", type=float, default=0.0,
+                   help="study 7: share of each training mix drawn from the generic family random_path (random "
+                        "curvature profiles in random clutter, never held out; default 0)")
     p.add_argument("--lofo-threads", type=int, default=None,
                    help="study 7: torch threads of each training run (default: the config's)")
     p.add_argument("--budget-min", type=float, default=20.0,
@@ -117,7 +120,8 @@ def generalization(args: argparse.Namespace) -> list:
     else:
         groups = [[f.strip()] for f in args.families.split(",") if f.strip()]
     settings = LofoSettings(args.lofo_config, args.budget_min, args.train_n, args.val_n, args.seed, args.lofo_runs,
-                            args.n, args.workers, tuple(args.city_pool), args.lofo_threads)
+                            args.n, args.workers, tuple(args.city_pool), args.lofo_threads,
+                            args.generic_share)
     return group_study(groups, settings, exact_judge(), args.with_bundled, progress=not args.quiet)
 
 

@@ -22,13 +22,16 @@ from ..errors import InputError, NNWarmstartError
 from ..footprint import Vehicle
 from ..geometry import Pose, to_world
 from ..grid import OccupancyGrid
-from .families import BUILDERS, CLEARANCE_RULES
+from .families import BUILDERS as _NAMED_BUILDERS, CLEARANCE_RULES
+from .generic import RANDOM_PATH, random_furnish, random_path
 from .mixes import mix_cycle
 from .checks import dense_reference
 from .paths import CURVATURE_FRACTION, DensePath, integrate
 from .scenario import ALL_CATEGORIES, CATEGORIES, CITY, REFERENCE_POSES, Scenario
 from .world import OX, OY, RES, SWEEP_SPACING, Canvas, N, World
 
+#: Every path-first category: the named ones (:data:`.families.BUILDERS`) and the generic family.
+BUILDERS = {**_NAMED_BUILDERS, RANDOM_PATH: (random_path, random_furnish)}
 #: Goal distance bounds [m] and the smallest goal x in the start frame [m].
 GOAL_DISTANCE = (5.0, 25.0)
 GOAL_MIN_X = 1.0

@@ -23,12 +23,15 @@ TIGHT_CATEGORIES: tuple[str, ...] = tuple(c + TIGHT_SUFFIX for c in CATEGORIES +
 #: names a drawn problem carries (a clean map, a map with sensor noise).
 CITY = "city"
 CITY_CATEGORIES: tuple[str, ...] = ("city", "city_noisy")
+#: Generic families that only broaden a training mix (:mod:`nnwarmstart.scenarios.generic`): never held out.
+GENERIC: tuple[str, ...] = ("random_path",)
 #: Every category the generator can draw (``city`` draws ``city`` or ``city_noisy``).
-ALL_CATEGORIES: tuple[str, ...] = CATEGORIES + FAMILIES + TIGHT_CATEGORIES + (CITY,)
+ALL_CATEGORIES: tuple[str, ...] = CATEGORIES + FAMILIES + TIGHT_CATEGORIES + (CITY,) + GENERIC
 #: The category names with an index, which dataset shards store (the six originals, the paper's data,
-#: ``custom``, the default of user files, then the families and the tight variants, appended so that
-#: older shards keep their indices). A user's own scenario may carry any other name.
-CATEGORY_NAMES: tuple[str, ...] = CATEGORIES + ("paper", "custom") + FAMILIES + TIGHT_CATEGORIES + CITY_CATEGORIES
+#: ``custom``, the default of user files, then the families, the tight variants, city and the generic
+#: families, appended so that older shards keep their indices). A user's own scenario may carry any other name.
+CATEGORY_NAMES: tuple[str, ...] = (CATEGORIES + ("paper", "custom") + FAMILIES + TIGHT_CATEGORIES + CITY_CATEGORIES
+                                   + GENERIC)
 #: Number of poses of a stored reference path (evenly spaced in arc length).
 REFERENCE_POSES = 64
 

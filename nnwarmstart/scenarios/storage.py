@@ -227,7 +227,8 @@ def merge_datasets(sources: Sequence[str | Path], out: str | Path, exclude: Sequ
     record = []
     for src, span in zip(sources, ranges):
         meta = read_manifest(src)
-        if meta.get("category_names", list(CATEGORY_NAMES)) != list(CATEGORY_NAMES):
+        stored = list(meta.get("category_names", CATEGORY_NAMES))
+        if stored != list(CATEGORY_NAMES[:len(stored)]):  # names are only ever appended
             raise InputError(f"{src}: stored with other category names; regenerate it with this version")
         lo, hi = (0, None) if span is None else (int(span[0]), int(span[1]))
         if lo < 0 or (hi is not None and hi < lo):
