@@ -47,6 +47,23 @@ def _world(r: str) -> str:
             f"--out results/eval_world_{r}")
 
 
+#: The two held-out groups of the leave-a-group-out runs, and the city pool of the group that keeps city: the
+#: data of the short leave-one-out runs (generalization, _more and _rest), which hold no family of that group.
+LOFO_GROUPS = {"a": "city,u_turn,chicane,parking,narrow_passage,open_area",
+               "b": "bay_entry,side_street,intersection,curved_road,lane_change"}
+_POOL = " ".join(f"runs/generalization/without-{f}/data/{part}" for f in
+                 ("bay_entry", "chicane", "curved_road", "lane_change", "narrow_passage", "open_area", "parking",
+                  "side_street", "u_turn") for part in ("train", "val"))
+
+
+def _group(name: str, generic: bool = False) -> str:
+    pool = f" --city-pool {_POOL}" if name == "b" else ""
+    share, runs = (" --generic-share 0.3", "generalization_generic") if generic else ("", "generalization_groups")
+    return (f'nnws ablate --studies generalization --groups "{LOFO_GROUPS[name]}"{share}{pool} --budget-min 40 '
+            f"--train-n 10000 --val-n 400 --n 60 --workers 1 --lofo-threads 1 --lofo-runs runs/{runs} "
+            f"--out results/{runs.replace('groups', 'group')}_{name}")
+
+
 #: The runs behind the page: (path under the results folder, the command that writes it).
 RUNS: tuple[tuple[str, str], ...] = (
     ("eval/summary.json", _EVAL),
@@ -73,6 +90,10 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("generalization_rest/ablation.json", "nnws ablate --studies generalization --families curved_road,lane_change,"
                                           "open_area,side_street --budget-min 8 --train-n 1500 --val-n 100 "
                                           "--n 60 --workers 1 --out results/generalization_rest"),
+    ("generalization_group_a/ablation.json", _group("a")),
+    ("generalization_group_b/ablation.json", _group("b")),
+    ("generalization_generic_a/ablation.json", _group("a", generic=True)),
+    ("generalization_generic_b/ablation.json", _group("b", generic=True)),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
