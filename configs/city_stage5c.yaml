@@ -1,0 +1,43 @@
+# Candidate stage 5c: as 5b plus 5,000 of the train split, the bundled loss unchanged (docs/training.md,
+# "Stage 5 with twelve times the city windows"; not bundled: it loses 3 points on test and 6-8 on hard for
+# 1 point on city). The data commands are in that section.
+data:
+  train: data/stage5c_train
+  val: data/stage5c_val
+  train_limit: null
+  val_limit: null
+  workers: 1
+  cache_dir: null
+network:
+  depth: 3
+  width: 32
+  hidden: 256
+  use_sdf: false
+  patch: 4
+  hypotheses: 4
+loss:
+  gamma: 0.1
+  samples: 1024
+  collision_stride: 8
+  discs: 8
+  sdf_weight: 1.0
+  sdf_margin: 0.05
+  wta_epsilon: 0.02
+  score_weight: 0.75
+  select_samples: 256
+  score_target: loss
+  score_samples: 256
+  kappa_margin: 0.0
+training:
+  seed: 22
+  epochs: 12
+  batch_size: 128
+  lr: 3.0e-05
+  lr_schedule: cosine
+  grad_clip: 10.0
+  checkpoint_every: 50
+  max_minutes: 30
+  threads: 1
+  init_from: nnwarmstart/data/planner_default.pt
+  lr_min: 3.0e-06
+  init_noise: 0.0
