@@ -126,3 +126,20 @@ def test_generic_share_joins_the_mix_and_is_never_held_out():
         training_mix("u_turn", 1.0)
     with pytest.raises(InputError, match="generic share"):
         LofoSettings(Path("configs/generalization.yaml"), 1.0, 10, 4, 0, Path("."), 2, generic=-0.1)
+
+
+def test_command_line_groups_reuse_a_finished_group_and_judge_each_family(tmp_path: Path):
+    from nnwarmstart.cli import main
+
+    weights = Path(__file__).resolve().parents[1] / "nnwarmstart" / "data" / "planner_default.pt"
+    base = tmp_path / "runs" / "without-parking+u_turn"
+    base.mkdir(parents=True)
+    (base / "done.json").write_text(json.dumps({"weights": str(weights)}))
+    out = tmp_path / "out"
+    assert main(["ablate", "--studies", "generalization", "--groups", "parking,u_turn", "--n", "1", "--workers", "1",
+                 "--lofo-runs", str(tmp_path / "runs"), "--quiet", "--out", str(out)]) == 0
+    rows = next(iter(json.loads((out / "ablation.json").read_text())["studies"].values()))
+    assert [r["family"] for r in rows] == ["parking", "u_turn"]
+    assert all(r["group"] == ["parking", "u_turn"] and r["weights"] == "held out with 2 families" for r in rows)
+    assert main(["ablate", "--studies", "generalization", "--groups", "parking;parking", "--n", "1",
+                 "--lofo-runs", str(tmp_path / "runs"), "--quiet", "--out", str(out)]) == 2
