@@ -74,8 +74,7 @@ def training_mix(family: str | Sequence[str], generic: float = 0.0) -> dict[str,
     """:data:`BASE_MIX` without ``family`` (or a group of families), each with its tight variant, renormalised;
     with ``generic`` > 0 that share of the mix is the generic family (:data:`RANDOM_PATH`), which is never
     held out."""
-    if not (isinstance(generic, (int, float)) and 0.0 <= generic < 1.0):
-        raise InputError(f"the generic share must lie in [0, 1), got {generic!r}")
+    _check_generic(generic)
     out = held_out_group((family,) if isinstance(family, str) else tuple(family))
     kept = {c: w for c, w in MIXES[BASE_MIX].items() if c not in out}
     if not kept:
@@ -84,6 +83,11 @@ def training_mix(family: str | Sequence[str], generic: float = 0.0) -> dict[str,
     if generic == 0.0:
         return mix
     return {**{c: w * (1.0 - generic) for c, w in mix.items()}, RANDOM_PATH: float(generic)}
+
+
+def _check_generic(generic: float) -> None:
+    if isinstance(generic, bool) or not (isinstance(generic, (int, float)) and 0.0 <= generic < 1.0):
+        raise InputError(f"the generic share must lie in [0, 1), got {generic!r}")
 
 
 def family_seeds(family: str, seed: int) -> tuple[int, int]:
@@ -126,7 +130,7 @@ class LofoSettings:
     generic: float = 0.0
 
     def __post_init__(self) -> None:
-        training_mix("city", self.generic)  # checks the share
+        _check_generic(self.generic)
         if not self.budget_min > 0:
             raise InputError(f"budget_min must be positive, got {self.budget_min}")
         for name in ("train_n", "val_n", "n_eval", "workers"):
@@ -165,15 +169,15 @@ def _group_data(families: Sequence[str], mix: dict[str, float], settings: LofoSe
     if not (pool / "manifest.json").is_file():
         merge_datasets(settings.city_pool, pool, only=CITY_CATEGORIES)
     have = int(read_manifest(pool)["n"])
+    need = round(settings.train_n * city_share) + round(settings.val_n * city_share)
+    if need > have:
+        raise InputError(f"the city pool holds {have} city windows; --train-n and --val-n ask for {need}")
     rest = {c: w for c, w in mix.items() if c not in CITY_CATEGORIES}
     for out, n, seed, part in ((train_dir, settings.train_n, train_seed, "front"),
                                (val_dir, settings.val_n, val_seed, "back")):
         if (out / "manifest.json").is_file():
             continue
         n_city = round(n * city_share)
-        need = round(settings.train_n * city_share) + round(settings.val_n * city_share)
-        if need > have:
-            raise InputError(f"the city pool holds {have} city windows; --train-n and --val-n ask for {need}")
         pieces = [(pool, (0, n_city) if part == "front" else (have - n_city, have))]
         if n - n_city > 0 and rest:
             generated = base / "data" / f"{out.name}_path_first"

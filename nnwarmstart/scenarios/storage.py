@@ -236,8 +236,9 @@ def merge_datasets(sources: Sequence[str | Path], out: str | Path, exclude: Sequ
         seen = kept = 0
         for path, _ in shard_paths(src, meta):
             arrays = read_shard(path)
-            rank = seen + np.cumsum(keep[arrays["category"].astype(np.int64)]) - 1
-            mask = keep[arrays["category"].astype(np.int64)] & (rank >= lo) & (hi is None or rank < hi)
+            kind = keep[arrays["category"].astype(np.int64)]
+            rank = seen + np.cumsum(kind) - 1  # index of each scenario among this source's kept ones
+            mask = kind & (rank >= lo) & (hi is None or rank < hi)
             seen = int(rank[-1]) + 1 if len(rank) else seen
             kept += int(mask.sum())
             for key, value in arrays.items():
