@@ -22,6 +22,11 @@ training run stand for several families. Its city windows, which take seconds ea
 from stored datasets (``city_pool``: for instance the data of earlier leave-one-out runs, which never hold
 the group's path-first families) through :func:`nnwarmstart.scenarios.storage.merge_datasets`; the
 path-first part of the mix is generated fresh.
+
+A generic base (:func:`generic_base`): with ``pretrain_min`` > 0, one network is first trained on the
+generic family alone (:mod:`nnwarmstart.scenarios.generic`, never a named family), and every leave-out
+network fine-tunes from it. The base's training counts once for all groups; no held-out family enters any
+judged network's lineage.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ LOFO_FAMILIES: tuple[str, ...] = CATEGORIES + FAMILIES + (CITY,)
 BASE_MIX = "train-city-hard"
 #: Seed of the held-out test problems of the path-first families (disjoint from every training seed).
 EVAL_SEED = 12012
+#: Folder (under the study's runs folder) of the generic base network (:func:`generic_base`).
+GENERIC_BASE = "generic-base"
 #: Methods each held-out family is judged by.
 METHODS = ("network", "network-any", "planner")
 
@@ -115,7 +122,9 @@ class LofoSettings:
     ``runs`` the folder of the per-family data and runs, ``n_eval`` held-out problems per family, ``workers``,
     ``city_pool`` stored datasets whose city windows stand in for generated ones (empty: generate them),
     ``threads`` torch threads of each training run (``None``: the config's), ``generic`` the share of the
-    training mix drawn from the generic family (:func:`training_mix`)."""
+    training mix drawn from the generic family (:func:`training_mix`); ``pretrain_min`` > 0 first trains
+    the generic base (:func:`generic_base`: that many minutes on ``pretrain_n`` generic scenarios, with
+    ``pretrain_threads`` torch threads) and starts every leave-out network from it."""
 
     config: Path
     budget_min: float
@@ -128,16 +137,22 @@ class LofoSettings:
     city_pool: tuple[Path, ...] = ()
     threads: int | None = None
     generic: float = 0.0
+    pretrain_min: float = 0.0
+    pretrain_n: int = 20_000
+    pretrain_threads: int | None = None
 
     def __post_init__(self) -> None:
         _check_generic(self.generic)
         if not self.budget_min > 0:
             raise InputError(f"budget_min must be positive, got {self.budget_min}")
-        for name in ("train_n", "val_n", "n_eval", "workers"):
+        if not self.pretrain_min >= 0:
+            raise InputError(f"pretrain_min must be >= 0, got {self.pretrain_min}")
+        for name in ("train_n", "val_n", "n_eval", "workers", "pretrain_n"):
             if int(getattr(self, name)) < 1:
                 raise InputError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.threads is not None and int(self.threads) < 1:
-            raise InputError(f"threads must be >= 1, got {self.threads}")
+        for name in ("threads", "pretrain_threads"):
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
+                raise InputError(f"{name} must be >= 1, got {getattr(self, name)}")
         for path in self.city_pool:
             if not (Path(path) / "manifest.json").is_file():
                 raise InputError(f"city pool {path}: not a dataset folder (no manifest.json)")
@@ -146,8 +161,74 @@ class LofoSettings:
 def family_model(family: str, settings: LofoSettings, judge: Any = None, progress: bool = True) -> Path:
     """The best checkpoint (the last one if no epoch ended) of the network trained without ``family``:
     trained now unless ``runs/without-<family>/done.json`` names it; an interrupted run resumes, and the
-    budget counts the time of every part. Never initialised from another checkpoint."""
+    budget counts the time of every part. Initialised at random, or from the generic base
+    (:func:`generic_base`), never from a checkpoint that saw a named family."""
     return group_model((family,), settings, judge, progress)
+
+
+def _train_run(settings: LofoSettings, train_dir: Path, val_dir: Path, run_dir: Path, minutes: float,
+               threads: int | None, init_from: Path | None, judge: Any, progress: bool) -> tuple[Path, float]:
+    """Train the study's configured network on ``train_dir`` for ``minutes`` (resuming ``run_dir``): its best
+    checkpoint (the last one if no epoch ended) and best validation accuracy."""
+    from nnwarmstart.training import TrainConfig, train
+
+    cfg = TrainConfig.load(settings.config)
+    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, train=str(train_dir), val=str(val_dir),
+                                                            train_limit=None, val_limit=settings.val_n,
+                                                            cache_dir=None))
+    overrides: dict[str, Any] = {"max_minutes": minutes, "seed": settings.seed,
+                                 "init_from": None if init_from is None else str(init_from)}
+    if threads is not None:
+        overrides["threads"] = int(threads)
+    cfg = cfg.with_overrides(**overrides)
+    result = train(cfg, run_dir, resume=(run_dir / "last.pt").is_file(), judge=judge, progress=progress,
+                   judge_name="exact" if judge is not None else "sdf")
+    weights = result.best_path if Path(result.best_path).is_file() else result.last_path
+    return Path(weights), float(result.best_accuracy)
+
+
+def _check_done(done: dict[str, Any], settings: LofoSettings, what: str) -> Path:
+    """The weights of a finished run, if it was trained with ``settings``' generic share and pretraining."""
+    for key, want in (("generic", settings.generic), ("pretrain_min", settings.pretrain_min)):
+        if float(done.get(key, 0.0)) != float(want):
+            raise InputError(f"{what} was trained with {key} {done.get(key, 0.0)}, not {want}: "
+                             "name another runs folder (--lofo-runs)")
+    return Path(done["weights"])
+
+
+def generic_base(settings: LofoSettings, judge: Any = None, progress: bool = True) -> Path | None:
+    """The generic base every leave-out network starts from, or ``None`` when ``settings.pretrain_min`` is 0.
+
+    A network of the study's configuration trained from random weights on the generic family alone
+    (:data:`RANDOM_PATH`: ``pretrain_n`` scenarios, seeds from :func:`family_seeds`) for ``pretrain_min``
+    minutes, kept in ``runs/generic-base``. It never sees a named family, so starting a leave-out network
+    from it puts no held-out family in that network's lineage, and one base serves every group. Reused
+    when ``done.json`` names it; an interrupted run resumes."""
+    import json
+
+    from nnwarmstart.scenarios.storage import generate_dataset
+
+    if settings.pretrain_min == 0:
+        return None
+    base = settings.runs / GENERIC_BASE
+    done = base / "done.json"
+    if done.is_file():
+        record = json.loads(done.read_text())
+        if int(record["pretrain_n"]) != int(settings.pretrain_n):
+            raise InputError(f"{base} was trained on {record['pretrain_n']} scenarios, not {settings.pretrain_n}: "
+                             "name another runs folder (--lofo-runs)")
+        return _check_done(record, settings, str(base))
+    train_seed, val_seed = family_seeds(RANDOM_PATH, settings.seed)
+    train_dir, val_dir = base / "data" / "train", base / "data" / "val"
+    for out, n, seed in ((train_dir, settings.pretrain_n, train_seed), (val_dir, settings.val_n, val_seed)):
+        generate_dataset(out, n, seed, workers=settings.workers, categories=(RANDOM_PATH,), progress=progress)
+    weights, best = _train_run(settings, train_dir, val_dir, base / "run", settings.pretrain_min,
+                               settings.pretrain_threads, None, judge, progress)
+    done.write_text(json.dumps({"weights": str(weights), "best_val_accuracy": best, "mix": {RANDOM_PATH: 1.0},
+                                "train_seed": train_seed, "val_seed": val_seed, "pretrain_min": settings.pretrain_min,
+                                "pretrain_n": settings.pretrain_n, "generic": settings.generic,
+                                "seed": settings.seed}, indent=1))
+    return weights
 
 
 def _group_data(families: Sequence[str], mix: dict[str, float], settings: LofoSettings, base: Path,
@@ -191,39 +272,29 @@ def _group_data(families: Sequence[str], mix: dict[str, float], settings: LofoSe
 def group_model(families: Sequence[str], settings: LofoSettings, judge: Any = None, progress: bool = True) -> Path:
     """The best checkpoint (the last one if no epoch ended) of the network trained without every family of
     ``families``: trained now unless ``runs/without-<group>/done.json`` names it (:func:`group_name`); an
-    interrupted run resumes, and the budget counts the time of every part. Never initialised from another
-    checkpoint."""
-    from nnwarmstart.training import TrainConfig, train
-
+    interrupted run resumes, and the budget counts the time of every part. Initialised at random, or with
+    ``settings.pretrain_min`` > 0 from the generic base (:func:`generic_base`, trained first if missing)."""
     import json
 
     name = group_name(families)
     base = settings.runs / f"without-{name}"
-    run_dir = base / "run"
     done = base / "done.json"
     if done.is_file():
-        return Path(json.loads(done.read_text())["weights"])
+        return _check_done(json.loads(done.read_text()), settings, str(base))
+    init = generic_base(settings, judge, progress)
     mix = training_mix(families, settings.generic)
     train_seed, val_seed = family_seeds(name, settings.seed)
     train_dir, val_dir = _group_data(families, mix, settings, base, progress)
-    cfg = TrainConfig.load(settings.config)
-    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, train=str(train_dir), val=str(val_dir),
-                                                            train_limit=None, val_limit=settings.val_n,
-                                                            cache_dir=None))
-    overrides: dict[str, Any] = {"max_minutes": settings.budget_min, "seed": settings.seed, "init_from": None}
-    if settings.threads is not None:
-        overrides["threads"] = int(settings.threads)
-    cfg = cfg.with_overrides(**overrides)
-    result = train(cfg, run_dir, resume=(run_dir / "last.pt").is_file(), judge=judge, progress=progress,
-                   judge_name="exact" if judge is not None else "sdf")
-    weights = result.best_path if Path(result.best_path).is_file() else result.last_path
+    weights, best = _train_run(settings, train_dir, val_dir, base / "run", settings.budget_min, settings.threads,
+                               init, judge, progress)
     done.write_text(json.dumps({"family": name, "families": list(families), "held_out": list(held_out_group(families)),
-                                "weights": str(weights), "best_val_accuracy": result.best_accuracy,
+                                "weights": str(weights), "best_val_accuracy": best,
                                 "train_seed": train_seed, "val_seed": val_seed, "mix": mix,
                                 "budget_min": settings.budget_min, "train_n": settings.train_n, "seed": settings.seed,
                                 "city_pool": [str(p) for p in settings.city_pool],
-                                "generic": settings.generic}, indent=1))
-    return Path(weights)
+                                "generic": settings.generic, "pretrain_min": settings.pretrain_min,
+                                "init_from": None if init is None else str(init)}, indent=1))
+    return weights
 
 
 def family_rows(family: str, weights: str | None, settings: LofoSettings, label: str,

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from eval.generalization import (LOFO_FAMILIES, LofoSettings, _group_data, family_model, family_rows, family_seeds,
-                                 family_sources, group_name, group_study, held_out, held_out_group, training_mix)
+                                 family_sources, group_model, group_name, group_study, held_out, held_out_group,
+                                 training_mix)
 from nnwarmstart.errors import InputError
 from nnwarmstart.scenarios import CATEGORIES, FAMILIES, MIXES, mix_cycle
 
@@ -143,3 +144,28 @@ def test_command_line_groups_reuse_a_finished_group_and_judge_each_family(tmp_pa
     assert all(r["group"] == ["parking", "u_turn"] and r["weights"] == "held out with 2 families" for r in rows)
     assert main(["ablate", "--studies", "generalization", "--groups", "parking;parking", "--n", "1",
                  "--lofo-runs", str(tmp_path / "runs"), "--quiet", "--out", str(out)]) == 2
+
+
+def test_generic_base_sees_only_the_generic_family_and_starts_every_group(tmp_path: Path):
+    import torch
+
+    from nnwarmstart.scenarios.generic import RANDOM_PATH
+    from nnwarmstart.scenarios.storage import load_split
+
+    settings = LofoSettings(Path("configs/smoke.yaml"), 0.05, 8, 4, 0, tmp_path, 2, workers=1, generic=0.3,
+                            pretrain_min=0.05, pretrain_n=8)
+    weights = group_model(("u_turn", "chicane"), settings, progress=False)
+    base = tmp_path / "generic-base"
+    assert {s.category for s in load_split(base / "data" / "train")} == {RANDOM_PATH}
+    done = json.loads((tmp_path / "without-u_turn+chicane" / "done.json").read_text())
+    base_weights = json.loads((base / "done.json").read_text())["weights"]
+    assert done["init_from"] == base_weights and done["pretrain_min"] == 0.05
+    meta = json.loads(torch.load(weights, map_location="cpu", weights_only=True)["meta"])
+    assert meta["config"]["training"]["init_from"] == base_weights
+    # a finished run is reused only with the settings it was trained with
+    assert group_model(("u_turn", "chicane"), settings, progress=False) == weights
+    other = LofoSettings(Path("configs/smoke.yaml"), 0.05, 8, 4, 0, tmp_path, 2, workers=1, generic=0.3)
+    with pytest.raises(InputError, match="pretrain_min"):
+        group_model(("u_turn", "chicane"), other, progress=False)
+    with pytest.raises(InputError, match="pretrain_min"):
+        LofoSettings(Path("configs/smoke.yaml"), 1.0, 8, 4, 0, tmp_path, 2, pretrain_min=-1.0)

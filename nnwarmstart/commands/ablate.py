@@ -94,6 +94,14 @@ def add_generalization_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generic-share", type=float, default=0.0,
                    help="study 7: share of each training mix drawn from the generic family random_path (random "
                         "curvature profiles in random clutter, never held out; default 0)")
+    p.add_argument("--pretrain-min", type=float, default=0.0,
+                   help="study 7: first train a generic base network for this many minutes on the generic family "
+                        "alone (it sees no named family) and start every leave-out network from it; one base, in "
+                        "LOFO_RUNS/generic-base, serves every group (default 0: each network from random weights)")
+    p.add_argument("--pretrain-n", type=int, default=20_000,
+                   help="study 7: generic scenarios the base trains on (default %(default)s)")
+    p.add_argument("--pretrain-threads", type=int, default=None,
+                   help="study 7: torch threads of the base's training (default: the config's)")
     p.add_argument("--lofo-threads", type=int, default=None,
                    help="study 7: torch threads of each training run (default: the config's)")
     p.add_argument("--budget-min", type=float, default=20.0,
@@ -122,7 +130,7 @@ def generalization(args: argparse.Namespace) -> list:
         groups = [[f.strip()] for f in args.families.split(",") if f.strip()]
     settings = LofoSettings(args.lofo_config, args.budget_min, args.train_n, args.val_n, args.seed, args.lofo_runs,
                             args.n, args.workers, tuple(args.city_pool), args.lofo_threads,
-                            args.generic_share)
+                            args.generic_share, args.pretrain_min, args.pretrain_n, args.pretrain_threads)
     return group_study(groups, settings, exact_judge(), args.with_bundled, progress=not args.quiet)
 
 

@@ -343,11 +343,13 @@ def chicane_path(rng: np.random.Generator, kappa0: float, rate: float, limit: fl
     return p, {"lobes": lobes}
 
 
-def chicane_furnish(world: World, params: Params) -> None:
+def inside_lobes(world: World) -> None:
+    """An obstacle on the inside of every lobe of the path (every run where ``|kappa| > 0.3 kappa_max``,
+    where a straighter path would run), pushed up to the swept footprint: a parked car, a block, or a row
+    of posts."""
     rng = world.rng
     poses = world.poses
     kmax = world.vehicle.kappa_max
-    # an obstacle on the inside of every lobe (where a straighter path would run), pushed up to the sweep
     for k, sign in _lobes(world, 0.3 * kmax):
         px, py, th = poses[k, :3]
         d = rng.uniform(2.5, 4.0)
@@ -364,6 +366,11 @@ def chicane_furnish(world: World, params: Params) -> None:
                 a = rng.uniform(-1.5, 1.5)
                 world.place("disc", cx + math.cos(th) * a, cy + math.sin(th) * a, length=rng.uniform(0.3, 0.5),
                             push=push, tight=True)
+
+
+def chicane_furnish(world: World, params: Params) -> None:
+    rng = world.rng
+    inside_lobes(world)
     # the road's edges outside the lobes
     if rng.random() < 0.8:
         _side_walls(world, (rng.uniform(0.3, 2.0), rng.uniform(0.3, 2.0)),

@@ -7,7 +7,8 @@ family draws none in particular, as domain randomization does: a path of two to 
 curvatures are random in sign and size (often near the limit, sometimes straight) and whose lengths are
 random, so that turns of any heading change, S-bends and long arcs all occur; and a world of a random
 mixture of the generators' own furniture: scattered objects near and away from the path, wall bands at
-random offsets, obstacles hugging the path (:func:`.families.hug`) and irregular fronts. It is never held
+random offsets, obstacles hugging the path (:func:`.families.hug`), obstacles on the inside of its
+turns (:func:`.families.inside_lobes`, which a path that cuts a turn would hit) and irregular fronts. It is never held
 out and never judged as a family: it only widens what the network sees.
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .categories import Params, _scatter, world_noise
-from .families import _side_walls, hug
+from .families import _side_walls, hug, inside_lobes
 from .paths import CurvatureProfile
 from .world import World
 
@@ -56,5 +57,7 @@ def random_furnish(world: World, params: Params) -> None:
                     (rng.uniform(0.5, 5.0), rng.uniform(0.5, 5.0)) if rng.random() < 0.5 else None)
     if rng.random() < 0.3:
         hug(world)
+    if rng.random() < 0.35:
+        inside_lobes(world)
     if rng.random() < 0.4:
         world.occ |= (world.dist > rng.uniform(1.5, 8.0)) & (world_noise(world) > rng.uniform(0.4, 0.7))
