@@ -56,11 +56,15 @@ _POOL = " ".join(f"runs/generalization/without-{f}/data/{part}" for f in
                   "side_street", "u_turn") for part in ("train", "val"))
 
 
-def _group(name: str, generic: bool = False) -> str:
+def _group(name: str, generic: bool = False, base: bool = False) -> str:
+    """The command of a leave-a-group-out run: from random weights (with or without the generic family in
+    the mix) or, with ``base``, fine-tuned from the generic base (which group A's run trains first)."""
     pool = f" --city-pool {_POOL}" if name == "b" else ""
-    share, runs = (" --generic-share 0.3", "generalization_generic") if generic else ("", "generalization_groups")
-    return (f'nnws ablate --studies generalization --groups "{LOFO_GROUPS[name]}"{share}{pool} --budget-min 40 '
-            f"--train-n 10000 --val-n 400 --n 60 --workers 1 --lofo-threads 1 --lofo-runs runs/{runs} "
+    runs = "generalization_base" if base else ("generalization_generic" if generic else "generalization_groups")
+    share = " --generic-share 0.3" if generic or base else ""
+    pretrain = " --pretrain-min 60 --pretrain-n 40000 --pretrain-threads 2" if base else ""
+    return (f'nnws ablate --studies generalization --groups "{LOFO_GROUPS[name]}"{share}{pretrain}{pool} '
+            f"--budget-min 40 --train-n 10000 --val-n 400 --n 60 --workers 1 --lofo-threads 1 --lofo-runs runs/{runs} "
             f"--out results/{runs.replace('groups', 'group')}_{name}")
 
 
@@ -94,6 +98,8 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("generalization_group_b/ablation.json", _group("b")),
     ("generalization_generic_a/ablation.json", _group("a", generic=True)),
     ("generalization_generic_b/ablation.json", _group("b", generic=True)),
+    ("generalization_base_a/ablation.json", _group("a", base=True)),
+    ("generalization_base_b/ablation.json", _group("b", base=True)),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
