@@ -56,13 +56,19 @@ _POOL = " ".join(f"runs/generalization/without-{f}/data/{part}" for f in
                   "side_street", "u_turn") for part in ("train", "val"))
 
 
-def _group(name: str, generic: bool = False, base: bool = False) -> str:
-    """The command of a leave-a-group-out run: from random weights (with or without the generic family in
-    the mix) or, with ``base``, fine-tuned from the generic base (which group A's run trains first)."""
-    pool = f" --city-pool {_POOL}" if name == "b" else ""
-    runs = "generalization_base" if base else ("generalization_generic" if generic else "generalization_groups")
-    share = " --generic-share 0.3" if generic or base else ""
-    pretrain = " --pretrain-min 60 --pretrain-n 40000 --pretrain-threads 2" if base else ""
+#: The variants of the leave-a-group-out runs: runs folder -> (generic share, pretraining, city pool).
+_VARIANTS = {"generalization_groups": ("", "", True), "generalization_generic": (" --generic-share 0.3", "", True),
+             "generalization_generic2": (" --generic-share 0.3", "", False),
+             "generalization_base": (" --generic-share 0.3",
+                                     " --pretrain-min 45 --pretrain-n 40000 --pretrain-threads 2", False)}
+
+
+def _group(name: str, runs: str = "generalization_groups") -> str:
+    """The command of a leave-a-group-out run of variant ``runs`` (:data:`_VARIANTS`): from random weights
+    without or with the generic family in the mix (group B's city windows from the pool, or generated), or
+    fine-tuned from the generic base (which the run that starts first trains)."""
+    share, pretrain, pooled = _VARIANTS[runs]
+    pool = f" --city-pool {_POOL}" if name == "b" and pooled else ""
     return (f'nnws ablate --studies generalization --groups "{LOFO_GROUPS[name]}"{share}{pretrain}{pool} '
             f"--budget-min 40 --train-n 10000 --val-n 400 --n 60 --workers 1 --lofo-threads 1 --lofo-runs runs/{runs} "
             f"--out results/{runs.replace('groups', 'group')}_{name}")
@@ -94,12 +100,7 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("generalization_rest/ablation.json", "nnws ablate --studies generalization --families curved_road,lane_change,"
                                           "open_area,side_street --budget-min 8 --train-n 1500 --val-n 100 "
                                           "--n 60 --workers 1 --out results/generalization_rest"),
-    ("generalization_group_a/ablation.json", _group("a")),
-    ("generalization_group_b/ablation.json", _group("b")),
-    ("generalization_generic_a/ablation.json", _group("a", generic=True)),
-    ("generalization_generic_b/ablation.json", _group("b", generic=True)),
-    ("generalization_base_a/ablation.json", _group("a", base=True)),
-    ("generalization_base_b/ablation.json", _group("b", base=True)),
+    *((f"{runs.replace('groups', 'group')}_{g}/ablation.json", _group(g, runs)) for runs in _VARIANTS for g in "ab"),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
