@@ -31,7 +31,7 @@ from .scenario import CATEGORIES, CATEGORY_NAMES, REFERENCE_POSES, Scenario
 #: Storage format version (bump when the layout of shards or manifest changes).
 FORMAT_VERSION = 1
 #: Generator version: bump when the same seed would give different scenarios.
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 #: The fixed splits: name -> (seed, number of scenarios).
 SPLITS: dict[str, tuple[int, int]] = {
     "train": (1001, 100_000),
