@@ -188,9 +188,9 @@ def _train_run(settings: LofoSettings, train_dir: Path, val_dir: Path, run_dir: 
 
 
 def _check_done(done: dict[str, Any], settings: LofoSettings, what: str) -> Path:
-    """The weights of a finished run, if it was trained with ``settings``' generic share and pretraining."""
-    for key, want in (("generic", settings.generic), ("pretrain_min", settings.pretrain_min)):
-        if float(done.get(key, 0.0)) != float(want):
+    """The weights of a finished run, if it was trained with ``settings``' seed, generic share and pretraining."""
+    for key, want in (("seed", settings.seed), ("generic", settings.generic), ("pretrain_min", settings.pretrain_min)):
+        if float(done.get(key, want if key == "seed" else 0.0)) != float(want):
             raise InputError(f"{what} was trained with {key} {done.get(key, 0.0)}, not {want}: "
                              "name another runs folder (--lofo-runs)")
     return Path(done["weights"])

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from eval.generalization import (LOFO_FAMILIES, LofoSettings, _group_data, family_model, family_rows, family_seeds,
-                                 family_sources, group_model, group_name, group_study, held_out, held_out_group,
+                                 family_sources, generic_base, group_model, group_name, group_study, held_out, held_out_group,
                                  training_mix)
 from nnwarmstart.errors import InputError
 from nnwarmstart.scenarios import CATEGORIES, FAMILIES, MIXES, mix_cycle
@@ -167,5 +167,9 @@ def test_generic_base_sees_only_the_generic_family_and_starts_every_group(tmp_pa
     other = LofoSettings(Path("configs/smoke.yaml"), 0.05, 8, 4, 0, tmp_path, 2, workers=1, generic=0.3)
     with pytest.raises(InputError, match="pretrain_min"):
         group_model(("u_turn", "chicane"), other, progress=False)
+    reseeded = LofoSettings(Path("configs/smoke.yaml"), 0.05, 8, 4, 1, tmp_path, 2, workers=1, generic=0.3,
+                            pretrain_min=0.05, pretrain_n=8)
+    with pytest.raises(InputError, match="seed"):
+        generic_base(reseeded, progress=False)
     with pytest.raises(InputError, match="pretrain_min"):
         LofoSettings(Path("configs/smoke.yaml"), 1.0, 8, 4, 0, tmp_path, 2, pretrain_min=-1.0)
