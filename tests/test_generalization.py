@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from eval.generalization import (LOFO_FAMILIES, LofoSettings, _group_data, family_model, family_rows, family_seeds,
-                                 family_sources, generic_base, group_model, group_name, group_study, held_out, held_out_group,
-                                 training_mix)
+                                 family_sources, generic_base, group_model, group_name, group_study, held_out,
+                                 held_out_group, training_mix)
 from nnwarmstart.errors import InputError
 from nnwarmstart.scenarios import CATEGORIES, FAMILIES, MIXES, mix_cycle
 
