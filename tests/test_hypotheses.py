@@ -101,8 +101,10 @@ def test_k1_network_is_the_network_of_before():
     assert "vehicle" not in raw and "hypotheses" not in raw["network"]
     net = load_model(FIXTURES / "legacy_k1.pt")
     assert net.hypotheses == 1 and net.score_head is None and net.vehicle == Vehicle()
+    # another CPU picks other float32 kernels: equal to the reference up to float32 rounding (outputs ~0.1,
+    # rounding ~1e-8), far below any change of weights or architecture
     with torch.no_grad():
-        np.testing.assert_array_equal(net(batch).numpy(), ref["tiny_phi"])
+        np.testing.assert_allclose(net(batch).numpy(), ref["tiny_phi"], atol=1e-6, rtol=0)
     for i in range(4):  # single-scenario inference runs other CPU kernels: float32 rounding apart
         path = net.plan_local(_grid(batch, i), _goal(batch, i), float(batch["kappa0"][i]))
         np.testing.assert_allclose(path.control_points, ref["tiny_plan_local"][i], atol=1e-6, rtol=0)
