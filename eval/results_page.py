@@ -63,15 +63,17 @@ _VARIANTS = {"generalization_groups": ("", "", True), "generalization_generic": 
                                      " --pretrain-min 45 --pretrain-n 40000 --pretrain-threads 2", False)}
 
 
-def _group(name: str, runs: str = "generalization_groups") -> str:
+def _group(name: str, runs: str = "generalization_groups", n: int = 60) -> str:
     """The command of a leave-a-group-out run of variant ``runs`` (:data:`_VARIANTS`): from random weights
     without or with the generic family in the mix (group B's city windows from the pool, or generated), or
-    fine-tuned from the generic base (which the run that starts first trains)."""
+    fine-tuned from the generic base (which the run that starts first trains); ``n`` problems per family
+    (other than 60: the finished networks judged again on more, in a folder ending ``_n<n>``)."""
     share, pretrain, pooled = _VARIANTS[runs]
     pool = f" --city-pool {_POOL}" if name == "b" and pooled else ""
+    suffix = "" if n == 60 else f"_n{n}"
     return (f'nnws ablate --studies generalization --groups "{LOFO_GROUPS[name]}"{share}{pretrain}{pool} '
-            f"--budget-min 40 --train-n 10000 --val-n 400 --n 60 --workers 1 --lofo-threads 1 --lofo-runs runs/{runs} "
-            f"--out results/{runs.replace('groups', 'group')}_{name}")
+            f"--budget-min 40 --train-n 10000 --val-n 400 --n {n} --workers {1 if n == 60 else 2} --lofo-threads 1 "
+            f"--lofo-runs runs/{runs} --out results/{runs.replace('groups', 'group')}_{name}{suffix}")
 
 
 #: The runs behind the page: (path under the results folder, the command that writes it).
@@ -101,6 +103,8 @@ RUNS: tuple[tuple[str, str], ...] = (
                                           "open_area,side_street --budget-min 8 --train-n 1500 --val-n 100 "
                                           "--n 60 --workers 1 --out results/generalization_rest"),
     *((f"{runs.replace('groups', 'group')}_{g}/ablation.json", _group(g, runs)) for runs in _VARIANTS for g in "ab"),
+    *((f"{runs}_{g}_n200/ablation.json", _group(g, runs, 200))
+      for runs in ("generalization_generic2", "generalization_base") for g in "ab"),
     ("no_path/no_path.json", "python benchmarks/bench_no_path.py --json results/no_path/no_path.json"),
     ("drive/bench_drive.json", "python benchmarks/bench_drive.py --routes 24 --reach 300 --out results/drive"),
     ("parking_world/bench_parking_world.json", "python benchmarks/bench_parking_world.py --n 90 --out results/parking_world"),
