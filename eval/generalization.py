@@ -187,11 +187,13 @@ def _train_run(settings: LofoSettings, train_dir: Path, val_dir: Path, run_dir: 
     return Path(weights), float(result.best_accuracy)
 
 
-def _check_done(done: dict[str, Any], settings: LofoSettings, what: str) -> Path:
-    """The weights of a finished run, if it was trained with ``settings``' seed, generic share and pretraining."""
-    for key, want in (("seed", settings.seed), ("generic", settings.generic), ("pretrain_min", settings.pretrain_min)):
-        if float(done.get(key, want if key == "seed" else 0.0)) != float(want):
-            raise InputError(f"{what} was trained with {key} {done.get(key, 0.0)}, not {want}: "
+def _check_done(done: dict[str, Any], want: dict[str, float], what: str) -> Path:
+    """The weights of a finished run whose record (``done.json``) holds the values of ``want``. A record
+    written before a key was recorded lacks it: a missing generic share or pretraining was 0, a missing
+    seed or base size counts as matching."""
+    for key, value in want.items():
+        if float(done.get(key, {"generic": 0.0, "pretrain_min": 0.0}.get(key, value))) != float(value):
+            raise InputError(f"{what} was trained with {key} {done.get(key, 0.0)}, not {value}: "
                              "name another runs folder (--lofo-runs)")
     return Path(done["weights"])
 
@@ -212,12 +214,9 @@ def generic_base(settings: LofoSettings, judge: Any = None, progress: bool = Tru
         return None
     base = settings.runs / GENERIC_BASE
     done = base / "done.json"
-    if done.is_file():
-        record = json.loads(done.read_text())
-        if int(record["pretrain_n"]) != int(settings.pretrain_n):
-            raise InputError(f"{base} was trained on {record['pretrain_n']} scenarios, not {settings.pretrain_n}: "
-                             "name another runs folder (--lofo-runs)")
-        return _check_done(record, settings, str(base))
+    if done.is_file():  # the generic share of the groups' mixes does not enter the base
+        want = {"seed": settings.seed, "pretrain_min": settings.pretrain_min, "pretrain_n": settings.pretrain_n}
+        return _check_done(json.loads(done.read_text()), want, str(base))
     train_seed, val_seed = family_seeds(RANDOM_PATH, settings.seed)
     train_dir, val_dir = base / "data" / "train", base / "data" / "val"
     for out, n, seed in ((train_dir, settings.pretrain_n, train_seed), (val_dir, settings.val_n, val_seed)):
@@ -226,8 +225,7 @@ def generic_base(settings: LofoSettings, judge: Any = None, progress: bool = Tru
                                settings.pretrain_threads, None, judge, progress)
     done.write_text(json.dumps({"weights": str(weights), "best_val_accuracy": best, "mix": {RANDOM_PATH: 1.0},
                                 "train_seed": train_seed, "val_seed": val_seed, "pretrain_min": settings.pretrain_min,
-                                "pretrain_n": settings.pretrain_n, "generic": settings.generic,
-                                "seed": settings.seed}, indent=1))
+                                "pretrain_n": settings.pretrain_n, "seed": settings.seed}, indent=1))
     return weights
 
 
@@ -280,7 +278,8 @@ def group_model(families: Sequence[str], settings: LofoSettings, judge: Any = No
     base = settings.runs / f"without-{name}"
     done = base / "done.json"
     if done.is_file():
-        return _check_done(json.loads(done.read_text()), settings, str(base))
+        want = {"seed": settings.seed, "generic": settings.generic, "pretrain_min": settings.pretrain_min}
+        return _check_done(json.loads(done.read_text()), want, str(base))
     init = generic_base(settings, judge, progress)
     mix = training_mix(families, settings.generic)
     train_seed, val_seed = family_seeds(name, settings.seed)

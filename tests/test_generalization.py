@@ -3,6 +3,7 @@ problems are that family's only, finished runs are reused, and rows carry the th
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -171,5 +172,10 @@ def test_generic_base_sees_only_the_generic_family_and_starts_every_group(tmp_pa
                             pretrain_min=0.05, pretrain_n=8)
     with pytest.raises(InputError, match="seed"):
         generic_base(reseeded, progress=False)
+    bigger = dataclasses.replace(settings, pretrain_n=16)
+    with pytest.raises(InputError, match="pretrain_n"):
+        generic_base(bigger, progress=False)
+    # the base does not depend on the groups' generic share: one base serves every share
+    assert generic_base(dataclasses.replace(settings, generic=0.5), progress=False) == Path(base_weights)
     with pytest.raises(InputError, match="pretrain_min"):
         LofoSettings(Path("configs/smoke.yaml"), 1.0, 8, 4, 0, tmp_path, 2, pretrain_min=-1.0)
