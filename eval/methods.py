@@ -181,14 +181,15 @@ def _any_hypothesis_method(planner: Any) -> Method:
 
 
 def _refined_method(planner: Any) -> Method:
-    """The network's first hypothesis refined once on the user's cells (the refiner's own time limit): the
-    returned path is the refined one when solved, else the network's; the status is the refiner's."""
-    from nnwarmstart.planning import network_seeds, prepare
+    """The planner's first hypothesis (``PlannerOptions.rank_hypotheses``) refined once on the user's cells
+    (the refiner's own time limit): the returned path is the refined one when solved, else the network's;
+    the status is the refiner's."""
+    from nnwarmstart.planning import planner_seeds, prepare
 
     def run(scenario: Scenario, index: int) -> Outcome:
         t0 = time.perf_counter()
         problem = prepare(scenario.grid, scenario.start, scenario.goal, planner.vehicle, planner.options)
-        seed = network_seeds(planner.network, problem)[0].path
+        seed = planner_seeds(planner.network, problem, planner.vehicle, planner.options.rank_hypotheses)[0].path
         res = planner.refiner.refine(problem.crop, problem.start, problem.goal, seed)
         path = res.path if res.solved else seed
         path.sample()

@@ -4,8 +4,9 @@ This thin layer is the only place (besides the ``nnws`` command line) that joins
 ``optimizer`` and ``eval`` (lazily, inside functions). A plan runs the stages of
 :mod:`nnwarmstart.planning` top-down: input checks and the two frames of work
 (:func:`~nnwarmstart.planning.prepare`: the network's window, the crop of the caller's cells), the
-network's hypotheses (:func:`~nnwarmstart.planning.network_seeds`), then
-:class:`~nnwarmstart.planning.Pipeline`: hypotheses refined in score order, a search seed if none is
+network's hypotheses (:func:`~nnwarmstart.planning.planner_seeds`: those whose sampled footprints are
+clear first, then the learned score), then
+:class:`~nnwarmstart.planning.Pipeline`: hypotheses refined in that order, a search seed if none is
 solved, all within one CPU-time budget, and the decision ``refined`` / ``search_only`` / ``failed``
 (docs/design.md §11, §12). A result that is not ``failed`` (or ``network``) is feasible by the exact rule
 on the caller's own cells; ``check=True`` also asks the independent checker.
@@ -28,7 +29,7 @@ from .footprint import Vehicle, require_same_vehicle, same_vehicle
 from .geometry import Pose
 from .grid import OccupancyGrid
 from .maneuver import Maneuver, Segment
-from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, network_seeds, prepare
+from .planning import PLAN_STATUSES, Attempt, Outcome, Pipeline, PlannerOptions, Problem, Seed, planner_seeds, prepare
 from .planning.options import REVERSE_MODES
 from .raster import crop_grid
 
@@ -52,14 +53,14 @@ class PlanResult:
         ``path`` None, ``maneuver`` the plan); ``search_only``: the fallback search's path, which refinement
         could not improve (``path`` is None, ``poses`` is the plan, ``g1`` True where its curvature
         jumps); ``failed``: nothing feasible within the budget (``path``: the best attempt,
-        ``feasible=False``, ``reasons`` say why); ``network``: ``refine=False``, the first hypothesis,
-        unverified.
+        ``feasible=False``, ``reasons`` say why); ``network``: ``refine=False``, the first hypothesis
+        (in the planner's order, ``PlannerOptions.rank_hypotheses``), unverified.
     The plan
         ``path``: the spline the status refers to (see above); ``poses`` (M, 4): x [m], y [m], theta [rad],
         kappa [1/m] along the plan (``PlannerOptions.samples`` samples of ``path``, or the search's poses
         at most 0.1 m apart); :attr:`plan`: what to drive or judge (``path``, else ``poses``);
         ``network_path``: the first hypothesis; ``hypotheses`` / ``scores``: every hypothesis of the
-        network (caller's frame) and its score (NaN for a network without scores); ``refined_path``:
+        network (caller's frame, the planner's order) and its score (NaN for a network without scores); ``refined_path``:
         the refiner's output of the attempt the status comes from (the solved one, or the best failed one;
         None without refinement); ``refine_status``: that attempt's optimizer status; ``iterations``:
         IPOPT iterations over all attempts; ``attempts``: every refinement
@@ -211,7 +212,7 @@ class Planner:
         """Input checks, window, network: (problem, seeds, their CPU ms, their wall ms)."""
         t0, c0 = time.perf_counter(), time.thread_time()
         problem = prepare(grid, start, goal, self.vehicle, self.options)
-        seeds = network_seeds(self.network, problem)
+        seeds = planner_seeds(self.network, problem, self.vehicle, self.options.rank_hypotheses)
         return problem, seeds, (time.thread_time() - c0) * 1e3, (time.perf_counter() - t0) * 1e3
 
     def plan(self, grid: OccupancyGrid, start: Pose, goal: Pose, refine: bool = True,

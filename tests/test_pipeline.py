@@ -1,4 +1,5 @@
-"""The planning pipeline behind ``Planner.plan``: every status, the CPU-time budget, hypotheses in score order,
+"""The planning pipeline behind ``Planner.plan``: every status, the CPU-time budget, hypotheses in the planner's
+order (clear footprints first, then score),
 ``plan_batch`` = ``plan``, and no result but ``failed`` that the independent checker rejects (bundled network)."""
 
 import dataclasses
@@ -13,7 +14,8 @@ from nnwarmstart import BSplinePath, InputError, OccupancyGrid, Planner, Pose
 from nnwarmstart.bspline import clamped_knots
 from nnwarmstart.footprint import Vehicle
 from nnwarmstart.planner import PLAN_STATUSES, PlannerOptions
-from nnwarmstart.planning import Pipeline, Seed, network_seeds, prepare, search_path_reasons
+from nnwarmstart.planning import Pipeline, Seed, network_seeds, prepare, rank_seeds, search_path_reasons
+from nnwarmstart.planning.seeds import seeds_clear
 from nnwarmstart.scenarios import SPLITS, generate
 from nnwarmstart.search import search_path
 from search_problems import narrow_opening, walled_off
@@ -220,8 +222,40 @@ def test_no_result_but_failed_is_rejected_by_the_exact_checker(planner, scenario
 def test_network_status_without_refinement(planner, scenarios):
     s = scenarios[1]
     r = planner.plan(s.grid, s.start, s.goal, refine=False)
-    assert r.status == "network" and r.seed_source == "network[0]" and not r.ok and r.attempts == ()
-    assert r.path is r.network_path and r.refine_ms == 0.0 and r.refine_status is None
+    assert r.status == "network" and r.seed_source.startswith("network[") and not r.ok and r.attempts == ()
+    assert r.path is r.network_path is r.hypotheses[0] and r.refine_ms == 0.0 and r.refine_status is None
+
+
+def test_hypotheses_with_clear_footprints_come_first(planner):
+    grid, start, goal, bad = over_the_wall()
+    good = BSplinePath(np.column_stack([np.linspace(0, 16, 12), np.zeros(12)]), 7, clamped_knots(12, 7))
+    kink = np.column_stack([np.linspace(0, 16, 12), np.zeros(12)])
+    kink[5:7, 1] = [-3.0, 3.0]  # clear of the box, far too sharp for kappa_max
+    bent = BSplinePath(kink, 7, clamped_knots(12, 7))
+    problem = prepare(grid, start, goal, VEHICLE, planner.options)
+    seeds = network_seeds(Hypotheses([(bad, 0.9), (bent, 0.5), (good, 0.1)]), problem)
+    assert seeds_clear(seeds, problem.crop, VEHICLE).tolist() == [False, False, True]
+    assert [s.source for s in rank_seeds(seeds, problem, VEHICLE)] == ["network[2]", "network[0]", "network[1]"]
+    # both clear, or neither: the score order stays
+    assert [s.source for s in rank_seeds((seeds[2], seeds[2]), problem, VEHICLE)] == ["network[2]"] * 2
+    assert [s.source for s in rank_seeds(seeds[:2], problem, VEHICLE)] == ["network[0]", "network[1]"]
+    net = planner.network
+    planner.network = Hypotheses([(bad, 0.9), (bent, 0.5), (good, 0.1)])
+    try:
+        r = planner.plan(grid, start, goal, refine=False, check=True)
+        assert r.seed_source == "network[2]" and r.network_path is r.hypotheses[0] and r.feasible
+        assert r.scores == (0.1, 0.9, 0.5)
+        refined = planner.plan(grid, start, goal, check=True)
+        assert refined.status == "refined" and refined.attempts[0].source == "network[2]" and refined.feasible
+        with Planner(VEHICLE, net, planner.refiner, dataclasses.replace(planner.options, rank_hypotheses=False),
+                     maneuver_network=None) as plain:
+            plain.network = planner.network
+            r = plain.plan(grid, start, goal, refine=False, check=True)
+        assert r.seed_source == "network[0]" and r.scores == (0.9, 0.5, 0.1) and not r.feasible
+    finally:
+        planner.network = net
+    with pytest.raises(InputError):
+        PlannerOptions(rank_hypotheses=1)
 
 
 def test_search_path_reasons_catch_what_the_search_must_not_return():

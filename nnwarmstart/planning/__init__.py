@@ -15,7 +15,7 @@ way: ``Planner.plan`` -> :func:`prepare` -> :func:`network_seeds` -> :meth:`Pipe
 from .options import PlannerOptions
 from .pipeline import PLAN_STATUSES, Attempt, Outcome, Pipeline
 from .problem import Problem, prepare
-from .seeds import Seed, network_seeds, search_path_reasons
+from .seeds import Seed, network_seeds, planner_seeds, rank_seeds, search_path_reasons
 
 __all__ = ["PLAN_STATUSES", "Attempt", "Outcome", "Pipeline", "PlannerOptions", "Problem", "Seed", "network_seeds",
-           "prepare", "search_path_reasons"]
+           "planner_seeds", "prepare", "rank_seeds", "search_path_reasons"]

@@ -40,8 +40,11 @@ class PlannerOptions:
         take about 8 ms, so a shorter one cannot succeed and only overruns the budget); ``distinct_m``: a hypothesis whose
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
-        hypotheses alone, refined in score order within the whole budget; what ``nnws eval`` calls
-        ``hypotheses``).
+        hypotheses alone, refined in order within the whole budget; what ``nnws eval`` calls
+        ``hypotheses``); ``rank_hypotheses``: order the network's hypotheses by a cheap footprint test on
+        the caller's cells before the learned score (:func:`~nnwarmstart.planning.seeds.rank_seeds`: the
+        first hypothesis, the ``network`` plan and the first refined, is then one whose sampled footprints
+        are clear wherever one is; a fraction of a millisecond, inside the budget; ``False``: score order).
     Reversing (docs/reversing.md)
         ``reverse``: ``"auto"`` (forward first, as above, within ``budget_ms``; only when that plan fails,
         the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time
@@ -97,6 +100,7 @@ class PlannerOptions:
     min_refine_ms: float = 10.0
     distinct_m: float = 0.3
     search: bool = True
+    rank_hypotheses: bool = True
     schedule: str = "anytime"
     slice_ms: float = 25.0
     slice_share: float = 0.3
@@ -162,7 +166,7 @@ class PlannerOptions:
             if entry <= 0:
                 raise InputError(f"PlannerOptions.reverse_first_entry_m must be positive or None, got {entry}")
             object.__setattr__(self, "reverse_first_entry_m", entry)
-        for name in ("refine_reverse", "reverse_network"):
+        for name in ("refine_reverse", "reverse_network", "rank_hypotheses"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"PlannerOptions.{name} must be a bool, got {getattr(self, name)!r}")
         if not isinstance(self.search, bool):

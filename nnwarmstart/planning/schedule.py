@@ -1,12 +1,12 @@
 """How a plan's budget is shared between the seeds and the search (docs/design.md §14).
 
 Two schedules (``PlannerOptions.schedule``)
-    ``sequential``: the hypotheses refined one after another in score order, each up to ``refine_ms``,
+    ``sequential``: the hypotheses refined one after another in the planner's order, each up to ``refine_ms``,
     until ``(1 - search_share)`` of the budget has passed; then the search with what is left, then its
     seed refined. A refinement that will fail takes its whole cap, and later hypotheses and the search
     wait for it.
     ``anytime`` (the default): every seed gets a short turn early and the search runs interleaved:
-        1. the hypotheses in score order, ``slice_ms`` each (at most ``slice_share`` of the budget, not under
+        1. the hypotheses in the planner's order, ``slice_ms`` each (at most ``slice_share`` of the budget, not under
            ``min_refine_ms``: under a short budget a failing refinement, which overruns its slice by up to
            about 13 ms, leaves the search enough of it), taking turns with slices of
            ``search_slice_ms`` of the search (:class:`~nnwarmstart.search.SearchSession` keeps its
@@ -85,7 +85,7 @@ def _promising(a: "Attempt", within_m: float) -> bool:
 
 
 def sequential(run: "Run", seeds: Sequence["Seed"]) -> "Outcome":
-    """The hypotheses in score order, each up to the cap, within ``(1 - search_share)`` of the budget; then
+    """The hypotheses in the planner's order, each up to the cap, within ``(1 - search_share)`` of the budget; then
     the search with the rest (less 1 ms), then its seed refined."""
     opt, budget = run.options, run.budget
     hyp_end = (1.0 - opt.search_share) * budget.budget_ms if opt.search else budget.budget_ms

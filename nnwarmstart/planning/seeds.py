@@ -5,6 +5,16 @@ Network hypotheses
     goal_local, kappa0) -> [(path, score), ...]``, best first; docs/design.md §12) and falls back to its
     one path (``plan_local``, score NaN) for a network without them. Seeds come back in the caller's
     frame, named ``network[k]`` in the network's order.
+Their order
+    :func:`rank_seeds` puts the hypotheses that pass a cheap footprint test on the caller's cells first
+    (score order kept within each part). The learned score is good on the families the network was
+    trained on and poor beyond them (on families it never saw, the best-scored hypothesis is feasible
+    for 53 % of the problems while one of the four is for 65 %, docs/generalization.md); the test does
+    not depend on what the network learned. It samples each path at :data:`RANK_POSES` parameters and
+    tests the footprint rectangles there (:func:`nnwarmstart.collision.polygons_overlap` on the crop)
+    and the curvature against ``kappa_max``: a fraction of a millisecond for four hypotheses. It does
+    not sweep between the samples, so it orders and never certifies; ``network`` plans and the
+    refinements go in this order.
 The search seed
     :func:`search_stage` runs the fallback search (:func:`nnwarmstart.search.search_path`: exact
     rectangle, ``kappa_max``, CPU-time budget) on the problem's crop of the caller's cells, so a worker
@@ -25,11 +35,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
 from ..bspline import BSplinePath, n_outputs, tree_path
+from ..collision import CONTACT_TOLERANCE, grown_corners, polygons_overlap
 from ..errors import InputError, PoseError
 from ..footprint import Vehicle
 from ..geometry import Pose, arc_curvature, wrap_angle
@@ -38,6 +49,8 @@ from .problem import Problem
 
 if TYPE_CHECKING:
     from optimizer import RefinerConfig
+
+    from ..grid import OccupancyGrid
 
 #: Largest gap [m] between consecutive poses of a pose path that the exact judge accepts (eval.feasibility).
 MAX_POSE_GAP = 0.4
@@ -74,6 +87,38 @@ def network_seeds(network: Any, problem: Problem) -> tuple[Seed, ...]:
             raise InputError(f"hypothesis {k} is a {type(path).__name__}, not a BSplinePath")
         seeds.append(Seed(f"network[{k}]", path.transformed(problem.start), float(score)))
     return tuple(seeds)
+
+
+#: Parameters at which :func:`rank_seeds` tests each hypothesis's footprint.
+RANK_POSES = 48
+
+
+def seeds_clear(seeds: Sequence[Seed], grid: "OccupancyGrid", vehicle: Vehicle, poses: int = RANK_POSES) -> np.ndarray:
+    """Boolean (len(seeds),): whether each seed's footprint rectangles at ``poses`` uniform parameters stay
+    clear of ``grid``'s occupied cells and inside it, and ``|kappa| <= kappa_max`` there (the grid and the
+    paths in the same frame). A cheap necessary test, not the exact rule: nothing between the samples."""
+    if not seeds:
+        return np.zeros(0, dtype=bool)
+    samples = [s.path.sample(poses) for s in seeds]
+    bent = np.array([np.max(np.abs(smp.kappa)) > vehicle.kappa_max for smp in samples])
+    rows = np.concatenate([np.column_stack([smp.xy, smp.heading]) for smp in samples])
+    hit = polygons_overlap(grid, grown_corners(vehicle, rows, CONTACT_TOLERANCE), outside=True, rectangles=True)
+    return ~bent & ~hit.reshape(len(seeds), poses).any(axis=1)
+
+
+def rank_seeds(seeds: Sequence[Seed], problem: Problem, vehicle: Vehicle) -> tuple[Seed, ...]:
+    """``seeds`` with those that pass :func:`seeds_clear` on ``problem.crop`` first, each part in its given
+    (score) order; one seed or none comes back as it is."""
+    if len(seeds) < 2:
+        return tuple(seeds)
+    clear = seeds_clear(seeds, problem.crop, vehicle)
+    return tuple([s for s, c in zip(seeds, clear) if c] + [s for s, c in zip(seeds, clear) if not c])
+
+
+def planner_seeds(network: Any, problem: Problem, vehicle: Vehicle, rank: bool = True) -> tuple[Seed, ...]:
+    """The seeds a planner refines, in its order: :func:`network_seeds`, then (``rank``) :func:`rank_seeds`."""
+    seeds = network_seeds(network, problem)
+    return rank_seeds(seeds, problem, vehicle) if rank else seeds
 
 
 #: Where :func:`seed_network` takes the seeds from.
