@@ -2,8 +2,9 @@
 
 Both refine every problem; ``plan_batch`` runs the network here, then refines on ``--workers``
 persistent processes (started by a warm-up call before the clock starts). Prints per-call times of ``plan`` (median, p95 of ``total_ms``; and of this thread's CPU time, which a
-shared machine disturbs less), the CPU time of ``plan(refine=False)``, and problems per second of both,
-with the machine load (the 2-core machine may be shared).
+shared machine disturbs less), the CPU time of ``plan(refine=False)`` with the hypotheses ordered by the
+footprint test (``PlannerOptions.rank_hypotheses``, the default) and in score order (the test's cost is
+the difference), and problems per second of both, with the machine load (the 2-core machine may be shared).
 
     .venv/bin/python benchmarks/bench_planner.py [--n 200] [--workers 2] [--weights FILE]
         [--backend auto|torch|onnxruntime] [--json OUT]
@@ -25,7 +26,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as `nnws` does, before to
 
 import numpy as np  # noqa: E402
 
-from nnwarmstart import Planner  # noqa: E402
+from nnwarmstart import Planner, PlannerOptions  # noqa: E402
 from nnwarmstart.scenarios import SPLITS, generate  # noqa: E402
 from nnwarmstart.machine import Recorder  # noqa: E402
 
@@ -70,11 +71,14 @@ def main() -> None:
         singles.append(planner.plan(*p))
         cpu.append((time.thread_time() - c0) * 1e3)
     single_s = time.perf_counter() - t0
-    network_cpu = []
-    for p in problems:
-        c0 = time.thread_time()
-        planner.plan(*p, refine=False)
-        network_cpu.append((time.thread_time() - c0) * 1e3)
+    unranked = Planner(planner.vehicle, planner.network, planner.refiner, PlannerOptions(rank_hypotheses=False),
+                       backend=planner.backend, maneuver_network=None)
+    network_cpu, unranked_cpu = [], []
+    for p in problems:  # interleaved, so machine load hits both alike
+        for who, times in ((planner, network_cpu), (unranked, unranked_cpu)):
+            c0 = time.thread_time()
+            who.plan(*p, refine=False)
+            times.append((time.thread_time() - c0) * 1e3)
     t0 = time.perf_counter()
     batch = planner.plan_batch(problems, workers=args.workers)
     batch_s = time.perf_counter() - t0
@@ -86,6 +90,7 @@ def main() -> None:
         "plan_refine_ms_median": float(np.median([r.refine_ms for r in singles])),
         "plan_cpu_ms_median": float(np.median(cpu)), "plan_cpu_ms_p95": float(np.percentile(cpu, 95)),
         "plan_refine_false_cpu_ms_median": float(np.median(network_cpu)),
+        "plan_refine_false_score_order_cpu_ms_median": float(np.median(unranked_cpu)),
         "plan_per_s": args.n / single_s, "plan_batch_per_s": args.n / batch_s,
         "refined_share": float(np.mean([r.status == "refined" for r in singles])),
         "batch_status_equal": float(np.mean([a.status == b.status for a, b in zip(singles, batch)])),

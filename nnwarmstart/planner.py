@@ -4,8 +4,8 @@ This thin layer is the only place (besides the ``nnws`` command line) that joins
 ``optimizer`` and ``eval`` (lazily, inside functions). A plan runs the stages of
 :mod:`nnwarmstart.planning` top-down: input checks and the two frames of work
 (:func:`~nnwarmstart.planning.prepare`: the network's window, the crop of the caller's cells), the
-network's hypotheses (:func:`~nnwarmstart.planning.planner_seeds`: those whose sampled footprints are
-clear first, then the learned score), then
+network's hypotheses (:func:`~nnwarmstart.planning.planner_seeds`: the best-scored one whose sampled
+footprints are clear first, then the others by the learned score), then
 :class:`~nnwarmstart.planning.Pipeline`: hypotheses refined in that order, a search seed if none is
 solved, all within one CPU-time budget, and the decision ``refined`` / ``search_only`` / ``failed``
 (docs/design.md §11, §12). A result that is not ``failed`` (or ``network``) is feasible by the exact rule

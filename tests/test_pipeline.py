@@ -1,5 +1,5 @@
 """The planning pipeline behind ``Planner.plan``: every status, the CPU-time budget, hypotheses in the planner's
-order (clear footprints first, then score),
+order (the best-scored hypothesis with clear footprints first),
 ``plan_batch`` = ``plan``, and no result but ``failed`` that the independent checker rejects (bundled network)."""
 
 import dataclasses
@@ -236,6 +236,7 @@ def test_hypotheses_with_clear_footprints_come_first(planner):
     seeds = network_seeds(Hypotheses([(bad, 0.9), (bent, 0.5), (good, 0.1)]), problem)
     assert seeds_clear(seeds, problem.crop, VEHICLE).tolist() == [False, False, True]
     assert [s.source for s in rank_seeds(seeds, problem, VEHICLE)] == ["network[2]", "network[0]", "network[1]"]
+    assert [s.source for s in rank_seeds(seeds[1:], problem, VEHICLE)] == ["network[2]", "network[1]"]
     # both clear, or neither: the score order stays
     assert [s.source for s in rank_seeds((seeds[2], seeds[2]), problem, VEHICLE)] == ["network[2]"] * 2
     assert [s.source for s in rank_seeds(seeds[:2], problem, VEHICLE)] == ["network[0]", "network[1]"]

@@ -41,10 +41,10 @@ class PlannerOptions:
         control points all lie within this distance [m] of a hypothesis already refined is skipped
         (a near copy fails the same way); ``search``: run the fallback search stage (``False``: the
         hypotheses alone, refined in order within the whole budget; what ``nnws eval`` calls
-        ``hypotheses``); ``rank_hypotheses``: order the network's hypotheses by a cheap footprint test on
-        the caller's cells before the learned score (:func:`~nnwarmstart.planning.seeds.rank_seeds`: the
-        first hypothesis, the ``network`` plan and the first refined, is then one whose sampled footprints
-        are clear wherever one is; a fraction of a millisecond, inside the budget; ``False``: score order).
+        ``hypotheses``); ``rank_hypotheses``: the first hypothesis (the ``network`` plan and the first
+        refined) is the best-scored one whose footprints, sampled along it, are clear of the caller's cells
+        (:func:`~nnwarmstart.planning.seeds.rank_seeds`; the others keep the learned score's order; a
+        fraction of a millisecond, inside the budget); ``False``: the learned score's order alone.
     Reversing (docs/reversing.md)
         ``reverse``: ``"auto"`` (forward first, as above, within ``budget_ms``; only when that plan fails,
         the reversing search, :mod:`nnwarmstart.planning.reverse`, until ``reverse_budget_ms`` of CPU time

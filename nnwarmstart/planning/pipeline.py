@@ -1,8 +1,8 @@
 """The planning pipeline: every stage under one CPU-time budget, and the decision (docs/design.md §12).
 
 Order, cheapest first
-    1. the network's hypotheses, refined in the planner's order (those whose sampled footprints are clear
-       first, each part in score order: :func:`~nnwarmstart.planning.seeds.rank_seeds`; the names
+    1. the network's hypotheses, refined in the planner's order (the best-scored one whose sampled
+       footprints are clear first, then the others by score: :func:`~nnwarmstart.planning.seeds.rank_seeds`; the names
        ``network[k]`` keep the network's score order) until one is solved; a hypothesis within ``PlannerOptions.distinct_m`` of one already refined is skipped;
     2. if none is solved: the fallback search (exact rectangle, ``kappa_max``) on the crop of the
        caller's cells, then its path fitted and refined as a seed (``search``);

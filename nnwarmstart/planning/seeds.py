@@ -6,13 +6,14 @@ Network hypotheses
     one path (``plan_local``, score NaN) for a network without them. Seeds come back in the caller's
     frame, named ``network[k]`` in the network's order.
 Their order
-    :func:`rank_seeds` puts the hypotheses that pass a cheap footprint test on the caller's cells first
-    (score order kept within each part). The learned score is good on the families the network was
+    :func:`rank_seeds` puts the best-scored hypothesis that passes a cheap footprint test on the caller's
+    cells first (the others keep their score order). The learned score is good on the families the network was
     trained on and poor beyond them (on families it never saw, the best-scored hypothesis is feasible
     for 53 % of the problems while one of the four is for 65 %, docs/generalization.md); the test does
     not depend on what the network learned. It samples each path at :data:`RANK_POSES` parameters and
     tests the footprint rectangles there (:func:`nnwarmstart.collision.polygons_overlap` on the crop)
-    and the curvature against ``kappa_max``: a fraction of a millisecond for four hypotheses. It does
+    and the curvature against ``kappa_max``, one hypothesis after another until one passes: about 0.1 ms
+    when the first does. It does
     not sweep between the samples, so it orders and never certifies; ``network`` plans and the
     refinements go in this order.
 The search seed
@@ -107,12 +108,13 @@ def seeds_clear(seeds: Sequence[Seed], grid: "OccupancyGrid", vehicle: Vehicle, 
 
 
 def rank_seeds(seeds: Sequence[Seed], problem: Problem, vehicle: Vehicle) -> tuple[Seed, ...]:
-    """``seeds`` with those that pass :func:`seeds_clear` on ``problem.crop`` first, each part in its given
-    (score) order; one seed or none comes back as it is."""
-    if len(seeds) < 2:
-        return tuple(seeds)
-    clear = seeds_clear(seeds, problem.crop, vehicle)
-    return tuple([s for s, c in zip(seeds, clear) if c] + [s for s, c in zip(seeds, clear) if not c])
+    """``seeds`` with the first (best-scored) one that passes :func:`seeds_clear` on ``problem.crop`` moved to
+    the front, the others in their given (score) order; unchanged when the first passes or none does. The
+    seeds are tested one by one until one passes, so a first seed that passes costs one test."""
+    for k, seed in enumerate(seeds):
+        if seeds_clear((seed,), problem.crop, vehicle)[0]:
+            return (seed, *seeds[:k], *seeds[k + 1:])
+    return tuple(seeds)
 
 
 def planner_seeds(network: Any, problem: Problem, vehicle: Vehicle, rank: bool = True) -> tuple[Seed, ...]:
