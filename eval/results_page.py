@@ -243,10 +243,11 @@ def headline(records: Sequence[Record]) -> tuple[str, list[Record]]:
 
 
 def _default_planner(meta: dict[str, Any]) -> bool:
-    """Whether an eval run used the planner's defaults (no budget, schedule, clock, seeds or maneuver network
-    of its own): only those stand in the headline table."""
+    """Whether an eval run used the planner's defaults (the bundled weights, no budget, schedule, clock, seeds
+    or maneuver network of its own): only those stand in the headline table."""
     spec = meta.get("planner") or {}
-    return not spec.get("options") and spec.get("seeds", "network") == "network" and not spec.get("maneuver_weights")
+    return (not spec.get("options") and spec.get("seeds", "network") == "network" and not spec.get("maneuver_weights")
+            and meta.get("weights", "bundled") == "bundled")
 
 
 def _size(r: Record) -> int:

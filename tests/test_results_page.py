@@ -148,13 +148,15 @@ def test_headline_prefers_the_largest_run_of_a_split(results):
     assert runs[0].path == "eval/summary.json"
 
 
-def test_headline_leaves_out_runs_with_their_own_planner_settings(results):
+def test_headline_leaves_out_runs_with_their_own_planner_settings_or_weights(results):
     eval_run(results, "a_hard_naive", {"split": "hard", "n": 50, "frame": "window",
                                        "planner": {"options": {}, "seeds": "naive"}},
              {"planner": [False] * 50}, {"planner": 1.0})
     eval_run(results, "a_hard_50ms", {"split": "hard", "n": 50, "frame": "window",
                                       "planner": {"options": {"budget_ms": 50.0}, "seeds": "network"}},
              {"planner": [False] * 50}, {"planner": 1.0})
+    eval_run(results, "a_test_candidate", {"split": "test", "n": 90, "frame": "window", "weights": "runs/x/best.pt"},
+             {"network": [True] * 90}, {"network": 1.0})  # another network's run: not the bundled figures
     eval_run(results, "eval_city", {"split": "city", "n": 3, "frame": "own", "planner": {"options": {}, "seeds": "network"}},
              {"planner": [True] * 3}, {"planner": 4.0})
     from eval.results_page import headline
