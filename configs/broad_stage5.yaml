@@ -1,14 +1,16 @@
 # Stage 5 of the bundled network's recipe: continue the stage-4 network (configs/hard_stage4.yaml) on a
 # broader mix, so that it keeps the path-first families and the maneuvers at the limits and learns the
-# scenes drawn the way streets look: 50,000 train-hard scenarios (61 %), 20,000 city street windows through
-# the conservative window with resolution, rotation, clutter-density and sensor-noise randomization (24 %),
-# and 12,000 random_path worlds (15 %: smooth paths through free-form clutter, no family's shape).
+# scenes drawn the way streets look: 50,000 train-hard scenarios (59 %), 23,000 city street windows through
+# the conservative window with resolution, rotation, clutter-density and sensor-noise randomization (27 %),
+# and 12,000 random_path worlds (14 %: smooth paths through free-form clutter, no family's shape).
 # Validation: 700 val-mix + 300 city windows, so the best epoch is chosen on both.
 #   nnws generate --mix train-hard --seed 7007 --n 50000 --out data/train-hard-50k
 #   nnws generate --mix train-city --seed 9009 --n 12000 --shard-size 500 --out data/train-city-a
 #   nnws generate --mix train-city --seed 9010 --n 8000 --shard-size 500 --out data/train-city-b
+#   nnws generate --mix train-city --seed 9011 --n 3000 --shard-size 500 --out data/train-city-c
 #   nnws generate --categories random_path --seed 7008 --n 12000 --out data/random-path-12k
-#   nnws generate --merge data/train-hard-50k data/train-city-a data/train-city-b data/random-path-12k --out data/train-broad
+#   nnws generate --merge data/train-hard-50k data/train-city-a data/train-city-b data/train-city-c data/random-path-12k \
+#       --out data/train-broad
 #   nnws generate --mix val-mix --seed 6006 --n 700 --out data/val-mix-700
 #   nnws generate --mix train-city --seed 10012 --n 300 --shard-size 300 --out data/val-city-300
 #   nnws generate --merge data/val-mix-700 data/val-city-300 --out data/val-broad
@@ -50,7 +52,7 @@ training:
   lr_min: 3.0e-6
   grad_clip: 10.0
   checkpoint_every: 200
-  max_minutes: 65
+  max_minutes: 70
   threads: 2
   init_from: nnwarmstart/data/planner_default.pt
   init_noise: 0.0

@@ -14,7 +14,7 @@ family, :func:`family_seeds`), trains a network of the bundled architecture from
 bundled weights, which saw every family) for a fixed CPU budget in minutes, and keeps its best
 checkpoint. :func:`family_rows` then judges it on problems of the held-out family only (its tight variant
 included; city problems on their own maps, the first of the fixed ``city`` split): network-only
-(best-scored hypothesis), any-of-K, and the whole ``planner``, each by the exact checker.
+(the planner's first hypothesis, ``plan(refine=False)``), any-of-K, and the whole ``planner``, each by the exact checker.
 
 Groups (:func:`group_model`): one network trained without several families at once (their union held out)
 is judged on each of them. It is a stricter test than holding one family out, and it lets one longer

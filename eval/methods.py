@@ -28,8 +28,9 @@ from .baselines import BASELINES, plan_ompl
 #: Methods built on the network and/or the optimizer, then the OMPL baselines. ``planner`` is the whole
 #: pipeline of ``Planner.plan`` (hypotheses, fallback search, budget; docs/design.md §12); ``refined`` is the
 #: single-seed refinement it grew from (the network's first hypothesis, refined once), kept for comparison;
-#: ``hypotheses`` is the pipeline without its search stage (every hypothesis refined in score order within
-#: the budget); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
+#: ``hypotheses`` is the pipeline without its search stage (every hypothesis refined in the planner's order
+#: within the budget); ``network`` is ``plan(refine=False)``, the planner's first hypothesis
+#: (``PlannerOptions.rank_hypotheses``); ``network-any`` is an oracle for the network's hypotheses: the first of them, in score
 #: order, that the exact checker accepts (else the best-scored), timed as one inference.
 LEARNED = ("network", "network-any", "refined", "hypotheses", "planner", "refined-naive", "reference")
 #: The reversing search alone (:func:`nnwarmstart.search.reverse.search_maneuver`, 200 ms), the plain,

@@ -134,8 +134,8 @@ RUNS: tuple[tuple[str, str], ...] = (
 
 #: Methods of the headline table, in order, with the label a reader sees (of several names, the first a run has).
 HEADLINE_METHODS = (
-    (("network", "network-reverse"), "network (best-scored; parking: the maneuver network's)"),
-    ("refined", "refined (best-scored + SQP/IPOPT)"),
+    (("network", "network-reverse"), "network (first hypothesis; parking: the maneuver network's)"),
+    ("refined", "refined (first hypothesis + SQP/IPOPT)"),
     ("planner", "planner (`Planner.plan`)"),
     ("planner-forward", "planner, forward only"),
     ("bitstar-dubins", "OMPL BIT* + Dubins, 100 ms"),

@@ -7,15 +7,15 @@ Network hypotheses
     frame, named ``network[k]`` in the network's order.
 Their order
     :func:`rank_seeds` puts the best-scored hypothesis that passes a cheap footprint test on the caller's
-    cells first (the others keep their score order). The learned score is good on the families the network was
-    trained on and poor beyond them (on families it never saw, the best-scored hypothesis is feasible
-    for 53 % of the problems while one of the four is for 65 %, docs/generalization.md); the test does
-    not depend on what the network learned. It samples each path at :data:`RANK_POSES` parameters and
-    tests the footprint rectangles there (:func:`nnwarmstart.collision.polygons_overlap` on the crop)
-    and the curvature against ``kappa_max``, one hypothesis after another until one passes: about 0.1 ms
-    when the first does. It does
-    not sweep between the samples, so it orders and never certifies; ``network`` plans and the
-    refinements go in this order.
+    cells first; the others keep their score order. The learned score is good on the families the
+    network was trained on and poor beyond them (on families it never saw, the best-scored hypothesis is
+    feasible for 53 % of the problems while one of the four is for 65 %; first by this test, 63.5 %:
+    docs/generalization.md), and the test does not depend on what the network learned. It samples a path
+    at :data:`RANK_POSES` parameters and tests the footprint rectangles there
+    (:func:`nnwarmstart.collision.polygons_overlap` on the crop) and the curvature against ``kappa_max``,
+    one hypothesis after another until one passes: about 0.15 ms when the first does. It does not sweep
+    between the samples, so it orders and never certifies; ``network`` plans and the refinements go in
+    this order.
 The search seed
     :func:`search_stage` runs the fallback search (:func:`nnwarmstart.search.search_path`: exact
     rectangle, ``kappa_max``, CPU-time budget) on the problem's crop of the caller's cells, so a worker
