@@ -1,4 +1,4 @@
-# Stage 5 of the bundled network's recipe: continue the stage-4 network (configs/hard_stage4.yaml) on a
+# Candidate stage 5 of the bundled network's recipe: continue the stage-4 network (configs/hard_stage4.yaml) on a
 # broader mix, so that it keeps the path-first families and the maneuvers at the limits and learns the
 # scenes drawn the way streets look: 50,000 train-hard scenarios (59 %), 23,000 city street windows through
 # the conservative window with resolution, rotation, clutter-density and sensor-noise randomization (27 %),
@@ -15,8 +15,10 @@
 #   nnws generate --mix train-city --seed 10012 --n 300 --shard-size 300 --out data/val-city-300
 #   nnws generate --merge data/val-mix-700 data/val-city-300 --out data/val-broad
 #   nnws train --config configs/broad_stage5.yaml --out runs/broad5
-#   cp runs/broad5/best.pt nnwarmstart/data/planner_default.pt
-# The city windows take most of the time (about 7 a second on one core); the rest takes minutes.
+# The city windows take most of the time (about 5-7 a second on one core); the rest takes minutes.
+# Not bundled: best epoch 15 of 40 (56.5 min, 2 threads); with the planner's order of hypotheses it gains on
+# the city split (network-only 79.4 % against 74.9 %) and loses on test (97.4 against 97.8 %) and hard
+# (82.2 against 83.7 %; any of 4: 84.8 against 87.7 %), docs/training.md, "Stage 5 on the broader mix".
 data:
   train: data/train-broad
   val: data/val-broad
