@@ -263,8 +263,9 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
                 ctrl = model.control_points(batch, forward(batch))
                 loss = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss).total.mean()
             optimizer.zero_grad(set_to_none=True)
-            # every rank takes the same decisions (a step all ranks skip together; rank 0's clock)
-            finite, mean_loss, stop = group.agree(loss.detach(), time.perf_counter() - t_start > budget)
+            # every rank takes the same decisions (a step all ranks skip together; rank 0's clock); the
+            # budget counts every part of a resumed run
+            finite, mean_loss, stop = group.agree(loss.detach(), elapsed0 + time.perf_counter() - t_start > budget)
             if finite:
                 for param_group in optimizer.param_groups:
                     param_group["lr"] = opt_cfg.lr_at(state["global_step"], opt_cfg.epochs * len(batches))
