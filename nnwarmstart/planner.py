@@ -60,8 +60,8 @@ class PlanResult:
         kappa [1/m] along the plan (``PlannerOptions.samples`` samples of ``path``, or the search's poses
         at most 0.1 m apart); :attr:`plan`: what to drive or judge (``path``, else ``poses``);
         ``network_path``: the first hypothesis; ``hypotheses`` / ``scores``: every hypothesis of the
-        network (caller's frame, the planner's order) and its score (NaN for a network without scores); ``refined_path``:
-        the refiner's output of the attempt the status comes from (the solved one, or the best failed one;
+        network (caller's frame, the planner's order) and its score (NaN for a network without scores);
+        ``refined_path``: the refiner's output of the attempt the status comes from (the solved one, or the best failed one;
         None without refinement); ``refine_status``: that attempt's optimizer status; ``iterations``:
         IPOPT iterations over all attempts; ``attempts``: every refinement
         (:class:`~nnwarmstart.planning.Attempt`); ``search_status``: the search's (``not_run`` when a

@@ -2,8 +2,9 @@
 
 Order, cheapest first
     1. the network's hypotheses, refined in the planner's order (the best-scored one whose sampled
-       footprints are clear first, then the others by score: :func:`~nnwarmstart.planning.seeds.rank_seeds`; the names
-       ``network[k]`` keep the network's score order) until one is solved; a hypothesis within ``PlannerOptions.distinct_m`` of one already refined is skipped;
+       footprints are clear first, then the others by score: :func:`~nnwarmstart.planning.seeds.rank_seeds`;
+       the names ``network[k]`` keep the network's score order) until one is solved; a hypothesis within
+       ``PlannerOptions.distinct_m`` of one already refined is skipped;
     2. if none is solved: the fallback search (exact rectangle, ``kappa_max``) on the crop of the
        caller's cells, then its path fitted and refined as a seed (``search``);
     3. the decision: ``refined`` (a solved refinement; ``seed_source`` says which seed), ``search_only``

@@ -29,9 +29,9 @@ class DataConfig:
 @dataclass(frozen=True)
 class OptimConfig:
     """Optimisation settings: ``seed``, ``epochs``, ``batch_size``, Adam ``lr``, gradient-norm clip,
-    mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` over every part of a resumed run (None = unlimited), torch
-    CPU ``threads`` (None = torch's default), ``init_from``: a checkpoint whose weights start the run
-    (fine-tuning, see :func:`init_from_checkpoint`; None = random initialisation) and ``init_noise``: the
+    mid-epoch checkpoint interval (steps), wall-clock budget ``max_minutes`` (None = unlimited; it counts
+    every part of a resumed run), torch CPU ``threads`` (None = torch's default), ``init_from``: a
+    checkpoint whose weights start the run (fine-tuning, see :func:`init_from_checkpoint`; None = random initialisation) and ``init_noise``: the
     relative size of the perturbation that makes the copied hypothesis heads diverge, ``lr_schedule``:
     ``"constant"`` (the paper's) or ``"cosine"`` (the step size falls from ``lr`` to ``lr_min`` along a half
     cosine over all ``epochs``; a function of the global step, so a resumed run takes the same steps)."""
