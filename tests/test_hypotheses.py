@@ -250,6 +250,55 @@ def test_init_k8_from_a_k4_checkpoint_keeps_its_hypotheses_and_ranking(tmp_path)
     assert torch.equal(k8(batch), k4(batch))
 
 
+def test_init_from_a_narrower_checkpoint_widens_it_and_keeps_its_paths(tmp_path):
+    torch.manual_seed(13)
+    narrow = _spread(PlannerNet(**TINY, hypotheses=4), seed=2)
+    save_checkpoint(tmp_path / "narrow.pt", narrow)
+    wide = init_from_checkpoint(PlannerNet(width=8, hidden=64, use_sdf=False, hypotheses=4), tmp_path / "narrow.pt", seed=4)
+    assert wide.config.hidden == 64 and wide.n_parameters > narrow.n_parameters
+    batch = make_packed(6, seed=45).batch(torch.arange(6))
+    with torch.no_grad():
+        phi_n, s_n = narrow(batch, hypotheses=True)
+        phi_w, s_w = wide.eval()(batch, hypotheses=True)
+    assert torch.allclose(phi_w, phi_n, atol=1e-6) and torch.allclose(s_w, s_n, atol=1e-5)
+    # the new units are live (their inputs are initialised, so training moves their outputs) but silent
+    assert wide.head[0].weight[32:].abs().sum() > 0 and wide.head[-1].weight[:, 16:].abs().sum() == 0
+    k8 = init_from_checkpoint(PlannerNet(width=8, hidden=64, use_sdf=False, hypotheses=8), tmp_path / "narrow.pt")
+    with torch.no_grad():
+        assert torch.allclose(k8.eval()(batch, hypotheses=True)[0][:, :4], phi_n, atol=1e-6)
+    with pytest.raises(CheckpointError, match="hidden"):  # narrowing is not offered
+        save_checkpoint(tmp_path / "wide.pt", wide)
+        init_from_checkpoint(PlannerNet(**TINY, hypotheses=4), tmp_path / "wide.pt")
+
+
+def test_mirrored_batches_mirror_the_scene_and_keep_the_loss():
+    from nnwarmstart.training.data import mirror_batch
+
+    batch = make_packed(4, seed=47).batch(torch.arange(4))
+    mask = torch.tensor([True, False, True, False])
+    mirrored = mirror_batch(batch, mask)
+    assert torch.equal(mirrored["occupied"][0], batch["occupied"][0].flip(0))
+    assert torch.equal(mirrored["occupied"][1], batch["occupied"][1])
+    assert torch.equal(mirrored["goal"][2], batch["goal"][2] * torch.tensor([1.0, -1.0, -1.0]))
+    assert mirrored["kappa0"][0] == -batch["kappa0"][0] and torch.equal(batch["goal"], make_packed(4, seed=47).batch(torch.arange(4))["goal"])
+    assert torch.equal(mirror_batch(mirrored, mask)["sdf"], batch["sdf"])  # twice is the identity
+    # the loss of a path equals the loss of its mirror image on the mirrored scene
+    torch.manual_seed(3)
+    net = _spread(PlannerNet(**TINY, hypotheses=1), seed=5, scale=0.5)
+    with torch.no_grad():
+        ctrl = net.control_points(batch)
+    flipped = ctrl * torch.tensor([1.0, -1.0])
+    everyone = torch.ones(4, dtype=torch.bool)
+    m = mirror_batch(batch, everyone)
+    a = planner_loss(ctrl, batch["sdf"], batch["reference"], net.vehicle).total
+    b = planner_loss(flipped, m["sdf"], m["reference"], net.vehicle).total
+    assert torch.allclose(a, b, rtol=1e-4, atol=1e-5)
+    with pytest.raises(ShapeError, match="mirror mask"):
+        mirror_batch(batch, [True])
+    with pytest.raises(InputError, match="mirror"):
+        OptimConfig(mirror=1.5)
+
+
 def test_checkpoint_round_trip_keeps_vehicle_and_hypotheses(data, tmp_path):
     torch.manual_seed(6)
     car = Vehicle(wheelbase=2.8, front_overhang=0.9, rear_overhang=0.8, width=1.85, kappa_max=0.19)

@@ -76,18 +76,25 @@ def test_train_writes_logs_and_checkpoints_and_is_repeatable(tiny, tmp_path):
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
 
 
-def test_resume_after_a_stop_mid_epoch_gives_the_same_weights(tiny, tmp_path):
+@pytest.mark.parametrize("mirror", [0.0, 0.5])
+def test_resume_after_a_stop_mid_epoch_gives_the_same_weights(tiny, tmp_path, mirror):
     data, val = tiny
-    whole = train(tiny_config(), tmp_path / "whole", train_data=data, val_data=val, progress=False)
-    part = train(tiny_config(max_minutes=1e-6), tmp_path / "part", train_data=data, val_data=val, progress=False)
+    whole = train(tiny_config(mirror=mirror), tmp_path / "whole", train_data=data, val_data=val, progress=False)
+    part = train(tiny_config(max_minutes=1e-6, mirror=mirror), tmp_path / "part", train_data=data, val_data=val,
+                 progress=False)
     assert not part.finished
     stored = load_checkpoint(part.last_path)["meta"]["state"]
     assert stored["epoch"] == 0 and stored["step_in_epoch"] == 1
-    done = train(tiny_config(), tmp_path / "part", resume=True, train_data=data, val_data=val, progress=False)
+    done = train(tiny_config(mirror=mirror), tmp_path / "part", resume=True, train_data=data, val_data=val,
+                 progress=False)
     assert done.finished
     wa, wb = load_model(whole.last_path).state_dict(), load_model(done.last_path).state_dict()
     for k in wa:
         assert torch.allclose(wa[k], wb[k], atol=1e-6), k
+    if mirror:  # the mirrored batches are other batches: other weights than the run without them
+        plain = train(tiny_config(), tmp_path / "plain", train_data=data, val_data=val, progress=False)
+        wp = load_model(plain.last_path).state_dict()
+        assert not all(torch.equal(wa[k], wp[k]) for k in wa)
 
 
 def test_cosine_schedule_falls_from_lr_to_lr_min_and_resumes_exactly(tiny, tmp_path):

@@ -34,7 +34,10 @@ class OptimConfig:
     checkpoint whose weights start the run (fine-tuning, see :func:`init_from_checkpoint`; None = random initialisation) and ``init_noise``: the
     relative size of the perturbation that makes the copied hypothesis heads diverge, ``lr_schedule``:
     ``"constant"`` (the paper's) or ``"cosine"`` (the step size falls from ``lr`` to ``lr_min`` along a half
-    cosine over all ``epochs``; a function of the global step, so a resumed run takes the same steps)."""
+    cosine over all ``epochs``; a function of the global step, so a resumed run takes the same steps),
+    ``mirror``: the share of each batch mirrored across the car's axis (a left turn becomes a right one,
+    :func:`nnwarmstart.training.data.mirror_batch`; drawn per step from the seed and the step, so a resumed
+    run mirrors the same scenarios; 0 = off, the recipe of the bundled stages 1-4)."""
 
     seed: int = 0
     epochs: int = 20
@@ -48,6 +51,7 @@ class OptimConfig:
     init_noise: float = 0.1
     lr_schedule: str = "constant"
     lr_min: float = 0.0
+    mirror: float = 0.0
 
     def lr_at(self, step: int, total_steps: int) -> float:
         """The step size of optimiser step ``step`` (0-based) of a run of ``total_steps`` steps."""
@@ -69,6 +73,8 @@ class OptimConfig:
             raise InputError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
         if not (math.isfinite(self.lr_min) and 0 <= self.lr_min <= self.lr):
             raise InputError(f"lr_min must be in [0, lr], got {self.lr_min}")
+        if isinstance(self.mirror, bool) or not (isinstance(self.mirror, (int, float)) and 0.0 <= float(self.mirror) <= 1.0):
+            raise InputError(f"mirror must be a share in [0, 1], got {self.mirror!r}")
         if self.init_from is not None and not isinstance(self.init_from, str):
             raise InputError(f"init_from must be a checkpoint path or null, got {self.init_from!r}")
 

@@ -20,6 +20,35 @@ from ..grid import LOCAL_SIZE
 SDF_STEP = 0.025
 
 
+def mirror_batch(batch: dict[str, torch.Tensor], mask: Any) -> dict[str, torch.Tensor]:
+    """``batch`` with the scenarios where ``mask`` (bool per scenario) holds mirrored across the car's axis:
+    the window's rows flipped (its y range is symmetric about the start, so row ``i`` becomes row
+    ``LOCAL_SIZE - 1 - i`` exactly), goal and reference y, heading and curvature negated, ``kappa0``
+    negated. The paper's loss is symmetric under this mirror, so a mirrored scenario is another valid
+    training scenario (a left turn becomes a right one). The other entries are kept; the input tensors
+    are not changed."""
+    m = torch.as_tensor(mask, dtype=torch.bool).reshape(-1)
+    if m.shape[0] != batch["goal"].shape[0]:
+        raise ShapeError(f"mirror mask has {m.shape[0]} entries for a batch of {batch['goal'].shape[0]}")
+    if not bool(m.any()):
+        return batch
+    out = dict(batch)
+    m = m.to(batch["goal"].device)
+    for key in ("occupied", "sdf"):
+        if key in out:
+            out[key] = torch.where(m[:, None, None], out[key].flip(-2), out[key])
+    sign = torch.ones(out["goal"].shape[-1], dtype=out["goal"].dtype, device=out["goal"].device)
+    sign[1:] = -1.0
+    out["goal"] = torch.where(m[:, None], out["goal"] * sign, out["goal"])
+    if "reference" in out:
+        ref = out["reference"]
+        rsign = torch.ones(ref.shape[-1], dtype=ref.dtype, device=ref.device)
+        rsign[1:4] = -1.0  # y, theta and (where stored) kappa
+        out["reference"] = torch.where(m[:, None, None], ref * rsign, ref)
+    out["kappa0"] = torch.where(m, -out["kappa0"], out["kappa0"])
+    return out
+
+
 class PackedScenarios:
     """Scenarios held in memory for fast batching: occupancy bit-packed, SDF as int8 (``SDF_STEP`` m),
     goal (n, 3), kappa0 (n,), reference poses (n, R, 4), category (n,). About 18 kB per scenario."""

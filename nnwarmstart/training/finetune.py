@@ -1,4 +1,5 @@
-"""Fine-tuning: a network's weights started from a checkpoint, also one with fewer hypotheses."""
+"""Fine-tuning: a network's weights started from a checkpoint, also one with fewer hypotheses or a
+narrower head (a larger ``hidden``: the stored network widened so that it computes the same paths)."""
 
 from __future__ import annotations
 
@@ -33,9 +34,14 @@ def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noi
     the K ablation): the head's last layer and the score head are the stored ones repeated K / K_src
     times, the first K_src exactly and the copies perturbed as above, with the copies' score logits
     ``INIT_SCORE_LEAD`` lower, so the stored ranking holds until the scores have learned otherwise.
-    Anything else raises :class:`CheckpointError`. The returned network plans for the checkpoint's vehicle."""
+    A stored network with a smaller ``hidden`` (the map summary and the head's layers) is first widened by
+    :func:`widen_hidden`, which keeps its paths and scores exactly, so that the extra capacity starts from
+    the stored network rather than from scratch. Anything else raises :class:`CheckpointError`. The
+    returned network plans for the checkpoint's vehicle."""
     data = load_checkpoint(path)
     source = model_from_checkpoint(data, path)
+    if source.config.hidden < model.config.hidden:
+        source = widen_hidden(source, model.config.hidden, seed)
     mine, theirs = asdict(model.config), asdict(source.config)
     diff = {k: (theirs[k], v) for k, v in mine.items() if k != "hypotheses" and theirs[k] != v}
     if diff:
@@ -74,3 +80,45 @@ def init_from_checkpoint(model: PlannerNet, path: str | Path, seed: int = 0, noi
             model.score_head.bias.copy_(source.score_head.bias.detach().repeat(reps))
             model.score_head.bias[k_src:] -= INIT_SCORE_LEAD
     return model
+
+
+def widen_hidden(source: PlannerNet, hidden: int, seed: int = 0) -> PlannerNet:
+    """``source`` with ``hidden`` units in its map summary and head (``hidden // 2`` in the head's second
+    layer) instead of its own, computing the same outputs: the stored units keep their weights, the new
+    units get a fresh seeded initialisation on their inputs and zero weights on their outputs (so they add
+    nothing until training moves those), and the stored units read nothing from the new ones. Function
+    preserving widening (Net2Net's idea, Chen et al. 2016, with zero instead of split outgoing weights)."""
+    h, big = source.config.hidden, int(hidden)
+    if big < h or big % 2 or h % 2:
+        raise CheckpointError(f"cannot widen a network of hidden {h} to {hidden}: it needs an even size >= {h}")
+    cfg = {**asdict(source.config), "hidden": big}
+    with torch.random.fork_rng(devices=[]):  # the caller's random stream is left as it was
+        torch.manual_seed(int(seed) * 104_729 + 3)
+        wide = PlannerNet.from_config(cfg, vehicle=source.vehicle)
+    src = {k: v.detach() for k, v in source.state_dict().items()}
+    out = {k: v.detach().clone() for k, v in wide.state_dict().items()}
+    last = len(source.head) - 1
+    for name, value in src.items():
+        if name.startswith(("map_encoder.", "pose_encoder.")) and name != "map_encoder.9.weight" \
+                and name != "map_encoder.9.bias":
+            out[name] = value.clone()
+    half = h // 2
+    out["map_encoder.9.weight"][:h] = src["map_encoder.9.weight"]
+    out["map_encoder.9.bias"][:h] = src["map_encoder.9.bias"]
+    w0 = out["head.0.weight"]  # inputs: the map summary (big), then the pose features (64)
+    w0[:h] = 0.0
+    w0[:h, :h] = src["head.0.weight"][:, :h]
+    w0[:h, big:] = src["head.0.weight"][:, h:]
+    out["head.0.bias"][:h] = src["head.0.bias"]
+    w2 = out["head.2.weight"]
+    w2[:half] = 0.0
+    w2[:half, :h] = src["head.2.weight"]
+    out["head.2.bias"][:half] = src["head.2.bias"]
+    for name in (f"head.{last}", "score_head"):
+        if f"{name}.weight" in src:
+            w = out[f"{name}.weight"]
+            w.zero_()
+            w[:, :half] = src[f"{name}.weight"]
+            out[f"{name}.bias"] = src[f"{name}.bias"].clone()
+    wide.load_state_dict(out, strict=True)
+    return wide.eval()

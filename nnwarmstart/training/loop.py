@@ -17,7 +17,7 @@ from ..errors import CheckpointError, InputError
 from ..losses import LossConfig, hypothesis_loss, planner_loss
 from ..network import NetConfig, PlannerNet, model_from_checkpoint
 from .config import OptimConfig, TrainConfig
-from .data import PackedScenarios, _subset, load_split
+from .data import PackedScenarios, _subset, load_split, mirror_batch
 from .finetune import init_from_checkpoint
 from .history import write_history
 from .validation import Judge, evaluate_model
@@ -255,6 +255,9 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
         stopped = False
         for k in bar:
             batch = train_data.batch(batches[k], device)
+            if opt_cfg.mirror > 0:
+                gen = torch.Generator().manual_seed(opt_cfg.seed * 1_000_003 + state["global_step"] * 31 + group.rank)
+                batch = mirror_batch(batch, torch.rand(len(batches[k]), generator=gen) < opt_cfg.mirror)
             if model.hypotheses > 1:
                 phi, logits = forward(batch, hypotheses=True)
                 ctrl = model.hypothesis_control_points(batch, phi)

@@ -54,6 +54,7 @@ from ..losses import LossConfig, feasible_by_sdf, planner_loss
 from ..maneuver_net import CENTRE_SHIFT, ManeuverNet, ManeuverNetConfig, centred_window, grow_patterns, \
     load_maneuver_model, save_maneuver_model
 from ..checkpoint_format import load_checkpoint
+from .data import mirror_batch
 
 #: Seeds of the training and validation scenarios (the evaluation split is ``PARKING_SEED``, 8008).
 TRAIN_SEED = 5151
@@ -247,18 +248,10 @@ class ManeuverData:
         """Scenarios ``index``; where ``mirror`` (bool per scenario) holds, mirrored across the car's axis
         (window rows flipped, y and headings negated)."""
         idx = torch.as_tensor(index, dtype=torch.long)
-        out = {"occupied": self.occupied[idx].clone(), "sdf": self.sdf[idx].clone(), "goal": self.goal[idx].clone(),
-               "kappa0": self.kappa0[idx].clone(), "reference": self.reference[idx].clone()}
+        out = {"occupied": self.occupied[idx], "sdf": self.sdf[idx], "goal": self.goal[idx],
+               "kappa0": self.kappa0[idx], "reference": self.reference[idx]}
         if mirror is not None:
-            m = torch.as_tensor(mirror, dtype=torch.bool)
-            if m.any():
-                out["occupied"][m] = out["occupied"][m].flip(-2)
-                out["sdf"][m] = out["sdf"][m].flip(-2)
-                for key in ("goal", "reference"):
-                    v = out[key][m]
-                    v[..., 1:3] = -v[..., 1:3]
-                    out[key][m] = v
-                out["kappa0"][m] = -out["kappa0"][m]
+            out = mirror_batch(out, mirror)
         return out
 
 
