@@ -119,6 +119,38 @@ def test_cosine_schedule_falls_from_lr_to_lr_min_and_resumes_exactly(tiny, tmp_p
     assert not all(torch.allclose(wa[k], wc[k], atol=1e-6) for k in wa)
 
 
+def test_anchor_keeps_the_network_near_its_init_network_outside_the_skipped_categories(tiny, tmp_path):
+    from nnwarmstart.scenarios.scenario import CATEGORY_NAMES
+
+    data, val = tiny
+    torch.manual_seed(4)
+    init = PlannerNet.from_config(TINY_NET).eval()
+    save_checkpoint(tmp_path / "init.pt", init)
+    base = dict(init_from=str(tmp_path / "init.pt"), lr=3e-3, epochs=6, batch_size=4, checkpoint_every=100)
+    free = train(tiny_config(**base), tmp_path / "free", train_data=data, val_data=val, progress=False)
+    held = train(tiny_config(**base, anchor=1000.0), tmp_path / "held", train_data=data, val_data=val, progress=False)
+    everything = [CATEGORY_NAMES[int(c)] for c in set(data.category.tolist())]  # every category skipped: no term
+    skipped = train(tiny_config(**base, anchor=1000.0, anchor_skip=everything), tmp_path / "skipped", train_data=data,
+                    val_data=val, progress=False)
+    batch = val.batch(torch.arange(len(val)))
+    with torch.no_grad():
+        start = init(batch)
+
+        def drift(path):
+            return float(((load_model(path)(batch) - start) ** 2).mean())
+
+        assert 0 < drift(held.last_path) < 0.5 * drift(free.last_path)
+    wf, ws = load_model(free.last_path).state_dict(), load_model(skipped.last_path).state_dict()
+    assert all(torch.equal(wf[k], ws[k]) for k in wf)
+    with pytest.raises(InputError, match="init_from"):
+        OptimConfig(anchor=1.0)
+    with pytest.raises(InputError, match="unknown categories"):
+        OptimConfig(anchor=1.0, init_from="x.pt", anchor_skip=["no_such_category"])
+    resumed = train(tiny_config(**{**base, "epochs": 7}, anchor=1000.0), tmp_path / "held", resume=True, train_data=data,
+                    val_data=val, progress=False)  # the stored anchor settings match the config's
+    assert resumed.finished and len(resumed.history) == 7
+
+
 def test_resume_with_changed_settings_is_refused(tiny, tmp_path):
     data, val = tiny
     train(tiny_config(epochs=1), tmp_path / "r", train_data=data, val_data=val, progress=False)

@@ -37,7 +37,12 @@ class OptimConfig:
     cosine over all ``epochs``; a function of the global step, so a resumed run takes the same steps),
     ``mirror``: the share of each batch mirrored across the car's axis (a left turn becomes a right one,
     :func:`nnwarmstart.training.data.mirror_batch`; drawn per step from the seed and the step, so a resumed
-    run mirrors the same scenarios; 0 = off, the recipe of the bundled stages 1-4)."""
+    run mirrors the same scenarios; 0 = off, the recipe of the bundled stages 1-4), ``anchor``: the weight
+    of a term that keeps the hypotheses near those of the ``init_from`` network (its tree outputs, mean
+    squared difference over the K hypotheses) on the scenarios of every category but those of
+    ``anchor_skip`` and never on mirrored ones, so that fine-tuning on new kinds of scenes does not move what
+    the network already did well (learning without forgetting, Li and Hoiem 2016; 0 = off).
+    ``anchor_skip``: category names (:data:`nnwarmstart.scenarios.scenario.CATEGORY_NAMES`) left free."""
 
     seed: int = 0
     epochs: int = 20
@@ -52,6 +57,8 @@ class OptimConfig:
     lr_schedule: str = "constant"
     lr_min: float = 0.0
     mirror: float = 0.0
+    anchor: float = 0.0
+    anchor_skip: tuple[str, ...] = ()
 
     def lr_at(self, step: int, total_steps: int) -> float:
         """The step size of optimiser step ``step`` (0-based) of a run of ``total_steps`` steps."""
@@ -77,6 +84,19 @@ class OptimConfig:
             raise InputError(f"mirror must be a share in [0, 1], got {self.mirror!r}")
         if self.init_from is not None and not isinstance(self.init_from, str):
             raise InputError(f"init_from must be a checkpoint path or null, got {self.init_from!r}")
+        if isinstance(self.anchor, bool) or not (isinstance(self.anchor, (int, float)) and math.isfinite(self.anchor)
+                                                 and self.anchor >= 0):
+            raise InputError(f"anchor must be a finite weight >= 0, got {self.anchor!r}")
+        if self.anchor > 0 and self.init_from is None:
+            raise InputError("anchor keeps the network near its init_from network: set training.init_from")
+        if isinstance(self.anchor_skip, str) or not all(isinstance(c, str) for c in self.anchor_skip):
+            raise InputError(f"anchor_skip must be a list of category names, got {self.anchor_skip!r}")
+        from ..scenarios.scenario import CATEGORY_NAMES
+
+        unknown = [c for c in self.anchor_skip if c not in CATEGORY_NAMES]
+        if unknown:
+            raise InputError(f"anchor_skip names unknown categories {unknown}; known: {list(CATEGORY_NAMES)}")
+        object.__setattr__(self, "anchor_skip", tuple(self.anchor_skip))
 
 
 def _section(cls: type, values: Any, name: str) -> Any:
@@ -128,8 +148,10 @@ class TrainConfig:
         return cls.from_dict(values)
 
     def to_dict(self) -> dict[str, Any]:
+        training = asdict(self.training)
+        training["anchor_skip"] = list(training["anchor_skip"])  # as YAML and the checkpoints store it
         return {"data": asdict(self.data), "network": asdict(self.network), "loss": asdict(self.loss),
-                "training": asdict(self.training)}
+                "training": training}
 
     def with_overrides(self, **training: Any) -> "TrainConfig":
         """A copy with some ``training`` (or ``train_limit``/``val_limit`` data) settings replaced."""

@@ -14,8 +14,9 @@ import torch
 
 from ..checkpoint_format import load_checkpoint, save_checkpoint
 from ..errors import CheckpointError, InputError
-from ..losses import LossConfig, hypothesis_loss, planner_loss
-from ..network import NetConfig, PlannerNet, model_from_checkpoint
+from ..losses import hypothesis_loss, planner_loss
+from ..network import PlannerNet, load_model, model_from_checkpoint
+from ..scenarios.scenario import CATEGORY_NAMES
 from .config import OptimConfig, TrainConfig
 from .data import PackedScenarios, _subset, load_split, mirror_batch
 from .finetune import init_from_checkpoint
@@ -36,7 +37,7 @@ class TrainResult:
 
 
 #: Defaults of settings added after the first checkpoints: a run stored without them ran with these.
-_ADDED_DEFAULTS = {"network": asdict(NetConfig()), "loss": asdict(LossConfig()), "training": asdict(OptimConfig())}
+_ADDED_DEFAULTS = {k: v for k, v in TrainConfig().to_dict().items() if k != "data"}
 
 
 def _resumable(stored: Mapping[str, Any], current: Mapping[str, Any]) -> list[str]:
@@ -103,6 +104,31 @@ class _Group:
             import torch.distributed as dist
 
             dist.destroy_process_group()
+
+
+class _Anchor:
+    """The ``training.anchor`` term: ``anchor`` times the mean squared difference between the tree outputs
+    of the trained network's hypotheses and those of its ``init_from`` network (frozen), on the batch's
+    scenarios outside ``anchor_skip`` that were not mirrored (the first K of the stored network's
+    hypotheses where the trained one has more)."""
+
+    def __init__(self, cfg: OptimConfig, device: str) -> None:
+        self.weight = float(cfg.anchor)
+        self.teacher = load_model(cfg.init_from, device=device)
+        for p in self.teacher.parameters():
+            p.requires_grad_(False)
+        self.skip = torch.tensor([CATEGORY_NAMES.index(c) for c in cfg.anchor_skip], dtype=torch.long)
+
+    def __call__(self, batch: Mapping[str, torch.Tensor], phi: torch.Tensor, mirrored: torch.Tensor) -> torch.Tensor:
+        keep = ~mirrored.to(phi.device) & ~torch.isin(batch["category"].long(), self.skip.to(phi.device))
+        if not bool(keep.any()):
+            return phi.new_zeros(())
+        sub = {key: value[keep] for key, value in batch.items()}
+        with torch.no_grad():
+            target, _ = self.teacher(sub, hypotheses=True)
+        k = min(target.shape[1], phi.shape[1])
+        # the mean over the whole batch, so that the term's weight does not depend on the anchored share
+        return self.weight * ((phi[keep][:, :k] - target[:, :k]) ** 2).mean((1, 2)).sum() / phi.shape[0]
 
 
 def train(config: TrainConfig, out_dir: str | Path, device: str = "cpu", resume: bool = False,
@@ -240,6 +266,7 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
     else:
         forward, sampler = model, None
 
+    anchor = _Anchor(opt_cfg, device) if opt_cfg.anchor > 0 else None
     finished = True
     for epoch in range(int(state["epoch"]), opt_cfg.epochs):
         if sampler is None:
@@ -255,16 +282,22 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
         stopped = False
         for k in bar:
             batch = train_data.batch(batches[k], device)
+            mirrored = torch.zeros(len(batches[k]), dtype=torch.bool)
             if opt_cfg.mirror > 0:
                 gen = torch.Generator().manual_seed(opt_cfg.seed * 1_000_003 + state["global_step"] * 31 + group.rank)
-                batch = mirror_batch(batch, torch.rand(len(batches[k]), generator=gen) < opt_cfg.mirror)
+                mirrored = torch.rand(len(batches[k]), generator=gen) < opt_cfg.mirror
+                batch = mirror_batch(batch, mirrored)
             if model.hypotheses > 1:
                 phi, logits = forward(batch, hypotheses=True)
                 ctrl = model.hypothesis_control_points(batch, phi)
                 loss = hypothesis_loss(ctrl, logits, batch["sdf"], batch["reference"], vehicle, config.loss).total.mean()
             else:
-                ctrl = model.control_points(batch, forward(batch))
+                phi = forward(batch)
+                ctrl = model.control_points(batch, phi)
                 loss = planner_loss(ctrl, batch["sdf"], batch["reference"], vehicle, config.loss).total.mean()
+                phi = phi[:, None]
+            if anchor is not None:
+                loss = loss + anchor(batch, phi, mirrored)
             optimizer.zero_grad(set_to_none=True)
             # every rank takes the same decisions (a step all ranks skip together; rank 0's clock); the
             # budget counts every part of a resumed run
