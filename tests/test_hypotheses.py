@@ -271,6 +271,31 @@ def test_init_from_a_narrower_checkpoint_widens_it_and_keeps_its_paths(tmp_path)
         init_from_checkpoint(PlannerNet(**TINY, hypotheses=4), tmp_path / "wide.pt")
 
 
+def test_freeze_init_keeps_the_stored_hypotheses_while_the_added_ones_learn(data, tmp_path):
+    torch.manual_seed(17)
+    stored = _spread(PlannerNet(**TINY, hypotheses=2), seed=6, scale=0.3)
+    save_checkpoint(tmp_path / "k2.pt", stored)
+    net_cfg = NetConfig(width=8, hidden=64, use_sdf=False, hypotheses=4)
+    opts = dict(init_from=str(tmp_path / "k2.pt"), epochs=2, batch_size=4, lr=3e-3, seed=2, checkpoint_every=100)
+    cfg = TrainConfig(DataConfig(val_limit=None), net_cfg, LossConfig(), OptimConfig(**opts, freeze_init=True))
+    run = train(cfg, tmp_path / "frozen", train_data=data, val_data=data, progress=False)
+    start = init_from_checkpoint(PlannerNet.from_config(net_cfg), tmp_path / "k2.pt", seed=2).eval()
+    trained = load_model(run.last_path)
+    batch = make_packed(6, seed=49).batch(torch.arange(6))
+    with torch.no_grad():
+        phi_s, s_s = stored(batch, hypotheses=True)
+        phi_0, s_0 = start(batch, hypotheses=True)
+        phi_t, s_t = trained(batch, hypotheses=True)
+    assert torch.allclose(phi_t[:, :2], phi_s, atol=1e-6) and torch.allclose(s_t[:, :2], s_s, atol=1e-5)
+    assert (phi_t[:, 2:] - phi_0[:, 2:]).abs().max() > 1e-3  # the added hypotheses moved
+    free = TrainConfig(DataConfig(val_limit=None), net_cfg, LossConfig(), OptimConfig(**opts))
+    moved = load_model(train(free, tmp_path / "free", train_data=data, val_data=data, progress=False).last_path)
+    with torch.no_grad():  # without freeze_init the stored hypotheses move too
+        assert (moved(batch, hypotheses=True)[0][:, :2] - phi_s).abs().max() > 1e-4
+    with pytest.raises(InputError, match="init_from"):
+        OptimConfig(freeze_init=True)
+
+
 def test_mirrored_batches_mirror_the_scene_and_keep_the_loss():
     from nnwarmstart.training.data import mirror_batch
 

@@ -42,7 +42,10 @@ class OptimConfig:
     squared difference over the K hypotheses) on the scenarios of every category but those of
     ``anchor_skip`` and never on mirrored ones, so that fine-tuning on new kinds of scenes does not move what
     the network already did well (learning without forgetting, Li and Hoiem 2016; 0 = off).
-    ``anchor_skip``: category names (:data:`nnwarmstart.scenarios.scenario.CATEGORY_NAMES`) left free."""
+    ``anchor_skip``: category names (:data:`nnwarmstart.scenarios.scenario.CATEGORY_NAMES`) left free.
+    ``freeze_init``: hold every weight of the ``init_from`` network's own units fixed
+    (:func:`nnwarmstart.training.finetune.frozen_entries`), so that its hypotheses and scores stay exactly
+    as they were and only the units and hypotheses that a larger ``hidden`` or K adds learn."""
 
     seed: int = 0
     epochs: int = 20
@@ -59,6 +62,7 @@ class OptimConfig:
     mirror: float = 0.0
     anchor: float = 0.0
     anchor_skip: tuple[str, ...] = ()
+    freeze_init: bool = False
 
     def lr_at(self, step: int, total_steps: int) -> float:
         """The step size of optimiser step ``step`` (0-based) of a run of ``total_steps`` steps."""
@@ -97,6 +101,10 @@ class OptimConfig:
         if unknown:
             raise InputError(f"anchor_skip names unknown categories {unknown}; known: {list(CATEGORY_NAMES)}")
         object.__setattr__(self, "anchor_skip", tuple(self.anchor_skip))
+        if not isinstance(self.freeze_init, bool):
+            raise InputError(f"freeze_init must be true or false, got {self.freeze_init!r}")
+        if self.freeze_init and self.init_from is None:
+            raise InputError("freeze_init holds the init_from network's weights: set training.init_from")
 
 
 def _section(cls: type, values: Any, name: str) -> Any:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -122,3 +123,41 @@ def widen_hidden(source: PlannerNet, hidden: int, seed: int = 0) -> PlannerNet:
             out[f"{name}.bias"] = src[f"{name}.bias"].clone()
     wide.load_state_dict(out, strict=True)
     return wide.eval()
+
+
+def frozen_entries(model: PlannerNet, source: PlannerNet) -> dict[str, torch.Tensor]:
+    """Per parameter name of ``model``, a bool mask (the parameter's shape) of the entries that hold
+    ``source``'s own network after :func:`init_from_checkpoint` (``source``: the stored network, of smaller
+    or equal ``hidden`` and a K that divides ``model``'s): every convolution and the pose encoder, the
+    first ``source.hidden`` units of the map summary and of the head's first layer (with all their
+    inputs, including the zero weights from the new units), the first ``hidden // 2`` of its second, the
+    stored hypotheses' rows of the last layer and of the score head. Held fixed, they keep the stored
+    network's hypotheses (the first K of ``model``'s) and their scores as they were, to float rounding,
+    while the new units and hypotheses learn (``training.freeze_init``)."""
+    h, half = source.config.hidden, source.config.hidden // 2
+    rows = source.hypotheses * n_outputs(model.depth)
+    last = f"head.{len(model.head) - 1}."
+    leading = {"map_encoder.9.": h, "head.0.": h, "head.2.": half, last: rows, "score_head.": source.hypotheses}
+    masks = {}
+    for name, param in model.named_parameters():
+        mask = torch.zeros_like(param, dtype=torch.bool)
+        if name.startswith(("map_encoder.", "pose_encoder.")) and not name.startswith("map_encoder.9."):
+            mask[...] = True
+        else:
+            for prefix, n in leading.items():
+                if name.startswith(prefix) and not (prefix == "score_head." and source.score_head is None):
+                    mask[:n] = True
+        masks[name] = mask
+    return masks
+
+
+def freeze_entries(model: PlannerNet, masks: dict[str, torch.Tensor]) -> list[Any]:
+    """Gradient hooks that zero the gradient of the ``masks`` entries of ``model``'s parameters, so that
+    Adam (whose step is zero where every gradient so far was zero) never moves them; returns the hook
+    handles."""
+    handles = []
+    for name, param in model.named_parameters():
+        mask = masks[name].to(param.device)
+        if bool(mask.any()):
+            handles.append(param.register_hook(lambda grad, m=mask: grad.masked_fill(m, 0.0)))
+    return handles

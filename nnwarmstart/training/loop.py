@@ -19,7 +19,7 @@ from ..network import PlannerNet, load_model, model_from_checkpoint
 from ..scenarios.scenario import CATEGORY_NAMES
 from .config import OptimConfig, TrainConfig
 from .data import PackedScenarios, _subset, load_split, mirror_batch
-from .finetune import init_from_checkpoint
+from .finetune import freeze_entries, frozen_entries, init_from_checkpoint
 from .history import write_history
 from .validation import Judge, evaluate_model
 
@@ -194,6 +194,8 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
     elif resume:
         raise CheckpointError(f"--resume: no checkpoint {last_path} to resume from")
     model.train()
+    if opt_cfg.freeze_init:
+        freeze_entries(model, frozen_entries(model, load_model(opt_cfg.init_from)))
 
     t_load = time.perf_counter()
     for turn in (True, False) if config.data.cache_dir is not None else (None,):
