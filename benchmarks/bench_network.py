@@ -14,7 +14,10 @@ timed in interleaved rounds so machine load hits them alike. The ratio is to the
 time of the same rounds (target: <= 1.3).
 
     .venv/bin/python benchmarks/bench_network.py [--weights FILE] [--onnx FILE] [--repeats 500]
-                     [--hypotheses 1,2,4,8] [--json OUT]
+                     [--hypotheses 1,2,4,8] [--baseline FILE] [--json OUT]
+
+``--baseline FILE``: another checkpoint (an earlier bundled network) whose ``plan_hypotheses`` runs in the
+same interleaved rounds as the timed weights' own, for the ratio of the two (another architecture or K).
 
 Without ``--weights`` it uses the bundled network if present, else a randomly initialised one of the
 default architecture (the time does not depend on the weights). Scenarios come from ``data/test`` when
@@ -136,9 +139,11 @@ def batched_onnx(model: OnnxNetwork, scenarios: list, size: int = 256, repeats: 
     return {"batch": size, "seconds": sec, "scenarios_per_s": size / sec}
 
 
-def hypothesis_rows(model: PlannerNet, scenarios: list, ks: list[int], repeats: int, rounds: int = 5) -> dict:
+def hypothesis_rows(model: PlannerNet, scenarios: list, ks: list[int], repeats: int, rounds: int = 5,
+                    baseline: PlannerNet | None = None) -> dict:
     """Median [ms] of ``plan_hypotheses`` + sampling the best path, per K and backend, against the K = 1
-    ``plan_local`` baseline of the same interleaved rounds (one thread)."""
+    ``plan_local`` baseline of the same interleaved rounds (one thread); with ``baseline``, also that
+    network's ``plan_hypotheses`` and the timed weights' ratio to it."""
     from dataclasses import replace
 
     torch.set_num_threads(1)
@@ -156,6 +161,12 @@ def hypothesis_rows(model: PlannerNet, scenarios: list, ks: list[int], repeats: 
     for k in ks:
         calls[("torch", k)] = lambda g, p, k0, n=torch_nets[k]: n.plan_hypotheses(g, p, k0)[0][0]
         calls[("onnxruntime", k)] = lambda g, p, k0, n=onnx_nets[k]: n.plan_hypotheses(g, p, k0)[0][0]
+    if baseline is not None:
+        nets: dict[tuple[str, str], Any] = {("torch", "weights"): model.eval(), ("torch", "baseline"): baseline.eval()}
+        nets[("onnxruntime", "weights")] = OnnxNetwork(export_onnx(model, Path(tmp.name) / "w.onnx"), threads=1)
+        nets[("onnxruntime", "baseline")] = OnnxNetwork(export_onnx(baseline, Path(tmp.name) / "b.onnx"), threads=1)
+        for key, net in nets.items():
+            calls[key] = lambda g, p, k0, n=net: n.plan_hypotheses(g, p, k0)[0][0]
     times: dict[Any, list[float]] = {key: [] for key in calls}
     for key, fn in calls.items():  # warm up
         for j in range(20):
@@ -177,6 +188,11 @@ def hypothesis_rows(model: PlannerNet, scenarios: list, ks: list[int], repeats: 
             med = float(np.median(times[(backend, k)])) * 1e3
             out[f"{backend}_k{k}_plan_hypotheses_ms"] = med
             out[f"{backend}_k{k}_ratio"] = med / base
+        if baseline is not None:
+            mine = float(np.median(times[(backend, "weights")])) * 1e3
+            theirs = float(np.median(times[(backend, "baseline")])) * 1e3
+            out[f"{backend}_weights_ms"], out[f"{backend}_baseline_ms"] = mine, theirs
+            out[f"{backend}_ratio_to_baseline"] = mine / theirs
     return out
 
 
@@ -187,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--onnx", default=None, help="exported model to time (default: export --weights to a temporary file)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--hypotheses", default="1,2,4,8", help="K values of the hypotheses rows (empty: none)")
+    ap.add_argument("--baseline", default=None, help="checkpoint timed against --weights in the same rounds")
     args = ap.parse_args(argv)
     rec = Recorder("bench_network", args.json)
     ks = [int(v) for v in args.hypotheses.split(",") if v.strip()]
@@ -205,7 +222,13 @@ def main(argv: list[str] | None = None) -> int:
         result[f"onnxruntime_single_{threads}_thread"] = single(onnx_model, scenarios, args.repeats)
         result[f"onnxruntime_batch256_{threads}_thread"] = batched_onnx(onnx_model, scenarios)
     if ks:
-        result["hypotheses"] = hypothesis_rows(model, scenarios, ks, args.repeats)
+        from nnwarmstart.checkpoint import load_model
+
+        baseline = load_model(args.baseline) if args.baseline else None
+        result["hypotheses"] = hypothesis_rows(model, scenarios, ks, args.repeats, baseline=baseline)
+        if baseline is not None:
+            result["baseline"] = {"weights": args.baseline, "parameters": baseline.n_parameters,
+                                  "network": baseline.config.__dict__}
     result["load_after"] = os.getloadavg()
     tmp.cleanup()
     print(f"PlannerNet {model.config} ({model.n_parameters:,} parameters, weights: {source})")
@@ -225,6 +248,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {backend} | 1 (plan_local) | {h[f'{backend}_k1_plan_local_ms']:.3f} | 1.00 |")
             for k in ks:
                 print(f"| {backend} | {k} | {h[f'{backend}_k{k}_plan_hypotheses_ms']:.3f} | {h[f'{backend}_k{k}_ratio']:.2f} |")
+        if args.baseline:
+            print(f"\n| backend | plan_hypotheses, these weights: median ms | baseline ({args.baseline}) | ratio |")
+            print("|---|---|---|---|")
+            for backend in ("torch", "onnxruntime"):
+                print(f"| {backend} | {h[f'{backend}_weights_ms']:.3f} | {h[f'{backend}_baseline_ms']:.3f} | "
+                      f"{h[f'{backend}_ratio_to_baseline']:.2f} |")
     rec.finish(result)
     return 0
 

@@ -63,8 +63,11 @@ def test_train_writes_logs_and_checkpoints_and_is_repeatable(tiny, tmp_path):
     a = train(tiny_config(), tmp_path / "a", train_data=data, val_data=val, progress=False)
     b = train(tiny_config(), tmp_path / "b", train_data=data, val_data=val, progress=False)
     assert a.finished and len(a.history) == 2
-    for name in ("history.csv", "learning_curve.png", "best.pt", "last.pt"):
+    for name in ("history.csv", "learning_curve.png", "best.pt", "last.pt", "final.pt"):
         assert (tmp_path / "a" / name).is_file()
+    final, last = load_checkpoint(tmp_path / "a" / "final.pt"), load_checkpoint(a.last_path)
+    assert "optimizer" not in final and "optimizer" in last
+    assert all(torch.equal(final["state_dict"][k], v) for k, v in last["state_dict"].items())
     rows = list(csv.DictReader(open(tmp_path / "a" / "history.csv")))
     assert [float(r["epoch"]) for r in rows] == [1.0, 2.0]
     assert all(0.0 <= float(r["val_accuracy"]) <= 1.0 for r in rows)

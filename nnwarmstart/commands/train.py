@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "shards named in the config. Per epoch it logs train loss, validation loss and validation "
                     "accuracy (exact checker of docs/design.md §7) to DIR/history.csv and DIR/learning_curve.png, keeps "
                     "DIR/best.pt (best validation accuracy) and DIR/last.pt (every epoch and every "
-                    "checkpoint_every steps, for --resume). Data parallel on N processes: "
+                    "checkpoint_every steps, for --resume) and, once every epoch has run, DIR/final.pt (the last "
+                    "epoch's weights without the optimizer state). Data parallel on N processes: "
                     "torchrun --nproc_per_node N -m nnwarmstart train ... (gloo on CPU, NCCL with --device cuda; "
                     "rank 0 validates, logs and writes the checkpoints).")
     p.add_argument("--config", required=True, metavar="FILE", help="YAML config with sections data, network, loss, training "

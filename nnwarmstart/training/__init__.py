@@ -2,7 +2,8 @@
 
 The loop is deliberately plain: Adam (paper: lr 5e-4, batch 128), one seeded permutation per epoch, a
 checkpoint ``last.pt`` every ``checkpoint_every`` steps and at every epoch end (so a killed run loses
-little and ``resume`` continues exactly where it stopped), ``best.pt`` by validation accuracy, a CSV
+little and ``resume`` continues exactly where it stopped), ``best.pt`` by validation accuracy, ``final.pt``
+(the last epoch's weights, no optimizer state) when every epoch has run, a CSV
 row and a redrawn learning-curve PNG per epoch. Validation accuracy is judged by a function passed in
 (the command layer passes the exact checker of ``eval``; the core must not import it); without one, the
 fast SDF judgement :func:`nnwarmstart.losses.feasible_by_sdf` is used.

@@ -335,4 +335,6 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
         if stopped:
             finished = epoch + 1 >= opt_cfg.epochs
             break
+    if finished and group.main:  # the last epoch's weights without the optimizer state, for bundling
+        save_checkpoint(out / "final.pt", model, {**meta(), "metrics": state["history"][-1] if state["history"] else {}})
     return TrainResult(state["history"], float(state["best_accuracy"]), best_path, last_path, finished)
