@@ -1,4 +1,4 @@
-"""Inference time of the planner network (issues 4, 15): torch and onnxruntime, one scenario end to end
+"""Inference time of the planner network: torch and onnxruntime, one scenario end to end
 and a batch of 256.
 
 Single scenario = ``plan_local`` (input arrays, network, tree control points, the ``BSplinePath``) plus

@@ -41,7 +41,7 @@ training:
   checkpoint_every: 200
   max_minutes: 55
   threads: 2
-  init_from: nnwarmstart/data/planner_default.pt
+  init_from: runs/hard4/best.pt   # stage 4 (configs/hard_stage4.yaml)
   init_noise: 0.0
   mirror: 0.5                # half of each batch mirrored across the car's axis
   anchor: 100.0              # keep the stage-4 network's hypotheses (tree outputs) on the scenes it was trained on

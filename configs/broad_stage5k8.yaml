@@ -5,6 +5,9 @@
 # kept as they were; the added units read its features and give four hypotheses for the new scenes, and
 # the planner orders all eight by score and by a check of their footprints against the map.
 #   nnws train --config configs/broad_stage5k8.yaml --out runs/broad5k8
+#   cp runs/broad5k8/final.pt nnwarmstart/data/planner_default.pt      (the last epoch: the bundled weights)
+# Measured: 20 epochs in 51.9 min on 2 CPU threads; network-only (planner's order) test 98.6 %, hard 85.0 %
+# (any of 8: 89.0 %; the first four are stage 4's, 87.7 %), city 81.4 % (docs/training.md, "The bundled weights").
 data:
   train: data/train-broad
   val: data/val-broad

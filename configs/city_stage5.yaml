@@ -47,5 +47,5 @@ training:
   checkpoint_every: 5
   max_minutes: 11
   threads: 1
-  init_from: nnwarmstart/data/planner_default.pt
+  init_from: runs/hard4/best.pt   # stage 4 (configs/hard_stage4.yaml)
   init_noise: 0.0

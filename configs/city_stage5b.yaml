@@ -38,6 +38,6 @@ training:
   checkpoint_every: 50
   max_minutes: 40
   threads: 1
-  init_from: nnwarmstart/data/planner_default.pt
+  init_from: runs/hard4/best.pt   # stage 4 (configs/hard_stage4.yaml)
   lr_min: 5.0e-06
   init_noise: 0.0

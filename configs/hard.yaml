@@ -1,9 +1,10 @@
-# Retrain recipe of issue 11: fine-tune the bundled network (K = 1) into a K = 4 hypothesis network on the
+# Stage 1 of the bundled network's recipe: fine-tune the one-hypothesis network (configs/default.yaml)
+# into a K = 4 hypothesis network on the
 # broadened mix (today's categories + u_turn, side_street, bay_entry, chicane and their tight variants).
 #   nnws generate --split train-mix --out data/train-mix     (the generator's mixed splits)
 #   nnws generate --split val-mix --out data/val-mix
 #   nnws train --config configs/hard.yaml --out runs/hard    (add --resume to continue a stopped run)
-#   cp runs/hard/best.pt nnwarmstart/data/planner_default.pt
+#   (stages 2-5 follow: configs/hard_stage2.yaml ... configs/broad_stage5k8.yaml; docs/training.md)
 # Budget: ~45 min of steps on the 2-core CPU with 2 threads. Measured (benchmarks/bench_training.py, batch 128,
 # load ~1.3-1.6 from other jobs): K = 1 490-590 samples/s, K = 4 370-420, K = 8 270-280; validation with the
 # exact judge ~1.1 s per 100 scenarios at K = 4 (more where the best-scored path fails and the others are
@@ -47,5 +48,5 @@ training:
   checkpoint_every: 200
   max_minutes: 45
   threads: 2
-  init_from: nnwarmstart/data/planner_default.pt
+  init_from: runs/default/best.pt
   init_noise: 0.1            # perturbation of hypotheses 1..K-1 of the copied head (hypothesis 0 exact)

@@ -1,10 +1,10 @@
-# Stage 2 of the bundled network's recipe (issue 11): continue the K = 4 network of stage 1
+# Stage 2 of the bundled network's recipe: continue the K = 4 network of stage 1
 # (configs/hard.yaml) on the whole train-mix split (100,000 scenarios) with a stronger score loss, so
 # that the best-scored hypothesis is the feasible one more often.
 #   nnws generate --split train-mix --out data/train-mix       (all 100,000; stage 1 read the first 50,000)
 #   nnws train --config configs/hard.yaml --out runs/hard      (stage 1)
 #   nnws train --config configs/hard_stage2.yaml --out runs/hard2
-#   cp runs/hard2/best.pt nnwarmstart/data/planner_default.pt
+#   (then the next stage; docs/training.md has the whole recipe)
 data:
   train: data/train-mix
   val: data/val-mix

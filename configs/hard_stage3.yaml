@@ -1,4 +1,4 @@
-# Stage 3 of the bundled network's recipe (issue 11): continue the stage-2 network (the bundled weights of
+# Stage 3 of the bundled network's recipe: continue the stage-2 network (the bundled weights of
 # stage 2, configs/hard_stage2.yaml) on the whole train-mix split with a cosine-decaying step size and a
 # heavier score loss: stage 2's validation accuracy was still rising, and the best-scored hypothesis
 # lost 11 points to "any" on val-mix (mis-ranking), so the score gets more weight.
@@ -7,7 +7,7 @@
 #   nnws train --config configs/hard.yaml --out runs/hard          (stage 1)
 #   nnws train --config configs/hard_stage2.yaml --out runs/hard2  (stage 2)
 #   nnws train --config configs/hard_stage3.yaml --out runs/hard3  (stage 3)
-#   cp runs/hard3/best.pt nnwarmstart/data/planner_default.pt
+#   (then the next stage; docs/training.md has the whole recipe)
 data:
   train: data/train-mix
   val: data/val-mix

@@ -1,4 +1,4 @@
-# Stage 4 of the bundled network's recipe (issue 11): continue the stage-3 network (configs/hard_stage3.yaml)
+# Stage 4 of the bundled network's recipe: continue the stage-3 network (configs/hard_stage3.yaml)
 # on fresh data that weights the tight variants higher (train-hard: 40 % original categories, 18.3 %
 # families, 41.7 % tight variants; nnwarmstart/scenarios/mixes.py). On the hard split the stage-3 network
 # found a feasible hypothesis for 84 % of the problems, but for only 40-83 % of each tight variant, which
@@ -7,7 +7,7 @@
 #   nnws generate --split val-mix --out data/val-mix
 #   nnws train --config configs/hard_stage3.yaml --out runs/hard3  (stage 3; see its header for 1-2)
 #   nnws train --config configs/hard_stage4.yaml --out runs/hard4
-#   cp runs/hard4/best.pt nnwarmstart/data/planner_default.pt
+#   (then the next stage; docs/training.md has the whole recipe)
 data:
   train: data/train-hard
   val: data/val-mix          # the same validation set as stages 1-3, so the curves continue

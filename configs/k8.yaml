@@ -1,4 +1,4 @@
-# The K = 8 network of the hypotheses ablation (issue 11; `nnws ablate --studies hypotheses --weights
+# The K = 8 network of the hypotheses ablation (`nnws ablate --studies hypotheses --weights
 # runs/k8/best.pt`): the stage-4 K = 4 network (configs/hard_stage4.yaml) grown to 8 hypotheses (each
 # stored head copied once, perturbed, its score 3 logits lower; see init_from_checkpoint) and fine-tuned
 # briefly on the first 30,000 scenarios of train-hard, so that the copies diverge. Not the bundled network:
@@ -42,5 +42,5 @@ training:
   checkpoint_every: 200
   max_minutes: 20
   threads: 2
-  init_from: runs/hard4/best.pt  # stage 4's best (= the bundled weights), K = 4 grown to 8
+  init_from: runs/hard4/best.pt  # stage 4's best (the K = 4 network of version 0.9), K = 4 grown to 8
   init_noise: 0.1            # perturbation of the copied heads 4..7

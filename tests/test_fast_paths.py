@@ -193,7 +193,7 @@ def test_auto_backend_runs_onnxruntime_with_torch_hypotheses(tmp_path, monkeypat
     for start, goal in [(Pose(40.0, 0.0, 0.6), Pose(50.0, 9.0, 0.9)), (Pose(0.0, 0.0, 0.0, 0.05), Pose(14.0, -3.0, -0.4))]:
         a = auto.plan(world, start, goal, refine=False)
         b = plain.plan(world, start, goal, refine=False)
-        assert len(a.hypotheses) == len(b.hypotheses) == 4
+        assert len(a.hypotheses) == len(b.hypotheses) == plain.network.hypotheses > 1
         for pa, pb in zip(a.hypotheses, b.hypotheses):
             np.testing.assert_allclose(pa.control_points, pb.control_points, atol=1e-4)
         np.testing.assert_allclose(a.scores, b.scores, atol=1e-5)
