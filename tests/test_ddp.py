@@ -53,7 +53,7 @@ def test_torchrun_two_processes_one_checkpoint_one_log_and_resume(smoke_data):
     proc = _torchrun(smoke_data, "runs/ddp")
     out = smoke_data / "runs" / "ddp"
     # one log and one set of checkpoints (rank 0 writes), not one per process
-    assert sorted(p.name for p in out.iterdir()) == ["best.pt", "history.csv", "last.pt", "learning_curve.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["best.pt", "final.pt", "history.csv", "last.pt", "learning_curve.png"]
     assert proc.stdout.count("best validation accuracy") == 1  # rank 0 reports
     rows = _history(out / "history.csv")
     assert [r["epoch"] for r in rows] == ["1"]
