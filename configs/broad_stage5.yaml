@@ -18,7 +18,7 @@
 # The city windows take most of the time (about 5-7 a second on one core); the rest takes minutes.
 # Not bundled: best epoch 15 of 40 (56.5 min, 2 threads); with the planner's order of hypotheses it gains on
 # the city split (network-only 79.4 % against 74.9 %) and loses on test (97.4 against 97.8 %) and hard
-# (82.2 against 83.7 %; any of 4: 84.8 against 87.7 %), docs/training.md, "Stage 5 on the broader mix".
+# (82.2 against 83.7 %; any of 4: 84.8 against 87.7 %), docs/training.md, "Fine-tuning every weight on the broader mix".
 data:
   train: data/train-broad
   val: data/val-broad

@@ -7,7 +7,7 @@
 #   nnws train --config configs/city_stage5.yaml --out runs/city5
 # Not bundled: on the same problems it is no better on city than the bundled weights (network-only,
 # first 300 of the city split: 71.3 % against 71.7 %), and it loses on test (94.7 % against 95.8 %) and
-# hard (69.0 % against 72.7 %; any of 4: 86.3 % against 87.7 %); docs/training.md, "Stage 5 candidate". All 12
+# hard (69.0 % against 72.7 %; any of 4: 86.3 % against 87.7 %); docs/training.md, "Fine-tuning on city street problems". All 12
 # epochs ran in 6.4 min on 1 thread; validation accuracy peaked at epoch 3 (76.5 %) while the validation
 # loss rose from epoch 2, so 1,200 scenarios are too few: the step size 1e-4 (seed 16) did no better.
 data:

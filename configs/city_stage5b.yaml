@@ -1,5 +1,5 @@
 # Candidate stage 5b: the bundled network fine-tuned on 7,122 stored city windows + 8,000 train-hard with the refiner's margins (docs/training.md,
-# "Stage 5 with twelve times the city windows"; not bundled: it loses 3 points on test and 6-8 on hard for
+# "Fine-tuning with twelve times the city windows"; not bundled: it loses 3 points on test and 6-8 on hard for
 # 1 point on city). The data commands are in that section.
 data:
   train: data/stage5b_train

@@ -1,5 +1,5 @@
 # Candidate stage 5c: as 5b plus 5,000 of the train split, the bundled loss unchanged (docs/training.md,
-# "Stage 5 with twelve times the city windows"; not bundled: it loses 3 points on test and 6-8 on hard for
+# "Fine-tuning with twelve times the city windows"; not bundled: it loses 3 points on test and 6-8 on hard for
 # 1 point on city). The data commands are in that section.
 data:
   train: data/stage5c_train
