@@ -15,8 +15,8 @@ from nnwarmstart import Vehicle
 from nnwarmstart.grid import LOCAL_SIZE
 from nnwarmstart.scenarios import MIXES, SPLITS, generate_one, mix_cycle, split_categories
 from nnwarmstart.scenarios.checks import problem_issues
-from nnwarmstart.scenarios.city_split import (GOAL_DISTANCE, RESOLUTIONS, add_sensor_noise, city_problem, city_window,
-                                              resample_path)
+from nnwarmstart.scenarios.city_split import (GOAL_DISTANCE, RESOLUTIONS, add_sensor_noise, add_window_noise, city_problem,
+                                              city_window, resample_path)
 from nnwarmstart.scenarios.storage import WORLD_SPLITS, pack, unpack
 
 SEED = SPLITS["city"][0]
@@ -80,6 +80,39 @@ def test_sensor_noise_adds_speckle_and_unknown_but_keeps_footprints_free(problem
     assert noisy.occupied.sum() > sc.grid.occupied.sum()
     assert not noisy.occupied[keep].any()
     assert (noisy.occupied | ~sc.grid.occupied | keep).all()  # noise only adds occupancy
+
+
+def test_window_noise_keeps_the_reference_feasible_and_looks_like_the_conservative_window(tmp_path):
+    from scipy.ndimage import label
+
+    from nnwarmstart.errors import InputError
+    from nnwarmstart.scenarios.storage import generate_dataset, load_split, merge_datasets
+
+    vehicle = Vehicle()
+    win = city_window(SEED, 0)
+    assert win.category == "city" and check_feasible(win.reference, win.grid, vehicle, win.start, win.goal).ok
+    noisy = add_window_noise(win, np.random.default_rng(5))
+    assert noisy.category == "city_noisy" and noisy.goal == win.goal
+    assert noisy.grid.occupied.sum() > win.grid.occupied.sum() + 20
+    assert (noisy.grid.occupied | ~win.grid.occupied).all()  # noise only adds occupancy
+    assert check_feasible(noisy.reference, noisy.grid, vehicle, noisy.start, noisy.goal).ok
+    assert np.array_equal(add_window_noise(win, np.random.default_rng(5)).grid.occupied, noisy.grid.occupied)
+    added = noisy.grid.occupied & ~win.grid.occupied
+    lab, n = label(added)
+    sizes = np.bincount(lab.ravel())[1:]
+    assert n >= 5 and 4 <= np.median(sizes) <= 6  # specks as the window shows a 0.2 m world speck
+    # merged with a noise seed: every window noised, deterministically, references kept feasible
+    src = generate_dataset(tmp_path / "a", 6, 3, shard_size=3, workers=1, categories=("parking", "u_turn"),
+                           progress=False)
+    one, two = (load_split(merge_datasets([src], tmp_path / d, noise_seed=9)) for d in ("n1", "n2"))
+    clean = load_split(src)
+    assert [s.category for s in one] == [s.category for s in clean]
+    for a, b, c in zip(one, two, clean):
+        assert np.array_equal(a.grid.occupied, b.grid.occupied) and a.grid.occupied.sum() > c.grid.occupied.sum()
+        if check_feasible(c.reference, c.grid, vehicle, c.start, c.goal).ok:
+            assert check_feasible(a.reference, a.grid, vehicle, a.start, a.goal).ok
+    with pytest.raises(InputError, match="reference"):
+        add_window_noise(type(win)(win.grid, win.start, win.goal, None, win.category), np.random.default_rng(0))
 
 
 def test_resample_path_keeps_ends_and_spacing():

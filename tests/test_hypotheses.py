@@ -18,6 +18,7 @@ from nnwarmstart.grid import OccupancyGrid
 from nnwarmstart.losses import LOCAL_ORIGIN, LossConfig, hypothesis_loss, planner_loss
 from nnwarmstart.network import NetConfig, PlannerNet
 from nnwarmstart.training import INIT_SCORE_LEAD, DataConfig, OptimConfig, TrainConfig, init_from_checkpoint, train
+from nnwarmstart.training.finetune import frozen_entries
 
 FIXTURES = Path(__file__).resolve().parent / "data"
 TINY = dict(width=8, hidden=32, use_sdf=False)
@@ -294,6 +295,18 @@ def test_freeze_init_keeps_the_stored_hypotheses_while_the_added_ones_learn(data
         assert (moved(batch, hypotheses=True)[0][:, :2] - phi_s).abs().max() > 1e-4
     with pytest.raises(InputError, match="init_from"):
         OptimConfig(freeze_init=True)
+    # a later stage: start from the trained K = 4 network, hold only the stored K = 2 network's units fixed
+    later = OptimConfig(**{**opts, "init_from": str(run.last_path)}, freeze_init=True, freeze_from=str(tmp_path / "k2.pt"))
+    again = load_model(train(TrainConfig(DataConfig(val_limit=None), net_cfg, LossConfig(), later), tmp_path / "later",
+                             train_data=data, val_data=data, progress=False).last_path)
+    with torch.no_grad():
+        phi_a, s_a = again(batch, hypotheses=True)
+    assert torch.allclose(phi_a[:, :2], phi_s, atol=1e-6) and torch.allclose(s_a[:, :2], s_s, atol=1e-5)
+    assert (phi_a[:, 2:] - phi_t[:, 2:]).abs().max() > 1e-3  # the units the first stage added kept learning
+    with pytest.raises(InputError, match="freeze_init"):
+        OptimConfig(init_from="a.pt", freeze_from="b.pt")
+    with pytest.raises(CheckpointError, match="cannot hold"):
+        frozen_entries(PlannerNet(**TINY, hypotheses=4), PlannerNet(width=8, hidden=64, use_sdf=False, hypotheses=4))
 
 
 def test_mirrored_batches_mirror_the_scene_and_keep_the_loss():

@@ -153,6 +153,14 @@ def test_cli_generate_and_show(tmp_path, capsys) -> None:
     assert sorted(p.name for p in out.glob("*")) == ["manifest.json", "shard-00000.npz", "shard-00001.npz"]
     assert main(["generate", "--split", "test", "--n", "5", "--out", str(tmp_path / "x")]) == 2
     assert main(["generate", "--out", str(tmp_path / "x")]) == 2
+    # merged: a range per source and noise drawn into every window
+    assert main(["generate", "--merge", str(out), str(out), "--ranges", "all", "2:5", "--noise-seed", "3",
+                 "--out", str(tmp_path / "m")]) == 0
+    meta = json.loads((tmp_path / "m" / "manifest.json").read_text())
+    assert meta["n"] == 11 and meta["noise_seed"] == 3 and meta["merged_from"][1]["range"] == [2, 5]
+    assert main(["generate", "--merge", str(out), "--ranges", "2-5", "--out", str(tmp_path / "e1")]) == 2
+    assert main(["generate", "--merge", str(out), "--ranges", "all", "all", "--out", str(tmp_path / "e2")]) == 2
+    assert main(["generate", "--n", "3", "--seed", "1", "--noise-seed", "3", "--out", str(tmp_path / "e3")]) == 2
     assert main(["show-scenarios", "--out", str(tmp_path), "--per-category", "1", "--dpi", "40"]) == 0
     img = Image.open(tmp_path / "scenarios.png")
     assert img.size[0] > 50 and img.size[1] > 200

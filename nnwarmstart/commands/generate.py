@@ -36,6 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "with --categories only those, with --exclude all but those")
     p.add_argument("--exclude", nargs="+", metavar="NAME", default=(),
                    help="with --merge: leave out these categories")
+    p.add_argument("--ranges", nargs="+", metavar="START:STOP",
+                   help="with --merge: one per source, the source's kept scenarios START <= k < STOP "
+                        "('all' for every one), e.g. --ranges all 0:25000")
+    p.add_argument("--noise-seed", type=int, metavar="SEED",
+                   help="with --merge: draw sensor-like noise (speckle, unknown patches) into every merged window, "
+                        "off its reference path's footprint, seeded by SEED (clean city windows become city_noisy)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_ray_arguments(p)
     p.set_defaults(func=run)
@@ -50,11 +56,12 @@ def run(args: argparse.Namespace) -> int:
         if args.split or args.n is not None or args.seed is not None or args.mix:
             raise InputError("--merge copies stored datasets; drop --split, --n, --seed and --mix")
         out = merge_datasets(args.merge, args.out, exclude=tuple(args.exclude), only=args.categories,
-                             shard_size=args.shard_size)
+                             shard_size=args.shard_size, noise_seed=args.noise_seed,
+                             ranges=None if args.ranges is None else [_span(r) for r in args.ranges])
         print(f"wrote {read_manifest(out)['n']} scenarios of {len(args.merge)} datasets to {out}")
         return 0
-    if args.exclude:
-        raise InputError("--exclude goes with --merge")
+    if args.exclude or args.noise_seed is not None or args.ranges:
+        raise InputError("--exclude, --ranges and --noise-seed go with --merge")
     if args.split is None and (args.n is None or args.seed is None):
         raise InputError("give --split, or both --n and --seed")
     seed, n = SPLITS[args.split] if args.split else (None, None)
@@ -78,3 +85,16 @@ def run(args: argparse.Namespace) -> int:
         out = generate_dataset(args.out, n, seed, **kwargs)
     print(f"wrote {n} scenarios (seed {seed}) to {out}")
     return 0
+
+
+def _span(text: str) -> tuple[int, int] | None:
+    """``'all'`` -> None, ``'START:STOP'`` -> (START, STOP)."""
+    from ..errors import InputError
+
+    if text == "all":
+        return None
+    try:
+        lo, hi = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--ranges takes START:STOP or 'all' per source, got {text!r}") from None
+    return lo, hi

@@ -147,6 +147,34 @@ def add_sensor_noise(grid: OccupancyGrid, drivable: np.ndarray, keep_free: np.nd
     return OccupancyGrid.from_array(values, res, grid.origin, unknown_occupied=True)
 
 
+def add_window_noise(scenario: Scenario, rng: np.random.Generator, vehicle: Vehicle | None = None) -> Scenario:
+    """A stored window ``scenario`` (local frame, with a reference) with the sensor-like noise of
+    :func:`add_sensor_noise` drawn straight into the window, for training: speckle at the same density
+    per 0.2 m square, each speck two by two cells and some a cell or two more, as a world speck at
+    any rotation comes out of the conservative window (measured on the stored noisy windows: 4-6 cells); on half of the windows unknown patches. Nothing is added
+    within a random 0.15-0.45 m of the reference path's footprint, so the reference stays feasible; a
+    ``city`` window becomes ``city_noisy``, other categories keep their names. Clean windows cost
+    nothing to noise, where drawing a noisy city problem costs its admitting search."""
+    if scenario.reference is None:
+        raise InputError("window noise keeps the reference path free: the scenario needs a reference")
+    vehicle = vehicle or Vehicle()
+    grid = scenario.grid
+    res, shape = grid.resolution, grid.occupied.shape
+    path = [Pose(float(x), float(y), float(t)) for x, y, t in resample_path(scenario.reference, 160)[:, :3]]
+    zone = _footprint_zone(grid, path, vehicle, float(rng.uniform(0.15, 0.45)))
+    specks = _coarse_field(rng, shape, res, _NOISE_CELL) < 0.75 * rng.uniform(0.0005, 0.004)
+    noise = specks.copy()
+    for di, dj, share in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, 1.0), (2, 0, 0.2), (0, 2, 0.2), (1, 2, 0.2)):
+        grow = specks & (rng.random(shape) < share) if share < 1.0 else specks
+        noise[di:, dj:] |= grow[:shape[0] - di, :shape[1] - dj]
+    if rng.random() < 0.5:
+        noise |= _coarse_field(rng, shape, res, 4.0) > rng.uniform(0.85, 0.95)
+    occupied = grid.occupied | (noise & ~zone)
+    category = CITY_CATEGORIES[1] if scenario.category == CITY_CATEGORIES[0] else scenario.category
+    return Scenario(OccupancyGrid(occupied, res, grid.origin), scenario.start, scenario.goal, scenario.reference,
+                    category)
+
+
 def resample_path(poses: np.ndarray, n: int = REFERENCE_POSES) -> np.ndarray:
     """``n`` poses (x, y, theta, kappa) evenly spaced in arc length along ``poses`` (M, 4): positions
     and curvatures linearly interpolated, headings along the unwrapped angle; first and last kept."""

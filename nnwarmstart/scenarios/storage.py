@@ -200,14 +200,17 @@ def write_scenarios(directory: str | Path, scenarios: Sequence[Scenario], shard_
 
 def merge_datasets(sources: Sequence[str | Path], out: str | Path, exclude: Sequence[str] = (),
                    only: Sequence[str] | None = None, shard_size: int = DEFAULT_SHARD_SIZE,
-                   ranges: Sequence[tuple[int, int] | None] | None = None) -> Path:
+                   ranges: Sequence[tuple[int, int] | None] | None = None, noise_seed: int | None = None) -> Path:
     """Write the scenarios of the datasets ``sources`` (in order) into one new dataset ``out``, keeping
     only the categories in ``only`` (``None`` = every category) that are not in ``exclude``, and of each
     source only the kept scenarios ``start <= k < stop`` of its ``ranges`` entry (``None``: all of them).
 
     Expensive scenarios (city windows take seconds each) are generated once and reused: a training set for
     a network that must never see some families is the union of stored sets without them. Every scenario
-    keeps its arrays exactly; the manifest records each source's seed, size and how many it gave."""
+    keeps its arrays exactly; the manifest records each source's seed, size and how many it gave.
+    ``noise_seed``: instead, every scenario gets sensor-like noise drawn into its window
+    (:func:`.city_split.add_window_noise`, seeded by ``noise_seed`` and the scenario's place in ``out``),
+    the cheap way to noisy copies of clean windows."""
     names = set(exclude) | set(only or ())
     unknown = sorted(names - set(CATEGORY_NAMES))
     if unknown:
@@ -245,21 +248,33 @@ def merge_datasets(sources: Sequence[str | Path], out: str | Path, exclude: Sequ
                 parts.setdefault(key, []).append(value[mask])
         if hi is not None and seen < hi:
             raise InputError(f"{src}: range {span} asks for more than the {seen} scenarios it holds of the kept categories")
-        record.append({"path": str(src), "seed": meta.get("seed"), "n": int(meta["n"]), "range": span, "kept": kept})
+        record.append({"path": str(src), "seed": meta.get("seed"), "n": int(meta["n"]), "range": span, "kept": kept,
+                       **({"noise_seed": meta["noise_seed"]} if meta.get("noise_seed") is not None else {})})
     merged = {key: np.concatenate(values) for key, values in parts.items()}
     n = len(merged["kappa0"])
     if n == 0:
         raise InputError("no scenario of the sources is of the kept categories")
+    if noise_seed is not None:
+        merged = _noised(merged, int(noise_seed))
     out.mkdir(parents=True, exist_ok=True)
     for k, start in enumerate(range(0, n, shard_size)):
         _write_arrays(out / shard_name(k), {key: value[start:start + shard_size] for key, value in merged.items()})
     manifest = {"format": "nnwarmstart-scenarios", "version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION,
                 "n": n, "shard_size": int(shard_size), "category_names": list(CATEGORY_NAMES),
                 "reference_poses": REFERENCE_POSES, "merged_from": record, "exclude": sorted(exclude),
-                "only": None if only is None else sorted(only),
+                "only": None if only is None else sorted(only), "noise_seed": noise_seed,
                 "grid": {"size": LOCAL_SIZE, "resolution": LOCAL_RESOLUTION, "origin": list(_ORIGIN)}}
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2))
     return out
+
+
+def _noised(arrays: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """``arrays`` (shard layout) with window noise on every scenario, scenario ``k`` drawn from ``(seed, k)``."""
+    from .city_split import add_window_noise
+
+    scenarios = unpack(arrays)
+    noisy = [add_window_noise(s, np.random.default_rng([seed, k, 31])) for k, s in enumerate(scenarios)]
+    return {**pack(noisy, arrays["index"]), "index": arrays["index"]}
 
 
 def _make_shard(job: tuple[str, int, int, int, int, tuple[str, ...]]) -> int:

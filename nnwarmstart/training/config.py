@@ -45,7 +45,10 @@ class OptimConfig:
     ``anchor_skip``: category names (:data:`nnwarmstart.scenarios.scenario.CATEGORY_NAMES`) left free.
     ``freeze_init``: hold every weight of the ``init_from`` network's own units fixed
     (:func:`nnwarmstart.training.finetune.frozen_entries`), so that its hypotheses and scores stay exactly
-    as they were and only the units and hypotheses that a larger ``hidden`` or K adds learn."""
+    as they were and only the units and hypotheses that a larger ``hidden`` or K adds learn.
+    ``freeze_from``: with ``freeze_init``, the checkpoint whose units are held fixed instead of
+    ``init_from``'s (a smaller network that ``init_from`` grew from: a later stage keeps training the units
+    an earlier one added while the first network's stay as they were; None = ``init_from``)."""
 
     seed: int = 0
     epochs: int = 20
@@ -63,6 +66,7 @@ class OptimConfig:
     anchor: float = 0.0
     anchor_skip: tuple[str, ...] = ()
     freeze_init: bool = False
+    freeze_from: str | None = None
 
     def lr_at(self, step: int, total_steps: int) -> float:
         """The step size of optimiser step ``step`` (0-based) of a run of ``total_steps`` steps."""
@@ -105,6 +109,11 @@ class OptimConfig:
             raise InputError(f"freeze_init must be true or false, got {self.freeze_init!r}")
         if self.freeze_init and self.init_from is None:
             raise InputError("freeze_init holds the init_from network's weights: set training.init_from")
+        if self.freeze_from is not None:
+            if not isinstance(self.freeze_from, str):
+                raise InputError(f"freeze_from must be a checkpoint path or null, got {self.freeze_from!r}")
+            if not self.freeze_init:
+                raise InputError("freeze_from names the network freeze_init holds fixed: set training.freeze_init")
 
 
 def _section(cls: type, values: Any, name: str) -> Any:

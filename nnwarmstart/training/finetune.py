@@ -134,6 +134,11 @@ def frozen_entries(model: PlannerNet, source: PlannerNet) -> dict[str, torch.Ten
     stored hypotheses' rows of the last layer and of the score head. Held fixed, they keep the stored
     network's hypotheses (the first K of ``model``'s) and their scores as they were, to float rounding,
     while the new units and hypotheses learn (``training.freeze_init``)."""
+    mine, theirs = asdict(model.config), asdict(source.config)
+    diff = [k for k in mine if k not in ("hidden", "hypotheses") and mine[k] != theirs[k]]
+    if diff or source.config.hidden > model.config.hidden or model.hypotheses % source.hypotheses:
+        raise CheckpointError(f"cannot hold a network of {theirs} fixed inside one of {mine}: it must differ only by "
+                              "a smaller or equal hidden and a K that divides the trained one's")
     h, half = source.config.hidden, source.config.hidden // 2
     rows = source.hypotheses * n_outputs(model.depth)
     last = f"head.{len(model.head) - 1}."

@@ -195,7 +195,7 @@ def _train(config: TrainConfig, out: Path, group: _Group, resume: bool, judge: J
         raise CheckpointError(f"--resume: no checkpoint {last_path} to resume from")
     model.train()
     if opt_cfg.freeze_init:
-        freeze_entries(model, frozen_entries(model, load_model(opt_cfg.init_from)))
+        freeze_entries(model, frozen_entries(model, load_model(opt_cfg.freeze_from or opt_cfg.init_from)))
 
     t_load = time.perf_counter()
     for turn in (True, False) if config.data.cache_dir is not None else (None,):
