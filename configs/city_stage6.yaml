@@ -11,6 +11,8 @@
 #   nnws train --config configs/city_stage6.yaml --out runs/city6
 # (the data sets are those of configs/broad_stage5.yaml's header; 77,000 scenarios: 60 % city, 30 % of
 # them noisy as drawn and all 23,000 noised copies, 32 % train-hard, 8 % random_path)
+# Not bundled: stopped after 6 of 14 epochs (18.5 min, 2 threads); after epoch 4 city 81.3 % network-only (noisy 65.0 %)
+# against stage 5's 81.4 % (66.4 %): with the convolutions fixed the added units do not learn the specks.
 data:
   train: data/train-city6
   val: data/val-broad

@@ -2,6 +2,8 @@
 # configs/city_stage6.yaml (its header has the data commands), convolutions included, so that the map features
 # themselves can learn the specks of noisy maps; a small step size keeps it near stage 5.
 #   nnws train --config configs/city_stage6_all.yaml --out runs/city6all
+# Not bundled: 10 epochs in 24.1 min (2 threads); network-only city 81.5 % (clean 88.1, noisy 64.6 %), test
+# 98.9 %, hard 82.5 % (any of 8 88.0 %) against stage 5's 81.4 (87.2, 66.4), 98.6 and 85.0 (89.0) %.
 data:
   train: data/train-city6
   val: data/val-broad
