@@ -150,11 +150,12 @@ def add_sensor_noise(grid: OccupancyGrid, drivable: np.ndarray, keep_free: np.nd
 def add_window_noise(scenario: Scenario, rng: np.random.Generator, vehicle: Vehicle | None = None) -> Scenario:
     """A stored window ``scenario`` (local frame, with a reference) with the sensor-like noise of
     :func:`add_sensor_noise` drawn straight into the window, for training: speckle at the same density
-    per 0.2 m square, each speck two by two cells and some a cell or two more, as a world speck at
-    any rotation comes out of the conservative window (measured on the stored noisy windows: 4-6 cells); on half of the windows unknown patches. Nothing is added
-    within a random 0.15-0.45 m of the reference path's footprint, so the reference stays feasible; a
-    ``city`` window becomes ``city_noisy``, other categories keep their names. Clean windows cost
-    nothing to noise, where drawing a noisy city problem costs its admitting search."""
+    per 0.2 m square, each speck two by two cells and some a cell or two more, as a world speck at any
+    rotation comes out of the conservative window (measured on the stored noisy windows: 4-6 cells);
+    on half of the windows unknown patches. Nothing is added within a random 0.15-0.45 m of the
+    reference path's footprint, so the reference stays feasible; a ``city`` window becomes
+    ``city_noisy``, other categories keep their names. A noisy copy costs milliseconds, where drawing a
+    noisy city problem costs its admitting search."""
     if scenario.reference is None:
         raise InputError("window noise keeps the reference path free: the scenario needs a reference")
     vehicle = vehicle or Vehicle()
