@@ -34,6 +34,7 @@ from nnwarmstart import Planner
 from nnwarmstart.bspline import BSplinePath
 from nnwarmstart.geometry import Pose
 from nnwarmstart.grid import OccupancyGrid
+from nnwarmstart.planning.seeds import _SeedSource
 from nnwarmstart.scenarios import SPLITS
 from nnwarmstart.scenarios.city_split import _footprint_zone, city_problem
 
@@ -43,19 +44,11 @@ _SEED = SPLITS["city"][0]
 _PLANNER: Planner | None = None
 
 
-class MirroredHypotheses:
-    """A network stand-in whose ``plan_hypotheses`` gives the network's K hypotheses for the window and K
-    for its mirror image (rows flipped; goal y, heading, curvature and ``kappa0`` negated), the latter
-    mirrored back, interleaved by rank; everything else is the wrapped network's."""
-
-    def __init__(self, network: Any) -> None:
-        self.network = network
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.network, name)
-
-    def plan_local(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> BSplinePath:
-        return self.plan_hypotheses(grid, goal, kappa0)[0][0]
+class MirroredHypotheses(_SeedSource):
+    """A network stand-in (:class:`nnwarmstart.planning.seeds._SeedSource`) whose ``plan_hypotheses`` gives
+    the network's K hypotheses for the window and K for its mirror image (rows flipped; goal y, heading,
+    curvature and ``kappa0`` negated), the latter mirrored back, interleaved by rank; everything else is
+    the wrapped network's."""
 
     def plan_hypotheses(self, grid: OccupancyGrid, goal: Pose, kappa0: float = 0.0) -> list[tuple[BSplinePath, float]]:
         own = self.network.plan_hypotheses(grid, goal, kappa0)
